@@ -1,0 +1,2 @@
+// placeholder so the package has data until the stages land
+
