@@ -1,0 +1,406 @@
+"""The optimization loop: Adam on control points and fill colours, image loss + λ·Procrustes.
+
+Defaults follow the paper and the released code: 224² working size, 200 iterations, points lr
+1 px at 224² (expressed in user units as ``extent / 224`` so that it scales with resolution:
+2 px at 448²), colours lr 0.01, both decaying linearly to 0.4× at the last iteration, λ rising
+linearly 0.01 → 0.04 over the run, colours clamped to [0, 1] after every step. Alpha is kept (the
+exemplar's opacity is part of its layer structure); gradient paints are not optimized.
+
+Checkpoints hold everything the next iteration depends on (points, colours, the initial Scene,
+Adam's state, every RNG state, the iteration and the loss history), written atomically, so a
+run resumed from one ends exactly where an uninterrupted run ends.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import random
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm.auto import tqdm
+
+from ..errors import InputError
+from ..scene import Scene
+from .losses import CombinedLoss, build_image_loss, image_to_tensor
+from .procrustes import LocalProcrustes
+
+RenderFn = Callable[[Scene, int, int], torch.Tensor]
+Callback = Callable[[int, dict[str, float]], None]
+
+CHECKPOINT_VERSION = 1
+
+
+@dataclass
+class OptimizeConfig:
+    """Every knob of the loop; ``dataclasses.asdict`` of it goes into checkpoints and reports."""
+
+    iterations: int = 200
+    size: int = 224  # working resolution of the longer side
+    loss: str | dict[str, float] = "pyramid"
+    lr_points: float = 1.0  # pixels at 224²
+    lr_colors: float = 0.01
+    lr_final: float = 0.4  # learning-rate factor reached at the last iteration
+    lambda_start: float = 0.01
+    lambda_end: float = 0.04
+    procrustes_window: int = 4
+    procrustes_reduction: str = "sum"
+    optimize_points: bool = True
+    optimize_colors: bool = True
+    backend: str = "shader"
+    background: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    seed: int = 0
+    checkpoint_every: int = 0  # 0: no checkpoints
+    snapshot_every: int = 0  # 0: no snapshots
+    gif: bool = False
+    progress: bool = True
+
+
+@dataclass
+class OptimizeResult:
+    scene: Scene
+    initial: Scene
+    history: list[dict[str, float]]
+    timings: dict[str, float]
+    resumed_from: int | None = None
+    final_image: np.ndarray | None = None  # [H, W, 3] float RGB of the result
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def working_size(scene: Scene, size: int) -> tuple[int, int]:
+    """(W, H) with the longer side ``size`` and the viewBox's aspect ratio."""
+    _, _, vw, vh = scene.canvas.view_box
+    if vw <= 0 or vh <= 0:
+        raise InputError(f"viewBox must have a positive size, got {scene.canvas.view_box}")
+    if vw >= vh:
+        return size, max(1, round(size * vh / vw))
+    return max(1, round(size * vw / vh)), size
+
+
+def default_render_fn(backend: str, background: Sequence[float]) -> RenderFn:
+    """``svgshade.render`` with the chosen backend, returning what the rasterizer returns."""
+
+    def fn(scene: Scene, w: int, h: int) -> torch.Tensor:
+        from .. import render
+
+        return render(scene, w, h, backend=backend)
+
+    return fn
+
+
+def to_rgb(image: torch.Tensor, background: Sequence[float]) -> torch.Tensor:
+    """Render output [H, W, 3] or premultiplied [H, W, 4] → [1, 3, H, W] RGB over ``background``."""
+    return image_to_tensor(image, background, premultiplied=True)
+
+
+def prepare_target(
+    target: np.ndarray | torch.Tensor, w: int, h: int, background: Sequence[float]
+) -> torch.Tensor:
+    """Target image (straight RGBA or RGB, float [0, 1] or uint8) → [1, 3, h, w] over background."""
+    t = image_to_tensor(target, background, premultiplied=False)
+    if not torch.isfinite(t).all():
+        raise InputError("target image has non-finite values")
+    if t.shape[-2:] != (h, w):
+        t = F.interpolate(t, size=(h, w), mode="bilinear", antialias=True, align_corners=False)
+    return t.clamp(0, 1)
+
+
+def _colour_tensors(scene: Scene) -> list[torch.Tensor]:
+    out = []
+    for p in scene.paths:
+        if p.fill is not None and p.fill_paint is None:
+            out.append(p.fill)
+        if p.stroke is not None and p.stroke.paint is None:
+            out.append(p.stroke.color)
+    return out
+
+
+def _state_tensors(scene: Scene) -> list[torch.Tensor]:
+    """Every tensor the loop changes or depends on, in a fixed order (for checkpoints)."""
+    out: list[torch.Tensor] = []
+    for p in scene.paths:
+        out.append(p.points)
+        if p.fill is not None:
+            out.append(p.fill)
+        if p.stroke is not None:
+            out += [p.stroke.color, p.stroke.width]
+    return out
+
+
+def _fingerprint(scene: Scene) -> list[Any]:
+    return [[list(p.segments), list(p.closed), p.fill is not None, p.stroke is not None] for p in scene.paths]
+
+
+def atomic_write_bytes(path: FsPath, data: bytes) -> None:
+    """Write via a temporary file in the same folder and ``os.replace`` (never a half file)."""
+    path = FsPath(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def save_checkpoint(path: FsPath, payload: dict[str, Any]) -> None:
+    import io
+
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    atomic_write_bytes(FsPath(path), buf.getvalue())
+
+
+def load_checkpoint(path: FsPath) -> dict[str, Any]:
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # noqa: BLE001 - any unreadable file is the same user error
+        raise InputError(f"cannot read checkpoint {path}: {exc}") from exc
+
+
+def image_to_uint8(rgb: torch.Tensor | np.ndarray) -> np.ndarray:
+    """[1, 3, H, W] tensor or [H, W, 3] array in [0, 1] → [H, W, 3] uint8."""
+    a = rgb.detach().cpu().numpy() if isinstance(rgb, torch.Tensor) else np.asarray(rgb)
+    if a.ndim == 4:
+        a = a[0].transpose(1, 2, 0)
+    return (np.clip(a, 0, 1) * 255 + 0.5).astype(np.uint8)
+
+
+def save_png(path: FsPath, image: np.ndarray) -> None:
+    """Atomic PNG write of an [H, W, 3|4] uint8 or float image."""
+    import io
+
+    from PIL import Image
+
+    if image.dtype != np.uint8:
+        image = (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
+    buf = io.BytesIO()
+    Image.fromarray(image).save(buf, format="PNG")
+    atomic_write_bytes(FsPath(path), buf.getvalue())
+
+
+def contact_sheet(panels: Sequence[tuple[str, np.ndarray]], path: FsPath | None = None,
+                  cell: int = 224) -> np.ndarray:
+    """Panels side by side with a label under each (exemplar | target | initial | result)."""
+    from PIL import Image, ImageDraw
+
+    label_h = 18
+    sheet = Image.new("RGB", (cell * len(panels), cell + label_h), "white")
+    draw = ImageDraw.Draw(sheet)
+    for i, (label, img) in enumerate(panels):
+        im = Image.fromarray(image_to_uint8(img) if img.dtype != np.uint8 else img[..., :3])
+        im.thumbnail((cell, cell))
+        sheet.paste(im, (i * cell + (cell - im.width) // 2, (cell - im.height) // 2))
+        draw.text((i * cell + 4, cell + 3), label, fill="black")
+    out = np.asarray(sheet)
+    if path is not None:
+        save_png(FsPath(path), out)
+    return out
+
+
+def write_gif(frames_dir: FsPath, path: FsPath, duration_ms: int = 80) -> int:
+    """Animated GIF of the snapshot PNGs in ``frames_dir`` (sorted by name); returns frame count."""
+    import io
+
+    from PIL import Image
+
+    files = sorted(FsPath(frames_dir).glob("iter_*.png"))
+    if not files:
+        return 0
+    frames = [Image.open(f).convert("RGB") for f in files]
+    buf = io.BytesIO()
+    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=duration_ms, loop=0)
+    atomic_write_bytes(FsPath(path), buf.getvalue())
+    return len(frames)
+
+
+def optimize(
+    scene: Scene,
+    target: np.ndarray | torch.Tensor,
+    *,
+    config: OptimizeConfig | None = None,
+    clip: torch.nn.Module | None = None,
+    checkpoint: str | os.PathLike[str] | None = None,
+    resume: bool = True,
+    snapshots: str | os.PathLike[str] | None = None,
+    render_fn: RenderFn | None = None,
+    callback: Callback | None = None,
+    **overrides: Any,
+) -> OptimizeResult:
+    """Optimize a copy of ``scene`` towards ``target`` and return it with history and timings.
+
+    ``checkpoint``: file to write every ``checkpoint_every`` iterations and, with ``resume``, to
+    continue from when it exists. ``snapshots``: folder for ``iter_NNNN.png`` frames (and
+    ``optimization.gif`` with ``gif``). ``render_fn(scene, W, H)`` replaces ``svgshade.render``
+    (it must return [H, W, 3] or premultiplied [H, W, 4]). ``callback(i, record)`` runs after
+    every iteration. Keyword overrides set fields of ``config``.
+    """
+    cfg = dataclasses.replace(config or OptimizeConfig(), **overrides)
+    if cfg.iterations < 0:
+        raise InputError(f"iterations must be >= 0, got {cfg.iterations}")
+    if cfg.size < 8:
+        raise InputError(f"size must be at least 8, got {cfg.size}")
+    t_start = time.perf_counter()
+    timings = {"render": 0.0, "loss": 0.0, "backward": 0.0, "step": 0.0, "checkpoint": 0.0, "snapshot": 0.0}
+    w, h = working_size(scene, cfg.size)
+    render = render_fn or default_render_fn(cfg.backend, cfg.background)
+    tgt = prepare_target(target, w, h, cfg.background)
+
+    initial = scene.clone()
+    current = scene.clone()
+    ckpt_path = FsPath(checkpoint) if checkpoint is not None else None
+    state = load_checkpoint(ckpt_path) if (ckpt_path is not None and resume and ckpt_path.exists()) else None
+    if state is not None:
+        if state.get("version") != CHECKPOINT_VERSION or state.get("fingerprint") != _fingerprint(scene):
+            raise InputError(f"checkpoint {ckpt_path} belongs to a different scene or version")
+        if state.get("config", {}).get("iterations") != cfg.iterations:
+            raise InputError(f"checkpoint {ckpt_path} was made for {state['config']['iterations']} "
+                             f"iterations, not {cfg.iterations}")
+        with torch.no_grad():
+            for t, v in zip(_state_tensors(initial), state["initial"], strict=True):
+                t.copy_(v)
+            for t, v in zip(_state_tensors(current), state["current"], strict=True):
+                t.copy_(v)
+
+    _, _, vw, vh = scene.canvas.view_box
+    extent = max(vw, vh)
+    lr_points = cfg.lr_points * extent / 224.0
+    point_params = [p.points.requires_grad_(True) for p in current.paths] if cfg.optimize_points else []
+    colour_params = [c.requires_grad_(True) for c in _colour_tensors(current)] if cfg.optimize_colors else []
+    groups = []
+    if point_params:
+        groups.append({"params": point_params, "lr": lr_points, "base_lr": lr_points})
+    if colour_params:
+        groups.append({"params": colour_params, "lr": cfg.lr_colors, "base_lr": cfg.lr_colors})
+    opt = torch.optim.Adam(groups) if groups else None
+
+    image_loss: CombinedLoss = build_image_loss(cfg.loss, clip=clip, seed=cfg.seed)
+    procrustes = LocalProcrustes(initial, window=cfg.procrustes_window, scale=224.0 / extent,
+                                 reduction=cfg.procrustes_reduction)  # type: ignore[arg-type]
+    history: list[dict[str, float]] = []
+    start_iter = 0
+    if state is not None:
+        start_iter = int(state["iteration"])
+        history = list(state["history"])
+        if opt is not None:
+            opt.load_state_dict(state["optimizer"])
+        torch.set_rng_state(state["rng"]["torch"])
+        np.random.set_state(state["rng"]["numpy"])
+        random.setstate(state["rng"]["python"])
+        for g, s in zip(image_loss.generators(), state["rng"]["generators"], strict=False):
+            g.set_state(s)
+    else:
+        torch.manual_seed(cfg.seed)
+        np.random.seed(cfg.seed)
+        random.seed(cfg.seed)
+
+    snap_dir = FsPath(snapshots) if snapshots is not None else None
+    if snap_dir is not None and cfg.snapshot_every:
+        snap_dir.mkdir(parents=True, exist_ok=True)
+
+    def save_state(next_iter: int) -> None:
+        assert ckpt_path is not None
+        t0 = time.perf_counter()
+        payload = {
+            "version": CHECKPOINT_VERSION,
+            "fingerprint": _fingerprint(scene),
+            "config": dataclasses.asdict(cfg),
+            "iteration": next_iter,
+            "initial": [t.detach().clone() for t in _state_tensors(initial)],
+            "current": [t.detach().clone() for t in _state_tensors(current)],
+            "optimizer": opt.state_dict() if opt is not None else None,
+            "history": history,
+            "rng": {
+                "torch": torch.get_rng_state(),
+                "numpy": np.random.get_state(),
+                "python": random.getstate(),
+                "generators": [g.get_state() for g in image_loss.generators()],
+            },
+        }
+        save_checkpoint(ckpt_path, payload)
+        timings["checkpoint"] += time.perf_counter() - t0
+
+    n = cfg.iterations
+    bar = tqdm(range(start_iter, n), total=n, initial=start_iter, disable=not cfg.progress,
+               desc="optimize", leave=False, dynamic_ncols=True)
+    for i in bar:
+        frac = i / max(n - 1, 1)
+        lam = cfg.lambda_start + (cfg.lambda_end - cfg.lambda_start) * frac
+        lr_factor = 1.0 + (cfg.lr_final - 1.0) * frac
+        if opt is not None:
+            for g in opt.param_groups:
+                g["lr"] = g["base_lr"] * lr_factor
+            opt.zero_grad(set_to_none=True)
+
+        t0 = time.perf_counter()
+        img = to_rgb(render(current, w, h), cfg.background)
+        t1 = time.perf_counter()
+        l_img = image_loss(img, tgt)
+        l_pro = procrustes(current) if lam else img.new_zeros(())
+        total = l_img + lam * l_pro
+        t2 = time.perf_counter()
+        finite = bool(torch.isfinite(total))
+        if opt is not None and finite and total.requires_grad:
+            total.backward()
+        t3 = time.perf_counter()
+        if opt is not None and finite:
+            for c in colour_params:
+                if c.grad is not None:
+                    c.grad[..., 3:] = 0  # keep alpha
+            opt.step()
+            with torch.no_grad():
+                for c in colour_params:
+                    c.clamp_(0.0, 1.0)
+        t4 = time.perf_counter()
+        timings["render"] += t1 - t0
+        timings["loss"] += t2 - t1
+        timings["backward"] += t3 - t2
+        timings["step"] += t4 - t3
+
+        record = {"iteration": i, "loss": float(total.detach()), "image": float(l_img.detach()),
+                  "procrustes": float(l_pro.detach()), "lambda": lam, "lr_factor": lr_factor}
+        record.update({f"image_{k}": v for k, v in image_loss.last.items()})
+        history.append(record)
+        bar.set_postfix(loss=f"{record['loss']:.4f}", img=f"{record['image']:.4f}")
+
+        if snap_dir is not None and cfg.snapshot_every and i % cfg.snapshot_every == 0:
+            t5 = time.perf_counter()
+            save_png(snap_dir / f"iter_{i:04d}.png", image_to_uint8(img))
+            timings["snapshot"] += time.perf_counter() - t5
+        if ckpt_path is not None and cfg.checkpoint_every and (i + 1) % cfg.checkpoint_every == 0:
+            save_state(i + 1)
+        if callback is not None:
+            callback(i, record)
+    bar.close()
+
+    for t in _state_tensors(current):
+        t.requires_grad_(False)
+    with torch.no_grad():
+        t0 = time.perf_counter()
+        final = to_rgb(render(current, w, h), cfg.background)
+        timings["render"] += time.perf_counter() - t0
+    if snap_dir is not None and cfg.snapshot_every:
+        save_png(snap_dir / f"iter_{n:04d}.png", image_to_uint8(final))
+        if cfg.gif:
+            t5 = time.perf_counter()
+            write_gif(snap_dir, snap_dir / "optimization.gif")
+            timings["snapshot"] += time.perf_counter() - t5
+    if ckpt_path is not None and cfg.checkpoint_every:
+        save_state(n)
+    timings["total"] = time.perf_counter() - t_start
+    timings["iterations_run"] = float(n - start_iter)
+    return OptimizeResult(
+        scene=current, initial=initial, history=history, timings=timings,
+        resumed_from=start_iter if state is not None else None,
+        final_image=final[0].permute(1, 2, 0).numpy(),
+    )

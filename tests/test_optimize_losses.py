@@ -1,0 +1,134 @@
+"""Image losses: the pyramid against OpenCV's pyrDown, the CLIP loss's augmentations and terms."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+import torch
+
+from svgshade.errors import InputError
+from svgshade.optimize.losses import (
+    ClipConvLoss,
+    PyramidLoss,
+    build_image_loss,
+    gaussian_pyramid,
+    image_to_tensor,
+    parse_loss_spec,
+    random_crop_grid,
+    random_perspective_grid,
+)
+
+
+def _nchw(a: np.ndarray) -> torch.Tensor:
+    return torch.from_numpy(a).permute(2, 0, 1).unsqueeze(0)
+
+
+def test_pyramid_matches_opencv_pyrdown() -> None:
+    rng = np.random.default_rng(0)
+    img = rng.random((64, 48, 3)).astype(np.float32)
+    ours = gaussian_pyramid(_nchw(img), 4)
+    ref = [img]
+    for _ in range(3):
+        ref.append(cv2.pyrDown(ref[-1]))  # BORDER_REFLECT_101, [1 4 6 4 1]/16
+    assert len(ours) == 4
+    for a, b in zip(ours, ref, strict=True):
+        np.testing.assert_allclose(a[0].permute(1, 2, 0).numpy(), b, atol=1e-5)
+
+
+def test_pyramid_loss_value_against_independent_sum() -> None:
+    rng = np.random.default_rng(1)
+    x = rng.random((32, 32, 3)).astype(np.float32)
+    y = rng.random((32, 32, 3)).astype(np.float32)
+    want, px, py = 0.0, x, y
+    for level in range(4):
+        want += (1.0 / (level + 1)) * float(np.mean((px - py) ** 2))
+        px, py = cv2.pyrDown(px), cv2.pyrDown(py)
+    got = PyramidLoss()(_nchw(x), _nchw(y)).item()
+    assert got == pytest.approx(300 * want, rel=1e-4)
+    assert PyramidLoss()(_nchw(x), _nchw(x)).item() == 0.0
+
+
+def test_identity_augmentations_reproduce_the_image() -> None:
+    g = torch.Generator().manual_seed(0)
+    img = torch.rand(1, 3, 20, 20, generator=g)
+    grid = random_perspective_grid(20, 20, 0.0, g)
+    out = torch.nn.functional.grid_sample(img, grid, align_corners=False)
+    torch.testing.assert_close(out, img, atol=1e-5, rtol=0)
+    crop = torch.nn.functional.grid_sample(img, random_crop_grid(20, 20, 20, 1.0, g), align_corners=False)
+    torch.testing.assert_close(crop, img, atol=1e-5, rtol=0)
+    # A real distortion moves corners inwards: the warped image has zero-filled corners.
+    warped = torch.nn.functional.grid_sample(torch.ones(1, 3, 40, 40), random_perspective_grid(40, 40, 0.5, g),
+                                             align_corners=False)
+    assert warped.min() == 0.0 and warped[..., 20, 20].min() == 1.0
+
+
+class TinyClip(torch.nn.Module):
+    """Stand-in for the ResNet CLIP: two conv stages and a pooled embedding."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        torch.manual_seed(0)
+        self.l2 = torch.nn.Conv2d(3, 4, 3, stride=4)
+        self.l3 = torch.nn.Conv2d(4, 8, 3, stride=4)
+        self.fc = torch.nn.Linear(8, 6)
+
+    def conv_features(self, x: torch.Tensor) -> list[torch.Tensor]:
+        a = torch.relu(self.l2(x))
+        return [a, torch.relu(self.l3(a))]
+
+    def encode_image(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc(self.conv_features(x)[1].mean(dim=(2, 3)))
+
+
+def test_clip_loss_terms_and_shared_augmentations() -> None:
+    model = TinyClip()
+    x = torch.rand(1, 3, 32, 32)
+    loss = ClipConvLoss(model, augmentations=4, generator=torch.Generator().manual_seed(1))
+    # Render and target share every augmentation draw, so equal images give exactly 0.
+    assert loss(x, x.clone()).item() == pytest.approx(0.0, abs=1e-7)
+    # Without augmentations the value is the plain formula.
+    plain = ClipConvLoss(model, augmentations=0, fc_weight=0.1)
+    y = torch.rand(1, 3, 32, 32)
+    norm = plain._normalize
+    up = lambda t: torch.nn.functional.interpolate(t, size=(224, 224), mode="bilinear")  # noqa: E731
+    fx, fy = model.conv_features(norm(up(x))), model.conv_features(norm(up(y)))
+    want = sum(torch.square(a - b).mean() for a, b in zip(fx, fy, strict=True))
+    ex, ey = model.encode_image(norm(up(x))), model.encode_image(norm(up(y)))
+    want = want + 0.1 * (1 - torch.nn.functional.cosine_similarity(ex, ey)).mean()
+    assert plain(x, y).item() == pytest.approx(want.item(), rel=1e-5)
+    # Gradients reach the render.
+    xr = x.clone().requires_grad_(True)
+    loss(xr, y).backward()
+    assert xr.grad is not None and xr.grad.abs().sum() > 0
+
+
+def test_combined_loss_weights_and_spec() -> None:
+    assert parse_loss_spec("pyramid") == {"pyramid": 1.0}
+    assert parse_loss_spec("pyramid:1,clip:0.5") == {"pyramid": 1.0, "clip": 0.5}
+    assert parse_loss_spec("pyramid+clip") == {"pyramid": 1.0, "clip": 1.0}
+    with pytest.raises(InputError):
+        parse_loss_spec("l1")
+    with pytest.raises(InputError):
+        build_image_loss("clip")  # no model
+    x, y = torch.rand(1, 3, 32, 32), torch.rand(1, 3, 32, 32)
+    both = build_image_loss({"pyramid": 2.0, "clip": 0.5}, clip=TinyClip())
+    v = both(x, y)
+    assert v.item() == pytest.approx(2.0 * both.last["pyramid"] + 0.5 * both.last["clip"], rel=1e-6)
+    assert both.last["pyramid"] == pytest.approx(PyramidLoss()(x, y).item(), rel=1e-6)
+
+
+def test_image_to_tensor_composites_over_background() -> None:
+    rgba = np.zeros((2, 2, 4), np.float32)
+    rgba[0, 0] = (1, 0, 0, 1)
+    rgba[0, 1] = (0, 0, 1, 0.5)
+    t = image_to_tensor(rgba)[0].permute(1, 2, 0).numpy()
+    np.testing.assert_allclose(t[0, 0], (1, 0, 0))
+    np.testing.assert_allclose(t[0, 1], (0.5, 0.5, 1.0))
+    np.testing.assert_allclose(t[1, 1], (1, 1, 1))
+    premul = rgba.copy()
+    premul[..., :3] *= premul[..., 3:]
+    pm = image_to_tensor(premul, premultiplied=True)[0].permute(1, 2, 0).numpy()
+    np.testing.assert_allclose(pm, t)
+    with pytest.raises(InputError):
+        image_to_tensor(np.zeros((3, 3)))
