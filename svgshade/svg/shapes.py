@@ -1,0 +1,385 @@
+"""Geometry: SVG path data and basic shapes turned into subpaths of cubic Béziers.
+
+A subpath is ``(points [K, 2] float64, closed)`` in the layout of :class:`svgshade.scene.Path`:
+an open subpath of n cubics has 3n + 1 points, a closed one 3n (the last segment ends on the
+first point). Lines and quadratics become exact cubics (degree elevation); elliptical arcs are
+split into pieces of at most 90° and each piece becomes the standard cubic (radial error below
+2.7e-4 of the radius), using svgpathtools for the endpoint-to-centre conversion.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+from svgpathtools import Arc
+
+from ..errors import SvgParseError
+from .style import parse_length
+
+Subpath = tuple[np.ndarray, bool]
+
+KAPPA = 4.0 * (math.sqrt(2.0) - 1.0) / 3.0  # quarter circle handle length
+
+_ARGS = {"M": 2, "L": 2, "H": 1, "V": 1, "C": 6, "S": 4, "Q": 4, "T": 2, "A": 7, "Z": 0}
+_NUM_RE = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
+_FLAG_RE = re.compile(r"[01]")
+_SEP_RE = re.compile(r"[\s,]*")
+
+
+class _Builder:
+    """Collects cubic segments into subpaths."""
+
+    def __init__(self) -> None:
+        self.subpaths: list[Subpath] = []
+        self._pts: list[tuple[float, float]] = []
+        self.start = (0.0, 0.0)
+        self.cur = (0.0, 0.0)
+
+    def move(self, p: tuple[float, float]) -> None:
+        self.flush(False)
+        self.start = self.cur = p
+        self._pts = [p]
+
+    def _ensure(self) -> None:
+        if not self._pts:  # drawing after Z: a new subpath from the current point
+            self._pts = [self.cur]
+            self.start = self.cur
+
+    def cubic(self, c1: tuple[float, float], c2: tuple[float, float], p: tuple[float, float]) -> None:
+        self._ensure()
+        self._pts.extend([c1, c2, p])
+        self.cur = p
+
+    def line(self, p: tuple[float, float]) -> None:
+        x0, y0 = self.cur
+        dx, dy = p[0] - x0, p[1] - y0
+        self.cubic((x0 + dx / 3.0, y0 + dy / 3.0), (x0 + 2.0 * dx / 3.0, y0 + 2.0 * dy / 3.0), p)
+
+    def quad(self, q: tuple[float, float], p: tuple[float, float]) -> None:
+        x0, y0 = self.cur
+        c1 = (x0 + 2.0 / 3.0 * (q[0] - x0), y0 + 2.0 / 3.0 * (q[1] - y0))
+        c2 = (p[0] + 2.0 / 3.0 * (q[0] - p[0]), p[1] + 2.0 / 3.0 * (q[1] - p[1]))
+        self.cubic(c1, c2, p)
+
+    def arc(self, rx: float, ry: float, rot: float, large: bool, sweep: bool, p: tuple[float, float]) -> None:
+        p0 = self.cur
+        if p0 == p:
+            return  # SVG: an arc to the current point is omitted
+        rx, ry = abs(rx), abs(ry)
+        if rx == 0.0 or ry == 0.0:
+            self.line(p)
+            return
+        arc = Arc(complex(*p0), complex(rx, ry), rot, large, sweep, complex(*p))
+        n = max(1, math.ceil(abs(arc.delta) / 90.0 - 1e-9))
+        for seg in arc.as_cubic_curves(n):
+            self.cubic((seg.control1.real, seg.control1.imag), (seg.control2.real, seg.control2.imag),
+                       (seg.end.real, seg.end.imag))
+        self.cur = p  # exact end point (as_cubic_curves snaps its last piece to it)
+
+    def close(self) -> None:
+        if len(self._pts) > 1:
+            if self.cur != self.start:
+                self.line(self.start)
+            self.flush(True)
+        else:
+            self._pts = []
+        self.cur = self.start
+
+    def flush(self, closed: bool) -> None:
+        if len(self._pts) > 1:
+            pts = np.asarray(self._pts, dtype=np.float64)
+            if closed:
+                pts = pts[:-1]
+            self.subpaths.append((pts, closed))
+        self._pts = []
+
+
+def parse_path_data(d: str) -> list[Subpath]:
+    """Strictly parse an SVG ``d`` attribute; any error raises SvgParseError (one line)."""
+    s = d
+    n = len(s)
+    pos = 0
+
+    def fail(msg: str) -> SvgParseError:
+        snippet = s.strip()[:50].replace("\n", " ")
+        return SvgParseError(f"bad path data ({msg}) in d={snippet!r}")
+
+    def skip() -> None:
+        nonlocal pos
+        pos = _SEP_RE.match(s, pos).end()  # type: ignore[union-attr]
+
+    def number() -> float:
+        nonlocal pos
+        skip()
+        m = _NUM_RE.match(s, pos)
+        if m is None:
+            raise fail(f"expected a number at offset {pos}")
+        pos = m.end()
+        v = float(m.group(0))
+        if not math.isfinite(v):
+            raise fail("non-finite number")
+        return v
+
+    def flag() -> bool:
+        nonlocal pos
+        skip()
+        m = _FLAG_RE.match(s, pos)
+        if m is None:
+            raise fail(f"expected an arc flag at offset {pos}")
+        pos = m.end()
+        return m.group(0) == "1"
+
+    b = _Builder()
+    cmd: str | None = None
+    prev_ctrl: tuple[float, float] | None = None  # last cubic/quad control point for S/T
+    prev_kind = ""
+    skip()
+    if pos >= n:
+        return []
+    first = True
+    while True:
+        skip()
+        if pos >= n:
+            break
+        ch = s[pos]
+        if ch.isalpha():
+            if ch.upper() not in _ARGS:
+                raise fail(f"unknown command {ch!r}")
+            cmd = ch
+            pos += 1
+            if first and cmd not in "Mm":
+                raise fail("must start with a moveto")
+        elif cmd is None:
+            raise fail("data starts without a command")
+        elif cmd in "Zz":
+            raise fail("numbers after closepath")
+        first = False
+        up = cmd.upper()
+        rel = cmd.islower()
+        x0, y0 = b.cur
+        ox, oy = (x0, y0) if rel else (0.0, 0.0)
+        if up == "Z":
+            b.close()
+            prev_kind = "Z"
+            continue
+        if up == "M":
+            p = (number() + ox, number() + oy)
+            b.move(p)
+            cmd = "l" if rel else "L"  # further pairs are implicit linetos
+            prev_kind = "M"
+        elif up == "L":
+            b._ensure()
+            b.line((number() + ox, number() + oy))
+            prev_kind = "L"
+        elif up == "H":
+            b._ensure()
+            b.line((number() + ox, y0))
+            prev_kind = "L"
+        elif up == "V":
+            b._ensure()
+            b.line((x0, number() + oy))
+            prev_kind = "L"
+        elif up == "C":
+            c1 = (number() + ox, number() + oy)
+            c2 = (number() + ox, number() + oy)
+            p = (number() + ox, number() + oy)
+            b.cubic(c1, c2, p)
+            prev_ctrl, prev_kind = c2, "C"
+        elif up == "S":
+            c1 = (x0, y0)
+            if prev_kind == "C" and prev_ctrl:
+                c1 = (2 * x0 - prev_ctrl[0], 2 * y0 - prev_ctrl[1])
+            c2 = (number() + ox, number() + oy)
+            p = (number() + ox, number() + oy)
+            b.cubic(c1, c2, p)
+            prev_ctrl, prev_kind = c2, "C"
+        elif up == "Q":
+            q = (number() + ox, number() + oy)
+            p = (number() + ox, number() + oy)
+            b.quad(q, p)
+            prev_ctrl, prev_kind = q, "Q"
+        elif up == "T":
+            q = (x0, y0)
+            if prev_kind == "Q" and prev_ctrl:
+                q = (2 * x0 - prev_ctrl[0], 2 * y0 - prev_ctrl[1])
+            p = (number() + ox, number() + oy)
+            b.quad(q, p)
+            prev_ctrl, prev_kind = q, "Q"
+        elif up == "A":
+            rx, ry, rot = number(), number(), number()
+            large, sweep = flag(), flag()
+            p = (number() + ox, number() + oy)
+            b._ensure()
+            b.arc(rx, ry, rot, large, sweep, p)
+            prev_kind = "A"
+    b.flush(False)
+    return b.subpaths
+
+
+def ellipse_subpath(cx: float, cy: float, rx: float, ry: float) -> Subpath:
+    """Four quarter-arc cubics, starting at (cx + rx, cy), positive angle (clockwise on screen)."""
+    kx, ky = KAPPA * rx, KAPPA * ry
+    pts = [
+        (cx + rx, cy), (cx + rx, cy + ky), (cx + kx, cy + ry),
+        (cx, cy + ry), (cx - kx, cy + ry), (cx - rx, cy + ky),
+        (cx - rx, cy), (cx - rx, cy - ky), (cx - kx, cy - ry),
+        (cx, cy - ry), (cx + kx, cy - ry), (cx + rx, cy - ky),
+    ]
+    return np.asarray(pts, dtype=np.float64), True
+
+
+def rect_subpath(x: float, y: float, w: float, h: float, rx: float, ry: float) -> Subpath:
+    """A rectangle, rounded with elliptic corners when rx, ry > 0 (already clamped)."""
+    b = _Builder()
+    if rx <= 0.0 or ry <= 0.0:
+        b.move((x, y))
+        b.line((x + w, y))
+        b.line((x + w, y + h))
+        b.line((x, y + h))
+        b.close()
+        return b.subpaths[0]
+    kx, ky = KAPPA * rx, KAPPA * ry
+    b.move((x + rx, y))
+    if x + w - rx > x + rx:
+        b.line((x + w - rx, y))
+    b.cubic((x + w - rx + kx, y), (x + w, y + ry - ky), (x + w, y + ry))
+    if y + h - ry > y + ry:
+        b.line((x + w, y + h - ry))
+    b.cubic((x + w, y + h - ry + ky), (x + w - rx + kx, y + h), (x + w - rx, y + h))
+    if x + rx < x + w - rx:
+        b.line((x + rx, y + h))
+    b.cubic((x + rx - kx, y + h), (x, y + h - ry + ky), (x, y + h - ry))
+    if y + ry < y + h - ry:
+        b.line((x, y + ry))
+    b.cubic((x, y + ry - ky), (x + rx - kx, y), (x + rx, y))
+    b.close()
+    return b.subpaths[0]
+
+
+def polyline_subpath(points: str, closed: bool) -> Subpath | None:
+    """``points`` of polyline/polygon; None when fewer than two points."""
+    toks = [t for t in re.split(r"[\s,]+", points.strip()) if t]
+    vals: list[float] = []
+    for t in toks:
+        if not _NUM_RE.fullmatch(t):
+            # Numbers may be packed without separators ("1-2"): split them the path way.
+            parts = _NUM_RE.findall(t)
+            if "".join(parts) != t:
+                raise SvgParseError(f"bad points list {points.strip()[:50]!r}")
+            vals.extend(float(p) for p in parts)
+        else:
+            vals.append(float(t))
+    if len(vals) % 2:
+        raise SvgParseError(f"odd number of coordinates in points {points.strip()[:50]!r}")
+    if not all(math.isfinite(v) for v in vals):
+        raise SvgParseError("non-finite number in points")
+    if len(vals) < 4:
+        return None
+    b = _Builder()
+    b.move((vals[0], vals[1]))
+    for i in range(2, len(vals), 2):
+        b.line((vals[i], vals[i + 1]))
+    if closed:
+        b.close()
+    else:
+        b.flush(False)
+    return b.subpaths[0] if b.subpaths else None
+
+
+def element_subpaths(
+    tag: str, attrs: dict[str, str], vp_w: float, vp_h: float, font_size: float = 16.0
+) -> list[Subpath]:
+    """The geometry of one shape element in its own user space ([] when it renders nothing)."""
+    diag = math.sqrt((vp_w * vp_w + vp_h * vp_h) / 2.0)
+
+    def ln(name: str, ref: float, default: float = 0.0) -> float:
+        v = attrs.get(name)
+        if v is None or v.strip() in ("", "auto"):
+            return default
+        out = parse_length(v, ref, font_size)
+        if out is None:
+            raise SvgParseError(f"bad length {name}={v.strip()[:30]!r} on <{tag}>")
+        return out
+
+    if tag == "path":
+        return parse_path_data(attrs.get("d", ""))
+    if tag == "rect":
+        w, h = ln("width", vp_w), ln("height", vp_h)
+        if w <= 0.0 or h <= 0.0:
+            return []
+        has_rx = attrs.get("rx", "auto").strip() != "auto"
+        has_ry = attrs.get("ry", "auto").strip() != "auto"
+        rx, ry = ln("rx", vp_w), ln("ry", vp_h)
+        if has_rx and not has_ry:
+            ry = rx
+        elif has_ry and not has_rx:
+            rx = ry
+        rx = min(max(rx, 0.0), w / 2.0)
+        ry = min(max(ry, 0.0), h / 2.0)
+        return [rect_subpath(ln("x", vp_w), ln("y", vp_h), w, h, rx, ry)]
+    if tag == "circle":
+        r = ln("r", diag)
+        if r <= 0.0:
+            return []
+        return [ellipse_subpath(ln("cx", vp_w), ln("cy", vp_h), r, r)]
+    if tag == "ellipse":
+        has_rx = attrs.get("rx", "auto").strip() != "auto"
+        has_ry = attrs.get("ry", "auto").strip() != "auto"
+        rx, ry = ln("rx", vp_w), ln("ry", vp_h)
+        if has_rx and not has_ry:
+            ry = rx
+        elif has_ry and not has_rx:
+            rx = ry
+        if rx <= 0.0 or ry <= 0.0:
+            return []
+        return [ellipse_subpath(ln("cx", vp_w), ln("cy", vp_h), rx, ry)]
+    if tag == "line":
+        b = _Builder()
+        b.move((ln("x1", vp_w), ln("y1", vp_h)))
+        b.line((ln("x2", vp_w), ln("y2", vp_h)))
+        b.flush(False)
+        return b.subpaths
+    if tag in ("polyline", "polygon"):
+        sp = polyline_subpath(attrs.get("points", ""), tag == "polygon")
+        return [] if sp is None else [sp]
+    raise ValueError(f"not a shape: {tag}")
+
+
+def cubic_bbox(subpaths: list[Subpath]) -> tuple[float, float, float, float] | None:
+    """The exact (tight) bounding box (x0, y0, x1, y1) of the curves, for objectBoundingBox."""
+    xs: list[float] = []
+    ys: list[float] = []
+    for pts, closed in subpaths:
+        k = pts.shape[0]
+        nseg = k // 3
+        for j in range(nseg):
+            p = np.stack([pts[3 * j], pts[3 * j + 1], pts[3 * j + 2], pts[(3 * j + 3) % k]])
+            for axis, acc in ((0, xs), (1, ys)):
+                a, b_, c, d = p[:, axis]
+                acc.extend((a, d))
+                # B'(t)/3 = (b-a)(1-t)^2 + 2(c-b)(1-t)t + (d-c)t^2 → quadratic in t
+                qa = (b_ - a) - 2.0 * (c - b_) + (d - c)
+                qb = 2.0 * ((c - b_) - (b_ - a))
+                qc = b_ - a
+                roots: list[float] = []
+                if abs(qa) < 1e-12:
+                    if abs(qb) > 1e-12:
+                        roots.append(-qc / qb)
+                else:
+                    disc = qb * qb - 4.0 * qa * qc
+                    if disc >= 0.0:
+                        sq = math.sqrt(disc)
+                        roots += [(-qb + sq) / (2.0 * qa), (-qb - sq) / (2.0 * qa)]
+                for t in roots:
+                    if 0.0 < t < 1.0:
+                        u = 1.0 - t
+                        acc.append(u * u * u * a + 3 * u * u * t * b_ + 3 * u * t * t * c + t * t * t * d)
+        if not closed and k % 3 == 1 and nseg == 0:
+            xs.append(pts[0, 0])
+            ys.append(pts[0, 1])
+    if not xs:
+        return None
+    return (min(xs), min(ys), max(xs), max(ys))
+

@@ -1,0 +1,100 @@
+"""SVG transform lists as 3×3 affine matrices (float64, column vectors: p' = M @ [x, y, 1])."""
+
+from __future__ import annotations
+
+import math
+import re
+
+import numpy as np
+
+from ..errors import SvgParseError
+
+Affine = np.ndarray  # [3, 3] float64
+
+_NUM = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
+_ITEM_RE = re.compile(r"\s*(matrix|translate|scale|rotate|skewX|skewY)\s*\(([^()]*)\)\s*,?", re.ASCII)
+_NUM_RE = re.compile(_NUM)
+_ARGS = {"matrix": (6,), "translate": (1, 2), "scale": (1, 2), "rotate": (1, 3), "skewX": (1,), "skewY": (1,)}
+
+
+def identity() -> Affine:
+    return np.eye(3)
+
+
+def from_abcdef(a: float, b: float, c: float, d: float, e: float, f: float) -> Affine:
+    """The SVG matrix(a b c d e f)."""
+    return np.array([[a, c, e], [b, d, f], [0.0, 0.0, 1.0]])
+
+
+def to_abcdef(m: Affine) -> tuple[float, float, float, float, float, float]:
+    return (float(m[0, 0]), float(m[1, 0]), float(m[0, 1]), float(m[1, 1]), float(m[0, 2]), float(m[1, 2]))
+
+
+def translate(tx: float, ty: float = 0.0) -> Affine:
+    return from_abcdef(1.0, 0.0, 0.0, 1.0, tx, ty)
+
+
+def scale(sx: float, sy: float | None = None) -> Affine:
+    return from_abcdef(sx, 0.0, 0.0, sx if sy is None else sy, 0.0, 0.0)
+
+
+def rotate(deg: float, cx: float = 0.0, cy: float = 0.0) -> Affine:
+    r = math.radians(deg)
+    c, s = math.cos(r), math.sin(r)
+    rot = from_abcdef(c, s, -s, c, 0.0, 0.0)
+    return translate(cx, cy) @ rot @ translate(-cx, -cy)
+
+
+def parse_transform(text: str | None) -> Affine:
+    """Parse a transform list; raises SvgParseError on anything that is not valid syntax."""
+    m = identity()
+    if text is None:
+        return m
+    s = text.strip()
+    if not s or s == "none":
+        return m
+    pos = 0
+    while pos < len(s):
+        mt = _ITEM_RE.match(s, pos)
+        if mt is None:
+            raise SvgParseError(f"bad transform {text.strip()[:60]!r}")
+        name, body = mt.group(1), mt.group(2)
+        rest = _NUM_RE.sub(" ", body).replace(",", " ").strip()
+        vals = [float(v) for v in _NUM_RE.findall(body)]
+        if rest or len(vals) not in _ARGS[name] or not all(math.isfinite(v) for v in vals):
+            raise SvgParseError(f"bad transform {text.strip()[:60]!r}")
+        if name == "matrix":
+            t = from_abcdef(*vals)
+        elif name == "translate":
+            t = translate(*vals)
+        elif name == "scale":
+            t = scale(*vals)
+        elif name == "rotate":
+            t = rotate(*vals)
+        elif name == "skewX":
+            t = from_abcdef(1.0, 0.0, math.tan(math.radians(vals[0])), 1.0, 0.0, 0.0)
+        else:
+            t = from_abcdef(1.0, math.tan(math.radians(vals[0])), 0.0, 1.0, 0.0, 0.0)
+        m = m @ t
+        pos = mt.end()
+    return m
+
+
+def apply(m: Affine, pts: np.ndarray) -> np.ndarray:
+    """Map [K, 2] points through the affine."""
+    if pts.size == 0:
+        return pts.reshape(0, 2)
+    return pts @ m[:2, :2].T + m[:2, 2]
+
+
+def scale_factor(m: Affine) -> float:
+    """sqrt(|det|): the factor a stroke width scales by (exact for similarity transforms)."""
+    return math.sqrt(abs(float(np.linalg.det(m[:2, :2]))))
+
+
+def is_similarity(m: Affine, tol: float = 1e-6) -> bool:
+    """True when the linear part is a rotation/reflection times a uniform scale."""
+    a = m[:2, :2]
+    g = a.T @ a
+    s = max(abs(g[0, 0]), abs(g[1, 1]), 1e-300)
+    return abs(g[0, 0] - g[1, 1]) <= tol * s and abs(g[0, 1]) <= tol * s
