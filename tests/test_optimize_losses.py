@@ -58,8 +58,8 @@ def test_identity_augmentations_reproduce_the_image() -> None:
     crop = torch.nn.functional.grid_sample(img, random_crop_grid(20, 20, 20, 1.0, g), align_corners=False)
     torch.testing.assert_close(crop, img, atol=1e-5, rtol=0)
     # A real distortion moves corners inwards: the warped image has zero-filled corners.
-    warped = torch.nn.functional.grid_sample(torch.ones(1, 3, 40, 40), random_perspective_grid(40, 40, 0.5, g),
-                                             align_corners=False)
+    grid = random_perspective_grid(40, 40, 0.5, g)
+    warped = torch.nn.functional.grid_sample(torch.ones(1, 3, 40, 40), grid, align_corners=False)
     assert warped.min() == 0.0 and warped[..., 20, 20].min() == 1.0
 
 
