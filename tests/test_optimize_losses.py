@@ -88,7 +88,7 @@ def test_clip_loss_terms_and_shared_augmentations() -> None:
     # Render and target share every augmentation draw, so equal images give exactly 0.
     assert loss(x, x.clone()).item() == pytest.approx(0.0, abs=1e-7)
     # Without augmentations the value is the plain formula.
-    plain = ClipConvLoss(model, augmentations=0, fc_weight=0.1)
+    plain = ClipConvLoss(model, augmentations=0, fc_weight=0.1, normalize=True)
     y = torch.rand(1, 3, 32, 32)
     norm = plain._normalize
     up = lambda t: torch.nn.functional.interpolate(t, size=(224, 224), mode="bilinear")  # noqa: E731

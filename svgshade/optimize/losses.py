@@ -133,7 +133,8 @@ class ClipConvLoss:
     """CLIPasso's loss on a CLIP ResNet: layer2/layer3 L2 plus ``fc_weight × (1 − cos)``.
 
     ``model`` exposes ``conv_features(images) -> [layer2, layer3]`` and ``encode_image(images)``
-    on CLIP-normalized 224² inputs. The augmentations (random perspective, distortion 0.5, then
+    on [0, 1] RGB 224² inputs (``svgshade.models.clip.ClipModel`` normalizes them itself; pass
+    ``normalize=True`` for a raw tower that expects CLIP-normalized pixels). The augmentations (random perspective, distortion 0.5, then
     a random resized crop at scale 0.8 back to 224²) are drawn from ``generator`` so that a
     checkpoint can restore them exactly; render and target share each draw.
     """
@@ -147,17 +148,23 @@ class ClipConvLoss:
         fc_weight: float = 0.1,
         input_size: int = 224,
         generator: torch.Generator | None = None,
+        normalize: bool = False,
     ):
         self.model = model
+        self.normalize = normalize
         self.augmentations = augmentations
         self.layer_weights = list(layer_weights)
         self.fc_weight = fc_weight
         self.input_size = input_size
         self.generator = generator if generator is not None else torch.Generator().manual_seed(0)
-        for p in model.parameters():
-            p.requires_grad_(False)
+        module = model if isinstance(model, torch.nn.Module) else getattr(model, "model", None)
+        if isinstance(module, torch.nn.Module):
+            for p in module.parameters():
+                p.requires_grad_(False)
 
     def _normalize(self, x: torch.Tensor) -> torch.Tensor:
+        if not self.normalize:
+            return x
         mean = torch.tensor(CLIP_MEAN, dtype=x.dtype).view(1, 3, 1, 1)
         std = torch.tensor(CLIP_STD, dtype=x.dtype).view(1, 3, 1, 1)
         return (x - mean) / std
