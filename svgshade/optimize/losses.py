@@ -134,9 +134,10 @@ class ClipConvLoss:
 
     ``model`` exposes ``conv_features(images) -> [layer2, layer3]`` and ``encode_image(images)``
     on [0, 1] RGB 224² inputs (``svgshade.models.clip.ClipModel`` normalizes them itself; pass
-    ``normalize=True`` for a raw tower that expects CLIP-normalized pixels). The augmentations (random perspective, distortion 0.5, then
-    a random resized crop at scale 0.8 back to 224²) are drawn from ``generator`` so that a
-    checkpoint can restore them exactly; render and target share each draw.
+    ``normalize=True`` for a raw tower that expects CLIP-normalized pixels). The augmentations
+    (random perspective, distortion 0.5, then a random resized crop at scale 0.8 back to 224²)
+    are drawn from ``generator`` so that a checkpoint can restore them exactly; render and target
+    share each draw.
     """
 
     def __init__(
