@@ -1,6 +1,198 @@
-// common.glsl: prepended by svgshade.raster.gl to every shader (after #version, #extension, #define).
-// Shared constants and helpers; the formulas are those of docs/architecture.md.
+// common.glsl: shared constants and helpers, spliced in by svgshade.raster.gl (after #version,
+// #extension and the loader's #defines; a shader may #define switches before including it).
+// Every formula is the one of docs/architecture.md, so that the numpy twin agrees.
+//
+// Optional switch: PAINTS_BINDING (the SSBO binding of the [G, 96] gradient records) enables
+// paint_color().
 
 #define TILE 16
+#define TESS_TOL 0.05
+#define TESS_MAX 64
 // Flat invocation index of a 1D dispatch folded into y by gl.groups_1d (past 65535 workgroups).
 #define GLOBAL_INDEX_1D (gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x + gl_GlobalInvocationID.x)
+
+#define KIND_NONZERO 0
+#define KIND_EVENODD 1
+#define KIND_STROKE 2
+#define CAP_BUTT 0
+#define CAP_ROUND 1
+#define CAP_SQUARE 2
+
+// ---------------------------------------------------------------------------------- tessellation
+
+vec2 bezier(vec2 p0, vec2 p1, vec2 p2, vec2 p3, float t) {
+    float s = 1.0 - t;
+    return (s * s * s) * p0 + (3.0 * s * s * t) * p1 + (3.0 * s * t * t) * p2 + (t * t * t) * p3;
+}
+
+// Number of lines for one cubic (Wang's bound: chord error at most TESS_TOL). No off-canvas
+// shortcut: tessellate does not know stroke widths.
+int cubic_line_count(vec2 p0, vec2 p1, vec2 p2, vec2 p3) {
+    float m = max(length(p0 - 2.0 * p1 + p2), length(p1 - 2.0 * p2 + p3));
+    if (isnan(m)) return 1;
+    float n = ceil(sqrt(0.75 * m / TESS_TOL));
+    if (!(n >= 1.0)) return 1;
+    return int(min(n, float(TESS_MAX)));
+}
+
+// ---------------------------------------------------------------------------------- binning
+
+// A line's reach in tile units, clipped to the grid: (tx0, ty0, tx1, ty1) half-open; empty
+// (tx1 <= tx0 or ty1 <= ty0) when the line is dropped.
+ivec4 line_reach_tiles(vec4 ln, bool stroke, float width, float W, float H, int TX, int TY) {
+    float minx = min(ln.x, ln.z), maxx = max(ln.x, ln.z);
+    float miny = min(ln.y, ln.w), maxy = max(ln.y, ln.w);
+    if (stroke) {
+        float e = 0.5 * width + 1.0;
+        minx -= e; maxx += e; miny -= e; maxy += e;
+    }
+    bool finite = !(any(isnan(ln)) || any(isinf(ln)));
+    if (!finite || maxy < 0.0 || miny >= H || minx >= W || (stroke && maxx < 0.0)) {
+        return ivec4(0);
+    }
+    if (!stroke) {  // a ray to the left: lines left of the canvas count in column 0
+        minx = max(minx, 0.0);
+        maxx = max(maxx, 0.0);
+    }
+    // Clamp in float first so 1e6 coordinates do not overflow the int conversion.
+    float fTX = float(TX), fTY = float(TY);
+    int tx0 = int(clamp(floor(minx / float(TILE)), 0.0, fTX));
+    int tx1 = int(clamp(floor(maxx / float(TILE)) + 1.0, 0.0, fTX));
+    int ty0 = int(clamp(floor(miny / float(TILE)), 0.0, fTY));
+    int ty1 = int(clamp(floor(maxy / float(TILE)) + 1.0, 0.0, fTY));
+    if (tx1 <= tx0 || ty1 <= ty0) return ivec4(0);
+    return ivec4(tx0, ty0, tx1, ty1);
+}
+
+// Signed height the line covers inside the pixel row [y, y+1].
+float line_dy(vec4 ln, float y) {
+    return clamp(ln.w, y, y + 1.0) - clamp(ln.y, y, y + 1.0);
+}
+
+// ---------------------------------------------------------------------------------- coverage
+
+// Antiderivative of f(u) = clamp(1 - u, 0, 1).
+float area_F(float u) {
+    return u <= 0.0 ? u : (u < 1.0 ? u - 0.5 * u * u : 0.5);
+}
+
+// Mean of f(u) = clamp(1 - u, 0, 1) over [ua, ub], without the cancellation of
+// (F(ub) - F(ua)) / (ub - ua) in f32 (docs/architecture.md, "Fill coverage").
+float mean_f(float ua, float ub) {
+    float lo = min(ua, ub), hi = max(ua, ub), L = hi - lo;
+    if (L <= 1e-6) return clamp(1.0 - 0.5 * (ua + ub), 0.0, 1.0);
+    float m0 = clamp(lo, 0.0, 1.0), m1 = clamp(hi, 0.0, 1.0);
+    float I = (min(hi, 0.0) - min(lo, 0.0)) + (m1 - m0) * (1.0 - 0.5 * (m0 + m1));
+    return I / L;
+}
+
+// Row-clamped piece of a fill line: ya, yb (the line's y clamped to [py, py+1]) and xa, xb, the
+// line's x there, as lambda = (y - y0)/dy clamped to [0, 1], x = x0 + lambda dx. Returns false for
+// a piece of zero height (horizontal lines, rows the line misses).
+bool fill_piece(vec4 ln, float py, out float ya, out float yb, out float xa, out float xb) {
+    ya = clamp(ln.y, py, py + 1.0);
+    yb = clamp(ln.w, py, py + 1.0);
+    if (ya == yb) return false;
+    float dy = ln.w - ln.y, dx = ln.z - ln.x;
+    float la = clamp((ya - ln.y) / dy, 0.0, 1.0), lb = clamp((yb - ln.y) / dy, 0.0, 1.0);
+    xa = ln.x + la * dx;
+    xb = ln.x + lb * dx;
+    return true;
+}
+
+// contrib(line, px, py) of the fill coverage integral for pixel (px, py).
+float fill_contrib(vec4 ln, float px, float py) {
+    float ya, yb, xa, xb;
+    if (!fill_piece(ln, py, ya, yb, xa, xb)) return 0.0;
+    return (yb - ya) * mean_f(xa - px, xb - px);
+}
+
+float fill_rule_cov(float acc, bool evenodd) {
+    if (!evenodd) return min(abs(acc), 1.0);
+    float a = mod(abs(acc), 2.0);
+    return a <= 1.0 ? a : 2.0 - a;
+}
+
+// Stroke coverage of one line at pixel centre c; flags bit0/bit1 mark cap ends (else joins).
+float stroke_line_cov(vec4 ln, int flags, int cap, float h, vec2 c) {
+    vec2 p0 = ln.xy, p1 = ln.zw, d = p1 - p0;
+    float len2 = dot(d, d);
+    if (len2 < 1e-12) {
+        bool capped = (flags & 3) != 0;
+        if (capped && cap == CAP_BUTT) return 0.0;
+        return clamp(h + 0.5 - length(c - p0), 0.0, 1.0);
+    }
+    float len = sqrt(len2);
+    vec2 w = c - p0;
+    float t = dot(w, d) / len2;
+    float q = abs(d.x * w.y - d.y * w.x) / len;
+    float side = clamp(h + 0.5 - q, 0.0, 1.0);
+    if (t >= 0.0 && t <= 1.0) return side;
+    bool at_end = t > 1.0;
+    bool capped = at_end ? (flags & 2) != 0 : (flags & 1) != 0;
+    vec2 e = at_end ? p1 : p0;
+    if (!capped || cap == CAP_ROUND) return clamp(h + 0.5 - length(c - e), 0.0, 1.0);
+    float a = at_end ? (t - 1.0) * len : -t * len;
+    if (cap == CAP_BUTT) return side * clamp(0.5 - a, 0.0, 1.0);
+    return side * clamp(h + 0.5 - a, 0.0, 1.0);
+}
+
+// ---------------------------------------------------------------------------------- paints
+
+#ifdef PAINTS_BINDING
+layout(std430, binding = PAINTS_BINDING) readonly buffer PaintsBuf { float paints[]; };
+
+// Straight RGBA of gradient record g at pixel-space point p (alpha not yet times item alpha).
+vec4 paint_color(int g, vec2 p) {
+    int b = g * 96;
+    float type = paints[b + 0], spread = paints[b + 1];
+    int n = int(paints[b + 2]);
+    if (n <= 0) return vec4(0.0);
+    vec2 q = vec2(paints[b + 4] * p.x + paints[b + 6] * p.y + paints[b + 8],
+                  paints[b + 5] * p.x + paints[b + 7] * p.y + paints[b + 9]);
+    float t;
+    if (type < 1.5) {
+        vec2 a = vec2(paints[b + 10], paints[b + 11]);
+        vec2 v = vec2(paints[b + 12], paints[b + 13]) - a;
+        float vv = dot(v, v);
+        t = vv > 0.0 ? dot(q - a, v) / vv : 0.0;
+    } else {
+        vec2 cc = vec2(paints[b + 10], paints[b + 11]);
+        float r = paints[b + 12];
+        vec2 f = vec2(paints[b + 13], paints[b + 14]);
+        // Point on the circle centred f + t (c - f) with radius t r: smallest t >= 0 solving
+        // |q - f - t (c - f)| = t r, written in the cancellation-free form.
+        vec2 d = cc - f, w = q - f;
+        float A = dot(d, d) - r * r, B = dot(w, d), C = dot(w, w);
+        float disc = max(B * B - A * C, 0.0);
+        float den = B + sqrt(disc);
+        t = abs(den) > 1e-12 ? C / den : 0.0;
+    }
+    if (spread < 0.5) {
+        t = clamp(t, 0.0, 1.0);
+    } else if (spread < 1.5) {
+        t = mod(t, 2.0);
+        t = t <= 1.0 ? t : 2.0 - t;
+    } else {
+        t = t - floor(t);
+    }
+    if (t <= paints[b + 16]) return vec4(paints[b + 32], paints[b + 33], paints[b + 34], paints[b + 35]);
+    int last = n - 1;
+    if (t >= paints[b + 16 + last]) {
+        int o = b + 32 + 4 * last;
+        return vec4(paints[o], paints[o + 1], paints[o + 2], paints[o + 3]);
+    }
+    for (int k = 0; k < last; ++k) {
+        float o0 = paints[b + 16 + k], o1 = paints[b + 17 + k];
+        if (t < o1) {
+            float s = o1 > o0 ? (t - o0) / (o1 - o0) : 1.0;
+            int c0 = b + 32 + 4 * k;
+            vec4 a = vec4(paints[c0], paints[c0 + 1], paints[c0 + 2], paints[c0 + 3]);
+            vec4 z = vec4(paints[c0 + 4], paints[c0 + 5], paints[c0 + 6], paints[c0 + 7]);
+            return mix(a, z, s);
+        }
+    }
+    int o = b + 32 + 4 * last;
+    return vec4(paints[o], paints[o + 1], paints[o + 2], paints[o + 3]);
+}
+#endif

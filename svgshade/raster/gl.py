@@ -12,11 +12,14 @@ Helper API (all module level; the context is created lazily on first use):
     :class:`svgshade.errors.RenderError` naming the Debian packages ``libegl1 libgl1-mesa-dri
     libegl-mesa0`` when EGL or OpenGL 4.3 is missing.
 ``program(name, defines=None) -> moderngl.ComputeShader``
-    Compiles ``shaders/<name>.comp`` (found next to the installed package) with ``common.glsl``
-    prepended, cached per (name, defines). The ``.comp`` file has no ``#version`` line: the loader
-    writes ``#version 430``, then every ``#extension`` line of the file (hoisted, so they precede
-    common.glsl), then ``#define KEY VALUE`` for each entry of ``defines``, then common.glsl, then
-    the file. Compile errors become ``RenderError("shaders/NAME.comp:LINE: ...")``.
+    Compiles ``shaders/<name>.comp`` (found next to the installed package), cached per (name,
+    defines). The ``.comp`` file has no ``#version`` line: the loader writes ``#version 430``, then
+    every ``#extension`` line of the file (hoisted, so they come first), then ``#define KEY VALUE``
+    for each entry of ``defines``, then the file with each ``#include "X.glsl"`` line replaced by
+    ``shaders/X.glsl``; a file with no ``#include`` gets ``common.glsl`` prepended. (So a shader
+    can ``#define`` switches, e.g. ``PAINTS_BINDING``, before including common.glsl.) Compile
+    errors become ``RenderError("shaders/NAME.comp:LINE: ...")`` with the file and line mapped
+    back through the concatenation.
 ``compile_source(source, name="<string>", defines=None) -> moderngl.ComputeShader``
     The same for a source string (used by ``program`` and by the compile-error test).
 ``has_float_atomics() -> bool``
@@ -111,16 +114,19 @@ def has_float_atomics() -> bool:
 _ERR_LINE = re.compile(r"^\s*(\d+)\s*[:(]\s*(\d+)\s*\)?")
 
 
+_INCLUDE = re.compile(r'^\s*#\s*include\s+"([A-Za-z0-9_.\-]+\.glsl)"\s*$')
+
+
 def _assemble(
     source: str, name: str, defines: Mapping[str, Any] | None
 ) -> tuple[str, list[tuple[int, str, int]]]:
     """Concatenate header, common.glsl and ``source``; return it with a line map.
 
-    The line map lists (first concatenated line, file name, first line in that file) per chunk,
-    so compiler messages, which count lines of the whole string, can be mapped back.
+    A line ``#include "X.glsl"`` in ``source`` is replaced by ``shaders/X.glsl`` (one level);
+    without one, common.glsl is prepended. The line map lists (first concatenated line, file
+    name, first line in that file) per chunk, so compiler messages, which count lines of the
+    whole string, can be mapped back.
     """
-    common_path = shader_dir() / "common.glsl"
-    common = common_path.read_text(encoding="utf-8") if common_path.is_file() else ""
     body_lines = source.splitlines()
     if body_lines and body_lines[0].lstrip().startswith("#version"):
         body_lines[0] = ""  # the loader writes its own #version
@@ -136,12 +142,30 @@ def _assemble(
         if isinstance(val, bool):
             val = int(val)
         header.append(f"#define {key} {val}")
-    chunks = [("<header>", header), ("shaders/common.glsl", common.splitlines()),
-              (name, body_lines)]
+
+    def include(fname: str) -> list[str]:
+        path = shader_dir() / fname
+        if not path.is_file():
+            raise RenderError(f"{name}: included shader file shaders/{fname} not found")
+        return path.read_text(encoding="utf-8").splitlines()
+
+    chunks: list[tuple[str, list[str], int]] = [("<header>", header, 1)]
+    if not any(_INCLUDE.match(line) for line in body_lines):
+        chunks.append(("shaders/common.glsl", include("common.glsl"), 1))
+        chunks.append((name, body_lines, 1))
+    else:
+        start = 0
+        for i, line in enumerate(body_lines):
+            m = _INCLUDE.match(line)
+            if m:
+                chunks.append((name, body_lines[start:i], start + 1))
+                chunks.append((f"shaders/{m.group(1)}", include(m.group(1)), 1))
+                start = i + 1
+        chunks.append((name, body_lines[start:], start + 1))
     out: list[str] = []
     line_map: list[tuple[int, str, int]] = []
-    for fname, lines in chunks:
-        line_map.append((len(out) + 1, fname, 1))
+    for fname, lines, base in chunks:
+        line_map.append((len(out) + 1, fname, base))
         out.extend(lines)
     return "\n".join(out) + "\n", line_map
 
@@ -250,8 +274,8 @@ class BufferPool:
         buf = self.buffers.get(name)
         if buf is None or buf.size < nbytes:
             if buf is not None:
-                buf.release()
                 nbytes = max(nbytes, int(buf.size * 1.5))
+                buf.release()
             nbytes = (nbytes + 255) // 256 * 256
             buf = context().buffer(reserve=nbytes)
             self.buffers[name] = buf
@@ -310,8 +334,337 @@ def dispatch(prog: Any, groups: int | tuple[int, ...], uniforms: Mapping[str, An
     context().memory_barrier()
 
 
+def _i32(a: Any) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int32)
+
+
+def _f32(a: Any) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float32)
+
+
+def _exclusive_sum(counts: np.ndarray) -> tuple[np.ndarray, int]:
+    """Exclusive prefix sum (int32) and the total; the CPU step between two dispatches."""
+    c = np.cumsum(counts, dtype=np.int64)
+    total = int(c[-1]) if c.size else 0
+    if total >= 2**31 - 1:
+        raise RenderError(f"scene too large for the shader backend ({total} elements in one buffer)")
+    out = np.zeros(counts.shape[0], dtype=np.int32)
+    if counts.shape[0] > 1:
+        out[1:] = c[:-1]
+    return out, total
+
+
+def _check_size(width: int, height: int) -> tuple[int, int]:
+    w, h = int(width), int(height)
+    if w <= 0 or h <= 0 or w > 16384 or h > 16384:
+        raise RenderError(f"canvas size must be between 1 and 16384 pixels, got {width} x {height}")
+    return w, h
+
+
+_INT_MAX = np.iinfo(np.int32).max
+_INT_MIN = np.iinfo(np.int32).min
+
+
+class GLFrame:
+    """The GPU state of one forward pass, kept so the backward can reuse it without re-uploading.
+
+    Buffers (``frame.buffers[name]``, std430, tightly packed, counts below): ``cubics`` f32 [S, 8],
+    ``seg_flags`` i32 [S], ``seg_item`` i32 [S], ``seg_count`` / ``line_offset`` i32 [S],
+    ``lines`` f32 [L, 4], ``line_seg`` i32 [L], ``line_t`` f32 [L, 2], ``line_flags`` i32 [L],
+    ``items`` i32 [I, 4], ``item_color`` f32 [I, 4], ``item_width`` f32 [I], ``paints`` f32
+    [G, 96], ``item_bbox`` i32 [I, 4], ``item_tile_offset`` i32 [I], ``tile_start`` i32 [PT + 1],
+    ``tile_refs`` i32 [R] (ascending per tile), ``tile_backdrop`` f32 [PT, 16], ``image`` f32
+    [H, W, 4] (mode 0) or ``ids`` i32 [H, W] (mode 1). Buffers may be larger than their content.
+    Small arrays also stay on the CPU: ``seg_count``, ``line_offset``, ``item_bbox``,
+    ``item_tile_offset``, ``tile_start`` (numpy). The frame owns its buffers until it is garbage
+    collected (or :meth:`release` is called); then the rasterizer reuses them for a later frame.
+    """
+
+    def __init__(self, pool: BufferPool, width: int, height: int) -> None:
+        self.pool = pool
+        self.buffers = pool.buffers
+        self.width, self.height = width, height
+        self.tx, self.ty = -(-width // 16), -(-height // 16)
+        self.n_segs = self.n_lines = self.n_items = self.n_paints = 0
+        self.n_path_tiles = self.n_refs = 0
+        self.mode = 0
+        self.host: dict[str, np.ndarray] = {}
+        self._released = False
+        self._recycle: Any = None
+
+    def read(self, name: str, dtype: Any, shape: tuple[int, ...]) -> np.ndarray:
+        """Read back the first ``prod(shape)`` elements of buffer ``name``."""
+        return read(self.buffers[name], dtype, shape)
+
+    def release(self) -> None:
+        """Hand the buffers back to the rasterizer for reuse (the frame is unusable after)."""
+        if not self._released and self._recycle is not None:
+            self._released = True
+            self._recycle.detach()
+            self._recycle_fn(self.pool)
+
+    def _recycle_fn(self, pool: BufferPool) -> None:  # replaced per frame
+        pass
+
+
 class GLRasterizer:
-    """The shader backend: the stage functions of ``svgshade.raster`` on the GPU (filled in below)."""
+    """The shader backend: the numpy stage functions of ``svgshade.raster``, run as GLSL.
+
+    The stage methods (numpy in, numpy out, same signatures as the twin) upload their inputs and
+    read everything back, for tests; :meth:`forward` runs all stages keeping the buffers on the
+    GPU and reads back only the small arrays needed to size the next dispatch and the image.
+    """
+
+    LOCAL = 64  # workgroup size of the per-cubic / per-line passes (common.glsl users)
 
     def __init__(self) -> None:
-        self.pool = BufferPool()
+        self.pool = BufferPool()  # stage methods
+        self._free: list[BufferPool] = []
+
+    # ------------------------------------------------------------------ frames and pools
+    def new_frame(self, width: int, height: int) -> GLFrame:
+        """A frame with its own buffer pool (recycled from a dropped frame when possible)."""
+        import weakref
+
+        pool = self._free.pop() if self._free else BufferPool()
+        frame = GLFrame(pool, width, height)
+        frame._recycle_fn = self._recycle  # type: ignore[method-assign]
+        frame._recycle = weakref.finalize(frame, self._recycle, pool)
+        frame._recycle.atexit = False
+        return frame
+
+    def _recycle(self, pool: BufferPool) -> None:
+        """Keep a few pools of dropped frames for reuse; free the rest."""
+        if len(self._free) < 3:
+            self._free.append(pool)
+        else:
+            pool.release()
+
+    # ------------------------------------------------------------------ GPU passes
+    def _tessellate_gpu(self, fr: GLFrame) -> None:
+        b = fr.buffers
+        S = fr.n_segs
+        fr.pool.get("seg_count", 4 * S)
+        if S:
+            b["cubics"].bind_to_storage_buffer(0)
+            b["seg_count"].bind_to_storage_buffer(1)
+            dispatch(program("tessellate_count"), groups_1d(S, self.LOCAL), {"n_segs": S})
+            seg_count = read(b["seg_count"], np.int32, S)
+        else:
+            seg_count = np.zeros(0, np.int32)
+        line_offset, L = _exclusive_sum(seg_count)
+        fr.n_lines = L
+        fr.host["seg_count"], fr.host["line_offset"] = seg_count, line_offset
+        fr.pool.put("line_offset", line_offset)
+        for name, nb in (("lines", 16), ("line_seg", 4), ("line_t", 8), ("line_flags", 4)):
+            fr.pool.get(name, nb * L)
+        if S:
+            for k, name in enumerate(("cubics", "seg_count", "line_offset", "seg_flags", "lines",
+                                      "line_seg", "line_t", "line_flags")):
+                b[name].bind_to_storage_buffer(k)
+            dispatch(program("tessellate_emit"), groups_1d(S, self.LOCAL), {"n_segs": S})
+
+    def _binning_gpu(self, fr: GLFrame) -> None:
+        b, pool = fr.buffers, fr.pool
+        L, I, W, H = fr.n_lines, fr.n_items, fr.width, fr.height
+        uni = {"n_lines": L, "W": W, "H": H, "n_items": I}
+        init = np.tile(np.array([_INT_MAX, _INT_MAX, _INT_MIN, _INT_MIN], np.int32), I)
+        pool.put("item_bbox", init)
+        common = ("lines", "line_seg", "seg_item", "items", "item_width", "item_bbox")
+        if L:
+            for k, name in enumerate(common):
+                b[name].bind_to_storage_buffer(k)
+            dispatch(program("binning_count", {"PASS": 0}), groups_1d(L, self.LOCAL), uni)
+            bbox = read(b["item_bbox"], np.int32, (I, 4))
+        else:
+            bbox = init.reshape(I, 4)
+        bbox = bbox.copy()
+        empty = (bbox[:, 2] <= bbox[:, 0]) | (bbox[:, 3] <= bbox[:, 1])
+        bbox[empty] = 0
+        tiles = (bbox[:, 2] - bbox[:, 0]).astype(np.int64) * (bbox[:, 3] - bbox[:, 1])
+        item_tile_offset, PT = _exclusive_sum(tiles)
+        fr.n_path_tiles = PT
+        fr.host["item_bbox"], fr.host["item_tile_offset"] = bbox, item_tile_offset
+        pool.put("item_bbox", bbox)
+        pool.put("item_tile_offset", item_tile_offset)
+        pool.zeros("tile_count", 4 * PT)
+        if L and PT:
+            for k, name in enumerate((*common, "item_tile_offset", "tile_count")):
+                b[name].bind_to_storage_buffer(k)
+            dispatch(program("binning_count", {"PASS": 1}), groups_1d(L, self.LOCAL), uni)
+            counts = read(b["tile_count"], np.int32, PT)
+        else:
+            counts = np.zeros(PT, np.int32)
+        tile_start = np.zeros(PT + 1, np.int32)
+        tile_start[:PT], R = _exclusive_sum(counts)
+        tile_start[PT] = R
+        fr.n_refs = R
+        fr.host["tile_start"] = tile_start
+        pool.put("tile_start", tile_start)
+        pool.get("tile_refs", 4 * R)
+        pool.get("tile_backdrop", 64 * PT)
+        if L and PT and R:
+            pool.zeros("tile_count", 4 * PT)  # reused as the fill cursor
+            for k, name in enumerate((*common, "item_tile_offset", "tile_count", "tile_start",
+                                      "tile_refs")):
+                b[name].bind_to_storage_buffer(k)
+            dispatch(program("binning_fill"), groups_1d(L, self.LOCAL), uni)
+        if PT:
+            for k, name in enumerate(("lines", "items", "item_width", "item_bbox", "item_tile_offset",
+                                      "tile_start", "tile_refs", "tile_backdrop")):
+                b[name].bind_to_storage_buffer(k)
+            dispatch(program("backdrop"), groups_1d(I * fr.ty, self.LOCAL), uni)
+
+    def _fine_gpu(self, fr: GLFrame, mode: int) -> np.ndarray:
+        b, pool = fr.buffers, fr.pool
+        W, H = fr.width, fr.height
+        out = "image" if mode == 0 else "ids"
+        pool.get(out, (16 if mode == 0 else 4) * W * H)
+        names = ("lines", "line_flags", "items", "item_color", "item_width", "item_bbox",
+                 "item_tile_offset", "tile_start", "tile_refs", "tile_backdrop", "paints", out)
+        for k, name in enumerate(names):
+            b[name].bind_to_storage_buffer(k)
+        fr.mode = mode
+        dispatch(program("fine", {"MODE": mode}), (fr.tx, fr.ty, 1),
+                 {"n_items": fr.n_items, "W": W, "H": H})
+        if mode == 0:
+            return read(b["image"], np.float32, (H, W, 4))
+        return read(b["ids"], np.int32, (H, W))
+
+    # ------------------------------------------------------------------ uploads
+    @staticmethod
+    def _put_items(fr: GLFrame, items: Any, item_color: Any, item_width: Any, paints: Any) -> None:
+        items = _i32(items).reshape(-1, 4)
+        fr.n_items = items.shape[0]
+        fr.pool.put("items", items)
+        fr.pool.put("item_color", _f32(item_color).reshape(-1, 4))
+        fr.pool.put("item_width", _f32(item_width).reshape(-1))
+        paints = _f32(paints if paints is not None else np.zeros((0, 96))).reshape(-1, 96)
+        fr.n_paints = paints.shape[0]
+        fr.pool.put("paints", paints)
+
+    # ------------------------------------------------------------------ stage interface
+    def tessellate(self, cubics: np.ndarray, seg_flags: np.ndarray, width: int, height: int
+                   ) -> dict[str, np.ndarray]:
+        """Stage 1 on the GPU; same outputs as ``svgshade.raster.tessellate.tessellate``."""
+        W, H = _check_size(width, height)
+        fr = self.new_frame(W, H)
+        cubics = _f32(cubics).reshape(-1, 8)
+        fr.n_segs = cubics.shape[0]
+        fr.pool.put("cubics", cubics)
+        fr.pool.put("seg_flags", _i32(seg_flags).reshape(-1))
+        self._tessellate_gpu(fr)
+        L = fr.n_lines
+        out = {
+            "seg_count": fr.host["seg_count"], "line_offset": fr.host["line_offset"],
+            "lines": fr.read("lines", np.float32, (L, 4)),
+            "line_seg": fr.read("line_seg", np.int32, (L,)),
+            "line_t": fr.read("line_t", np.float32, (L, 2)),
+            "line_flags": fr.read("line_flags", np.int32, (L,)),
+        }
+        fr.release()
+        return out
+
+    def _put_binned(self, fr: GLFrame, binned: Mapping[str, np.ndarray]) -> None:
+        bbox = _i32(binned["item_bbox"]).reshape(-1, 4)
+        tile_start = _i32(binned["tile_start"]).reshape(-1)
+        fr.n_path_tiles = tile_start.shape[0] - 1
+        fr.n_refs = int(tile_start[-1])
+        fr.host.update(item_bbox=bbox, tile_start=tile_start,
+                       item_tile_offset=_i32(binned["item_tile_offset"]).reshape(-1))
+        fr.pool.put("item_bbox", bbox)
+        fr.pool.put("item_tile_offset", fr.host["item_tile_offset"])
+        fr.pool.put("tile_start", tile_start)
+        fr.pool.put("tile_refs", _i32(binned["tile_refs"]).reshape(-1))
+        fr.pool.put("tile_backdrop", _f32(binned["tile_backdrop"]).reshape(-1))
+
+    def binning(self, lines: np.ndarray, line_seg: np.ndarray, line_flags: np.ndarray,
+                seg_item: np.ndarray, items: np.ndarray, item_width: np.ndarray, width: int,
+                height: int) -> dict[str, np.ndarray]:
+        """Stage 2 on the GPU; same outputs as ``svgshade.raster.binning.binning``."""
+        W, H = _check_size(width, height)
+        fr = self.new_frame(W, H)
+        lines = _f32(lines).reshape(-1, 4)
+        fr.n_lines = lines.shape[0]
+        fr.pool.put("lines", lines)
+        fr.pool.put("line_seg", _i32(line_seg).reshape(-1))
+        fr.pool.put("line_flags", _i32(line_flags).reshape(-1))
+        fr.pool.put("seg_item", _i32(seg_item).reshape(-1))
+        items = _i32(items).reshape(-1, 4)
+        self._put_items(fr, items, np.zeros((items.shape[0], 4)), item_width, None)
+        self._binning_gpu(fr)
+        out = {
+            "item_bbox": fr.host["item_bbox"], "item_tile_offset": fr.host["item_tile_offset"],
+            "tile_start": fr.host["tile_start"],
+            "tile_refs": fr.read("tile_refs", np.int32, (fr.n_refs,)),
+            "tile_backdrop": fr.read("tile_backdrop", np.float32, (fr.n_path_tiles, 16)),
+        }
+        fr.release()
+        return out
+
+    def fine(self, binned: Mapping[str, np.ndarray], lines: np.ndarray, line_flags: np.ndarray,
+             items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray, paints: np.ndarray,
+             width: int, height: int, mode: int = 0) -> np.ndarray:
+        """Stage 3 on the GPU: premultiplied image [H, W, 4] (mode 0) or ids [H, W] (mode 1)."""
+        W, H = _check_size(width, height)
+        if mode not in (0, 1):
+            raise RenderError(f"fine mode must be 0 (image) or 1 (ids), got {mode!r}")
+        fr = self.new_frame(W, H)
+        lines = _f32(lines).reshape(-1, 4)
+        fr.n_lines = lines.shape[0]
+        fr.pool.put("lines", lines)
+        fr.pool.put("line_flags", _i32(line_flags).reshape(-1))
+        self._put_items(fr, items, item_color, item_width, paints)
+        self._put_binned(fr, binned)
+        out = self._fine_gpu(fr, mode)
+        fr.release()
+        return out
+
+    def backward(self, binned: Mapping[str, np.ndarray], lines: np.ndarray, line_flags: np.ndarray,
+                 items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
+                 paints: np.ndarray, width: int, height: int, grad_image: np.ndarray
+                 ) -> dict[str, np.ndarray]:
+        """Stage 4 on the GPU (``svgshade.raster.gl_backward``)."""
+        from svgshade.raster import gl_backward
+
+        return gl_backward.backward(self, binned, lines, line_flags, items, item_color, item_width,
+                                    paints, width, height, grad_image)
+
+    def upload_frame(self, binned: Mapping[str, np.ndarray], lines: np.ndarray,
+                     line_flags: np.ndarray, items: np.ndarray, item_color: np.ndarray,
+                     item_width: np.ndarray, paints: np.ndarray, width: int, height: int) -> GLFrame:
+        """A frame built from stage outputs (numpy), as the backward stage method needs it."""
+        W, H = _check_size(width, height)
+        fr = self.new_frame(W, H)
+        lines = _f32(lines).reshape(-1, 4)
+        fr.n_lines = lines.shape[0]
+        fr.pool.put("lines", lines)
+        fr.pool.put("line_flags", _i32(line_flags).reshape(-1))
+        self._put_items(fr, items, item_color, item_width, paints)
+        self._put_binned(fr, binned)
+        return fr
+
+    # ------------------------------------------------------------------ fused path
+    def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,
+                items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
+                paints: np.ndarray | None, width: int, height: int, mode: int = 0
+                ) -> tuple[np.ndarray, GLFrame]:
+        """All forward stages with the buffers kept on the GPU.
+
+        Returns the premultiplied image [H, W, 4] (mode 0) or ids [H, W] (mode 1) and the
+        :class:`GLFrame`, whose buffers the backward reads (``gl_backward.backward_frame``).
+        Reads back only seg_count [S], item_bbox [I, 4], tile counts [PT] and the output.
+        """
+        W, H = _check_size(width, height)
+        if mode not in (0, 1):
+            raise RenderError(f"fine mode must be 0 (image) or 1 (ids), got {mode!r}")
+        fr = self.new_frame(W, H)
+        cubics = _f32(cubics).reshape(-1, 8)
+        fr.n_segs = cubics.shape[0]
+        fr.pool.put("cubics", cubics)
+        fr.pool.put("seg_flags", _i32(seg_flags).reshape(-1))
+        fr.pool.put("seg_item", _i32(seg_item).reshape(-1))
+        self._put_items(fr, items, item_color, item_width, paints)
+        self._tessellate_gpu(fr)
+        self._binning_gpu(fr)
+        return self._fine_gpu(fr, mode), fr
