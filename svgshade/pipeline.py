@@ -111,7 +111,7 @@ def render_rgb(scene: Scene, size: int, *, backend: str = "shader",
         if render_fn is None:
             from . import render
 
-            img = render(scene, w, h, backend=backend)
+            img = render(scene, w, h, background=background, backend=backend)
         else:
             img = render_fn(scene, w, h)
         return to_rgb(img, background)[0].permute(1, 2, 0).numpy()
@@ -233,7 +233,7 @@ def customize(
             from .metrics import compute_metrics
 
             metric_values = dict(compute_metrics(exemplar, result, target, prompt=prompt, clip=clip,
-                                                 size=size))
+                                                 size=size, backend=backend))
         except ImportError as exc:
             metric_values = {"absent": f"svgshade.metrics unavailable: {exc}"}
         except SvgshadeError as exc:

@@ -86,18 +86,19 @@ def working_size(scene: Scene, size: int) -> tuple[int, int]:
 
 
 def default_render_fn(backend: str, background: Sequence[float]) -> RenderFn:
-    """``svgshade.render`` with the chosen backend, returning what the rasterizer returns."""
+    """``svgshade.render`` with the chosen backend, composited over an opaque ``background``."""
+    bg = tuple(float(c) for c in background)[:3]
 
     def fn(scene: Scene, w: int, h: int) -> torch.Tensor:
         from .. import render
 
-        return render(scene, w, h, backend=backend)
+        return render(scene, w, h, background=bg, backend=backend)
 
     return fn
 
 
 def to_rgb(image: torch.Tensor, background: Sequence[float]) -> torch.Tensor:
-    """Render output [H, W, 3] or premultiplied [H, W, 4] → [1, 3, H, W] RGB over ``background``."""
+    """Render output [H, W, 3] or premultiplied (or opaque) [H, W, 4] → [1, 3, H, W] RGB."""
     return image_to_tensor(image, background, premultiplied=True)
 
 
