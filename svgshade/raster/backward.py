@@ -1,0 +1,150 @@
+"""Stage 4, numpy twin of ``backward.comp`` / ``reduce.comp``: gradients of the image w.r.t.
+line endpoints, item colours and stroke widths (reduced with ``np.add.at``-style sums)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .binning import KIND_FILL_EVENODD, KIND_STROKE, TILE
+from .fine import (
+    ALPHA_OPAQUE,
+    _stroke_eval,
+    coverage,
+    fill_contrib,
+    fill_cov_slope,
+    item_region,
+    item_rgba,
+    region_to_tiles,
+    tiles_to_region,
+)
+from .tessellate import float_dtype
+
+
+def backward(binned, lines, line_flags, items, item_color, item_width, paints, width, height, grad_image):
+    """dL/d(lines, item_color, item_width) from dL/d(premultiplied image)."""
+    dt = float_dtype(lines)
+    lines = np.asarray(lines, dt).reshape(-1, 4)
+    n_lines = lines.shape[0]
+    items = np.asarray(items, np.int64).reshape(-1, 4)
+    n_items = items.shape[0]
+    item_color = np.asarray(item_color, np.float64).reshape(-1, 4)
+    cv = coverage(binned, lines, line_flags, items, item_width)
+    tm = cv.tm
+    bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
+    off = np.asarray(binned["item_tile_offset"], np.int64)
+    ty_n, tx_n = -(-height // TILE), -(-width // TILE)
+    g = np.zeros((ty_n * TILE, tx_n * TILE, 4), np.float64)
+    g[:height, :width] = np.asarray(grad_image, np.float64).reshape(height, width, 4)
+
+    # Composite bottom-up, keeping what backward needs per item region.
+    img = np.zeros_like(g)
+    saved: list[tuple | None] = []
+    for k in range(n_items):
+        ys, xs, nty, ntx = item_region(bbox[k])
+        if nty * ntx == 0:
+            saved.append(None)
+            continue
+        c = tiles_to_region(cv.cov[off[k]:off[k] + nty * ntx], nty, ntx).astype(np.float64)
+        rgba = item_rgba(k, items, item_color, paints, bbox[k], c.shape)
+        alpha = rgba[..., 3] * c
+        below = img[ys, xs].copy()
+        src = np.concatenate([rgba[..., :3] * alpha[..., None], alpha[..., None]], axis=-1)
+        img[ys, xs] = src + (1 - alpha[..., None]) * below
+        saved.append((c, rgba, alpha, below))
+
+    # Top-down: transmittance of the items above, colour and coverage gradients.
+    trans = np.ones(g.shape[:2])
+    grad_color = np.zeros((n_items, 4), np.float64)
+    dcov = np.zeros((tm.pt_total, TILE * TILE), np.float64)
+    for k in range(n_items - 1, -1, -1):
+        if saved[k] is None:
+            continue
+        ys, xs, nty, ntx = item_region(bbox[k])
+        c, rgba, alpha, below = saved[k]
+        tk = trans[ys, xs]
+        gk = g[ys, xs]
+        chat = np.concatenate([rgba[..., :3], np.ones(c.shape + (1,))], axis=-1)
+        d_alpha = tk * np.sum(gk * (chat - below), axis=-1)
+        if items[k, 1] < 0:
+            grad_color[k, :3] = np.sum((tk * alpha)[..., None] * gk[..., :3], axis=(0, 1))
+            grad_color[k, 3] = np.sum(d_alpha * c)
+        dcov[off[k]:off[k] + nty * ntx] = region_to_tiles(d_alpha * rgba[..., 3], nty, ntx)
+        trans[ys, xs] = np.where(alpha >= ALPHA_OPAQUE, 0.0, tk * (1 - alpha))
+
+    grad_lines = np.zeros((n_lines, 4), np.float64)
+    grad_width = np.zeros(n_items, np.float64)
+    kind = items[tm.tile_item, 0] if tm.pt_total else np.zeros(0, np.int64)
+
+    # Fills: d acc, spread to the ref lines' partials and to the backdrop.
+    dacc = dcov * fill_cov_slope(cv.acc, (kind == KIND_FILL_EVENODD)[:, None])
+    dacc = np.where((kind == KIND_STROKE)[:, None], 0.0, dacc)
+    fc = cv.fills
+    if len(fc.line):
+        ln = lines[fc.line]
+        _, parts = fill_contrib(ln[:, 0:1], ln[:, 1:2], ln[:, 2:3], ln[:, 3:4], fc.px.astype(dt),
+                                fc.row[:, None].astype(dt), grad=True)
+        w = dacc.reshape(-1, TILE, TILE)[fc.tile, fc.row % TILE]  # [N, 16]
+        for j in range(4):
+            grad_lines[:, j] += np.bincount(fc.line, np.sum(w * parts[j], axis=1), minlength=n_lines)
+    _backdrop_grad(binned, tm, lines, items, bbox, off, dacc, grad_lines)
+
+    # Strokes: the arg-max line of each pixel takes dL/dcov.
+    sc = cv.strokes
+    hit = np.nonzero(cv.stroke_arg >= 0)[0]
+    if len(hit):
+        cand = cv.stroke_arg[hit]
+        ci, xi = cand // TILE, cand % TILE
+        line = sc.line[ci]
+        item = tm.tile_item[sc.tile[ci]]
+        _, parts = _stroke_eval(lines, line_flags, items, np.asarray(item_width, dt), item, line,
+                                sc.px[ci, xi], sc.row[ci], grad=True)
+        w = dcov.ravel()[hit]
+        for j in range(4):
+            grad_lines[:, j] += np.bincount(line, w * parts[j], minlength=n_lines)
+        grad_width += 0.5 * np.bincount(item, w * parts[4], minlength=n_items)
+    return {"grad_lines": grad_lines.astype(dt), "grad_color": grad_color.astype(dt),
+            "grad_width": grad_width.astype(dt)}
+
+
+def _backdrop_grad(binned, tm, lines, items, bbox, off, dacc, grad_lines) -> None:
+    """Lines left of a tile shift its backdrop: d/dy0, d/dy1 from the row sums of dacc to the right."""
+    if tm.pt_total == 0 or len(tm.ref_line) == 0:
+        return
+    row_sum = dacc.reshape(-1, TILE, TILE).sum(axis=2)  # G[t][r]
+    # Suffix sums over the columns of each (item, band) run: S[t] = sum of G over tiles c' >= c.
+    ntx = np.maximum(bbox[tm.tile_item, 2] - bbox[tm.tile_item, 0], 1)
+    run_end = tm.tile_ty * 0 + off[tm.tile_item] + (tm.tile_ty - bbox[tm.tile_item, 1] + 1) * ntx
+    csuf = np.zeros((tm.pt_total + 1, TILE))
+    csuf[:-1] = np.cumsum(row_sum[::-1], axis=0)[::-1]
+    suffix = csuf[:-1] - csuf[run_end]
+    # Per fill line: its item and c_max from its references.
+    fill_ref = items[tm.tile_item[tm.ref_tile], 0] != KIND_STROKE
+    rl = tm.ref_line[fill_ref]
+    if len(rl) == 0:
+        return
+    rt = tm.ref_tile[fill_ref]
+    n_lines = lines.shape[0]
+    cmax = np.full(n_lines, -1, np.int64)
+    np.maximum.at(cmax, rl, tm.tile_tx[rt])
+    litem = np.full(n_lines, -1, np.int64)
+    litem[rl] = tm.tile_item[rt]
+    has = np.nonzero(litem >= 0)[0]
+    it = litem[has]
+    col = cmax[has] + 1
+    ok = col < bbox[it, 2]
+    has, it, col = has[ok], it[ok], col[ok]
+    for j, sign in ((1, -1.0), (3, 1.0)):
+        y = lines[has, j].astype(np.float64)
+        with np.errstate(invalid="ignore"):
+            fy = np.floor(y)
+        inside = (y > fy) & np.isfinite(y)
+        row = np.where(inside, fy, -1).astype(np.int64)
+        band = row // TILE
+        sel = inside & (band >= bbox[it, 1]) & (band < bbox[it, 3]) & (row >= 0)
+        its = it[sel]
+        pt = off[its] + (band[sel] - bbox[its, 1]) * ntx_of(bbox, its) + (col[sel] - bbox[its, 0])
+        np.add.at(grad_lines[:, j], has[sel], sign * suffix[pt, row[sel] % TILE])
+
+
+def ntx_of(bbox: np.ndarray, it: np.ndarray) -> np.ndarray:
+    return np.maximum(bbox[it, 2] - bbox[it, 0], 1)

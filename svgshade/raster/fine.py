@@ -1,0 +1,410 @@
+"""Stage 3, numpy twin of ``fine.comp``: exact area coverage per pixel and source-over composite.
+
+Vectorized over (reference line, pixel row) pairs, each spanning the 16 pixels of a tile row:
+cost grows with lines per tile, not with items × pixels. ``backward.py`` reuses the helpers here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .binning import KIND_FILL_EVENODD, KIND_STROKE, TILE
+from .tessellate import float_dtype
+
+CAP_BUTT, CAP_ROUND, CAP_SQUARE = 0, 1, 2
+SMALL = 1e-6
+ALPHA_OPAQUE = 1.0 - 1e-6
+
+
+@dataclass
+class TileMap:
+    """Path-tile bookkeeping derived from ``binned`` (works with either backend's output)."""
+
+    pt_total: int
+    tile_item: np.ndarray  # [PT]
+    tile_tx: np.ndarray  # [PT]
+    tile_ty: np.ndarray  # [PT]
+    ref_tile: np.ndarray  # [R]
+    ref_line: np.ndarray  # [R]
+
+
+def tile_map(binned: dict[str, np.ndarray]) -> TileMap:
+    bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
+    off = np.asarray(binned["item_tile_offset"], np.int64)
+    start = np.asarray(binned["tile_start"], np.int64)
+    pt_total = len(start) - 1
+    pts = np.arange(pt_total)
+    item = np.searchsorted(off, pts, side="right") - 1 if pt_total else np.zeros(0, np.int64)
+    ntx = np.maximum(bbox[item, 2] - bbox[item, 0], 1)
+    local = pts - off[item]
+    ref_tile = np.repeat(pts, np.diff(start))
+    return TileMap(pt_total, item, bbox[item, 0] + local % ntx, bbox[item, 1] + local // ntx,
+                   ref_tile, np.asarray(binned["tile_refs"], np.int64)[: start[-1] if pt_total else 0])
+
+
+def expand_rows(ref_idx: np.ndarray, row_lo: np.ndarray, row_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(ref, row) pairs for each ref and each row in [row_lo, row_hi] (empty ranges allowed)."""
+    n = np.maximum(row_hi - row_lo + 1, 0)
+    j = np.repeat(np.arange(len(ref_idx)), n)
+    row = row_lo[j] + np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n)
+    return ref_idx[j], row
+
+
+# ---------------------------------------------------------------- fills
+
+def mean_f(ua: np.ndarray, ub: np.ndarray, grad: bool = False):
+    """Mean of f(u) = clamp(1 − u, 0, 1) over [ua, ub], without cancellation; with its partials."""
+    lo = np.minimum(ua, ub)
+    hi = np.maximum(ua, ub)
+    span = hi - lo
+    m0 = np.clip(lo, 0, 1)
+    m1 = np.clip(hi, 0, 1)
+    integral = (np.minimum(hi, 0) - np.minimum(lo, 0)) + (m1 - m0) * (1 - (m0 + m1) / 2)
+    wide = span > SMALL
+    safe = np.where(wide, span, 1)
+    mid = (ua + ub) / 2
+    a = np.where(wide, integral / safe, np.clip(1 - mid, 0, 1))
+    if not grad:
+        return a
+    fp_half = np.where((mid > 0) & (mid < 1), -0.5, 0.0)
+    d_hi = np.where(wide, -(m1 - m0) * (m0 + m1 - 2 * lo) / (2 * safe * safe), fp_half)
+    d_lo = np.where(wide, -(m1 - m0) * (2 * hi - m0 - m1) / (2 * safe * safe), fp_half)
+    a_is_lo = ua <= ub
+    return a, np.where(a_is_lo, d_lo, d_hi), np.where(a_is_lo, d_hi, d_lo)
+
+
+def fill_contrib(x0, y0, x1, y1, px, py, grad: bool = False):
+    """Signed area contribution of a line to pixel (px, py) (see the doc), optionally its partials."""
+    dx = x1 - x0
+    dy = y1 - y0
+    ya = np.clip(y0, py, py + 1)
+    yb = np.clip(y1, py, py + 1)
+    horiz = dy == 0
+    sdy = np.where(horiz, 1, dy)
+    la = np.where(horiz, 0, np.clip((ya - y0) / sdy, 0, 1))
+    lb = np.where(horiz, 1, np.clip((yb - y0) / sdy, 0, 1))
+    ua = x0 + la * dx - px
+    ub = x0 + lb * dx - px
+    d = yb - ya
+    if not grad:
+        return d * mean_f(ua, ub)
+    a, aa, ab = mean_f(ua, ub, grad=True)
+    ds = (lb - la) * dx
+    ia = ((y0 > py) & (y0 < py + 1)).astype(a.dtype)
+    ib = ((y1 > py) & (y1 < py + 1)).astype(a.dtype)
+    g_x0 = d * (aa * (1 - la) + ab * (1 - lb))
+    g_x1 = d * (aa * la + ab * lb)
+    g_y0 = -ia * a + aa * ds * (ia - 1 + la) + ab * ds * (lb - 1)
+    g_y1 = ib * a - aa * ds * la + ab * ds * (ib - lb)
+    return d * a, (g_x0, g_y0, g_x1, g_y1)
+
+
+@dataclass
+class FillCands:
+    """(ref, row) candidates of fill items, each covering the 16 pixels of one tile row."""
+
+    tile: np.ndarray
+    line: np.ndarray
+    row: np.ndarray  # absolute pixel row
+    px: np.ndarray  # [N, 16] absolute pixel columns
+
+
+def fill_candidates(tm: TileMap, lines: np.ndarray, items: np.ndarray) -> FillCands:
+    sel = np.nonzero(items[tm.tile_item[tm.ref_tile], 0] != KIND_STROKE)[0]
+    line = tm.ref_line[sel]
+    ln = lines[line].astype(np.float64)
+    ty = tm.tile_ty[tm.ref_tile[sel]]
+    with np.errstate(invalid="ignore"):
+        lo = np.maximum(np.floor(np.minimum(ln[:, 1], ln[:, 3])), ty * TILE)
+        hi = np.minimum(np.floor(np.maximum(ln[:, 1], ln[:, 3])), ty * TILE + TILE - 1)
+    ref, row = expand_rows(sel, lo.astype(np.int64), hi.astype(np.int64))
+    tile = tm.ref_tile[ref]
+    px = tm.tile_tx[tile][:, None] * TILE + np.arange(TILE)[None, :]
+    return FillCands(tile, tm.ref_line[ref], row, px)
+
+
+def fill_cov_from_acc(acc: np.ndarray, evenodd: np.ndarray) -> np.ndarray:
+    a = np.abs(acc)
+    m = np.mod(a, 2.0)
+    return np.where(evenodd, np.where(m <= 1, m, 2 - m), np.minimum(a, 1))
+
+
+def fill_cov_slope(acc: np.ndarray, evenodd: np.ndarray) -> np.ndarray:
+    """d cov / d acc (zero on the flat parts)."""
+    s = np.sign(acc)
+    m = np.mod(np.abs(acc), 2.0)
+    return np.where(evenodd, s * np.where(m < 1, 1.0, -1.0), np.where(np.abs(acc) < 1, s, 0.0))
+
+
+# ---------------------------------------------------------------- strokes
+
+def _ramp(v):
+    return np.clip(v, 0, 1), ((v > 0) & (v < 1))
+
+
+def stroke_cov(x0, y0, x1, y1, cx, cy, h, flags, cap, grad: bool = False):
+    """Coverage of a pixel centre (cx, cy) by one stroke line; optionally partials [.., 5].
+
+    Capped ends (butt, square) multiply by a ramp in the signed distance past the end along the
+    whole line, so coverage is continuous at the end; round caps and joins use endpoint distance.
+    """
+    dx = x1 - x0
+    dy = y1 - y0
+    len2 = dx * dx + dy * dy
+    ln = np.sqrt(len2)
+    degen = ln < SMALL
+    sl = np.where(degen, 1, ln)
+    ux, uy = dx / sl, dy / sl
+    wx, wy = cx - x0, cy - y0
+    along = wx * ux + wy * uy  # distance from p0 along the line
+    t = along / sl
+    cross = ux * wy - uy * wx
+    q = np.abs(cross)
+    sgn = np.sign(cross)
+    nx, ny = -uy * sgn, ux * sgn  # unit normal from the line towards c
+    start_cap = (flags & 1) != 0
+    end_cap = (flags & 2) != 0
+    flat = cap != CAP_ROUND
+    ext = np.where(cap == CAP_SQUARE, h, 0.0)
+    before = t < 0
+    after = t > 1
+    use_end_dist = (before & ~(start_cap & flat)) | (after & ~(end_cap & flat))
+    ex = np.where(after, x1, x0)
+    ey = np.where(after, y1, y0)
+    e = np.hypot(cx - ex, cy - ey)
+    base_v = h + 0.5 - np.where(use_end_dist, e, q)
+    base, base_on = _ramp(base_v)
+    a_end = along - ln  # signed distance past p1
+    a_start = -along  # signed distance past p0
+    fe_on_cap = end_cap & flat
+    fs_on_cap = start_cap & flat
+    fe, fe_on = _ramp(ext + 0.5 - a_end)
+    fs, fs_on = _ramp(ext + 0.5 - a_start)
+    fe = np.where(fe_on_cap, fe, 1.0)
+    fs = np.where(fs_on_cap, fs, 1.0)
+    cov = base * fe * fs
+    e0 = np.hypot(cx - x0, cy - y0)
+    dot_v, dot_on = _ramp(h + 0.5 - e0)
+    dot_ok = ~((start_cap | end_cap) & (cap == CAP_BUTT))
+    cov = np.where(degen, np.where(dot_ok, dot_v, 0.0), cov)
+    if not grad:
+        return cov
+    zero = np.zeros_like(cov)
+    # d base / d(p0, p1, h)
+    se = np.where(e > 0, e, 1)
+    de_px, de_py = -(cx - ex) / se, -(cy - ey) / se  # d e / d endpoint
+    g_base = [
+        np.where(use_end_dist, np.where(after, 0, -de_px), (1 - t) * nx),
+        np.where(use_end_dist, np.where(after, 0, -de_py), (1 - t) * ny),
+        np.where(use_end_dist, np.where(after, -de_px, 0), t * nx),
+        np.where(use_end_dist, np.where(after, -de_py, 0), t * ny),
+        np.ones_like(cov),
+    ]  # derivative of base_v (−de or −dq); dq/dp0 = −(1−t)n
+    g_base = [np.where(base_on, g, zero) for g in g_base]
+    r = q / sl
+    # d(−a_end)/d(p0, p1): a_end = (c − p1)·d̂
+    g_fe = [r * nx, r * ny, ux - r * nx, uy - r * ny, np.where(cap == CAP_SQUARE, 1.0, 0.0)]
+    # d(−a_start): a_start = (p0 − c)·d̂
+    g_fs = [-ux - r * nx, -uy - r * ny, r * nx, r * ny, np.where(cap == CAP_SQUARE, 1.0, 0.0)]
+    fe_act = fe_on_cap & fe_on
+    fs_act = fs_on_cap & fs_on
+    out = []
+    for k in range(5):
+        g = g_base[k] * fe * fs
+        g = g + np.where(fe_act, g_fe[k], 0) * base * fs
+        g = g + np.where(fs_act, g_fs[k], 0) * base * fe
+        out.append(g)
+    # degenerate: round dot around p0
+    se0 = np.where(e0 > 0, e0, 1)
+    on = degen & dot_ok & dot_on
+    dgen = [np.where(on, (cx - x0) / se0, 0), np.where(on, (cy - y0) / se0, 0), zero, zero,
+            np.where(on, 1.0, 0.0)]
+    out = [np.where(degen, dgen[k], out[k]) for k in range(5)]
+    return cov, out
+
+
+@dataclass
+class StrokeCands:
+    tile: np.ndarray  # [N]
+    line: np.ndarray  # [N]
+    row: np.ndarray  # [N]
+    px: np.ndarray  # [N, 16]
+    cov: np.ndarray  # [N, 16]
+
+
+def stroke_candidates(tm: TileMap, lines, line_flags, items, item_width) -> StrokeCands:
+    sel = np.nonzero(items[tm.tile_item[tm.ref_tile], 0] == KIND_STROKE)[0]
+    line = tm.ref_line[sel]
+    ln = lines[line]
+    h = (np.asarray(item_width)[tm.tile_item[tm.ref_tile[sel]]] / 2).astype(np.float64)
+    ty = tm.tile_ty[tm.ref_tile[sel]]
+    lo = np.maximum(np.floor(np.minimum(ln[:, 1], ln[:, 3]) - h - 1), ty * TILE)
+    hi = np.minimum(np.floor(np.maximum(ln[:, 1], ln[:, 3]) + h + 1), ty * TILE + TILE - 1)
+    ref, row = expand_rows(sel, lo.astype(np.int64), hi.astype(np.int64))
+    tile = tm.ref_tile[ref]
+    line = tm.ref_line[ref]
+    px = tm.tile_tx[tile][:, None] * TILE + np.arange(TILE)[None, :]
+    cov = _stroke_eval(lines, line_flags, items, item_width, tm.tile_item[tile], line, px, row)
+    return StrokeCands(tile, line, row, px, cov)
+
+
+def _stroke_eval(lines, line_flags, items, item_width, item, line, px, row, grad=False):
+    dt = lines.dtype
+    ln = lines[line]
+    col = lambda v: v[:, None]  # noqa: E731
+    h = (np.asarray(item_width, dt)[item] / 2)
+    cap = np.asarray(items)[item, 2]
+    if px.ndim == 1:
+        col = lambda v: v  # noqa: E731
+        cy = row.astype(dt) + 0.5
+    else:
+        cy = row[:, None].astype(dt) + 0.5
+    cx = px.astype(dt) + 0.5
+    return stroke_cov(col(ln[:, 0]), col(ln[:, 1]), col(ln[:, 2]), col(ln[:, 3]), cx, cy, col(h),
+                      col(np.asarray(line_flags)[line]), col(cap), grad=grad)
+
+
+# ---------------------------------------------------------------- coverage of all path-tiles
+
+@dataclass
+class Coverage:
+    cov: np.ndarray  # [PT, 256]
+    acc: np.ndarray  # [PT, 256] fill winding accumulators (0 for strokes)
+    fills: FillCands
+    strokes: StrokeCands
+    stroke_arg: np.ndarray  # [PT*256] index into stroke candidates ×16 (flattened), −1 if none
+    tm: TileMap
+
+
+def coverage(binned, lines, line_flags, items, item_width) -> Coverage:
+    """Coverage of every pixel of every path-tile (the part of fine shared with backward)."""
+    dt = float_dtype(lines)
+    lines = np.asarray(lines, dt).reshape(-1, 4)
+    items = np.asarray(items, np.int64).reshape(-1, 4)
+    tm = tile_map(binned)
+    npx = tm.pt_total * TILE * TILE
+    fc = fill_candidates(tm, lines, items)
+    ln = lines[fc.line]
+    contrib = fill_contrib(ln[:, 0:1], ln[:, 1:2], ln[:, 2:3], ln[:, 3:4], fc.px.astype(dt),
+                           fc.row[:, None].astype(dt))
+    key = (fc.tile * TILE * TILE + (fc.row % TILE) * TILE)[:, None] + np.arange(TILE)[None, :]
+    acc = np.bincount(key.ravel(), contrib.ravel().astype(np.float64), minlength=npx)
+    backdrop = np.asarray(binned["tile_backdrop"], np.float64).reshape(-1, TILE)
+    acc = acc.reshape(-1, TILE, TILE) + backdrop[:, :, None]
+    acc = acc.reshape(-1, TILE * TILE)
+    kind = items[tm.tile_item, 0] if tm.pt_total else np.zeros(0, np.int64)
+    cov = fill_cov_from_acc(acc, (kind == KIND_FILL_EVENODD)[:, None])
+    sc = stroke_candidates(tm, lines, line_flags, items, item_width)
+    skey = (sc.tile * TILE * TILE + (sc.row % TILE) * TILE)[:, None] + np.arange(TILE)[None, :]
+    smax = np.zeros(npx, np.float64)
+    np.maximum.at(smax, skey.ravel(), sc.cov.ravel())
+    win = (sc.cov.ravel() == smax[skey.ravel()]) & (sc.cov.ravel() > 0)
+    arg = np.full(npx, np.iinfo(np.int64).max, np.int64)
+    idx = np.nonzero(win)[0]
+    np.minimum.at(arg, skey.ravel()[idx], idx)
+    arg[arg == np.iinfo(np.int64).max] = -1
+    is_stroke = (kind == KIND_STROKE)[:, None]
+    cov = np.where(is_stroke, smax.reshape(-1, TILE * TILE), cov)
+    acc = np.where(is_stroke, 0.0, acc)
+    return Coverage(cov.astype(dt), acc, fc, sc, arg, tm)
+
+
+# ---------------------------------------------------------------- paints and composite
+
+def paint_colors(rec: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Straight RGBA [h, w, 4] of a gradient record at pixel centres xs [w], ys [h]."""
+    rec = np.asarray(rec, np.float64)
+    a, b, c, d, e, f = rec[4:10]
+    gx = a * xs[None, :] + c * ys[:, None] + e
+    gy = b * xs[None, :] + d * ys[:, None] + f
+    if int(rec[0]) == 1:
+        x1, y1, x2, y2 = rec[10:14]
+        vx, vy = x2 - x1, y2 - y1
+        den = vx * vx + vy * vy
+        t = ((gx - x1) * vx + (gy - y1) * vy) / den if den > 0 else np.zeros_like(gx)
+    else:
+        cx, cy, r, fx, fy = rec[10:15]
+        dfx, dfy = gx - fx, gy - fy
+        cdx, cdy = cx - fx, cy - fy
+        qa = cdx * cdx + cdy * cdy - r * r
+        qb = dfx * cdx + dfy * cdy
+        qc = dfx * dfx + dfy * dfy
+        if r <= 0:
+            t = np.ones_like(gx)
+        elif abs(qa) < 1e-12:
+            t = np.where(qb != 0, qc / (2 * np.where(qb != 0, qb, 1)), 0.0)
+        else:
+            t = (qb - np.sqrt(np.maximum(qb * qb - qa * qc, 0))) / qa
+    spread = int(rec[1])
+    if spread == 1:
+        m = np.mod(t, 2.0)
+        t = np.where(m > 1, 2 - m, m)
+    elif spread == 2:
+        t = t - np.floor(t)
+    n = max(int(rec[2]), 1)
+    offs = rec[16:16 + n]
+    cols = rec[32:32 + 4 * n].reshape(n, 4)
+    out = np.empty(t.shape + (4,))
+    for k in range(4):
+        out[..., k] = np.interp(np.clip(t, 0, 1), offs, cols[:, k])
+    return out
+
+
+def item_region(bbox_row: np.ndarray) -> tuple[slice, slice, int, int]:
+    tx0, ty0, tx1, ty1 = (int(v) for v in bbox_row)
+    return slice(ty0 * TILE, ty1 * TILE), slice(tx0 * TILE, tx1 * TILE), ty1 - ty0, tx1 - tx0
+
+
+def tiles_to_region(tiles: np.ndarray, nty: int, ntx: int) -> np.ndarray:
+    return tiles.reshape(nty, ntx, TILE, TILE).transpose(0, 2, 1, 3).reshape(nty * TILE, ntx * TILE)
+
+
+def region_to_tiles(region: np.ndarray, nty: int, ntx: int) -> np.ndarray:
+    return region.reshape(nty, TILE, ntx, TILE).transpose(0, 2, 1, 3).reshape(nty * ntx, TILE * TILE)
+
+
+def item_rgba(k: int, items, item_color, paints, bbox_row, shape) -> np.ndarray:
+    """Per-pixel straight RGBA of item k over its region (solid colour broadcast or a paint)."""
+    col = np.asarray(item_color[k], np.float64)
+    paint = int(items[k, 1])
+    if paint < 0:
+        return np.broadcast_to(col, shape + (4,))
+    tx0, ty0 = int(bbox_row[0]), int(bbox_row[1])
+    xs = tx0 * TILE + np.arange(shape[1]) + 0.5
+    ys = ty0 * TILE + np.arange(shape[0]) + 0.5
+    rgba = paint_colors(paints[paint], xs, ys)
+    rgba[..., 3] *= col[3]
+    return rgba
+
+
+def fine(binned, lines, line_flags, items, item_color, item_width, paints, width, height, mode=0):
+    """Premultiplied RGBA image [H, W, 4] (mode 0) or topmost item ids [H, W] (mode 1)."""
+    dt = float_dtype(lines)
+    items = np.asarray(items, np.int64).reshape(-1, 4)
+    item_color = np.asarray(item_color, np.float64).reshape(-1, 4)
+    cv = coverage(binned, lines, line_flags, items, item_width)
+    bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
+    off = np.asarray(binned["item_tile_offset"], np.int64)
+    ty_n, tx_n = -(-height // TILE), -(-width // TILE)
+    if mode == 1:
+        ids = np.full((ty_n * TILE, tx_n * TILE), -1, np.int32)
+        for k in range(items.shape[0]):
+            ys, xs, nty, ntx = item_region(bbox[k])
+            if nty * ntx == 0:
+                continue
+            c = tiles_to_region(cv.cov[off[k]:off[k] + nty * ntx], nty, ntx)
+            ids[ys, xs] = np.where(c > 0.5, k, ids[ys, xs])
+        return ids[:height, :width]
+    img = np.zeros((ty_n * TILE, tx_n * TILE, 4), np.float64)
+    for k in range(items.shape[0]):
+        ys, xs, nty, ntx = item_region(bbox[k])
+        if nty * ntx == 0:
+            continue
+        c = tiles_to_region(cv.cov[off[k]:off[k] + nty * ntx], nty, ntx).astype(np.float64)
+        rgba = item_rgba(k, items, item_color, paints, bbox[k], c.shape)
+        alpha = rgba[..., 3] * c
+        src = np.concatenate([rgba[..., :3] * alpha[..., None], alpha[..., None]], axis=-1)
+        img[ys, xs] = src + (1 - alpha[..., None]) * img[ys, xs]
+    return img[:height, :width].astype(dt)

@@ -1,0 +1,227 @@
+"""``svgshade.render`` and ``svgshade.render_ids``: the differentiable front of the rasterizer.
+
+A ``torch.autograd.Function`` runs a backend's stages (tessellate → binning → fine forward, the
+backward stage on the way back) and reduces ``grad_lines`` to the cubic control points through
+the Bernstein weights at ``line_t``; pack's torch ops carry the rest (viewBox, opacity) to the
+Scene tensors.
+"""
+
+from __future__ import annotations
+
+import threading
+import types
+from typing import Any
+
+import numpy as np
+import torch
+from torch.autograd.function import once_differentiable
+
+from ..errors import RenderError
+from ..scene import Scene
+from .backward import backward as _backward
+from .binning import binning as _binning
+from .fine import fine as _fine
+from .pack import pack
+from .tessellate import tessellate as _tessellate
+
+ColorLike = str | tuple | list | torch.Tensor | None
+
+_REFERENCE = types.SimpleNamespace(
+    tessellate=_tessellate, binning=_binning, fine=_fine, backward=_backward,
+)
+_shader: Any = None
+_lock = threading.Lock()
+
+
+def get_backend(name: str) -> Any:
+    """The stage functions of a backend; the shader one is created once per process, lazily."""
+    global _shader
+    if name == "reference":
+        return _REFERENCE
+    if name == "shader":
+        with _lock:
+            if _shader is None:
+                from .gl import GLRasterizer
+
+                _shader = GLRasterizer()
+        return _shader
+    raise RenderError(f"unknown backend {name!r} (use 'shader' or 'reference')")
+
+
+def _np_dtype(backend: str, dtype: torch.dtype) -> type:
+    return np.float64 if backend == "reference" and dtype == torch.float64 else np.float32
+
+
+def _static(packed: dict[str, torch.Tensor], np_dt: type) -> dict[str, np.ndarray]:
+    return {
+        "seg_flags": packed["seg_flags"].cpu().numpy().astype(np.int32),
+        "seg_item": packed["seg_item"].cpu().numpy().astype(np.int32),
+        "items": packed["items"].cpu().numpy().astype(np.int32),
+        "paints": packed["paints"].cpu().numpy().astype(np.float32),
+    }
+
+
+def _forward_stages(be: Any, cubics: np.ndarray, color: np.ndarray, width_px: np.ndarray,
+                    st: dict[str, np.ndarray], w: int, h: int, mode: int = 0):
+    tess = be.tessellate(cubics, st["seg_flags"], w, h)
+    binned = be.binning(tess["lines"], tess["line_seg"], tess["line_flags"], st["seg_item"], st["items"],
+                        width_px, w, h)
+    out = be.fine(binned, tess["lines"], tess["line_flags"], st["items"], color, width_px, st["paints"],
+                  w, h, mode=mode)
+    return tess, binned, out
+
+
+class _Raster(torch.autograd.Function):
+    """Premultiplied image [H, W, 4] of packed buffers, differentiable in cubics, colours, widths."""
+
+    @staticmethod
+    def forward(ctx, cubics, item_color, item_width, backend, st, w, h):  # type: ignore[override]
+        be = get_backend(backend)
+        np_dt = _np_dtype(backend, cubics.dtype)
+        cub = cubics.detach().cpu().numpy().astype(np_dt)
+        col = item_color.detach().cpu().numpy().astype(np_dt)
+        wid = item_width.detach().cpu().numpy().astype(np_dt)
+        tess, binned, img = _forward_stages(be, cub, col, wid, st, w, h)
+        ctx.saved = (be, np_dt, tess, binned, col, wid, st, w, h, cubics.shape[0])
+        return torch.from_numpy(np.ascontiguousarray(img)).to(device=cubics.device, dtype=cubics.dtype)
+
+    @staticmethod
+    @once_differentiable
+    def backward(ctx, grad_img):  # type: ignore[override]
+        be, np_dt, tess, binned, col, wid, st, w, h, n_seg = ctx.saved
+        g = grad_img.detach().cpu().numpy().astype(np_dt)
+        out = be.backward(binned, tess["lines"], tess["line_flags"], st["items"], col, wid, st["paints"],
+                          w, h, g)
+        dev, dt = grad_img.device, grad_img.dtype
+        gl = torch.from_numpy(np.asarray(out["grad_lines"], np.float64)).reshape(-1, 4)
+        t = torch.from_numpy(np.asarray(tess["line_t"], np.float64)).reshape(-1, 2)
+        seg = torch.from_numpy(np.asarray(tess["line_seg"], np.int64))
+        grad_cub = torch.zeros((n_seg, 4, 2), dtype=torch.float64)
+        if gl.shape[0]:
+            b0 = _bernstein(t[:, 0])
+            b1 = _bernstein(t[:, 1])
+            contrib = b0[:, :, None] * gl[:, None, 0:2] + b1[:, :, None] * gl[:, None, 2:4]
+            grad_cub.index_add_(0, seg, contrib)
+        grad_cub = grad_cub.reshape(n_seg, 8).to(device=dev, dtype=dt)
+        gc = torch.from_numpy(np.asarray(out["grad_color"], np.float64)).to(device=dev, dtype=dt)
+        gw = torch.from_numpy(np.asarray(out["grad_width"], np.float64)).to(device=dev, dtype=dt)
+        return grad_cub, gc.reshape(-1, 4), gw.reshape(-1), None, None, None, None
+
+
+def _bernstein(t: torch.Tensor) -> torch.Tensor:
+    s = 1 - t
+    return torch.stack([s ** 3, 3 * s * s * t, 3 * s * t * t, t ** 3], dim=-1)
+
+
+def _check_size(width: int, height: int) -> tuple[int, int]:
+    try:
+        w, h = int(width), int(height)
+    except (TypeError, ValueError) as exc:
+        raise RenderError(f"width and height must be integers, got {width!r} x {height!r}") from exc
+    if w != width or h != height or w <= 0 or h <= 0 or w * h > 16384 * 16384:
+        raise RenderError(f"canvas size must be positive integers (at most 16384²), got {width} x {height}")
+    return w, h
+
+
+def parse_background(background: ColorLike, dtype: torch.dtype, device: torch.device) -> torch.Tensor | None:
+    """A colour name / hex / CSS string, an RGB(A) tuple in [0, 1] or a tensor → RGBA tensor."""
+    if background is None:
+        return None
+    if isinstance(background, str):
+        from PIL import ImageColor
+
+        try:
+            rgba = ImageColor.getcolor(background.strip(), "RGBA")
+        except ValueError as exc:
+            raise RenderError(f"unknown background colour {background!r}") from exc
+        vals = [v / 255.0 for v in rgba]
+    elif isinstance(background, torch.Tensor):
+        vals = [float(v) for v in background.detach().flatten().cpu()]
+    else:
+        try:
+            vals = [float(v) for v in background]
+        except (TypeError, ValueError) as exc:
+            raise RenderError(
+                f"background must be a colour string or an RGB(A) tuple, got {background!r}") from exc
+    if len(vals) == 3:
+        vals.append(1.0)
+    if len(vals) != 4 or not all(np.isfinite(vals)):
+        raise RenderError(f"background must have 3 or 4 finite components, got {background!r}")
+    if isinstance(background, torch.Tensor) and background.numel() in (3, 4):
+        t = background.to(device=device, dtype=dtype).flatten()
+        return torch.cat([t, torch.ones(1, dtype=dtype, device=device)]) if t.numel() == 3 else t
+    return torch.tensor(vals, dtype=dtype, device=device).clamp(0, 1)
+
+
+def _unpremultiply(img: torch.Tensor) -> torch.Tensor:
+    a = img[..., 3:4]
+    pos = a > 0
+    safe = torch.where(pos, a, torch.ones_like(a))
+    rgb = torch.where(pos, img[..., :3] / safe, torch.zeros_like(img[..., :3]))
+    return torch.cat([rgb.clamp(0, 1), a], dim=-1)
+
+
+def _scene_device(scene: Scene) -> tuple[torch.device, torch.dtype]:
+    for p in scene.paths:
+        return p.points.device, p.points.dtype
+    return torch.device("cpu"), torch.float32
+
+
+def render(scene: Scene, width: int, height: int, *, background: ColorLike = None,
+           backend: str = "shader") -> torch.Tensor:
+    """Rasterize ``scene`` to [H, W, 4] straight RGBA in [0, 1] (RGB 0 where alpha is 0), or
+    composited over ``background`` (opaque background → opaque image). Differentiable."""
+    w, h = _check_size(width, height)
+    if backend not in ("shader", "reference"):
+        raise RenderError(f"unknown backend {backend!r} (use 'shader' or 'reference')")
+    dev, dt = _scene_device(scene)
+    packed = pack(scene, w, h)
+    if packed["items"].shape[0] == 0:
+        premult = torch.zeros((h, w, 4), dtype=dt, device=dev)
+    else:
+        st = _static(packed, _np_dtype(backend, dt))
+        premult = _Raster.apply(packed["cubics"], packed["item_color"], packed["item_width"],
+                                backend, st, w, h)
+    bg = parse_background(background, premult.dtype, premult.device)
+    if bg is None:
+        return _unpremultiply(premult)
+    a = premult[..., 3:4]
+    out_a = a + (1 - a) * bg[3]
+    out_rgb = premult[..., :3] + (1 - a) * bg[:3] * bg[3]
+    if float(bg[3]) >= 1.0:
+        return torch.cat([out_rgb.clamp(0, 1), torch.ones_like(out_a)], dim=-1)
+    return _unpremultiply(torch.cat([out_rgb, out_a], dim=-1))
+
+
+def render_ids(scene: Scene, width: int, height: int, *,
+               backend: str = "shader") -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel the index of the topmost scene path with coverage > 0.5 (−1: none), and per path
+    the visible coverage Σ_px cov_k·Π_{j above}(1 − cov_j) summed over its fill and stroke items.
+
+    The visible sums come from the backend's ``backward`` stage run with every item colour set to
+    opaque white, paints off and dL/dR = (1, 0, 0, 0): then grad_color[k].r is exactly that sum.
+    """
+    w, h = _check_size(width, height)
+    n_paths = len(scene.paths)
+    packed = pack(scene, w, h)
+    if packed["items"].shape[0] == 0:
+        return np.full((h, w), -1, np.int64), np.zeros(n_paths, np.float64)
+    be = get_backend(backend)
+    dt = packed["cubics"].dtype
+    np_dt = _np_dtype(backend, dt)
+    st = _static(packed, np_dt)
+    st["items"] = st["items"].copy()
+    st["items"][:, 1] = -1
+    cub = packed["cubics"].detach().cpu().numpy().astype(np_dt)
+    wid = packed["item_width"].detach().cpu().numpy().astype(np_dt)
+    ones = np.ones((st["items"].shape[0], 4), np_dt)
+    tess, binned, item_ids = _forward_stages(be, cub, ones, wid, st, w, h, mode=1)
+    item_path = packed["item_path"].numpy()
+    ids = np.where(item_ids >= 0, item_path[np.maximum(item_ids, 0)], -1).astype(np.int64)
+    g = np.zeros((h, w, 4), np_dt)
+    g[..., 0] = 1
+    out = be.backward(binned, tess["lines"], tess["line_flags"], st["items"], ones, wid, st["paints"],
+                      w, h, g)
+    visible = np.zeros(n_paths, np.float64)
+    np.add.at(visible, item_path, np.asarray(out["grad_color"], np.float64)[:, 0])
+    return ids, visible

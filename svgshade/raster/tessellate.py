@@ -1,0 +1,75 @@
+"""Stage 1, numpy twin of ``tessellate_count.comp`` / ``tessellate_emit.comp``.
+
+Flattens each cubic into ``n`` line segments, ``n`` chosen from Wang's bound so that the chord
+error stays under ``TOL`` pixels. The forward pass decides ``n``; backward reuses the same lines.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+TOL = 0.05  # px, maximum chord error
+MAX_LINES = 64
+
+
+def float_dtype(a: np.ndarray) -> type:
+    """The float dtype the twin computes in: float64 stays float64 (for finite differences)."""
+    return np.float64 if np.asarray(a).dtype == np.float64 else np.float32
+
+
+def segment_counts(cubics: np.ndarray) -> np.ndarray:
+    """Lines per cubic: ``clamp(ceil(sqrt(0.75·M/TOL)), 1, 64)``; 1 where M is NaN."""
+    c = np.asarray(cubics, dtype=np.float64).reshape(-1, 4, 2)
+    with np.errstate(invalid="ignore", over="ignore"):
+        dd1 = np.linalg.norm(c[:, 0] - 2.0 * c[:, 1] + c[:, 2], axis=1)
+        dd2 = np.linalg.norm(c[:, 1] - 2.0 * c[:, 2] + c[:, 3], axis=1)
+        m = np.maximum(dd1, dd2)
+        n = np.ceil(np.sqrt(0.75 * m / TOL))
+    n = np.where(np.isnan(m), 1.0, n)
+    return np.clip(n, 1, MAX_LINES).astype(np.int32)
+
+
+def bernstein(t: np.ndarray) -> np.ndarray:
+    """Cubic Bernstein weights [N, 4] at parameters t [N]."""
+    s = 1.0 - t
+    return np.stack([s * s * s, 3.0 * s * s * t, 3.0 * s * t * t, t * t * t], axis=-1)
+
+
+def tessellate(cubics: np.ndarray, seg_flags: np.ndarray, width: int, height: int) -> dict[str, np.ndarray]:
+    """Cubics [S, 8] (pixel space) → lines [L, 4] with their segment, parameters and cap flags."""
+    dt = float_dtype(cubics)
+    c = np.asarray(cubics, dtype=dt).reshape(-1, 8)
+    flags = np.asarray(seg_flags, dtype=np.int32).reshape(-1)
+    s_count = c.shape[0]
+    seg_count = segment_counts(c)
+    line_offset = np.zeros(s_count, dtype=np.int32)
+    if s_count:
+        line_offset[1:] = np.cumsum(seg_count[:-1], dtype=np.int64).astype(np.int32)
+    total = int(seg_count.sum())
+    line_seg = np.repeat(np.arange(s_count, dtype=np.int32), seg_count)
+    i = (np.arange(total, dtype=np.int64) - line_offset[line_seg]).astype(dt)
+    n = seg_count[line_seg].astype(dt)
+    t0 = i / n
+    t1 = (i + 1) / n
+    pts = c.reshape(-1, 4, 2)[line_seg]  # [L, 4, 2]
+    b0 = bernstein(t0).astype(dt)
+    b1 = bernstein(t1).astype(dt)
+    p0 = np.einsum("lk,lkd->ld", b0, pts)
+    p1 = np.einsum("lk,lkd->ld", b1, pts)
+    first = i == 0
+    last = i == n - 1
+    # The ends are the control points exactly (Bernstein sums need not round to them).
+    p0[first] = pts[first, 0]
+    p1[last] = pts[last, 3]
+    lines = np.concatenate([p0, p1], axis=1).astype(dt)
+    lf = flags[line_seg] if total else np.zeros(0, np.int32)
+    line_flags = (np.where(first, lf & 1, 0) | np.where(last, lf & 2, 0)).astype(np.int32)
+    line_t = np.stack([t0, t1], axis=1).astype(dt)
+    return {
+        "seg_count": seg_count,
+        "line_offset": line_offset,
+        "lines": lines.reshape(-1, 4),
+        "line_seg": line_seg,
+        "line_t": line_t.reshape(-1, 2),
+        "line_flags": line_flags,
+    }

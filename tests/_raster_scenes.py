@@ -1,0 +1,72 @@
+"""Scene builders shared by the rasterizer tests (polygons, circles, random curvy paths)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+
+from svgshade.scene import Canvas, Path, Scene, Stroke
+
+K = 0.5522847498  # cubic circle constant
+
+
+def poly_points(pts, dtype=torch.float64) -> torch.Tensor:
+    """Closed polygon as exact straight cubics (handles at 1/3, 2/3)."""
+    p = torch.tensor(pts, dtype=dtype)
+    out = []
+    for i in range(len(p)):
+        a, b = p[i], p[(i + 1) % len(p)]
+        out += [a, a + (b - a) / 3, a + 2 * (b - a) / 3]
+    return torch.stack(out)
+
+
+def circle_points(cx: float, cy: float, r: float, dtype=torch.float64, reverse: bool = False) -> torch.Tensor:
+    """Closed 4-cubic circle (the usual kappa approximation)."""
+    pts = []
+    for i in range(4):
+        a0 = i * math.pi / 2
+        a1 = a0 + math.pi / 2
+        p0 = (cx + r * math.cos(a0), cy + r * math.sin(a0))
+        t0 = (-math.sin(a0), math.cos(a0))
+        p3 = (cx + r * math.cos(a1), cy + r * math.sin(a1))
+        t1 = (-math.sin(a1), math.cos(a1))
+        pts += [p0, (p0[0] + K * r * t0[0], p0[1] + K * r * t0[1]),
+                (p3[0] - K * r * t1[0], p3[1] - K * r * t1[1])]
+    t = torch.tensor(pts, dtype=dtype)
+    if reverse:
+        t = torch.cat([t[:1], t[1:].flip(0)])
+    return t
+
+
+def fill_path(points: torch.Tensor, color, rule: str = "nonzero", segments=None, closed=None, **kw) -> Path:
+    n = points.shape[0] // 3
+    return Path(points=points, segments=segments or [n], closed=closed or [True],
+                fill=torch.tensor(color, dtype=points.dtype), fill_rule=rule, **kw)
+
+
+def scene(paths, w: float = 64, h: float = 64, view_box=None) -> Scene:
+    return Scene(Canvas(w, h, view_box or (0, 0, w, h)), list(paths))
+
+
+def random_scene(seed: int, n: int, size: int, strokes: bool = True, dtype=torch.float64) -> Scene:
+    """n closed blobs of 4-6 cubic segments around random centres, random colours, some stroked."""
+    rng = np.random.default_rng(seed)
+    paths = []
+    for i in range(n):
+        segs = int(rng.integers(4, 7))
+        c = rng.uniform(0.2 * size, 0.8 * size, 2)
+        r = rng.uniform(0.1 * size, 0.3 * size)
+        ang = np.sort(rng.uniform(0, 2 * np.pi, 3 * segs))
+        rad = r * rng.uniform(0.6, 1.2, 3 * segs)
+        pts = np.stack([c[0] + rad * np.cos(ang), c[1] + rad * np.sin(ang)], 1)
+        col = [*rng.uniform(0, 1, 3), rng.uniform(0.5, 0.95)]
+        p = Path(points=torch.tensor(pts, dtype=dtype), segments=[segs], closed=[True],
+                 fill=torch.tensor(col, dtype=dtype), fill_rule="evenodd" if i % 3 == 2 else "nonzero")
+        if strokes and i % 2 == 1:
+            p.stroke = Stroke(color=torch.tensor([*rng.uniform(0, 1, 3), 0.9], dtype=dtype),
+                              width=torch.tensor(float(rng.uniform(1.5, 4)), dtype=dtype),
+                              linecap="round")
+        paths.append(p)
+    return scene(paths, size, size)
