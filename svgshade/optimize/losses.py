@@ -32,15 +32,24 @@ CLIP_STD = (0.26862954, 0.26130258, 0.27577711)
 
 
 def gaussian_blur(x: torch.Tensor) -> torch.Tensor:
-    """Separable 5×5 binomial blur with reflect padding, per channel."""
-    c = x.shape[1]
-    k = _BINOMIAL.to(x)
-    kx = k.view(1, 1, 1, 5).expand(c, 1, 1, 5)
-    ky = k.view(1, 1, 5, 1).expand(c, 1, 5, 1)
-    pad_w = "reflect" if x.shape[-1] > 2 else "replicate"
-    pad_h = "reflect" if x.shape[-2] > 2 else "replicate"
-    x = F.conv2d(F.pad(x, (2, 2, 0, 0), mode=pad_w), kx, groups=c)
-    return F.conv2d(F.pad(x, (0, 0, 2, 2), mode=pad_h), ky, groups=c)
+    """Separable 5×5 binomial blur with reflect padding, per channel.
+
+    Written as five shifted adds per axis: on CPU this is several times faster than a grouped
+    ``conv2d`` at these sizes, forward and backward.
+    """
+    h, w = x.shape[-2:]
+    pad_w = "reflect" if w > 2 else "replicate"
+    pad_h = "reflect" if h > 2 else "replicate"
+    k = _BINOMIAL.tolist()
+    p = F.pad(x, (2, 2, 0, 0), mode=pad_w)
+    r = k[0] * p[..., :, 0:w]
+    for i in range(1, 5):
+        r = r + k[i] * p[..., :, i:i + w]
+    p = F.pad(r, (0, 0, 2, 2), mode=pad_h)
+    out = k[0] * p[..., 0:h, :]
+    for i in range(1, 5):
+        out = out + k[i] * p[..., i:i + h, :]
+    return out
 
 
 def gaussian_pyramid(x: torch.Tensor, levels: int = 4) -> list[torch.Tensor]:

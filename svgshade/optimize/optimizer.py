@@ -62,6 +62,7 @@ class OptimizeConfig:
     snapshot_every: int = 0  # 0: no snapshots
     gif: bool = False
     progress: bool = True
+    threads: int = 0  # torch intra-op threads during the loop; 0 leaves torch's setting
 
 
 @dataclass
@@ -247,6 +248,27 @@ def optimize(
     every iteration. Keyword overrides set fields of ``config``.
     """
     cfg = dataclasses.replace(config or OptimizeConfig(), **overrides)
+    if not cfg.threads:
+        return _optimize(scene, target, cfg, clip, checkpoint, resume, snapshots, render_fn, callback)
+    old = torch.get_num_threads()
+    torch.set_num_threads(cfg.threads)
+    try:
+        return _optimize(scene, target, cfg, clip, checkpoint, resume, snapshots, render_fn, callback)
+    finally:
+        torch.set_num_threads(old)
+
+
+def _optimize(
+    scene: Scene,
+    target: np.ndarray | torch.Tensor,
+    cfg: OptimizeConfig,
+    clip: torch.nn.Module | None,
+    checkpoint: str | os.PathLike[str] | None,
+    resume: bool,
+    snapshots: str | os.PathLike[str] | None,
+    render_fn: RenderFn | None,
+    callback: Callback | None,
+) -> OptimizeResult:
     if cfg.iterations < 0:
         raise InputError(f"iterations must be >= 0, got {cfg.iterations}")
     if cfg.size < 8:
