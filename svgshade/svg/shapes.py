@@ -71,11 +71,32 @@ class _Builder:
         if rx == 0.0 or ry == 0.0:
             self.line(p)
             return
+        # svgpathtools does the endpoint → centre conversion (and scales radii that are too
+        # small); the pieces use the standard 4/3·tan(θ/4) handles (radial error ≤ 2.7e-4·r).
         arc = Arc(complex(*p0), complex(rx, ry), rot, large, sweep, complex(*p))
         n = max(1, math.ceil(abs(arc.delta) / 90.0 - 1e-9))
-        for seg in arc.as_cubic_curves(n):
-            self.cubic((seg.control1.real, seg.control1.imag), (seg.control2.real, seg.control2.imag),
-                       (seg.end.real, seg.end.imag))
+        d = math.radians(arc.delta) / n
+        k = 4.0 / 3.0 * math.tan(d / 4.0)
+        arx, ary = arc.radius.real, arc.radius.imag
+        cphi, sphi = math.cos(math.radians(arc.rotation)), math.sin(math.radians(arc.rotation))
+        c = arc.center
+
+        def at(theta: float) -> tuple[tuple[float, float], tuple[float, float]]:
+            ct, st = math.cos(theta), math.sin(theta)
+            x, y = arx * ct, ary * st
+            dx, dy = -arx * st, ary * ct
+            return ((c.real + cphi * x - sphi * y, c.imag + sphi * x + cphi * y),
+                    (cphi * dx - sphi * dy, sphi * dx + cphi * dy))
+
+        t0 = math.radians(arc.theta)
+        a, da = at(t0)
+        a = p0
+        for i in range(n):
+            b, db = at(t0 + (i + 1) * d)
+            if i == n - 1:
+                b = p
+            self.cubic((a[0] + k * da[0], a[1] + k * da[1]), (b[0] - k * db[0], b[1] - k * db[1]), b)
+            a, da = b, db
         self.cur = p  # exact end point (as_cubic_curves snaps its last piece to it)
 
     def close(self) -> None:

@@ -1,0 +1,71 @@
+"""Colour parsing against known values and against Pillow's independent CSS colour parser."""
+
+from __future__ import annotations
+
+import pytest
+from PIL import ImageColor
+
+from svgshade.svg.color import parse_color, to_hex
+
+
+@pytest.mark.parametrize(
+    ("text", "rgba"),
+    [
+        ("red", (1.0, 0.0, 0.0, 1.0)),
+        ("RED", (1.0, 0.0, 0.0, 1.0)),
+        ("#f00", (1.0, 0.0, 0.0, 1.0)),
+        ("#00ff00", (0.0, 1.0, 0.0, 1.0)),
+        ("#0000ff80", (0.0, 0.0, 1.0, 128 / 255)),
+        ("#0f08", (0.0, 1.0, 0.0, 136 / 255)),
+        ("rgb(255, 128, 0)", (1.0, 128 / 255, 0.0, 1.0)),
+        ("rgb(100%,50%,0%)", (1.0, 0.5, 0.0, 1.0)),
+        ("rgba(0,0,255,0.25)", (0.0, 0.0, 1.0, 0.25)),
+        ("rgb(0 0 255 / 50%)", (0.0, 0.0, 1.0, 0.5)),
+        ("rgb(300, -5, 0)", (1.0, 0.0, 0.0, 1.0)),  # clamped like CSS
+        ("hsl(120, 100%, 50%)", (0.0, 1.0, 0.0, 1.0)),
+        ("hsl(0, 100%, 25%)", (0.5, 0.0, 0.0, 1.0)),
+        ("hsl(240deg 100% 50%)", (0.0, 0.0, 1.0, 1.0)),
+        ("hsla(60, 100%, 50%, 0.3)", (1.0, 1.0, 0.0, 0.3)),
+        ("hsl(0, 0%, 100%)", (1.0, 1.0, 1.0, 1.0)),
+        ("transparent", (0.0, 0.0, 0.0, 0.0)),
+        ("rebeccapurple", (0x66 / 255, 0x33 / 255, 0x99 / 255, 1.0)),
+        ("  navy ", (0.0, 0.0, 128 / 255, 1.0)),
+    ],
+)
+def test_known_colors(text: str, rgba: tuple[float, ...]) -> None:
+    got = parse_color(text)
+    assert got is not None
+    assert got == pytest.approx(rgba, abs=1e-9)
+
+
+def test_current_color() -> None:
+    assert parse_color("currentColor", (0.1, 0.2, 0.3, 1.0)) == (0.1, 0.2, 0.3, 1.0)
+    assert parse_color("currentcolor") == (0.0, 0.0, 0.0, 1.0)
+
+
+@pytest.mark.parametrize(
+    "text", ["", "#12", "#12345", "#ggg", "rgb(1,2)", "notacolor", "rgb(a,b,c)", "url(#x)"]
+)
+def test_invalid_colors(text: str) -> None:
+    assert parse_color(text) is None
+
+
+@pytest.mark.parametrize("name", sorted(ImageColor.colormap)[::7])
+def test_named_colors_match_pillow(name: str) -> None:
+    r, g, b = ImageColor.getrgb(name)[:3]
+    assert parse_color(name) == pytest.approx((r / 255, g / 255, b / 255, 1.0))
+
+
+@pytest.mark.parametrize("h", [0, 30, 75, 150, 200, 290, 359])
+@pytest.mark.parametrize("s,l", [(100, 50), (40, 30), (80, 70)])
+def test_hsl_matches_pillow(h: int, s: int, l: int) -> None:
+    text = f"hsl({h}, {s}%, {l}%)"
+    ref = ImageColor.getrgb(text)
+    got = parse_color(text)
+    assert got is not None
+    # Pillow rounds to 8 bits.
+    assert [c * 255 for c in got[:3]] == pytest.approx(list(ref[:3]), abs=0.51)
+
+
+def test_to_hex() -> None:
+    assert to_hex((1.0, 0.5, 0.0, 0.3)) == "#ff8000"
