@@ -174,8 +174,10 @@ def stroke_cov(x0, y0, x1, y1, cx, cy, h, flags, cap, grad: bool = False):
     ex = np.where(after, x1, x0)
     ey = np.where(after, y1, y0)
     e = np.hypot(cx - ex, cy - ey)
+    # Exact 1-D box-filter overlap of [−h, h] with the pixel: the ramp, capped at the width 2h.
     base_v = h + 0.5 - np.where(use_end_dist, e, q)
-    base, base_on = _ramp(base_v)
+    base_thin = 2 * h < base_v
+    base, base_on = _ramp(np.minimum(base_v, 2 * h))
     a_end = along - ln  # signed distance past p1
     a_start = -along  # signed distance past p0
     fe_on_cap = end_cap & flat
@@ -186,7 +188,8 @@ def stroke_cov(x0, y0, x1, y1, cx, cy, h, flags, cap, grad: bool = False):
     fs = np.where(fs_on_cap, fs, 1.0)
     cov = base * fe * fs
     e0 = np.hypot(cx - x0, cy - y0)
-    dot_v, dot_on = _ramp(h + 0.5 - e0)
+    dot_thin = 2 * h < h + 0.5 - e0
+    dot_v, dot_on = _ramp(np.minimum(h + 0.5 - e0, 2 * h))
     dot_ok = ~((start_cap | end_cap) & (cap == CAP_BUTT))
     cov = np.where(degen, np.where(dot_ok, dot_v, 0.0), cov)
     if not grad:
@@ -202,7 +205,8 @@ def stroke_cov(x0, y0, x1, y1, cx, cy, h, flags, cap, grad: bool = False):
         np.where(use_end_dist, np.where(after, -de_py, 0), t * ny),
         np.ones_like(cov),
     ]  # derivative of base_v (−de or −dq); dq/dp0 = −(1−t)n
-    g_base = [np.where(base_on, g, zero) for g in g_base]
+    g_base[4] = np.where(base_thin, 2.0, 1.0)
+    g_base = [np.where(base_on, np.where(base_thin & (k < 4), 0.0, g), zero) for k, g in enumerate(g_base)]
     r = q / sl
     # d(−a_end)/d(p0, p1): a_end = (c − p1)·d̂
     g_fe = [r * nx, r * ny, ux - r * nx, uy - r * ny, np.where(cap == CAP_SQUARE, 1.0, 0.0)]
@@ -219,8 +223,9 @@ def stroke_cov(x0, y0, x1, y1, cx, cy, h, flags, cap, grad: bool = False):
     # degenerate: round dot around p0
     se0 = np.where(e0 > 0, e0, 1)
     on = degen & dot_ok & dot_on
-    dgen = [np.where(on, (cx - x0) / se0, 0), np.where(on, (cy - y0) / se0, 0), zero, zero,
-            np.where(on, 1.0, 0.0)]
+    on_pos = on & ~dot_thin
+    dgen = [np.where(on_pos, (cx - x0) / se0, 0), np.where(on_pos, (cy - y0) / se0, 0), zero, zero,
+            np.where(on, np.where(dot_thin, 2.0, 1.0), 0.0)]
     out = [np.where(degen, dgen[k], out[k]) for k in range(5)]
     return cov, out
 
