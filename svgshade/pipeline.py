@@ -51,8 +51,8 @@ class CustomizeResult:
     optimization: OptimizeResult | None = None
 
 
-def prepare_work_folder(work: str | os.PathLike[str]) -> FsPath:
-    """Create ``work`` or check that it is empty or ours; raise InputError for foreign files."""
+def check_work_folder(work: str | os.PathLike[str]) -> FsPath:
+    """Raise InputError unless ``work`` is new, empty, or a work folder svgshade made."""
     path = FsPath(work)
     if path.exists() and not path.is_dir():
         raise InputError(f"work folder {path} exists and is not a folder")
@@ -64,6 +64,12 @@ def prepare_work_folder(work: str | os.PathLike[str]) -> FsPath:
         if foreign:
             names = ", ".join(foreign[:3])
             raise InputError(f"work folder {path} holds files svgshade did not write: {names}")
+    return path
+
+
+def prepare_work_folder(work: str | os.PathLike[str]) -> FsPath:
+    """Check ``work`` (see :func:`check_work_folder`), create it and mark it as ours."""
+    path = check_work_folder(work)
     path.mkdir(parents=True, exist_ok=True)
     if not (path / MARKER).exists():
         atomic_write_bytes(path / MARKER, b"svgshade customize work folder\n")

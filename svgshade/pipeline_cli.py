@@ -135,9 +135,11 @@ def run(args: argparse.Namespace) -> int:
     output: FsPath = args.output
     work: FsPath = args.work or output.with_name(output.stem + "_work")
     check_paths(args.exemplar, args.target, output, work)
-    exemplar = load_exemplar(args.exemplar)
-    from .pipeline import prepare_work_folder
+    from .pipeline import check_work_folder, prepare_work_folder
 
+    check_work_folder(work)
+    exemplar = load_exemplar(args.exemplar)
+    target = load_target_image(args.target) if args.target is not None else None
     work = prepare_work_folder(work)
     if args.prompt is not None:
         from .concept.pipeline import prompt_to_image
@@ -148,8 +150,6 @@ def run(args: argparse.Namespace) -> int:
             negative_prompt=args.negative_prompt, device=args.device,
         )
         save_png(work / "target.png", np.asarray(target, dtype=np.float32))
-    else:
-        target = load_target_image(args.target)
     res = customize(
         exemplar, target, work=work, iterations=args.iterations, size=args.size, features=args.features,
         dino_model=args.dino_model, loss=args.loss, clip_model=args.clip_model, backend=args.backend,

@@ -1,0 +1,136 @@
+"""``customize`` and ``svgshade customize``: outputs, report, bad input (exit 2, nothing written)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+import svgshade
+from svgshade.cli import main as cli
+from svgshade.errors import InputError
+from svgshade.pipeline import customize
+from svgshade.svg import load_svg
+
+DATA = Path(svgshade.__file__).parent / "data"
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _target_png(tmp_path: Path, size: int = 64) -> tuple[Path, np.ndarray]:
+    scene = load_svg(DATA / "target.svg")
+    with torch.no_grad():
+        rgba = svgshade.render(scene, size, size, backend="reference").numpy()
+    path = tmp_path / "target.png"
+    Image.fromarray((np.clip(rgba, 0, 1) * 255 + 0.5).astype(np.uint8), "RGBA").save(path)
+    return path, rgba
+
+
+def _mse_to(scene, target: np.ndarray) -> float:
+    with torch.no_grad():
+        img = svgshade.render(scene, target.shape[1], target.shape[0], background="white",
+                              backend="reference").numpy()[..., :3]
+    a = target[..., 3:]
+    tgt = target[..., :3] * a + (1 - a)
+    return float(np.mean((img - tgt) ** 2))
+
+
+def test_customize_writes_work_folder_and_improves_fit(tmp_path: Path) -> None:
+    _, target = _target_png(tmp_path)
+    exemplar = load_svg(DATA / "exemplar.svg")
+    work = tmp_path / "work"
+    res = customize(exemplar, target, work=work, initial=exemplar, iterations=20, size=64,
+                    backend="reference", progress=False, checkpoint_every=10)
+    names = {p.name for p in work.iterdir()}
+    assert {"result.svg", "initial.svg", "contact.png", "report.json", "checkpoint.pt"} <= names
+    back = load_svg(work / "result.svg")
+    assert len(back.paths) == len(exemplar.paths)
+    # The optimized SVG fits the target better than the initialization, read back from disk.
+    assert _mse_to(back, target) < 0.9 * _mse_to(load_svg(work / "initial.svg"), target)
+    report = json.loads((work / "report.json").read_text())
+    assert report["paths"] == {"exemplar": 4, "initial": 4, "result": 4}
+    assert set(report["timings"]) >= {"align", "optimize", "metrics", "total"}
+    assert report["timings"]["optimize"]["iterations_run"] == 20
+    if "sim_cus" in report["metrics"]:
+        assert report["metrics"]["sim_cus"] == pytest.approx(1 - _mse_to(res.scene, target), abs=2e-3)
+    sheet = np.asarray(Image.open(work / "contact.png"))
+    assert sheet.shape == (64 + 18, 4 * 64, 3)
+    # Running again in the same folder resumes from the final checkpoint: nothing left to do,
+    # same result.
+    again = customize(exemplar, target, work=work, initial=exemplar, iterations=20, size=64,
+                      backend="reference", progress=False, checkpoint_every=10)
+    assert again.report["resumed_from"] == 20
+    for a, b in zip(res.scene.paths, again.scene.paths, strict=True):
+        assert torch.equal(a.points, b.points)
+
+
+def test_work_folder_with_other_files_is_refused(tmp_path: Path) -> None:
+    _, target = _target_png(tmp_path)
+    work = tmp_path / "busy"
+    work.mkdir()
+    (work / "notes.txt").write_text("mine")
+    with pytest.raises(InputError, match="other files"):
+        customize(load_svg(DATA / "exemplar.svg"), target, work=work, iterations=1, size=32,
+                  backend="reference", progress=False)
+    assert (work / "notes.txt").read_text() == "mine" and len(list(work.iterdir())) == 1
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("case", [
+    "missing-exemplar", "missing-target", "unreadable-target", "exemplar-not-svg", "output-is-exemplar",
+    "output-is-target", "work-has-files", "clip-without-model", "dino-without-model",
+])
+def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path: Path, case: str, capsys) -> None:
+    target, _ = _target_png(tmp_path, 32)
+    exemplar = tmp_path / "ex.svg"
+    exemplar.write_bytes((DATA / "exemplar.svg").read_bytes())
+    (tmp_path / "work").mkdir()
+    (tmp_path / "work" / "keep.txt").write_text("keep")
+    out = tmp_path / "out.svg"
+    args = [str(exemplar), "--target", str(target), "-o", str(out), "--iterations", "1", "--size", "32",
+            "--backend", "reference", "--quiet"]
+    if case == "missing-exemplar":
+        args[0] = str(tmp_path / "nope.svg")
+    elif case == "missing-target":
+        args[2] = str(tmp_path / "nope.png")
+    elif case == "unreadable-target":
+        (tmp_path / "bad.png").write_text("not an image")
+        args[2] = str(tmp_path / "bad.png")
+    elif case == "exemplar-not-svg":
+        args[0] = str(tmp_path / "ex.png")
+        (tmp_path / "ex.png").write_bytes(target.read_bytes())
+    elif case == "output-is-exemplar":
+        args[4] = str(exemplar)
+    elif case == "output-is-target":
+        args[4] = str(tmp_path / "." / "target.png")
+    elif case == "work-has-files":
+        args += ["--work", str(tmp_path / "work")]
+    elif case == "clip-without-model":
+        args += ["--loss", "clip"]
+    elif case == "dino-without-model":
+        args += ["--features", "dino"]
+    before = _snapshot(tmp_path)
+    assert cli(["customize", *args]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("svgshade: error: "), err
+    assert _snapshot(tmp_path) == before  # nothing written, nothing overwritten
+
+
+def test_cli_needs_exactly_one_of_target_and_prompt(tmp_path: Path) -> None:
+    for extra in ([], ["--target", "a.png", "--prompt", "a hat"]):
+        with pytest.raises(SystemExit) as exc:
+            cli(["customize", str(DATA / "exemplar.svg"), "-o", str(tmp_path / "o.svg"), *extra])
+        assert exc.value.code == 2
