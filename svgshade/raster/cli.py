@@ -1,0 +1,82 @@
+"""``svgshade render IN.svg -o OUT.png --width W``: rasterize an SVG to a PNG."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("render", help="render an SVG to a PNG with svgshade's rasterizer",
+                              description="Render an SVG to a PNG with svgshade's rasterizer.")
+    p.add_argument("input", metavar="IN.svg", help="SVG file to render")
+    p.add_argument("-o", "--output", required=True, metavar="OUT.png", help="PNG file to write")
+    p.add_argument("--width", type=int, required=True, help="output width in pixels")
+    p.add_argument("--height", type=int, default=None,
+                   help="output height in pixels (default: from the SVG's aspect ratio)")
+    p.add_argument("--background", default=None,
+                   help="colour to composite over (name, #hex, rgb(...)); default transparent")
+    p.add_argument("--backend", choices=("shader", "reference"), default="shader",
+                   help="GLSL compute shaders (default) or the numpy reference twin")
+    p.set_defaults(func=run)
+
+
+def default_height(canvas_w: float, canvas_h: float, width: int) -> int:
+    """Height that keeps the SVG's aspect ratio at ``width`` pixels."""
+    if not (canvas_w > 0 and canvas_h > 0):
+        return width
+    return max(1, int(round(width * canvas_h / canvas_w)))
+
+
+def write_png_atomic(image: np.ndarray, path: Path) -> None:
+    """Write uint8 [H, W, C] to ``path`` through a temp file in the same folder + os.replace."""
+    from PIL import Image
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            Image.fromarray(image).save(fh, format="PNG")
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..svg import load_svg
+    from .render import parse_background, render
+
+    src = Path(args.input)
+    out = Path(args.output)
+    if not src.is_file():
+        raise InputError(f"input SVG not found: {src}")
+    if out.exists() and out.resolve() == src.resolve():
+        raise InputError(f"output {out} would overwrite the input")
+    if args.width <= 0 or (args.height is not None and args.height <= 0):
+        raise InputError("--width and --height must be positive")
+    bg_check = parse_background(args.background, *_cpu_f32()) if args.background else None
+    scene = load_svg(src)
+    height = args.height or default_height(scene.canvas.width, scene.canvas.height, args.width)
+    img = render(scene, args.width, height, background=args.background, backend=args.backend)
+    arr = np.clip(img.detach().cpu().numpy() * 255 + 0.5, 0, 255).astype(np.uint8)
+    if bg_check is not None and float(bg_check[3]) >= 1.0:
+        arr = np.ascontiguousarray(arr[..., :3])
+    write_png_atomic(arr, out)
+    print(f"wrote {out} ({args.width}x{height}, {len(scene.paths)} paths)")
+    return 0
+
+
+def _cpu_f32():
+    import torch
+
+    return torch.float32, torch.device("cpu")
