@@ -127,73 +127,88 @@ vec4 bw_fill_partials(vec4 ln, float px, float py) {
     return g;
 }
 
-// Stroke coverage of one line with its partials w.r.t. (x0, y0, x1, y1) in gp and w.r.t. the
-// stroke width in gw; the same cases as common.glsl's stroke_line_cov.
-float bw_stroke_partials(vec4 ln, int flags, int cap, float h, vec2 c, out vec4 gp, out float gw) {
+// Stroke coverage of one line (contract items 7 and 8 of docs/architecture-changes.md: butt and
+// square cap factors along the whole line, distance terms clamp(min(h + 0.5 - dist, 2h), 0, 1)).
+// With want, gp = d cov / d(x0, y0, x1, y1) and gh = d cov / d h (d/dwidth = gh / 2).
+float bw_stroke(vec4 ln, int flags, int cap, float h, vec2 c, bool want, out vec4 gp, out float gh) {
     gp = vec4(0.0);
-    gw = 0.0;
+    gh = 0.0;
     vec2 p0 = ln.xy, p1 = ln.zw, d = p1 - p0;
-    float len2 = dot(d, d);
-    if (len2 < 1e-12) {
-        bool capped = (flags & 3) != 0;
-        if (capped && cap == CAP_BUTT) return 0.0;
+    float len = sqrt(dot(d, d));
+    bool scap = (flags & 1) != 0, ecap = (flags & 2) != 0;
+    if (len < 1e-6) {
+        if ((scap || ecap) && cap == CAP_BUTT) return 0.0;
         vec2 r = c - p0;
-        float e = length(r);
-        float v = h + 0.5 - e;
-        if (v > 0.0 && v < 1.0) {
-            gw = 0.5;
-            if (e > 0.0) gp.xy = r / e;
+        float e0 = length(r);
+        float v = h + 0.5 - e0;
+        bool thin = 2.0 * h < v;
+        float m = min(v, 2.0 * h);
+        if (want && m > 0.0 && m < 1.0) {
+            gh = thin ? 2.0 : 1.0;
+            if (!thin && e0 > 0.0) gp.xy = r / e0;
         }
-        return clamp(v, 0.0, 1.0);
+        return clamp(m, 0.0, 1.0);
     }
-    float len = sqrt(len2);
-    vec2 dh = d / len;
+    vec2 u = d / len;
     vec2 w = c - p0;
-    float t = dot(w, d) / len2;
-    float cr = d.x * w.y - d.y * w.x;
-    float q = abs(cr) / len;
-    // unit normal from the line towards c (zero on the line, where q has no derivative)
-    vec2 nh = cr > 0.0 ? vec2(-dh.y, dh.x) : (cr < 0.0 ? vec2(dh.y, -dh.x) : vec2(0.0));
-    vec4 dq = vec4(-(1.0 - t) * nh, -t * nh);  // d q / d(p0, p1)
-    float sv = h + 0.5 - q;
-    float side = clamp(sv, 0.0, 1.0);
-    bool sin_ = sv > 0.0 && sv < 1.0;
-    if (t >= 0.0 && t <= 1.0) {
-        if (sin_) {
-            gp = -dq;
-            gw = 0.5;
+    float along = dot(w, u);
+    float t = along / len;
+    float cr = u.x * w.y - u.y * w.x;
+    float q = abs(cr);
+    float sg = cr > 0.0 ? 1.0 : (cr < 0.0 ? -1.0 : 0.0);
+    vec2 nh = vec2(-u.y, u.x) * sg;  // unit normal from the line towards c (0 on the line)
+    bool flat_ = cap != CAP_ROUND;
+    float ext = cap == CAP_SQUARE ? h : 0.0;
+    bool before = t < 0.0, after = t > 1.0;
+    bool use_e = (before && !(scap && flat_)) || (after && !(ecap && flat_));
+    vec2 ep = after ? p1 : p0;
+    vec2 re = c - ep;
+    float e = length(re);
+    float bv = h + 0.5 - (use_e ? e : q);
+    bool thin = 2.0 * h < bv;
+    float bm = min(bv, 2.0 * h);
+    float base = clamp(bm, 0.0, 1.0);
+    bool bon = bm > 0.0 && bm < 1.0;
+    float fe = 1.0, fs = 1.0;
+    bool fe_act = false, fs_act = false;
+    if (ecap && flat_) {
+        float fv = ext + 0.5 - (along - len);
+        fe = clamp(fv, 0.0, 1.0);
+        fe_act = fv > 0.0 && fv < 1.0;
+    }
+    if (scap && flat_) {
+        float fv = ext + 0.5 + along;
+        fs = clamp(fv, 0.0, 1.0);
+        fs_act = fv > 0.0 && fv < 1.0;
+    }
+    float cov = base * fe * fs;
+    if (!want) return cov;
+    vec4 gb = vec4(0.0);
+    float hb = 0.0;
+    if (bon) {
+        hb = thin ? 2.0 : 1.0;
+        if (!thin) {
+            if (use_e) {
+                vec2 ge = e > 0.0 ? re / e : vec2(0.0);
+                if (after) gb.zw = ge; else gb.xy = ge;
+            } else {
+                gb = vec4((1.0 - t) * nh, t * nh);
+            }
         }
-        return side;
     }
-    bool at_end = t > 1.0;
-    bool capped = at_end ? (flags & 2) != 0 : (flags & 1) != 0;
-    if (!capped || cap == CAP_ROUND) {
-        vec2 e = at_end ? p1 : p0;
-        vec2 r = c - e;
-        float el = length(r);
-        float v = h + 0.5 - el;
-        if (v > 0.0 && v < 1.0) {
-            gw = 0.5;
-            vec2 ge = el > 0.0 ? r / el : vec2(0.0);  // d cov / d e = -d el / d e
-            if (at_end) gp.zw = ge; else gp.xy = ge;
-        }
-        return clamp(v, 0.0, 1.0);
+    float hf = cap == CAP_SQUARE ? 1.0 : 0.0;
+    float r = q / len;
+    gp = gb * (fe * fs);
+    gh = hb * fe * fs;
+    if (fe_act) {
+        gp += vec4(r * nh, u - r * nh) * (base * fs);
+        gh += hf * base * fs;
     }
-    float a = at_end ? (t - 1.0) * len : -t * len;
-    vec2 qn = (q / len) * nh;
-    vec4 da = at_end ? vec4(-qn, -dh + qn) : vec4(dh + qn, -qn);  // d a / d(p0, p1)
-    float bv = (cap == CAP_BUTT ? 0.5 : h + 0.5) - a;
-    float bcl = clamp(bv, 0.0, 1.0);
-    bool bin_ = bv > 0.0 && bv < 1.0;
-    if (sin_) {
-        gp -= bcl * dq;
-        gw += 0.5 * bcl;
+    if (fs_act) {
+        gp += vec4(-u - r * nh, r * nh) * (base * fe);
+        gh += hf * base * fe;
     }
-    if (bin_) {
-        gp -= side * da;
-        if (cap == CAP_SQUARE) gw += 0.5 * side;
-    }
-    return side * bcl;
+    return cov;
 }
 
 // Coverage of item k at this pixel. Fills: v = acc; strokes: v = cov, arg = arg-max reference
@@ -212,7 +227,9 @@ float bw_item_cov(int kind, int cap, float h, int pt, int r0, int r1, int row, v
     int best_l = 0x7fffffff;
     for (int p = r0; p < r1; ++p) {
         int l = tile_refs[p];
-        float cl = stroke_line_cov(lines[l], line_flags[l], cap, h, c);
+        vec4 gp;
+        float gh;
+        float cl = bw_stroke(lines[l], line_flags[l], cap, h, c, false, gp, gh);
         if (cl > best || (cl == best && l < best_l)) {
             best = cl;
             best_l = l;
@@ -320,10 +337,10 @@ void main() {
                 } else if (arg >= 0 && dcov != 0.0) {
                     int l = tile_refs[r0 + arg];
                     vec4 gp;
-                    float gw;
-                    bw_stroke_partials(lines[l], line_flags[l], it.z, h, c, gp, gw);
+                    float gh;
+                    bw_stroke(lines[l], line_flags[l], it.z, h, c, true, gp, gh);
                     pg = dcov * gp;
-                    dw = dcov * gw;
+                    dw = 0.5 * dcov * gh;
                     parg = arg;
                 }
             }
