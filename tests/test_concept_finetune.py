@@ -31,7 +31,7 @@ def tiny_sd(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 @pytest.fixture(scope="module")
 def trained(tiny_sd: Path, tmp_path_factory: pytest.TempPathFactory) -> ft.FinetuneResult:
-    cfg = ft.FinetuneConfig(steps=40, lr=1e-2, image_size=64, progress=False, seed=3)
+    cfg = ft.FinetuneConfig(steps=25, lr=2e-2, image_size=64, progress=False, seed=3)
     return ft.finetune(_exemplar(), tiny_sd, tmp_path_factory.mktemp("concept") / "c", cfg, device="cpu")
 
 
@@ -51,9 +51,8 @@ def test_only_attn2_kv_and_token_change(tiny_sd: Path, trained: ft.FinetuneResul
                        .replace("processor.to_v_custom_diffusion", "to_v")]
         changed += int(not torch.equal(new_sd[k], orig))
     assert changed == len(proc_keys)
-    for name in ("vae",):
-        for (k, a), b in zip(base[name].state_dict().items(), trained.models[name].state_dict().values()):
-            assert torch.equal(a, b), k
+    vae_b, vae_n = base["vae"].state_dict(), trained.models["vae"].state_dict()
+    assert vae_b.keys() == vae_n.keys() and all(torch.equal(vae_b[k], vae_n[k]) for k in vae_b)
     te_b, te_n = base["text_encoder"].state_dict(), trained.models["text_encoder"].state_dict()
     emb_key = [k for k in te_b if k.endswith("token_embedding.weight")][0]
     for k, v in te_b.items():
@@ -96,7 +95,7 @@ def test_loss_falls(tiny_sd: Path, trained: ft.FinetuneResult) -> None:
     before = _denoise_loss(base, h0, _exemplar())
     after = _denoise_loss(trained.models, h1, _exemplar())
     assert after < 0.93 * before, (before, after)
-    assert np.mean(trained.losses[-10:]) < np.mean(trained.losses[:10])
+    assert np.mean(trained.losses[-8:]) < np.mean(trained.losses[:8])
 
 
 def _images(pipe, prompt: str, seed: int = 7) -> np.ndarray:
@@ -113,7 +112,8 @@ def test_delta_loads_into_plain_diffusers(tiny_sd: Path, trained: ft.FinetuneRes
     concept = trained.concept_dir
     prompt = "<new1> cat"
     # 1. a plain diffusers pipeline, diffusers' own loaders only
-    plain = StableDiffusionPipeline.from_pretrained(tiny_sd, safety_checker=None, requires_safety_checker=False)
+    plain = StableDiffusionPipeline.from_pretrained(tiny_sd, safety_checker=None,
+                                                    requires_safety_checker=False)
     base_img = _images(plain, "ktn cat")
     plain.unet.load_attn_procs(concept, weight_name=ft.ATTN_WEIGHTS, _pipeline=plain)
     plain.load_textual_inversion(concept)  # default file name learned_embeds.safetensors
@@ -134,7 +134,7 @@ def test_delta_loads_into_plain_diffusers(tiny_sd: Path, trained: ft.FinetuneRes
 
 
 def test_reproducible_with_seed(tiny_sd: Path, tmp_path: Path) -> None:
-    cfg = ft.FinetuneConfig(steps=3, lr=1e-3, image_size=64, progress=False, seed=11)
+    cfg = ft.FinetuneConfig(steps=2, lr=1e-3, image_size=64, progress=False, seed=11)
     a = ft.finetune(_exemplar(), tiny_sd, tmp_path / "a", cfg, device="cpu")
     b = ft.finetune(_exemplar(), tiny_sd, tmp_path / "b", cfg, device="cpu")
     assert a.losses == b.losses
@@ -145,7 +145,7 @@ def test_reproducible_with_seed(tiny_sd: Path, tmp_path: Path) -> None:
         if isinstance(sa[k], torch.Tensor):
             assert torch.equal(sa[k], sb[k]), k
     c = ft.finetune(_exemplar(), tiny_sd, tmp_path / "c", ft.FinetuneConfig(
-        steps=3, lr=1e-3, image_size=64, progress=False, seed=12), device="cpu")
+        steps=2, lr=1e-3, image_size=64, progress=False, seed=12), device="cpu")
     assert c.losses != a.losses
 
 

@@ -105,7 +105,7 @@ def _run_sample(args: argparse.Namespace) -> int:
         scores, order = [None] * len(images), list(range(len(images)))
     atomic_write_json(out / "scores.json", {
         "prompt": build_prompt(token, args.prompt, cfg.suffix), "text": args.prompt,
-        "clip_model": args.clip_model, "scores": dict(zip(names, scores)),
+        "clip_model": args.clip_model, "scores": dict(zip(names, scores, strict=True)),
         "order": [names[i] for i in order]})
     best = images[order[0]]
     _save_png(out / "chosen.png", best)

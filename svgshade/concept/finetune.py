@@ -317,7 +317,8 @@ def finetune(exemplar: Any, sd_model: str | Path | None, out_dir: str | Path,
     rgb = render_exemplar(exemplar, cfg.image_size)
 
     comps = load_sd_components(sd_model)
-    tokenizer, text_encoder, unet, vae = comps["tokenizer"], comps["text_encoder"], comps["unet"], comps["vae"]
+    tokenizer, text_encoder = comps["tokenizer"], comps["text_encoder"]
+    unet, vae = comps["unet"], comps["vae"]
     noise_sched = DDPMScheduler.from_config(comps["scheduler"].config)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)

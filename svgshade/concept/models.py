@@ -85,7 +85,7 @@ def model_identity(sd_model: str | os.PathLike | None) -> dict[str, Any]:
 def _guard(what: str, folder: Path, fn: Any) -> Any:
     try:
         return fn()
-    except (OSError, ValueError, EnvironmentError) as exc:
+    except (OSError, ValueError) as exc:
         raise ModelNotFoundError(f"cannot load {what} from {folder}: {str(exc).splitlines()[0]}. "
                                  + _HOWTO) from exc
 

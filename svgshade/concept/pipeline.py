@@ -235,9 +235,8 @@ def prompt_to_image(exemplar: Any, prompt: str, *, sd_model: str | os.PathLike |
             scores, order, text = list(ranking.scores), ranking.order, ranking.text
         atomic_write_json(work_dir / "samples" / "scores.json", {
             "text": text, "clip_model": None if clip_model is None else str(clip_model),
-            "scores": {f: s for f, s in zip(files, scores)}, "order": [files[i] for i in order]})
+            "scores": {f: s for f, s in zip(files, scores, strict=True)}, "order": [files[i] for i in order]})
         _save_png(work_dir / "chosen.png", images[order[0]])
-        rec = {"chosen": files[order[0]]}
         man.record("rank", rank_key, ["samples/scores.json", "chosen.png"], chosen=files[order[0]],
                    score=scores[order[0]])
     chosen = _load_png(work_dir / "chosen.png")
