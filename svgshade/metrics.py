@@ -80,8 +80,8 @@ _T = np.arange(SAMPLES_PER_SEGMENT, dtype=np.float64) / SAMPLES_PER_SEGMENT
 _BERNSTEIN = np.stack([(1 - _T) ** 3, 3 * (1 - _T) ** 2 * _T, 3 * (1 - _T) * _T**2, _T**3], axis=1)  # [N, 4]
 
 
-def _subpath_polylines(path: Path, origin: np.ndarray, size: float) -> list[tuple[np.ndarray, bool]]:
-    """Each subpath sampled uniformly in t on every cubic segment: (vertices [M, 2], closed)."""
+def _subpath_polylines(path: Path, origin: np.ndarray, size: float) -> list[tuple[np.ndarray, bool, int]]:
+    """Each subpath sampled uniformly in t on every cubic segment: (vertices [M, 2], closed, segments)."""
     pts = (path.points.detach().cpu().double().numpy().reshape(-1, 2) - origin) / size
     idx, spans = path.cubic_index(close_open=False)
     if idx.numel() == 0:
@@ -100,7 +100,7 @@ def _subpath_polylines(path: Path, origin: np.ndarray, size: float) -> list[tupl
                 closed = True  # drawn back to its start without Z: the join is a real join
             else:
                 verts = np.vstack([verts, end])
-        out.append((verts, closed))
+        out.append((verts, closed, count))
     return out
 
 
@@ -134,17 +134,21 @@ def curvature_variation_terms(verts: np.ndarray, closed: bool) -> np.ndarray:
 
 
 def path_curvature_variation(path: Path, scene: Scene) -> float | None:
-    """Mean curvature-variation term over the path's sampled outline; None when degenerate."""
+    """Curvature variation per cubic segment: the sum of the terms over the path's sampled outline
+    divided by its number of segments (subpaths too short to have a curvature are left out of
+    both). None when no subpath has one."""
     origin, size = canvas_scale(scene)
-    terms = [curvature_variation_terms(v, c) for v, c in _subpath_polylines(path, origin, size)]
-    terms = [t for t in terms if len(t)]
-    if not terms:
-        return None
-    return float(np.concatenate(terms).mean())
+    total, segments = 0.0, 0
+    for verts, closed, n in _subpath_polylines(path, origin, size):
+        terms = curvature_variation_terms(verts, closed)
+        if len(terms):
+            total += float(terms.sum())
+            segments += n
+    return total / segments if segments else None
 
 
 def smoothness(scene: Scene) -> float | None:
-    """Smooth = 1 / (1 + mean over paths of their mean curvature variation), in (0, 1].
+    """Smooth = 1 / (1 + mean over paths of their curvature variation per segment), in (0, 1].
 
     None when no path has an outline long enough to have a curvature (fewer than 3 distinct
     samples).

@@ -108,34 +108,34 @@ def test_sim_s_empty_scene_is_an_input_error() -> None:
 
 def test_circle_is_smooth_and_invariant() -> None:
     base = smoothness(scene_of([closed_path(circle_points())]))
-    assert base is not None and 0.999 < base <= 1.0
+    assert base is not None and 0.99 < base <= 1.0  # four cubics: curvature varies slightly
     finer = smoothness(scene_of([closed_path(circle_points(n=8))]))
-    assert finer is not None and finer > 0.99998 > base  # a closer circle approximation
+    assert finer is not None and finer > 0.9995 > base  # a closer circle approximation
     # Scale, rotation and translation do not change it.
     small = smoothness(scene_of([closed_path(circle_points(r=0.01, c=(0.2, 0.7), phase=0.7))]))
-    assert small == pytest.approx(base, abs=1e-6)  # float32 control points
+    assert small == pytest.approx(base, abs=1e-5)  # float32 control points
 
 
 def test_polygons_match_the_closed_form() -> None:
-    """A corner of angle φ between straight runs adds 2|φ|; 16 terms per segment."""
+    """A corner of angle φ between straight runs adds 2|φ|; divided by the segment count."""
     square = [(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)]
     for handles in ("thirds", "collapsed"):
         s = smoothness(scene_of([closed_path(polygon_points(square, handles))]))
-        assert s == pytest.approx(1 / (1 + 4 * math.pi / 64), abs=1e-9), handles
+        assert s == pytest.approx(1 / (1 + 4 * math.pi / 4), abs=1e-9), handles
     hexagon = [(0.5 + 0.4 * math.cos(a), 0.5 + 0.4 * math.sin(a)) for a in np.arange(6) * math.pi / 3]
     s6 = smoothness(scene_of([closed_path(polygon_points(hexagon))]))
-    assert s6 == pytest.approx(1 / (1 + 6 * 2 * (math.pi / 3) / 96), abs=1e-6)
+    assert s6 == pytest.approx(1 / (1 + 6 * 2 * (math.pi / 3) / 6), abs=1e-6)
     both = smoothness(scene_of([closed_path(polygon_points(square)), closed_path(circle_points())]))
     v_circle = 1 / smoothness(scene_of([closed_path(circle_points())])) - 1
-    assert both == pytest.approx(1 / (1 + (math.pi / 16 + v_circle) / 2), abs=1e-9)
+    assert both == pytest.approx(1 / (1 + (math.pi + v_circle) / 2), abs=1e-9)
 
 
 def test_open_polyline_with_one_corner() -> None:
     pts = torch.tensor([[0.1, 0.1], [0.3, 0.1], [0.5, 0.1], [0.7, 0.1], [0.7, 0.3], [0.7, 0.5], [0.7, 0.7]])
     path = Path(points=pts, segments=[2], closed=[False], fill=None)
     sc = scene_of([path])
-    # 33 samples, 32 edges, 31 interior vertices, 30 terms; the right angle adds π.
-    assert path_curvature_variation(path, sc) == pytest.approx(math.pi / 30, abs=1e-9)
+    # 33 samples along 2 segments; the right angle adds π, the straight runs nothing.
+    assert path_curvature_variation(path, sc) == pytest.approx(math.pi / 2, abs=1e-9)
     straight = Path(points=torch.tensor([[0.1, 0.1], [0.2, 0.1], [0.3, 0.1], [0.4, 0.1]]), segments=[1],
                     closed=[False], fill=None)
     assert smoothness(scene_of([straight])) == 1.0
@@ -148,7 +148,7 @@ def test_noise_lowers_smoothness() -> None:
     for sigma in (0.003, 0.01, 0.03):
         values.append(smoothness(scene_of([closed_path(clean + rng.normal(0, sigma, clean.shape))])))
     assert all(a > b for a, b in zip(values, values[1:], strict=False)), values
-    assert values[-1] < 0.95
+    assert values[-1] < 0.6
 
 
 def test_curvature_terms_of_a_sampled_circle_vanish() -> None:
@@ -161,7 +161,7 @@ def test_degenerate_paths_are_skipped() -> None:
     dot = Path(points=torch.full((3, 2), 0.5), segments=[1], closed=[True], fill=torch.ones(4))
     assert smoothness(scene_of([dot])) is None
     sq = closed_path(polygon_points([(0.1, 0.1), (0.9, 0.1), (0.9, 0.9), (0.1, 0.9)]))
-    assert smoothness(scene_of([dot, sq])) == pytest.approx(1 / (1 + math.pi / 16), abs=1e-9)
+    assert smoothness(scene_of([dot, sq])) == pytest.approx(1 / (1 + math.pi), abs=1e-9)
 
 
 def test_real_clipart_noise_lowers_smoothness(shared_data) -> None:
