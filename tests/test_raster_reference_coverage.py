@@ -54,7 +54,8 @@ def exact_coverage(poly: np.ndarray, w: int, h: int) -> np.ndarray:
 
 
 def test_square_on_half_pixel_offsets():
-    sc = scene([fill_path(poly_points([[2.5, 2.5], [10.5, 2.5], [10.5, 8.5], [2.5, 8.5]]), [1, 0, 0, 1])], 16, 16)
+    sq = poly_points([[2.5, 2.5], [10.5, 2.5], [10.5, 8.5], [2.5, 8.5]])
+    sc = scene([fill_path(sq, [1, 0, 0, 1])], 16, 16)
     a = alpha(sc, 16)
     expect = np.zeros((16, 16))
     expect[3:8, 3:10] = 1
@@ -193,7 +194,7 @@ def _brute_force(sc, w, h):
         ln = t["lines"][item_of_line == k]
         if items[k, 0] == 2:
             cov = np.zeros((h, w))
-            for l, fl in zip(ln, t["line_flags"][item_of_line == k]):
+            for l, fl in zip(ln, t["line_flags"][item_of_line == k], strict=True):
                 cov = np.maximum(cov, stroke_cov(*l, px + 0.5, py + 0.5, wid[k] / 2, fl, items[k, 2]))
         else:
             acc = np.zeros((h, w))
