@@ -127,7 +127,7 @@ def run_alignment(exemplar: Scene, target: np.ndarray, *, features: str = "weigh
                   dino_model: str | os.PathLike[str] | None = None,
                   options: dict[str, Any] | None = None) -> tuple[Scene, Any]:
     """``svgshade.align.align`` with the CLI's options; returns (Scene, AlignReport)."""
-    from .align import align
+    from .align.align import align
 
     kwargs: dict[str, Any] = dict(options or {})
     kwargs["features"] = features
