@@ -113,28 +113,29 @@ float fill_rule_cov(float acc, bool evenodd) {
     return a <= 1.0 ? a : 2.0 - a;
 }
 
-// Stroke coverage of one line at pixel centre c; flags bit0/bit1 mark cap ends (else joins).
+// Stroke coverage of one line at pixel centre c; flags bit0/bit1 mark capped ends (else joins).
+// Distance terms are the exact 1-D overlap clamp(min(h + 0.5 - dist, 2h), 0, 1); butt and square
+// caps multiply the whole line by a ramp in the signed distance past that end (continuous).
 float stroke_line_cov(vec4 ln, int flags, int cap, float h, vec2 c) {
     vec2 p0 = ln.xy, p1 = ln.zw, d = p1 - p0;
-    float len2 = dot(d, d);
-    if (len2 < 1e-12) {
-        bool capped = (flags & 3) != 0;
-        if (capped && cap == CAP_BUTT) return 0.0;
-        return clamp(h + 0.5 - length(c - p0), 0.0, 1.0);
+    float len = length(d);
+    bool start_cap = (flags & 1) != 0, end_cap = (flags & 2) != 0;
+    if (len < 1e-6) {
+        if ((start_cap || end_cap) && cap == CAP_BUTT) return 0.0;
+        return clamp(min(h + 0.5 - length(c - p0), 2.0 * h), 0.0, 1.0);
     }
-    float len = sqrt(len2);
-    vec2 w = c - p0;
-    float t = dot(w, d) / len2;
-    float q = abs(d.x * w.y - d.y * w.x) / len;
-    float side = clamp(h + 0.5 - q, 0.0, 1.0);
-    if (t >= 0.0 && t <= 1.0) return side;
-    bool at_end = t > 1.0;
-    bool capped = at_end ? (flags & 2) != 0 : (flags & 1) != 0;
-    vec2 e = at_end ? p1 : p0;
-    if (!capped || cap == CAP_ROUND) return clamp(h + 0.5 - length(c - e), 0.0, 1.0);
-    float a = at_end ? (t - 1.0) * len : -t * len;
-    if (cap == CAP_BUTT) return side * clamp(0.5 - a, 0.0, 1.0);
-    return side * clamp(h + 0.5 - a, 0.0, 1.0);
+    vec2 u = d / len, w = c - p0;
+    float along = dot(w, u);
+    float t = along / len;
+    float q = abs(u.x * w.y - u.y * w.x);
+    bool flat_cap = cap != CAP_ROUND;
+    float ext = cap == CAP_SQUARE ? h : 0.0;
+    bool use_end = (t < 0.0 && !(start_cap && flat_cap)) || (t > 1.0 && !(end_cap && flat_cap));
+    float dist = use_end ? length(c - (t > 1.0 ? p1 : p0)) : q;
+    float cov = clamp(min(h + 0.5 - dist, 2.0 * h), 0.0, 1.0);
+    if (end_cap && flat_cap) cov *= clamp(ext + 0.5 - (along - len), 0.0, 1.0);
+    if (start_cap && flat_cap) cov *= clamp(ext + 0.5 + along, 0.0, 1.0);
+    return cov;
 }
 
 // ---------------------------------------------------------------------------------- paints
@@ -160,6 +161,7 @@ vec4 paint_color(int g, vec2 p) {
         vec2 cc = vec2(paints[b + 10], paints[b + 11]);
         float r = paints[b + 12];
         vec2 f = vec2(paints[b + 13], paints[b + 14]);
+
         // Point on the circle centred f + t (c - f) with radius t r: smallest t >= 0 solving
         // |q - f - t (c - f)| = t r, written in the cancellation-free form.
         vec2 d = cc - f, w = q - f;
@@ -167,6 +169,7 @@ vec4 paint_color(int g, vec2 p) {
         float disc = max(B * B - A * C, 0.0);
         float den = B + sqrt(disc);
         t = abs(den) > 1e-12 ? C / den : 0.0;
+        if (r <= 0.0) t = 1.0;  // degenerate circle: the last stop
     }
     if (spread < 0.5) {
         t = clamp(t, 0.0, 1.0);

@@ -1,15 +1,34 @@
 // Stage 3: coverage and composite (docs/architecture.md, "Stage 3").
-// One workgroup per 16x16 tile and one invocation per pixel ROW of the tile: each invocation
-// keeps its 16 pixels in registers, so a reference line costs only the pixels it crosses in
-// that row (a sparse scanline accumulation: partial pixels get the exact contrib, the pixels
-// right of the line get its full dy through a prefix sum), not 256 evaluations. On llvmpipe this
-// is what makes the fine pass cheap: SIMD lanes are rows, and a lane skips rows a line misses.
-//   MODE 0: premultiplied RGBA image [H, W, 4]; MODE 1: ids [H, W] (topmost item with cov > 0.5).
+//
+// One workgroup per 16x16 tile, one invocation per pixel ROW of the tile; an invocation keeps
+// its 16 pixels in registers. Why rows: llvmpipe runs 8 invocations per SIMD instruction and
+// executes both sides of every branch under a mask (only loops end early, when no lane is left),
+// so the cost is the instructions executed per 8 lanes. With a lane per row, a reference line
+// costs 2 SIMD passes per tile instead of 32 with a lane per pixel. The same layout is fine on
+// real GPUs (16 invocations per workgroup, many workgroups).
+//
+// Items come from a per-tile list (tile_item_start / tile_items, built from item_bbox in draw
+// order), so a tile only loops over the items whose bbox covers it: the cost grows with
+// path-tiles and references, not paths x pixels.
+//
+// Switches (gl.py compiles the variants it needs): MODE 0 premultiplied RGBA image [H, W, 4],
+// MODE 1 ids [H, W] (topmost item with cov > 0.5); HAS_STROKES, HAS_PAINTS leave out the
+// stroke and gradient code (which would run, masked, for every item) when the scene has none.
 #ifndef MODE
 #define MODE 0
 #endif
+#ifndef HAS_STROKES
+#define HAS_STROKES 1
+#endif
+#ifndef HAS_PAINTS
+#define HAS_PAINTS 1
+#endif
+#if HAS_PAINTS
 #define PAINTS_BINDING 10
+#endif
 #include "common.glsl"
+
+#define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
 
 layout(local_size_x = 16) in;
 
@@ -18,8 +37,8 @@ layout(std430, binding = 1) readonly buffer LineFlags { int line_flags[]; };   /
 layout(std430, binding = 2) readonly buffer Items { ivec4 items[]; };          // [I] kind paint cap path
 layout(std430, binding = 3) readonly buffer ItemColor { vec4 item_color[]; };  // [I]
 layout(std430, binding = 4) readonly buffer ItemWidth { float item_width[]; }; // [I]
-layout(std430, binding = 5) readonly buffer ItemBBox { ivec4 item_bbox[]; };   // [I]
-layout(std430, binding = 6) readonly buffer ItemTileOffset { int item_tile_offset[]; };  // [I]
+layout(std430, binding = 5) readonly buffer TileItemStart { int tile_item_start[]; };  // [TX*TY + 1]
+layout(std430, binding = 6) readonly buffer TileItems { ivec2 tile_items[]; }; // [PT] (item, pt)
 layout(std430, binding = 7) readonly buffer TileStart { int tile_start[]; };   // [PT + 1]
 layout(std430, binding = 8) readonly buffer TileRefs { int tile_refs[]; };     // [R]
 layout(std430, binding = 9) readonly buffer Backdrop { float tile_backdrop[]; };  // [PT, 16]
@@ -29,12 +48,12 @@ layout(std430, binding = 11) writeonly buffer Image { vec4 image[]; };         /
 layout(std430, binding = 11) writeonly buffer Ids { int ids[]; };              // [H, W]
 #endif
 
-uniform int n_items;
 uniform int W;
 uniform int H;
 
 void main() {
     int tx = int(gl_WorkGroupID.x), ty = int(gl_WorkGroupID.y);
+    int TX = int(gl_NumWorkGroups.x);
     int row = int(gl_LocalInvocationID.x);
     float X0 = float(tx * TILE);
     int pyi = ty * TILE + row;
@@ -42,106 +61,104 @@ void main() {
     float pyc = py + 0.5;
 #if MODE == 0
     vec4 R[TILE];
-    for (int i = 0; i < TILE; ++i) R[i] = vec4(0.0);
+#define INIT_R(i) R[i] = vec4(0.0);
+    U16(INIT_R)
 #else
     int ID[TILE];
-    for (int i = 0; i < TILE; ++i) ID[i] = -1;
+#define INIT_ID(i) ID[i] = -1;
+    U16(INIT_ID)
 #endif
     float cov[TILE];
-    float cover[TILE];
 
-    for (int it = 0; it < n_items; ++it) {
-        ivec4 bb = item_bbox[it];
-        if (tx < bb.x || tx >= bb.z || ty < bb.y || ty >= bb.w) continue;
-        int pt = item_tile_offset[it] + (ty - bb.y) * (bb.z - bb.x) + (tx - bb.x);
+    int tile = ty * TX + tx;
+    int j1 = tile_item_start[tile + 1];
+    for (int j = tile_item_start[tile]; j < j1; ++j) {
+        ivec2 ip = tile_items[j];
+        int it = ip.x, pt = ip.y;
         int s = tile_start[pt], e = tile_start[pt + 1];
         ivec4 item = items[it];
-        if (item.x == KIND_STROKE) {
-            if (s == e) continue;
-            float h = 0.5 * item_width[it];
-            float ext = (h + 0.5) * 1.41422 + 0.01;  // farthest reach of a square cap corner
-            for (int i = 0; i < TILE; ++i) cov[i] = 0.0;
-            for (int k = s; k < e; ++k) {
-                int l = tile_refs[k];
-                vec4 ln = lines[l];
-                // x extent of the line within the band of centres this row can reach
-                float ylo = pyc - ext, yhi = pyc + ext;
-                float dy = ln.w - ln.y;
-                float ta = 0.0, tb = 1.0;
-                if (abs(dy) > 1e-12) {
-                    float t0 = (ylo - ln.y) / dy, t1 = (yhi - ln.y) / dy;
-                    ta = max(min(t0, t1), 0.0);
-                    tb = min(max(t0, t1), 1.0);
-                    if (ta > tb) continue;
-                } else if (ln.y < ylo || ln.y > yhi) {
-                    continue;
-                }
-                float xa = ln.x + ta * (ln.z - ln.x), xb = ln.x + tb * (ln.z - ln.x);
-                float lo = min(xa, xb) - ext - X0 - 0.5, hi = max(xa, xb) + ext - X0 - 0.5;
-                int i0 = int(clamp(ceil(lo), 0.0, float(TILE)));
-                int i1 = int(clamp(floor(hi), -1.0, float(TILE - 1)));
-                int fl = line_flags[l];
-                for (int i = i0; i <= i1; ++i) {
-                    float c = stroke_line_cov(ln, fl, item.z, h, vec2(X0 + float(i) + 0.5, pyc));
-                    cov[i] = max(cov[i], c);
-                }
-            }
-        } else {
-            float bd = tile_backdrop[pt * TILE + row];
-            if (s == e && bd == 0.0) continue;
-            for (int i = 0; i < TILE; ++i) {
-                cov[i] = bd;
-                cover[i] = 0.0;
-            }
-            for (int k = s; k < e; ++k) {
-                vec4 ln = lines[tile_refs[k]];
-                float ya, yb, xa, xb;
-                if (!fill_piece(ln, py, ya, yb, xa, xb)) continue;
+        bool stroke = item.x == KIND_STROKE;
+        // Fills: backdrop plus every reference's contribution. Full pixels right of a line get
+        // its whole dy, partial ones the exact contrib; unrolled so cov[] stays in registers.
+        float bd = stroke ? 0.0 : tile_backdrop[pt * TILE + row];
+#define INIT_COV(i) cov[i] = bd;
+        U16(INIT_COV)
+        int fe = stroke ? s : e;
+        for (int k = s; k < fe; ++k) {
+            vec4 ln = lines[tile_refs[k]];
+            float ya, yb, xa, xb;
+            // (an if, not a continue: llvmpipe skips a branch no lane takes, not a continue's rest)
+            if (fill_piece(ln, py, ya, yb, xa, xb)) {
                 float D = yb - ya;
-                float xl = min(xa, xb) - X0, xr = max(xa, xb) - X0;
-                int ilo = int(clamp(floor(xl), 0.0, float(TILE)));
-                int ifull = int(clamp(ceil(xr), 0.0, float(TILE)));
-                for (int i = ilo; i < ifull; ++i) {
-                    float px = X0 + float(i);
-                    cov[i] += D * mean_f(xa - px, xb - px);
-                }
-                if (ifull < TILE) cover[ifull] += D;
-            }
-            bool evenodd = item.x == KIND_EVENODD;
-            float run = 0.0;
-            for (int i = 0; i < TILE; ++i) {
-                run += cover[i];
-                cov[i] = fill_rule_cov(cov[i] + run, evenodd);
+                float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0);
+#define FILL_PX(i) { float fi = float(i); if (fi >= ilo) { \
+                    cov[i] += fi >= ifull ? D : D * mean_f(xa - X0 - fi, xb - X0 - fi); } }
+                U16(FILL_PX)
             }
         }
+        if (!stroke) {
+            bool evenodd = item.x == KIND_EVENODD;
+#define RULE(i) cov[i] = fill_rule_cov(cov[i], evenodd);
+            U16(RULE)
+        }
+#if HAS_STROKES
+        // Strokes: max over reference lines of the line's coverage, at the pixels within reach.
+        float h = 0.5 * item_width[it];
+        float ext = (h + 0.5) * 1.41422 + 0.01;  // farthest reach of a square cap corner
+        int se = stroke ? e : s;
+        for (int k = s; k < se; ++k) {
+            int l = tile_refs[k];
+            vec4 ln = lines[l];
+            int fl = line_flags[l];
+            // x extent of the line within the band of centres this row can reach
+            float dy = ln.w - ln.y;
+            float ta = 0.0, tb = 1.0;
+            if (abs(dy) > 1e-12) {
+                float t0 = (pyc - ext - ln.y) / dy, t1 = (pyc + ext - ln.y) / dy;
+                ta = max(min(t0, t1), 0.0);
+                tb = min(max(t0, t1), 1.0);
+            } else if (abs(ln.y - pyc) > ext) {
+                ta = 1.0;
+                tb = 0.0;
+            }
+            float xa = ln.x + ta * (ln.z - ln.x), xb = ln.x + tb * (ln.z - ln.x);
+            float lo = min(xa, xb) - ext - X0 - 0.5, hi = max(xa, xb) + ext - X0 - 0.5;
+            if (ta <= tb && hi >= 0.0 && lo <= 15.0) {
+#define STROKE_PX(i) { float fi = float(i); if (fi >= lo && fi <= hi) { \
+                    cov[i] = max(cov[i], stroke_line_cov(ln, fl, item.z, h, vec2(X0 + fi + 0.5, pyc))); } }
+                U16(STROKE_PX)
+            }
+        }
+#endif
 #if MODE == 0
         vec4 col = item_color[it];
-        for (int i = 0; i < TILE; ++i) {
-            float cv = cov[i];
-            if (cv <= 0.0) continue;
-            vec4 cc = col;
-            if (item.y >= 0) {
-                cc = paint_color(item.y, vec2(X0 + float(i) + 0.5, pyc));
-                cc.a *= col.a;
-            }
-            float a = cc.a * cv;
-            R[i] = a * vec4(cc.rgb, 1.0) + (1.0 - a) * R[i];
+#if HAS_PAINTS
+        if (item.y >= 0) {
+#define PAINT_PX(i) if (cov[i] > 0.0) { \
+                vec4 cc = paint_color(item.y, vec2(X0 + float(i) + 0.5, pyc)); \
+                float a = cc.a * col.a * cov[i]; \
+                R[i] = a * vec4(cc.rgb, 1.0) + (1.0 - a) * R[i]; }
+            U16(PAINT_PX)
+        } else
+#endif
+        {
+            vec4 cp = vec4(col.rgb, 1.0);
+#define COMP_PX(i) { float a = col.a * cov[i]; R[i] = a * cp + (1.0 - a) * R[i]; }
+            U16(COMP_PX)
         }
 #else
-        for (int i = 0; i < TILE; ++i) {
-            if (cov[i] > 0.5) ID[i] = it;
-        }
+#define ID_PX(i) if (cov[i] > 0.5) ID[i] = it;
+        U16(ID_PX)
 #endif
     }
 
     if (pyi >= H) return;
     int n = min(TILE, W - tx * TILE);
     int o = pyi * W + tx * TILE;
-    for (int i = 0; i < n; ++i) {
 #if MODE == 0
-        image[o + i] = R[i];
+#define OUT_PX(i) if (i < n) image[o + i] = R[i];
 #else
-        ids[o + i] = ID[i];
+#define OUT_PX(i) if (i < n) ids[o + i] = ID[i];
 #endif
-    }
+    U16(OUT_PX)
 }

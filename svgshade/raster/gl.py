@@ -515,18 +515,48 @@ class GLRasterizer:
                 b[name].bind_to_storage_buffer(k)
             dispatch(program("backdrop"), groups_1d(I * fr.ty, self.LOCAL), uni)
 
+    @staticmethod
+    def _tile_items(fr: GLFrame) -> tuple[np.ndarray, np.ndarray]:
+        """Per canvas tile, the (item, path-tile) pairs whose bbox covers it, in draw order.
+
+        Built on the CPU from item_bbox (PT entries, vectorized numpy): the fine pass then loops
+        only over the items of its tile instead of every item.
+        """
+        bbox, off = fr.host["item_bbox"], fr.host["item_tile_offset"]
+        PT, ntiles = fr.n_path_tiles, fr.tx * fr.ty
+        w = (bbox[:, 2] - bbox[:, 0]).astype(np.int64)
+        n = w * (bbox[:, 3] - bbox[:, 1])
+        item_of = np.repeat(np.arange(bbox.shape[0], dtype=np.int64), n)
+        local = np.arange(PT, dtype=np.int64) - off[item_of]
+        wi = np.maximum(w[item_of], 1)
+        tile = (bbox[item_of, 1] + local // wi) * fr.tx + bbox[item_of, 0] + local % wi
+        key = tile.astype(np.uint16) if ntiles <= 65536 else tile
+        order = np.argsort(key, kind="stable")  # stable: draw order within a tile
+        pairs = np.empty((PT, 2), np.int32)
+        pairs[:, 0] = item_of[order]
+        pairs[:, 1] = order
+        start = np.zeros(ntiles + 1, np.int32)
+        np.cumsum(np.bincount(tile, minlength=ntiles), out=start[1:])
+        return start, pairs
+
     def _fine_gpu(self, fr: GLFrame, mode: int) -> np.ndarray:
         b, pool = fr.buffers, fr.pool
         W, H = fr.width, fr.height
+        start, pairs = self._tile_items(fr)
+        pool.put("tile_item_start", start)
+        pool.put("tile_items", pairs)
         out = "image" if mode == 0 else "ids"
         pool.get(out, (16 if mode == 0 else 4) * W * H)
-        names = ("lines", "line_flags", "items", "item_color", "item_width", "item_bbox",
-                 "item_tile_offset", "tile_start", "tile_refs", "tile_backdrop", "paints", out)
+        names = ("lines", "line_flags", "items", "item_color", "item_width", "tile_item_start",
+                 "tile_items", "tile_start", "tile_refs", "tile_backdrop", "paints", out)
         for k, name in enumerate(names):
             b[name].bind_to_storage_buffer(k)
         fr.mode = mode
-        dispatch(program("fine", {"MODE": mode}), (fr.tx, fr.ty, 1),
-                 {"n_items": fr.n_items, "W": W, "H": H})
+        kinds = fr.host["items"][:, 0] if fr.n_items else np.zeros(0, np.int32)
+        paint = fr.host["items"][:, 1] if fr.n_items else np.zeros(0, np.int32)
+        defines = {"MODE": mode, "HAS_STROKES": int(bool((kinds == 2).any())),
+                   "HAS_PAINTS": int(bool((paint >= 0).any()) and fr.n_paints > 0)}
+        dispatch(program("fine", defines), (fr.tx, fr.ty, 1), {"W": W, "H": H})
         if mode == 0:
             return read(b["image"], np.float32, (H, W, 4))
         return read(b["ids"], np.int32, (H, W))
@@ -536,6 +566,7 @@ class GLRasterizer:
     def _put_items(fr: GLFrame, items: Any, item_color: Any, item_width: Any, paints: Any) -> None:
         items = _i32(items).reshape(-1, 4)
         fr.n_items = items.shape[0]
+        fr.host["items"] = items
         fr.pool.put("items", items)
         fr.pool.put("item_color", _f32(item_color).reshape(-1, 4))
         fr.pool.put("item_width", _f32(item_width).reshape(-1))
