@@ -1,0 +1,286 @@
+#!/usr/bin/env python
+"""The paper's Table 1 on ../shared/data/pairs.tsv: svgshade against its ablations and baselines.
+
+For each exemplar -> target pair the target SVG is rendered (resvg, 512 px over white) and degraded
+exactly as in ``tools/eval_alignment.py`` (blur, colour jitter, noise, JPEG q70); that image is
+the "customized image" every method gets. Methods:
+
+* ``svgshade``: weight-free alignment + optimization (the defaults);
+* ``no-align``: the exemplar itself as the initialization, then optimization;
+* ``color`` / ``shape``: alignment matching on colour-only / shape-only descriptors, then optimization;
+* ``no-procrustes``: svgshade with λ = 0;
+* ``tracing``: every image component traced, nothing reused, no optimization (Potrace-like);
+* ``vtracer``: the vtracer package (PyPI) on the same image, the external tracing peer;
+* ``gt``: the ground-truth target SVG itself, scored the same way (the ceiling).
+
+Columns: Sim_s, Smooth, Sim_cus (``svgshade.metrics``, against the degraded image), paths, reuse
+recall (listed counterparts in pairs_matches.tsv whose reused path ends with IoU >= 0.5 against the
+target shape, at 224²), seconds per pair. Markdown and CSV out, one contact sheet per pair.
+
+    python tools/eval.py [--data DIR] [--out DIR] [--limit N] [--pairs REGEX] [--iterations 200]
+        [--methods svgshade,no-align,...] [--backend reference|shader]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib.util
+import io
+import json
+import re
+import sys
+import time
+import warnings
+from collections import defaultdict
+from pathlib import Path as FsPath
+from typing import Any
+
+import numpy as np
+import torch
+
+REPO = FsPath(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import svgshade  # noqa: E402
+from svgshade.align.geometry import path_mask, pixel_affine  # noqa: E402
+from svgshade.metrics import compute_metrics  # noqa: E402
+from svgshade.optimize.optimizer import atomic_write_bytes, contact_sheet  # noqa: E402
+from svgshade.pipeline import customize, render_rgb  # noqa: E402
+
+METHODS = ("svgshade", "no-align", "color", "shape", "tracing", "vtracer", "no-procrustes", "gt")
+
+
+def _eval_alignment():  # noqa: ANN202 - a module
+    spec = importlib.util.spec_from_file_location("eval_alignment", REPO / "tools" / "eval_alignment.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    return mod
+
+
+def vtracer_scene(rgb: np.ndarray) -> svgshade.Scene:
+    """vtracer's colour tracing of the image, loaded back as a Scene in the image's pixel units."""
+    import vtracer
+    from PIL import Image
+
+    buf = io.BytesIO()
+    Image.fromarray(rgb).save(buf, format="PNG")
+    svg = vtracer.convert_raw_image_to_svg(buf.getvalue(), img_format="png", colormode="color",
+                                           hierarchical="stacked", mode="spline")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return svgshade.load_svg(svg.encode())
+
+
+def rescale_to(scene: svgshade.Scene, like: svgshade.Scene) -> svgshade.Scene:
+    """Map ``scene``'s viewBox onto ``like``'s (so Sim_s compares the same unit canvas)."""
+    out = scene.clone()
+    x0, y0, w0, h0 = scene.canvas.view_box
+    x1, y1, w1, h1 = like.canvas.view_box
+    s = torch.tensor([w1 / w0, h1 / h0])
+    for p in out.paths:
+        p.points = (p.points - torch.tensor([x0, y0])) * s.to(p.points) + torch.tensor([x1, y1]).to(p.points)
+        if p.stroke is not None:
+            p.stroke.width = p.stroke.width * float(s.mean())
+    out.canvas = like.canvas
+    return out
+
+
+def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgshade.Scene,
+                 counterpart: dict[int, int], identity: bool, size: int = 224) -> tuple[int, int]:
+    """(counterparts recovered with IoU >= 0.5, counterparts listed)."""
+    reused: dict[int, int] = {}
+    if identity:
+        reused = {i: i for i in range(len(scene.paths))}
+    else:
+        ids = {p.id: i for i, p in enumerate(exemplar.paths) if p.id}
+        for k, p in enumerate(scene.paths):
+            src = p.attrs.get("data-source", "")
+            if src.startswith("exemplar:"):
+                key = src[len("exemplar:"):]
+                if key in ids:
+                    reused[ids[key]] = k
+                elif key.isdigit():
+                    reused[int(key)] = k
+    a_out = pixel_affine(scene, size, size)
+    a_tg = pixel_affine(target, size, size)
+    tp = 0
+    for e, k in reused.items():
+        if e in counterpart:
+            m = path_mask(scene.paths[k], size, size, a_out)
+            t = path_mask(target.paths[counterpart[e]], size, size, a_tg)
+            u = float((m | t).sum())
+            tp += u > 0 and float((m & t).sum()) / u >= 0.5
+    return int(tp), len(counterpart)
+
+
+def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict, methods: list[str],
+                  args: argparse.Namespace, seed: int, sheets: FsPath) -> list[dict[str, Any]]:
+    ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exemplar = svgshade.load_svg(ex_fn)
+        target = svgshade.load_svg(tg_fn)
+    ex_shapes, ex_w = mp.shapes(str(ex_fn))
+    tg_shapes, tg_w = mp.shapes(str(tg_fn))
+    ex_map, tg_map = ea.shape_to_path(ex_shapes, ex_w, exemplar), ea.shape_to_path(tg_shapes, tg_w, target)
+    counterpart = {ex_map[e]: tg_map[t] for e, t in gt.get((row["exemplar_file"], row["target_file"]), [])
+                   if e in ex_map and t in tg_map}
+    image = ea.degrade(ea.render_target(tg_fn), seed)  # uint8 RGB
+    target_img = image.astype(np.float32) / 255.0
+    common = dict(iterations=args.iterations, size=args.size, backend=args.backend, progress=False,
+                  metrics=False, checkpoint_every=0)
+    aligned: dict[str, svgshade.Scene] = {}
+    align_seconds: dict[str, float] = {}
+    out: list[dict[str, Any]] = []
+    panels = [("exemplar", render_rgb(exemplar, args.size, backend=args.backend)),
+              ("target", target_img)]
+    for method in methods:
+        t0 = time.perf_counter()
+        identity = False
+        if method == "gt":
+            scene = target
+        elif method == "vtracer":
+            scene = rescale_to(vtracer_scene(image), target)
+        elif method == "tracing":
+            no_match = {"threshold": 1.01, "backend": args.backend}
+            scene = customize(exemplar, target_img, align_options=no_match,
+                              **{**common, "iterations": 0}).scene
+        elif method == "no-align":
+            identity = True
+            scene = customize(exemplar, target_img, initial=exemplar, **common).scene
+        else:
+            feats = {"color": "color", "shape": "shape"}.get(method, "weightfree")
+            opt = {"lambda_start": 0.0, "lambda_end": 0.0} if method == "no-procrustes" else None
+            init = aligned.get(feats)
+            if init is None:
+                from svgshade.pipeline import run_alignment
+
+                ta = time.perf_counter()
+                init, _ = run_alignment(exemplar, target_img, features=feats,
+                                        options={"backend": args.backend})
+                aligned[feats] = init
+                align_seconds[feats] = time.perf_counter() - ta
+            scene = customize(exemplar, target_img, initial=init, optimize_options=opt, **common).scene
+            # customize(initial=...) copies the attrs, so data-source provenance is kept.
+        seconds = time.perf_counter() - t0
+        if method == "no-procrustes" and "weightfree" in align_seconds:
+            seconds += align_seconds["weightfree"]  # it reuses svgshade's alignment
+        m = compute_metrics(exemplar, scene, target_img, backend=args.backend)
+        tp, n_gt = (0, len(counterpart)) if method in ("tracing", "vtracer") else \
+            reuse_recall(scene, exemplar, target, counterpart, identity)
+        if method == "gt":
+            tp = n_gt
+        out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
+                        method=method, sim_s=m["sim_s"], smooth=m["smoothness"], sim_cus=m["sim_cus"],
+                        paths=len(scene.paths), target_paths=len(target.paths), reuse_tp=tp, reuse_n=n_gt,
+                        seconds=seconds))
+        panels.append((method, render_rgb(scene, args.size, backend=args.backend)))
+    name = re.sub(r"[^A-Za-z0-9._-]+", "_", f'{row["exemplar_file"]}__{row["target_file"]}')
+    contact_sheet(panels, sheets / f"{name}.png", cell=160)
+    return out
+
+
+def summarize(rows: list[dict[str, Any]], methods: list[str]) -> list[dict[str, Any]]:
+    by = defaultdict(list)
+    for r in rows:
+        by[r["method"]].append(r)
+    table = []
+    for meth in methods:
+        rs = by.get(meth, [])
+        if not rs:
+            continue
+        n_gt = sum(r["reuse_n"] for r in rs)
+        table.append(dict(
+            method=meth, pairs=len(rs),
+            sim_s=float(np.mean([r["sim_s"] for r in rs])),
+            smooth=float(np.mean([r["smooth"] for r in rs])),
+            sim_cus=float(np.mean([r["sim_cus"] for r in rs])),
+            paths=float(np.mean([r["paths"] for r in rs])),
+            paths_ratio=float(np.mean([r["paths"] / max(r["target_paths"], 1) for r in rs])),
+            reuse_recall=(sum(r["reuse_tp"] for r in rs) / n_gt) if n_gt else float("nan"),
+            seconds=float(np.mean([r["seconds"] for r in rs])),
+        ))
+    return table
+
+
+def markdown(table: list[dict[str, Any]], title: str) -> str:
+    lines = [f"**{title}**", "",
+             "| method | pairs | Sim_s | Smooth | Sim_cus | paths (÷ GT) | reuse recall | s/pair |",
+             "|---|---|---|---|---|---|---|---|"]
+    for t in table:
+        rec = "—" if t["method"] == "gt" or np.isnan(t["reuse_recall"]) else f"{t['reuse_recall']:.3f}"
+        lines.append(f"| {t['method']} | {t['pairs']} | {t['sim_s']:.4f} | {t['smooth']:.4f} | "
+                     f"{t['sim_cus']:.4f} | {t['paths']:.1f} ({t['paths_ratio']:.2f}) | {rec} | "
+                     f"{t['seconds']:.1f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=FsPath, default=REPO.parent / "shared" / "data")
+    ap.add_argument("--out", type=FsPath, default=FsPath("eval_out"))
+    ap.add_argument("--limit", type=int, default=0)
+    ap.add_argument("--pairs", default="", help="regex on 'exemplar -> target' to select pairs")
+    ap.add_argument("--methods", default=",".join(METHODS))
+    ap.add_argument("--iterations", type=int, default=200)
+    ap.add_argument("--size", type=int, default=224)
+    ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
+    args = ap.parse_args(argv)
+    if not (args.data / "pairs.tsv").is_file():
+        print(f"eval: no pairs.tsv in {args.data}", file=sys.stderr)
+        return 2
+    methods = [m for m in args.methods.split(",") if m]
+    bad = set(methods) - set(METHODS)
+    if bad:
+        print(f"eval: unknown methods {sorted(bad)}; choose from {', '.join(METHODS)}", file=sys.stderr)
+        return 2
+    torch.set_num_threads(1)
+    ea = _eval_alignment()
+    mp = ea.load_match_paths(args.data)
+    with open(args.data / "pairs.tsv", newline="") as f:
+        rows = list(csv.DictReader(f, delimiter="\t"))
+    if args.pairs:
+        rows = [r for r in rows if re.search(args.pairs, f'{r["exemplar_file"]} -> {r["target_file"]}')]
+    if args.limit:
+        rows = rows[: args.limit]
+    gt: dict = defaultdict(list)
+    with open(args.data / "pairs_matches.tsv", newline="") as f:
+        for r in csv.DictReader(f, delimiter="\t"):
+            key = (r["exemplar_file"], r["target_file"])
+            gt[key].append((int(r["exemplar_shape"]), int(r["target_shape"])))
+    args.out.mkdir(parents=True, exist_ok=True)
+    sheets = args.out / "sheets"
+    sheets.mkdir(exist_ok=True)
+    from tqdm import tqdm
+
+    results: list[dict[str, Any]] = []
+    for i, row in enumerate(tqdm(rows, desc="pairs", file=sys.stderr)):
+        try:
+            results += evaluate_pair(row, args.data, ea, mp, gt, methods, args, i, sheets)
+        except svgshade.SvgshadeError as exc:
+            print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
+        # Partial results survive an interrupted run.
+        atomic_write_bytes(args.out / "per_pair.json", json.dumps(results, indent=1).encode())
+    table = summarize(results, methods)
+    title = (f"{len(rows)} pairs of pairs.tsv, degraded targets, {args.iterations} iterations at "
+             f"{args.size}², backend {args.backend}")
+    md = markdown(table, title)
+    print(md)
+    atomic_write_bytes(args.out / "table.md", md.encode())
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(table[0]) if table else ["method"])
+    w.writeheader()
+    w.writerows(table)
+    atomic_write_bytes(args.out / "table.csv", buf.getvalue().encode())
+    buf = io.StringIO()
+    if results:
+        w = csv.DictWriter(buf, fieldnames=list(results[0]))
+        w.writeheader()
+        w.writerows(results)
+    atomic_write_bytes(args.out / "per_pair.csv", buf.getvalue().encode())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
