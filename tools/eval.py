@@ -137,7 +137,8 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
               ("target", target_img)]
     for method in methods:
         t0 = time.perf_counter()
-        identity = False
+        identity = reused_alignment = False
+        feats = ""
         if method == "gt":
             scene = target
         elif method == "vtracer":
@@ -153,6 +154,7 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
             feats = {"color": "color", "shape": "shape"}.get(method, "weightfree")
             opt = {"lambda_start": 0.0, "lambda_end": 0.0} if method == "no-procrustes" else None
             init = aligned.get(feats)
+            reused_alignment = init is not None
             if init is None:
                 from svgshade.pipeline import run_alignment
 
@@ -164,8 +166,8 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
             scene = customize(exemplar, target_img, initial=init, optimize_options=opt, **common).scene
             # customize(initial=...) copies the attrs, so data-source provenance is kept.
         seconds = time.perf_counter() - t0
-        if method == "no-procrustes" and "weightfree" in align_seconds:
-            seconds += align_seconds["weightfree"]  # it reuses svgshade's alignment
+        if reused_alignment:
+            seconds += align_seconds[feats]  # charge the shared alignment to every method using it
         m = compute_metrics(exemplar, scene, target_img, backend=args.backend)
         tp, n_gt = (0, len(counterpart)) if method in ("tracing", "vtracer") else \
             reuse_recall(scene, exemplar, target, counterpart, identity)
