@@ -6,24 +6,11 @@ new ones, in a sound layer order) and an :class:`AlignReport`.
 
 from __future__ import annotations
 
-from typing import Any
+# Imported eagerly: the function ``align`` must win over the submodule of the same name.
+from .align import AlignOptions, align
+from .components import ComponentOptions, find_components
+from .report import AlignReport, Match
+from .trace import trace_mask
 
-_LAZY = {
-    "align": ("svgshade.align.align", "align"),
-    "AlignOptions": ("svgshade.align.align", "AlignOptions"),
-    "AlignReport": ("svgshade.align.report", "AlignReport"),
-    "find_components": ("svgshade.align.components", "find_components"),
-    "trace_mask": ("svgshade.align.trace", "trace_mask"),
-}
-
-
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        import importlib
-
-        mod, attr = _LAZY[name]
-        return getattr(importlib.import_module(mod), attr)
-    raise AttributeError(f"module 'svgshade.align' has no attribute {name!r}")
-
-
-__all__ = ["AlignOptions", "AlignReport", "align", "find_components", "trace_mask"]
+__all__ = ["AlignOptions", "AlignReport", "ComponentOptions", "Match", "align", "find_components",
+           "trace_mask"]

@@ -102,12 +102,45 @@ def fill_polygons(polys: list[np.ndarray], width: int, height: int, rule: str = 
     return wind != 0
 
 
-def path_mask(path: Path, width: int, height: int, m: np.ndarray) -> np.ndarray:
-    """Fill mask of one path at the working resolution (its fill rule; strokes ignored)."""
+def fill_mask(path: Path, width: int, height: int, m: np.ndarray) -> np.ndarray:
+    """Fill mask of one path at the working resolution (its fill rule)."""
     cubics, spans = path_cubics(path, m)
     if len(cubics) == 0:
         return np.zeros((height, width), bool)
     return fill_polygons(flatten(cubics, spans), width, height, path.fill_rule)
+
+
+def stroke_mask(path: Path, width: int, height: int, m: np.ndarray) -> np.ndarray:
+    """Approximate stroke mask: the flattened outline drawn with the stroke's width (round joins)."""
+    import cv2  # noqa: PLC0415
+
+    out = np.zeros((height, width), np.uint8)
+    if path.stroke is None or path.points.shape[0] == 0:
+        return out.astype(bool)
+    k = float(np.sqrt(abs(np.linalg.det(m[:2, :2]))))
+    w = max(1, int(round(float(path.stroke.width) * k)))
+    pts = apply_affine(m, path.points.detach().cpu().numpy())
+    idx, spans = path.cubic_index(close_open=False)
+    idx = idx.numpy()
+    for first, count, is_open in spans:
+        if count == 0:
+            continue
+        c = pts[idx[first:first + count]]
+        poly = flatten(c, [(0, count)], 0.2)[0]
+        poly = np.vstack([poly, c[-1, 3][None]])
+        sh = 4  # fixed-point sub-pixel precision of cv2.polylines
+        cv2.polylines(out, [np.round((poly - 0.5) * (1 << sh)).astype(np.int32)], not is_open, 1, w,
+                      cv2.LINE_8, sh)
+    return out.astype(bool)
+
+
+def path_mask(path: Path, width: int, height: int, m: np.ndarray) -> np.ndarray:
+    """What a path covers at the working resolution: its fill (if any) and its stroke (if any)."""
+    out = fill_mask(path, width, height, m) if (path.fill is not None or path.fill_paint is not None) \
+        else np.zeros((height, width), bool)
+    if path.stroke is not None:
+        out |= stroke_mask(path, width, height, m)
+    return out
 
 
 def outline_points(path: Path, m: np.ndarray, n: int = 256) -> np.ndarray:

@@ -14,7 +14,7 @@ import numpy as np
 
 from ..errors import InputError, RenderError
 from ..scene import Path, Scene
-from .geometry import path_mask, pixel_affine
+from .geometry import fill_mask, pixel_affine, stroke_mask
 
 BACKENDS = ("auto", "shader", "reference", "polygon")
 
@@ -25,7 +25,7 @@ class Segments:
 
     ids: np.ndarray  # [H, W] int64, index of the topmost filled path, -1 none
     image: np.ndarray  # [H, W, 3] float RGB of the exemplar composited on white
-    filled: list[int]  # indices of paths that have a fill (the matchable ones)
+    filled: list[int]  # indices of paths that draw something (fill or stroke): the matchable ones
     backend: str  # backend that actually ran
 
     def mask(self, i: int) -> np.ndarray:
@@ -51,15 +51,17 @@ def _polygon(scene: Scene, width: int, height: int) -> tuple[np.ndarray, np.ndar
     ids = np.full((height, width), -1, np.int64)
     img = np.ones((height, width, 3))
     for i, p in enumerate(scene.paths):
-        if p.fill is None and p.fill_paint is None:
-            continue
-        mk = path_mask(p, width, height, m)
-        c = paint_rgba(p)
-        if c[3] <= 0:
-            continue
-        img[mk] = c[3] * c[:3] + (1 - c[3]) * img[mk]
-        if c[3] > 0.5:
-            ids[mk] = i
+        layers = []
+        if p.fill is not None or p.fill_paint is not None:
+            layers.append((fill_mask(p, width, height, m), paint_rgba(p)))
+        if p.stroke is not None:
+            layers.append((stroke_mask(p, width, height, m), p.stroke.color.detach().cpu().numpy()))
+        for mk, c in layers:
+            if c[3] <= 0:
+                continue
+            img[mk] = c[3] * c[:3] + (1 - c[3]) * img[mk]
+            if c[3] > 0.5:
+                ids[mk] = i
     return ids, img
 
 
@@ -68,12 +70,14 @@ def _to_rgb(out: object) -> np.ndarray:
     arr = np.asarray(arr, dtype=np.float64)
     if arr.ndim == 3 and arr.shape[0] in (3, 4) and arr.shape[-1] not in (3, 4):
         arr = np.moveaxis(arr, 0, -1)
-    if arr.shape[-1] == 4:  # premultiplied RGBA (the rasterizer contract) over white
-        return np.clip(arr[..., :3] + (1.0 - arr[..., 3:4]), 0, 1)
+    if arr.shape[-1] == 4:  # straight RGBA: over white
+        return np.clip(arr[..., :3] * arr[..., 3:4] + (1.0 - arr[..., 3:4]), 0, 1)
     return np.clip(arr[..., :3], 0, 1)
 
 
 def _raster(scene: Scene, width: int, height: int, backend: str) -> tuple[np.ndarray, np.ndarray, str]:
+    import torch  # noqa: PLC0415
+
     import svgshade.raster.render as rr  # noqa: PLC0415 - optional dependency inside the package
 
     order = ("shader", "reference") if backend == "auto" else (backend,)
@@ -81,10 +85,11 @@ def _raster(scene: Scene, width: int, height: int, backend: str) -> tuple[np.nda
     for b in order:
         try:
             ids, _vis = rr.render_ids(scene, width, height, backend=b)
-            img = _to_rgb(rr.render(scene, width, height, backend=b))
+            with torch.no_grad():
+                img = _to_rgb(rr.render(scene, width, height, background=(1.0, 1.0, 1.0), backend=b))
             ids = ids.detach().cpu().numpy() if hasattr(ids, "detach") else np.asarray(ids)
             return ids.astype(np.int64), img, b
-        except (RenderError, RuntimeError, ImportError, ValueError) as exc:
+        except (RenderError, RuntimeError, ImportError, ValueError, IndexError) as exc:
             last = exc
     raise RenderError(f"no render backend could draw the exemplar: {last}")
 
@@ -93,7 +98,8 @@ def exemplar_segments(scene: Scene, width: int, height: int, backend: str = "aut
     """Visible region of every exemplar path at the working resolution."""
     if backend not in BACKENDS:
         raise InputError(f"unknown render backend {backend!r}; choose one of {', '.join(BACKENDS)}")
-    filled = [i for i, p in enumerate(scene.paths) if p.fill is not None or p.fill_paint is not None]
+    filled = [i for i, p in enumerate(scene.paths)
+              if p.fill is not None or p.fill_paint is not None or p.stroke is not None]
     if backend == "polygon" or not scene.paths:
         ids, img = _polygon(scene, width, height)
         used = "polygon"
@@ -105,8 +111,6 @@ def exemplar_segments(scene: Scene, width: int, height: int, backend: str = "aut
                 raise RenderError("svgshade.raster is not available; use backend='polygon'") from None
             ids, img = _polygon(scene, width, height)
             used = "polygon"
-    fill_set = set(filled)
-    ids = np.where(np.isin(ids, list(fill_set)) if fill_set else False, ids, -1)  # strokes own nothing
     return Segments(ids=ids, image=img, filled=filled, backend=used)
 
 

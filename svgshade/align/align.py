@@ -1,0 +1,268 @@
+"""``align``: the exemplar's paths moved onto the customized image, plus traced new paths.
+
+Pipeline (paper, stage 2): exemplar segments from the ID pass; flat components of the image;
+descriptors for both; dual-softmax matching; per matched path, coherent point drift of the
+path's convex hull onto the target region's convex hull (the best of CPD, a bounding-box
+similarity and a plain centroid shift by overlap with the region is kept); unmatched components
+traced; layer order from occlusion.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+import torch
+
+from ..errors import InputError
+from ..scene import Path, Scene
+from .components import ComponentOptions, Components, find_components
+from .cpd import bbox_similarity, cpd, is_degenerate
+from .features import Features, get_features
+from .geometry import outline_points, path_mask, pixel_affine
+from .layers import layer_order
+from .matching import DEFAULT_TEMPERATURE, DEFAULT_THRESHOLD, match
+from .report import AlignReport, Match
+from .segments import exemplar_segments
+from .trace import chains_to_path, trace_mask
+
+
+@dataclass
+class AlignOptions:
+    size: int = 224  # working resolution (long side), as the released code
+    backend: str = "auto"  # exemplar ID pass: auto (shader, else reference), shader, reference, polygon
+    temperature: float = DEFAULT_TEMPERATURE
+    threshold: float = DEFAULT_THRESHOLD
+    registration: str = "similarity"  # or "affine" (the paper); similarity is the released code's
+    colors: str = "exemplar"  # matched paths keep the exemplar fill, or "image": the region's colour
+    trace_tolerance: float = 0.5  # px at the working resolution
+    min_visible: int = 4  # exemplar paths with fewer visible pixels cannot be matched
+    components: ComponentOptions = field(default_factory=ComponentOptions)
+
+
+def _working_size(scene: Scene, size: int) -> tuple[int, int]:
+    _, _, vw, vh = scene.canvas.view_box
+    if not (vw > 0 and vh > 0) or not np.isfinite([vw, vh]).all():
+        raise InputError(f"exemplar has an empty or invalid viewBox {scene.canvas.view_box}")
+    if vw >= vh:
+        return size, max(8, int(round(size * vh / vw)))
+    return max(8, int(round(size * vw / vh))), size
+
+
+def hull_points(points: np.ndarray, n: int = 64) -> np.ndarray:
+    """n points spread evenly along the convex hull of a point set."""
+    if len(points) < 3:
+        return np.asarray(points, np.float64)
+    hull = cv2.convexHull(np.asarray(points, np.float32)).reshape(-1, 2).astype(np.float64)
+    if len(hull) < 3:
+        return hull
+    closed = np.vstack([hull, hull[:1]])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(closed, axis=0), axis=1))])
+    u = np.linspace(0, s[-1], n, endpoint=False)
+    return np.stack([np.interp(u, s, closed[:, 0]), np.interp(u, s, closed[:, 1])], 1)
+
+
+def mask_points(mask: np.ndarray) -> np.ndarray:
+    """Pixel-corner points of a mask's outer boundary (so that its hull is the true pixel hull)."""
+    cnts, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+    if not cnts:
+        return np.zeros((0, 2))
+    c = np.vstack(cnts).reshape(-1, 2).astype(np.float64)
+    off = np.array([[0, 0], [1, 0], [0, 1], [1, 1]], np.float64)
+    return (c[:, None, :] + off[None]).reshape(-1, 2)
+
+
+def _translate(d: np.ndarray) -> np.ndarray:
+    m = np.eye(3)
+    m[:2, 2] = d
+    return m
+
+
+def _fit_score(pm: np.ndarray, region: np.ndarray, bg: np.ndarray) -> float:
+    """Overlap of a moved path with its region; paint on the background costs, occlusion does not."""
+    inter = float((pm & region).sum())
+    return inter / max(float(region.sum()) + float((pm & bg).sum()), 1.0)
+
+
+def register(path: Path, region: np.ndarray, bg: np.ndarray, a: np.ndarray, width: int, height: int,
+             mode: str) -> tuple[np.ndarray, str, float, np.ndarray]:
+    """Best pixel-space transform of ``path`` onto ``region``: (3x3, method, fit, moved mask)."""
+    src = outline_points(path, a, 256)
+    dst_all = mask_points(region)
+    if len(src) < 2 or len(dst_all) < 2:
+        return np.eye(3), "identity", 0.0, path_mask(path, width, height, a)
+    y = hull_points(src)
+    x = hull_points(dst_all)
+    t0 = _translate(x.mean(0) - y.mean(0))
+    cands: list[tuple[str, np.ndarray]] = [("identity", np.eye(3)), ("translation", t0),
+                                           ("bbox", bbox_similarity(y, x))]
+    if not (is_degenerate(x) or is_degenerate(y)):
+        y0 = y + t0[:2, 2]
+        res = cpd(x, y0, mode=mode)
+        if np.isfinite(res.matrix).all() and abs(np.linalg.det(res.matrix[:2, :2])) > 1e-6:
+            cands.append((f"cpd-{mode}", res.matrix @ t0))
+    best = ("identity", np.eye(3), -1.0, None)
+    for name, m in cands:
+        pm = path_mask(path, width, height, m @ a)
+        f = _fit_score(pm, region, bg)
+        if f > best[2] + 1e-9:
+            best = (name, m, f, pm)
+    return best[1], best[0], best[2], best[3]
+
+
+def _trace_mask_for(comps: Components, i: int) -> np.ndarray:
+    """Component mask with holes filled where the hole is other foreground (it will sit on top)."""
+    m = comps.labels == i
+    ys, xs = np.nonzero(m)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    sub = m[y0:y1, x0:x1]
+    holes = (~sub).astype(np.uint8)
+    cnt, cc = cv2.connectedComponents(np.pad(holes, 1, constant_values=1), connectivity=4)
+    cc = cc[1:-1, 1:-1]
+    outside = set(np.unique(np.concatenate([cc[0], cc[-1], cc[:, 0], cc[:, -1]])).tolist())
+    fgsub = comps.fg[y0:y1, x0:x1]
+    out = sub.copy()
+    for k in range(1, cnt):
+        if k in outside:
+            continue
+        h = cc == k
+        if h.any() and fgsub[h].mean() > 0.5:
+            out |= h
+    full = np.zeros_like(m)
+    full[y0:y1, x0:x1] = out
+    return full
+
+
+def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "weightfree",
+          dino_model: str | None = None, dino_stride: int | None = None,
+          options: AlignOptions | None = None, **overrides: object) -> tuple[Scene, AlignReport]:
+    """Initial customized Scene for ``image`` (H, W, 3 or 4) from the ``exemplar`` Scene.
+
+    ``overrides`` set fields of :class:`AlignOptions` by name (size, backend, temperature, ...).
+    """
+    if not isinstance(exemplar, Scene):
+        raise InputError(f"exemplar must be a Scene, got {type(exemplar).__name__}")
+    opt = copy.deepcopy(options) if options is not None else AlignOptions()
+    for k, v in overrides.items():
+        if not hasattr(opt, k):
+            raise InputError(f"unknown alignment option {k!r}")
+        setattr(opt, k, v)
+    if opt.registration not in ("similarity", "affine"):
+        raise InputError(f"registration must be 'similarity' or 'affine', got {opt.registration!r}")
+    if opt.colors not in ("exemplar", "image"):
+        raise InputError(f"colors must be 'exemplar' or 'image', got {opt.colors!r}")
+    if not (isinstance(opt.size, int) and 16 <= opt.size <= 4096):
+        raise InputError(f"working size must be an integer in 16..4096, got {opt.size!r}")
+    if opt.temperature <= 0:
+        raise InputError("temperature must be positive")
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+    W, H = _working_size(exemplar, opt.size)
+    a = pixel_affine(exemplar, W, H)
+    a_inv = np.linalg.inv(a)
+
+    t = time.perf_counter()
+    comps = find_components(image, W, H, opt.components)
+    timings["components"] = time.perf_counter() - t
+    t = time.perf_counter()
+    segs = exemplar_segments(exemplar, W, H, opt.backend)
+    timings["segments"] = time.perf_counter() - t
+    warnings: list[str] = []
+    n_paths = len(exemplar.paths)
+    vis = np.bincount(segs.ids[segs.ids >= 0].ravel(), minlength=n_paths)[:n_paths]
+    valid = np.zeros(n_paths, bool)
+    valid[segs.filled] = True
+    valid &= vis >= opt.min_visible
+    if n_paths == 0:
+        warnings.append("exemplar has no paths: every image region is traced")
+    elif not segs.filled:
+        warnings.append("exemplar paths draw nothing (no fill, no stroke): every region is traced")
+
+    t = time.perf_counter()
+    feats = get_features(features, **({"model_dir": dino_model, "stride": dino_stride}
+                                      if features == "dino" else {}))
+    if valid.any():
+        pdesc = feats.describe(segs.image, segs.ids, n_paths, segs.ids >= 0)
+        cdesc = feats.describe(comps.image, comps.labels, comps.n, comps.fg)
+    else:
+        pdesc, cdesc = np.zeros((n_paths, 1)), np.zeros((comps.n, 1))
+    timings["features"] = time.perf_counter() - t
+    t = time.perf_counter()
+    mres = match(pdesc, cdesc, temperature=opt.temperature, threshold=opt.threshold, valid_paths=valid)
+    timings["matching"] = time.perf_counter() - t
+
+    # registration of every matched path
+    t = time.perf_counter()
+    bg = ~comps.fg
+    items: list[dict] = []
+    matches: list[Match] = []
+    for p in range(n_paths):
+        cs = [int(c) for c in np.nonzero(mres.assignment == p)[0]]
+        if not cs:
+            continue
+        region = np.isin(comps.labels, cs)
+        path = exemplar.paths[p]
+        m_px, method, fit, pm = register(path, region, bg, a, W, H, opt.registration)
+        m_user = a_inv @ m_px @ a
+        q = copy.copy(path)
+        pts = path.points.detach().cpu().numpy().astype(np.float64)
+        q.points = torch.tensor(pts @ m_user[:2, :2].T + m_user[:2, 2], dtype=torch.float32)
+        q.attrs = dict(path.attrs)
+        q.id = path.id or f"p{p}"
+        q.attrs["data-source"] = f"exemplar:{q.id}"
+        if opt.colors == "image" and path.fill is not None:
+            rgb = np.average(comps.rgb[cs], axis=0, weights=comps.area[cs])
+            q.fill = torch.tensor([*rgb, float(path.fill[3])], dtype=torch.float32)
+            q.fill_paint = None
+        else:
+            q.fill = None if path.fill is None else path.fill.detach().clone()
+        if path.stroke is not None:
+            q.stroke = copy.copy(path.stroke)
+            k = float(np.sqrt(abs(np.linalg.det(m_user[:2, :2]))))
+            q.stroke.color = path.stroke.color.detach().clone()
+            q.stroke.width = path.stroke.width.detach().clone() * k
+        items.append(dict(path=q, mask=pm, owners=cs, fixed=p))
+        matches.append(Match(path_index=p, path_id=q.id, components=cs,
+                             score=float(mres.score[cs].max()), transform=m_user.tolist(), method=method,
+                             fit=float(fit)))
+    timings["registration"] = time.perf_counter() - t
+
+    # new paths for unmatched components
+    t = time.perf_counter()
+    used_ids = {p.id for p in exemplar.paths if p.id} | {f"p{i}" for i in range(n_paths)}
+    traced: list[int] = []
+    k = 0
+    for c in range(comps.n):
+        if mres.assignment[c] >= 0:
+            continue
+        mk = _trace_mask_for(comps, c)
+        chains = trace_mask(mk, tol=opt.trace_tolerance)
+        if not chains:
+            continue
+        while f"traced{k}" in used_ids:
+            k += 1
+        pid = f"traced{k}"
+        used_ids.add(pid)
+        path = chains_to_path(chains, a_inv, np.array([*comps.rgb[c], 1.0]), pid)
+        items.append(dict(path=path, mask=mk, owners=[c], fixed=None))
+        traced.append(c)
+    timings["tracing"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    order, dropped = layer_order([it["mask"] for it in items], [it["owners"] for it in items],
+                                 comps.labels, [it["fixed"] for it in items])
+    timings["layers"] = time.perf_counter() - t
+    out = Scene(canvas=copy.deepcopy(exemplar.canvas), paths=[items[i]["path"] for i in order],
+                warnings=list(exemplar.warnings))
+    timings["total"] = time.perf_counter() - t_start
+    matched = {m.path_index for m in matches}
+    report = AlignReport(
+        size=(W, H), features=getattr(feats, "name", str(features)), temperature=opt.temperature,
+        threshold=opt.threshold, backend=segs.backend, matches=matches, traced=traced,
+        unmatched_paths=[i for i in range(n_paths) if i not in matched], n_components=comps.n,
+        order=[p.id or "" for p in out.paths], cycles_broken=dropped, timings=timings, warnings=warnings,
+        exemplar_image=segs.image, exemplar_ids=segs.ids, image=comps.image, labels=comps.labels)
+    return out, report

@@ -1,0 +1,74 @@
+"""Layer order of the aligned Scene: occlusion evidence -> DAG -> deterministic topological sort.
+
+Matched paths keep their exemplar order (hard edges). Every other overlapping pair gets a soft
+edge from the evidence of the customized image: in the pixels both cover, whichever path owns
+more of them (they belong to its components) is on top. A region enclosed by another therefore
+goes above it, since the enclosing path's filled shape covers it while the pixels are its own.
+Kahn's algorithm picks, among the free nodes, the largest first (lower layers), index breaking
+ties; a cycle (only soft edges can make one) is broken by dropping its weakest soft edge.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def layer_order(masks: list[np.ndarray], owners: list[list[int]], labels: np.ndarray,
+                fixed: list[int | None], min_overlap: int = 3) -> tuple[list[int], int]:
+    """Bottom-to-top order of the items and the number of soft edges dropped to break cycles.
+
+    ``masks``: each item's filled shape at the working resolution; ``owners``: the image
+    components each item stands for; ``fixed``: the exemplar index of matched items (None for new).
+    """
+    n = len(masks)
+    hard: set[tuple[int, int]] = set()
+    chain = sorted((f, i) for i, f in enumerate(fixed) if f is not None)
+    for (_, a), (_, b) in zip(chain, chain[1:], strict=False):
+        hard.add((a, b))
+    soft: dict[tuple[int, int], float] = {}
+    area = [int(m.sum()) for m in masks]
+    boxes = []
+    for m in masks:
+        ys, xs = np.nonzero(m)
+        boxes.append((ys.min(), ys.max() + 1, xs.min(), xs.max() + 1) if len(ys) else None)
+    for i in range(n):
+        for j in range(i + 1, n):
+            if fixed[i] is not None and fixed[j] is not None:
+                continue
+            bi, bj = boxes[i], boxes[j]
+            if bi is None or bj is None:
+                continue
+            y0, y1 = max(bi[0], bj[0]), min(bi[1], bj[1])
+            x0, x1 = max(bi[2], bj[2]), min(bi[3], bj[3])
+            if y0 >= y1 or x0 >= x1:
+                continue
+            ov = masks[i][y0:y1, x0:x1] & masks[j][y0:y1, x0:x1]
+            if ov.sum() < min_overlap:
+                continue
+            lab = labels[y0:y1, x0:x1][ov]
+            a = int(np.isin(lab, owners[i]).sum()) if owners[i] else 0
+            b = int(np.isin(lab, owners[j]).sum()) if owners[j] else 0
+            if a > b:
+                soft[(j, i)] = float(a - b)  # j below i
+            elif b > a:
+                soft[(i, j)] = float(b - a)
+    edges = set(hard) | set(soft)
+    dropped = 0
+    order: list[int] = []
+    remaining = set(range(n))
+    while remaining:
+        indeg = {v: 0 for v in remaining}
+        for a, b in edges:
+            if a in remaining and b in remaining:
+                indeg[b] += 1
+        free = [v for v in remaining if indeg[v] == 0]
+        if not free:  # a cycle: drop the weakest soft edge among the remaining nodes
+            cand = [(w, e) for e, w in soft.items() if e in edges and e[0] in remaining and e[1] in remaining]
+            _, e = min(cand)
+            edges.discard(e)
+            dropped += 1
+            continue
+        v = min(free, key=lambda k: (-area[k], k))
+        order.append(v)
+        remaining.discard(v)
+    return order, dropped

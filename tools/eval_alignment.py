@@ -1,0 +1,257 @@
+#!/usr/bin/env python
+"""Evaluate path alignment on the real pairs of ../shared/data (pairs.tsv + pairs_generated.tsv).
+
+For each exemplar -> target pair: render the target SVG at 512 px over white (resvg, an
+independent renderer; svgshade's own renderer when resvg-py is missing), make a degraded copy
+(Gaussian blur sigma 1, colour jitter, noise sigma 4/255, JPEG quality 70) that looks more like
+diffusion output, align the exemplar onto each image and score:
+
+* precision / recall of reused paths: a reused exemplar path (data-source="exemplar:...") is
+  correct when pairs_matches.tsv lists a counterpart for it and the moved path overlaps that
+  target shape with IoU >= 0.5 at the working resolution;
+* IoU: mean IoU of moved paths with their listed counterpart;
+* paths: output path count / target path count; MSE: initial image error (output rendered at the
+  working size vs the target render, RGB in [0, 1]); time: seconds per align() call.
+
+Descriptors: weightfree, color, shape and "as-is" (the exemplar unchanged, no alignment).
+Shape indices of pairs_matches.tsv follow match_paths.py's shapes() order; they are mapped to
+Scene paths by walking both lists in document order and comparing bounding boxes.
+
+    python tools/eval_alignment.py [--data DIR] [--features weightfree,color,shape,as-is]
+        [--variants clean,degraded] [--limit N] [--json out.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import importlib.util
+import io
+import json
+import os
+import sys
+import tempfile
+import time
+import warnings
+from collections import defaultdict
+from pathlib import Path as FsPath
+
+import cv2
+import numpy as np
+
+REPO = FsPath(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+import svgshade  # noqa: E402
+from svgshade.align import align  # noqa: E402
+from svgshade.align.components import prepare_image  # noqa: E402
+from svgshade.align.geometry import outline_points, path_mask, pixel_affine  # noqa: E402
+from svgshade.align.segments import exemplar_segments  # noqa: E402
+
+
+def load_match_paths(data: FsPath):  # noqa: ANN201 - a module
+    spec = importlib.util.spec_from_file_location("match_paths", data / "match_paths.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def render_target(fn: FsPath, size: int = 512) -> np.ndarray:
+    """RGB uint8 render of an SVG over white."""
+    try:
+        import resvg_py
+        from PIL import Image
+
+        b = resvg_py.svg_to_bytes(svg_path=str(fn), width=size, height=size, background="#ffffff")
+        return np.asarray(Image.open(io.BytesIO(bytes(b))).convert("RGB"))
+    except ImportError:
+        sc = svgshade.load_svg(fn)
+        img = svgshade.render(sc, size, size, background=(1.0, 1.0, 1.0), backend="reference")
+        return (img[..., :3].detach().numpy() * 255 + 0.5).astype(np.uint8)
+
+
+def degrade(img: np.ndarray, seed: int) -> np.ndarray:
+    """Blur, colour jitter, noise and JPEG q70: what a diffusion sample looks like up close."""
+    rng = np.random.default_rng(seed)
+    x = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0)
+    x = x * rng.uniform(0.93, 1.07, 3) + rng.uniform(-8, 8, 3)
+    x = np.clip(x + rng.normal(0, 4, x.shape), 0, 255).astype(np.uint8)
+    ok, enc = cv2.imencode(".jpg", np.ascontiguousarray(x[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 70])
+    return cv2.imdecode(enc, cv2.IMREAD_COLOR)[..., ::-1]
+
+
+def shape_to_path(shapes: list[dict], w_norm: float, scene: svgshade.Scene) -> dict[int, int]:
+    """Shape index (match_paths order) -> Scene path index, by bounding boxes in document order."""
+    boxes = []
+    for p in scene.paths:
+        o = outline_points(p, np.eye(3), 64)
+        boxes.append((o.min(0), o.max(0)) if len(o) else None)
+    out, j = {}, 0
+    tol = 0.02 * w_norm
+    for i, s in enumerate(shapes):
+        lo, hi = s["bb"][0] * w_norm, s["bb"][1] * w_norm
+        for k in range(j, min(j + 6, len(boxes))):
+            b = boxes[k]
+            if b is not None and max(np.abs(b[0] - lo).max(), np.abs(b[1] - hi).max()) < tol:
+                out[i] = k
+                j = k + 1
+                break
+    return out
+
+
+def iou(a: np.ndarray, b: np.ndarray) -> float:
+    u = float((a | b).sum())
+    return float((a & b).sum()) / u if u else 0.0
+
+
+def scene_image(scene: svgshade.Scene, w: int, h: int, backend: str) -> np.ndarray:
+    return exemplar_segments(scene, w, h, backend).image
+
+
+def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], variants: list[str],
+                  seed: int, size: int, backend: str, temperature: float | None) -> list[dict]:
+    ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        exemplar = svgshade.load_svg(ex_fn)
+        target = svgshade.load_svg(tg_fn)
+    ex_shapes, ex_w = mp.shapes(str(ex_fn))
+    tg_shapes, tg_w = mp.shapes(str(tg_fn))
+    ex_map = shape_to_path(ex_shapes, ex_w, exemplar)
+    tg_map = shape_to_path(tg_shapes, tg_w, target)
+    pairs = gt.get((row["exemplar_file"], row["target_file"]), [])
+    counterpart = {}
+    for e, t in pairs:
+        if e in ex_map and t in tg_map:
+            counterpart[ex_map[e]] = tg_map[t]
+    n_gt = len(pairs)
+    clean = render_target(tg_fn)
+    images = {"clean": clean, "degraded": degrade(clean, seed)}
+    out = []
+    for variant in variants:
+        img = images[variant]
+        for feat in features:
+            t0 = time.perf_counter()
+            if feat == "as-is":
+                scene = exemplar
+                w, h = size, size
+                reused = {i: i for i, p in enumerate(exemplar.paths)}
+                n_out = len(exemplar.paths)
+            else:
+                kw = {} if temperature is None else {"temperature": temperature}
+                scene, rep = align(exemplar, img, features=feat, size=size, backend=backend, **kw)
+                w, h = rep.size
+                reused = {}
+                for k, p in enumerate(scene.paths):
+                    src = p.attrs.get("data-source", "")
+                    if src.startswith("exemplar:"):
+                        m = next(m for m in rep.matches if m.path_id == src[len("exemplar:"):])
+                        reused[m.path_index] = k
+                n_out = len(scene.paths)
+            dt = time.perf_counter() - t0
+            a_out = pixel_affine(scene, w, h)
+            a_tg = pixel_affine(target, w, h)
+            tp, ious = 0, []
+            for e, k in reused.items():
+                if e not in counterpart:
+                    continue
+                mine = path_mask(scene.paths[k], w, h, a_out)
+                v = iou(mine, path_mask(target.paths[counterpart[e]], w, h, a_tg))
+                ious.append(v)
+                tp += v >= 0.5
+            ref, _ = prepare_image(clean, w, h)
+            mse = float(((scene_image(scene, w, h, "polygon") - ref) ** 2).mean())
+            out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
+                            variant=variant, features=feat, n_gt=n_gt, n_reused=len(reused), tp=int(tp),
+                            ious=ious, n_out=n_out, n_target=len(target.paths), mse=mse, time=dt))
+    return out
+
+
+def summarize(rows: list[dict], key: str) -> dict:
+    g = defaultdict(list)
+    for r in rows:
+        g[r[key]].append(r)
+    res = {}
+    for k, rs in sorted(g.items()):
+        tp = sum(r["tp"] for r in rs)
+        reused = sum(r["n_reused"] for r in rs)
+        ngt = sum(r["n_gt"] for r in rs)
+        ious = [v for r in rs for v in r["ious"]]
+        nan = float("nan")
+        res[k] = dict(pairs=len(rs), precision=tp / reused if reused else nan,
+                      recall=tp / ngt if ngt else nan, iou=float(np.mean(ious)) if ious else nan,
+                      paths=float(np.mean([r["n_out"] / max(r["n_target"], 1) for r in rs])),
+                      mse=float(np.mean([r["mse"] for r in rs])),
+                      time=float(np.mean([r["time"] for r in rs])),
+                      time_max=float(np.max([r["time"] for r in rs])))
+    return res
+
+
+def table(res: dict, title: str) -> str:
+    lines = [f"\n**{title}**\n",
+             "| group | pairs | precision | recall | IoU | paths out/target | MSE | s/pair (max) |",
+             "|---|---|---|---|---|---|---|---|"]
+    for k, v in res.items():
+        lines.append(f"| {k} | {v['pairs']} | {v['precision']:.3f} | {v['recall']:.3f} | {v['iou']:.3f} | "
+                     f"{v['paths']:.2f} | {v['mse']:.4f} | {v['time']:.2f} ({v['time_max']:.2f}) |")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
+    ap.add_argument("--features", default="weightfree,color,shape,as-is")
+    ap.add_argument("--variants", default="clean,degraded")
+    ap.add_argument("--limit", type=int, default=0)
+    ap.add_argument("--size", type=int, default=224)
+    ap.add_argument("--backend", default="auto")
+    ap.add_argument("--temperature", type=float, default=None)
+    ap.add_argument("--json", default=None, help="write per-pair results here")
+    ap.add_argument("--by", default="category", help="group rows by this field (category or pair)")
+    args = ap.parse_args(argv)
+    data = FsPath(args.data)
+    if not (data / "pairs.tsv").is_file():
+        print(f"eval_alignment: no pairs.tsv in {data}", file=sys.stderr)
+        return 2
+    mp = load_match_paths(data)
+    rows = []
+    for name in ("pairs.tsv", "pairs_generated.tsv"):
+        with open(data / name, newline="") as f:
+            rows += list(csv.DictReader(f, delimiter="\t"))
+    gt: dict = defaultdict(list)
+    with open(data / "pairs_matches.tsv", newline="") as f:
+        for r in csv.DictReader(f, delimiter="\t"):
+            key = (r["exemplar_file"], r["target_file"])
+            gt[key].append((int(r["exemplar_shape"]), int(r["target_shape"])))
+    if args.limit:
+        rows = rows[: args.limit]
+    feats = args.features.split(",")
+    variants = args.variants.split(",")
+    results = []
+    from tqdm import tqdm
+
+    for i, row in enumerate(tqdm(rows, desc="pairs", file=sys.stderr)):
+        try:
+            results += evaluate_pair(row, data, mp, gt, feats, variants, i, args.size, args.backend,
+                                     args.temperature)
+        except svgshade.SvgshadeError as exc:
+            print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
+    for variant in variants:
+        for feat in feats:
+            sel = [r for r in results if r["variant"] == variant and r["features"] == feat]
+            res = summarize(sel, args.by)
+            shared = [r for r in sel if r["n_gt"] > 0]
+            res.update({"ALL": summarize(sel, "variant")[variant] if sel else {},
+                        "ALL shared>0": summarize(shared, "variant")[variant] if shared else {}})
+            print(table({k: v for k, v in res.items() if v}, f"{variant} / {feat}"))
+    if args.json:
+        out = FsPath(args.json)
+        fd, tmp = tempfile.mkstemp(dir=out.parent or ".", suffix=".json")
+        with os.fdopen(fd, "w") as f:
+            json.dump(results, f, indent=1)
+        os.replace(tmp, out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
