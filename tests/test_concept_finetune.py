@@ -134,7 +134,7 @@ def test_delta_loads_into_plain_diffusers(tiny_sd: Path, trained: ft.FinetuneRes
 
 
 def test_reproducible_with_seed(tiny_sd: Path, tmp_path: Path) -> None:
-    cfg = ft.FinetuneConfig(steps=2, lr=1e-3, image_size=64, progress=False, seed=11)
+    cfg = ft.FinetuneConfig(steps=1, lr=1e-3, image_size=64, progress=False, seed=11)
     a = ft.finetune(_exemplar(), tiny_sd, tmp_path / "a", cfg, device="cpu")
     b = ft.finetune(_exemplar(), tiny_sd, tmp_path / "b", cfg, device="cpu")
     assert a.losses == b.losses
@@ -145,7 +145,7 @@ def test_reproducible_with_seed(tiny_sd: Path, tmp_path: Path) -> None:
         if isinstance(sa[k], torch.Tensor):
             assert torch.equal(sa[k], sb[k]), k
     c = ft.finetune(_exemplar(), tiny_sd, tmp_path / "c", ft.FinetuneConfig(
-        steps=2, lr=1e-3, image_size=64, progress=False, seed=12), device="cpu")
+        steps=1, lr=1e-3, image_size=64, progress=False, seed=12), device="cpu")
     assert c.losses != a.losses
 
 

@@ -187,9 +187,17 @@ def render_exemplar(exemplar: Any, size: int = 512) -> np.ndarray:
 
             rgb = np.asarray(Image.fromarray(rgb).resize((size, size), Image.LANCZOS))
         return rgb
-    import svgshade
+    import torch
 
-    return _to_uint8_rgb(svgshade.render(exemplar, size, size, background="white"))
+    import svgshade
+    from svgshade.errors import RenderError
+
+    with torch.no_grad():
+        try:
+            img = svgshade.render(exemplar, size, size, background="white")
+        except RenderError:  # no OpenGL 4.3 context: the numpy reference twin gives the same image
+            img = svgshade.render(exemplar, size, size, background="white", backend="reference")
+    return _to_uint8_rgb(img)
 
 
 def augment(rgb: np.ndarray, rng: np.random.Generator, flip_p: float,
