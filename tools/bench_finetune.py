@@ -60,9 +60,10 @@ def phase_train() -> dict:
     loss.backward()
     opt.step()
     dt = time.perf_counter() - t0
-    n_all = sum(p.numel() for p in unet.parameters())
-    return {"train_step_s": dt, "train_peak_mib": _peak_mib(), "unet_params": n_all,
-            "trained_params": sum(p.numel() for p in params)}
+    n_trained = sum(p.numel() for p in params)
+    n_base = sum(p.numel() for p in unet.parameters()) - n_trained  # without the processors' copies
+    return {"train_step_s": dt, "train_peak_mib": _peak_mib(), "unet_params": n_base,
+            "trained_params": n_trained}
 
 
 def phase_sample() -> dict:

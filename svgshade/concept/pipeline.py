@@ -44,9 +44,9 @@ MANIFEST = "manifest.json"
 # Measured by tools/bench_finetune.py on the 2-core CPU of the build machine (docs/concept.md):
 # seconds per Custom Diffusion training step (UNet fwd+bwd with gradient checkpointing, plus the VAE
 # encode) and per sampling step (UNet fwd, CFG batch 2), plus one VAE decode per sample, at 512².
-CPU_TRAIN_STEP_S = 60.0
-CPU_SAMPLE_STEP_S = 20.0
-CPU_VAE_DECODE_S = 10.0
+CPU_TRAIN_STEP_S = 68.0  # 56.6 s UNet + 11.5 s VAE encode
+CPU_SAMPLE_STEP_S = 52.0
+CPU_VAE_DECODE_S = 25.0
 
 
 def _sha(*parts: Any) -> str:
