@@ -49,7 +49,7 @@ NON_RENDERING = (
 UNSUPPORTED = ("text", "image", "foreignObject", "video", "audio", "canvas", "iframe",
                "animate", "animateMotion", "animateTransform", "set", "textPath", "tref")
 
-MAX_PATHS = 200_000  # cap on expanded shapes (a <use> bomb is an error, not a hang)
+MAX_ELEMENTS = 100_000  # cap on element instances after <use> expansion (a bomb errs, not hangs)
 MAX_BYTES = 64 << 20
 
 
@@ -182,6 +182,7 @@ class _Loader:
         self.warned: set[str] = set()
         self.messages: list[str] = []
         self.paths: list[Path] = []
+        self.visits = 0
         self.sheet = StyleSheet(self.warn)
         for el in root.iter():
             for kid in el:
@@ -306,6 +307,9 @@ class _Loader:
         tag = _local(el)
         if tag in NON_RENDERING:
             return
+        self.visits += 1
+        if self.visits > MAX_ELEMENTS:
+            raise SvgParseError(f"SVG expands to more than {MAX_ELEMENTS} elements (refused)")
         if tag in UNSUPPORTED:
             self.warn(tag, f"<{tag}> is not supported: skipped")
             return
@@ -437,7 +441,7 @@ class _Loader:
         subpaths = element_subpaths(tag, dict(el.attrib), vp[0], vp[1])
         if not subpaths:
             return
-        bbox = cubic_bbox(subpaths)
+        bbox = cubic_bbox(subpaths) if "url(" in comp["fill"] + comp["stroke"] else None
 
         def opacity(name: str) -> float:
             v = parse_number(comp[name], percent_ok=True)
@@ -479,8 +483,6 @@ class _Loader:
                     self.warn("paint-order", "paint-order with the stroke first is not supported")
         if fill is None and stroke is None:
             return
-        if len(self.paths) >= MAX_PATHS:
-            raise SvgParseError(f"SVG expands to more than {MAX_PATHS} shapes (refused)")
         pts = np.concatenate([tf.apply(ctm, p) for p, _ in subpaths], axis=0)
         if not np.isfinite(pts).all():
             raise SvgParseError("coordinates overflow after transforms")

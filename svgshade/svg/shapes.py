@@ -13,7 +13,6 @@ import math
 import re
 
 import numpy as np
-from svgpathtools import Arc
 
 from ..errors import SvgParseError
 from .style import parse_length
@@ -73,6 +72,8 @@ class _Builder:
             return
         # svgpathtools does the endpoint → centre conversion (and scales radii that are too
         # small); the pieces use the standard 4/3·tan(θ/4) handles (radial error ≤ 2.7e-4·r).
+        from svgpathtools import Arc  # lazy: importing svgpathtools pulls in scipy (2 s)
+
         arc = Arc(complex(*p0), complex(rx, ry), rot, large, sweep, complex(*p))
         n = max(1, math.ceil(abs(arc.delta) / 90.0 - 1e-9))
         d = math.radians(arc.delta) / n
@@ -370,37 +371,33 @@ def element_subpaths(
 
 def cubic_bbox(subpaths: list[Subpath]) -> tuple[float, float, float, float] | None:
     """The exact (tight) bounding box (x0, y0, x1, y1) of the curves, for objectBoundingBox."""
-    xs: list[float] = []
-    ys: list[float] = []
-    for pts, closed in subpaths:
+    segs = []
+    for pts, _closed in subpaths:
         k = pts.shape[0]
-        nseg = k // 3
-        for j in range(nseg):
-            p = np.stack([pts[3 * j], pts[3 * j + 1], pts[3 * j + 2], pts[(3 * j + 3) % k]])
-            for axis, acc in ((0, xs), (1, ys)):
-                a, b_, c, d = p[:, axis]
-                acc.extend((a, d))
-                # B'(t)/3 = (b-a)(1-t)^2 + 2(c-b)(1-t)t + (d-c)t^2 → quadratic in t
-                qa = (b_ - a) - 2.0 * (c - b_) + (d - c)
-                qb = 2.0 * ((c - b_) - (b_ - a))
-                qc = b_ - a
-                roots: list[float] = []
-                if abs(qa) < 1e-12:
-                    if abs(qb) > 1e-12:
-                        roots.append(-qc / qb)
-                else:
-                    disc = qb * qb - 4.0 * qa * qc
-                    if disc >= 0.0:
-                        sq = math.sqrt(disc)
-                        roots += [(-qb + sq) / (2.0 * qa), (-qb - sq) / (2.0 * qa)]
-                for t in roots:
-                    if 0.0 < t < 1.0:
-                        u = 1.0 - t
-                        acc.append(u * u * u * a + 3 * u * u * t * b_ + 3 * u * t * t * c + t * t * t * d)
-        if not closed and k % 3 == 1 and nseg == 0:
-            xs.append(pts[0, 0])
-            ys.append(pts[0, 1])
-    if not xs:
+        n = k // 3
+        if n == 0:
+            continue
+        idx = np.arange(n)[:, None] * 3 + np.arange(4)[None, :]
+        segs.append(pts[idx % k])
+    if not segs:
         return None
-    return (min(xs), min(ys), max(xs), max(ys))
-
+    p = np.concatenate(segs)  # [S, 4, 2]
+    a, b, c, d = p[:, 0], p[:, 1], p[:, 2], p[:, 3]
+    # B'(t)/3 = qa t^2 + qb t + qc per axis
+    qa = (b - a) - 2.0 * (c - b) + (d - c)
+    qb = 2.0 * ((c - b) - (b - a))
+    qc = b - a
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = np.sqrt(np.maximum(qb * qb - 4.0 * qa * qc, 0.0))
+        real = qb * qb - 4.0 * qa * qc >= 0.0
+        quad = np.abs(qa) > 1e-12
+        t1 = np.where(quad, (-qb + disc) / (2.0 * qa), np.where(np.abs(qb) > 1e-12, -qc / qb, 0.0))
+        t2 = np.where(quad, (-qb - disc) / (2.0 * qa), 0.0)
+    cands = [a, d]
+    for t, ok in ((t1, real | ~quad), (t2, real & quad)):
+        t = np.where(ok & (t > 0.0) & (t < 1.0), t, 0.0)
+        u = 1.0 - t
+        cands.append(u**3 * a + 3 * u * u * t * b + 3 * u * t * t * c + t**3 * d)
+    allp = np.concatenate(cands)
+    lo, hi = allp.min(0), allp.max(0)
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))

@@ -1,0 +1,328 @@
+"""load_svg semantics: the cascade, canvas, transforms, paint, use, switch, errors and warnings."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+import svgshade
+from svgshade.errors import SvgParseError
+from svgshade.svg import SvgUnsupportedWarning
+
+NS = 'xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink"'
+
+
+def load(body: str, head: str = 'viewBox="0 0 100 100"') -> svgshade.Scene:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SvgUnsupportedWarning)
+        return svgshade.load_svg(f"<svg {NS} {head}>{body}</svg>")
+
+
+def rgba(p: svgshade.Path) -> list[float]:
+    assert p.fill is not None
+    return [round(float(v), 6) for v in p.fill]
+
+
+# -- cascade -------------------------------------------------------------------------------------
+def test_style_precedence() -> None:
+    s = load(
+        "<style>rect { fill: blue } .a { fill: lime } #r3 { fill: yellow }"
+        " .i { fill: red !important }</style>"
+        '<rect width="1" height="1" fill="black"/>'
+        '<rect width="1" height="1" fill="black" class="a"/>'
+        '<rect id="r3" width="1" height="1" class="a"/>'
+        '<rect width="1" height="1" class="a" style="fill: #00f"/>'
+        '<rect width="1" height="1" class="i" style="fill: #00f"/>'
+    )
+    assert [rgba(p)[:3] for p in s.paths] == [
+        [0, 0, 1], [0, 1, 0], [1, 1, 0], [0, 0, 1], [1, 0, 0]
+    ]
+
+
+def test_selectors_descendant_child_and_compound() -> None:
+    s = load(
+        "<style>g.k path { fill: #ff0000 } g > circle.c { fill: #00ff00 } path.x.y { fill: #0000ff }</style>"
+        '<g class="k"><g><path d="M0 0H1V1Z"/></g></g>'
+        '<g><circle class="c" r="1"/></g>'
+        '<g><a><circle class="c" r="1" fill="#777777"/></a></g>'
+        '<path class="x y" d="M0 0H1V1Z"/><path class="x" d="M0 0H1V1Z"/>'
+    )
+    assert [rgba(p)[:3] for p in s.paths] == [
+        [1, 0, 0], [0, 1, 0], [round(0x77 / 255, 6)] * 3, [0, 0, 1], [0, 0, 0]
+    ]
+
+
+def test_inheritance_current_color_and_inherit() -> None:
+    s = load(
+        '<g fill="red" stroke="blue" color="#00ff00" opacity="0.5">'
+        '<rect width="1" height="1"/>'
+        '<rect width="1" height="1" fill="currentColor"/>'
+        '<g fill="none"><rect width="1" height="1" fill="inherit"/></g>'
+        "</g>"
+    )
+    p0, p1, p2 = s.paths
+    assert rgba(p0) == [1, 0, 0, 0.5]
+    assert p0.stroke is not None and [float(v) for v in p0.stroke.color] == [0, 0, 1, 0.5]
+    assert rgba(p1) == [0, 1, 0, 0.5]
+    assert p2.fill is None and p2.stroke is not None  # fill="inherit" took the group's "none"
+
+
+def test_opacity_folding() -> None:
+    s = load('<g opacity="0.5"><g opacity="50%"><rect width="1" height="1" fill="rgba(0,0,255,0.5)" '
+             'fill-opacity="0.5" opacity="0.8" stroke="red" stroke-opacity="0.25"/></g></g>')
+    (p,) = s.paths
+    assert rgba(p)[3] == pytest.approx(0.5 * 0.5 * 0.8 * 0.5 * 0.5)
+    assert p.stroke is not None and float(p.stroke.color[3]) == pytest.approx(0.5 * 0.5 * 0.8 * 0.25)
+
+
+def test_display_visibility_and_no_paint() -> None:
+    s = load(
+        '<g display="none"><rect width="1" height="1"/></g>'
+        '<g style="visibility:hidden"><rect id="hidden" width="1" height="1"/>'
+        '<rect id="shown" width="1" height="1" visibility="visible"/></g>'
+        '<rect id="nopaint" width="1" height="1" fill="none"/>'
+        '<rect id="strokeonly" width="1" height="1" fill="none" stroke="#000"/>'
+        '<rect id="zerostroke" width="1" height="1" fill="none" stroke="#000" stroke-width="0"/>'
+    )
+    assert [p.id for p in s.paths] == ["shown", "strokeonly"]
+    assert s.paths[1].fill is None
+
+
+def test_fill_rule_and_stroke_properties() -> None:
+    s = load('<g transform="scale(2)"><path d="M0 0H10V10Z" fill-rule="evenodd" stroke="red" '
+             'stroke-width="1.5" stroke-linecap="round" stroke-linejoin="bevel" stroke-miterlimit="7"/></g>')
+    (p,) = s.paths
+    assert p.fill_rule == "evenodd"
+    st = p.stroke
+    assert st is not None
+    assert float(st.width) == pytest.approx(3.0)
+    assert (st.linecap, st.linejoin, st.miterlimit) == ("round", "bevel", 7.0)
+
+
+def test_stroke_width_under_non_uniform_scale_warns() -> None:
+    with pytest.warns(SvgUnsupportedWarning, match="non-uniform"):
+        s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 10 10"><path d="M0 0H1" stroke="red" '
+                              'stroke-width="2" transform="scale(2,8)"/></svg>')
+    assert float(s.paths[0].stroke.width) == pytest.approx(2 * 4.0)  # sqrt(|det|) = 4
+
+
+def test_attrs_ids_and_data_kept() -> None:
+    s = load('<path id="p1" data-part="eye" class="c" d="M0 0H1V1Z" fill="red" xlink:title="t"/>')
+    (p,) = s.paths
+    assert p.id == "p1" and p.attrs["id"] == "p1"
+    assert p.attrs["data-part"] == "eye" and p.attrs["class"] == "c"
+    assert p.points.dtype == torch.float32 and p.fill.dtype == torch.float32
+
+
+# -- canvas ------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("head", "size", "vb"),
+    [
+        ('width="2in" height="96pt" viewBox="0 0 10 5"', (192, 128), None),
+        ('width="100%" height="100%" viewBox="1 2 30 40"', (30, 40), (1, 2, 30, 40)),
+        ('viewBox="0 0 30 40"', (30, 40), (0, 0, 30, 40)),
+        ('width="50" height="20"', (50, 20), (0, 0, 50, 20)),
+        ("", (100, 100), (0, 0, 100, 100)),
+        ('width="10mm" height="10mm" viewBox="0 0 10 10"', (96 / 2.54, 96 / 2.54), (0, 0, 10, 10)),
+    ],
+)
+def test_canvas(head: str, size: tuple[float, float], vb: tuple[float, ...] | None) -> None:
+    s = load("", head)
+    assert (s.canvas.width, s.canvas.height) == pytest.approx(size)
+    if vb is not None:
+        assert s.canvas.view_box == pytest.approx(vb)
+
+
+def test_preserve_aspect_ratio_becomes_equivalent_viewbox() -> None:
+    # 100x50 viewBox shown in a 100x100 viewport with xMidYMid meet: 25 units of space above and below.
+    s = load("", 'width="100" height="100" viewBox="0 0 100 50"')
+    assert s.canvas.view_box == pytest.approx((0, -25, 100, 100))
+    s = load("", 'width="100" height="100" viewBox="0 0 100 50" preserveAspectRatio="xMinYMin slice"')
+    assert s.canvas.view_box == pytest.approx((0, 0, 50, 50))
+    s = load("", 'width="100" height="100" viewBox="0 0 100 50" preserveAspectRatio="none"')
+    assert s.canvas.view_box == pytest.approx((0, 0, 100, 50))
+
+
+def test_transforms_baked_into_points() -> None:
+    s = load('<g transform="translate(10 20)"><g transform="rotate(90)">'
+             '<rect x="1" y="0" width="2" height="1" transform="scale(2)"/></g></g>')
+    (p,) = s.paths
+    # rect corner (1,0) → scale (2,0) → rotate (0,2) → translate (10,22)
+    assert p.points[0].tolist() == pytest.approx([10, 22], abs=1e-5)
+    assert p.segments == [4] and p.closed == [True]
+
+
+def test_nested_svg_viewport() -> None:
+    s = load('<svg x="10" y="10" width="20" height="20" viewBox="0 0 2 2"><rect width="1" height="1"/></svg>')
+    pts = s.paths[0].points.numpy()
+    assert pts.min(0).tolist() == pytest.approx([10, 10]) and pts.max(0).tolist() == pytest.approx([20, 20])
+
+
+# -- use / symbol / switch -----------------------------------------------------------------------
+def test_use_translation_and_style_inheritance() -> None:
+    s = load('<defs><path id="tri" d="M0 0H10V10Z"/></defs>'
+             '<use id="u1" xlink:href="#tri" x="5" y="7" fill="#00ff00"/>'
+             '<use href="#tri" transform="scale(2)"/>')
+    assert len(s.paths) == 2
+    a, b = s.paths
+    assert a.points[0].tolist() == [5, 7] and rgba(a)[:3] == [0, 1, 0] and a.id == "u1"
+    assert b.points[3].tolist() == [20, 0] and rgba(b)[:3] == [0, 0, 0] and b.id == "tri"
+
+
+def test_use_symbol_with_viewbox() -> None:
+    s = load('<symbol id="s" viewBox="0 0 1 1"><rect width="1" height="1" fill="red"/></symbol>'
+             '<use href="#s" x="10" y="10" width="30" height="30"/>')
+    pts = s.paths[0].points.numpy()
+    assert pts.min(0).tolist() == pytest.approx([10, 10]) and pts.max(0).tolist() == pytest.approx([40, 40])
+
+
+def test_use_cycle_is_an_error() -> None:
+    with pytest.raises(SvgParseError, match="cycle"):
+        load('<g id="a"><use href="#b"/></g><g id="b"><use href="#a"/></g>')
+
+
+def test_switch_picks_first_passing_child() -> None:
+    s = load('<switch><foreignObject requiredExtensions="http://ns.adobe.com/AdobeIllustrator/10.0/"/>'
+             '<rect id="de" systemLanguage="de" width="1" height="1"/>'
+             '<rect id="ok" width="1" height="1"/><rect id="later" width="1" height="1"/></switch>')
+    assert [p.id for p in s.paths] == ["ok"]
+
+
+# -- gradients ---------------------------------------------------------------------------------
+def test_linear_gradient_object_bounding_box() -> None:
+    s = load('<linearGradient id="g"><stop offset="0" stop-color="red"/>'
+             '<stop offset="100%" stop-color="blue" stop-opacity="0.5"/></linearGradient>'
+             '<rect x="10" y="20" width="100" height="50" fill="url(#g)" fill-opacity="0.8"/>')
+    (p,) = s.paths
+    g = p.fill_paint
+    assert g is not None and g.kind == "linear" and g.coords == (0, 0, 1, 0)
+    a, b, c, d, e, f = g.transform
+    m = np.array([[a, c, e], [b, d, f], [0, 0, 1]])
+    assert (m @ [1, 0, 1])[:2].tolist() == pytest.approx([110, 20])
+    assert (m @ [0, 1, 1])[:2].tolist() == pytest.approx([10, 70])
+    assert [st.color for st in g.stops] == [(1, 0, 0, 1), (0, 0, 1, 0.5)]
+    # fill = (average rgb of the ramp, opacity multiplier)
+    assert rgba(p) == pytest.approx([0.5, 0, 0.5, 0.8])
+
+
+def test_gradient_href_inheritance_and_units() -> None:
+    s = load('<linearGradient id="base" x1="0" x2="0" y2="1" spreadMethod="reflect">'
+             '<stop offset="0.2" stop-color="#fff"/><stop offset="0.1" style="stop-color:#000"/>'
+             '</linearGradient>'
+             '<radialGradient id="r" xlink:href="#base" cx="50" cy="60" r="10" fx="55" '
+             'gradientUnits="userSpaceOnUse" gradientTransform="translate(1 2)"/>'
+             '<linearGradient id="l2" xlink:href="#base" x2="1"/>'
+             '<g transform="translate(100 0)"><circle r="5" fill="url(#r)"/></g>'
+             '<rect width="10" height="10" fill="url(#l2)"/>')
+    gr = s.paths[0].fill_paint
+    assert gr is not None and gr.kind == "radial" and gr.coords == (50, 60, 10, 55, 60)
+    assert gr.spread == "reflect"
+    assert [st.offset for st in gr.stops] == [0.2, 0.2]  # offsets never decrease
+    assert gr.transform == pytest.approx((1, 0, 0, 1, 101, 2))
+    gl = s.paths[1].fill_paint
+    assert gl is not None and gl.coords == (0, 0, 1, 1)  # x1/x2/y2 inherited, then x2 overridden
+
+
+def test_degenerate_gradients() -> None:
+    s = load('<linearGradient id="one"><stop stop-color="#0f0"/></linearGradient>'
+             '<linearGradient id="none"/>'
+             '<linearGradient id="zero" x1="0.5" x2="0.5"><stop stop-color="red"/><stop offset="1" '
+             'stop-color="blue"/></linearGradient>'
+             '<rect id="a" width="1" height="1" fill="url(#one)"/>'
+             '<rect id="b" width="1" height="1" fill="url(#none)"/>'
+             '<rect id="c" width="1" height="1" fill="url(#zero)"/>'
+             '<rect id="d" width="1" height="1" fill="url(#missing) #ff0000"/>'
+             '<path id="e" d="M0 0H10" stroke="url(#zero)" fill="url(#zero)"/>')
+    by = {p.id: p for p in s.paths}
+    assert rgba(by["a"]) == [0, 1, 0, 1] and by["a"].fill_paint is None
+    assert "b" not in by
+    assert rgba(by["c"]) == [0, 0, 1, 1]
+    assert rgba(by["d"]) == [1, 0, 0, 1]
+
+
+# -- errors and safety -----------------------------------------------------------------------------
+BAD = {
+    "malformed": "<svg><path d='M0 0'></svg>",
+    "billion_laughs": ('<?xml version="1.0"?><!DOCTYPE lolz [<!ENTITY lol "lol">'
+                       '<!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">]>'
+                       f'<svg {NS}><text>&lol2;</text></svg>'),
+    "external_entity": ('<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>'
+                        f'<svg {NS}><desc>&xxe;</desc></svg>'),
+    "external_dtd_entity": ('<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY % remote SYSTEM '
+                            f'"http://example.com/x.dtd"> %remote;]><svg {NS}/>'),
+    "use_file_href": f'<svg {NS}><use xlink:href="/etc/passwd#x"/></svg>',
+    "image_file_href": f'<svg {NS}><image href="file:///etc/passwd"/></svg>',
+    "gradient_file_href": f'<svg {NS}><linearGradient id="g" href="other.svg#g"/></svg>',
+    "unknown_command": f'<svg {NS}><path d="M0 0 L 1 1 X 2 2"/></svg>',
+    "nan": f'<svg {NS}><path d="M0 0 L NaN 1"/></svg>',
+    "no_command": f'<svg {NS}><path d="10 10 20 20"/></svg>',
+    "not_svg": '<html xmlns="http://www.w3.org/1999/xhtml"><body/></html>',
+    "bad_viewbox": f'<svg {NS} viewBox="0 0 -1 5"/>',
+    "bad_transform": f'<svg {NS}><rect width="1" height="1" transform="rotate(oops)"/></svg>',
+    "empty": "",
+    "not_xml": "this is not xml",
+}
+
+
+@pytest.mark.parametrize("name", sorted(BAD))
+def test_bad_svgs_raise_one_line(name: str) -> None:
+    with pytest.raises(SvgParseError) as info:
+        svgshade.load_svg(BAD[name].encode())
+    msg = str(info.value)
+    assert msg and "\n" not in msg
+
+
+def test_missing_file(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    with pytest.raises(SvgParseError, match="cannot read"):
+        svgshade.load_svg(tmp_path / "nope.svg")
+
+
+def test_doctype_without_entities_is_fine() -> None:
+    s = svgshade.load_svg('<?xml version="1.0"?><!DOCTYPE svg PUBLIC "-//W3C//DTD SVG 1.1//EN" '
+                          '"http://www.w3.org/Graphics/SVG/1.1/DTD/svg11.dtd">'
+                          f'<svg {NS}><rect width="1" height="1"/></svg>')
+    assert len(s.paths) == 1
+
+
+def test_use_bomb_is_capped(monkeypatch: pytest.MonkeyPatch) -> None:
+    import svgshade.svg.parse as parse_mod
+
+    monkeypatch.setattr(parse_mod, "MAX_ELEMENTS", 5000)  # the real cap (100k) only takes longer
+    body = '<rect id="l0" width="1" height="1"/>'
+    for i in range(1, 20):
+        body += f'<g id="l{i}"><use href="#l{i - 1}"/><use href="#l{i - 1}"/></g>'
+    with pytest.raises(SvgParseError, match="more than"):
+        load(f"<defs>{body}</defs><use href='#l19'/>")
+
+
+# -- warnings --------------------------------------------------------------------------------------
+def test_one_warning_per_unsupported_kind() -> None:
+    text = (f'<svg {NS} viewBox="0 0 10 10"><defs><mask id="m"/><filter id="f"/><clipPath id="c"/>'
+            '<pattern id="pt"/></defs>'
+            '<rect id="a" width="1" height="1" mask="url(#m)"/>'
+            '<rect id="b" width="1" height="1" mask="url(#m)"/>'
+            '<rect id="c1" width="1" height="1" clip-path="url(#c)" filter="url(#f)"/>'
+            '<text>hi</text><text>again</text><image href="data:image/png;base64,AAAA"/>'
+            '<rect id="p" width="1" height="1" fill="url(#pt) green"/><rect id="q" width="1" height="1" '
+            'fill="url(#pt)"/></svg>')
+    with warnings.catch_warnings(record=True) as rec:
+        warnings.simplefilter("always")
+        s = svgshade.load_svg(text)
+    msgs = [str(w.message) for w in rec if issubclass(w.category, SvgUnsupportedWarning)]
+    assert len(msgs) == 6, msgs  # mask, clip-path, filter, text, image, pattern
+    assert msgs == s.warnings
+    # never silently dropped: masked/clipped shapes are still drawn, the pattern uses its fallback
+    assert [p.id for p in s.paths] == ["a", "b", "c1", "p"]
+    assert rgba(s.paths[3])[:3] == [0, round(128 / 255, 6), 0]
+
+
+def test_clean_file_has_no_warnings() -> None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 10 10"><circle r="3" fill="red"/></svg>')
+    assert s.warnings == []
+    assert math.isclose(float(s.paths[0].points[:, 0].max()), 3.0, abs_tol=1e-6)
