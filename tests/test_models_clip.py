@@ -274,6 +274,9 @@ def test_bad_checkpoints_raise_input_error(tmp_path: Path) -> None:
     torch.save({"foo.weight": torch.zeros(2)}, tmp_path / "other.pt")
     with pytest.raises(InputError, match="not an OpenAI/open_clip CLIP state dict"):
         load_clip(tmp_path / "other.pt")
+    torch.save({"text_model.embeddings.token_embedding.weight": torch.zeros(2, 2)}, tmp_path / "hf.bin")
+    with pytest.raises(InputError, match="Hugging Face CLIP weights: pass the directory"):
+        load_clip(tmp_path / "hf.bin")
     clip = ClipModel("openai", random_openai_clip(), input_size=64)
     with pytest.raises(InputError, match=r"\[B, 3, H, W\]"):
         clip.encode_image(torch.rand(3, 64, 64))

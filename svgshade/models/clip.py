@@ -313,6 +313,9 @@ def config_from_state_dict(sd: Mapping[str, torch.Tensor], overrides: Mapping[st
     (from an ``open_clip_config.json``) say otherwise.
     """
     ov = dict(overrides or {})
+    if any(k.startswith(("text_model.", "vision_model.")) for k in sd):
+        raise InputError("these are Hugging Face CLIP weights: pass the directory that holds them with "
+                         "their config.json and tokenizer files, not the weight file")
     try:
         if "visual.proj" in sd:  # ViT
             vision_width = sd["visual.conv1.weight"].shape[0]
