@@ -100,8 +100,8 @@ def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgsha
                 key = src[len("exemplar:"):]
                 if key in ids:
                     reused[ids[key]] = k
-                elif key.isdigit():
-                    reused[int(key)] = k
+                elif key.startswith("p") and key[1:].isdigit():  # align's name for an id-less path
+                    reused[int(key[1:])] = k
     a_out = pixel_affine(scene, size, size)
     a_tg = pixel_affine(target, size, size)
     tp = 0

@@ -52,7 +52,9 @@ class OptimizeConfig:
     lambda_start: float = 0.01
     lambda_end: float = 0.04
     procrustes_window: int = 4
-    procrustes_reduction: str = "sum"
+    # "mean" as the released code: with its 300x pyramid loss and lambda 0.01-0.04 the paper's sum
+    # over windows outweighs the image term and the fit oscillates (docs/optimization.md).
+    procrustes_reduction: str = "mean"
     optimize_points: bool = True
     optimize_colors: bool = True
     backend: str = "shader"
@@ -62,7 +64,8 @@ class OptimizeConfig:
     snapshot_every: int = 0  # 0: no snapshots
     gif: bool = False
     progress: bool = True
-    threads: int = 0  # torch intra-op threads during the loop; 0 leaves torch's setting
+    threads: int = 1  # torch intra-op threads during the loop (0: leave torch's setting); small
+    # tensors: one thread is faster and does not fight the rasterizer for the 2 cores
 
 
 @dataclass

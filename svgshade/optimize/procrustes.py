@@ -9,9 +9,11 @@ centred and read as complex numbers, the optimal map is ``a = Σ conj(x)·y / Σ
     residual = Σ|y|² − |Σ conj(x)·y|² / Σ|x|²,   ProDist = sqrt(residual + 1e-8)
 
 (the released code's SVD route gives the same number; the 1e-8 keeps the gradient finite at 0).
-The loss sums ProDist over all windows of all paths (the paper's formula; ``reduction="mean"``
-averages, as the released code does). Every window is gathered from one concatenated point tensor,
-so the whole loss is a handful of vector ops whatever the number of paths.
+The loss sums ProDist over all windows of all paths (the paper's formula) or, with
+``reduction="mean"``, averages it as the released code does; the optimizer defaults to the mean
+because the released code's λ and 300× pyramid loss are balanced for it. Every window is gathered
+from one concatenated point tensor, so the whole loss is a handful of vector ops whatever the
+number of paths.
 """
 
 from __future__ import annotations
