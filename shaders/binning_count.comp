@@ -1,5 +1,6 @@
 // Stage 2a/2b (docs/architecture.md, "Stage 2"), one invocation per line.
-//   PASS 0: union of line reaches per item into item_bbox with integer atomics
+//   PASS 0: union of line reaches per item into item_bbox with integer atomics (line_bbox_tiles:
+//           fill lines right of the canvas extend it to the last column)
 //           (item_bbox preset to (INT_MAX, INT_MAX, INT_MIN, INT_MIN); empty items fixed on the CPU).
 //   PASS 1: count the references of every path-tile into tile_count (atomicAdd, core GL 4.3).
 #ifndef PASS
@@ -30,14 +31,16 @@ void main() {
     int it = seg_item[line_seg[l]];
     bool stroke = items[it].x == KIND_STROKE;
     int TX = (W + TILE - 1) / TILE, TY = (H + TILE - 1) / TILE;
-    ivec4 r = line_reach_tiles(lines[l], stroke, item_width[it], float(W), float(H), TX, TY);
-    if (r.z <= r.x) return;
 #if PASS == 0
+    ivec4 r = line_bbox_tiles(lines[l], stroke, item_width[it], float(W), float(H), TX, TY);
+    if (r.z <= r.x) return;
     atomicMin(item_bbox[4 * it + 0], r.x);
     atomicMin(item_bbox[4 * it + 1], r.y);
     atomicMax(item_bbox[4 * it + 2], r.z);
     atomicMax(item_bbox[4 * it + 3], r.w);
 #else
+    ivec4 r = line_reach_tiles(lines[l], stroke, item_width[it], float(W), float(H), TX, TY);
+    if (r.z <= r.x) return;
     int bx0 = item_bbox[4 * it + 0], by0 = item_bbox[4 * it + 1], bx1 = item_bbox[4 * it + 2];
     int bw = bx1 - bx0;
     int base = item_tile_offset[it];

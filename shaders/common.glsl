@@ -64,6 +64,23 @@ ivec4 line_reach_tiles(vec4 ln, bool stroke, float width, float W, float H, int 
     return ivec4(tx0, ty0, tx1, ty1);
 }
 
+// The tiles a line adds to its item's bbox: its reach; and for a FILL line right of the canvas
+// (minx >= W, dropped from the references) that overlaps the canvas rows, the last column of
+// those rows. Why: the interior between the item's on-canvas lines and an edge beyond the right
+// border must lie inside the bbox (a background rect larger than the canvas on every side keeps
+// only its left edge, which alone would give a bbox one column wide).
+ivec4 line_bbox_tiles(vec4 ln, bool stroke, float width, float W, float H, int TX, int TY) {
+    ivec4 r = line_reach_tiles(ln, stroke, width, W, H, TX, TY);
+    if (stroke || r.z > r.x) return r;
+    float minx = min(ln.x, ln.z), miny = min(ln.y, ln.w), maxy = max(ln.y, ln.w);
+    bool finite = !(any(isnan(ln)) || any(isinf(ln)));
+    if (!finite || !(minx >= W) || maxy < 0.0 || miny >= H || TX <= 0) return ivec4(0);
+    int ty0 = int(clamp(floor(miny / float(TILE)), 0.0, float(TY)));
+    int ty1 = int(clamp(floor(maxy / float(TILE)) + 1.0, 0.0, float(TY)));
+    if (ty1 <= ty0) return ivec4(0);
+    return ivec4(TX - 1, ty0, TX, ty1);
+}
+
 // Signed height the line covers inside the pixel row [y, y+1].
 float line_dy(vec4 ln, float y) {
     return clamp(ln.w, y, y + 1.0) - clamp(ln.y, y, y + 1.0);
