@@ -49,7 +49,7 @@ def _random_svg(seed: int) -> str:
     body = []
     for i in range(12):
         c = rng.uniform(8, 56, 2)
-        col = "#%02x%02x%02x" % tuple(rng.integers(0, 256, 3))
+        col = "#" + "".join(f"{int(v):02x}" for v in rng.integers(0, 256, 3))
         op = rng.uniform(0.5, 1)
         if i % 3 == 0:
             body.append(f'<circle cx="{c[0]:.3f}" cy="{c[1]:.3f}" r="{rng.uniform(3, 15):.3f}" '
@@ -61,8 +61,9 @@ def _random_svg(seed: int) -> str:
             q = rng.uniform(4, 60, (7, 2))
             d = (f"M{q[0,0]:.3f} {q[0,1]:.3f} C{q[1,0]:.3f} {q[1,1]:.3f} {q[2,0]:.3f} {q[2,1]:.3f} "
                  f"{q[3,0]:.3f} {q[3,1]:.3f} S{q[4,0]:.3f} {q[4,1]:.3f} {q[5,0]:.3f} {q[5,1]:.3f} Z")
-            body.append(f'<path d="{d}" fill="{col}" stroke="#203040" stroke-width="{rng.uniform(0.5, 3):.3f}" '
-                        f'stroke-linejoin="round"/>')
+            sw = rng.uniform(0.5, 3)
+            body.append(f'<path d="{d}" fill="{col}" stroke="#203040" stroke-width="{sw:.3f}" '
+                        'stroke-linejoin="round"/>')
     return ('<svg xmlns="http://www.w3.org/2000/svg" width="64" height="64" viewBox="0 0 64 64">'
             + "".join(body) + "</svg>")
 
