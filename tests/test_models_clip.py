@@ -199,6 +199,26 @@ def test_torchscript_checkpoint(tmp_path: Path) -> None:
         clip.encode_text(["a cat"])
 
 
+def test_openai_bpe_merges_file(tmp_path: Path) -> None:
+    """OpenAI's bpe_simple_vocab_16e6.txt.gz beside the checkpoint tokenizes like vocab.json + merges.txt."""
+    import gzip
+
+    ref_dir = write_clip_tokenizer(tmp_path / "ref")
+    merges = (ref_dir / "merges.txt").read_text()
+    (tmp_path / "ckpt").mkdir()
+    with gzip.open(tmp_path / "ckpt" / "bpe_simple_vocab_16e6.txt.gz", "wt", encoding="utf-8") as fh:
+        fh.write(merges)
+    model = random_openai_clip(seed=12)
+    torch.save(openai_state_dict(model), tmp_path / "ckpt" / "RN.pt")
+    torch.save(openai_state_dict(model), ref_dir / "RN.pt")
+    via_gz, via_files = load_clip(tmp_path / "ckpt" / "RN.pt"), load_clip(ref_dir / "RN.pt")
+    assert via_gz.has_text
+    ids_gz = via_gz.tokenizer(TEXTS)["input_ids"]
+    assert ids_gz == via_files.tokenizer(TEXTS)["input_ids"]
+    assert any(len(row) < len(t) + 2 for row, t in zip(ids_gz, TEXTS, strict=True))  # merges applied
+    torch.testing.assert_close(via_gz.encode_text(TEXTS), via_files.encode_text(TEXTS), atol=0, rtol=0)
+
+
 def test_open_clip_config_sets_heads(tmp_path: Path) -> None:
     """Heads are invisible in shapes: open_clip_config.json decides, else 64 channels per head."""
     cfg = OpenAIClipConfig(**{**tiny_openai_config(True).__dict__, "transformer_heads": 4})

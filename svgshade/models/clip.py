@@ -535,22 +535,52 @@ def _is_hf_clip_dir(path: Path) -> bool:
     return data.get("model_type") == "clip" or "CLIPModel" in data.get("architectures", [])
 
 
+OPENAI_BPE = "bpe_simple_vocab_16e6.txt.gz"  # the merges file OpenAI's clip and open_clip ship
+
+
+def _tokenizer_from_openai_bpe(gz: Path) -> Any:
+    """A CLIPTokenizer from OpenAI's gzipped merges list, built the way OpenAI's SimpleTokenizer is.
+
+    (Written out as vocab.json + merges.txt in a temporary folder, so that every transformers
+    version can read it.)
+    """
+    import gzip
+    import tempfile
+
+    from transformers import CLIPTokenizer
+
+    with gzip.open(gz, "rt", encoding="utf-8") as fh:
+        merges = fh.read().split("\n")[1:49152 - 256 - 2 + 1]
+    merges = [m for m in merges if len(m.split()) == 2]
+    chars = list(_bytes_to_unicode().values())
+    vocab = chars + [c + "</w>" for c in chars] + ["".join(m.split()) for m in merges]
+    vocab += ["<|startoftext|>", "<|endoftext|>"]
+    with tempfile.TemporaryDirectory() as tmp:
+        ids = {t: i for i, t in enumerate(vocab)}
+        (Path(tmp) / "vocab.json").write_text(json.dumps(ids, ensure_ascii=False))
+        (Path(tmp) / "merges.txt").write_text("#version: 0.2\n" + "\n".join(merges) + "\n")
+        return CLIPTokenizer.from_pretrained(tmp, local_files_only=True)
+
+
 def _find_tokenizer(dirs: Sequence[Path]) -> tuple[Any, str]:
-    """A CLIPTokenizer from the first dir with vocab.json + merges.txt (or tokenizer.json)."""
+    """A CLIPTokenizer from the first dir with vocab.json + merges.txt, tokenizer.json or OpenAI's
+    bpe_simple_vocab_16e6.txt.gz; else (None, a message naming what is missing)."""
     from transformers import CLIPTokenizer
 
     tried = []
     for d in dirs:
         tried.append(str(d))
         bpe = (d / "vocab.json").is_file() and (d / "merges.txt").is_file()
-        if (d / "tokenizer.json").is_file() or bpe:
-            try:
+        try:
+            if (d / "tokenizer.json").is_file() or bpe:
                 return CLIPTokenizer.from_pretrained(str(d), local_files_only=True), ""
-            except (OSError, ValueError) as exc:
-                return None, f"the CLIP tokenizer in {d} cannot be read: {exc}"
+            if (d / OPENAI_BPE).is_file():
+                return _tokenizer_from_openai_bpe(d / OPENAI_BPE), ""
+        except (OSError, ValueError, EOFError) as exc:
+            return None, f"the CLIP tokenizer in {d} cannot be read: {exc}"
     return None, ("no CLIP tokenizer for the text encoder: put vocab.json and merges.txt (a Hugging "
-                  "Face CLIP tokenizer, e.g. from openai/clip-vit-base-patch32) in one of "
-                  + ", ".join(tried))
+                  f"Face CLIP tokenizer, e.g. from openai/clip-vit-base-patch32) or OpenAI's {OPENAI_BPE} "
+                  "in one of " + ", ".join(tried))
 
 
 def _load_hf(path: Path | str) -> ClipModel:
