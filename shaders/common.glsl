@@ -160,12 +160,10 @@ float stroke_line_cov(vec4 ln, int flags, int cap, float h, vec2 c) {
 #ifdef PAINTS_BINDING
 layout(std430, binding = PAINTS_BINDING) readonly buffer PaintsBuf { float paints[]; };
 
-// Straight RGBA of gradient record g at pixel-space point p (alpha not yet times item alpha).
-vec4 paint_color(int g, vec2 p) {
+// Gradient parameter of record g at pixel-space point p, spread applied (in [0, 1]).
+float paint_t(int g, vec2 p) {
     int b = g * 96;
     float type = paints[b + 0], spread = paints[b + 1];
-    int n = int(paints[b + 2]);
-    if (n <= 0) return vec4(0.0);
     vec2 q = vec2(paints[b + 4] * p.x + paints[b + 6] * p.y + paints[b + 8],
                   paints[b + 5] * p.x + paints[b + 7] * p.y + paints[b + 9]);
     float t;
@@ -178,13 +176,11 @@ vec4 paint_color(int g, vec2 p) {
         vec2 cc = vec2(paints[b + 10], paints[b + 11]);
         float r = paints[b + 12];
         vec2 f = vec2(paints[b + 13], paints[b + 14]);
-
-        // Point on the circle centred f + t (c - f) with radius t r: smallest t >= 0 solving
-        // |q - f - t (c - f)| = t r, written in the cancellation-free form.
+        // Point on the circle centred f + t (c - f) with radius t r: the t >= 0 solving
+        // |q - f - t (c - f)| = t r, in the cancellation-free form C / (B + sqrt(B^2 - A C)).
         vec2 d = cc - f, w = q - f;
         float A = dot(d, d) - r * r, B = dot(w, d), C = dot(w, w);
-        float disc = max(B * B - A * C, 0.0);
-        float den = B + sqrt(disc);
+        float den = B + sqrt(max(B * B - A * C, 0.0));
         t = abs(den) > 1e-12 ? C / den : 0.0;
         if (r <= 0.0) t = 1.0;  // degenerate circle: the last stop
     }
@@ -196,23 +192,35 @@ vec4 paint_color(int g, vec2 p) {
     } else {
         t = t - floor(t);
     }
-    if (t <= paints[b + 16]) return vec4(paints[b + 32], paints[b + 33], paints[b + 34], paints[b + 35]);
+    return t;
+}
+
+vec4 paint_stop_color(int g, int k) {
+    int o = g * 96 + 32 + 4 * k;
+    return vec4(paints[o], paints[o + 1], paints[o + 2], paints[o + 3]);
+}
+
+// Straight RGBA of record g at parameter t: the stops interpolated (alpha not yet times
+// item_color.a). Stop offsets ascend; t below the first / above the last takes its colour.
+vec4 paint_color_t(int g, float t) {
+    int b = g * 96;
+    int n = int(paints[b + 2]);
+    if (n <= 0) return vec4(0.0);
+    if (t <= paints[b + 16]) return paint_stop_color(g, 0);
     int last = n - 1;
-    if (t >= paints[b + 16 + last]) {
-        int o = b + 32 + 4 * last;
-        return vec4(paints[o], paints[o + 1], paints[o + 2], paints[o + 3]);
-    }
+    if (t >= paints[b + 16 + last]) return paint_stop_color(g, last);
     for (int k = 0; k < last; ++k) {
         float o0 = paints[b + 16 + k], o1 = paints[b + 17 + k];
         if (t < o1) {
             float s = o1 > o0 ? (t - o0) / (o1 - o0) : 1.0;
-            int c0 = b + 32 + 4 * k;
-            vec4 a = vec4(paints[c0], paints[c0 + 1], paints[c0 + 2], paints[c0 + 3]);
-            vec4 z = vec4(paints[c0 + 4], paints[c0 + 5], paints[c0 + 6], paints[c0 + 7]);
-            return mix(a, z, s);
+            return mix(paint_stop_color(g, k), paint_stop_color(g, k + 1), s);
         }
     }
-    int o = b + 32 + 4 * last;
-    return vec4(paints[o], paints[o + 1], paints[o + 2], paints[o + 3]);
+    return paint_stop_color(g, last);
+}
+
+// Straight RGBA of gradient record g at pixel-space point p (alpha not yet times item alpha).
+vec4 paint_color(int g, vec2 p) {
+    return paint_color_t(g, paint_t(g, p));
 }
 #endif

@@ -134,10 +134,29 @@ void main() {
         vec4 col = item_color[it];
 #if HAS_PAINTS
         if (item.y >= 0) {
-#define PAINT_PX(i) if (cov[i] > 0.0) { \
-                vec4 cc = paint_color(item.y, vec2(X0 + float(i) + 0.5, pyc)); \
-                float a = cc.a * col.a * cov[i]; \
-                R[i] = a * vec4(cc.rgb, 1.0) + (1.0 - a) * R[i]; }
+            // Gradient: t per pixel (unrolled), then one loop over the stops updating all 16
+            // colours, so the stop search is not inlined 16 times (it made compiles take 20 s).
+            int g = item.y, gb = item.y * 96;
+            int n_stops = int(paints[gb + 2]);
+            float tt[TILE];
+            vec4 pc[TILE];
+            vec4 c_first = n_stops > 0 ? paint_stop_color(g, 0) : vec4(0.0);
+#define PAINT_T(i) tt[i] = paint_t(g, vec2(X0 + float(i) + 0.5, pyc)); pc[i] = c_first;
+            U16(PAINT_T)
+            for (int k = 0; k + 1 < n_stops; ++k) {
+                float o0 = paints[gb + 16 + k], o1 = paints[gb + 17 + k];
+                vec4 c0 = paint_stop_color(g, k), c1 = paint_stop_color(g, k + 1);
+                float inv = o1 > o0 ? 1.0 / (o1 - o0) : 0.0;
+#define PAINT_STOP(i) if (tt[i] >= o0 && tt[i] < o1) pc[i] = mix(c0, c1, o1 > o0 ? (tt[i] - o0) * inv : 1.0);
+                U16(PAINT_STOP)
+            }
+            if (n_stops > 0) {
+                float ol = paints[gb + 16 + n_stops - 1];
+                vec4 cl = paint_stop_color(g, n_stops - 1);
+#define PAINT_LAST(i) if (tt[i] >= ol) pc[i] = cl;
+                U16(PAINT_LAST)
+            }
+#define PAINT_PX(i) { float a = pc[i].a * col.a * cov[i]; R[i] = a * vec4(pc[i].rgb, 1.0) + (1.0 - a) * R[i]; }
             U16(PAINT_PX)
         } else
 #endif
