@@ -1,0 +1,69 @@
+"""Layer order: occlusion evidence, exemplar order kept, acyclic and deterministic."""
+
+from __future__ import annotations
+
+import numpy as np
+from skimage.draw import disk
+
+from svgshade.align.layers import layer_order
+
+
+def _disk(cy: int, cx: int, r: int, shape: tuple[int, int] = (100, 100)) -> np.ndarray:
+    m = np.zeros(shape, bool)
+    rr, cc = disk((cy, cx), r, shape=shape)
+    m[rr, cc] = True
+    return m
+
+
+def test_enclosed_region_goes_above() -> None:
+    face, eye = _disk(50, 50, 40), _disk(40, 40, 8)
+    labels = np.full((100, 100), -1)
+    labels[face] = 0
+    labels[eye] = 1  # the image shows the eye where both cover
+    order, dropped = layer_order([eye, face], [[1], [0]], labels, [None, None])
+    assert order == [1, 0] and dropped == 0
+
+
+def test_exemplar_order_is_kept_even_against_evidence() -> None:
+    a, b = _disk(50, 50, 30), _disk(50, 50, 10)
+    labels = np.full((100, 100), -1)
+    labels[a] = 0
+    labels[b] = 1
+    order, _ = layer_order([a, b], [[0], [1]], labels, [5, 2])  # exemplar says b (2) below a (5)
+    assert order == [1, 0]
+
+
+def test_cycle_is_broken_deterministically() -> None:
+    # three items where every pair's evidence says "the next one is above": a cycle
+    a = _disk(40, 40, 20)
+    b = _disk(40, 60, 20)
+    c = _disk(58, 50, 20)
+    labels = np.full((100, 100), -1)
+    labels[a & b] = 1  # b above a
+    labels[b & c] = 2  # c above b
+    labels[c & a] = 0  # a above c
+    labels[a & b & c] = -1
+    masks, owners, fixed = [a, b, c], [[0], [1], [2]], [None, None, None]
+    order, dropped = layer_order(masks, owners, labels, fixed)
+    assert sorted(order) == [0, 1, 2] and dropped >= 1
+    for _ in range(3):
+        assert layer_order(masks, owners, labels, fixed) == (order, dropped)
+
+
+def test_order_is_a_topological_order_of_the_evidence() -> None:
+    rng = np.random.default_rng(0)
+    masks, owners = [], []
+    labels = np.full((100, 100), -1)
+    for i in range(12):
+        m = _disk(int(rng.integers(20, 80)), int(rng.integers(20, 80)), int(rng.integers(5, 25)))
+        labels[m] = i  # later ones are painted on top: a consistent occlusion story
+        masks.append(m)
+        owners.append([i])
+    order, dropped = layer_order(masks, owners, labels, [None] * 12)
+    assert dropped == 0
+    pos = {v: k for k, v in enumerate(order)}
+    for i in range(12):
+        for j in range(i + 1, 12):
+            ov = masks[i] & masks[j]
+            if (labels[ov] == j).sum() >= 3:
+                assert pos[i] < pos[j]
