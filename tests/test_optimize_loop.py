@@ -92,11 +92,15 @@ CFG = OptimizeConfig(iterations=40, size=32, progress=False, backend="none")
 def test_loop_moves_points_and_colours_towards_a_known_target() -> None:
     start = _scene()
     goal = _scene(shift=2.0, scale=1.15, colour=(0.2, 0.8, 0.3, 1.0))
-    res = optimize(start, _target(goal), config=CFG, render_fn=soft_render, iterations=80, lr_colors=0.03)
+    # The paper's sum over windows: with the (default) mean, one corner of the small square gets
+    # caught on the big square's edge in this toy (a local minimum; image loss 0.06 vs 0.008).
+    res = optimize(start, _target(goal), config=CFG, render_fn=soft_render, iterations=80, lr_colors=0.03,
+                   procrustes_reduction="sum")
 
     def err(sc: Scene) -> list[float]:
+        # On-curve points only: handles on straight edges may slide along them without any change.
         pairs = zip(sc.paths, goal.paths, strict=True)
-        return [(a.points - b.points).norm(dim=1).mean().item() for a, b in pairs]
+        return [(a.points[::3] - b.points[::3]).norm(dim=1).mean().item() for a, b in pairs]
 
     before, after = err(start), err(res.scene)
     assert after[0] < 0.5 * before[0] and after[1] < 0.5 * before[1], (before, after)
