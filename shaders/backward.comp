@@ -1,31 +1,37 @@
 // @float-atomics-extension@ (gl_backward.py puts the #extension line here for the fast path)
 // backward.comp: per-pixel gradients of the composite, reduced to lines, colours and widths
-// (docs/architecture.md, "Stage 4: backward"). One 16x16 workgroup per tile, one invocation per
-// pixel. The numpy twin is svgshade/raster/backward.py.
+// (docs/architecture.md, "Stage 4: backward"). The numpy twin is svgshade/raster/backward.py.
 //
-// Why this shape: the loop over the tile's items must be uniform (it holds barriers), so every
-// pixel walks the same items; a pixel below its own opaque item z simply contributes zero.
-//   pass 1 (bottom-up): coverage of every item (cached per pixel for the first BW_CACHE items),
-//           z = topmost item with alpha >= 1 - 1e-6 and sum_{j>z} log(1 - alpha_j);
-//   pass 2 (bottom-up): composite R, and from z on dL/dalpha_k = T_k g.(c_k - R_{k-1}) with
-//           T_k = exp(sum_{j>k} log(1 - alpha_j)) (the contract's passes 2 and 3 in one loop).
-// Per item, the pixels' dL/dacc (fills) or line partials (strokes, arg-max line only) go to
-// shared memory, then 16 tasks per reference (one per tile row) sum a row of 16 pixels each.
-// Fast path (BW_FLOAT_ATOMICS, GL_NV/EXT_shader_atomic_float, extension line added by
-// gl_backward.py): every non-zero row sum is atomicAdd-ed into grad_lines / grad_color /
-// grad_width. Fallback (no extension): the 16 row sums are added in shared memory and written to
-// one slot per (path-tile, reference) and per path-tile; reduce.comp sums the slots.
-// Backdrop gradients G[path-tile][row] are stored plainly (each path-tile belongs to one group);
-// reduce.comp turns them into line gradients.
+// One workgroup per 16x16 tile, one invocation per pixel ROW, the row's 16 pixels in registers
+// (the layout of fine.comp: llvmpipe runs 8 lanes per SIMD instruction, so a lane per row makes a
+// reference line cost 2 SIMD passes per tile instead of 32). Items come from the tile's item list
+// (tile_item_start / tile_items, as fine.comp), in draw order.
+//   pass 1 (bottom-up): coverage of every item; per pixel z = topmost item with
+//           alpha >= 1 - 1e-6 and sum_{j>z} log(1 - alpha_j);
+//   pass 2 (bottom-up): coverage again, composite R, and from z on dL/dalpha_k =
+//           T_k g.(c_k - R_{k-1}) with T_k = exp(sum_{j>k} log(1 - alpha_j)) (the contract's
+//           passes 2 and 3 in one loop; items below every pixel's z skip the gradient work).
+// Per item and row: dL/dacc (fills) or the arg-max line's partials (strokes) per pixel; then per
+// reference the row sum of that line's partials. Fast path (BW_FLOAT_ATOMICS, with
+// GL_NV/EXT_shader_atomic_float, extension line added by gl_backward.py): every non-zero row sum
+// is atomicAdd-ed into grad_lines, the colour / width row sums into grad_color / grad_width.
+// Fallback (no extension): the 16 row sums of up to 16 references are added in shared memory and
+// written to one slot per (path-tile, reference); colour / width row sums go to one slot per
+// (path-tile, row); reduce.comp sums the slots. Backdrop gradients G[path-tile][row] are stored
+// plainly (one writer each); reduce.comp turns them into line gradients.
 //
-// Defines from gl_backward.py: PAINTS_BINDING 5 (enables common.glsl's paint_color), optional
-// BW_FLOAT_ATOMICS 1, BW_CACHE (per-pixel coverage cache size, default 32).
-
-layout(local_size_x = 16, local_size_y = 16, local_size_z = 1) in;
-
-#ifndef BW_CACHE
-#define BW_CACHE 32
+// Defines from gl_backward.py: PAINTS_BINDING 5, HAS_STROKES, HAS_PAINTS, optional BW_FLOAT_ATOMICS.
+#ifndef HAS_STROKES
+#define HAS_STROKES 1
 #endif
+#ifndef HAS_PAINTS
+#define HAS_PAINTS 1
+#endif
+#include "common.glsl"
+
+#define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
+
+layout(local_size_x = 16, local_size_y = 1, local_size_z = 1) in;
 
 layout(std430, binding = 0) readonly buffer LinesBuf { vec4 lines[]; };
 layout(std430, binding = 1) readonly buffer LineFlagsBuf { int line_flags[]; };
@@ -33,43 +39,27 @@ layout(std430, binding = 2) readonly buffer ItemsBuf { ivec4 items[]; };
 layout(std430, binding = 3) readonly buffer ItemColorBuf { vec4 item_color[]; };
 layout(std430, binding = 4) readonly buffer ItemWidthBuf { float item_width[]; };
 // binding 5: paints (common.glsl, PAINTS_BINDING)
-layout(std430, binding = 6) readonly buffer ItemBboxBuf { ivec4 item_bbox[]; };
-layout(std430, binding = 7) readonly buffer ItemTileOffsetBuf { int item_tile_offset[]; };
+layout(std430, binding = 6) readonly buffer TileItemStartBuf { int tile_item_start[]; };  // [TX*TY+1]
+layout(std430, binding = 7) readonly buffer TileItemsBuf { ivec2 tile_items[]; };  // [PT] (item, pt)
 layout(std430, binding = 8) readonly buffer TileStartBuf { int tile_start[]; };
 layout(std430, binding = 9) readonly buffer TileRefsBuf { int tile_refs[]; };
 layout(std430, binding = 10) readonly buffer TileBackdropBuf { float tile_backdrop[]; };
 layout(std430, binding = 11) readonly buffer GradImageBuf { vec4 grad_image[]; };
 // fast path: grad_lines [L*4]; fallback: per-reference slots [R*4]
 layout(std430, binding = 12) buffer OutLinesBuf { float out_lines[]; };
-// fast path: grad_color [I*4] then grad_width [I] from u_width_base;
-// fallback: per path-tile colour slots [PT*4] then width slots [PT] from u_width_base
+// fast path: grad_color [I*4], then grad_width [I] from u_width_base;
+// fallback: per (path-tile, row) colour slots [PT*16*4], then width slots [PT*16] from u_width_base
 layout(std430, binding = 13) buffer OutItemsBuf { float out_items[]; };
 layout(std430, binding = 14) buffer RowGradBuf { float row_grad[]; };  // G [PT*16]
 layout(std430, binding = 15) buffer LineItemBuf { int line_item[]; };  // item of each line, -1
 
 uniform int u_width;
 uniform int u_height;
-uniform int u_items;
 uniform int u_width_base;
 
-shared float sh_dacc[256];  // fills: dL/dacc per pixel
-shared vec4 sh_pg[256];     // strokes: dL/dcov * d cov / d(x0, y0, x1, y1) of the arg-max line
-shared int sh_arg[256];     // strokes: arg-max reference (offset in the tile's refs), -1 none
-shared vec4 sh_col[256];    // dL/dcolor per pixel
-shared float sh_dw[256];    // dL/dwidth per pixel
-#ifndef BW_FLOAT_ATOMICS
-shared vec4 sh_red[256];    // fallback: row sums of each task
-shared float sh_red_w[256];
-#endif
 shared int sh_zmin;
-
-#ifdef BW_FLOAT_ATOMICS
-void bw_add(uint i, float v) {
-    if (v != 0.0) atomicAdd(out_lines[i], v);
-}
-void bw_add_item(uint i, float v) {
-    if (v != 0.0) atomicAdd(out_items[i], v);
-}
+#ifndef BW_FLOAT_ATOMICS
+shared vec4 sh_red[16][16];  // [reference in batch][row]
 #endif
 
 // Partials of fill contrib(line, px, py) w.r.t. (x0, y0, x1, y1) ("Fill partials" of the doc).
@@ -211,237 +201,278 @@ float bw_stroke(vec4 ln, int flags, int cap, float h, vec2 c, bool want, out vec
     return cov;
 }
 
-// Coverage of item k at this pixel. Fills: v = acc; strokes: v = cov, arg = arg-max reference
-// (offset from r0; ties go to the lowest line index so the order of tile_refs does not matter).
-float bw_item_cov(int kind, int cap, float h, int pt, int r0, int r1, int row, vec2 c,
-                  out float v, out int arg) {
-    arg = -1;
-    if (kind != KIND_STROKE) {
-        float acc = tile_backdrop[pt * 16 + row];
-        float px = c.x - 0.5, py = c.y - 0.5;
-        for (int p = r0; p < r1; ++p) acc += fill_contrib(lines[tile_refs[p]], px, py);
-        v = acc;
-        return fill_rule_cov(acc, kind == KIND_EVENODD);
-    }
-    float best = -1.0;
-    int best_l = 0x7fffffff;
-    for (int p = r0; p < r1; ++p) {
-        int l = tile_refs[p];
-        vec4 gp;
-        float gh;
-        float cl = bw_stroke(lines[l], line_flags[l], cap, h, c, false, gp, gh);
-        if (cl > best || (cl == best && l < best_l)) {
-            best = cl;
-            best_l = l;
-            arg = p - r0;
-        }
-    }
-    v = max(best, 0.0);
-    return v;
-}
 
-// d cov / d acc of the fill rules.
+// d cov / d acc of the fill rules (the twin's fill_cov_slope).
 float bw_rule_slope(float acc, bool evenodd) {
     float s = acc > 0.0 ? 1.0 : (acc < 0.0 ? -1.0 : 0.0);
     float a = abs(acc);
     if (!evenodd) return a < 1.0 ? s : 0.0;
-    float m = mod(a, 2.0);
-    return m < 1.0 ? s : (m > 1.0 ? -s : 0.0);
+    return mod(a, 2.0) < 1.0 ? s : -s;
 }
+
+// Row sum of one reference's partials: atomicAdd (fast path) or into the batch's shared slot.
+void bw_emit(int l, int b, int row, vec4 s) {
+#ifdef BW_FLOAT_ATOMICS
+    uint o = uint(l) * 4u;
+    if (s.x != 0.0) atomicAdd(out_lines[o], s.x);
+    if (s.y != 0.0) atomicAdd(out_lines[o + 1u], s.y);
+    if (s.z != 0.0) atomicAdd(out_lines[o + 2u], s.z);
+    if (s.w != 0.0) atomicAdd(out_lines[o + 3u], s.w);
+#else
+    sh_red[b][row] = s;
+#endif
+}
+
+#ifndef BW_FLOAT_ATOMICS
+// Fallback: after a batch of up to 16 references, invocation q sums reference q's 16 rows into
+// its (path-tile, reference) slot. Called by the whole workgroup.
+void bw_flush(int k0, int cnt, int row) {
+    barrier();
+    if (row < cnt) {
+        vec4 t = vec4(0.0);
+        for (int r = 0; r < 16; ++r) t += sh_red[row][r];
+        int o = (k0 + row) * 4;
+        out_lines[o] = t.x;
+        out_lines[o + 1] = t.y;
+        out_lines[o + 2] = t.z;
+        out_lines[o + 3] = t.w;
+    }
+    barrier();
+}
+#endif
+
+// Coverage of item (it, pt) on this row: fills leave acc in ACC; strokes the arg-max reference
+// offset in ARG (ties to the lowest line index, so the order of tile_refs does not matter).
+#define FILL_COV_ROW \
+    { \
+        float bd = tile_backdrop[pt * TILE + row]; \
+        U16(INIT_ACC) \
+        for (int k = s; k < e; ++k) { \
+            vec4 ln = lines[tile_refs[k]]; \
+            float ya, yb, xa, xb; \
+            if (fill_piece(ln, py, ya, yb, xa, xb)) { \
+                float D = yb - ya; \
+                float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0); \
+                U16(FILL_PX) \
+            } \
+        } \
+        U16(RULE_PX) \
+    }
+#define INIT_ACC(i) ACC[i] = bd;
+#define FILL_PX(i) { float fi = float(i); if (fi >= ilo) { \
+        ACC[i] += fi >= ifull ? D : D * mean_f(xa - X0 - fi, xb - X0 - fi); } }
+#define RULE_PX(i) COV[i] = fill_rule_cov(ACC[i], evenodd);
+
+#define STROKE_COV_ROW \
+    { \
+        float ext = (h + 0.5) * 1.41422 + 0.01; \
+        U16(INIT_STROKE) \
+        for (int k = s; k < e; ++k) { \
+            int l = tile_refs[k]; \
+            vec4 ln = lines[l]; \
+            int fl = line_flags[l]; \
+            float dy = ln.w - ln.y; \
+            float ta = 0.0, tb = 1.0; \
+            if (abs(dy) > 1e-12) { \
+                float t0 = (pyc - ext - ln.y) / dy, t1 = (pyc + ext - ln.y) / dy; \
+                ta = max(min(t0, t1), 0.0); \
+                tb = min(max(t0, t1), 1.0); \
+            } else if (abs(ln.y - pyc) > ext) { \
+                ta = 1.0; \
+                tb = 0.0; \
+            } \
+            float xa = ln.x + ta * (ln.z - ln.x), xb = ln.x + tb * (ln.z - ln.x); \
+            float lo = min(xa, xb) - ext - X0 - 0.5, hi = max(xa, xb) + ext - X0 - 0.5; \
+            if (ta <= tb && hi >= 0.0 && lo <= 15.0) { \
+                U16(STROKE_PX) \
+            } \
+        } \
+    }
+#define INIT_STROKE(i) COV[i] = 0.0; ARG[i] = -1; BL[i] = 0x7fffffff;
+#define STROKE_PX(i) { float fi = float(i); if (fi >= lo && fi <= hi) { \
+        vec4 gp_; float gh_; \
+        float c_ = bw_stroke(ln, fl, cap, h, vec2(X0 + fi + 0.5, pyc), false, gp_, gh_); \
+        if (c_ > 0.0 && (c_ > COV[i] || (c_ == COV[i] && l < BL[i]))) { \
+            COV[i] = c_; ARG[i] = k - s; BL[i] = l; } } }
+
+#if HAS_PAINTS
+#define PAINT_PX(i) CA[i] = col.a; CRGB[i] = col.rgb; \
+    if (paint >= 0) { vec4 pc_ = paint_color(paint, vec2(X0 + float(i) + 0.5, pyc)); \
+        CA[i] = pc_.a * col.a; CRGB[i] = pc_.rgb; }
+#else
+#define PAINT_PX(i) CA[i] = col.a; CRGB[i] = col.rgb;
+#endif
+
+#if HAS_STROKES
+#define ITEM_COV \
+    if (stroke) STROKE_COV_ROW else FILL_COV_ROW
+#else
+#define ITEM_COV FILL_COV_ROW
+#endif
+
+#define PASS1_PX(i) { float a_ = CA[i] * COV[i]; \
+    if (a_ >= 1.0 - 1e-6) { ZI[i] = n; LS[i] = 0.0; } else { LS[i] += log(1.0 - a_); } }
+#define ZMIN_PX(i) if (i < nx) zrow = min(zrow, max(ZI[i], 0));
+
+#define GRAD_PX(i) { float a_ = CA[i] * COV[i]; DA[i] = 0.0; \
+    if (idx >= max(ZI[i], 0)) { \
+        if (idx > ZI[i]) LS[i] -= log(1.0 - a_); \
+        float T_ = exp(LS[i]); \
+        float dA_ = T_ * dot(G[i], vec4(CRGB[i], 1.0) - R[i]); \
+        csum += vec4(T_ * a_ * G[i].rgb, dA_ * COV[i]); \
+        DA[i] = dA_ * CA[i]; } }
+#define SLOPE_PX(i) DA[i] *= bw_rule_slope(ACC[i], evenodd); gsum += DA[i];
+#define COMP_PX(i) { float a_ = CA[i] * COV[i]; R[i] = a_ * vec4(CRGB[i], 1.0) + (1.0 - a_) * R[i]; }
+
+// Fill partials of one reference on this row, weighted by dL/dacc: pixels left of the line get
+// nothing, pixels wholly right of it only the dy terms (A = 1, A' = 0).
+#define FPART_PX(i) { float fi = float(i); if (fi >= ilo && DA[i] != 0.0) { \
+        if (fi >= ifull) full_ += DA[i]; \
+        else sum += DA[i] * bw_fill_partials(ln, X0 + fi, py); } }
+#define SPART_PX(i) if (ARG[i] >= 0 && DA[i] != 0.0) { \
+        int l_ = tile_refs[s + ARG[i]]; vec4 gp_; float gh_; \
+        bw_stroke(lines[l_], line_flags[l_], cap, h, vec2(X0 + float(i) + 0.5, pyc), true, gp_, gh_); \
+        PG[i] = DA[i] * gp_; wsum += 0.5 * DA[i] * gh_; } else { PG[i] = vec4(0.0); }
+#define SSUM_PX(i) if (ARG[i] == j) sum += PG[i];
 
 void main() {
     int tx = int(gl_WorkGroupID.x), ty = int(gl_WorkGroupID.y);
-    int lid = int(gl_LocalInvocationIndex);
-    int lx = int(gl_LocalInvocationID.x), ly = int(gl_LocalInvocationID.y);
-    int px = tx * TILE + lx, py = ty * TILE + ly;
-    bool inside = px < u_width && py < u_height;
-    vec2 c = vec2(float(px) + 0.5, float(py) + 0.5);
-    vec4 g = inside ? grad_image[py * u_width + px] : vec4(0.0);
-    if (lid == 0) sh_zmin = 0x7fffffff;
+    int TX = int(gl_NumWorkGroups.x);
+    int row = int(gl_LocalInvocationID.x);
+    float X0 = float(tx * TILE);
+    int pyi = ty * TILE + row;
+    float py = float(pyi);
+    float pyc = py + 0.5;
+    int nx = pyi < u_height ? clamp(u_width - tx * TILE, 0, TILE) : 0;
+    int o = pyi * u_width + tx * TILE;
+    vec4 G[TILE];
+#define LOAD_G(i) G[i] = i < nx ? grad_image[o + i] : vec4(0.0);
+    U16(LOAD_G)
+    float LS[TILE], COV[TILE], ACC[TILE], CA[TILE], DA[TILE];
+    vec3 CRGB[TILE];
+    int ZI[TILE], ARG[TILE], BL[TILE];
+#define INIT_P1(i) LS[i] = 0.0; ZI[i] = -1; ARG[i] = -1;
+    U16(INIT_P1)
+    if (row == 0) sh_zmin = 0x7fffffff;
 
-    // ---- pass 1: coverage, z and the log-transmittance above z
-    float cache_v[BW_CACHE];
-    int cache_a[BW_CACHE];
-    int n = 0, zi = -1;
-    float logsum = 0.0;
-    for (int k = 0; k < u_items; ++k) {
-        ivec4 bb = item_bbox[k];
-        if (tx < bb.x || tx >= bb.z || ty < bb.y || ty >= bb.w) continue;
-        int pt = item_tile_offset[k] + (ty - bb.y) * (bb.z - bb.x) + (tx - bb.x);
-        int r0 = tile_start[pt], r1 = tile_start[pt + 1];
-        for (int p = r0 + lid; p < r1; p += 256) line_item[tile_refs[p]] = k;
-        ivec4 it = items[k];
-        float v;
-        int arg;
-        float cov = bw_item_cov(it.x, it.z, 0.5 * item_width[k], pt, r0, r1, ly, c, v, arg);
-        if (n < BW_CACHE) {
-            cache_v[n] = v;
-            cache_a[n] = arg;
-        }
-        float ca = it.y < 0 ? item_color[k].a : paint_color(it.y, c).a * item_color[k].a;
-        float alpha = ca * cov;
-        if (alpha >= 1.0 - 1e-6) {
-            zi = n;
-            logsum = 0.0;
-        } else {
-            logsum += log(1.0 - alpha);
-        }
+    int tile = ty * TX + tx;
+    int j0 = tile_item_start[tile], j1 = tile_item_start[tile + 1];
+
+    // ---- pass 1: z and the log-transmittance above z, per pixel
+    int n = 0;
+    for (int jj = j0; jj < j1; ++jj) {
+        ivec2 ip = tile_items[jj];
+        int it = ip.x, pt = ip.y;
+        int s = tile_start[pt], e = tile_start[pt + 1];
+        for (int p = s + row; p < e; p += TILE) line_item[tile_refs[p]] = it;
+        ivec4 item = items[it];
+        bool stroke = item.x == KIND_STROKE;
+        bool evenodd = item.x == KIND_EVENODD;
+        int cap = item.z, paint = item.y;
+        float h = 0.5 * item_width[it];
+        vec4 col = item_color[it];
+        ITEM_COV
+        U16(PAINT_PX)
+        U16(PASS1_PX)
         ++n;
     }
+    int zrow = 0x7fffffff;
+    U16(ZMIN_PX)
     barrier();  // sh_zmin initialised
-    if (inside) atomicMin(sh_zmin, max(zi, 0));
+    atomicMin(sh_zmin, zrow);
     barrier();
     int zmin = sh_zmin;
-    int zstart = max(zi, 0);
 
     // ---- pass 2: composite and gradients
-    vec4 R = vec4(0.0);
-    float L = logsum;
+    vec4 R[TILE];
+    vec4 PG[TILE];
+#define INIT_R(i) R[i] = vec4(0.0);
+    U16(INIT_R)
     int idx = 0;
-    int slot = lid >> 4, trow = lid & 15;
-    for (int k = 0; k < u_items; ++k) {
-        ivec4 bb = item_bbox[k];
-        if (tx < bb.x || tx >= bb.z || ty < bb.y || ty >= bb.w) continue;
-        int pt = item_tile_offset[k] + (ty - bb.y) * (bb.z - bb.x) + (tx - bb.x);
-        int r0 = tile_start[pt], r1 = tile_start[pt + 1];
-        ivec4 it = items[k];
-        float h = 0.5 * item_width[k];
-        float v;
-        int arg;
-        float cov;
-        if (idx < BW_CACHE) {
-            v = cache_v[idx];
-            arg = cache_a[idx];
-            cov = it.x == KIND_STROKE ? v : fill_rule_cov(v, it.x == KIND_EVENODD);
-        } else {
-            cov = bw_item_cov(it.x, it.z, h, pt, r0, r1, ly, c, v, arg);
-        }
-        vec4 col = item_color[k];
-        if (it.y >= 0) {
-            vec4 pc = paint_color(it.y, c);
-            col = vec4(pc.rgb, pc.a * col.a);
-        }
-        float alpha = col.a * cov;
-        if (idx >= zmin) {  // uniform: some pixel of the tile needs this item's gradient
-            float dacc = 0.0, dw = 0.0;
-            vec4 dcol = vec4(0.0), pg = vec4(0.0);
-            int parg = -1;
-            if (inside && idx >= zstart) {
-                if (idx > zi) L -= log(1.0 - alpha);
-                float T = exp(L);
-                float dA = T * dot(g, vec4(col.rgb, 1.0) - R);
-                if (it.y < 0) dcol = vec4(T * alpha * g.rgb, dA * cov);
-                float dcov = dA * col.a;
-                if (it.x != KIND_STROKE) {
-                    dacc = dcov * bw_rule_slope(v, it.x == KIND_EVENODD);
-                } else if (arg >= 0 && dcov != 0.0) {
-                    int l = tile_refs[r0 + arg];
-                    vec4 gp;
-                    float gh;
-                    bw_stroke(lines[l], line_flags[l], it.z, h, c, true, gp, gh);
-                    pg = dcov * gp;
-                    dw = 0.5 * dcov * gh;
-                    parg = arg;
-                }
-            }
-            sh_dacc[lid] = dacc;
-            sh_col[lid] = dcol;
-            sh_dw[lid] = dw;
-            sh_pg[lid] = pg;
-            sh_arg[lid] = parg;
-            barrier();
-
-            // Tasks: slot 0 of round 0 = colour, width and backdrop rows; the other slots take
-            // references m*15 + slot - 1. Each task sums its tile row (16 pixels).
-            int nref = r1 - r0;
-            int rounds = max(1, (nref + 14) / 15);
-            bool is_fill = it.x != KIND_STROKE;
-            float fy = float(ty * TILE + trow);
-            for (int m = 0; m < rounds; ++m) {
-                vec4 s4 = vec4(0.0);
-                float s1 = 0.0;
-                int j = m * 15 + slot - 1;
-                if (slot == 0) {
-                    if (m == 0) {
-                        float gs = 0.0;
-                        for (int x = 0; x < 16; ++x) {
-                            int pi = trow * 16 + x;
-                            s4 += sh_col[pi];
-                            s1 += sh_dw[pi];
-                            gs += sh_dacc[pi];
-                        }
-                        if (is_fill) row_grad[pt * 16 + trow] = gs;
-                    }
-                } else if (j < nref) {
-                    int l = tile_refs[r0 + j];
-                    vec4 ln = lines[l];
-                    if (is_fill) {
-                        if (!(min(ln.y, ln.w) >= fy + 1.0 || max(ln.y, ln.w) < fy)) {
-                            for (int x = 0; x < 16; ++x) {
-                                float da = sh_dacc[trow * 16 + x];
-                                if (da != 0.0)
-                                    s4 += da * bw_fill_partials(ln, float(tx * TILE + x), fy);
+    for (int jj = j0; jj < j1; ++jj) {
+        ivec2 ip = tile_items[jj];
+        int it = ip.x, pt = ip.y;
+        int s = tile_start[pt], e = tile_start[pt + 1];
+        ivec4 item = items[it];
+        bool stroke = item.x == KIND_STROKE;
+        bool evenodd = item.x == KIND_EVENODD;
+        int cap = item.z, paint = item.y;
+        float h = 0.5 * item_width[it];
+        vec4 col = item_color[it];
+        ITEM_COV
+        U16(PAINT_PX)
+        if (idx >= zmin) {  // uniform: some pixel of the tile takes this item's gradient
+            vec4 csum = vec4(0.0);
+            float gsum = 0.0, wsum = 0.0;
+            U16(GRAD_PX)
+            if (paint >= 0) csum = vec4(0.0);  // gradient paints: no colour gradient
+            if (!stroke) {
+                U16(SLOPE_PX)
+                row_grad[pt * TILE + row] = gsum;
+                for (int k0 = s; k0 < e; k0 += 16) {
+                    int cnt = min(16, e - k0);
+                    for (int b = 0; b < cnt; ++b) {
+                        vec4 ln = lines[tile_refs[k0 + b]];
+                        vec4 sum = vec4(0.0);
+                        float full_ = 0.0;
+                        bool horiz = ln.y == ln.w;
+                        bool hit = horiz ? floor(ln.y) == py
+                                         : !(min(ln.y, ln.w) >= py + 1.0 || max(ln.y, ln.w) <= py);
+                        if (hit) {
+                            float la = 0.0, lb = 1.0;
+                            if (!horiz) {
+                                float ya = clamp(ln.y, py, py + 1.0), yb = clamp(ln.w, py, py + 1.0);
+                                la = clamp((ya - ln.y) / (ln.w - ln.y), 0.0, 1.0);
+                                lb = clamp((yb - ln.y) / (ln.w - ln.y), 0.0, 1.0);
                             }
+                            float xa = ln.x + la * (ln.z - ln.x), xb = ln.x + lb * (ln.z - ln.x);
+                            float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0);
+                            U16(FPART_PX)
+                            float ia = (py < ln.y && ln.y < py + 1.0) ? 1.0 : 0.0;
+                            float ib = (py < ln.w && ln.w < py + 1.0) ? 1.0 : 0.0;
+                            sum += full_ * vec4(0.0, -ia, 0.0, ib);
                         }
-                    } else {
-                        for (int x = 0; x < 16; ++x) {
-                            int pi = trow * 16 + x;
-                            if (sh_arg[pi] == j) s4 += sh_pg[pi];
-                        }
+                        bw_emit(tile_refs[k0 + b], b, row, sum);
                     }
-                }
-#ifdef BW_FLOAT_ATOMICS
-                if (slot == 0) {
-                    if (m == 0) {
-                        bw_add_item(uint(k * 4 + 0), s4.x);
-                        bw_add_item(uint(k * 4 + 1), s4.y);
-                        bw_add_item(uint(k * 4 + 2), s4.z);
-                        bw_add_item(uint(k * 4 + 3), s4.w);
-                        bw_add_item(uint(u_width_base + k), s1);
-                    }
-                } else if (j < nref) {
-                    uint l4 = uint(tile_refs[r0 + j] * 4);
-                    bw_add(l4 + 0u, s4.x);
-                    bw_add(l4 + 1u, s4.y);
-                    bw_add(l4 + 2u, s4.z);
-                    bw_add(l4 + 3u, s4.w);
-                }
-#else
-                sh_red[lid] = s4;
-                sh_red_w[lid] = s1;
-                barrier();
-                if (trow == 0) {
-                    vec4 t4 = vec4(0.0);
-                    float t1 = 0.0;
-                    for (int r = 0; r < 16; ++r) {
-                        t4 += sh_red[lid + r];
-                        t1 += sh_red_w[lid + r];
-                    }
-                    if (slot == 0) {
-                        if (m == 0) {
-                            int o = pt * 4;
-                            out_items[o + 0] = t4.x;
-                            out_items[o + 1] = t4.y;
-                            out_items[o + 2] = t4.z;
-                            out_items[o + 3] = t4.w;
-                            out_items[u_width_base + pt] = t1;
-                        }
-                    } else if (j < nref) {
-                        int o = (r0 + j) * 4;
-                        out_lines[o + 0] = t4.x;
-                        out_lines[o + 1] = t4.y;
-                        out_lines[o + 2] = t4.z;
-                        out_lines[o + 3] = t4.w;
-                    }
-                }
-                barrier();
+#ifndef BW_FLOAT_ATOMICS
+                    bw_flush(k0, cnt, row);
 #endif
+                }
             }
+#if HAS_STROKES
+            else {
+                U16(SPART_PX)
+                for (int k0 = s; k0 < e; k0 += 16) {
+                    int cnt = min(16, e - k0);
+                    for (int b = 0; b < cnt; ++b) {
+                        int j = k0 + b - s;
+                        vec4 sum = vec4(0.0);
+                        U16(SSUM_PX)
+                        bw_emit(tile_refs[k0 + b], b, row, sum);
+                    }
+#ifndef BW_FLOAT_ATOMICS
+                    bw_flush(k0, cnt, row);
+#endif
+                }
+            }
+#endif
 #ifdef BW_FLOAT_ATOMICS
-            barrier();  // the next item overwrites the shared pixel values
+            uint oc = uint(it) * 4u;
+            if (csum.x != 0.0) atomicAdd(out_items[oc], csum.x);
+            if (csum.y != 0.0) atomicAdd(out_items[oc + 1u], csum.y);
+            if (csum.z != 0.0) atomicAdd(out_items[oc + 2u], csum.z);
+            if (csum.w != 0.0) atomicAdd(out_items[oc + 3u], csum.w);
+            if (wsum != 0.0) atomicAdd(out_items[uint(u_width_base + it)], wsum);
+#else
+            int os = (pt * TILE + row) * 4;
+            out_items[os] = csum.x;
+            out_items[os + 1] = csum.y;
+            out_items[os + 2] = csum.z;
+            out_items[os + 3] = csum.w;
+            out_items[u_width_base + pt * TILE + row] = wsum;
 #endif
         }
-        R = alpha * vec4(col.rgb, 1.0) + (1.0 - alpha) * R;
+        U16(COMP_PX)
         ++idx;
     }
 }

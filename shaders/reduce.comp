@@ -5,7 +5,7 @@
 // column c_max of G[(c, b)][r] times d dy / d(y0, y1) (non-zero only in the row holding y0 or
 // y1); in the fallback (u_fallback = 1) also the sum of the line's per-reference slots written by
 // backward.comp (ref_order lists slot indices grouped by line, line_ref_start delimits them).
-// Items (fallback only): the sum of the per-path-tile colour and width slots.
+// Items (fallback only): the sum of the per-(path-tile, row) colour and width slots.
 // Needs no vendor extension: every output element has exactly one writer.
 
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
@@ -79,7 +79,7 @@ void main() {
     int o = item_tile_offset[k];
     vec4 c = vec4(0.0);
     float w = 0.0;
-    for (int t = o; t < o + n; ++t) {
+    for (int t = o * TILE; t < (o + n) * TILE; ++t) {  // one slot per (path-tile, row)
         c += vec4(item_slots[t * 4], item_slots[t * 4 + 1], item_slots[t * 4 + 2], item_slots[t * 4 + 3]);
         w += item_slots[u_slot_width_base + t];
     }

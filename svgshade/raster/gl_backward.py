@@ -10,6 +10,7 @@ the per-pixel math and the backdrop reduction (docs/architecture.md, "Stage 4: b
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,11 +18,12 @@ import numpy as np
 from svgshade.errors import RenderError
 from svgshade.raster import gl
 
-__all__ = ["backward"]
+__all__ = ["backward", "backward_frame", "tile_item_lists"]
 
 TILE = 16
+KIND_STROKE = 2
 _EXT_MARKER = "// @float-atomics-extension@"
-_programs: dict[tuple[str, str, int], Any] = {}
+_programs: dict[tuple[str, str, int, int], Any] = {}
 _own_pool: gl.BufferPool | None = None
 
 
@@ -33,16 +35,17 @@ def _float_atomic_extension() -> str | None:
     return "GL_NV_shader_atomic_float" if "GL_NV_shader_atomic_float" in ext else "GL_EXT_shader_atomic_float"
 
 
-def _backward_program(ext: str | None, cache: int) -> Any:
+def _backward_program(ext: str | None, strokes: bool, paints: bool) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached)."""
-    key = ("backward", ext or "", cache)
+    key = ("backward", ext or "", int(strokes), int(paints))
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
         if not path.is_file():
             raise RenderError(f"shader shaders/backward.comp not found in {gl.shader_dir()}")
         lines = path.read_text(encoding="utf-8").split("\n")
-        defines: dict[str, Any] = {"PAINTS_BINDING": 5, "BW_CACHE": cache}
+        defines: dict[str, Any] = {"PAINTS_BINDING": 5, "HAS_STROKES": int(strokes),
+                                   "HAS_PAINTS": int(paints)}
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -71,6 +74,34 @@ def _arr(x: Any, dtype: Any, name: str, shape_tail: tuple[int, ...] = ()) -> np.
     return a
 
 
+def tile_item_lists(bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int, tiles_x: int, tiles_y: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per canvas tile, its (item, path-tile) pairs in draw order, as fine.comp reads them.
+
+    Returns ``tile_item_start`` [TX*TY + 1] and ``tile_items`` [PT, 2] (numpy, from item_bbox).
+    """
+    ntiles = tiles_x * tiles_y
+    w = (bbox[:, 2] - bbox[:, 0]).astype(np.int64)
+    n = w * (bbox[:, 3] - bbox[:, 1])
+    item_of = np.repeat(np.arange(bbox.shape[0], dtype=np.int64), n)
+    local = np.arange(n_pt, dtype=np.int64) - tile_offset.astype(np.int64)[item_of]
+    wi = np.maximum(w[item_of], 1)
+    tile = (bbox[item_of, 1] + local // wi) * tiles_x + bbox[item_of, 0] + local % wi
+    order = np.argsort(tile, kind="stable")  # stable: draw order within a tile
+    pairs = np.empty((n_pt, 2), np.int32)
+    pairs[:, 0] = item_of[order]
+    pairs[:, 1] = order
+    start = np.zeros(ntiles + 1, np.int32)
+    np.cumsum(np.bincount(tile, minlength=ntiles), out=start[1:])
+    return start, pairs
+
+
+def _zeros_out(n_lines: int, n_items: int) -> dict[str, np.ndarray]:
+    return {"grad_lines": np.zeros((n_lines, 4), np.float32),
+            "grad_color": np.zeros((n_items, 4), np.float32),
+            "grad_width": np.zeros(n_items, np.float32)}
+
+
 def backward(
     rasterizer: Any,
     binned: dict[str, np.ndarray],
@@ -83,14 +114,11 @@ def backward(
     width: int,
     height: int,
     grad_image: np.ndarray,
-    *,
-    cache: int = 32,
 ) -> dict[str, np.ndarray]:
     """Gradients of the loss w.r.t. lines [L,4], item colours [I,4] and stroke widths [I].
 
     ``grad_image`` is dL/d(premultiplied image) [H, W, 4]. Uses the float-atomics fast path when
-    :func:`svgshade.raster.gl.has_float_atomics` allows it, else the slot fallback. ``cache`` is the
-    number of items per tile whose per-pixel coverage is kept between the two passes.
+    :func:`svgshade.raster.gl.has_float_atomics` allows it, else the slot fallback.
     """
     width, height = int(width), int(height)
     if width <= 0 or height <= 0:
@@ -124,82 +152,123 @@ def backward(
         raise RenderError("backward: tile_backdrop must be [PT, 16], tile_start must end at len(tile_refs)")
     if n_refs and (int(tile_refs.min()) < 0 or int(tile_refs.max()) >= n_lines):
         raise RenderError("backward: tile_refs holds line indices out of range")
-
-    out = {
-        "grad_lines": np.zeros((n_lines, 4), np.float32),
-        "grad_color": np.zeros((n_items, 4), np.float32),
-        "grad_width": np.zeros(n_items, np.float32),
-    }
     if n_items == 0 or n_lines == 0 or n_pt == 0:
-        return out
+        return _zeros_out(n_lines, n_items)
 
+    tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
+    item_start, tile_items = tile_item_lists(bbox, tile_offset, n_pt, tiles_x, tiles_y)
+    pool = _pool(rasterizer)
+    put = pool.put
+    bufs = {
+        "lines": put("bw_lines", lines_a), "line_flags": put("bw_line_flags", flags_a),
+        "items": put("bw_items", items_a), "item_color": put("bw_item_color", color_a),
+        "item_width": put("bw_item_width", width_a),
+        "paints": put("bw_paints", paints_a if paints_a.size else np.zeros(96, np.float32)),
+        "item_bbox": put("bw_item_bbox", bbox), "item_tile_offset": put("bw_item_tile_offset", tile_offset),
+        "tile_item_start": put("bw_tile_item_start", item_start),
+        "tile_items": put("bw_tile_items", tile_items),
+        "tile_start": put("bw_tile_start", tile_start), "tile_refs": put("bw_tile_refs", tile_refs),
+        "tile_backdrop": put("bw_tile_backdrop", backdrop),
+    }
+    strokes = bool((items_a[:, 0] == KIND_STROKE).any())
+    use_paints = bool((items_a[:, 1] >= 0).any()) and paints_a.size >= 96
+    return _run(pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height, lambda: tile_refs,
+                strokes, use_paints)
+
+
+def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`backward` on the buffers a fused forward left on the GPU (``GLRasterizer.forward``).
+
+    ``frame`` is the :class:`svgshade.raster.gl.GLFrame` of that forward pass; only ``grad_image``
+    is uploaded (and, in the fallback, ``tile_refs`` read back to build the line-to-slot map).
+    """
+    width, height = int(frame.width), int(frame.height)
+    grad_a = np.ascontiguousarray(np.asarray(grad_image, dtype=np.float32))
+    if grad_a.shape != (height, width, 4):
+        raise RenderError(f"backward: grad_image must have shape ({height}, {width}, 4), got {grad_a.shape}")
+    n_lines, n_items = int(frame.n_lines), int(frame.n_items)
+    n_pt, n_refs = int(frame.n_path_tiles), int(frame.n_refs)
+    if n_items == 0 or n_lines == 0 or n_pt == 0:
+        return _zeros_out(n_lines, n_items)
+    bufs = dict(frame.buffers)
+    if "tile_items" not in bufs or "tile_item_start" not in bufs:
+        start, pairs = tile_item_lists(frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
+                                       frame.tx, frame.ty)
+        bufs["tile_item_start"] = frame.pool.put("tile_item_start", start)
+        bufs["tile_items"] = frame.pool.put("tile_items", pairs)
+    items_h = frame.host.get("items")
+    if items_h is None:
+        items_h = gl.read(frame.buffers["items"], np.int32, (n_items, 4))
+    strokes = bool((items_h[:, 0] == KIND_STROKE).any())
+    use_paints = bool((items_h[:, 1] >= 0).any()) and int(frame.n_paints) > 0
+    if not use_paints:
+        bufs["paints"] = frame.pool.get("bw_paints_dummy", 96 * 4)
+    return _run(frame.pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height,
+                lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), strokes, use_paints)
+
+
+def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines: int, n_items: int,
+         n_pt: int, n_refs: int, width: int, height: int, host_refs: Callable[[], np.ndarray],
+         strokes: bool, use_paints: bool) -> dict[str, np.ndarray]:
+    """Dispatch backward.comp and reduce.comp over the named input buffers; read the gradients."""
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     ext = _float_atomic_extension()
     fast = ext is not None
-    pool = _pool(rasterizer)
-    put = pool.put
-    put("bw_lines", lines_a, 0)
-    put("bw_line_flags", flags_a, 1)
-    put("bw_items", items_a, 2)
-    put("bw_item_color", color_a, 3)
-    put("bw_item_width", width_a, 4)
-    put("bw_paints", paints_a if paints_a.size else np.zeros(96, np.float32), 5)
-    put("bw_item_bbox", bbox, 6)
-    put("bw_item_tile_offset", tile_offset, 7)
-    put("bw_tile_start", tile_start, 8)
-    put("bw_tile_refs", tile_refs, 9)
-    put("bw_tile_backdrop", backdrop, 10)
-    put("bw_grad_image", grad_a, 11)
+    for b, name in enumerate(("lines", "line_flags", "items", "item_color", "item_width", "paints",
+                              "tile_item_start", "tile_items", "tile_start", "tile_refs",
+                              "tile_backdrop")):
+        bufs[name].bind_to_storage_buffer(b)
+    pool.put("bw_grad_image", grad_a, 11)
     if fast:
         out_lines = pool.zeros("bw_out_lines", n_lines * 16, 12)
         out_items = pool.zeros("bw_out_items", n_items * 20, 13)
         width_base = n_items * 4
     else:
         out_lines = pool.zeros("bw_out_lines", n_refs * 16, 12)
-        out_items = pool.zeros("bw_out_items", n_pt * 20, 13)
-        width_base = n_pt * 4
+        out_items = pool.zeros("bw_out_items", n_pt * TILE * 20, 13)
+        width_base = n_pt * TILE * 4
     row_grad = pool.zeros("bw_row_grad", n_pt * TILE * 4, 14)
-    line_item = put("bw_line_item", np.full(n_lines, -1, np.int32), 15)
+    line_item = pool.put("bw_line_item", np.full(n_lines, -1, np.int32), 15)
 
-    prog = _backward_program(ext, int(cache))
-    gl.dispatch(prog, (tiles_x, tiles_y, 1), {
-        "u_width": width, "u_height": height, "u_items": n_items, "u_width_base": width_base,
-    })
+    prog = _backward_program(ext, strokes, use_paints)
+    gl.dispatch(prog, (tiles_x, tiles_y, 1),
+                {"u_width": width, "u_height": height, "u_width_base": width_base})
 
     # reduce.comp: backdrop gradients per line, plus the slot sums in the fallback
     red = gl.program("reduce")
-    pool.buffers["bw_lines"].bind_to_storage_buffer(0)
+    bufs["lines"].bind_to_storage_buffer(0)
     line_item.bind_to_storage_buffer(1)
-    pool.buffers["bw_items"].bind_to_storage_buffer(2)
-    pool.buffers["bw_item_bbox"].bind_to_storage_buffer(3)
-    pool.buffers["bw_item_tile_offset"].bind_to_storage_buffer(4)
+    bufs["items"].bind_to_storage_buffer(2)
+    bufs["item_bbox"].bind_to_storage_buffer(3)
+    bufs["item_tile_offset"].bind_to_storage_buffer(4)
     row_grad.bind_to_storage_buffer(5)
     if fast:
         grad_lines = out_lines
         grad_items = out_items
         grad_lines.bind_to_storage_buffer(6)
-        for name, b in (("bw_dummy7", 7), ("bw_dummy8", 8), ("bw_dummy9", 9), ("bw_dummy10", 10)):
-            pool.get(name, 16, b)
+        for b in (7, 8, 9, 10):
+            pool.get(f"bw_dummy{b}", 16, b)
         grad_items.bind_to_storage_buffer(11)
         n_inv = n_lines
     else:
+        tile_refs = np.asarray(host_refs(), np.int32)
         grad_lines = pool.get("bw_grad_lines", n_lines * 16, 6)
         out_lines.bind_to_storage_buffer(7)
         order = np.argsort(tile_refs, kind="stable").astype(np.int32)
         start = np.zeros(n_lines + 1, np.int32)
         np.cumsum(np.bincount(tile_refs, minlength=n_lines), out=start[1:])
-        put("bw_ref_order", order, 8)
-        put("bw_line_ref_start", start, 9)
+        pool.put("bw_ref_order", order, 8)
+        pool.put("bw_line_ref_start", start, 9)
         out_items.bind_to_storage_buffer(10)
         grad_items = pool.get("bw_grad_items", n_items * 20, 11)
         n_inv = n_lines + n_items
     gl.dispatch(red, gl.groups_1d(n_inv, 64), {
         "u_lines": n_lines, "u_items": n_items, "u_fallback": 0 if fast else 1,
         "u_width": width, "u_height": height, "u_tiles_x": tiles_x, "u_tiles_y": tiles_y,
-        "u_width_base": n_items * 4, "u_slot_width_base": n_pt * 4,
+        "u_width_base": n_items * 4, "u_slot_width_base": n_pt * TILE * 4,
     })
-
-    out["grad_lines"] = gl.read(grad_lines, np.float32, (n_lines, 4))
-    out["grad_color"] = gl.read(grad_items, np.float32, (n_items, 4))
-    out["grad_width"] = gl.read(grad_items, np.float32, n_items, offset=n_items * 16)
-    return out
+    return {
+        "grad_lines": gl.read(grad_lines, np.float32, (n_lines, 4)),
+        "grad_color": gl.read(grad_items, np.float32, (n_items, 4)),
+        "grad_width": gl.read(grad_items, np.float32, n_items, offset=n_items * 16),
+    }

@@ -1,0 +1,82 @@
+"""Benchmark of the shader backward stage (``gl_backward``) on the bench_render random scenes.
+
+Random scenes as in issue 2: N closed paths of 4-8 cubic segments with random control points over
+the canvas, random fills with alpha 0.5-1. Prints, per (N, size), the median of 5 runs after a
+warm-up of: the fused GL forward (``GLRasterizer.forward``), the backward on its frame
+(``gl_backward.backward_frame``) for the fast (float atomics) and the fallback reduction.
+
+    python tools/bench_backward.py [--sizes 256 512] [--paths 16 64 256] [--runs 5]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numpy as np
+
+from svgshade.raster import gl_backward
+from svgshade.raster.gl import GLRasterizer
+
+
+def random_scene(rng: np.random.Generator, n: int, size: int) -> tuple[np.ndarray, ...]:
+    """(cubics, seg_flags, seg_item, items, item_color, item_width, paints) of n random fills."""
+    cubics, seg_item = [], []
+    for p in range(n):
+        k = int(rng.integers(4, 9))
+        pts = rng.uniform(0, size, (3 * k, 2))
+        for j in range(k):
+            q = np.concatenate([pts[3 * j:3 * j + 3], pts[(3 * j + 3) % (3 * k)][None]])
+            cubics.append(q.ravel())
+            seg_item.append(p)
+    items = np.zeros((n, 4), np.int32)
+    items[:, 1] = -1
+    items[:, 3] = np.arange(n)
+    color = np.concatenate([rng.uniform(0, 1, (n, 3)), rng.uniform(0.5, 1, (n, 1))], 1)
+    return (np.array(cubics, np.float32), np.zeros(len(cubics), np.int32), np.array(seg_item, np.int32),
+            items, color.astype(np.float32), np.zeros(n, np.float32), np.zeros((0, 96), np.float32))
+
+
+def median_ms(fn, runs: int) -> float:
+    fn()
+    ts = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        fn()
+        ts.append((time.perf_counter() - t0) * 1000)
+    return statistics.median(ts)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
+    ap.add_argument("--paths", type=int, nargs="+", default=[16, 64, 256])
+    ap.add_argument("--runs", type=int, default=5)
+    args = ap.parse_args()
+    ras = GLRasterizer()
+    rng = np.random.default_rng(0)
+    print(f"{'paths':>5} {'size':>5} {'fwd ms':>8} {'bwd fast':>9} {'bwd fallback':>12} {'fwd+bwd':>8}")
+    for size in args.sizes:
+        for n in args.paths:
+            scene = random_scene(rng, n, size)
+            target = rng.uniform(0, 1, (size, size, 4)).astype(np.float32)
+            frame = {}
+
+            def fwd() -> None:
+                img, fr = ras.forward(*scene, size, size)
+                frame["img"], frame["fr"] = img, fr
+
+            t_fwd = median_ms(fwd, args.runs)
+            grad = (2.0 / target.size) * (frame["img"] - target)
+            times = {}
+            for mode in ("0", "1"):
+                os.environ["SVGSHADE_NO_FLOAT_ATOMICS"] = mode
+                times[mode] = median_ms(lambda: gl_backward.backward_frame(ras, frame["fr"], grad), args.runs)
+            os.environ.pop("SVGSHADE_NO_FLOAT_ATOMICS")
+            print(f"{n:5d} {size:5d} {t_fwd:8.1f} {times['0']:9.1f} {times['1']:12.1f} {t_fwd + times['0']:8.1f}")
+
+
+if __name__ == "__main__":
+    main()
