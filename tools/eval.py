@@ -149,10 +149,14 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
                               **{**common, "iterations": 0}).scene
         elif method == "no-align":
             identity = True
-            scene = customize(exemplar, target_img, initial=exemplar, **common).scene
+            scene = customize(exemplar, target_img, initial=exemplar,
+                              optimize_options={"procrustes_reduction": args.procrustes_reduction},
+                              **common).scene
         else:
             feats = {"color": "color", "shape": "shape"}.get(method, "weightfree")
-            opt = {"lambda_start": 0.0, "lambda_end": 0.0} if method == "no-procrustes" else None
+            opt = {"procrustes_reduction": args.procrustes_reduction}
+            if method == "no-procrustes":
+                opt.update(lambda_start=0.0, lambda_end=0.0)
             init = aligned.get(feats)
             reused_alignment = init is not None
             if init is None:
@@ -228,6 +232,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--iterations", type=int, default=200)
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
+    ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
+                    help="Procrustes over windows: mean (released code, default) or sum (paper)")
     args = ap.parse_args(argv)
     if not (args.data / "pairs.tsv").is_file():
         print(f"eval: no pairs.tsv in {args.data}", file=sys.stderr)
@@ -266,7 +272,7 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_bytes(args.out / "per_pair.json", json.dumps(results, indent=1).encode())
     table = summarize(results, methods)
     title = (f"{len(rows)} pairs of pairs.tsv, degraded targets, {args.iterations} iterations at "
-             f"{args.size}², backend {args.backend}")
+             f"{args.size}², backend {args.backend}, Procrustes {args.procrustes_reduction}")
     md = markdown(table, title)
     print(md)
     atomic_write_bytes(args.out / "table.md", md.encode())
