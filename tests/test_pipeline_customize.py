@@ -48,13 +48,22 @@ def _mse_to(scene, target: np.ndarray) -> float:
 def test_customize_writes_work_folder_and_improves_fit(tmp_path: Path) -> None:
     _, target = _target_png(tmp_path)
     exemplar = load_svg(DATA / "exemplar.svg")
+    init = exemplar.clone()
+    for i, p in enumerate(init.paths):
+        p.id = f"shape{i}"
+        p.attrs["data-source"] = f"exemplar:shape{i}"
+        p.attrs["class"] = "keep-me"
     work = tmp_path / "work"
-    res = customize(exemplar, target, work=work, initial=exemplar, iterations=20, size=64,
+    res = customize(exemplar, target, work=work, initial=init, iterations=20, size=64,
                     backend="reference", progress=False, checkpoint_every=10)
     names = {p.name for p in work.iterdir()}
     assert {"result.svg", "initial.svg", "contact.png", "report.json", "checkpoint.pt"} <= names
     back = load_svg(work / "result.svg")
     assert len(back.paths) == len(exemplar.paths)
+    # ids, provenance and other attributes survive into the output SVG.
+    assert [p.id for p in back.paths] == [f"shape{i}" for i in range(4)]
+    assert all(p.attrs.get("data-source") == f"exemplar:{p.id}" and p.attrs.get("class") == "keep-me"
+               for p in back.paths)
     # The optimized SVG fits the target better than the initialization, read back from disk.
     assert _mse_to(back, target) < 0.9 * _mse_to(load_svg(work / "initial.svg"), target)
     report = json.loads((work / "report.json").read_text())
@@ -67,7 +76,7 @@ def test_customize_writes_work_folder_and_improves_fit(tmp_path: Path) -> None:
     assert sheet.shape == (64 + 18, 4 * 64, 3)
     # Running again in the same folder resumes from the final checkpoint: nothing left to do,
     # same result.
-    again = customize(exemplar, target, work=work, initial=exemplar, iterations=20, size=64,
+    again = customize(exemplar, target, work=work, initial=init, iterations=20, size=64,
                       backend="reference", progress=False, checkpoint_every=10)
     assert again.report["resumed_from"] == 20
     for a, b in zip(res.scene.paths, again.scene.paths, strict=True):
