@@ -281,6 +281,31 @@ def test_stage_outputs_mix_between_backends(glr, all_scenes):
     np.testing.assert_allclose(got, ref, atol=1e-4)
 
 
+def test_stage_methods_chain_on_the_gpu(glr, all_scenes):
+    """tessellate → binning → fine → backward with each stage's own outputs reuse the GPU frame;
+    the results equal the fused forward and the backward on freshly uploaded copies."""
+    name, sc, w = all_scenes[0]
+    d = inputs(sc, w, w)
+    t = glr.tessellate(d["cubics"], d["seg_flags"], w, w)
+    b = glr.binning(t["lines"], t["line_seg"], t["line_flags"], d["seg_item"], d["items"], d["item_width"],
+                    w, w)
+    chain = glr._chain
+    img = glr.fine(b, t["lines"], t["line_flags"], d["items"], d["item_color"], d["item_width"], d["paints"],
+                   w, w)
+    assert glr._chain is chain  # no new frame: the buffers were reused
+    fused, _ = glr.forward(d["cubics"], d["seg_flags"], d["seg_item"], d["items"], d["item_color"],
+                           d["item_width"], d["paints"], w, w)
+    np.testing.assert_array_equal(img, fused)
+    g = np.random.default_rng(0).standard_normal((w, w, 4)).astype(np.float32)
+    args = (d["items"], d["item_color"], d["item_width"], d["paints"], w, w, g)
+    chained = glr.backward(b, t["lines"], t["line_flags"], *args)
+    assert glr._chain is chain
+    fresh = glr.backward({k: v.copy() for k, v in b.items()}, t["lines"].copy(), t["line_flags"].copy(), *args)
+    for k in ("grad_lines", "grad_color", "grad_width"):
+        assert np.abs(chained[k]).max() > 0
+        np.testing.assert_allclose(chained[k], fresh[k], rtol=1e-5, atol=1e-5, err_msg=k)
+
+
 # ------------------------------------------------------------------------------------- GL layer
 
 def test_compile_error_names_file_and_line(tmp_path):

@@ -389,6 +389,7 @@ class GLFrame:
         self.n_path_tiles = self.n_refs = 0
         self.mode = 0
         self.host: dict[str, np.ndarray] = {}
+        self.refs: dict[str, Any] = {}  # the numpy objects whose contents these buffers hold
         self._released = False
         self._recycle: Any = None
 
@@ -418,8 +419,9 @@ class GLRasterizer:
     LOCAL = 64  # workgroup size of the per-cubic / per-line passes (common.glsl users)
 
     def __init__(self) -> None:
-        self.pool = BufferPool()  # stage methods
+        self.pool = BufferPool()  # scratch for gl_backward.backward on uploaded inputs
         self._free: list[BufferPool] = []
+        self._chain: GLFrame | None = None  # the stage methods' current frame
 
     # ------------------------------------------------------------------ frames and pools
     def new_frame(self, width: int, height: int) -> GLFrame:
@@ -575,6 +577,25 @@ class GLRasterizer:
         fr.pool.put("paints", paints)
 
     # ------------------------------------------------------------------ stage interface
+    # The stage methods chain: each keeps its frame (``self._chain``) and the dicts it returned, so
+    # when the next stage is called with those very arrays (``is``, as render.py does) it reuses
+    # the buffers already on the GPU instead of uploading them again. Stage outputs are therefore
+    # treated as immutable. Anything else (arrays from the twin, modified copies) is uploaded.
+
+    def _chained(self, W: int, H: int, **same: Any) -> GLFrame | None:
+        fr = self._chain
+        if fr is None or fr._released or (fr.width, fr.height) != (W, H):
+            return None
+        for key, obj in same.items():
+            if fr.refs.get(key) is not obj:
+                return None
+        return fr
+
+    def _start_chain(self, fr: GLFrame) -> None:
+        old, self._chain = self._chain, fr
+        if old is not None and old is not fr:
+            old.release()
+
     def tessellate(self, cubics: np.ndarray, seg_flags: np.ndarray, width: int, height: int
                    ) -> dict[str, np.ndarray]:
         """Stage 1 on the GPU; same outputs as ``svgshade.raster.tessellate.tessellate``."""
@@ -593,7 +614,8 @@ class GLRasterizer:
             "line_t": fr.read("line_t", np.float32, (L, 2)),
             "line_flags": fr.read("line_flags", np.int32, (L,)),
         }
-        fr.release()
+        fr.refs = {"lines": out["lines"], "line_seg": out["line_seg"], "line_flags": out["line_flags"]}
+        self._start_chain(fr)
         return out
 
     def _put_binned(self, fr: GLFrame, binned: Mapping[str, np.ndarray]) -> None:
@@ -608,18 +630,29 @@ class GLRasterizer:
         fr.pool.put("tile_start", tile_start)
         fr.pool.put("tile_refs", _i32(binned["tile_refs"]).reshape(-1))
         fr.pool.put("tile_backdrop", _f32(binned["tile_backdrop"]).reshape(-1))
+        fr.refs["binned"] = binned
+
+    def _put_lines(self, fr: GLFrame, lines: Any, line_flags: Any, line_seg: Any = None) -> None:
+        la = _f32(lines).reshape(-1, 4)
+        fr.n_lines = la.shape[0]
+        fr.pool.put("lines", la)
+        fr.pool.put("line_flags", _i32(line_flags).reshape(-1))
+        fr.refs = {"lines": lines, "line_flags": line_flags}
+        if line_seg is not None:
+            fr.pool.put("line_seg", _i32(line_seg).reshape(-1))
+            fr.refs["line_seg"] = line_seg
 
     def binning(self, lines: np.ndarray, line_seg: np.ndarray, line_flags: np.ndarray,
                 seg_item: np.ndarray, items: np.ndarray, item_width: np.ndarray, width: int,
                 height: int) -> dict[str, np.ndarray]:
         """Stage 2 on the GPU; same outputs as ``svgshade.raster.binning.binning``."""
         W, H = _check_size(width, height)
-        fr = self.new_frame(W, H)
-        lines = _f32(lines).reshape(-1, 4)
-        fr.n_lines = lines.shape[0]
-        fr.pool.put("lines", lines)
-        fr.pool.put("line_seg", _i32(line_seg).reshape(-1))
-        fr.pool.put("line_flags", _i32(line_flags).reshape(-1))
+        fr = self._chained(W, H, lines=lines, line_seg=line_seg, line_flags=line_flags)
+        if fr is None:
+            fr = self.new_frame(W, H)
+            self._put_lines(fr, lines, line_flags, line_seg)
+            self._start_chain(fr)
+        fr.refs.pop("binned", None)
         fr.pool.put("seg_item", _i32(seg_item).reshape(-1))
         items = _i32(items).reshape(-1, 4)
         self._put_items(fr, items, np.zeros((items.shape[0], 4)), item_width, None)
@@ -630,8 +663,19 @@ class GLRasterizer:
             "tile_refs": fr.read("tile_refs", np.int32, (fr.n_refs,)),
             "tile_backdrop": fr.read("tile_backdrop", np.float32, (fr.n_path_tiles, 16)),
         }
-        fr.release()
+        fr.refs["binned"] = out
         return out
+
+    def _frame_for(self, binned: Mapping[str, np.ndarray], lines: Any, line_flags: Any, W: int,
+                   H: int) -> GLFrame:
+        """The chained frame if it holds exactly these stage outputs, else a new uploaded one."""
+        fr = self._chained(W, H, binned=binned, lines=lines, line_flags=line_flags)
+        if fr is None:
+            fr = self.new_frame(W, H)
+            self._put_lines(fr, lines, line_flags)
+            self._put_binned(fr, binned)
+            self._start_chain(fr)
+        return fr
 
     def fine(self, binned: Mapping[str, np.ndarray], lines: np.ndarray, line_flags: np.ndarray,
              items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray, paints: np.ndarray,
@@ -640,26 +684,24 @@ class GLRasterizer:
         W, H = _check_size(width, height)
         if mode not in (0, 1):
             raise RenderError(f"fine mode must be 0 (image) or 1 (ids), got {mode!r}")
-        fr = self.new_frame(W, H)
-        lines = _f32(lines).reshape(-1, 4)
-        fr.n_lines = lines.shape[0]
-        fr.pool.put("lines", lines)
-        fr.pool.put("line_flags", _i32(line_flags).reshape(-1))
+        fr = self._frame_for(binned, lines, line_flags, W, H)
         self._put_items(fr, items, item_color, item_width, paints)
-        self._put_binned(fr, binned)
-        out = self._fine_gpu(fr, mode)
-        fr.release()
-        return out
+        return self._fine_gpu(fr, mode)
 
     def backward(self, binned: Mapping[str, np.ndarray], lines: np.ndarray, line_flags: np.ndarray,
                  items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
                  paints: np.ndarray, width: int, height: int, grad_image: np.ndarray
                  ) -> dict[str, np.ndarray]:
-        """Stage 4 on the GPU (``svgshade.raster.gl_backward``)."""
+        """Stage 4 on the GPU (``svgshade.raster.gl_backward``), on the chained frame if possible."""
         from svgshade.raster import gl_backward
 
-        return gl_backward.backward(self, binned, lines, line_flags, items, item_color, item_width,
-                                    paints, width, height, grad_image)
+        W, H = _check_size(width, height)
+        fr = self._chained(W, H, binned=binned, lines=lines, line_flags=line_flags)
+        if fr is None:
+            return gl_backward.backward(self, binned, lines, line_flags, items, item_color, item_width,
+                                        paints, width, height, grad_image)
+        self._put_items(fr, items, item_color, item_width, paints)
+        return gl_backward.backward_frame(self, fr, grad_image)
 
     def upload_frame(self, binned: Mapping[str, np.ndarray], lines: np.ndarray,
                      line_flags: np.ndarray, items: np.ndarray, item_color: np.ndarray,
