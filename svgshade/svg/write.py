@@ -125,8 +125,8 @@ class _Writer:
             al = _alpha(f[3])
             if al is not None:
                 a.append(f'fill-opacity="{al}"')
-            if p.fill_rule == "evenodd":
-                a.append('fill-rule="evenodd"')
+        if p.fill_rule == "evenodd":  # kept even without a fill: the rule is part of the Path
+            a.append('fill-rule="evenodd"')
         st = p.stroke
         if st is not None:
             c = st.color.detach().to(torch.float64).cpu().tolist()

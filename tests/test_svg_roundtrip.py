@@ -1,0 +1,159 @@
+"""save_svg / load_svg round trips, and the loader's semantics checked against resvg on real files.
+
+Parser conformance without our rasterizer: resvg renders the original file and our flattened
+``save_svg`` output (a Scene with every transform, style, <use> and gradient unit baked in); the
+two images must agree within 1/255 mean absolute difference (premultiplied RGBA). Files that use a
+feature svgshade refuses are listed in ``REFUSED`` with the reason, and must warn about it.
+"""
+
+from __future__ import annotations
+
+import io
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import svgshade
+from svgshade.errors import InputError
+from svgshade.svg import SvgUnsupportedWarning, save_svg, scene_to_svg_string
+
+resvg_py = pytest.importorskip("resvg_py")
+from PIL import Image  # noqa: E402
+
+FOLDERS = ["corpus/twemoji", "corpus/openmoji", "corpus/fluent-emoji-flat", "corpus/noto", "openclipart",
+           "twemoji", "openmoji", "fluent-emoji-flat", "dicebear", "facesjs"]
+
+_CLIP = "clip-path (clipping is not supported; drawing unclipped differs visibly)"
+# Files whose flattened drawing differs from the original because of a refused feature.
+REFUSED: dict[str, str] = {
+    **{f"corpus/noto/{n}.svg": _CLIP for n in (
+        "crossed-fingers-medium-light-skin-tone", "hand-with-fingers-splayed-light-skin-tone",
+        "hand-with-index-finger-and-thumb-crossed-light-skin-tone",
+        "handshake-medium-light-skin-tone-dark-skin-tone",
+        "handshake-medium-light-skin-tone-medium-dark-skin-tone", "handshake-medium-light-skin-tone",
+        "man-elf-tone2", "middle-finger-medium-light-skin-tone", "oncoming-fist-medium-dark-skin-tone",
+        "open-hands-medium-light-skin-tone", "palms-up-together-light-skin-tone", "raised-back-of-hand",
+        "rightwards-pushing-hand", "sign-of-the-horns", "victory-hand-dark-skin-tone",
+        "vulcan-salute-dark-skin-tone", "woman-climbing-tone3", "writing-hand-light-skin-tone",
+    )},
+    "corpus/openmoji/E05D.svg": "stroke-dasharray (dashes are not supported; drawn solid)",
+    "dicebear/bottts_alice_base.svg": "mask (masks are not supported)",
+    "dicebear/bottts_alice_top-glowingBulb02.svg": "mask and filter (not supported)",
+}
+_REASON_WARNING = {"clip-path": "clip-path", "stroke-dasharray": "stroke-dasharray", "mask": "mask",
+                   "filter": "filter"}
+
+
+def _files(root: Path, folder: str) -> list[Path]:
+    out = sorted((root / folder).rglob("*.svg"))
+    assert out, f"no SVG files under {folder}"
+    return out
+
+
+def _load(path: Path | str) -> svgshade.Scene:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SvgUnsupportedWarning)
+        return svgshade.load_svg(path)
+
+
+def assert_same_scene(a: svgshade.Scene, b: svgshade.Scene, what: str = "") -> None:
+    """Same canvas, paths, colours (1e-6), fill rules, strokes and ids; points within 1e-5 of the canvas."""
+    scale = max(a.canvas.view_box[2], a.canvas.view_box[3])
+    assert b.canvas.width == pytest.approx(a.canvas.width, rel=1e-6), what
+    assert b.canvas.height == pytest.approx(a.canvas.height, rel=1e-6), what
+    assert np.allclose(b.canvas.view_box, a.canvas.view_box, rtol=0, atol=1e-7 * scale), what
+    assert len(a.paths) == len(b.paths), what
+    for i, (p, q) in enumerate(zip(a.paths, b.paths, strict=True)):
+        w = f"{what} path {i}"
+        assert (p.segments, p.closed, p.fill_rule, p.id) == (q.segments, q.closed, q.fill_rule, q.id), w
+        assert {k: v for k, v in p.attrs.items() if k.startswith("data-")} == \
+            {k: v for k, v in q.attrs.items() if k.startswith("data-")}, w
+        err = (p.points.double() - q.points.double()).abs().max().item() if p.points.numel() else 0.0
+        assert err <= 1e-5 * scale, f"{w}: points differ by {err}"
+        assert (p.fill is None) == (q.fill is None), w
+        if p.fill is not None and q.fill is not None:
+            assert torch.allclose(p.fill, q.fill, atol=1e-6), w
+        assert (p.fill_paint is None) == (q.fill_paint is None), w
+        for g, h in ((p.fill_paint, q.fill_paint), (p.stroke and p.stroke.paint, q.stroke and q.stroke.paint)):
+            if g is not None and h is not None:
+                assert (g.kind, g.spread, len(g.stops)) == (h.kind, h.spread, len(h.stops)), w
+                assert np.allclose(g.coords, h.coords, rtol=1e-6, atol=1e-6 * scale), w
+                assert np.allclose(g.transform, h.transform, rtol=1e-6, atol=1e-6 * scale), w
+                for s, t in zip(g.stops, h.stops, strict=True):
+                    assert s.offset == pytest.approx(t.offset, abs=1e-6), w
+                    assert np.allclose(s.color, t.color, atol=1e-6), w
+        assert (p.stroke is None) == (q.stroke is None), w
+        if p.stroke is not None and q.stroke is not None:
+            s, t = p.stroke, q.stroke
+            assert torch.allclose(s.color, t.color, atol=1e-6), w
+            assert float(s.width) == pytest.approx(float(t.width), abs=1e-5 * scale), w
+            assert (s.linecap, s.linejoin) == (t.linecap, t.linejoin), w
+            assert s.miterlimit == pytest.approx(t.miterlimit, rel=1e-6), w
+
+
+def _resvg(**kw: object) -> np.ndarray:
+    png = resvg_py.svg_to_bytes(width=128, height=128, dpi=96.0, **kw)  # dpi=0 would zero pt/mm widths
+    a = np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"), dtype=np.float64) / 255.0
+    return np.concatenate([a[..., :3] * a[..., 3:], a[..., 3:]], axis=-1)
+
+
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_roundtrip_and_resvg_agree(shared_data: Path, folder: str) -> None:
+    """Every file: load → save → load gives the same scene, save is idempotent, and resvg draws
+    the flattened scene like the original (except the REFUSED files, which must warn)."""
+    failures: list[str] = []
+    for f in _files(shared_data, folder):
+        rel = f.relative_to(shared_data).as_posix()
+        s = _load(f)
+        text = scene_to_svg_string(s)
+        s2 = _load(text)
+        assert_same_scene(s, s2, rel)
+        assert scene_to_svg_string(s2) == text, f"{rel}: save is not idempotent"
+        if rel in REFUSED:
+            kinds = [k for k, v in _REASON_WARNING.items() if REFUSED[rel].startswith(k) or f" {k}" in REFUSED[rel]]
+            for k in kinds:
+                assert any(w.startswith(v) for w in s.warnings for v in (_REASON_WARNING[k],)), (rel, s.warnings)
+            continue
+        a, b = _resvg(svg_path=str(f)), _resvg(svg_string=text)
+        if a.shape != b.shape:
+            failures.append(f"{rel}: size {a.shape} vs {b.shape}")
+            continue
+        d = float(np.abs(a - b).mean() * 255.0)
+        if d > 1.0:
+            failures.append(f"{rel}: mean |diff| {d:.3f}/255 warnings={s.warnings}")
+    assert not failures, "\n".join(failures)
+
+
+def test_refused_list_is_honest(shared_data: Path) -> None:
+    """Every refused file exists and really does differ when drawn without the refused feature."""
+    for rel in REFUSED:
+        f = shared_data / rel
+        assert f.is_file(), rel
+        d = float(np.abs(_resvg(svg_path=str(f)) - _resvg(svg_string=scene_to_svg_string(_load(f)))).mean() * 255)
+        assert d > 1.0, f"{rel} now agrees with resvg (diff {d:.3f}); remove it from REFUSED"
+
+
+def test_save_svg_file_is_atomic_and_clean(tmp_path: Path) -> None:
+    s = _load('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 36 36"><g transform="translate(1 2)">'
+              '<linearGradient id="g"><stop stop-color="red"/><stop offset="1" stop-color="blue"/>'
+              '</linearGradient><rect id="r" data-k="v" width="10" height="10" fill="url(#g)" opacity="0.5"/>'
+              '<circle r="3" fill="none" stroke="#123456" stroke-width="2" stroke-linecap="round"/></g></svg>')
+    out = tmp_path / "o.svg"
+    assert save_svg(s, out) == str(out)
+    text = out.read_text()
+    assert [p.name for p in tmp_path.iterdir()] == ["o.svg"]  # no temp file left behind
+    assert text.count("<path ") == 2 and "transform=" not in text.replace("gradientTransform", "")
+    assert 'id="r"' in text and 'data-k="v"' in text and "<defs><linearGradient" in text
+    assert_same_scene(s, _load(out))
+    # optimized colours that are not 8-bit values survive too
+    s.paths[1].stroke.color = torch.tensor([0.123456, 0.5, 0.999, 0.3])
+    s.paths[0].points = s.paths[0].points + 0.0123456
+    assert_same_scene(s, _load(scene_to_svg_string(s)))
+    with pytest.raises(InputError):
+        save_svg(s, tmp_path / "missing-dir" / "o.svg")
+    s.paths[0].points[0, 0] = float("nan")
+    with pytest.raises(InputError):
+        scene_to_svg_string(s)
