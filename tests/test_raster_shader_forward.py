@@ -300,7 +300,8 @@ def test_stage_methods_chain_on_the_gpu(glr, all_scenes):
     args = (d["items"], d["item_color"], d["item_width"], d["paints"], w, w, g)
     chained = glr.backward(b, t["lines"], t["line_flags"], *args)
     assert glr._chain is chain
-    fresh = glr.backward({k: v.copy() for k, v in b.items()}, t["lines"].copy(), t["line_flags"].copy(), *args)
+    copies = {k: v.copy() for k, v in b.items()}
+    fresh = glr.backward(copies, t["lines"].copy(), t["line_flags"].copy(), *args)
     for k in ("grad_lines", "grad_color", "grad_width"):
         assert np.abs(chained[k]).max() > 0
         np.testing.assert_allclose(chained[k], fresh[k], rtol=1e-5, atol=1e-5, err_msg=k)
