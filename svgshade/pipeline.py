@@ -208,8 +208,9 @@ def customize(
         saved = torch.load(aligned_pt, map_location="cpu", weights_only=False)
         init_scene, align_report = saved["scene"], saved["report"]
     else:
+        a_opts = {"size": size, "backend": backend, **(align_options or {})}
         init_scene, align_report = run_alignment(exemplar, target, features=features, dino_model=dino_model,
-                                                 options=align_options)
+                                                 options=a_opts)
         if aligned_pt is not None:
             _save_scene_pt(aligned_pt, init_scene, align_report)
     timings["align"] = time.perf_counter() - t0

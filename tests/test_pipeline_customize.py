@@ -143,3 +143,18 @@ def test_cli_needs_exactly_one_of_target_and_prompt(tmp_path: Path) -> None:
         with pytest.raises(SystemExit) as exc:
             cli(["customize", str(DATA / "exemplar.svg"), "-o", str(tmp_path / "o.svg"), *extra])
         assert exc.value.code == 2
+
+
+def test_cli_end_to_end_with_alignment(tmp_path: Path, capsys) -> None:
+    target, _ = _target_png(tmp_path, 64)
+    out = tmp_path / "out.svg"
+    rc = cli(["customize", str(DATA / "exemplar.svg"), "--target", str(target), "-o", str(out),
+              "--iterations", "6", "--size", "64", "--backend", "reference", "--quiet"])
+    assert rc == 0
+    work = tmp_path / "out_work"
+    assert out.read_bytes() == (work / "result.svg").read_bytes()
+    report = json.loads((work / "report.json").read_text())
+    assert report["paths"]["result"] == len(load_svg(out).paths) == report["paths"]["initial"]
+    assert "matches" in report["alignment"] and report["alignment"]["size"] == [64, 64]
+    assert report["timings"]["align"] > 0 and report["timings"]["optimize"]["iterations_run"] == 6
+    assert f"wrote {out}" in capsys.readouterr().out
