@@ -83,6 +83,9 @@ _BERNSTEIN = np.stack([(1 - _T) ** 3, 3 * (1 - _T) ** 2 * _T, 3 * (1 - _T) * _T*
 def _subpath_polylines(path: Path, origin: np.ndarray, size: float) -> list[tuple[np.ndarray, bool, int]]:
     """Each subpath sampled uniformly in t on every cubic segment: (vertices [M, 2], closed, segments)."""
     pts = (path.points.detach().cpu().double().numpy().reshape(-1, 2) - origin) / size
+    if not np.isfinite(pts).all():
+        name = f"path {path.id!r}" if path.id else "a path"
+        raise InputError(f"{name} has non-finite control points")
     idx, spans = path.cubic_index(close_open=False)
     if idx.numel() == 0:
         return []

@@ -146,10 +146,9 @@ def test_compute_metrics_on_real_pairs(shared_data) -> None:
     with open(shared_data / "pairs.tsv", newline="") as fh:
         rows = list(csv.DictReader(fh, delimiter="\t"))[:3]
     assert rows
-    keys = list(rows[0].keys())
     for row in rows:
-        ex = svgshade.load_svg(shared_data / row[keys[0]])
-        gt = svgshade.load_svg(shared_data / row[keys[1]])
+        ex = svgshade.load_svg(shared_data / row["exemplar_file"])
+        gt = svgshade.load_svg(shared_data / row["target_file"])
         with torch.no_grad():
             target = svgshade.render(gt, 64, 64, background="white", backend=BACKEND)[..., :3].numpy()
         m_gt = compute_metrics(ex, gt, target, backend=BACKEND)

@@ -157,6 +157,15 @@ def test_curvature_terms_of_a_sampled_circle_vanish() -> None:
     assert np.abs(curvature_variation_terms(ring, closed=True)).max() < 1e-12
 
 
+def test_non_finite_points_are_an_input_error() -> None:
+    pts = circle_points()
+    pts[2, 0] = np.nan
+    with pytest.raises(InputError, match="non-finite"):
+        smoothness(scene_of([closed_path(pts)]))
+    with pytest.raises(InputError, match="not finite"):
+        shape_similarity(scene_of([closed_path(circle_points())]), scene_of([closed_path(pts)]))
+
+
 def test_degenerate_paths_are_skipped() -> None:
     dot = Path(points=torch.full((3, 2), 0.5), segments=[1], closed=[True], fill=torch.ones(4))
     assert smoothness(scene_of([dot])) is None
