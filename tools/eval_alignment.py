@@ -151,18 +151,24 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
             dt = time.perf_counter() - t0
             a_out = pixel_affine(scene, w, h)
             a_tg = pixel_affine(target, w, h)
-            tp, ious = 0, []
+            tp, tp_any, ious = 0, 0, []
+            tmasks = None
             for e, k in reused.items():
-                if e not in counterpart:
-                    continue
                 mine = path_mask(scene.paths[k], w, h, a_out)
+                if e not in counterpart:  # lenient: does it stand for any target shape at all?
+                    if tmasks is None:
+                        tmasks = [path_mask(p, w, h, a_tg) for p in target.paths]
+                    tp_any += any(iou(mine, t) >= 0.5 for t in tmasks)
+                    continue
                 v = iou(mine, path_mask(target.paths[counterpart[e]], w, h, a_tg))
                 ious.append(v)
                 tp += v >= 0.5
+                tp_any += v >= 0.5
             ref, _ = prepare_image(clean, w, h)
             mse = float(((scene_image(scene, w, h, "polygon") - ref) ** 2).mean())
             out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
                             variant=variant, features=feat, n_gt=n_gt, n_reused=len(reused), tp=int(tp),
+                            tp_any=int(tp_any),
                             ious=ious, n_out=n_out, n_target=len(target.paths), mse=mse, time=dt))
     return out
 
@@ -174,11 +180,13 @@ def summarize(rows: list[dict], key: str) -> dict:
     res = {}
     for k, rs in sorted(g.items()):
         tp = sum(r["tp"] for r in rs)
+        tpa = sum(r.get("tp_any", r["tp"]) for r in rs)
         reused = sum(r["n_reused"] for r in rs)
         ngt = sum(r["n_gt"] for r in rs)
         ious = [v for r in rs for v in r["ious"]]
         nan = float("nan")
         res[k] = dict(pairs=len(rs), precision=tp / reused if reused else nan,
+                      precision_any=tpa / reused if reused else nan,
                       recall=tp / ngt if ngt else nan, iou=float(np.mean(ious)) if ious else nan,
                       paths=float(np.mean([r["n_out"] / max(r["n_target"], 1) for r in rs])),
                       mse=float(np.mean([r["mse"] for r in rs])),
@@ -189,10 +197,12 @@ def summarize(rows: list[dict], key: str) -> dict:
 
 def table(res: dict, title: str) -> str:
     lines = [f"\n**{title}**\n",
-             "| group | pairs | precision | recall | IoU | paths out/target | MSE | s/pair (max) |",
-             "|---|---|---|---|---|---|---|---|"]
+             "| group | pairs | precision | prec. (any) | recall | IoU | paths out/target | MSE "
+             "| s/pair (max) |",
+             "|---|---|---|---|---|---|---|---|---|"]
     for k, v in res.items():
-        lines.append(f"| {k} | {v['pairs']} | {v['precision']:.3f} | {v['recall']:.3f} | {v['iou']:.3f} | "
+        lines.append(f"| {k} | {v['pairs']} | {v['precision']:.3f} | {v['precision_any']:.3f} | "
+                     f"{v['recall']:.3f} | {v['iou']:.3f} | "
                      f"{v['paths']:.2f} | {v['mse']:.4f} | {v['time']:.2f} ({v['time_max']:.2f}) |")
     return "\n".join(lines)
 

@@ -164,13 +164,38 @@ def _adjacency(labels: np.ndarray) -> dict[int, dict[int, int]]:
     return adj
 
 
-def _merge_specks(labels: np.ndarray, min_area: int, thin: float) -> np.ndarray:
-    """Merge tiny or thin components into the neighbour sharing most border; isolated ones to bg."""
+def _blend_like(i: int, nb: dict[int, int], col: np.ndarray, bg: np.ndarray, tol: float) -> bool:
+    """Whether component i's colour lies between those of its two main neighbours (a soft edge)."""
+    top = sorted(nb.items(), key=lambda kv: -kv[1])[:2]
+    if not top:
+        return False
+    cs = [bg if j < 0 else col[j] for j, _ in top]
+    if len(cs) == 1:
+        cs.append(bg)
+    a, b = cs
+    d = b - a
+    t = float(np.clip(np.dot(col[i] - a, d) / max(float(np.dot(d, d)), 1e-9), 0, 1))
+    return float(np.linalg.norm(col[i] - (a + t * d))) < tol
+
+
+def _merge_specks(labels: np.ndarray, min_area: int, thin: float, lab: np.ndarray | None = None,
+                  bg: np.ndarray | None = None, blend_tol: float = 12.0) -> np.ndarray:
+    """Merge tiny components, and thin or edge-hugging ones that look like a blend of their
+    neighbours (anti-aliasing, soft edges), into the neighbour sharing most border; a tiny
+    isolated one goes to the background. Thin parts of their own colour (outlines) stay."""
     n = int(labels.max()) + 1
     if n <= 0:
         return labels
     area = np.bincount(labels[labels >= 0], minlength=n)
     speck = area < min_area
+    if lab is not None:
+        flat = labels.ravel()
+        sel = flat >= 0
+        col = np.stack([np.bincount(flat[sel], weights=lab.reshape(-1, 3)[sel, c], minlength=n)
+                        for c in range(3)], 1) / np.maximum(area, 1)[:, None]
+    else:
+        col = None
+    bgc = bg if bg is not None else np.array([100.0, 0.0, 0.0])
     # thin: the distance transform inside the component never exceeds `thin`
     pad = np.pad(labels, 1, constant_values=-1)
     inner = np.ones_like(pad, bool)
@@ -186,12 +211,16 @@ def _merge_specks(labels: np.ndarray, min_area: int, thin: float) -> np.ndarray:
             for dy, dx in ((0, 1), (0, -1), (1, 0), (-1, 0)):
                 inner2 &= (pad2 == np.roll(np.roll(pad2, dy, 0), dx, 1))[1:-1, 1:-1]
             has_core = np.bincount(labels[inner2 & (lab2 >= 0)], minlength=n) > 0
-        speck |= ~has_core
+    else:
+        has_core = np.ones(n, bool)
     adj = _adjacency(np.pad(labels, 1, constant_values=-1))  # the image frame counts as background
-    for i in range(n):  # soft edges: small pieces lying mostly against the background
+    for i in range(n):
+        if speck[i]:
+            continue
         nb = adj.get(i, {})
         tot = sum(nb.values())
-        if area[i] < 4 * min_area and tot and nb.get(-1, 0) >= 0.35 * tot:
+        edge = area[i] < 4 * min_area and tot and nb.get(-1, 0) >= 0.35 * tot  # small, on the rim
+        if (not has_core[i] or edge) and (col is None or _blend_like(i, nb, col, bgc, blend_tol)):
             speck[i] = True
     parent = np.arange(n)
 
@@ -238,6 +267,8 @@ def find_components(image: np.ndarray, width: int = 224, height: int = 224,
     rgb, alpha = prepare_image(image, width, height)
     lab0 = to_lab(rgb)
     fg = foreground(rgb, alpha, lab0, opt.bg_tolerance)
+    border = np.concatenate([lab0[0], lab0[-1], lab0[:, 0], lab0[:, -1]])
+    bg_lab = np.median(border, axis=0) if alpha is None else np.array([100.0, 0.0, 0.0])
     min_area = max(6, int(round(opt.min_area * width * height)))
     if fg.sum() < min_area:
         raise InputError("the image has no foreground: it is one flat colour or background only")
@@ -263,7 +294,7 @@ def find_components(image: np.ndarray, width: int = 224, height: int = 224,
         nxt += cnt - 1
     for _ in range(4):  # merged pieces can become specks themselves (a soft edge in bands)
         before = int(labels.max())
-        labels = _merge_specks(labels, min_area, opt.thin_width)
+        labels = _merge_specks(labels, min_area, opt.thin_width, lab, bg_lab, opt.merge_delta_e)
         if int(labels.max()) == before:
             break
     fg = labels >= 0

@@ -8,9 +8,10 @@ concatenate weighted, unit-norm groups: the cosine of the whole is the weighted 
 per-group kernels.
 
 * ``weightfree`` (default): colour (mean Lab), position (centroid relative to the figure's bounding
-  box), relative area (log share of the figure), shape (elongation and orientation of the second
-  moments, solidity) and neighbourhood (the colours of the regions in a ring around it, background
-  included).
+  box), layout (the region's mask on a 28 x 28 grid, blurred: where it is in the frame and roughly
+  its silhouette), relative area (log share of the figure), shape (elongation and orientation of
+  the second moments, solidity) and neighbourhood (the colours of the regions in a ring around it,
+  background included).
 * ``color``: mean Lab only. ``shape``: shape and relative area only (no colour, no position).
 * ``dino``: key facet of the last block of a DINO ViT (transformers), averaged over the region.
 """
@@ -92,9 +93,14 @@ def region_stats(image: np.ndarray, labels: np.ndarray, n: int, fg: np.ndarray) 
         band = (cv2.dilate(sub, kernel) > 0) & (sub == 0)
         nb = labels[a0:a1, b0:b1][band]
         ring[i] = np.bincount(np.where(nb >= 0, nb, n), minlength=n + 1)[: n + 1]
+    layout = np.zeros((n, 28 * 28))
+    for i in range(n):
+        if area[i] > 0:
+            g = cv2.resize((labels == i).astype(np.float32), (28, 28), interpolation=cv2.INTER_AREA)
+            layout[i] = cv2.GaussianBlur(g, (0, 0), 1.5).ravel()
     return dict(area=area, lab=col, cx=cx, cy=cy, sxx=sxx, syy=syy, sxy=sxy,
                 bbox=np.array([x0, y0, x1, y1], float), fg_area=np.array(fg_area), solidity=solidity,
-                ring=ring)
+                ring=ring, layout=layout)
 
 
 def _color_group(s: dict[str, np.ndarray]) -> np.ndarray:
@@ -133,7 +139,12 @@ def _neighbour_group(s: dict[str, np.ndarray]) -> np.ndarray:
     return out / np.maximum(np.linalg.norm(out, axis=1, keepdims=True), 1e-12)
 
 
-GROUPS = {"color": _color_group, "position": _position_group, "area": _area_group,
+def _layout_group(s: dict[str, np.ndarray]) -> np.ndarray:
+    v = s["layout"]
+    return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+
+
+GROUPS = {"layout": _layout_group, "color": _color_group, "position": _position_group, "area": _area_group,
           "shape": _shape_group, "neighbours": _neighbour_group}
 
 
@@ -165,7 +176,7 @@ class HandcraftedFeatures(Features):
         return out
 
 
-WEIGHTFREE = {"color": 1.0, "position": 1.0, "area": 0.7, "shape": 0.7, "neighbours": 0.8}
+WEIGHTFREE = {"color": 1.0, "position": 0.7, "layout": 1.0, "area": 0.7, "shape": 0.7, "neighbours": 0.8}
 
 
 def weightfree() -> HandcraftedFeatures:
