@@ -360,6 +360,8 @@ def finetune(exemplar: Any, sd_model: str | Path | None, out_dir: str | Path,
     ids = ids.repeat(cfg.batch_size, 1)
     scaling = float(getattr(vae.config, "scaling_factor", 0.18215))
     pred_type = noise_sched.config.prediction_type
+    # fp16 gradients through the frozen UNet can underflow: scale them (bf16 and fp32 need not).
+    scaler = torch.amp.GradScaler("cuda", enabled=dtype == torch.float16)
     losses: list[float] = []
     bar = tqdm(range(cfg.steps), desc="finetune", unit="step", disable=not cfg.progress)
     for _ in bar:
@@ -382,9 +384,11 @@ def finetune(exemplar: Any, sd_model: str | Path | None, out_dir: str | Path,
             target = noise
         loss = F.mse_loss(pred.float(), target.float())
         opt.zero_grad(set_to_none=True)
-        loss.backward()
+        scaler.scale(loss).backward()
+        scaler.unscale_(opt)
         torch.nn.utils.clip_grad_norm_(kv_params + [emb], cfg.max_grad_norm)
-        opt.step()
+        scaler.step(opt)
+        scaler.update()
         with torch.no_grad():  # only V* may move: put every other row back, bit for bit
             emb[keep] = frozen_emb[keep]
         losses.append(float(loss.detach()))
