@@ -52,13 +52,29 @@ def gaussian_blur(x: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def pyr_down(x: torch.Tensor) -> torch.Tensor:
+    """Blur then keep every other pixel (OpenCV's pyrDown), computing only the kept outputs.
+
+    Strided single-channel convolutions: about 2x faster on CPU than blurring everything and
+    slicing, forward and backward.
+    """
+    n, c, h, w = x.shape
+    k = _BINOMIAL.to(x)
+    z = x.reshape(n * c, 1, h, w)
+    z = F.conv2d(F.pad(z, (2, 2, 0, 0), mode="reflect" if w > 2 else "replicate"), k.view(1, 1, 1, 5),
+                 stride=(1, 2))
+    z = F.conv2d(F.pad(z, (0, 0, 2, 2), mode="reflect" if h > 2 else "replicate"), k.view(1, 1, 5, 1),
+                 stride=(2, 1))
+    return z.reshape(n, c, z.shape[-2], z.shape[-1])
+
+
 def gaussian_pyramid(x: torch.Tensor, levels: int = 4) -> list[torch.Tensor]:
     """``levels`` images: the input, then blur-and-halve repeatedly (pyrDown)."""
     out = [x]
     for _ in range(levels - 1):
         if min(out[-1].shape[-2:]) < 2:
             break
-        out.append(gaussian_blur(out[-1])[..., ::2, ::2])
+        out.append(pyr_down(out[-1]))
     return out
 
 
@@ -75,9 +91,19 @@ class PyramidLoss:
         if len(self.weights) != levels:
             raise InputError(f"pyramid loss needs {levels} weights, got {len(self.weights)}")
         self.scale = scale
+        self._cache: tuple[tuple[int, tuple[int, ...], int], list[torch.Tensor]] | None = None
+
+    def _target_pyramid(self, y: torch.Tensor) -> list[torch.Tensor]:
+        """The target's pyramid, cached: the target is the same tensor every iteration."""
+        if y.requires_grad:
+            return gaussian_pyramid(y, self.levels)
+        key = (y.data_ptr(), tuple(y.shape), y._version)
+        if self._cache is None or self._cache[0] != key:
+            self._cache = (key, gaussian_pyramid(y, self.levels))
+        return self._cache[1]
 
     def __call__(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-        px, py = gaussian_pyramid(x, self.levels), gaussian_pyramid(y, self.levels)
+        px, py = gaussian_pyramid(x, self.levels), self._target_pyramid(y)
         total = x.new_zeros(())
         for w, a, b in zip(self.weights, px, py, strict=False):
             total = total + w * F.mse_loss(a, b)
