@@ -77,7 +77,8 @@ def assert_same_scene(a: svgshade.Scene, b: svgshade.Scene, what: str = "") -> N
         if p.fill is not None and q.fill is not None:
             assert torch.allclose(p.fill, q.fill, atol=1e-6), w
         assert (p.fill_paint is None) == (q.fill_paint is None), w
-        for g, h in ((p.fill_paint, q.fill_paint), (p.stroke and p.stroke.paint, q.stroke and q.stroke.paint)):
+        paints = [(p.fill_paint, q.fill_paint), (p.stroke and p.stroke.paint, q.stroke and q.stroke.paint)]
+        for g, h in paints:
             if g is not None and h is not None:
                 assert (g.kind, g.spread, len(g.stops)) == (h.kind, h.spread, len(h.stops)), w
                 assert np.allclose(g.coords, h.coords, rtol=1e-6, atol=1e-6 * scale), w
@@ -113,9 +114,10 @@ def test_roundtrip_and_resvg_agree(shared_data: Path, folder: str) -> None:
         assert_same_scene(s, s2, rel)
         assert scene_to_svg_string(s2) == text, f"{rel}: save is not idempotent"
         if rel in REFUSED:
-            kinds = [k for k, v in _REASON_WARNING.items() if REFUSED[rel].startswith(k) or f" {k}" in REFUSED[rel]]
+            kinds = [k for k in _REASON_WARNING if REFUSED[rel].startswith(k) or f" {k}" in REFUSED[rel]]
+            assert kinds, rel
             for k in kinds:
-                assert any(w.startswith(v) for w in s.warnings for v in (_REASON_WARNING[k],)), (rel, s.warnings)
+                assert any(w.startswith(_REASON_WARNING[k]) for w in s.warnings), (rel, s.warnings)
             continue
         a, b = _resvg(svg_path=str(f)), _resvg(svg_string=text)
         if a.shape != b.shape:
@@ -132,7 +134,8 @@ def test_refused_list_is_honest(shared_data: Path) -> None:
     for rel in REFUSED:
         f = shared_data / rel
         assert f.is_file(), rel
-        d = float(np.abs(_resvg(svg_path=str(f)) - _resvg(svg_string=scene_to_svg_string(_load(f)))).mean() * 255)
+        flat = scene_to_svg_string(_load(f))
+        d = float(np.abs(_resvg(svg_path=str(f)) - _resvg(svg_string=flat)).mean() * 255)
         assert d > 1.0, f"{rel} now agrees with resvg (diff {d:.3f}); remove it from REFUSED"
 
 
@@ -140,7 +143,8 @@ def test_save_svg_file_is_atomic_and_clean(tmp_path: Path) -> None:
     s = _load('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 36 36"><g transform="translate(1 2)">'
               '<linearGradient id="g"><stop stop-color="red"/><stop offset="1" stop-color="blue"/>'
               '</linearGradient><rect id="r" data-k="v" width="10" height="10" fill="url(#g)" opacity="0.5"/>'
-              '<circle r="3" fill="none" stroke="#123456" stroke-width="2" stroke-linecap="round"/></g></svg>')
+              '<circle r="3" fill="none" stroke="#123456" stroke-width="2" stroke-linecap="round"/>'
+              "</g></svg>")
     out = tmp_path / "o.svg"
     assert save_svg(s, out) == str(out)
     text = out.read_text()

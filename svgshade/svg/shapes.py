@@ -23,8 +23,6 @@ KAPPA = 4.0 * (math.sqrt(2.0) - 1.0) / 3.0  # quarter circle handle length
 
 _ARGS = {"M": 2, "L": 2, "H": 1, "V": 1, "C": 6, "S": 4, "Q": 4, "T": 2, "A": 7, "Z": 0}
 _NUM_RE = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")
-_FLAG_RE = re.compile(r"[01]")
-_SEP_RE = re.compile(r"[\s,]*")
 
 
 class _Builder:
@@ -118,58 +116,62 @@ class _Builder:
         self._pts = []
 
 
+_TOK_RE = re.compile(r"([A-Za-z])|([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)|[\s,]+|(.)")
+
+
 def parse_path_data(d: str) -> list[Subpath]:
     """Strictly parse an SVG ``d`` attribute; any error raises SvgParseError (one line)."""
-    s = d
-    n = len(s)
+    toks: list[str] = []
+    for m in _TOK_RE.finditer(d):
+        if m.group(3) is not None:
+            snippet = d.strip()[:50].replace("\n", " ")
+            raise SvgParseError(
+                f"bad path data (unexpected {m.group(3)!r} at offset {m.start()}) in d={snippet!r}"
+            )
+        tok = m.group(1) or m.group(2)
+        if tok:
+            toks.append(tok)
+    n = len(toks)
     pos = 0
 
     def fail(msg: str) -> SvgParseError:
-        snippet = s.strip()[:50].replace("\n", " ")
+        snippet = d.strip()[:50].replace("\n", " ")
         return SvgParseError(f"bad path data ({msg}) in d={snippet!r}")
-
-    def skip() -> None:
-        nonlocal pos
-        pos = _SEP_RE.match(s, pos).end()  # type: ignore[union-attr]
 
     def number() -> float:
         nonlocal pos
-        skip()
-        m = _NUM_RE.match(s, pos)
-        if m is None:
-            raise fail(f"expected a number at offset {pos}")
-        pos = m.end()
-        v = float(m.group(0))
+        if pos >= n or toks[pos][0].isalpha():
+            raise fail(f"expected a number at token {pos}")
+        v = float(toks[pos])
+        pos += 1
         if not math.isfinite(v):
             raise fail("non-finite number")
         return v
 
     def flag() -> bool:
         nonlocal pos
-        skip()
-        m = _FLAG_RE.match(s, pos)
-        if m is None:
-            raise fail(f"expected an arc flag at offset {pos}")
-        pos = m.end()
-        return m.group(0) == "1"
+        if pos >= n or toks[pos][0] not in "01":
+            raise fail(f"expected an arc flag at token {pos}")
+        t = toks[pos]
+        if len(t) > 1:  # packed flags ("1010" = flag 1, flag 0, number 10)
+            toks[pos] = t[1:]
+        else:
+            pos += 1
+        return t[0] == "1"
 
+    if n == 0:
+        return []
     b = _Builder()
     cmd: str | None = None
     prev_ctrl: tuple[float, float] | None = None  # last cubic/quad control point for S/T
     prev_kind = ""
-    skip()
-    if pos >= n:
-        return []
     first = True
-    while True:
-        skip()
-        if pos >= n:
-            break
-        ch = s[pos]
-        if ch.isalpha():
-            if ch.upper() not in _ARGS:
-                raise fail(f"unknown command {ch!r}")
-            cmd = ch
+    while pos < n:
+        tok = toks[pos]
+        if tok[0].isalpha():
+            if tok.upper() not in _ARGS:
+                raise fail(f"unknown command {tok!r}")
+            cmd = tok
             pos += 1
             if first and cmd not in "Mm":
                 raise fail("must start with a moveto")
