@@ -48,14 +48,23 @@ layout(std430, binding = 11) readonly buffer GradImageBuf { vec4 grad_image[]; }
 // fast path: grad_lines [L*4]; fallback: per-reference slots [R*4]
 layout(std430, binding = 12) buffer OutLinesBuf { float out_lines[]; };
 // fast path: grad_color [I*4], then grad_width [I] from u_width_base;
-// fallback: per (path-tile, row) colour slots [PT*16*4], then width slots [PT*16] from u_width_base
+// fallback: per (path-tile, row) colour slots [PT*16*4], then width slots [PT*16] from u_width_base;
+// both: the backdrop gradients G [PT*16] from u_row_base
 layout(std430, binding = 13) buffer OutItemsBuf { float out_items[]; };
-layout(std430, binding = 14) buffer RowGradBuf { float row_grad[]; };  // G [PT*16]
+// per-pixel coverage cache of path-tiles with references, written by pass 1, read by pass 2
+// (BW_COV_CACHE 1): fills acc, strokes cov at [pt*256 + row*16 + i], strokes' arg-max reference
+// as int bits at [u_arg_base + pt*256 + row*16 + i]
+layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
 layout(std430, binding = 15) buffer LineItemBuf { int line_item[]; };  // item of each line, -1
 
 uniform int u_width;
 uniform int u_height;
 uniform int u_width_base;
+uniform int u_row_base;
+uniform int u_arg_base;
+#ifndef BW_COV_CACHE
+#define BW_COV_CACHE 1
+#endif
 
 shared int sh_zmin;
 #ifndef BW_FLOAT_ATOMICS
@@ -310,6 +319,12 @@ void bw_flush(int k0, int cnt, int row) {
 #define ITEM_COV FILL_COV_ROW
 #endif
 
+#define STORE_FC(i) cov_cache[oc + i] = ACC[i];
+#define STORE_SC(i) cov_cache[oc + i] = COV[i]; cov_cache[u_arg_base + oc + i] = intBitsToFloat(ARG[i]);
+#define LOAD_FC(i) ACC[i] = cov_cache[oc + i]; COV[i] = fill_rule_cov(ACC[i], evenodd);
+#define LOAD_SC(i) COV[i] = cov_cache[oc + i]; ARG[i] = floatBitsToInt(cov_cache[u_arg_base + oc + i]);
+#define EMPTY_SC(i) COV[i] = 0.0; ARG[i] = -1;
+
 #define PASS1_PX(i) { float a_ = CA[i] * COV[i]; \
     if (a_ >= 1.0 - 1e-6) { ZI[i] = n; LS[i] = 0.0; } else { LS[i] += log(1.0 - a_); } }
 #define ZMIN_PX(i) if (i < nx) zrow = min(zrow, max(ZI[i], 0));
@@ -372,10 +387,24 @@ void main() {
         float h = 0.5 * item_width[it];
         vec4 col = item_color[it];
         ITEM_COV
+#if BW_COV_CACHE
+        if (e > s) {
+            int oc = pt * 256 + row * TILE;
+            if (stroke) {
+                U16(STORE_SC)
+            } else {
+                U16(STORE_FC)
+            }
+        }
+#endif
         U16(PAINT_PX)
         U16(PASS1_PX)
         ++n;
     }
+#ifdef BW_EXP_PASS1_ONLY
+    if (n == 12345) line_item[0] = int(LS[0]);
+    return;
+#endif
     int zrow = 0x7fffffff;
     U16(ZMIN_PX)
     barrier();  // sh_zmin initialised
@@ -399,7 +428,24 @@ void main() {
         int cap = item.z, paint = item.y;
         float h = 0.5 * item_width[it];
         vec4 col = item_color[it];
+#if BW_COV_CACHE
+        if (e > s) {
+            int oc = pt * 256 + row * TILE;
+            if (stroke) {
+                U16(LOAD_SC)
+            } else {
+                U16(LOAD_FC)
+            }
+        } else if (stroke) {
+            U16(EMPTY_SC)
+        } else {
+            float bd = tile_backdrop[pt * TILE + row];
+            U16(INIT_ACC)
+            U16(RULE_PX)
+        }
+#else
         ITEM_COV
+#endif
         U16(PAINT_PX)
         if (idx >= zmin) {  // uniform: some pixel of the tile takes this item's gradient
             vec4 csum = vec4(0.0);
@@ -408,12 +454,31 @@ void main() {
             if (paint >= 0) csum = vec4(0.0);  // gradient paints: no colour gradient
             if (!stroke) {
                 U16(SLOPE_PX)
-                row_grad[pt * TILE + row] = gsum;
-                for (int k0 = s; k0 < e; k0 += 16) {
-                    int cnt = min(16, e - k0);
-                    for (int b = 0; b < cnt; ++b) {
-                        vec4 ln = lines[tile_refs[k0 + b]];
-                        vec4 sum = vec4(0.0);
+                out_items[u_row_base + pt * TILE + row] = gsum;
+            }
+#if HAS_STROKES
+            else {
+                U16(SPART_PX)
+            }
+#endif
+            // per reference: the row sum of its partials (one loop, so the fallback's barriers
+            // appear once in the code)
+#ifdef BW_EXP_NO_TASKS
+            e = s;
+#endif
+            for (int k0 = s; k0 < e; k0 += 16) {
+                int cnt = min(16, e - k0);
+                for (int b = 0; b < cnt; ++b) {
+                    int l = tile_refs[k0 + b];
+                    vec4 sum = vec4(0.0);
+#if HAS_STROKES
+                    if (stroke) {
+                        int j = k0 + b - s;
+                        U16(SSUM_PX)
+                    } else
+#endif
+                    {
+                        vec4 ln = lines[l];
                         float full_ = 0.0;
                         bool horiz = ln.y == ln.w;
                         bool hit = horiz ? floor(ln.y) == py
@@ -432,30 +497,13 @@ void main() {
                             float ib = (py < ln.w && ln.w < py + 1.0) ? 1.0 : 0.0;
                             sum += full_ * vec4(0.0, -ia, 0.0, ib);
                         }
-                        bw_emit(tile_refs[k0 + b], b, row, sum);
                     }
-#ifndef BW_FLOAT_ATOMICS
-                    bw_flush(k0, cnt, row);
-#endif
+                    bw_emit(l, b, row, sum);
                 }
-            }
-#if HAS_STROKES
-            else {
-                U16(SPART_PX)
-                for (int k0 = s; k0 < e; k0 += 16) {
-                    int cnt = min(16, e - k0);
-                    for (int b = 0; b < cnt; ++b) {
-                        int j = k0 + b - s;
-                        vec4 sum = vec4(0.0);
-                        U16(SSUM_PX)
-                        bw_emit(tile_refs[k0 + b], b, row, sum);
-                    }
 #ifndef BW_FLOAT_ATOMICS
-                    bw_flush(k0, cnt, row);
+                bw_flush(k0, cnt, row);
 #endif
-                }
             }
-#endif
 #ifdef BW_FLOAT_ATOMICS
             uint oc = uint(it) * 4u;
             if (csum.x != 0.0) atomicAdd(out_items[oc], csum.x);

@@ -15,7 +15,7 @@ layout(std430, binding = 1) readonly buffer LineItemBuf { int line_item[]; };
 layout(std430, binding = 2) readonly buffer ItemsBuf { ivec4 items[]; };
 layout(std430, binding = 3) readonly buffer ItemBboxBuf { ivec4 item_bbox[]; };
 layout(std430, binding = 4) readonly buffer ItemTileOffsetBuf { int item_tile_offset[]; };
-layout(std430, binding = 5) readonly buffer RowGradBuf { float row_grad[]; };
+layout(std430, binding = 5) readonly buffer RowGradBuf { float row_grad[]; };  // from u_row_base
 layout(std430, binding = 6) buffer GradLinesBuf { vec4 grad_lines[]; };
 layout(std430, binding = 7) readonly buffer RefSlotsBuf { vec4 ref_slots[]; };
 layout(std430, binding = 8) readonly buffer RefOrderBuf { int ref_order[]; };
@@ -32,6 +32,7 @@ uniform int u_tiles_x;
 uniform int u_tiles_y;
 uniform int u_width_base;       // grad_width's first element in grad_items
 uniform int u_slot_width_base;  // the width slots' first element in item_slots
+uniform int u_row_base;         // G's first element in row_grad
 
 // Sum of G over the path-tiles of item k right of column c_max in the band of pixel row yv,
 // or 0 when yv is an integer (dy has no derivative there) or off the grid.
@@ -43,7 +44,7 @@ float backdrop_sum(float yv, int k, ivec4 bb, int cmax) {
     if (b < bb.y || b >= bb.w) return 0.0;
     float s = 0.0;
     int base = item_tile_offset[k] + (b - bb.y) * (bb.z - bb.x);
-    for (int cc = cmax + 1; cc < bb.z; ++cc) s += row_grad[(base + cc - bb.x) * TILE + r];
+    for (int cc = cmax + 1; cc < bb.z; ++cc) s += row_grad[u_row_base + (base + cc - bb.x) * TILE + r];
     return s;
 }
 

@@ -22,8 +22,11 @@ __all__ = ["backward", "backward_frame", "tile_item_lists"]
 
 TILE = 16
 KIND_STROKE = 2
+# Largest per-pixel coverage cache (bytes) kept between the two passes; above it, pass 2
+# recomputes coverage (slower, no memory). Module level so tests can force either path.
+COV_CACHE_BYTES = 96 << 20
 _EXT_MARKER = "// @float-atomics-extension@"
-_programs: dict[tuple[str, str, int, int], Any] = {}
+_programs: dict[tuple[str, str, int, int, int], Any] = {}
 _own_pool: gl.BufferPool | None = None
 
 
@@ -35,9 +38,9 @@ def _float_atomic_extension() -> str | None:
     return "GL_NV_shader_atomic_float" if "GL_NV_shader_atomic_float" in ext else "GL_EXT_shader_atomic_float"
 
 
-def _backward_program(ext: str | None, strokes: bool, paints: bool) -> Any:
+def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached)."""
-    key = ("backward", ext or "", int(strokes), int(paints))
+    key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache))
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
@@ -45,7 +48,7 @@ def _backward_program(ext: str | None, strokes: bool, paints: bool) -> Any:
             raise RenderError(f"shader shaders/backward.comp not found in {gl.shader_dir()}")
         lines = path.read_text(encoding="utf-8").split("\n")
         defines: dict[str, Any] = {"PAINTS_BINDING": 5, "HAS_STROKES": int(strokes),
-                                   "HAS_PAINTS": int(paints)}
+                                   "HAS_PAINTS": int(paints), "BW_COV_CACHE": int(cov_cache)}
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -219,20 +222,24 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
                               "tile_backdrop")):
         bufs[name].bind_to_storage_buffer(b)
     pool.put("bw_grad_image", grad_a, 11)
+    # out_items: colour and width gradients (fast) or slots (fallback), then G from row_base
     if fast:
         out_lines = pool.zeros("bw_out_lines", n_lines * 16, 12)
-        out_items = pool.zeros("bw_out_items", n_items * 20, 13)
-        width_base = n_items * 4
+        width_base, row_base = n_items * 4, n_items * 5
     else:
         out_lines = pool.zeros("bw_out_lines", n_refs * 16, 12)
-        out_items = pool.zeros("bw_out_items", n_pt * TILE * 20, 13)
-        width_base = n_pt * TILE * 4
-    row_grad = pool.zeros("bw_row_grad", n_pt * TILE * 4, 14)
+        width_base, row_base = n_pt * TILE * 4, n_pt * TILE * 5
+    out_items = pool.zeros("bw_out_items", (row_base + n_pt * TILE) * 4, 13)
+    cache_floats = n_pt * 256 * (2 if strokes else 1)
+    cov_cache = cache_floats * 4 <= COV_CACHE_BYTES
+    pool.get("bw_cov_cache", cache_floats * 4 if cov_cache else 16, 14)
     line_item = pool.put("bw_line_item", np.full(n_lines, -1, np.int32), 15)
 
-    prog = _backward_program(ext, strokes, use_paints)
-    gl.dispatch(prog, (tiles_x, tiles_y, 1),
-                {"u_width": width, "u_height": height, "u_width_base": width_base})
+    prog = _backward_program(ext, strokes, use_paints, cov_cache)
+    gl.dispatch(prog, (tiles_x, tiles_y, 1), {
+        "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
+        "u_arg_base": n_pt * 256,
+    })
 
     # reduce.comp: backdrop gradients per line, plus the slot sums in the fallback
     red = gl.program("reduce")
@@ -241,7 +248,7 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     bufs["items"].bind_to_storage_buffer(2)
     bufs["item_bbox"].bind_to_storage_buffer(3)
     bufs["item_tile_offset"].bind_to_storage_buffer(4)
-    row_grad.bind_to_storage_buffer(5)
+    out_items.bind_to_storage_buffer(5)
     if fast:
         grad_lines = out_lines
         grad_items = out_items
@@ -265,7 +272,7 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     gl.dispatch(red, gl.groups_1d(n_inv, 64), {
         "u_lines": n_lines, "u_items": n_items, "u_fallback": 0 if fast else 1,
         "u_width": width, "u_height": height, "u_tiles_x": tiles_x, "u_tiles_y": tiles_y,
-        "u_width_base": n_items * 4, "u_slot_width_base": n_pt * TILE * 4,
+        "u_width_base": n_items * 4, "u_slot_width_base": n_pt * TILE * 4, "u_row_base": row_base,
     })
     return {
         "grad_lines": gl.read(grad_lines, np.float32, (n_lines, 4)),
