@@ -137,3 +137,32 @@ def test_customize_prompt_end_to_end(models: dict[str, Path], tmp_path: Path) ->
     assert len(scene.paths) > 0
     concept_work = tmp_path / "work" / "concept"
     assert (concept_work / "chosen_rgba.png").is_file() and (concept_work / "manifest.json").is_file()
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_cpu_warning_gives_the_benchmark_estimate(models: dict[str, Path], tmp_path: Path,
+                                                  monkeypatch: pytest.MonkeyPatch) -> None:
+    """On the CPU with a full-size model the user is told the projected time before any work."""
+    monkeypatch.setattr(pl, "_is_full_size", lambda _m: True)
+
+    def stop(*_a, **_k):
+        raise _Stop
+
+    monkeypatch.setattr(pl, "finetune", stop)
+    cfg = FinetuneConfig(steps=250, image_size=64)
+    with pytest.warns(RuntimeWarning, match=r"no GPU.*about (\d+\.\d) h") as rec, pytest.raises(_Stop):
+        pl.prompt_to_image(EXEMPLAR, "a cat", sd_model=models["sd"], samples=8, steps=50,
+                           work=tmp_path / "w", device="cpu", finetune_config=cfg, progress=False)
+    hours = 250 * pl.CPU_TRAIN_STEP_S + 8 * (50 * pl.CPU_SAMPLE_STEP_S + pl.CPU_VAE_DECODE_S)
+    assert f"about {hours / 3600:.1f} h" in str(rec[0].message)
+    monkeypatch.setattr(pl, "_is_full_size", lambda _m: False)  # tiny models: no warning
+    with pytest.raises(_Stop):
+        import warnings
+
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", RuntimeWarning)
+            pl.prompt_to_image(EXEMPLAR, "a cat", sd_model=models["sd"], samples=1, steps=2,
+                               work=tmp_path / "w2", device="cpu", finetune_config=cfg, progress=False)

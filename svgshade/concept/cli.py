@@ -80,6 +80,7 @@ def _run_sample(args: argparse.Namespace) -> int:
     from .rank import rank_samples
     from .sample import SampleConfig, build_prompt, generate, load_concept_pipeline, save_samples
 
+    build_prompt("V*", args.prompt)  # an empty prompt fails now, not after loading the model
     read_concept_meta(args.concept)
     out = Path(args.output)
     if out.exists() and not out.is_dir():

@@ -82,6 +82,18 @@ def model_identity(sd_model: str | os.PathLike | None) -> dict[str, Any]:
     return {"path": str(folder), "fingerprint": h.hexdigest()[:16]}
 
 
+def _quiet() -> None:
+    """Keep library chatter (accelerate hints, dtype notes) off the user's terminal; errors stay."""
+    try:
+        import diffusers.utils.logging as dlog
+        import transformers.utils.logging as tlog
+
+        dlog.set_verbosity_error()
+        tlog.set_verbosity_error()
+    except ImportError:  # pragma: no cover
+        pass
+
+
 def _guard(what: str, folder: Path, fn: Any) -> Any:
     try:
         return fn()
@@ -97,6 +109,7 @@ def load_sd_components(sd_model: str | os.PathLike | None) -> dict[str, Any]:
     from transformers import CLIPTextModel, CLIPTokenizer
 
     folder = resolve_sd_model(sd_model)
+    _quiet()
     kw = {"local_files_only": True}
     sched = _guard("the scheduler", folder, lambda: _load_scheduler(folder))
     return {
@@ -125,6 +138,7 @@ def load_sd_pipeline(sd_model: str | os.PathLike | None, *, device: str = "cpu",
     from diffusers import StableDiffusionPipeline
 
     folder = resolve_sd_model(sd_model)
+    _quiet()
     pipe = _guard("the Stable Diffusion pipeline", folder, lambda: StableDiffusionPipeline.from_pretrained(
         folder, local_files_only=True, safety_checker=None, feature_extractor=None,
         requires_safety_checker=False, dtype=dtype or torch.float32))
