@@ -64,6 +64,8 @@ def _run_finetune(args: argparse.Namespace) -> int:
     out = Path(args.output)
     if out.resolve() == ex.resolve() or (out.exists() and not out.is_dir()):
         raise InputError(f"output {out} must be a folder, not the exemplar or another file")
+    if args.sd_model and Path(args.sd_model).exists() and out.resolve() == Path(args.sd_model).resolve():
+        raise InputError("the concept folder must not be the Stable Diffusion model folder")
     cfg = FinetuneConfig(steps=args.steps, lr=args.lr, batch_size=args.batch_size, image_size=args.size,
                          token=args.token, init_token=args.init_token,
                          flip_p=0.0 if args.no_flip else 0.5, scale_range=tuple(args.scale), seed=args.seed)

@@ -197,6 +197,7 @@ def prompt_to_image(exemplar: Any, prompt: str, *, sd_model: str | os.PathLike |
                 ok = False
         if not ok:
             res = finetune(train_rgb, sd_model, concept_dir, ft_cfg, device=dev)
+            res.models = None  # free the training copy before sampling loads the pipeline
             man.record("concept", concept_key, ["concept/concept.json", "concept/" + _attn_name(),
                                                 "exemplar_train.png"],
                        final_loss=float(np.mean(res.losses[-10:])), seconds=res.seconds)
