@@ -1,0 +1,141 @@
+"""svgshade's renderer (both backends) against resvg, an independent renderer, on real files.
+
+For every SVG under ``corpus/**`` and ``openclipart/**`` of the shared data: resvg renders the
+original file and ``svgshade.render`` renders ``load_svg`` of it, at 128 px on the long side. Both
+map the same viewBox onto the same pixel viewport: the harness sets the root's width/height to
+the pixel size (adding the viewBox when the file has none) so that resvg's own size rounding does
+not shift the drawing. Premultiplied RGBA is compared; the mean absolute difference must be at
+most 1/255 per file. ``REFUSED`` lists the files svgshade knowingly draws differently and why.
+
+By default every 10th file of each folder runs (the whole set takes minutes per backend on two
+cores); ``SVGSHADE_CONFORMANCE=all`` runs every file.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import svgshade
+from svgshade.svg import SvgUnsupportedWarning
+
+FOLDERS = ["corpus/twemoji", "corpus/openmoji", "corpus/fluent-emoji-flat", "corpus/noto", "openclipart"]
+SIZE = 128
+TOL = 1.0  # mean |diff| in 1/255 units
+
+_CLIP = "clip-path: clipping is not supported; the shapes are drawn unclipped"
+# Knowingly refused: each file uses a feature svgshade does not draw, and drawing it without that
+# feature differs visibly from resvg. (Files that use the feature where it makes no visible
+# difference are not listed: they pass.)
+REFUSED: dict[str, str] = {
+    **{f"corpus/noto/{n}.svg": _CLIP for n in (
+        "crossed-fingers-medium-light-skin-tone", "hand-with-fingers-splayed-light-skin-tone",
+        "hand-with-index-finger-and-thumb-crossed-light-skin-tone",
+        "handshake-medium-light-skin-tone-dark-skin-tone",
+        "handshake-medium-light-skin-tone-medium-dark-skin-tone", "handshake-medium-light-skin-tone",
+        "man-elf-tone2", "middle-finger-medium-light-skin-tone", "oncoming-fist-medium-dark-skin-tone",
+        "open-hands-medium-light-skin-tone", "palms-up-together-light-skin-tone", "raised-back-of-hand",
+        "rightwards-pushing-hand", "sign-of-the-horns", "victory-hand-dark-skin-tone",
+        "vulcan-salute-dark-skin-tone", "woman-climbing-tone3", "writing-hand-light-skin-tone",
+    )},
+    "corpus/openmoji/E05D.svg": "stroke-dasharray: dashes are not supported; the stroke is drawn solid",
+}
+
+
+def _files(root: Path, folder: str) -> list[Path]:
+    files = sorted((root / folder).rglob("*.svg"))
+    assert files, f"no SVG files under {folder}"
+    if os.environ.get("SVGSHADE_CONFORMANCE", "") != "all":
+        files = files[::10]
+    return files
+
+
+def pixel_size(scene: svgshade.Scene, size: int = SIZE) -> tuple[int, int]:
+    w, h = scene.canvas.width, scene.canvas.height
+    s = size / max(w, h)
+    return max(1, round(w * s)), max(1, round(h * s))
+
+
+def resvg_at(text: str, scene: svgshade.Scene, width: int, height: int) -> np.ndarray:
+    """resvg's straight RGBA [H, W, 4] of ``text`` with the root viewport set to width × height px."""
+    import resvg_py
+    from PIL import Image
+
+    m = re.search(r"<svg\b[^>]*>", text)
+    assert m, "no <svg> start tag"
+    tag = re.sub(r"\s(width|height)\s*=\s*(\"[^\"]*\"|'[^']*')", "", m.group(0))
+    extra = f' width="{width}" height="{height}"'
+    if not re.search(r"\sviewBox\s*=", tag):
+        vb = " ".join(repr(float(v)) for v in scene.canvas.view_box)
+        extra += f' viewBox="{vb}"'
+    tag = tag[:4] + extra + tag[4:]
+    png = resvg_py.svg_to_bytes(svg_string=text[: m.start()] + tag + text[m.end():], dpi=96.0)
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"), dtype=np.float64) / 255.0
+    assert img.shape[:2] == (height, width), (img.shape, width, height)
+    return img
+
+
+def premultiplied(img: np.ndarray) -> np.ndarray:
+    return np.concatenate([img[..., :3] * img[..., 3:], img[..., 3:]], axis=-1)
+
+
+@pytest.mark.parametrize("backend", ["shader", "reference"])
+@pytest.mark.parametrize("folder", FOLDERS)
+def test_render_matches_resvg(shared_data: Path, folder: str, backend: str) -> None:
+    try:
+        from svgshade.raster.render import render
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith("svgshade.raster"):
+            pytest.skip("svgshade.raster.render is not there yet")
+        raise
+    failures: list[str] = []
+    checked = 0
+    for f in _files(shared_data, folder):
+        rel = f.relative_to(shared_data).as_posix()
+        if rel in REFUSED:
+            continue
+        text = f.read_text(encoding="utf-8")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SvgUnsupportedWarning)
+            scene = svgshade.load_svg(text)
+        w, h = pixel_size(scene)
+        ref = premultiplied(resvg_at(text, scene, w, h))
+        ours = premultiplied(render(scene, w, h, backend=backend).detach().double().cpu().numpy())
+        d = float(np.abs(ours - ref).mean() * 255.0)
+        checked += 1
+        if not d <= TOL:
+            failures.append(f"{rel}: mean |diff| {d:.3f}/255 (warnings: {scene.warnings})")
+    assert checked > 0
+    assert not failures, f"{len(failures)} of {checked} files differ from resvg:\n" + "\n".join(failures)
+
+
+def test_refused_files_exist_and_warn(shared_data: Path) -> None:
+    """The refused list stays honest: each file exists and load_svg warns about its reason."""
+    for rel, reason in REFUSED.items():
+        f = shared_data / rel
+        assert f.is_file(), rel
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", SvgUnsupportedWarning)
+            scene = svgshade.load_svg(f)
+        kind = reason.split(":", 1)[0]
+        assert any(w.startswith(kind) for w in scene.warnings), (rel, scene.warnings)
+
+
+def test_harness_viewport_matches_plain_resvg(shared_data: Path) -> None:
+    """For a square file the harness changes nothing: same image as resvg's own scaling."""
+    import resvg_py
+    from PIL import Image
+
+    f = sorted((shared_data / "corpus/twemoji").glob("*.svg"))[0]
+    text = f.read_text(encoding="utf-8")
+    scene = svgshade.load_svg(text)
+    assert pixel_size(scene) == (SIZE, SIZE)
+    plain = np.asarray(Image.open(io.BytesIO(resvg_py.svg_to_bytes(svg_path=str(f), width=SIZE, height=SIZE,
+                                                                    dpi=96.0))).convert("RGBA")) / 255.0
+    assert np.abs(resvg_at(text, scene, SIZE, SIZE) - plain).max() < 1e-9
