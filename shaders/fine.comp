@@ -79,7 +79,9 @@ void main() {
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
         // Fills: backdrop plus every reference's contribution. Full pixels right of a line get
-        // its whole dy, partial ones the exact contrib; unrolled so cov[] stays in registers.
+        // its whole dy, partial ones (a short loop, usually 1-3 pixels) the exact contrib. cov[]
+        // is only ever indexed by constants (the U16 unrolls, a select chain in the loop) so it
+        // stays in registers: a dynamic index would move it to scratch memory on llvmpipe.
         float bd = stroke ? 0.0 : tile_backdrop[pt * TILE + row];
 #define INIT_COV(i) cov[i] = bd;
         U16(INIT_COV)
@@ -91,9 +93,15 @@ void main() {
             if (fill_piece(ln, py, ya, yb, xa, xb)) {
                 float D = yb - ya;
                 float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0);
-#define FILL_PX(i) { float fi = float(i); if (fi >= ilo) { \
-                    cov[i] += fi >= ifull ? D : D * mean_f(xa - X0 - fi, xb - X0 - fi); } }
-                U16(FILL_PX)
+                int i0 = int(clamp(ilo, 0.0, 16.0)), i1 = int(clamp(ifull, 0.0, 16.0));
+                for (int i = i0; i < i1; ++i) {
+                    float fi = float(i);
+                    float v = D * mean_f(xa - X0 - fi, xb - X0 - fi);
+#define ADD_AT(j) cov[j] += (i == j) ? v : 0.0;
+                    U16(ADD_AT)
+                }
+#define FULL_AT(j) cov[j] += (float(j) >= ifull) ? D : 0.0;
+                U16(FULL_AT)
             }
         }
         if (!stroke) {
@@ -123,10 +131,12 @@ void main() {
             }
             float xa = ln.x + ta * (ln.z - ln.x), xb = ln.x + tb * (ln.z - ln.x);
             float lo = min(xa, xb) - ext - X0 - 0.5, hi = max(xa, xb) + ext - X0 - 0.5;
-            if (ta <= tb && hi >= 0.0 && lo <= 15.0) {
-#define STROKE_PX(i) { float fi = float(i); if (fi >= lo && fi <= hi) { \
-                    cov[i] = max(cov[i], stroke_line_cov(ln, fl, item.z, h, vec2(X0 + fi + 0.5, pyc))); } }
-                U16(STROKE_PX)
+            int i0 = int(clamp(ceil(lo), 0.0, 16.0)), i1 = int(clamp(floor(hi) + 1.0, 0.0, 16.0));
+            if (ta > tb) i1 = i0;
+            for (int i = i0; i < i1; ++i) {
+                float v = stroke_line_cov(ln, fl, item.z, h, vec2(X0 + float(i) + 0.5, pyc));
+#define MAX_AT(j) cov[j] = (i == j) ? max(cov[j], v) : cov[j];
+                U16(MAX_AT)
             }
         }
 #endif
