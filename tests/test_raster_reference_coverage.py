@@ -162,8 +162,10 @@ def test_tessellate_follows_wang_bound_and_keeps_ends_exact():
     c = cubics.reshape(-1, 4, 2)
     m = np.maximum(np.linalg.norm(c[:, 0] - 2 * c[:, 1] + c[:, 2], axis=1),
                    np.linalg.norm(c[:, 1] - 2 * c[:, 2] + c[:, 3], axis=1))
-    np.testing.assert_array_equal(t["seg_count"], np.clip(np.ceil(np.sqrt(0.75 * m / TOL)), 1, 64))
-    assert t["seg_count"][0] == 1
+    n = np.clip(np.ceil(np.sqrt(0.75 * m / TOL)), 1, 64)
+    n = np.where(np.linalg.norm(c[:, 3] - c[:, 0], axis=1) >= 2, np.maximum(n, 2), n)
+    np.testing.assert_array_equal(t["seg_count"], n)
+    assert t["seg_count"][0] == 2 and t["seg_count"][1:].min() >= 1
     first = t["line_offset"]
     last = first + t["seg_count"] - 1
     np.testing.assert_array_equal(t["lines"][first, :2], c[:, 0])

@@ -10,6 +10,7 @@ import numpy as np
 
 TOL = 0.05  # px, maximum chord error
 MAX_LINES = 64
+MIN_SPLIT_CHORD = 2.0  # px: cubics at least this long get two lines or more (handles get gradients)
 
 
 def float_dtype(a: np.ndarray) -> type:
@@ -18,13 +19,17 @@ def float_dtype(a: np.ndarray) -> type:
 
 
 def segment_counts(cubics: np.ndarray) -> np.ndarray:
-    """Lines per cubic: ``clamp(ceil(sqrt(0.75·M/TOL)), 1, 64)``; 1 where M is NaN."""
+    """Lines per cubic: ``clamp(ceil(sqrt(0.75·M/TOL)), 1, 64)``, at least 2 when the chord
+    |P3 − P0| ≥ 2 px (with one line, B(0) and B(1) give the handles no gradient at all); 1 where
+    M is NaN."""
     c = np.asarray(cubics, dtype=np.float64).reshape(-1, 4, 2)
     with np.errstate(invalid="ignore", over="ignore"):
         dd1 = np.linalg.norm(c[:, 0] - 2.0 * c[:, 1] + c[:, 2], axis=1)
         dd2 = np.linalg.norm(c[:, 1] - 2.0 * c[:, 2] + c[:, 3], axis=1)
         m = np.maximum(dd1, dd2)
         n = np.ceil(np.sqrt(0.75 * m / TOL))
+        chord = np.linalg.norm(c[:, 3] - c[:, 0], axis=1)
+        n = np.where(chord >= MIN_SPLIT_CHORD, np.maximum(n, 2.0), n)
     n = np.where(np.isnan(m), 1.0, n)
     return np.clip(n, 1, MAX_LINES).astype(np.int32)
 
