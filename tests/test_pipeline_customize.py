@@ -158,3 +158,28 @@ def test_cli_end_to_end_with_alignment(tmp_path: Path, capsys) -> None:
     assert "matches" in report["alignment"] and report["alignment"]["size"] == [64, 64]
     assert report["timings"]["align"] > 0 and report["timings"]["optimize"]["iterations_run"] == 6
     assert f"wrote {out}" in capsys.readouterr().out
+
+
+def test_cli_prompt_mode_calls_the_concept_stage(tmp_path: Path, monkeypatch) -> None:
+    import svgshade.concept.pipeline as concept
+
+    _, rgba = _target_png(tmp_path, 48)
+    calls: list[dict] = []
+
+    def fake_prompt_to_image(exemplar, prompt, **kw):  # noqa: ANN001, ANN003, ANN202
+        calls.append({"prompt": prompt, "paths": len(exemplar.paths), **kw})
+        return rgba
+
+    monkeypatch.setattr(concept, "prompt_to_image", fake_prompt_to_image)
+    out = tmp_path / "p.svg"
+    rc = cli(["customize", str(DATA / "exemplar.svg"), "--prompt", "with a halo", "--sd-model", str(tmp_path),
+              "--samples", "3", "--steps", "7", "-o", str(out), "--iterations", "2", "--size", "48",
+              "--backend", "reference", "--quiet"])
+    assert rc == 0 and len(calls) == 1
+    c = calls[0]
+    got = (c["prompt"], c["paths"], c["samples"], c["steps"], c["sd_model"])
+    assert got == ("with a halo", 4, 3, 7, tmp_path)
+    work = tmp_path / "p_work"
+    saved = np.asarray(Image.open(work / "target.png")).astype(np.float32) / 255
+    assert np.abs(saved - rgba).max() < 1 / 255 + 1e-6  # the generated image is kept
+    assert json.loads((work / "report.json").read_text())["prompt"] == "with a halo"
