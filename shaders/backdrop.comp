@@ -5,6 +5,8 @@
 // Equal to the contract's delta + prefix sum, summed in another order. Strokes: backdrop 0.
 #include "common.glsl"
 
+#define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
+
 layout(local_size_x = 64) in;
 
 layout(std430, binding = 0) readonly buffer Lines { vec4 lines[]; };           // [L]
@@ -25,7 +27,9 @@ void sort_refs(int s, int e) {
     if (n < 2) return;
     // Ciura's gaps, then insertion sort (gap 1).
     const int gaps[8] = int[8](701, 301, 132, 57, 23, 10, 4, 1);
-    for (int g = 0; g < 8; ++g) {
+    // Lists come nearly sorted (lines of an item are contiguous; only the interleaving of
+    // workgroups permutes them), so short lists use plain insertion sort (gap 1 only).
+    for (int g = n > 64 ? 0 : 7; g < 8; ++g) {
         int gap = gaps[g];
         if (gap >= n) continue;
         for (int i = s + gap; i < e; ++i) {
@@ -52,13 +56,15 @@ void main() {
     int bw = bb.z - bb.x;
     int row = item_tile_offset[it] + (b - bb.y) * bw;
     float carry[TILE];
-    for (int r = 0; r < TILE; ++r) carry[r] = 0.0;
+#define ZERO_ROW(r) carry[r] = 0.0;
+    U16(ZERO_ROW)
     float y0 = float(b * TILE);
     for (int c = bb.x; c < bb.z; ++c) {
         int pt = row + (c - bb.x);
         int s = tile_start[pt], e = tile_start[pt + 1];
         sort_refs(s, e);
-        for (int r = 0; r < TILE; ++r) tile_backdrop[pt * TILE + r] = carry[r];
+#define PUT_ROW(r) tile_backdrop[pt * TILE + r] = carry[r];
+        U16(PUT_ROW)
         if (stroke) continue;
         for (int k = s; k < e; ++k) {
             vec4 ln = lines[tile_refs[k]];
@@ -66,8 +72,10 @@ void main() {
             if (min(reach.z, bb.z) - 1 != c) continue;
             float lo = max(min(ln.y, ln.w), y0), hi = min(max(ln.y, ln.w), y0 + float(TILE));
             if (!(hi > lo)) continue;
-            int r0 = int(floor(lo - y0)), r1 = min(int(ceil(hi - y0)), TILE);
-            for (int r = r0; r < r1; ++r) carry[r] += line_dy(ln, y0 + float(r));
+            // All 16 rows with constant indices (line_dy is 0 on rows the line misses): a dynamic
+            // index would put carry[] in scratch memory on llvmpipe.
+#define ADD_ROW(r) carry[r] += line_dy(ln, y0 + float(r));
+            U16(ADD_ROW)
         }
     }
 }
