@@ -254,3 +254,15 @@ def test_backdrop_matches_its_definition():
                     dy = np.clip(ln[:, 3], y, y + 1) - np.clip(ln[:, 1], y, y + 1)
                     want = dy[cmax < tx].sum()
                     assert b["tile_backdrop"][pt, r] == pytest.approx(want, abs=1e-9)
+
+
+def test_fill_larger_than_canvas_covers_it_all():
+    # Only the left edge stays on the canvas side (top/bottom above/below, right edge past W).
+    big = fill_path(poly_points([[-10, -10], [200, -10], [200, 200], [-10, 200]]), [0, 0, 0, 1])
+    np.testing.assert_allclose(alpha(scene([big], 40, 40), 40), 1.0, atol=1e-12)
+    # Left edge wholly left of the canvas as well: only "right of the canvas" lines remain.
+    big2 = fill_path(poly_points([[-50, -10], [200, -10], [200, 30.5], [-50, 30.5]]), [0, 0, 0, 1])
+    a = alpha(scene([big2], 40, 40), 40)
+    np.testing.assert_allclose(a[:30], 1.0, atol=1e-12)
+    np.testing.assert_allclose(a[30], 0.5, atol=1e-12)
+    np.testing.assert_allclose(a[31:], 0.0, atol=1e-12)

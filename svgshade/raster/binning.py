@@ -46,9 +46,15 @@ def binning(lines: np.ndarray, line_seg: np.ndarray, line_flags: np.ndarray, seg
     line_item = np.asarray(seg_item, dtype=np.int64)[np.asarray(line_seg, dtype=np.int64)]
     reach, stroke = line_reach(ln, line_item, items, item_width)
     with np.errstate(invalid="ignore"):
-        keep = np.isfinite(ln).all(axis=1) & np.isfinite(reach).all(axis=1)
-        keep &= (reach[:, 3] >= 0) & (reach[:, 1] < height) & (reach[:, 0] < width)
-        keep &= ~(stroke & (reach[:, 2] < 0))
+        finite = np.isfinite(ln).all(axis=1) & np.isfinite(reach).all(axis=1)
+        rows_in = (reach[:, 3] >= 0) & (reach[:, 1] < height)
+        keep = finite & rows_in & (reach[:, 0] < width) & ~(stroke & (reach[:, 2] < 0))
+        # Fill lines right of the canvas: no references, but their rows reach column TX−1 of the
+        # bbox (a fill wider than the canvas keeps only its left edge otherwise).
+        right = finite & rows_in & ~stroke & (reach[:, 0] >= width)
+    # "Clamped to column 0": a fill line's x is clamped to ≥ 0 before the tile formulas.
+    reach[:, 0] = np.where(stroke, reach[:, 0], np.maximum(reach[:, 0], 0))
+    reach[:, 2] = np.where(stroke, reach[:, 2], np.maximum(reach[:, 2], 0))
     kept = np.nonzero(keep)[0]
     r = reach[kept]
     it = line_item[kept]
@@ -58,17 +64,20 @@ def binning(lines: np.ndarray, line_seg: np.ndarray, line_flags: np.ndarray, seg
     b1 = tile_index(r[:, 3], ty_n)
 
     # Item bboxes: union of reaches, clipped to the grid (half-open).
+    rt = np.nonzero(right)[0]
+    all_it = np.concatenate([it, line_item[rt]])
     big = np.iinfo(np.int64).max
     lo_x = np.full(n_items, big, np.int64)
     lo_y = np.full(n_items, big, np.int64)
     hi_x = np.full(n_items, -big, np.int64)
     hi_y = np.full(n_items, -big, np.int64)
-    np.minimum.at(lo_x, it, c0)
-    np.minimum.at(lo_y, it, b0)
-    np.maximum.at(hi_x, it, c1)
-    np.maximum.at(hi_y, it, b1)
+    edge = np.full(len(rt), tx_n - 1, np.int64)
+    np.minimum.at(lo_x, all_it, np.concatenate([c0, edge]))
+    np.minimum.at(lo_y, all_it, np.concatenate([b0, tile_index(reach[rt, 1], ty_n)]))
+    np.maximum.at(hi_x, all_it, np.concatenate([c1, edge]))
+    np.maximum.at(hi_y, all_it, np.concatenate([b1, tile_index(reach[rt, 3], ty_n)]))
     has = np.zeros(n_items, bool)
-    has[it] = True
+    has[all_it] = True
     bbox = np.zeros((n_items, 4), np.int64)
     bbox[has, 0] = np.clip(lo_x[has], 0, tx_n)
     bbox[has, 1] = np.clip(lo_y[has], 0, ty_n)
