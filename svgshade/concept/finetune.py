@@ -386,6 +386,8 @@ def finetune(exemplar: Any, sd_model: str | Path | None, out_dir: str | Path,
         opt.zero_grad(set_to_none=True)
         scaler.scale(loss).backward()
         scaler.unscale_(opt)
+        if emb.grad is not None:  # only V*'s row learns (and only it counts for clipping)
+            emb.grad[keep] = 0
         torch.nn.utils.clip_grad_norm_(kv_params + [emb], cfg.max_grad_norm)
         scaler.step(opt)
         scaler.update()
