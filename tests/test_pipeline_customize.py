@@ -183,3 +183,41 @@ def test_cli_prompt_mode_calls_the_concept_stage(tmp_path: Path, monkeypatch) ->
     saved = np.asarray(Image.open(work / "target.png")).astype(np.float32) / 255
     assert np.abs(saved - rgba).max() < 1 / 255 + 1e-6  # the generated image is kept
     assert json.loads((work / "report.json").read_text())["prompt"] == "with a halo"
+
+
+@pytest.mark.slow
+def test_killed_cli_run_resumes_to_the_uninterrupted_result(tmp_path: Path) -> None:
+    """SIGKILL a real `svgshade customize` after its first checkpoint, rerun it, compare."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    target, _ = _target_png(tmp_path, 32)
+
+    def cmd(out: Path) -> list[str]:
+        return [sys.executable, "-m", "svgshade", "customize", str(DATA / "exemplar.svg"), "--target",
+                str(target), "-o", str(out), "--iterations", "30", "--size", "32", "--checkpoint-every", "3",
+                "--backend", "reference", "--quiet"]
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    assert subprocess.run(cmd(tmp_path / "a.svg"), env=env, capture_output=True).returncode == 0
+    proc = subprocess.Popen(cmd(tmp_path / "b.svg"), env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+    ckpt = tmp_path / "b_work" / "checkpoint.pt"
+    deadline = time.time() + 120
+    while not ckpt.exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert ckpt.exists() and not (tmp_path / "b.svg").exists(), "the run ended before it could be killed"
+    killed_at = torch.load(ckpt, weights_only=False)["iteration"]
+    assert 0 < killed_at < 30
+    assert subprocess.run(cmd(tmp_path / "b.svg"), env=env, capture_output=True).returncode == 0
+    report = json.loads((tmp_path / "b_work" / "report.json").read_text())
+    assert report["resumed_from"] >= killed_at
+    a, b = load_svg(tmp_path / "a.svg"), load_svg(tmp_path / "b.svg")
+    for p, q in zip(a.paths, b.paths, strict=True):
+        assert (p.points - q.points).abs().max() <= 1e-6
+        assert torch.equal(p.fill, q.fill)
