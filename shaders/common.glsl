@@ -25,12 +25,14 @@ vec2 bezier(vec2 p0, vec2 p1, vec2 p2, vec2 p3, float t) {
     return (s * s * s) * p0 + (3.0 * s * s * t) * p1 + (3.0 * s * t * t) * p2 + (t * t * t) * p3;
 }
 
-// Number of lines for one cubic (Wang's bound: chord error at most TESS_TOL). No off-canvas
-// shortcut: tessellate does not know stroke widths.
+// Number of lines for one cubic (Wang's bound: chord error at most TESS_TOL), at least 2 for a
+// chord >= 2 px. No off-canvas shortcut: tessellate does not know stroke widths.
 int cubic_line_count(vec2 p0, vec2 p1, vec2 p2, vec2 p3) {
     float m = max(length(p0 - 2.0 * p1 + p2), length(p1 - 2.0 * p2 + p3));
     if (isnan(m)) return 1;
     float n = ceil(sqrt(0.75 * m / TESS_TOL));
+    // At least two lines when the chord is >= 2 px: with one line the handles get no gradient.
+    if (length(p3 - p0) >= 2.0) n = max(n, 2.0);
     if (!(n >= 1.0)) return 1;
     return int(min(n, float(TESS_MAX)));
 }
