@@ -408,29 +408,32 @@ def test_degenerate_inputs_finite_and_match_twin(glr):
     assert np.isfinite(got).all()
     np.testing.assert_allclose(got, ref, atol=1e-4)
     assert got[..., 3].max() > 0.5
-    # Under a 1e6 square at alpha 0.5 (which the twin does not draw yet: contract item 9 in
-    # docs/architecture-changes.md), every pixel is the same composite over (1 - 0.5) of it.
-    g2, _ = _forward(glr, scene([huge, *sc.paths], 64, 64), 64, 64)
+    # Under a 1e6 square at alpha 0.5, every pixel is the same composite over half of it.
+    g2, r2 = _forward(glr, scene([huge, *sc.paths], 64, 64), 64, 64)
     assert np.isfinite(g2).all()
+    np.testing.assert_allclose(g2, r2, atol=1e-4)
     np.testing.assert_allclose(g2, 0.5 * np.array([0.5, 0.5, 0.5, 1.0]) * (1 - got[..., 3:4]) + got,
                                atol=1e-4)
-    only_off = scene([off, left], 64, 64)
-    g2, _ = _forward(glr, only_off, 64, 64)
-    assert not g2.any()
 
 
 def test_canvas_covering_rect(glr):
     """A background rect larger than the canvas on every side covers every pixel exactly once.
 
     Only its left edge survives binning (the others are above, below or right of the canvas);
-    the bbox must still span the canvas (proposed contract item 9). Also a rect reaching past
-    the right border only, and one wholly left of the canvas (nothing drawn).
+    the bbox must still span the canvas (contract item 9). Also a rect reaching past the right
+    border only, and one wholly left of the canvas (nothing drawn); bboxes equal the twin's.
     """
     for w, h in ((64, 48), (70, 33)):
         bleed = fill_path(poly_points([(-10, -10), (w + 10, -10), (w + 10, h + 10), (-10, h + 10)],
                                       dtype=torch.float32), [0.2, 0.4, 0.6, 1.0])
         img = _forward(glr, scene([bleed], w, h), w, h)[0]
         np.testing.assert_allclose(img, np.broadcast_to([0.2, 0.4, 0.6, 1.0], (h, w, 4)), atol=1e-5)
+        d = inputs(scene([bleed], w, h), w, h)
+        t, ref = twin_stages(d, w, h)
+        got = glr.binning(t["lines"], t["line_seg"], t["line_flags"], d["seg_item"], d["items"],
+                          d["item_width"], w, h)
+        np.testing.assert_array_equal(got["item_bbox"], ref["item_bbox"])
+        assert got["item_bbox"][0].tolist() == [0, 0, -(-w // 16), -(-h // 16)]
         right = fill_path(poly_points([(w / 2, 5), (w + 40, 5), (w + 40, h - 5), (w / 2, h - 5)],
                                       dtype=torch.float32), [1.0, 0.0, 0.0, 1.0])
         img = _forward(glr, scene([right], w, h), w, h)[0]
