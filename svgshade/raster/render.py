@@ -81,8 +81,14 @@ class _Raster(torch.autograd.Function):
         cub = cubics.detach().cpu().numpy().astype(np_dt)
         col = item_color.detach().cpu().numpy().astype(np_dt)
         wid = item_width.detach().cpu().numpy().astype(np_dt)
-        tess, binned, img = _forward_stages(be, cub, col, wid, st, w, h)
-        ctx.saved = (be, np_dt, tess, binned, col, wid, st, w, h, cubics.shape[0])
+        if backend == "shader" and hasattr(be, "forward"):
+            # Fused GPU forward: buffers stay on the GPU in a frame the backward reuses.
+            img, frame = be.forward(cub, st["seg_flags"], st["seg_item"], st["items"], col, wid,
+                                    st["paints"], w, h)
+            ctx.saved = (be, np_dt, frame, None, col, wid, st, w, h, cubics.shape[0])
+        else:
+            tess, binned, img = _forward_stages(be, cub, col, wid, st, w, h)
+            ctx.saved = (be, np_dt, tess, binned, col, wid, st, w, h, cubics.shape[0])
         return torch.from_numpy(np.ascontiguousarray(img)).to(device=cubics.device, dtype=cubics.dtype)
 
     @staticmethod
@@ -90,8 +96,17 @@ class _Raster(torch.autograd.Function):
     def backward(ctx, grad_img):  # type: ignore[override]
         be, np_dt, tess, binned, col, wid, st, w, h, n_seg = ctx.saved
         g = grad_img.detach().cpu().numpy().astype(np_dt)
-        out = be.backward(binned, tess["lines"], tess["line_flags"], st["items"], col, wid, st["paints"],
-                          w, h, g)
+        if binned is None:  # fused shader frame
+            from . import gl_backward
+
+            frame = tess
+            out = gl_backward.backward_frame(be, frame, g)
+            n_lines = int(frame.n_lines)
+            tess = {"line_t": frame.read("line_t", np.float32, (n_lines, 2)),
+                    "line_seg": frame.read("line_seg", np.int32, (n_lines,))}
+        else:
+            out = be.backward(binned, tess["lines"], tess["line_flags"], st["items"], col, wid,
+                              st["paints"], w, h, g)
         dev, dt = grad_img.device, grad_img.dtype
         gl = torch.from_numpy(np.asarray(out["grad_lines"], np.float64)).reshape(-1, 4)
         t = torch.from_numpy(np.asarray(tess["line_t"], np.float64)).reshape(-1, 2)
