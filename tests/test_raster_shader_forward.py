@@ -257,6 +257,9 @@ def test_fused_forward_matches_twin_and_is_deterministic(glr, all_scenes):
         assert frame.n_lines == t["lines"].shape[0] and frame.n_refs == b["tile_refs"].shape[0]
         # The frame keeps its buffers: what it holds is what the stages produced.
         np.testing.assert_array_equal(frame.read("tile_refs", np.int32, (frame.n_refs,)), b["tile_refs"])
+        line_t, line_seg = frame.line_params()
+        np.testing.assert_array_equal(line_seg, t["line_seg"])
+        np.testing.assert_allclose(line_t, t["line_t"], atol=1e-6)
         img2, frame2 = glr.forward(*args)
         assert frame2.pool is not frame.pool  # a live frame's buffers are not reused
         np.testing.assert_array_equal(img2, img)  # sorted references: bit-identical reruns
@@ -302,9 +305,13 @@ def test_stage_methods_chain_on_the_gpu(glr, all_scenes):
     assert glr._chain is chain
     copies = {k: v.copy() for k, v in b.items()}
     fresh = glr.backward(copies, t["lines"].copy(), t["line_flags"].copy(), *args)
+    _, frame = glr.forward(d["cubics"], d["seg_flags"], d["seg_item"], d["items"], d["item_color"],
+                           d["item_width"], d["paints"], w, w)
+    fused_bw = glr.backward_frame(frame, g)
     for k in ("grad_lines", "grad_color", "grad_width"):
         assert np.abs(chained[k]).max() > 0
         np.testing.assert_allclose(chained[k], fresh[k], rtol=1e-5, atol=1e-5, err_msg=k)
+        np.testing.assert_allclose(fused_bw[k], fresh[k], rtol=1e-5, atol=1e-5, err_msg=k)
 
 
 # ------------------------------------------------------------------------------------- GL layer

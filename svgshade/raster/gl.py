@@ -43,6 +43,19 @@ Helper API (all module level; the context is created lazily on first use):
 ``groups_1d(n, local_size) -> (gx, gy, 1)``
     Workgroups covering ``n`` invocations, folded into y past 65535; in GLSL use
     ``GLOBAL_INDEX_1D`` (common.glsl) for the flat index and compare it with your count uniform.
+
+The rasterizer (:class:`GLRasterizer`):
+
+* ``tessellate / binning / fine / backward``: the stage interface of ``docs/architecture.md``,
+  numpy in and out. They chain: a stage fed the very arrays the previous stage method returned
+  reuses the buffers still on the GPU (no re-upload); anything else is uploaded.
+* ``forward(cubics, seg_flags, seg_item, items, item_color, item_width, paints, W, H, mode=0)
+  -> (image or ids, GLFrame)``: the fused fast path. Every stage runs on the GPU; the only
+  readbacks are seg_count [S], item_bbox [I, 4] and tile counts [PT] (to size the next
+  dispatch) and the output. ``backward_frame(frame, grad_image)`` then runs the backward on the
+  frame's buffers, and ``frame.line_params()`` gives (line_t, line_seg) for the reduction to
+  control points. A :class:`GLFrame` owns its buffers until it is garbage collected; then they
+  are recycled for a later frame, so an optimization loop allocates nothing after warm-up.
 """
 
 from __future__ import annotations
@@ -397,6 +410,12 @@ class GLFrame:
         """Read back the first ``prod(shape)`` elements of buffer ``name``."""
         return read(self.buffers[name], dtype, shape)
 
+    def line_params(self) -> tuple[np.ndarray, np.ndarray]:
+        """(line_t [L, 2] f32, line_seg [L] i32): what the Bernstein reduction to control points
+        needs after a fused forward (read back only when the backward runs)."""
+        return (self.read("line_t", np.float32, (self.n_lines, 2)),
+                self.read("line_seg", np.int32, (self.n_lines,)))
+
     def release(self) -> None:
         """Hand the buffers back to the rasterizer for reuse (the frame is unusable after)."""
         if not self._released and self._recycle is not None:
@@ -718,6 +737,12 @@ class GLRasterizer:
         return fr
 
     # ------------------------------------------------------------------ fused path
+    def backward_frame(self, frame: GLFrame, grad_image: np.ndarray) -> dict[str, np.ndarray]:
+        """The backward stage on a fused forward's frame (``gl_backward.backward_frame``)."""
+        from svgshade.raster import gl_backward
+
+        return gl_backward.backward_frame(self, frame, grad_image)
+
     def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,
                 items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
                 paints: np.ndarray | None, width: int, height: int, mode: int = 0
