@@ -44,7 +44,6 @@ REFUSED: dict[str, str] = {
         "rightwards-pushing-hand", "sign-of-the-horns", "victory-hand-dark-skin-tone",
         "vulcan-salute-dark-skin-tone", "woman-climbing-tone3", "writing-hand-light-skin-tone",
     )},
-    "corpus/openmoji/E05D.svg": "stroke-dasharray: dashes are not supported; the stroke is drawn solid",
 }
 
 

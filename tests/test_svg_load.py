@@ -326,3 +326,15 @@ def test_clean_file_has_no_warnings() -> None:
         s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 10 10"><circle r="3" fill="red"/></svg>')
     assert s.warnings == []
     assert math.isclose(float(s.paths[0].points[:, 0].max()), 3.0, abs_tol=1e-6)
+
+
+def test_dashed_stroke_with_fill_becomes_two_paths() -> None:
+    s = load('<rect id="r" width="20" height="10" fill="red" stroke="blue" stroke-dasharray="4 2"/>'
+             '<path id="solid" d="M0 0H10" stroke="#000" stroke-dasharray="-1 2"/>'
+             '<path id="zero" d="M0 0H10" stroke="#000" stroke-dasharray="0 0"/>')
+    assert [p.id for p in s.paths] == ["r", "r-dashes", "solid", "zero"]
+    fill, dashes, solid, zero = s.paths
+    assert fill.stroke is None and fill.segments == [4] and fill.closed == [True]
+    assert dashes.fill is None and dashes.stroke is not None and not any(dashes.closed)
+    assert len(dashes.segments) == 10  # perimeter 60 / period 6
+    assert solid.segments == [1] and zero.segments == [1]  # invalid / all-zero lists draw solid

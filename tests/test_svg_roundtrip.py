@@ -39,11 +39,10 @@ REFUSED: dict[str, str] = {
         "rightwards-pushing-hand", "sign-of-the-horns", "victory-hand-dark-skin-tone",
         "vulcan-salute-dark-skin-tone", "woman-climbing-tone3", "writing-hand-light-skin-tone",
     )},
-    "corpus/openmoji/E05D.svg": "stroke-dasharray (dashes are not supported; drawn solid)",
     "dicebear/bottts_alice_base.svg": "mask (masks are not supported)",
     "dicebear/bottts_alice_top-glowingBulb02.svg": "mask and filter (not supported)",
 }
-_REASON_WARNING = {"clip-path": "clip-path", "stroke-dasharray": "stroke-dasharray", "mask": "mask",
+_REASON_WARNING = {"clip-path": "clip-path", "mask": "mask",
                    "filter": "filter"}
 
 

@@ -213,3 +213,32 @@ def test_exact_bbox_of_curve() -> None:
     bb = cubic_bbox([(np.array([[0, 0], [0, 10], [10, 10], [10, 0]], dtype=float), False)])
     assert bb == pytest.approx((0, 0, 10, 7.5))
     assert math.isfinite(bb[0])
+
+
+def _arc_length(pts: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(_samples([(pts, False)], 2000), axis=0), axis=1).sum())
+
+
+def test_dashes_on_a_circle() -> None:
+    from svgshade.svg.shapes import dash_subpaths
+
+    circle = element_subpaths("circle", {"r": "30"}, 100, 100)
+    total = 2 * math.pi * 30
+    pieces = dash_subpaths(circle, [10.0, 5.0], 0.0)
+    assert pieces is not None and all(not c for _, c in pieces)
+    assert len(pieces) == math.ceil(total / 15)
+    lengths = [_arc_length(p) for p, _ in pieces]
+    assert np.allclose(lengths[:-1], 10.0, rtol=2e-3)
+    # dashes start at the subpath start and stay on the circle
+    assert np.allclose(pieces[0][0][0], [30, 0])
+    assert np.abs(np.linalg.norm(_samples(pieces), axis=1) - 30).max() < 30 * 1e-3
+    # an offset shifts the pattern: the first dash is shortened by it
+    shifted = dash_subpaths(circle, [10.0, 5.0], 4.0)
+    assert shifted is not None and _arc_length(shifted[0][0]) == pytest.approx(6.0, rel=2e-3)
+    # an odd list repeats: 3 1 2 → dash 3, gap 1, dash 2, gap 3, dash 1, gap 2, ...
+    odd = dash_subpaths(element_subpaths("line", {"x2": "18"}, 100, 100), [3.0, 1.0, 2.0], 0.0)
+    assert odd is not None
+    assert [round(_arc_length(p), 6) for p, _ in odd] == [3.0, 2.0, 1.0, 3.0, 2.0]
+    # zero-length dashes are dots (one degenerate segment each, for round caps)
+    dots = dash_subpaths(element_subpaths("line", {"x2": "12"}, 100, 100), [0.0, 5.0], 0.0)
+    assert dots is not None and len(dots) == 3 and all(np.ptp(p, axis=0).max() == 0 for p, _ in dots)

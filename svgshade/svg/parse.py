@@ -31,7 +31,7 @@ from ..scene import Canvas, FillRule, Path, Scene, Stroke
 from . import gradient as grad
 from . import transform as tf
 from .color import RGBA, parse_color
-from .shapes import cubic_bbox, element_subpaths
+from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths
 from .style import StyleSheet, compute, parse_length, parse_number, specified
 
 SVG_NS = "http://www.w3.org/2000/svg"
@@ -450,6 +450,7 @@ class _Loader:
         fill, fill_paint = self._paint(comp["fill"], comp, opacity("fill-opacity"), bbox, ctm, vp)
         stroke_c, stroke_paint = self._paint(comp["stroke"], comp, opacity("stroke-opacity"), bbox, ctm, vp)
         stroke: Stroke | None = None
+        dashed: list[Subpath] | None = None
         if stroke_c is not None:
             diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
             sw = parse_length(comp["stroke-width"], diag)
@@ -470,10 +471,7 @@ class _Loader:
                     miterlimit=max(1.0, ml),
                     paint=stroke_paint,
                 )
-                dash = comp["stroke-dasharray"].strip()
-                if dash not in ("none", "") and any((parse_length(t, diag) or 0.0) > 0
-                                                    for t in re.split(r"[\s,]+", dash) if t):
-                    self.warn("stroke-dasharray", "stroke-dasharray is not supported: drawn solid")
+                dashed = self._dashes(comp, subpaths, diag)
                 if tag in ("path", "line", "polyline", "polygon") and any(
                     comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end")
                 ):
@@ -483,9 +481,6 @@ class _Loader:
                     self.warn("paint-order", "paint-order with the stroke first is not supported")
         if fill is None and stroke is None:
             return
-        pts = np.concatenate([tf.apply(ctm, p) for p, _ in subpaths], axis=0)
-        if not np.isfinite(pts).all():
-            raise SvgParseError("coordinates overflow after transforms")
         attrs = _plain_attrs(el)
         pid = attrs.get("id")
         if use_el is not None:
@@ -494,6 +489,24 @@ class _Loader:
                 pid = uid
                 attrs["id"] = uid
         rule: FillRule = "evenodd" if comp["fill-rule"].strip() == "evenodd" else "nonzero"
+        if dashed is not None and stroke is not None:
+            # The fill keeps the outline; the dashes become a second, stroke-only path of open pieces.
+            if fill is not None:
+                self._emit(subpaths, ctm, fill, fill_paint, rule, None, pid, attrs)
+            dash_id = None if pid is None else (pid if fill is None else f"{pid}-dashes")
+            dash_attrs = dict(attrs)
+            if dash_id is not None:
+                dash_attrs["id"] = dash_id
+            if dashed:
+                self._emit(dashed, ctm, None, None, rule, stroke, dash_id, dash_attrs)
+            return
+        self._emit(subpaths, ctm, fill, fill_paint, rule, stroke, pid, attrs)
+
+    def _emit(self, subpaths: list[Subpath], ctm: np.ndarray, fill: RGBA | None, fill_paint: Any,
+              rule: FillRule, stroke: Stroke | None, pid: str | None, attrs: dict[str, str]) -> None:
+        pts = np.concatenate([tf.apply(ctm, p) for p, _ in subpaths], axis=0)
+        if not np.isfinite(pts).all():
+            raise SvgParseError("coordinates overflow after transforms")
         self.paths.append(Path(
             points=torch.tensor(pts, dtype=torch.float32),
             segments=[(p.shape[0] - (0 if c else 1)) // 3 for p, c in subpaths],
@@ -505,6 +518,20 @@ class _Loader:
             id=pid,
             attrs=attrs,
         ))
+
+    def _dashes(self, comp: dict[str, str], subpaths: list[Subpath], diag: float) -> list[Subpath] | None:
+        """The dash pieces for ``stroke-dasharray``, or None for a solid stroke."""
+        text = comp["stroke-dasharray"].strip()
+        if text in ("none", ""):
+            return None
+        vals = [parse_length(t, diag) for t in re.split(r"[\s,]+", text) if t]
+        if not vals or any(v is None or v < 0 for v in vals) or sum(v or 0.0 for v in vals) <= 0.0:
+            return None  # invalid or all-zero lists draw solid (SVG)
+        offset = parse_length(comp["stroke-dashoffset"], diag) or 0.0
+        out = dash_subpaths(subpaths, [float(v or 0.0) for v in vals], offset)
+        if out is None:
+            self.warn("dash-count", "stroke-dasharray makes too many dashes: drawn solid")
+        return out
 
 
 def load_svg(src: str | os.PathLike[str] | bytes) -> Scene:

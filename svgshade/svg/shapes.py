@@ -403,3 +403,93 @@ def cubic_bbox(subpaths: list[Subpath]) -> tuple[float, float, float, float] | N
     allp = np.concatenate(cands)
     lo, hi = allp.min(0), allp.max(0)
     return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+
+
+def _cubic_segments(pts: np.ndarray) -> np.ndarray:
+    """[n, 4, 2] control points of a subpath's segments (closed ones wrap to the first point)."""
+    k = pts.shape[0]
+    n = k // 3
+    idx = np.arange(n)[:, None] * 3 + np.arange(4)[None, :]
+    return pts[idx % k]
+
+
+def _split(seg: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    """The exact piece of cubic ``seg`` [4, 2] between parameters t0 < t1 (de Casteljau)."""
+
+    def left(p: np.ndarray, t: float) -> np.ndarray:
+        a = p[:-1] + t * (p[1:] - p[:-1])
+        b = a[:-1] + t * (a[1:] - a[:-1])
+        c = b[:-1] + t * (b[1:] - b[:-1])
+        return np.stack([p[0], a[0], b[0], c[0]])
+
+    def right(p: np.ndarray, t: float) -> np.ndarray:
+        return left(p[::-1], 1.0 - t)[::-1]
+
+    piece = left(seg, t1) if t1 < 1.0 else seg
+    if t0 > 0.0:
+        piece = right(piece, t0 / t1 if t1 > 0.0 else 0.0)
+    return piece
+
+
+MAX_DASHES = 20_000
+
+
+def dash_subpaths(subpaths: list[Subpath], dashes: list[float], offset: float) -> list[Subpath] | None:
+    """Cut subpaths into the open dash pieces of ``stroke-dasharray`` (exact sub-curves).
+
+    Arc length comes from 64 chords per cubic (relative error ~1e-4). Each subpath restarts the
+    pattern, as SVG says. Returns None when the pattern would make more than MAX_DASHES pieces.
+    """
+    if len(dashes) % 2:
+        dashes = dashes * 2
+    period = sum(dashes)
+    out: list[Subpath] = []
+    samples = 64
+    tt = np.linspace(0.0, 1.0, samples + 1)
+    u = 1.0 - tt
+    w = np.stack([u**3, 3 * u * u * tt, 3 * u * tt * tt, tt**3], axis=1)  # [S+1, 4]
+    count = 0
+    for pts, _closed in subpaths:
+        segs = _cubic_segments(pts)
+        if len(segs) == 0:
+            continue
+        curve = np.einsum("sk,nkd->nsd", w, segs)  # [n, S+1, 2]
+        chord = np.linalg.norm(np.diff(curve, axis=1), axis=2)  # [n, S]
+        cum = np.concatenate([[0.0], np.cumsum(chord.reshape(-1))])  # along the whole subpath
+        total = float(cum[-1])
+        if total <= 0.0:
+            continue
+        if total / period * len(dashes) > MAX_DASHES:
+            return None
+
+        def locate(s: float, segs: np.ndarray = segs, cum: np.ndarray = cum) -> tuple[int, float]:
+            i = int(np.clip(np.searchsorted(cum, s, side="right") - 1, 0, len(cum) - 2))
+            span = cum[i + 1] - cum[i]
+            frac = 0.0 if span <= 0.0 else (s - cum[i]) / span
+            j, k = divmod(i, samples)
+            return min(j, len(segs) - 1), (k + frac) / samples
+
+        s = -(offset % period)
+        i = 0
+        while s < total:
+            e = s + dashes[i % len(dashes)]
+            if i % 2 == 0 and e >= 0.0 and dashes[i % len(dashes)] >= 0.0:
+                a, b = max(s, 0.0), min(e, total)
+                ja, ta = locate(a)
+                jb, tb = locate(b)
+                pieces = []
+                if ja == jb:
+                    pieces.append(_split(segs[ja], ta, max(tb, ta)))
+                else:
+                    pieces.append(_split(segs[ja], ta, 1.0))
+                    pieces.extend(segs[ja + 1 : jb])
+                    if tb > 0.0:
+                        pieces.append(_split(segs[jb], 0.0, tb))
+                sub = [pieces[0][0]] + [q for p in pieces for q in p[1:]]
+                out.append((np.asarray(sub, dtype=np.float64), False))
+                count += 1
+                if count > MAX_DASHES:
+                    return None
+            s = e
+            i += 1
+    return out
