@@ -136,11 +136,26 @@ def run_alignment(exemplar: Scene, target: np.ndarray, *, features: str = "weigh
     return align(exemplar, target, **kwargs)
 
 
-def _save_scene_pt(path: FsPath, scene: Scene, report: Any) -> None:
+def input_key(exemplar: Scene, target: np.ndarray, settings: dict[str, Any]) -> str:
+    """A digest of what a run depends on, so that a work folder is only resumed for the same run."""
+    import hashlib
+
+    h = hashlib.sha256()
+    h.update(np.ascontiguousarray(target, dtype=np.float32).tobytes())
+    h.update(repr(target.shape).encode())
+    for p in exemplar.paths:
+        h.update(p.points.detach().cpu().numpy().astype(np.float32).tobytes())
+        if p.fill is not None:
+            h.update(p.fill.detach().cpu().numpy().astype(np.float32).tobytes())
+    h.update(json.dumps(_jsonable(settings), sort_keys=True).encode())
+    return h.hexdigest()
+
+
+def _save_scene_pt(path: FsPath, scene: Scene, report: Any, key: str) -> None:
     import io
 
     buf = io.BytesIO()
-    torch.save({"scene": scene, "report": _jsonable(report)}, buf)
+    torch.save({"scene": scene, "report": _jsonable(report), "key": key}, buf)
     atomic_write_bytes(path, buf.getvalue())
 
 
@@ -202,17 +217,28 @@ def customize(
     t0 = time.perf_counter()
     align_report: Any = None
     aligned_pt = work_dir / "aligned.pt" if work_dir is not None else None
+    key = input_key(initial if initial is not None else exemplar, target,
+                    {"features": features, "size": size, "backend": backend, "align": align_options,
+                     "initial": initial is not None, "iterations": iterations, "loss": weights,
+                     "optimize": optimize_options, "seed": seed})
+    saved = None
+    if resume and aligned_pt is not None and aligned_pt.exists():
+        saved = torch.load(aligned_pt, map_location="cpu", weights_only=False)
+        if saved.get("key") != key:
+            saved = None  # a run for other inputs: start over (our own files only are replaced)
+            resume = False
     if initial is not None:
         init_scene, align_report = initial.clone(), {"skipped": "initial Scene given"}
-    elif resume and aligned_pt is not None and aligned_pt.exists():
-        saved = torch.load(aligned_pt, map_location="cpu", weights_only=False)
+        if aligned_pt is not None and saved is None:
+            _save_scene_pt(aligned_pt, init_scene, align_report, key)
+    elif saved is not None:
         init_scene, align_report = saved["scene"], saved["report"]
     else:
         a_opts = {"size": size, "backend": backend, **(align_options or {})}
         init_scene, align_report = run_alignment(exemplar, target, features=features, dino_model=dino_model,
                                                  options=a_opts)
         if aligned_pt is not None:
-            _save_scene_pt(aligned_pt, init_scene, align_report)
+            _save_scene_pt(aligned_pt, init_scene, align_report, key)
     timings["align"] = time.perf_counter() - t0
     if not init_scene.paths:
         raise InputError("alignment produced no paths (is the target image empty?)")

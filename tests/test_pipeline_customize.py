@@ -81,6 +81,10 @@ def test_customize_writes_work_folder_and_improves_fit(tmp_path: Path) -> None:
     assert again.report["resumed_from"] == 20
     for a, b in zip(res.scene.paths, again.scene.paths, strict=True):
         assert torch.equal(a.points, b.points)
+    # Another target in the same folder is a new run, not a resume of the old one.
+    other = customize(exemplar, target[::-1].copy(), work=work, initial=init, iterations=20, size=64,
+                      backend="reference", progress=False, checkpoint_every=10)
+    assert other.report["resumed_from"] is None
 
 
 def test_work_folder_with_other_files_is_refused(tmp_path: Path) -> None:
