@@ -21,6 +21,10 @@ The reference (numpy) backend runs fewer repeats on the big cases (``--ref-repea
 for N >= 256 or 512²); the table says how many. Timings on a shared machine are noisy: the load
 average is printed with the table.
 
+torch runs with one intra-op thread unless ``--torch-threads`` says otherwise: on 2 cores its
+OpenMP workers spin while llvmpipe's threads work (measured: un-premultiplying a 256² image took
+20 ms with 1 thread and 378 ms with 2 under load).
+
 Usage: ``python tools/bench_render.py [--quick] [--repeats 5] [--json out.json] [--no-reference]``
 """
 
@@ -212,7 +216,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="256² cases and two emoji only")
     ap.add_argument("--no-reference", action="store_true")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--torch-threads", type=int, default=1,
+                    help="torch intra-op threads (default 1: with more, torch's OpenMP workers spin "
+                         "on the same 2 cores llvmpipe's threads need; 0 keeps torch's default)")
     args = ap.parse_args(argv)
+    if args.torch_threads > 0:
+        torch.set_num_threads(args.torch_threads)
 
     ctx = gl.context()
     cases: list[tuple[str, Scene, int]] = []
@@ -226,7 +235,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# svgshade render benchmark — {ctx.info['GL_RENDERER']}, LP_NUM_THREADS="
           f"{os.environ.get('LP_NUM_THREADS', 'unset')}, {os.cpu_count()} CPUs, load average "
           f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
-    print(f"# median of {args.repeats} after a warm-up (reference: {args.ref_repeats} on N>=256 or 512²)")
+    print(f"# median of {args.repeats} after a warm-up (reference: {args.ref_repeats} on N>=256 or 512²), "
+          f"torch threads {torch.get_num_threads()}")
     print("# each time cell: wall ms / process CPU ms (CPU time is what the load of others does not inflate)")
     head = ("| scene | px | segs | lines | refs | shader fwd | shader bwd | shader f+b | fused fwd "
             "| fused f+b | shader MB | ref fwd | ref bwd | ref reps | ref MB | resvg fwd |")
