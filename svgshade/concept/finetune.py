@@ -291,9 +291,14 @@ def load_concept(pipe: Any, concept_dir: str | Path) -> str:
     meta = read_concept_meta(concept_dir)
     token = str(meta["token"])
     try:
-        pipe.unet.load_attn_procs(str(concept_dir), weight_name=ATTN_WEIGHTS, _pipeline=pipe)
-    except TypeError:  # a diffusers without the _pipeline argument installs them directly
-        pipe.unet.load_attn_procs(str(concept_dir), weight_name=ATTN_WEIGHTS)
+        try:
+            pipe.unet.load_attn_procs(str(concept_dir), weight_name=ATTN_WEIGHTS, _pipeline=pipe)
+        except TypeError:  # a diffusers without the _pipeline argument installs them directly
+            pipe.unet.load_attn_procs(str(concept_dir), weight_name=ATTN_WEIGHTS)
+    except (RuntimeError, KeyError, ValueError) as exc:  # shapes/names of another base model
+        raise InputError(f"the concept in {concept_dir} does not fit this Stable Diffusion model "
+                         f"(trained on {meta.get('base_model', {}).get('path', '?')}): "
+                         f"{str(exc).splitlines()[0]}") from exc
     if not any(isinstance(p, CustomDiffusionAttnProcessor) for p in pipe.unet.attn_processors.values()):
         state = torch.load(Path(concept_dir) / ATTN_WEIGHTS, map_location="cpu", weights_only=True)
         pipe.unet.set_attn_processor(pipe.unet._process_custom_diffusion(state))
