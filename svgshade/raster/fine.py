@@ -126,16 +126,28 @@ def fill_candidates(tm: TileMap, lines: np.ndarray, items: np.ndarray) -> FillCa
 
 
 def fill_cov_from_acc(acc: np.ndarray, evenodd: np.ndarray) -> np.ndarray:
+    """Coverage from the winding accumulator: nonzero min(|acc|, 1), evenodd a triangle wave.
+    ``evenodd`` broadcasts against ``acc`` (per row of path-tiles, or a scalar)."""
     a = np.abs(acc)
-    m = np.mod(a, 2.0)
-    return np.where(evenodd, np.where(m <= 1, m, 2 - m), np.minimum(a, 1))
+    out = np.minimum(a, 1)
+    eo = np.broadcast_to(evenodd, acc.shape) if np.ndim(evenodd) else np.full(acc.shape, bool(evenodd))
+    rows = np.nonzero(eo.reshape(acc.shape[0], -1).any(axis=1))[0] if acc.ndim else []
+    if len(rows):
+        m = np.mod(a[rows], 2.0)
+        out[rows] = np.where(eo[rows], np.where(m <= 1, m, 2 - m), out[rows])
+    return out
 
 
 def fill_cov_slope(acc: np.ndarray, evenodd: np.ndarray) -> np.ndarray:
     """d cov / d acc (zero on the flat parts)."""
     s = np.sign(acc)
-    m = np.mod(np.abs(acc), 2.0)
-    return np.where(evenodd, s * np.where(m < 1, 1.0, -1.0), np.where(np.abs(acc) < 1, s, 0.0))
+    out = np.where(np.abs(acc) < 1, s, 0.0)
+    eo = np.broadcast_to(evenodd, acc.shape)
+    rows = np.nonzero(eo.reshape(acc.shape[0], -1).any(axis=1))[0]
+    if len(rows):
+        m = np.mod(np.abs(acc[rows]), 2.0)
+        out[rows] = np.where(eo[rows], s[rows] * np.where(m < 1, 1.0, -1.0), out[rows])
+    return out
 
 
 # ---------------------------------------------------------------- strokes
