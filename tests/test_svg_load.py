@@ -332,9 +332,18 @@ def test_dashed_stroke_with_fill_becomes_two_paths() -> None:
     s = load('<rect id="r" width="20" height="10" fill="red" stroke="blue" stroke-dasharray="4 2"/>'
              '<path id="solid" d="M0 0H10" stroke="#000" stroke-dasharray="-1 2"/>'
              '<path id="zero" d="M0 0H10" stroke="#000" stroke-dasharray="0 0"/>')
-    assert [p.id for p in s.paths] == ["r", "r-dashes", "solid", "zero"]
+    assert [p.id for p in s.paths] == ["r", "r-stroke", "solid", "zero"]
     fill, dashes, solid, zero = s.paths
     assert fill.stroke is None and fill.segments == [4] and fill.closed == [True]
     assert dashes.fill is None and dashes.stroke is not None and not any(dashes.closed)
     assert len(dashes.segments) == 10  # perimeter 60 / period 6
     assert solid.segments == [1] and zero.segments == [1]  # invalid / all-zero lists draw solid
+
+
+def test_paint_order_stroke_first() -> None:
+    s = load('<rect id="a" width="2" height="2" fill="red" stroke="blue" paint-order="stroke"/>'
+             '<rect id="b" width="2" height="2" fill="red" stroke="blue" paint-order="markers fill"/>')
+    assert [p.id for p in s.paths] == ["a-stroke", "a", "b"]
+    assert s.paths[0].fill is None and s.paths[0].stroke is not None and s.paths[1].stroke is None
+    assert s.paths[2].fill is not None and s.paths[2].stroke is not None
+    assert s.warnings == []

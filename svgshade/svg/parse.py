@@ -476,9 +476,6 @@ class _Loader:
                     comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end")
                 ):
                     self.warn("marker", "markers are not supported: skipped")
-                if comp["paint-order"].strip() not in ("normal", "fill", "fill stroke", "fill stroke markers",
-                                                       "fill markers stroke", "markers fill stroke"):
-                    self.warn("paint-order", "paint-order with the stroke first is not supported")
         if fill is None and stroke is None:
             return
         attrs = _plain_attrs(el)
@@ -489,16 +486,25 @@ class _Loader:
                 pid = uid
                 attrs["id"] = uid
         rule: FillRule = "evenodd" if comp["fill-rule"].strip() == "evenodd" else "nonzero"
+        order = [t for t in comp["paint-order"].split() if t in ("fill", "stroke")]
+        stroke_first = bool(order) and order[0] == "stroke"
+        if fill is not None and stroke is not None and (dashed is not None or stroke_first):
+            # Two paths: the fill with the element's id, and a stroke-only path (dash pieces when
+            # dashed) drawn after it, or before it for paint-order="stroke".
+            stroke_id = None if pid is None else f"{pid}-stroke"
+            stroke_attrs = dict(attrs)
+            if stroke_id is not None:
+                stroke_attrs["id"] = stroke_id
+            geom = subpaths if dashed is None else dashed
+            if stroke_first and geom:
+                self._emit(geom, ctm, None, None, rule, stroke, stroke_id, stroke_attrs)
+            self._emit(subpaths, ctm, fill, fill_paint, rule, None, pid, attrs)
+            if not stroke_first and geom:
+                self._emit(geom, ctm, None, None, rule, stroke, stroke_id, stroke_attrs)
+            return
         if dashed is not None and stroke is not None:
-            # The fill keeps the outline; the dashes become a second, stroke-only path of open pieces.
-            if fill is not None:
-                self._emit(subpaths, ctm, fill, fill_paint, rule, None, pid, attrs)
-            dash_id = None if pid is None else (pid if fill is None else f"{pid}-dashes")
-            dash_attrs = dict(attrs)
-            if dash_id is not None:
-                dash_attrs["id"] = dash_id
             if dashed:
-                self._emit(dashed, ctm, None, None, rule, stroke, dash_id, dash_attrs)
+                self._emit(dashed, ctm, None, None, rule, stroke, pid, attrs)
             return
         self._emit(subpaths, ctm, fill, fill_paint, rule, stroke, pid, attrs)
 
