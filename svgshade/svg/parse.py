@@ -92,7 +92,7 @@ def _href(el: Element) -> str | None:
 def _read_source(src: str | os.PathLike[str] | bytes) -> bytes:
     if isinstance(src, bytes):
         data = src
-    elif isinstance(src, str) and src.lstrip().startswith("<"):
+    elif isinstance(src, str) and src.lstrip("\ufeff \t\r\n").startswith("<"):
         data = src.encode("utf-8")
     else:
         try:
