@@ -305,10 +305,15 @@ void bw_flush(int k0, int cnt, int row) {
             COV[i] = c_; ARG[i] = k - s; BL[i] = l; } } }
 
 #if HAS_PAINTS
+// Paint colours of the row go through shared memory (a loop, not 16 inlined copies of
+// paint_color: that took minutes to JIT on llvmpipe).
+shared vec4 sh_paint[16][16];
+#define PAINT_ROW if (paint >= 0) { \
+        for (int q_ = 0; q_ < TILE; ++q_) sh_paint[row][q_] = paint_color(paint, vec2(X0 + float(q_) + 0.5, pyc)); }
 #define PAINT_PX(i) CA[i] = col.a; CRGB[i] = col.rgb; \
-    if (paint >= 0) { vec4 pc_ = paint_color(paint, vec2(X0 + float(i) + 0.5, pyc)); \
-        CA[i] = pc_.a * col.a; CRGB[i] = pc_.rgb; }
+    if (paint >= 0) { vec4 pc_ = sh_paint[row][i]; CA[i] = pc_.a * col.a; CRGB[i] = pc_.rgb; }
 #else
+#define PAINT_ROW
 #define PAINT_PX(i) CA[i] = col.a; CRGB[i] = col.rgb;
 #endif
 
@@ -397,12 +402,16 @@ void main() {
             }
         }
 #endif
+        PAINT_ROW
         U16(PAINT_PX)
         U16(PASS1_PX)
         ++n;
     }
 #ifdef BW_EXP_PASS1_ONLY
-    if (n == 12345) line_item[0] = int(LS[0]);
+    float keep_ = 0.0;
+#define KEEP_PX(i) keep_ += LS[i] + float(ZI[i]);
+    U16(KEEP_PX)
+    if (keep_ == 12345.0) line_item[0] = 0;
     return;
 #endif
     int zrow = 0x7fffffff;
@@ -446,6 +455,7 @@ void main() {
 #else
         ITEM_COV
 #endif
+        PAINT_ROW
         U16(PAINT_PX)
         if (idx >= zmin) {  // uniform: some pixel of the tile takes this item's gradient
             vec4 csum = vec4(0.0);
@@ -504,7 +514,7 @@ void main() {
                 bw_flush(k0, cnt, row);
 #endif
             }
-#ifdef BW_FLOAT_ATOMICS
+#if defined(BW_FLOAT_ATOMICS) && !defined(BW_EXP_COLOR_SLOTS)
             uint oc = uint(it) * 4u;
             if (csum.x != 0.0) atomicAdd(out_items[oc], csum.x);
             if (csum.y != 0.0) atomicAdd(out_items[oc + 1u], csum.y);

@@ -3,7 +3,8 @@
 Random scenes as in issue 2: N closed paths of 4-8 cubic segments with random control points over
 the canvas, random fills with alpha 0.5-1. Prints, per (N, size), the median of 5 runs after a
 warm-up of: the fused GL forward (``GLRasterizer.forward``), the backward on its frame
-(``gl_backward.backward_frame``) for the fast (float atomics) and the fallback reduction.
+(``gl_backward.backward_frame``) for the fast (float atomics) and the fallback reduction, and one
+forward + backward step (loss = MSE to a random target, fast path).
 
     python tools/bench_backward.py [--sizes 256 512] [--paths 16 64 256] [--runs 5]
 """
@@ -49,6 +50,29 @@ def median_ms(fn, runs: int) -> float:
     return statistics.median(ts)
 
 
+def bench_case(ras: GLRasterizer, scene: tuple[np.ndarray, ...], size: int, runs: int,
+               rng: np.random.Generator) -> dict[str, float]:
+    """Median ms of forward, backward (fast and fallback) and forward+backward for one scene."""
+    target = rng.uniform(0, 1, (size, size, 4)).astype(np.float32)
+    state: dict[str, object] = {}
+
+    def fwd() -> None:
+        state["img"], state["fr"] = ras.forward(*scene, size, size)
+
+    def step() -> None:
+        img, fr = ras.forward(*scene, size, size)
+        gl_backward.backward_frame(ras, fr, (2.0 / target.size) * (img - target))
+
+    out = {"fwd": median_ms(fwd, runs)}
+    grad = (2.0 / target.size) * (state["img"] - target)  # type: ignore[operator]
+    for mode, key in (("0", "fast"), ("1", "fallback")):
+        os.environ["SVGSHADE_NO_FLOAT_ATOMICS"] = mode
+        out[key] = median_ms(lambda: gl_backward.backward_frame(ras, state["fr"], grad), runs)
+    os.environ.pop("SVGSHADE_NO_FLOAT_ATOMICS")
+    out["step"] = median_ms(step, runs)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[256, 512])
@@ -60,22 +84,8 @@ def main() -> None:
     print(f"{'paths':>5} {'size':>5} {'fwd ms':>8} {'bwd fast':>9} {'bwd fallback':>12} {'fwd+bwd':>8}")
     for size in args.sizes:
         for n in args.paths:
-            scene = random_scene(rng, n, size)
-            target = rng.uniform(0, 1, (size, size, 4)).astype(np.float32)
-            frame = {}
-
-            def fwd() -> None:
-                img, fr = ras.forward(*scene, size, size)
-                frame["img"], frame["fr"] = img, fr
-
-            t_fwd = median_ms(fwd, args.runs)
-            grad = (2.0 / target.size) * (frame["img"] - target)
-            times = {}
-            for mode in ("0", "1"):
-                os.environ["SVGSHADE_NO_FLOAT_ATOMICS"] = mode
-                times[mode] = median_ms(lambda: gl_backward.backward_frame(ras, frame["fr"], grad), args.runs)
-            os.environ.pop("SVGSHADE_NO_FLOAT_ATOMICS")
-            print(f"{n:5d} {size:5d} {t_fwd:8.1f} {times['0']:9.1f} {times['1']:12.1f} {t_fwd + times['0']:8.1f}")
+            r = bench_case(ras, random_scene(rng, n, size), size, args.runs, rng)
+            print(f"{n:5d} {size:5d} {r['fwd']:8.1f} {r['fast']:9.1f} {r['fallback']:12.1f} {r['step']:8.1f}")
 
 
 if __name__ == "__main__":
