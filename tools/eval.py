@@ -114,6 +114,17 @@ def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgsha
     return int(tp), len(counterpart)
 
 
+def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
+    """OptimizeConfig overrides from the command line (tuning runs)."""
+    opt: dict[str, Any] = {"procrustes_reduction": args.procrustes_reduction}
+    if args.lam:
+        a, b = (float(v) for v in args.lam.split(","))
+        opt.update(lambda_start=a, lambda_end=b)
+    if args.lr_points is not None:
+        opt["lr_points"] = args.lr_points
+    return opt
+
+
 def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict, methods: list[str],
                   args: argparse.Namespace, seed: int, sheets: FsPath) -> list[dict[str, Any]]:
     ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
@@ -150,11 +161,11 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
         elif method == "no-align":
             identity = True
             scene = customize(exemplar, target_img, initial=exemplar,
-                              optimize_options={"procrustes_reduction": args.procrustes_reduction},
+                              optimize_options=optimize_options(args),
                               **common).scene
         else:
             feats = {"color": "color", "shape": "shape"}.get(method, "weightfree")
-            opt = {"procrustes_reduction": args.procrustes_reduction}
+            opt = optimize_options(args)
             if method == "no-procrustes":
                 opt.update(lambda_start=0.0, lambda_end=0.0)
             init = aligned.get(feats)
@@ -234,6 +245,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
     ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
                     help="Procrustes over windows: mean (released code, default) or sum (paper)")
+    ap.add_argument("--lambda", dest="lam", default=None, metavar="START,END",
+                    help="Procrustes weight ramp (default: the optimizer's)")
+    ap.add_argument("--lr-points", type=float, default=None, help="points lr in px at 224² (default 1)")
     args = ap.parse_args(argv)
     if not (args.data / "pairs.tsv").is_file():
         print(f"eval: no pairs.tsv in {args.data}", file=sys.stderr)
@@ -272,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_bytes(args.out / "per_pair.json", json.dumps(results, indent=1).encode())
     table = summarize(results, methods)
     title = (f"{len(rows)} pairs of pairs.tsv, degraded targets, {args.iterations} iterations at "
-             f"{args.size}², backend {args.backend}, Procrustes {args.procrustes_reduction}")
+             f"{args.size}², backend {args.backend}, optimizer overrides {optimize_options(args)}")
     md = markdown(table, title)
     print(md)
     atomic_write_bytes(args.out / "table.md", md.encode())
