@@ -213,6 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--features", default="weightfree,color,shape,as-is")
     ap.add_argument("--variants", default="clean,degraded")
     ap.add_argument("--limit", type=int, default=0)
+    ap.add_argument("--every", type=int, default=1, help="use every k-th pair (quick sweeps)")
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--backend", default="auto")
     ap.add_argument("--temperature", type=float, default=None)
@@ -233,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
         for r in csv.DictReader(f, delimiter="\t"):
             key = (r["exemplar_file"], r["target_file"])
             gt[key].append((int(r["exemplar_shape"]), int(r["target_shape"])))
+    rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]
     feats = args.features.split(",")

@@ -19,7 +19,7 @@ import torch
 
 from ..errors import InputError
 from ..scene import Path, Scene
-from .components import ComponentOptions, Components, find_components
+from .components import ComponentOptions, Components, find_components, to_lab
 from .cpd import bbox_similarity, cpd, is_degenerate
 from .features import Features, get_features
 from .geometry import outline_points, path_mask, pixel_affine
@@ -40,6 +40,10 @@ class AlignOptions:
     colors: str = "exemplar"  # matched paths keep the exemplar fill, or "image": the region's colour
     trace_tolerance: float = 0.5  # px at the working resolution
     min_visible: int = 4  # exemplar paths with fewer visible pixels cannot be matched
+    share_components: bool = True  # a path may take its best component even if another path won it
+    keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
+    in_place_cover: float = 0.6  # unmatched path reused in place if one component covers this much
+    in_place_delta_e: float = 25.0  # ... and has its colour within this Delta E (jitter-tolerant)
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
 
@@ -81,15 +85,44 @@ def _translate(d: np.ndarray) -> np.ndarray:
     return m
 
 
-def _fit_score(pm: np.ndarray, region: np.ndarray, bg: np.ndarray) -> float:
-    """Overlap of a moved path with its region; paint on the background costs, occlusion does not."""
-    inter = float((pm & region).sum())
-    return inter / max(float(region.sum()) + float((pm & bg).sum()), 1.0)
+def _warp(mask: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """A mask moved by a 3x3 pixel-space affine (nearest neighbour)."""
+    h, w = mask.shape
+    out = cv2.warpAffine(mask.astype(np.uint8), m[:2].astype(np.float64), (w, h), flags=cv2.INTER_NEAREST)
+    return out.astype(bool)
 
 
-def register(path: Path, region: np.ndarray, bg: np.ndarray, a: np.ndarray, width: int, height: int,
-             mode: str) -> tuple[np.ndarray, str, float, np.ndarray]:
-    """Best pixel-space transform of ``path`` onto ``region``: (3x3, method, fit, moved mask)."""
+def _fit_score(moved: np.ndarray, region: np.ndarray, bg: np.ndarray) -> float:
+    """IoU of the moved visible segment with the region, where landing on background costs double."""
+    inter = float((moved & region).sum())
+    return (inter - float((moved & bg).sum())) / max(float((moved | region).sum()), 1.0)
+
+
+def best_shift(visible: np.ndarray, region: np.ndarray, bg: np.ndarray, reach: int = 32) -> np.ndarray:
+    """Integer translation of the visible segment that best covers the region (template matching)."""
+    ys, xs = np.nonzero(visible)
+    if len(ys) == 0:
+        return np.eye(3)
+    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    tmpl = visible[y0:y1, x0:x1].astype(np.float32)
+    gain = region.astype(np.float32) - 2.0 * bg.astype(np.float32)  # other foreground: neutral
+    pad = np.pad(gain, reach, constant_values=-2.0)
+    win = pad[y0:y1 + 2 * reach, x0:x1 + 2 * reach]
+    res = cv2.matchTemplate(win, tmpl, cv2.TM_CCORR)
+    ry, rx = np.unravel_index(int(np.argmax(res)), res.shape)
+    return _translate(np.array([rx - reach, ry - reach], np.float64))
+
+
+def register(path: Path, visible: np.ndarray, region: np.ndarray, bg: np.ndarray, a: np.ndarray,
+             width: int, height: int, mode: str,
+             shared: bool = False) -> tuple[np.ndarray, str, float, np.ndarray]:
+    """Best pixel-space transform of ``path`` onto ``region``: (3x3, method, fit, moved mask).
+
+    Candidates: identity, the best integer shift, a centroid shift, a bounding-box similarity and
+    CPD of the path's convex hull onto the region's; the one whose moved visible segment fits the
+    region best wins. A region shared with other paths (one component standing for several
+    exemplar paths) only allows identity and shifts: its hull says nothing about this path.
+    """
     src = outline_points(path, a, 256)
     dst_all = mask_points(region)
     if len(src) < 2 or len(dst_all) < 2:
@@ -97,20 +130,22 @@ def register(path: Path, region: np.ndarray, bg: np.ndarray, a: np.ndarray, widt
     y = hull_points(src)
     x = hull_points(dst_all)
     t0 = _translate(x.mean(0) - y.mean(0))
-    cands: list[tuple[str, np.ndarray]] = [("identity", np.eye(3)), ("translation", t0),
-                                           ("bbox", bbox_similarity(y, x))]
-    if not (is_degenerate(x) or is_degenerate(y)):
-        y0 = y + t0[:2, 2]
-        res = cpd(x, y0, mode=mode)
-        if np.isfinite(res.matrix).all() and abs(np.linalg.det(res.matrix[:2, :2])) > 1e-6:
-            cands.append((f"cpd-{mode}", res.matrix @ t0))
-    best = ("identity", np.eye(3), -1.0, None)
+    cands: list[tuple[str, np.ndarray]] = [("identity", np.eye(3)),
+                                           ("shift", best_shift(visible, region, bg))]
+    if not shared:
+        cands += [("translation", t0), ("bbox", bbox_similarity(y, x))]
+        if not (is_degenerate(x) or is_degenerate(y)):
+            y0 = y + t0[:2, 2]
+            res = cpd(x, y0, mode=mode)
+            if np.isfinite(res.matrix).all() and abs(np.linalg.det(res.matrix[:2, :2])) > 1e-6:
+                cands.append((f"cpd-{mode}", res.matrix @ t0))
+    margin = 0.05 if shared else 0.02  # moving must pay: ties and near-ties stay where they are
+    best = ("identity", np.eye(3), -np.inf)
     for name, m in cands:
-        pm = path_mask(path, width, height, m @ a)
-        f = _fit_score(pm, region, bg)
-        if f > best[2] + 1e-9:
-            best = (name, m, f, pm)
-    return best[1], best[0], best[2], best[3]
+        f = _fit_score(_warp(visible, m), region, bg)
+        if f > best[2] + (margin if best[0] == "identity" and np.isfinite(best[2]) else 1e-9):
+            best = (name, m, f)
+    return best[1], best[0], float(best[2]), path_mask(path, width, height, best[1] @ a)
 
 
 def _trace_mask_for(comps: Components, i: int) -> np.ndarray:
@@ -134,6 +169,40 @@ def _trace_mask_for(comps: Components, i: int) -> np.ndarray:
     full = np.zeros_like(m)
     full[y0:y1, x0:x1] = out
     return full
+
+
+def in_place(visible: np.ndarray, seg_lab: np.ndarray, comps: Components, cover: float,
+             delta_e: float) -> int:
+    """The component covering most of a path's visible segment where it stands, if it covers at
+    least ``cover`` of it and has the path's colour (Delta E below ``delta_e``); else -1."""
+    lab = comps.labels[visible]
+    lab = lab[lab >= 0]
+    n = int(visible.sum())
+    if lab.size == 0 or n == 0:
+        return -1
+    cnt = np.bincount(lab)
+    c = int(cnt.argmax())
+    if cnt[c] < cover * n:
+        return -1
+    colour = seg_lab[visible].mean(0)
+    return c if float(np.linalg.norm(colour - comps.lab[c])) < delta_e else -1
+
+
+def _moved(path: Path, index: int, m_user: np.ndarray) -> Path:
+    """Copy of an exemplar path moved by a user-space affine, with its id and provenance."""
+    q = copy.copy(path)
+    pts = path.points.detach().cpu().numpy().astype(np.float64)
+    q.points = torch.tensor(pts @ m_user[:2, :2].T + m_user[:2, 2], dtype=torch.float32)
+    q.attrs = dict(path.attrs)
+    q.id = path.id or f"p{index}"
+    q.attrs["data-source"] = f"exemplar:{q.id}"
+    q.fill = None if path.fill is None else path.fill.detach().clone()
+    if path.stroke is not None:
+        q.stroke = copy.copy(path.stroke)
+        k = float(np.sqrt(abs(np.linalg.det(m_user[:2, :2]))))
+        q.stroke.color = path.stroke.color.detach().clone()
+        q.stroke.width = path.stroke.width.detach().clone() * k
+    return q
 
 
 def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "weightfree",
@@ -194,40 +263,78 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     mres = match(pdesc, cdesc, temperature=opt.temperature, threshold=opt.threshold, valid_paths=valid)
     timings["matching"] = time.perf_counter() - t
 
+    # many-to-one: a path left without a component takes its own best one when that pair passes the
+    # threshold too (one image component standing for several same-coloured exemplar paths)
+    regions: dict[int, list[int]] = {p: [int(c) for c in np.nonzero(mres.assignment == p)[0]]
+                                     for p in range(n_paths)}
+    shared: set[int] = set()
+    seg_lab = to_lab(segs.image)
+    if opt.share_components and comps.n:
+        for p in np.nonzero(valid)[0]:
+            p = int(p)
+            if regions[p]:
+                continue
+            c = int(np.argmax(mres.probability[p]))
+            if mres.probability[p, c] >= opt.threshold:
+                regions[p] = [c]
+                shared.add(p)
+                continue
+            c = in_place(segs.ids == p, seg_lab, comps, opt.in_place_cover, opt.in_place_delta_e)
+            if c >= 0:  # still where it was, in its colour: reuse it as it is
+                regions[p] = [c]
+                shared.add(p)
+
     # registration of every matched path
     t = time.perf_counter()
     bg = ~comps.fg
     items: list[dict] = []
     matches: list[Match] = []
     for p in range(n_paths):
-        cs = [int(c) for c in np.nonzero(mres.assignment == p)[0]]
+        cs = regions[p]
         if not cs:
             continue
         region = np.isin(comps.labels, cs)
         path = exemplar.paths[p]
-        m_px, method, fit, pm = register(path, region, bg, a, W, H, opt.registration)
+        m_px, method, fit, pm = register(path, segs.ids == p, region, bg, a, W, H, opt.registration,
+                                         shared=p in shared)
+        if fit < 0.5 and opt.share_components and p not in shared:  # a poor fit: is it simply in place?
+            c = in_place(segs.ids == p, seg_lab, comps, opt.in_place_cover, opt.in_place_delta_e)
+            if c >= 0:
+                cs = [c]
+                region = comps.labels == c
+                m_px, method, fit, pm = register(path, segs.ids == p, region, bg, a, W, H,
+                                                 opt.registration, shared=True)
         m_user = a_inv @ m_px @ a
-        q = copy.copy(path)
-        pts = path.points.detach().cpu().numpy().astype(np.float64)
-        q.points = torch.tensor(pts @ m_user[:2, :2].T + m_user[:2, 2], dtype=torch.float32)
-        q.attrs = dict(path.attrs)
-        q.id = path.id or f"p{p}"
-        q.attrs["data-source"] = f"exemplar:{q.id}"
+        q = _moved(path, p, m_user)
         if opt.colors == "image" and path.fill is not None:
             rgb = np.average(comps.rgb[cs], axis=0, weights=comps.area[cs])
             q.fill = torch.tensor([*rgb, float(path.fill[3])], dtype=torch.float32)
             q.fill_paint = None
-        else:
-            q.fill = None if path.fill is None else path.fill.detach().clone()
-        if path.stroke is not None:
-            q.stroke = copy.copy(path.stroke)
-            k = float(np.sqrt(abs(np.linalg.det(m_user[:2, :2]))))
-            q.stroke.color = path.stroke.color.detach().clone()
-            q.stroke.width = path.stroke.width.detach().clone() * k
-        items.append(dict(path=q, mask=pm, owners=cs, fixed=p))
+        items.append(dict(path=q, mask=pm, owners=cs, fixed=p, px=m_px))
         matches.append(Match(path_index=p, path_id=q.id, components=cs,
-                             score=float(mres.score[cs].max()), transform=m_user.tolist(), method=method,
-                             fit=float(fit)))
+                             score=float(mres.probability[p, cs].max()), transform=m_user.tolist(),
+                             method=method, fit=float(fit)))
+    # hidden undercoats: a path the exemplar shows nowhere moves with the matched path covering it
+    if opt.keep_hidden:
+        by_index = {it["fixed"]: it for it in items}
+        for p in range(n_paths):
+            if p in by_index or vis[p] >= opt.min_visible or p not in segs.filled:
+                continue
+            full = path_mask(exemplar.paths[p], W, H, a)
+            over = segs.ids[full]
+            over = over[over > p]
+            if over.size == 0:
+                continue
+            q_idx = int(np.bincount(over).argmax())
+            if q_idx not in by_index:
+                continue
+            m_px = by_index[q_idx]["px"]
+            m_user = a_inv @ m_px @ a
+            q = _moved(exemplar.paths[p], p, m_user)
+            items.append(dict(path=q, mask=path_mask(exemplar.paths[p], W, H, m_px @ a), owners=[],
+                              fixed=p, px=m_px))
+            matches.append(Match(path_index=p, path_id=q.id, components=[], score=0.0,
+                                 transform=m_user.tolist(), method=f"hidden-under:{q_idx}", fit=0.0))
     timings["registration"] = time.perf_counter() - t
 
     # new paths for unmatched components
@@ -235,8 +342,9 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     used_ids = {p.id for p in exemplar.paths if p.id} | {f"p{i}" for i in range(n_paths)}
     traced: list[int] = []
     k = 0
+    claimed = {c for cs in regions.values() for c in cs}
     for c in range(comps.n):
-        if mres.assignment[c] >= 0:
+        if c in claimed:
             continue
         mk = _trace_mask_for(comps, c)
         chains = trace_mask(mk, tol=opt.trace_tolerance)
