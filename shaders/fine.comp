@@ -49,10 +49,11 @@ layout(std430, binding = 11) writeonly buffer Ids { int ids[]; };              /
 #endif
 
 uniform int W;
+uniform int ty_base;  // first tile row of this dispatch (big canvases run in bands of rows)
 uniform int H;
 
 void main() {
-    int tx = int(gl_WorkGroupID.x), ty = int(gl_WorkGroupID.y);
+    int tx = int(gl_WorkGroupID.x), ty = int(gl_WorkGroupID.y) + ty_base;
     int TX = int(gl_NumWorkGroups.x);
     int row = int(gl_LocalInvocationID.x);
     float X0 = float(tx * TILE);
@@ -183,7 +184,7 @@ void main() {
 
     if (pyi >= H) return;
     int n = min(TILE, W - tx * TILE);
-    int o = pyi * W + tx * TILE;
+    int o = (pyi - ty_base * TILE) * W + tx * TILE;  // the output holds this band only
 #if MODE == 0
 #define OUT_PX(i) if (i < n) image[o + i] = R[i];
 #else

@@ -453,8 +453,13 @@ def test_canvas_covering_rect(glr):
 
 
 def test_empty_scene(glr):
-    g, r = _forward(glr, scene([], 40, 24), 40, 24)
-    assert g.shape == (24, 40, 4) and not g.any() and not r.any()
+    d = inputs(scene([], 40, 24), 40, 24)
+    g, _ = glr.forward(d["cubics"], d["seg_flags"], d["seg_item"], d["items"], d["item_color"],
+                       d["item_width"], d["paints"], 40, 24)
+    assert g.shape == (24, 40, 4) and not g.any()
+    ids, _ = glr.forward(d["cubics"], d["seg_flags"], d["seg_item"], d["items"], d["item_color"],
+                         d["item_width"], d["paints"], 40, 24, mode=1)
+    assert (ids == -1).all()
     # Items without any line that reaches the canvas, and zero segments.
     d = {"cubics": np.zeros((0, 8), np.float32), "seg_flags": np.zeros(0, np.int32),
          "seg_item": np.zeros(0, np.int32), "items": np.array([[0, -1, 0, 0]], np.int32),
@@ -485,6 +490,24 @@ def test_canvas_sizes_not_multiple_of_tile(glr):
         got, ref = _forward(glr, sc, w, h)
         assert got.shape == (h, w, 4)
         np.testing.assert_allclose(got, ref, atol=1e-4)
+
+
+def test_big_canvas_runs_in_bands(glr, monkeypatch):
+    """Outputs over the SSBO size limit are rendered in bands of tile rows (limit lowered here)."""
+    sc = f32_scene(random_scene(12, 8, 80))
+    w, h = 80, 75
+    d = inputs(sc, w, h)
+    args = (d["cubics"], d["seg_flags"], d["seg_item"], d["items"], d["item_color"], d["item_width"],
+            d["paints"], w, h)
+    whole, _ = glr.forward(*args)
+    ids_whole, _ = glr.forward(*args, mode=1)
+    monkeypatch.setattr(gl, "_max_ssbo", 16 * w * 16 * 2 + 100)  # two tile rows of RGBA per band
+    banded, _ = gl.GLRasterizer().forward(*args)
+    ids_banded, _ = gl.GLRasterizer().forward(*args, mode=1)
+    np.testing.assert_array_equal(banded, whole)
+    np.testing.assert_array_equal(ids_banded, ids_whole)
+    with pytest.raises(RenderError, match="storage limit"):
+        gl.BufferPool().get("huge", 10**9)
 
 
 def test_bad_sizes_raise(glr):

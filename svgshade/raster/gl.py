@@ -73,8 +73,8 @@ import svgshade
 from svgshade.errors import RenderError
 
 __all__ = [
-    "BufferPool", "GLRasterizer", "compile_source", "context", "dispatch", "groups_1d",
-    "has_float_atomics", "program", "read", "shader_dir", "upload",
+    "BufferPool", "GLFrame", "GLRasterizer", "compile_source", "context", "dispatch", "groups_1d",
+    "has_float_atomics", "max_ssbo_bytes", "program", "read", "shader_dir", "upload",
 ]
 
 _MISSING_GL = (
@@ -111,6 +111,18 @@ def context() -> Any:
                 msg = " ".join(str(exc).split()) or type(exc).__name__
                 raise RenderError(_MISSING_GL.format(err=msg)) from None
     return _ctx
+
+
+_max_ssbo: int | None = None
+
+
+def max_ssbo_bytes() -> int:
+    """GL_MAX_SHADER_STORAGE_BLOCK_SIZE: the largest buffer one shader may address (cached)."""
+    global _max_ssbo
+    if _max_ssbo is None:
+        v = context().info.get("GL_MAX_SHADER_STORAGE_BLOCK_SIZE") or 2**27
+        _max_ssbo = int(v)
+    return _max_ssbo
 
 
 def has_float_atomics() -> bool:
@@ -284,12 +296,16 @@ class BufferPool:
     def get(self, name: str, nbytes: int, binding: int | None = None) -> Any:
         """A buffer of at least ``nbytes`` bytes (contents undefined), optionally bound."""
         nbytes = max(int(nbytes), 16)
+        limit = max_ssbo_bytes()
+        if nbytes > limit:
+            raise RenderError(f"buffer {name!r} needs {nbytes / 2**20:.0f} MiB, over this GPU's shader "
+                              f"storage limit of {limit / 2**20:.0f} MiB; render a smaller canvas or scene")
         buf = self.buffers.get(name)
         if buf is None or buf.size < nbytes:
             if buf is not None:
-                nbytes = max(nbytes, int(buf.size * 1.5))
+                nbytes = min(max(nbytes, int(buf.size * 1.5)), limit)
                 buf.release()
-            nbytes = (nbytes + 255) // 256 * 256
+            nbytes = min((nbytes + 255) // 256 * 256, limit)
             buf = context().buffer(reserve=nbytes)
             self.buffers[name] = buf
         if binding is not None:
@@ -567,7 +583,10 @@ class GLRasterizer:
         pool.put("tile_item_start", start)
         pool.put("tile_items", pairs)
         out = "image" if mode == 0 else "ids"
-        pool.get(out, (16 if mode == 0 else 4) * W * H)
+        px_bytes = 16 if mode == 0 else 4
+        # Bands of tile rows so that one output buffer stays under the SSBO size limit.
+        band = max(1, min(fr.ty, max_ssbo_bytes() // (px_bytes * W * 16)))
+        pool.get(out, px_bytes * W * min(H, band * 16))
         names = ("lines", "line_flags", "items", "item_color", "item_width", "tile_item_start",
                  "tile_items", "tile_start", "tile_refs", "tile_backdrop", "paints", out)
         for k, name in enumerate(names):
@@ -577,10 +596,15 @@ class GLRasterizer:
         paint = fr.host["items"][:, 1] if fr.n_items else np.zeros(0, np.int32)
         defines = {"MODE": mode, "HAS_STROKES": int(bool((kinds == 2).any())),
                    "HAS_PAINTS": int(bool((paint >= 0).any()) and fr.n_paints > 0)}
-        dispatch(program("fine", defines), (fr.tx, fr.ty, 1), {"W": W, "H": H})
-        if mode == 0:
-            return read(b["image"], np.float32, (H, W, 4))
-        return read(b["ids"], np.int32, (H, W))
+        prog = program("fine", defines)
+        result = np.empty((H, W, 4) if mode == 0 else (H, W), np.float32 if mode == 0 else np.int32)
+        for ty0 in range(0, fr.ty, band):
+            nty = min(band, fr.ty - ty0)
+            dispatch(prog, (fr.tx, nty, 1), {"W": W, "H": H, "ty_base": ty0})
+            y0, y1 = ty0 * 16, min(H, (ty0 + nty) * 16)
+            shape = (y1 - y0, W, 4) if mode == 0 else (y1 - y0, W)
+            result[y0:y1] = read(b[out], result.dtype, shape)
+        return result
 
     # ------------------------------------------------------------------ uploads
     @staticmethod
