@@ -190,3 +190,19 @@ def test_hf_cache_offline(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> No
     with pytest.raises(ModelNotFoundError, match="Hugging Face cache"):
         resolve_sd_model(None)
     assert calls and all(c is True for c in calls)
+
+
+def test_concept_of_another_model_is_refused(tiny_sd: Path, trained: ft.FinetuneResult,
+                                             tmp_path: Path) -> None:
+    """K/V of the wrong width would load silently in diffusers and fail mid-sampling: refuse early."""
+    import shutil
+
+    from svgshade.concept.sample import load_concept_pipeline
+
+    bad = tmp_path / "bad"
+    shutil.copytree(trained.concept_dir, bad)
+    state = torch.load(bad / ft.ATTN_WEIGHTS, weights_only=True)
+    state = {k: (v[:, :16].clone() if isinstance(v, torch.Tensor) else v) for k, v in state.items()}
+    torch.save(state, bad / ft.ATTN_WEIGHTS)
+    with pytest.raises(InputError, match="does not fit this Stable Diffusion model"):
+        load_concept_pipeline(tiny_sd, bad, device="cpu")

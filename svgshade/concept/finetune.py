@@ -303,6 +303,13 @@ def load_concept(pipe: Any, concept_dir: str | Path) -> str:
         state = torch.load(Path(concept_dir) / ATTN_WEIGHTS, map_location="cpu", weights_only=True)
         pipe.unet.set_attn_processor(pipe.unet._process_custom_diffusion(state))
         pipe.unet.to(device=pipe.unet.device, dtype=pipe.unet.dtype)
+    for name, proc in pipe.unet.attn_processors.items():  # diffusers sizes them from the file
+        attn = pipe.unet.get_submodule(name[: -len(".processor")])
+        k = getattr(proc, "to_k_custom_diffusion", None)
+        if k is not None and k.weight.shape != attn.to_k.weight.shape:
+            raise InputError(f"the concept in {concept_dir} does not fit this Stable Diffusion model: "
+                             f"{name} K is {tuple(k.weight.shape)}, the model's is "
+                             f"{tuple(attn.to_k.weight.shape)}")
     try:
         pipe.load_textual_inversion(str(concept_dir), weight_name=EMBED_WEIGHTS, token=token)
     except ValueError as exc:
