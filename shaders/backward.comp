@@ -84,8 +84,8 @@ vec4 bw_fill_partials(vec4 ln, float px, float py) {
     float ya = clamp(y0, py, py + 1.0), yb = clamp(y1, py, py + 1.0);
     float la, lb;
     if (dy == 0.0) {
-        // A horizontal line has zero coverage, but tilting it sweeps area in its own row only.
-        if (ia == 0.0) return vec4(0.0);
+        // A horizontal line has zero coverage, but tilting it sweeps area; the caller only asks
+        // in its own row floor(y0) (the twin's candidate row, also for integer y).
         la = 0.0;
         lb = 1.0;
     } else {

@@ -204,6 +204,32 @@ def test_backward_matches_twin(glr, monkeypatch, case):
             assert np.linalg.norm(ref["grad_width"]) > 1e-2
 
 
+def rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
+    """12 points of an axis-aligned rectangle as straight cubics (handles at 1/3, 2/3)."""
+    c = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+    pts = []
+    for i in range(4):
+        a, b = np.array(c[i], float), np.array(c[(i + 1) % 4], float)
+        pts += [a, a + (b - a) / 3, a + 2 * (b - a) / 3]
+    return np.array(pts)
+
+
+def test_backward_matches_twin_on_integer_rectangles(glr, monkeypatch):
+    """Horizontal edges on pixel boundaries (the usual case in real SVGs) follow the twin."""
+    sc = Scene(48, 48)
+    sc.fill(rect(4, 16, 30, 32), [1, 0, 0, 0.7])
+    sc.fill(rect(10, 8, 40, 20.5), [0, 1, 0, 0.6], evenodd=True)
+    sc.fill(rect(20, 3, 44, 45), [0, 0, 1, 0.5])
+    sc.stroke(rect(6, 6, 26, 40)[[0, 1, 2, 3, 4, 5, 6]], [0, 0, 0, 0.9], 2.0, 2)
+    g = grad_image(3, 48, 48)
+    for no_atomics in ("0", "1"):
+        monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", no_atomics)
+        tess, out, ref, _ = shader_and_twin(glr, sc, g)
+        assert rel_err(sc.to_points(out["grad_lines"], tess), sc.to_points(ref["grad_lines"], tess)) < 1e-3
+        assert rel_err(out["grad_color"], ref["grad_color"]) < 1e-3
+        assert rel_err(out["grad_width"], ref["grad_width"]) < 1e-3
+
+
 def test_fast_and_fallback_reductions_agree(glr, monkeypatch):
     """The portable slot reduction gives the float-atomics gradients within 1e-5 relative."""
     if not gl.has_float_atomics():
