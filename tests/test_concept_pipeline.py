@@ -98,6 +98,12 @@ def test_given_concept_skips_training(models: dict[str, Path], tmp_path: Path,
     assert out.shape == (64, 64, 4)
     man = json.loads((tmp_path / "w" / "manifest.json").read_text())
     assert man["stages"]["concept"]["reused"] is True
+    # fixed seeds: sample i is the same image whatever K is
+    pl.prompt_to_image(EXEMPLAR, "a cat", sd_model=models["sd"], clip_model=None, samples=2, steps=2,
+                       concept=models["concept"], work=tmp_path / "w2", device="cpu", progress=False)
+    s0 = _png(tmp_path / "w" / "samples" / "sample_00.png")
+    np.testing.assert_array_equal(s0, _png(tmp_path / "w2" / "samples" / "sample_00.png"))
+    assert np.abs(s0.astype(int) - _png(tmp_path / "w2" / "samples" / "sample_01.png")).max() > 0
 
 
 def test_cli_finetune_and_sample(models: dict[str, Path], tmp_path: Path,
