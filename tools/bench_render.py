@@ -10,10 +10,12 @@ Per scene and backend:
   * ``bwd ms``   ``loss.backward()`` for loss = MSE to a fixed random target, same statistics;
   * ``fused``    (shader only) the kernel-level path without torch: ``GLRasterizer.forward`` and
                  ``gl_backward.backward_frame`` on numpy buffers packed once;
-  * ``mem MB``   peak resident memory (RSS, sampled every 1 ms by a thread) during one forward +
-                 backward, minus the RSS just before it (torch, the GL context, compiled shaders
-                 and the warm-up's pooled buffers are already resident, so this is the memory the
-                 render itself adds beyond torch's own). tracemalloc cannot see the GL buffers
+  * ``MB``       peak resident memory (RSS, sampled every 1 ms by a thread) during one forward +
+                 backward after the warm-up, minus the RSS just before it (what a warm
+                 optimization loop adds per step; buffers are pooled). ``--mem-only`` measures
+                 instead, each case in a fresh process, the peak beyond a baseline taken after
+                 torch, the GL context and the shaders are loaded (a tiny warm-up render): the
+                 memory the scene needs beyond torch's own. tracemalloc cannot see the GL buffers
                  (llvmpipe allocates them with malloc inside Mesa), so RSS is the measure;
   * ``resvg ms`` ``resvg_py.svg_to_bytes`` on the same scene written as SVG (includes its PNG
                  encoding, which svgshade does not do).
@@ -173,6 +175,39 @@ def bench_backend(sc: Scene, size: int, backend: str, repeats: int) -> dict[str,
             "mem_mb": (mem.peak - mem.base) / 2**20, "repeats": repeats}
 
 
+def mem_case(spec: str, backend: str) -> dict[str, float]:
+    """Peak RSS of one forward + backward in THIS (fresh) process beyond what torch, the GL
+    context and the compiled shaders already hold: the baseline is taken after a warm-up render
+    of a tiny scene (which compiles the shaders), so the delta is what the scene itself needs."""
+    kind, n, size = spec.split(":")
+    tiny = random_scene(2, 32, seed=1)
+    t = torch.mean(svgshade.render(tiny, 32, 32, backend=backend))
+    t.backward()
+    sc = random_scene(int(n), int(size), seed=int(n) + int(size)) if kind == "random" else \
+        dict(emoji_scenes(int(size)))[f"emoji {n}"]
+    size = int(size)
+    target = torch.rand((size, size, 4), generator=torch.Generator().manual_seed(0))
+    sampler = RssSampler()
+    base = sampler.rss()
+    with sampler:
+        loss = torch.mean((svgshade.render(sc, size, size, backend=backend) - target) ** 2)
+        loss.backward()
+    return {"base_mb": base / 2**20, "peak_delta_mb": (sampler.peak - base) / 2**20}
+
+
+def mem_subprocess(spec: str, backend: str) -> dict[str, float] | None:
+    """Run :func:`mem_case` in a fresh interpreter (so earlier cases' pools do not hide memory)."""
+    import subprocess
+
+    cmd = [sys.executable, __file__, "--mem-case", spec, "--mem-backend", backend]
+    try:
+        out = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, check=True).stdout
+        return json.loads(out.strip().splitlines()[-1])
+    except (subprocess.SubprocessError, ValueError, IndexError) as exc:
+        print(f"# memory measurement {spec} {backend} failed: {exc}", file=sys.stderr)
+        return None
+
+
 def bench_fused(sc: Scene, size: int, repeats: int) -> dict[str, float]:
     """GLRasterizer.forward + backward_frame on buffers packed once (no torch in the loop)."""
     p = {k: v.detach().cpu().numpy() for k, v in pack(sc, size, size).items()}
@@ -219,18 +254,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--torch-threads", type=int, default=1,
                     help="torch intra-op threads (default 1: with more, torch's OpenMP workers spin "
                          "on the same 2 cores llvmpipe's threads need; 0 keeps torch's default)")
+    ap.add_argument("--mem-case", default=None, help=argparse.SUPPRESS)  # internal: random:N:size
+    ap.add_argument("--mem-backend", default="shader", help=argparse.SUPPRESS)
+    ap.add_argument("--mem-only", action="store_true", help="only the memory column (fresh processes)")
     args = ap.parse_args(argv)
     if args.torch_threads > 0:
         torch.set_num_threads(args.torch_threads)
+    if args.mem_case:
+        print(json.dumps(mem_case(args.mem_case, args.mem_backend)))
+        return 0
 
     ctx = gl.context()
-    cases: list[tuple[str, Scene, int]] = []
+    cases: list[tuple[str, Scene, int, str]] = []
     sizes = [256] if args.quick else [256, 512]
     for size in sizes:
         for n in (16, 64, 256):
-            cases.append((f"random N={n}", random_scene(n, size, seed=n + size), size))
+            cases.append((f"random N={n}", random_scene(n, size, seed=n + size), size, f"random:{n}:{size}"))
     for name, sc in emoji_scenes(256)[: 2 if args.quick else 5]:
-        cases.append((name, sc, 256))
+        cases.append((name, sc, 256, f"emoji:{name.split()[1]}:256"))
+    if args.mem_only:
+        print("| scene | px | backend | baseline MB (torch + GL + shaders) | peak beyond baseline MB |")
+        print("|---|---|---|---|---|")
+        for name, _sc, size, spec in cases:
+            for be in ("shader",) if args.no_reference else ("shader", "reference"):
+                m = mem_subprocess(spec, be)
+                if m:
+                    print(f"| {name} | {size}² | {be} | {m['base_mb']:.0f} | {m['peak_delta_mb']:.1f} |",
+                          flush=True)
+        return 0
 
     print(f"# svgshade render benchmark — {ctx.info['GL_RENDERER']}, LP_NUM_THREADS="
           f"{os.environ.get('LP_NUM_THREADS', 'unset')}, {os.cpu_count()} CPUs, load average "
@@ -249,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
         return f"{d[key]:.{digits}f} / {d[key.replace('_ms', '_cpu_ms')]:.{digits}f}"
 
     rows = []
-    for name, sc, size in cases:
+    for name, sc, size, _spec in cases:
         segs = sum(sum(p.segments) for p in sc.paths)
         sh = bench_backend(sc, size, "shader", args.repeats)
         fu = bench_fused(sc, size, args.repeats)
