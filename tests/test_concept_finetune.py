@@ -206,3 +206,19 @@ def test_concept_of_another_model_is_refused(tiny_sd: Path, trained: ft.Finetune
     torch.save(state, bad / ft.ATTN_WEIGHTS)
     with pytest.raises(InputError, match="does not fit this Stable Diffusion model"):
         load_concept_pipeline(tiny_sd, bad, device="cpu")
+
+
+def test_half_precision_plumbing(tiny_sd: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The GPU recipe's dtypes (frozen UNet/VAE in bf16, trainable K/V and text encoder in fp32),
+    exercised on the CPU: finite losses, fp32 delta on disk."""
+    monkeypatch.setattr(ft, "half_dtype", lambda _d: torch.bfloat16)
+    r = ft.finetune(_exemplar(), tiny_sd, tmp_path / "c", ft.FinetuneConfig(
+        steps=2, lr=1e-3, image_size=64, progress=False), device="cpu")
+    assert all(np.isfinite(r.losses))
+    unet = r.models["unet"]
+    kv = [p for n, p in unet.named_parameters() if ".processor." in n]
+    frozen = [p for n, p in unet.named_parameters() if ".processor." not in n]
+    assert {p.dtype for p in kv} == {torch.float32} and {p.dtype for p in frozen} == {torch.bfloat16}
+    assert r.models["text_encoder"].dtype == torch.float32
+    state = torch.load(tmp_path / "c" / ft.ATTN_WEIGHTS, weights_only=True)
+    assert {v.dtype for v in state.values() if isinstance(v, torch.Tensor)} == {torch.float32}
