@@ -1,0 +1,68 @@
+"""Conformance numbers: svgshade.render (both backends) and the flattened save_svg vs resvg.
+
+Usage: python tools/svg_conformance.py [--data ../shared/data] [--size 128] [--step 1]
+Prints, per folder and backend, the file count, median / p95 / max mean-absolute difference
+(premultiplied RGBA, in 1/255) and how many files exceed 1/255, using the harness of
+tests/test_conformance_resvg.py (refused files excluded and counted separately).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from test_conformance_resvg import FOLDERS, REFUSED, pixel_size, premultiplied, resvg_at  # noqa: E402
+
+import svgshade  # noqa: E402
+from svgshade.svg import SvgUnsupportedWarning, scene_to_svg_string  # noqa: E402
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    ap.add_argument("--size", type=int, default=128)
+    ap.add_argument("--step", type=int, default=1, help="every n-th file of each folder")
+    ap.add_argument("--backends", default="flattened,shader,reference")
+    args = ap.parse_args()
+    from svgshade.raster.render import render
+
+    backends = args.backends.split(",")
+    print("| folder | backend | files | refused | median | p95 | max | > 1/255 |")
+    print("|---|---|---|---|---|---|---|---|")
+    for folder in FOLDERS:
+        files = sorted((args.data / folder).rglob("*.svg"))[:: args.step]
+        diffs: dict[str, list[float]] = {b: [] for b in backends}
+        refused = 0
+        for f in tqdm(files, desc=folder, leave=False):
+            rel = f.relative_to(args.data).as_posix()
+            if rel in REFUSED:
+                refused += 1
+                continue
+            text = f.read_text(encoding="utf-8")
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", SvgUnsupportedWarning)
+                scene = svgshade.load_svg(text)
+            w, h = pixel_size(scene, args.size)
+            ref = premultiplied(resvg_at(text, scene, w, h))
+            for b in backends:
+                if b == "flattened":
+                    img = resvg_at(scene_to_svg_string(scene), scene, w, h)
+                else:
+                    img = render(scene, w, h, backend=b).detach().double().cpu().numpy()
+                diffs[b].append(float(np.abs(premultiplied(img) - ref).mean() * 255.0))
+        for b in backends:
+            d = np.array(diffs[b])
+            stats = f"{np.median(d):.3f} | {np.percentile(d, 95):.3f} | {d.max():.3f}"
+            print(f"| {folder} | {b} | {len(d)} | {refused} | {stats} | {(d > 1.0).sum()} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
