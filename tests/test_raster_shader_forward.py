@@ -510,6 +510,27 @@ def test_big_canvas_runs_in_bands(glr, monkeypatch):
         gl.BufferPool().get("huge", 10**9)
 
 
+def test_other_thread_gets_clear_error(glr):
+    """The EGL context is current on one thread; another thread gets a RenderError, not a crash."""
+    import threading
+
+    gl.context()
+    seen: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            glr.forward(np.zeros((0, 8), np.float32), np.zeros(0, np.int32), np.zeros(0, np.int32),
+                        np.zeros((0, 4), np.int32), np.zeros((0, 4), np.float32), np.zeros(0, np.float32),
+                        None, 8, 8)
+        except BaseException as exc:  # noqa: BLE001 - the test inspects it
+            seen.append(exc)
+
+    th = threading.Thread(target=work)
+    th.start()
+    th.join()
+    assert len(seen) == 1 and isinstance(seen[0], RenderError) and "thread" in str(seen[0])
+
+
 def test_bad_sizes_raise(glr):
     with pytest.raises(RenderError):
         glr.tessellate(np.zeros((0, 8), np.float32), np.zeros(0, np.int32), 0, 10)

@@ -84,6 +84,7 @@ _MISSING_GL = (
 )
 
 _ctx: Any = None
+_ctx_thread: int | None = None
 _ctx_lock = threading.Lock()
 _programs: dict[tuple[str, tuple[tuple[str, str], ...]], Any] = {}
 MAX_GROUPS = 65535
@@ -95,9 +96,18 @@ def shader_dir() -> Path:
 
 
 def context() -> Any:
-    """The process-wide moderngl context, created on first use (EGL, OpenGL >= 4.3)."""
-    global _ctx
+    """The process-wide moderngl context, created on first use (EGL, OpenGL >= 4.3).
+
+    The context is current on the thread that created it only (EGL allows one thread at a time);
+    a call from another thread raises a RenderError saying so instead of moderngl's bare
+    "cannot create buffer".
+    """
+    global _ctx, _ctx_thread
     if _ctx is not None:
+        if _ctx_thread != threading.get_ident():
+            raise RenderError(
+                "the OpenGL context of the shader backend belongs to the thread that first rendered; "
+                "call the shader backend from that thread (or use backend='reference')")
         return _ctx
     with _ctx_lock:
         if _ctx is None:
@@ -107,6 +117,7 @@ def context() -> Any:
                 raise RenderError(_MISSING_GL.format(err=f"moderngl not importable: {exc}")) from None
             try:
                 _ctx = moderngl.create_standalone_context(backend="egl", require=430)
+                _ctx_thread = threading.get_ident()
             except Exception as exc:  # moderngl raises its own Error or plain Exceptions
                 msg = " ".join(str(exc).split()) or type(exc).__name__
                 raise RenderError(_MISSING_GL.format(err=msg)) from None
