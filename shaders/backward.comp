@@ -71,61 +71,6 @@ shared int sh_zmin;
 shared vec4 sh_red[16][16];  // [reference in batch][row]
 #endif
 
-// Partials of fill contrib(line, px, py) w.r.t. (x0, y0, x1, y1) ("Fill partials" of the doc).
-// The partials of A (mean of f over [ua, ub]) are written as integrals over the segment's
-// parameter s in [0, 1] restricted to S = {s: 0 < ua + s w < 1}: dA/dub = -int_S s ds,
-// dA/dua = -int_S (1 - s) ds. Same values as the doc's closed form, but without its f32
-// cancellation for nearly vertical lines (w small).
-vec4 bw_fill_partials(vec4 ln, float px, float py) {
-    float x0 = ln.x, y0 = ln.y, x1 = ln.z, y1 = ln.w;
-    float ia = (py < y0 && y0 < py + 1.0) ? 1.0 : 0.0;
-    float ib = (py < y1 && y1 < py + 1.0) ? 1.0 : 0.0;
-    float dy = y1 - y0, dx = x1 - x0;
-    float ya = clamp(y0, py, py + 1.0), yb = clamp(y1, py, py + 1.0);
-    float la, lb;
-    if (dy == 0.0) {
-        // A horizontal line has zero coverage, but tilting it sweeps area; the caller only asks
-        // in its own row floor(y0) (the twin's candidate row, also for integer y).
-        la = 0.0;
-        lb = 1.0;
-    } else {
-        if (ya == yb) return vec4(0.0);
-        la = clamp((ya - y0) / dy, 0.0, 1.0);
-        lb = clamp((yb - y0) / dy, 0.0, 1.0);
-    }
-    float ua = x0 + la * dx - px, ub = x0 + lb * dx - px;
-    float D = yb - ya, Ds = (lb - la) * dx;
-    float w = ub - ua;
-    float A, Aa, Ab;
-    if (abs(w) <= 1e-6) {
-        float m = 0.5 * (ua + ub);
-        A = clamp(1.0 - m, 0.0, 1.0);
-        float fp = (m > 0.0 && m < 1.0) ? -0.5 : 0.0;
-        Aa = fp;
-        Ab = fp;
-    } else {
-        A = mean_f(ua, ub);
-        float s0, s1;
-        if (w > 0.0) {
-            s0 = clamp(-ua / w, 0.0, 1.0);
-            s1 = clamp((1.0 - ua) / w, 0.0, 1.0);
-        } else {
-            s0 = clamp((1.0 - ua) / w, 0.0, 1.0);
-            s1 = clamp(-ua / w, 0.0, 1.0);
-        }
-        float J = max(s1 - s0, 0.0);
-        float I = s1 > s0 ? 0.5 * (s1 - s0) * (s1 + s0) : 0.0;
-        Ab = -I;
-        Aa = -(J - I);
-    }
-    vec4 g;
-    g.x = D * (Aa * (1.0 - la) + Ab * (1.0 - lb));
-    g.z = D * (Aa * la + Ab * lb);
-    g.y = -ia * A + Ds * (Aa * (ia - 1.0 + la) + Ab * (lb - 1.0));
-    g.w = ib * A + Ds * (-Aa * la + Ab * (ib - lb));
-    return g;
-}
-
 // Stroke coverage of one line (contract items 7 and 8 of docs/architecture-changes.md: butt and
 // square cap factors along the whole line, distance terms clamp(min(h + 0.5 - dist, 2h), 0, 1)).
 // With want, gp = d cov / d(x0, y0, x1, y1) and gh = d cov / d h (d/dwidth = gh / 2).
@@ -210,6 +155,38 @@ float bw_stroke(vec4 ln, int flags, int cap, float h, vec2 c, bool want, out vec
     return cov;
 }
 
+
+// Fill partials ("Fill partials" of the doc): A = mean of f over [ua, ub = ua + w] and its
+// partials Aa = dA/dua, Ab = dA/dub, written as integrals over the line's parameter s in [0, 1]
+// restricted to S = {s: 0 < ua + s w < 1}: A = |u <= 0| + int_S f, Ab = -int_S s ds,
+// Aa = -int_S (1 - s) ds. Same values as the doc's closed form, but without its f32 cancellation
+// for nearly vertical lines (w small); iw = 1/w.
+void bw_mean_partials(float ua, float w, float iw, bool small, out float A, out float Aa, out float Ab) {
+    if (small) {
+        float m = ua + 0.5 * w;
+        A = clamp(1.0 - m, 0.0, 1.0);
+        float fp = (m > 0.0 && m < 1.0) ? -0.5 : 0.0;
+        Aa = fp;
+        Ab = fp;
+        return;
+    }
+    float p = -ua * iw, q = (1.0 - ua) * iw;
+    float s0, s1, m0;
+    if (w > 0.0) {
+        s0 = clamp(p, 0.0, 1.0);
+        s1 = clamp(q, 0.0, 1.0);
+        m0 = s0;
+    } else {
+        s0 = clamp(q, 0.0, 1.0);
+        s1 = clamp(p, 0.0, 1.0);
+        m0 = 1.0 - s1;
+    }
+    float J = max(s1 - s0, 0.0);
+    float I = s1 > s0 ? 0.5 * (s1 - s0) * (s1 + s0) : 0.0;
+    A = m0 + (1.0 - ua) * J - w * I;
+    Ab = -I;
+    Aa = -(J - I);
+}
 
 // d cov / d acc of the fill rules (the twin's fill_cov_slope).
 float bw_rule_slope(float acc, bool evenodd) {
@@ -334,10 +311,14 @@ shared vec4 sh_paint[16][16];
     if (a_ >= 1.0 - 1e-6) { ZI[i] = n; LS[i] = 0.0; } else { LS[i] += log(1.0 - a_); } }
 #define ZMIN_PX(i) if (i < nx) zrow = min(zrow, max(ZI[i], 0));
 
+#ifdef BW_EXP_NO_LOG
+#define BW_EXP_LOGT(i) float T_ = LS[i];
+#else
+#define BW_EXP_LOGT(i) if (idx > ZI[i]) LS[i] -= log(1.0 - a_); float T_ = exp(LS[i]);
+#endif
 #define GRAD_PX(i) { float a_ = CA[i] * COV[i]; DA[i] = 0.0; \
     if (idx >= max(ZI[i], 0)) { \
-        if (idx > ZI[i]) LS[i] -= log(1.0 - a_); \
-        float T_ = exp(LS[i]); \
+        BW_EXP_LOGT(i) \
         float dA_ = T_ * dot(G[i], vec4(CRGB[i], 1.0) - R[i]); \
         csum += vec4(T_ * a_ * G[i].rgb, dA_ * COV[i]); \
         DA[i] = dA_ * CA[i]; } }
@@ -347,8 +328,9 @@ shared vec4 sh_paint[16][16];
 // Fill partials of one reference on this row, weighted by dL/dacc: pixels left of the line get
 // nothing, pixels wholly right of it only the dy terms (A = 1, A' = 0).
 #define FPART_PX(i) { float fi = float(i); if (fi >= ilo && DA[i] != 0.0) { \
-        if (fi >= ifull) full_ += DA[i]; \
-        else sum += DA[i] * bw_fill_partials(ln, X0 + fi, py); } }
+        if (fi >= ifull) { sA += DA[i]; } else { \
+            float A_, Aa_, Ab_; bw_mean_partials(xa - X0 - fi, w, iw, small, A_, Aa_, Ab_); \
+            sA += DA[i] * A_; sAa += DA[i] * Aa_; sAb += DA[i] * Ab_; } } }
 #define SPART_PX(i) if (ARG[i] >= 0 && DA[i] != 0.0) { \
         int l_ = tile_refs[s + ARG[i]]; vec4 gp_; float gh_; \
         bw_stroke(lines[l_], line_flags[l_], cap, h, vec2(X0 + float(i) + 0.5, pyc), true, gp_, gh_); \
@@ -489,23 +471,32 @@ void main() {
 #endif
                     {
                         vec4 ln = lines[l];
-                        float full_ = 0.0;
                         bool horiz = ln.y == ln.w;
                         bool hit = horiz ? floor(ln.y) == py
                                          : !(min(ln.y, ln.w) >= py + 1.0 || max(ln.y, ln.w) <= py);
                         if (hit) {
+                            // Everything but A, dA/dua, dA/dub is constant along the row:
+                            // partials = Aa * VA + Ab * VB + A * VC ("Fill partials").
+                            float dx = ln.z - ln.x;
+                            float ya = clamp(ln.y, py, py + 1.0), yb = clamp(ln.w, py, py + 1.0);
                             float la = 0.0, lb = 1.0;
                             if (!horiz) {
-                                float ya = clamp(ln.y, py, py + 1.0), yb = clamp(ln.w, py, py + 1.0);
                                 la = clamp((ya - ln.y) / (ln.w - ln.y), 0.0, 1.0);
                                 lb = clamp((yb - ln.y) / (ln.w - ln.y), 0.0, 1.0);
                             }
-                            float xa = ln.x + la * (ln.z - ln.x), xb = ln.x + lb * (ln.z - ln.x);
-                            float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0);
-                            U16(FPART_PX)
+                            float D = yb - ya, Ds = (lb - la) * dx;
                             float ia = (py < ln.y && ln.y < py + 1.0) ? 1.0 : 0.0;
                             float ib = (py < ln.w && ln.w < py + 1.0) ? 1.0 : 0.0;
-                            sum += full_ * vec4(0.0, -ia, 0.0, ib);
+                            float xa = ln.x + la * dx, xb = ln.x + lb * dx;
+                            float w = xb - xa;
+                            bool small = abs(w) <= 1e-6;
+                            float iw = small ? 0.0 : 1.0 / w;
+                            float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0);
+                            float sA = 0.0, sAa = 0.0, sAb = 0.0;
+                            U16(FPART_PX)
+                            vec4 VA = vec4(D * (1.0 - la), Ds * (ia - 1.0 + la), D * la, -Ds * la);
+                            vec4 VB = vec4(D * (1.0 - lb), Ds * (lb - 1.0), D * lb, Ds * (ib - lb));
+                            sum = sAa * VA + sAb * VB + sA * vec4(0.0, -ia, 0.0, ib);
                         }
                     }
                     bw_emit(l, b, row, sum);
