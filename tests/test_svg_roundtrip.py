@@ -65,33 +65,43 @@ def assert_same_scene(a: svgshade.Scene, b: svgshade.Scene, what: str = "") -> N
     assert b.canvas.height == pytest.approx(a.canvas.height, rel=1e-6), what
     assert np.allclose(b.canvas.view_box, a.canvas.view_box, rtol=0, atol=1e-7 * scale), what
     assert len(a.paths) == len(b.paths), what
-    for i, (p, q) in enumerate(zip(a.paths, b.paths, strict=True)):
-        w = f"{what} path {i}"
-        assert (p.segments, p.closed, p.fill_rule, p.id) == (q.segments, q.closed, q.fill_rule, q.id), w
-        assert {k: v for k, v in p.attrs.items() if k.startswith("data-")} == \
-            {k: v for k, v in q.attrs.items() if k.startswith("data-")}, w
-        err = (p.points.double() - q.points.double()).abs().max().item() if p.points.numel() else 0.0
-        assert err <= 1e-5 * scale, f"{w}: points differ by {err}"
-        assert (p.fill is None) == (q.fill is None), w
-        if p.fill is not None and q.fill is not None:
-            assert torch.allclose(p.fill, q.fill, atol=1e-6), w
-        assert (p.fill_paint is None) == (q.fill_paint is None), w
-        paints = [(p.fill_paint, q.fill_paint), (p.stroke and p.stroke.paint, q.stroke and q.stroke.paint)]
-        for g, h in paints:
-            if g is not None and h is not None:
-                assert (g.kind, g.spread, len(g.stops)) == (h.kind, h.spread, len(h.stops)), w
-                assert np.allclose(g.coords, h.coords, rtol=1e-6, atol=1e-6 * scale), w
-                assert np.allclose(g.transform, h.transform, rtol=1e-6, atol=1e-6 * scale), w
-                for s, t in zip(g.stops, h.stops, strict=True):
-                    assert s.offset == pytest.approx(t.offset, abs=1e-6), w
-                    assert np.allclose(s.color, t.color, atol=1e-6), w
-        assert (p.stroke is None) == (q.stroke is None), w
-        if p.stroke is not None and q.stroke is not None:
-            s, t = p.stroke, q.stroke
-            assert torch.allclose(s.color, t.color, atol=1e-6), w
-            assert float(s.width) == pytest.approx(float(t.width), abs=1e-5 * scale), w
-            assert (s.linecap, s.linejoin) == (t.linecap, t.linejoin), w
-            assert s.miterlimit == pytest.approx(t.miterlimit, rel=1e-6), w
+    if not a.paths:
+        return
+    def meta(p: svgshade.Path) -> tuple:
+        data = {k: v for k, v in p.attrs.items() if k.startswith("data-")}
+        kinds = (p.fill is None, p.fill_paint is None, p.stroke is None)
+        return (p.segments, p.closed, p.fill_rule, p.id, kinds, data)
+
+    for i, (m, n) in enumerate(zip(map(meta, a.paths), map(meta, b.paths), strict=True)):
+        assert m == n, f"{what} path {i}: {m} != {n}"
+    pa = torch.cat([p.points for p in a.paths]).double()
+    pb = torch.cat([p.points for p in b.paths]).double()
+    err = (pa - pb).abs().max().item()
+    assert err <= 1e-5 * scale, f"{what}: points differ by {err}"
+    fa = [p.fill for p in a.paths if p.fill is not None]
+    if fa:
+        fb = [p.fill for p in b.paths if p.fill is not None]
+        assert torch.allclose(torch.stack(fa), torch.stack(fb), atol=1e-6), what
+    sa = [p.stroke for p in a.paths if p.stroke is not None]
+    sb = [p.stroke for p in b.paths if p.stroke is not None]
+    if sa:
+        ca, cb = torch.stack([s.color for s in sa]), torch.stack([s.color for s in sb])
+        assert torch.allclose(ca, cb, atol=1e-6), what
+        wa = torch.stack([s.width for s in sa]).double()
+        wb = torch.stack([s.width for s in sb]).double()
+        assert (wa - wb).abs().max().item() <= 1e-5 * scale, what
+        assert [(s.linecap, s.linejoin) for s in sa] == [(s.linecap, s.linejoin) for s in sb], what
+        assert np.allclose([s.miterlimit for s in sa], [s.miterlimit for s in sb], rtol=1e-6), what
+    paints = [(p.fill_paint, q.fill_paint) for p, q in zip(a.paths, b.paths, strict=True)]
+    paints += [(s.paint, t.paint) for s, t in zip(sa, sb, strict=True)]
+    for g, h in paints:
+        assert (g is None) == (h is None), what
+        if g is not None and h is not None:
+            assert (g.kind, g.spread, len(g.stops)) == (h.kind, h.spread, len(h.stops)), what
+            assert np.allclose(g.coords, h.coords, rtol=1e-6, atol=1e-6 * scale), what
+            assert np.allclose(g.transform, h.transform, rtol=1e-6, atol=1e-6 * scale), what
+            assert np.allclose([st.offset for st in g.stops], [st.offset for st in h.stops], atol=1e-6), what
+            assert np.allclose([st.color for st in g.stops], [st.color for st in h.stops], atol=1e-6), what
 
 
 def _resvg(**kw: object) -> np.ndarray:
@@ -160,3 +170,17 @@ def test_save_svg_file_is_atomic_and_clean(tmp_path: Path) -> None:
     s.paths[0].points[0, 0] = float("nan")
     with pytest.raises(InputError):
         scene_to_svg_string(s)
+
+
+def test_scene_comparison_can_fail() -> None:
+    s = _load('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 100 100"><rect width="10" height="10" '
+              'fill="red" stroke="blue"/></svg>')
+    assert_same_scene(s, s.clone())
+    moved = s.clone()
+    moved.paths[0].points[2, 1] += 1e-3 * 100
+    with pytest.raises(AssertionError):
+        assert_same_scene(s, moved)
+    recoloured = s.clone()
+    recoloured.paths[0].stroke.color[0] = 0.01
+    with pytest.raises(AssertionError):
+        assert_same_scene(s, recoloured)
