@@ -439,7 +439,11 @@ void main() {
 #endif
         PAINT_ROW
         U16(PAINT_PX)
+#ifdef BW_EXP_NO_GRAD
+        if (false) {
+#else
         if (idx >= zmin) {  // uniform: some pixel of the tile takes this item's gradient
+#endif
             vec4 csum = vec4(0.0);
             float gsum = 0.0, wsum = 0.0;
             U16(GRAD_PX)

@@ -40,13 +40,20 @@ def random_scene(rng: np.random.Generator, n: int, size: int) -> tuple[np.ndarra
             items, color.astype(np.float32), np.zeros(n, np.float32), np.zeros((0, 96), np.float32))
 
 
+CPU_MS: dict[int, float] = {}  # id(fn) -> median CPU ms of the last median_ms call
+
+
 def median_ms(fn, runs: int) -> float:
+    """Median wall ms of ``runs`` calls after a warm-up; the median CPU ms (all threads of this
+    process, llvmpipe's included) goes to CPU_MS, a load-independent measure on a shared machine."""
     fn()
-    ts = []
+    ts, cs = [], []
     for _ in range(runs):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         fn()
         ts.append((time.perf_counter() - t0) * 1000)
+        cs.append((time.process_time() - c0) * 1000)
+    CPU_MS[0] = statistics.median(cs)
     return statistics.median(ts)
 
 
@@ -64,12 +71,15 @@ def bench_case(ras: GLRasterizer, scene: tuple[np.ndarray, ...], size: int, runs
         gl_backward.backward_frame(ras, fr, (2.0 / target.size) * (img - target))
 
     out = {"fwd": median_ms(fwd, runs)}
+    out["fwd_cpu"] = CPU_MS[0]
     grad = (2.0 / target.size) * (state["img"] - target)  # type: ignore[operator]
     for mode, key in (("0", "fast"), ("1", "fallback")):
         os.environ["SVGSHADE_NO_FLOAT_ATOMICS"] = mode
         out[key] = median_ms(lambda: gl_backward.backward_frame(ras, state["fr"], grad), runs)
+        out[key + "_cpu"] = CPU_MS[0]
     os.environ.pop("SVGSHADE_NO_FLOAT_ATOMICS")
     out["step"] = median_ms(step, runs)
+    out["step_cpu"] = CPU_MS[0]
     return out
 
 
@@ -81,11 +91,15 @@ def main() -> None:
     args = ap.parse_args()
     ras = GLRasterizer()
     rng = np.random.default_rng(0)
-    print(f"{'paths':>5} {'size':>5} {'fwd ms':>8} {'bwd fast':>9} {'bwd fallback':>12} {'fwd+bwd':>8}")
+    print("wall ms (CPU ms of all threads in brackets), median of", args.runs, "after a warm-up;",
+          "load average", " ".join(f"{x:.1f}" for x in os.getloadavg()))
+    print(f"{'paths':>5} {'size':>5} {'forward':>14} {'bwd fast':>14} {'bwd fallback':>14} {'fwd+bwd':>14}")
     for size in args.sizes:
         for n in args.paths:
             r = bench_case(ras, random_scene(rng, n, size), size, args.runs, rng)
-            print(f"{n:5d} {size:5d} {r['fwd']:8.1f} {r['fast']:9.1f} {r['fallback']:12.1f} {r['step']:8.1f}")
+            keys = ("fwd", "fast", "fallback", "step")
+            cols = " ".join(f"{r[k]:7.1f} ({r[k + '_cpu']:5.1f})" for k in keys)
+            print(f"{n:5d} {size:5d} {cols}")
 
 
 if __name__ == "__main__":
