@@ -183,7 +183,8 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
     """:func:`backward` on the buffers a fused forward left on the GPU (``GLRasterizer.forward``).
 
     ``frame`` is the :class:`svgshade.raster.gl.GLFrame` of that forward pass; only ``grad_image``
-    is uploaded (and, in the fallback, ``tile_refs`` read back to build the line-to-slot map).
+    and the per-tile item lists are uploaded (and, in the fallback, ``tile_refs`` read back to
+    build the line-to-slot map).
     """
     width, height = int(frame.width), int(frame.height)
     grad_a = np.ascontiguousarray(np.asarray(grad_image, dtype=np.float32))
@@ -193,12 +194,13 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
     n_pt, n_refs = int(frame.n_path_tiles), int(frame.n_refs)
     if n_items == 0 or n_lines == 0 or n_pt == 0:
         return _zeros_out(n_lines, n_items)
+    # The tile item lists are rebuilt (cheap, numpy over PT): a recycled frame pool may hold stale
+    # ones when this frame's chain did not run fine.
+    start, pairs = tile_item_lists(frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
+                                   frame.tx, frame.ty)
+    frame.pool.put("tile_item_start", start)
+    frame.pool.put("tile_items", pairs)
     bufs = dict(frame.buffers)
-    if "tile_items" not in bufs or "tile_item_start" not in bufs:
-        start, pairs = tile_item_lists(frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
-                                       frame.tx, frame.ty)
-        bufs["tile_item_start"] = frame.pool.put("tile_item_start", start)
-        bufs["tile_items"] = frame.pool.put("tile_items", pairs)
     items_h = frame.host.get("items")
     if items_h is None:
         items_h = gl.read(frame.buffers["items"], np.int32, (n_items, 4))
