@@ -109,7 +109,8 @@ def scene_image(scene: svgshade.Scene, w: int, h: int, backend: str) -> np.ndarr
 
 
 def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], variants: list[str],
-                  seed: int, size: int, backend: str, temperature: float | None) -> list[dict]:
+                  seed: int, size: int, backend: str, temperature: float | None,
+                  threshold: float | None = None) -> list[dict]:
     ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -139,6 +140,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 n_out = len(exemplar.paths)
             else:
                 kw = {} if temperature is None else {"temperature": temperature}
+                if threshold is not None:
+                    kw["threshold"] = threshold
                 scene, rep = align(exemplar, img, features=feat, size=size, backend=backend, **kw)
                 w, h = rep.size
                 reused = {}
@@ -207,6 +210,31 @@ def table(res: dict, title: str) -> str:
     return "\n".join(lines)
 
 
+def bench(data: FsPath, backend: str, size: int, repeats: int = 3) -> int:
+    """Seconds per align() of every 18-22-path exemplar onto its degraded 512 px target."""
+    rows = []
+    for name in ("pairs.tsv", "pairs_generated.tsv"):
+        with open(data / name, newline="") as f:
+            rows += list(csv.DictReader(f, delimiter="\t"))
+    print("| exemplar -> target | paths | backend | best of 3 s | stages (s) |\n|---|---|---|---|---|")
+    for i, row in enumerate(rows):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            ex = svgshade.load_svg(data / row["exemplar_file"])
+        if not 18 <= len(ex.paths) <= 22:
+            continue
+        img = degrade(render_target(data / row["target_file"]), i)
+        best, rep = np.inf, None
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            _, rep = align(ex, img, size=size, backend=backend)
+            best = min(best, time.perf_counter() - t0)
+        stages = ", ".join(f"{k} {v:.2f}" for k, v in rep.timings.items() if k != "total")
+        print(f"| {row['exemplar_file']} -> {row['target_file']} | {len(ex.paths)} | {rep.backend} | "
+              f"{best:.2f} | {stages} |")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
@@ -217,10 +245,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--backend", default="auto")
     ap.add_argument("--temperature", type=float, default=None)
+    ap.add_argument("--threshold", type=float, default=None)
     ap.add_argument("--json", default=None, help="write per-pair results here")
     ap.add_argument("--by", default="category", help="group rows by this field (category or pair)")
+    ap.add_argument("--bench", action="store_true",
+                    help="only time align() on the exemplars with 18-22 paths at 512 px input")
     args = ap.parse_args(argv)
     data = FsPath(args.data)
+    if args.bench:
+        return bench(data, args.backend, args.size)
     if not (data / "pairs.tsv").is_file():
         print(f"eval_alignment: no pairs.tsv in {data}", file=sys.stderr)
         return 2
@@ -245,7 +278,7 @@ def main(argv: list[str] | None = None) -> int:
     for i, row in enumerate(tqdm(rows, desc="pairs", file=sys.stderr)):
         try:
             results += evaluate_pair(row, data, mp, gt, feats, variants, i, args.size, args.backend,
-                                     args.temperature)
+                                     args.temperature, args.threshold)
         except svgshade.SvgshadeError as exc:
             print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
     for variant in variants:

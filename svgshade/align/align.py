@@ -41,8 +41,10 @@ class AlignOptions:
     trace_tolerance: float = 0.5  # px at the working resolution
     min_visible: int = 4  # exemplar paths with fewer visible pixels cannot be matched
     share_components: bool = True  # a path may take its best component even if another path won it
+    in_place: bool = True  # first reuse paths whose visible segment is still there in its colour
+    min_fit: float = 0.3  # a descriptor match whose moved segment fits its region worse is dropped
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
-    in_place_cover: float = 0.6  # unmatched path reused in place if one component covers this much
+    in_place_cover: float = 0.6  # a path is in place if one component covers this share of it
     in_place_delta_e: float = 25.0  # ... and has its colour within this Delta E (jitter-tolerant)
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
@@ -259,32 +261,42 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     else:
         pdesc, cdesc = np.zeros((n_paths, 1)), np.zeros((comps.n, 1))
     timings["features"] = time.perf_counter() - t
+    seg_lab = to_lab(segs.image)
+    regions: dict[int, list[int]] = {p: [] for p in range(n_paths)}
+    shared: set[int] = set()
+    placed: set[int] = set()
+    if opt.in_place and comps.n:  # still where it was, in its colour: reuse it as it is
+        for p in np.nonzero(valid)[0]:
+            c = in_place(segs.ids == p, seg_lab, comps, opt.in_place_cover, opt.in_place_delta_e)
+            if c >= 0:
+                regions[int(p)] = [c]
+                shared.add(int(p))
+                placed.add(int(p))
+    taken = {c for p in placed for c in regions[p]}
+    cidx = np.array([c for c in range(comps.n) if c not in taken], np.int64)
+    rest = valid.copy()
+    rest[list(placed)] = False
     t = time.perf_counter()
-    mres = match(pdesc, cdesc, temperature=opt.temperature, threshold=opt.threshold, valid_paths=valid)
+    mres = match(pdesc, cdesc[cidx], temperature=opt.temperature, threshold=opt.threshold, valid_paths=rest)
     timings["matching"] = time.perf_counter() - t
-
+    prob = np.zeros((n_paths, comps.n))
+    prob[:, cidx] = mres.probability
+    for k, p in enumerate(mres.assignment):
+        if p >= 0:
+            regions[int(p)].append(int(cidx[k]))
     # many-to-one: a path left without a component takes its own best one when that pair passes the
     # threshold too (one image component standing for several same-coloured exemplar paths)
-    regions: dict[int, list[int]] = {p: [int(c) for c in np.nonzero(mres.assignment == p)[0]]
-                                     for p in range(n_paths)}
-    shared: set[int] = set()
-    seg_lab = to_lab(segs.image)
-    if opt.share_components and comps.n:
-        for p in np.nonzero(valid)[0]:
+    if opt.share_components and len(cidx):
+        for p in np.nonzero(rest)[0]:
             p = int(p)
             if regions[p]:
                 continue
-            c = int(np.argmax(mres.probability[p]))
-            if mres.probability[p, c] >= opt.threshold:
-                regions[p] = [c]
-                shared.add(p)
-                continue
-            c = in_place(segs.ids == p, seg_lab, comps, opt.in_place_cover, opt.in_place_delta_e)
-            if c >= 0:  # still where it was, in its colour: reuse it as it is
+            c = int(np.argmax(prob[p]))
+            if prob[p, c] >= opt.threshold:
                 regions[p] = [c]
                 shared.add(p)
 
-    # registration of every matched path
+    # registration of every matched path; a match whose moved path does not fit is dropped
     t = time.perf_counter()
     bg = ~comps.fg
     items: list[dict] = []
@@ -297,13 +309,11 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         path = exemplar.paths[p]
         m_px, method, fit, pm = register(path, segs.ids == p, region, bg, a, W, H, opt.registration,
                                          shared=p in shared)
-        if fit < 0.5 and opt.share_components and p not in shared:  # a poor fit: is it simply in place?
-            c = in_place(segs.ids == p, seg_lab, comps, opt.in_place_cover, opt.in_place_delta_e)
-            if c >= 0:
-                cs = [c]
-                region = comps.labels == c
-                m_px, method, fit, pm = register(path, segs.ids == p, region, bg, a, W, H,
-                                                 opt.registration, shared=True)
+        if p in placed:
+            method = f"in-place:{method}"
+        elif fit < opt.min_fit:
+            regions[p] = []
+            continue
         m_user = a_inv @ m_px @ a
         q = _moved(path, p, m_user)
         if opt.colors == "image" and path.fill is not None:
@@ -312,7 +322,8 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             q.fill_paint = None
         items.append(dict(path=q, mask=pm, owners=cs, fixed=p, px=m_px))
         matches.append(Match(path_index=p, path_id=q.id, components=cs,
-                             score=float(mres.probability[p, cs].max()), transform=m_user.tolist(),
+                             score=1.0 if p in placed else float(prob[p, cs].max()),
+                             transform=m_user.tolist(),
                              method=method, fit=float(fit)))
     # hidden undercoats: a path the exemplar shows nowhere moves with the matched path covering it
     if opt.keep_hidden:
