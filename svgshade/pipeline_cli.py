@@ -99,6 +99,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--clip-model", type=FsPath, help="local CLIP weights (clip loss, CLIP metrics, ranking)")
     p.add_argument("--work", type=FsPath, help="work folder (default: OUTPUT stem + '_work')")
     p.add_argument("--backend", choices=("shader", "reference"), default="shader")
+    p.add_argument("--lambda", dest="lam", metavar="START,END",
+                   help="Procrustes weight ramp (default 0.05,0.2 on the window mean)")
+    p.add_argument("--procrustes", choices=("mean", "sum"), default="mean",
+                   help="average (released code, default) or sum (paper) the Procrustes loss over windows")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--checkpoint-every", type=int, default=25, metavar="N")
     p.add_argument("--no-resume", action="store_true", help="ignore a checkpoint in the work folder")
@@ -132,6 +136,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError("--loss clip needs --clip-model PATH")
     if args.prompt is not None and args.sd_model is None and args.concept is None:
         raise InputError("--prompt needs --sd-model DIR (or --concept DIR)")
+    opt: dict[str, Any] = {"procrustes_reduction": args.procrustes}
+    if args.lam:
+        try:
+            a, b = (float(v) for v in args.lam.split(","))
+        except ValueError as exc:
+            raise InputError(f"--lambda takes START,END, got {args.lam!r}") from exc
+        opt.update(lambda_start=a, lambda_end=b)
     output: FsPath = args.output
     work: FsPath = args.work or output.with_name(output.stem + "_work")
     check_paths(args.exemplar, args.target, output, work)
@@ -155,6 +166,7 @@ def run(args: argparse.Namespace) -> int:
         dino_model=args.dino_model, loss=args.loss, clip_model=args.clip_model, backend=args.backend,
         seed=args.seed, checkpoint_every=args.checkpoint_every, resume=not args.no_resume,
         snapshot_every=args.snapshots, gif=args.gif, progress=not args.quiet, prompt=args.prompt,
+        optimize_options=opt,
     )
     save_svg(res.scene, output)
     _summary(res.report, output, work)

@@ -115,7 +115,8 @@ def test_schedules_clamping_and_fixed_alpha() -> None:
     goal = _scene(colour=(1.0, 0.0, 0.5, 0.8))
     tgt = _target(goal)
     tgt[..., 0] = np.where(tgt[..., 3] > 0.5, 1.0, tgt[..., 0])  # push red beyond reach
-    res = optimize(start, tgt, config=CFG, render_fn=soft_render, iterations=11, lr_colors=0.2)
+    res = optimize(start, tgt, config=CFG, render_fn=soft_render, iterations=11, lr_colors=0.2,
+                   lambda_start=0.01, lambda_end=0.04)  # the paper's ramp
     lam = [r["lambda"] for r in res.history]
     lrf = [r["lr_factor"] for r in res.history]
     assert lam[0] == pytest.approx(0.01) and lam[-1] == pytest.approx(0.04) and lam[5] == pytest.approx(0.025)

@@ -3,7 +3,8 @@
 Defaults follow the paper and the released code: 224² working size, 200 iterations, points lr
 1 px at 224² (expressed in user units as ``extent / 224`` so that it scales with resolution:
 2 px at 448²), colours lr 0.01, both decaying linearly to 0.4× at the last iteration, λ rising
-linearly 0.01 → 0.04 over the run, colours clamped to [0, 1] after every step. Alpha is kept (the
+linearly over the run (0.05 → 0.2 on the window-averaged Procrustes loss; the paper's 0.01 → 0.04
+is ``lambda_start=0.01, lambda_end=0.04``), colours clamped to [0, 1] after every step. Alpha is kept (the
 exemplar's opacity is part of its layer structure); gradient paints are not optimized.
 
 Checkpoints hold everything the next iteration depends on (points, colours, the initial Scene,
@@ -49,8 +50,10 @@ class OptimizeConfig:
     lr_points: float = 1.0  # pixels at 224²
     lr_colors: float = 0.01
     lr_final: float = 0.4  # learning-rate factor reached at the last iteration
-    lambda_start: float = 0.01
-    lambda_end: float = 0.04
+    # 5x the paper's 0.01 -> 0.04 because the loss averages over windows (the paper sums); measured
+    # in docs/optimization.md: smoother paths at the same Sim_cus.
+    lambda_start: float = 0.05
+    lambda_end: float = 0.2
     procrustes_window: int = 4
     # "mean" as the released code: with its 300x pyramid loss and lambda 0.01-0.04 the paper's sum
     # over windows outweighs the image term and the fit oscillates (docs/optimization.md).
