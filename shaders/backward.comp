@@ -51,9 +51,10 @@ layout(std430, binding = 12) buffer OutLinesBuf { float out_lines[]; };
 // fallback: per (path-tile, row) colour slots [PT*16*4], then width slots [PT*16] from u_width_base;
 // both: the backdrop gradients G [PT*16] from u_row_base
 layout(std430, binding = 13) buffer OutItemsBuf { float out_items[]; };
-// per-pixel coverage cache of path-tiles with references, written by pass 1, read by pass 2
-// (BW_COV_CACHE 1): fills acc, strokes cov at [pt*256 + row*16 + i], strokes' arg-max reference
-// as int bits at [u_arg_base + pt*256 + row*16 + i]
+// per-pixel coverage cache of the path-tiles that have references, written by pass 1, read by
+// pass 2 (BW_COV_CACHE 1): [0, PT) the cache slot of each path-tile (int bits, -1 none), then from
+// u_cache_base per slot 256 floats (fills acc, strokes cov, at slot*256 + row*16 + i), then from
+// u_arg_base the strokes' arg-max reference (int bits) at the same offsets
 layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
 layout(std430, binding = 15) buffer LineItemBuf { int line_item[]; };  // item of each line, -1
 
@@ -62,6 +63,7 @@ uniform int u_height;
 uniform int u_width_base;
 uniform int u_row_base;
 uniform int u_arg_base;
+uniform int u_cache_base;
 #ifndef BW_COV_CACHE
 #define BW_COV_CACHE 1
 #endif
@@ -376,7 +378,7 @@ void main() {
         ITEM_COV
 #if BW_COV_CACHE
         if (e > s) {
-            int oc = pt * 256 + row * TILE;
+            int oc = u_cache_base + floatBitsToInt(cov_cache[pt]) * 256 + row * TILE;
             if (stroke) {
                 U16(STORE_SC)
             } else {
@@ -421,7 +423,7 @@ void main() {
         vec4 col = item_color[it];
 #if BW_COV_CACHE
         if (e > s) {
-            int oc = pt * 256 + row * TILE;
+            int oc = u_cache_base + floatBitsToInt(cov_cache[pt]) * 256 + row * TILE;
             if (stroke) {
                 U16(LOAD_SC)
             } else {

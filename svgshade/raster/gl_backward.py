@@ -176,7 +176,7 @@ def backward(
     strokes = bool((items_a[:, 0] == KIND_STROKE).any())
     use_paints = bool((items_a[:, 1] >= 0).any()) and paints_a.size >= 96
     return _run(pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height, lambda: tile_refs,
-                strokes, use_paints)
+                tile_start, strokes, use_paints)
 
 
 def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[str, np.ndarray]:
@@ -209,12 +209,13 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
     if not use_paints:
         bufs["paints"] = frame.pool.get("bw_paints_dummy", 96 * 4)
     return _run(frame.pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height,
-                lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), strokes, use_paints)
+                lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), frame.host["tile_start"],
+                strokes, use_paints)
 
 
 def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines: int, n_items: int,
          n_pt: int, n_refs: int, width: int, height: int, host_refs: Callable[[], np.ndarray],
-         strokes: bool, use_paints: bool) -> dict[str, np.ndarray]:
+         tile_start_host: np.ndarray, strokes: bool, use_paints: bool) -> dict[str, np.ndarray]:
     """Dispatch backward.comp and reduce.comp over the named input buffers; read the gradients."""
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     ext = _float_atomic_extension()
@@ -232,15 +233,23 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
         out_lines = pool.zeros("bw_out_lines", n_refs * 16, 12)
         width_base, row_base = n_pt * TILE * 4, n_pt * TILE * 5
     out_items = pool.zeros("bw_out_items", (row_base + n_pt * TILE) * 4, 13)
-    cache_floats = n_pt * 256 * (2 if strokes else 1)
+    # coverage cache: a slot per path-tile with references (the others are backdrop only)
+    has_refs = np.diff(np.asarray(tile_start_host, np.int64)) > 0
+    n_slots = int(has_refs.sum())
+    cache_floats = n_pt + n_slots * 256 * (2 if strokes else 1)
     cov_cache = cache_floats * 4 <= COV_CACHE_BYTES
-    pool.get("bw_cov_cache", cache_floats * 4 if cov_cache else 16, 14)
+    if cov_cache:
+        slots = np.where(has_refs, np.cumsum(has_refs) - 1, -1).astype(np.int32)
+        cache_buf = pool.get("bw_cov_cache", cache_floats * 4, 14)
+        cache_buf.write(slots.tobytes())
+    else:
+        pool.get("bw_cov_cache", 16, 14)
     line_item = pool.put("bw_line_item", np.full(n_lines, -1, np.int32), 15)
 
     prog = _backward_program(ext, strokes, use_paints, cov_cache)
     gl.dispatch(prog, (tiles_x, tiles_y, 1), {
         "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
-        "u_arg_base": n_pt * 256,
+        "u_cache_base": n_pt, "u_arg_base": n_pt + n_slots * 256,
     })
 
     # reduce.comp: backdrop gradients per line, plus the slot sums in the fallback
