@@ -23,8 +23,10 @@ def load_target_image(path: str | os.PathLike[str]) -> np.ndarray:
     from PIL import Image, UnidentifiedImageError
 
     p = FsPath(path)
-    if not p.is_file():
+    if not p.exists():
         raise InputError(f"target image {p} does not exist")
+    if not p.is_file():
+        raise InputError(f"target image {p} is not a file")
     try:
         with Image.open(p) as im:
             im.load()
@@ -33,7 +35,7 @@ def load_target_image(path: str | os.PathLike[str]) -> np.ndarray:
                 arr = np.stack([arr, arr, arr, np.ones_like(arr)], axis=-1)
             else:
                 arr = np.asarray(im.convert("RGBA"), dtype=np.float32) / 255.0
-    except (UnidentifiedImageError, OSError, ValueError, SyntaxError) as exc:
+    except (UnidentifiedImageError, Image.DecompressionBombError, OSError, ValueError, SyntaxError) as exc:
         raise InputError(f"cannot read target image {p}: {exc.__class__.__name__}: {exc}") from exc
     if arr.ndim != 3 or min(arr.shape[:2]) < 2:
         raise InputError(f"target image {p} is too small: {arr.shape[1]}x{arr.shape[0]}")
@@ -43,8 +45,10 @@ def load_target_image(path: str | os.PathLike[str]) -> np.ndarray:
 def load_exemplar(path: str | os.PathLike[str]) -> Any:
     """The exemplar Scene; InputError when missing, SvgParseError when not a usable SVG."""
     p = FsPath(path)
-    if not p.is_file():
+    if not p.exists():
         raise InputError(f"exemplar {p} does not exist")
+    if not p.is_file():
+        raise InputError(f"exemplar {p} is not a file")
     with open(p, "rb") as fh:
         head = fh.read(512).lstrip(b"\xef\xbb\xbf \t\r\n")
     if not head.startswith(b"<"):
