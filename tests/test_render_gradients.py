@@ -132,3 +132,49 @@ def test_cuda_tensors_work():
     torch.testing.assert_close(img.cpu(), cpu)
     img.sum().backward()
     assert sc.paths[0].points.grad.device.type == "cuda"
+
+
+def _one_sided_check(sc, size, names, rtol, atol_frac):
+    params = _leafify(sc)
+    weight = torch.from_numpy(np.random.default_rng(7).uniform(0, 1, (size, size, 4)))
+
+    def loss():
+        return (svgshade.render(sc, size, size, background="white", backend="reference") * weight).sum()
+
+    base = loss()
+    base.backward()
+    eps = 1e-7
+    for name, t in params:
+        if name not in names:
+            continue
+        flat, g = t.data.view(-1), t.grad.view(-1)
+        assert g.abs().max() > 0, name  # the contract's strict rules alone gave exactly zero here
+        fds = []
+        for j in range(flat.numel()):
+            old = flat[j].item()
+            with torch.no_grad():
+                flat[j] = old + eps
+                fds.append((loss().item() - base.item()) / eps)
+                flat[j] = old
+        fd = torch.tensor(fds, dtype=torch.float64)
+        tol = rtol * fd.abs() + atol_frac * fd.abs().max()
+        assert torch.all((g - fd).abs() <= tol), (name, g, fd)
+
+
+def test_pixel_aligned_fills_get_exact_one_sided_gradients():
+    """Integer rectangles sit on kinks of coverage (f at u = 0/1, row clamps, cov at acc = 0/1):
+    the backward returns the one-sided (+x, +y) derivative, checked by forward differences."""
+    from _raster_scenes import fill_path, poly_points
+
+    sc = scene([fill_path(poly_points([[4, 6], [20, 6], [20, 30], [4, 30]]), [0.8, 0.1, 0.1, 0.9]),
+                fill_path(poly_points([[12, 2], [33, 2], [33, 17], [12, 17]]), [0.1, 0.2, 0.9, 0.7])],
+               40, 40)
+    _one_sided_check(sc, 40, ("points",), 1e-3, 1e-6)
+
+
+def test_pixel_aligned_stroke_gradients_are_close_to_one_sided():
+    """A 2 px stroke on pixel rows: ramps sit on their kinks; the shifted evaluation is a close,
+    not exact, one-sided derivative (the ramp's credit can land on the neighbouring row)."""
+    sc = scene([_open_stroke([[6.0, 35.0], [14.0, 35.0], [22.0, 35.0], [30.0, 35.0]], "butt", 2.0,
+                             [0.0, 0.6, 0.2, 1.0])], 40, 40)
+    _one_sided_check(sc, 40, ("points", "stroke_width"), 0.1, 0.05)

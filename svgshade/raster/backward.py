@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .binning import KIND_FILL_EVENODD, KIND_STROKE, TILE
+from .binning import KIND_FILL_EVENODD, KIND_STROKE, TILE, backdrop_rows
 from .fine import (
     ALPHA_OPAQUE,
     _stroke_eval,
@@ -15,19 +15,28 @@ from .fine import (
     item_region,
     item_rgba,
     region_to_tiles,
+    tile_map,
     tiles_to_region,
 )
 from .tessellate import float_dtype
+
+SHIFT = 2.0 ** -12  # px, see backward()
 
 
 def backward(binned, lines, line_flags, items, item_color, item_width, paints, width, height, grad_image):
     """dL/d(lines, item_color, item_width) from dL/d(premultiplied image)."""
     dt = float_dtype(lines)
-    lines = np.asarray(lines, dt).reshape(-1, 4)
+    # Coordinates that are multiples of 1/2 px (pixel-aligned geometry) sit on kinks (f at u = 0/1,
+    # row clamps, cov at acc = 0/1, stroke ramps) where only one-sided derivatives exist and the
+    # strict rules of the contract give zero. They are moved by +SHIFT before the partials are
+    # evaluated: the (+x, +y) one-sided derivative. Other coordinates are untouched. The forward's
+    # tile structure is kept; backdrops are recomputed for the moved lines.
+    lines = snap_shift(np.asarray(lines, dt).reshape(-1, 4))
     n_lines = lines.shape[0]
     items = np.asarray(items, np.int64).reshape(-1, 4)
     n_items = items.shape[0]
     item_color = np.asarray(item_color, np.float64).reshape(-1, 4)
+    binned = shifted_backdrop(binned, lines, items)
     cv = coverage(binned, lines, line_flags, items, item_width)
     tm = cv.tm
     bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
@@ -104,6 +113,36 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         grad_width += 0.5 * np.bincount(item, w * parts[4], minlength=n_items)
     return {"grad_lines": grad_lines.astype(dt), "grad_color": grad_color.astype(dt),
             "grad_width": grad_width.astype(dt)}
+
+
+def snap_shift(lines: np.ndarray) -> np.ndarray:
+    """Coordinates that are exact multiples of 1/2 get +SHIFT (see ``backward``)."""
+    with np.errstate(invalid="ignore"):
+        on_grid = np.isfinite(lines) & (np.abs(lines) < 2.0 ** 20) & (lines * 2 == np.round(lines * 2))
+    return np.where(on_grid, lines + lines.dtype.type(SHIFT), lines)
+
+
+def shifted_backdrop(binned, lines, items) -> dict:
+    """``binned`` with ``tile_backdrop`` recomputed for ``lines`` on the same tile structure
+    (each fill line's item, last column and bands are read from its references)."""
+    tm = tile_map(binned)
+    bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
+    off = np.asarray(binned["item_tile_offset"], np.int64)
+    n_lines = lines.shape[0]
+    fill_ref = items[tm.tile_item[tm.ref_tile], 0] != KIND_STROKE if len(tm.ref_tile) else np.zeros(0, bool)
+    rl, rt = tm.ref_line[fill_ref], tm.ref_tile[fill_ref]
+    cmax = np.full(n_lines, -1, np.int64)
+    b0 = np.full(n_lines, np.iinfo(np.int64).max, np.int64)
+    b1 = np.full(n_lines, -1, np.int64)
+    litem = np.full(n_lines, -1, np.int64)
+    np.maximum.at(cmax, rl, tm.tile_tx[rt])
+    np.minimum.at(b0, rl, tm.tile_ty[rt])
+    np.maximum.at(b1, rl, tm.tile_ty[rt])
+    litem[rl] = tm.tile_item[rt]
+    idx = np.nonzero(litem >= 0)[0]
+    idx = idx[cmax[idx] + 1 < bbox[litem[idx], 2]]
+    bd = backdrop_rows(lines, idx, litem[idx], cmax[idx], b0[idx], b1[idx], bbox, off, tm.pt_total)
+    return dict(binned, tile_backdrop=bd)
 
 
 def _backdrop_grad(binned, tm, lines, items, bbox, off, dacc, grad_lines) -> None:

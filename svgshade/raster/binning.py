@@ -117,32 +117,9 @@ def binning(lines: np.ndarray, line_seg: np.ndarray, line_flags: np.ndarray, seg
     tile_start = np.zeros(pt_total + 1, np.int64)
     tile_start[1:] = np.cumsum(counts)
 
-    # Backdrop: delta[c_max + 1] += dy per row, then an inclusive prefix sum along each tile row.
-    backdrop = np.zeros((pt_total, TILE), np.float64)
     fill = (items[it, 0] != KIND_STROKE) & (c1 + 1 < bx1)
-    if fill.any():
-        fl = kept[fill]
-        y0 = ln[fl, 1].astype(np.float64)
-        y1 = ln[fl, 3].astype(np.float64)
-        row_lo = np.maximum(np.floor(np.minimum(y0, y1)), b0[fill] * TILE).astype(np.int64)
-        row_hi = np.minimum(np.floor(np.maximum(y0, y1)), b1[fill] * TILE + TILE - 1).astype(np.int64)
-        nr = np.maximum(row_hi - row_lo + 1, 0)
-        j = np.repeat(np.arange(len(fl)), nr)
-        row = row_lo[j] + np.arange(int(nr.sum())) - np.repeat(np.cumsum(nr) - nr, nr)
-        yy = row.astype(np.float64)
-        dy = np.clip(y1[j], yy, yy + 1) - np.clip(y0[j], yy, yy + 1)
-        itf = it[fill][j]
-        band = row // TILE
-        col = c1[fill][j] + 1
-        pt = item_tile_offset[itf] + (band - bbox[itf, 1]) * ntx[itf] + (col - bbox[itf, 0])
-        np.add.at(backdrop, (pt, row % TILE), dy)
-        # Inclusive prefix sum over the columns of each (item, band) run of tiles.
-        csum = np.cumsum(backdrop, axis=0)
-        pt_all = np.arange(pt_total)
-        item_of = np.searchsorted(item_tile_offset, pt_all, side="right") - 1
-        run_start = pt_all - (pt_all - item_tile_offset[item_of]) % np.maximum(ntx[item_of], 1)
-        before = np.where(run_start[:, None] > 0, csum[np.maximum(run_start - 1, 0)], 0.0)
-        backdrop = csum - before
+    backdrop = backdrop_rows(ln, kept[fill], it[fill], c1[fill], b0[fill], b1[fill], bbox,
+                             item_tile_offset, pt_total)
     return {
         "item_bbox": bbox.astype(np.int32),
         "item_tile_offset": item_tile_offset.astype(np.int32),
@@ -150,3 +127,37 @@ def binning(lines: np.ndarray, line_seg: np.ndarray, line_flags: np.ndarray, seg
         "tile_refs": tile_refs,
         "tile_backdrop": backdrop.astype(dt),
     }
+
+
+def backdrop_rows(lines: np.ndarray, line_idx: np.ndarray, line_item: np.ndarray, c_max: np.ndarray,
+                  b0: np.ndarray, b1: np.ndarray, bbox: np.ndarray, item_tile_offset: np.ndarray,
+                  pt_total: int) -> np.ndarray:
+    """Backdrops [PT, 16] of fill lines ``line_idx`` (with c_max + 1 < tx1 and bands b0..b1):
+    ``delta[c_max + 1] += dy`` per row, then an inclusive prefix sum along each tile row."""
+    backdrop = np.zeros((pt_total, TILE), np.float64)
+    if len(line_idx) == 0:
+        return backdrop
+    ln = np.asarray(lines)
+    ntx = np.maximum(bbox[:, 2] - bbox[:, 0], 0)
+    y0 = ln[line_idx, 1].astype(np.float64)
+    y1 = ln[line_idx, 3].astype(np.float64)
+    with np.errstate(invalid="ignore"):
+        row_lo = np.maximum(np.floor(np.minimum(y0, y1)), b0 * TILE).astype(np.int64)
+        row_hi = np.minimum(np.floor(np.maximum(y0, y1)), b1 * TILE + TILE - 1).astype(np.int64)
+    nr = np.maximum(row_hi - row_lo + 1, 0)
+    j = np.repeat(np.arange(len(line_idx)), nr)
+    row = row_lo[j] + np.arange(int(nr.sum())) - np.repeat(np.cumsum(nr) - nr, nr)
+    yy = row.astype(np.float64)
+    dy = np.clip(y1[j], yy, yy + 1) - np.clip(y0[j], yy, yy + 1)
+    itf = line_item[j]
+    band = row // TILE
+    col = c_max[j] + 1
+    pt = item_tile_offset[itf] + (band - bbox[itf, 1]) * ntx[itf] + (col - bbox[itf, 0])
+    np.add.at(backdrop, (pt, row % TILE), dy)
+    # Inclusive prefix sum over the columns of each (item, band) run of tiles.
+    csum = np.cumsum(backdrop, axis=0)
+    pt_all = np.arange(pt_total)
+    item_of = np.searchsorted(item_tile_offset, pt_all, side="right") - 1
+    run_start = pt_all - (pt_all - item_tile_offset[item_of]) % np.maximum(ntx[item_of], 1)
+    before = np.where(run_start[:, None] > 0, csum[np.maximum(run_start - 1, 0)], 0.0)
+    return csum - before
