@@ -180,6 +180,11 @@ def test_use_symbol_with_viewbox() -> None:
     assert pts.min(0).tolist() == pytest.approx([10, 10]) and pts.max(0).tolist() == pytest.approx([40, 40])
 
 
+def test_empty_or_missing_use_reference_draws_nothing() -> None:
+    s = load('<use href=""/><use xlink:href="#nope"/><rect width="1" height="1"/>')
+    assert len(s.paths) == 1 and s.warnings and "missing" in s.warnings[0]
+
+
 def test_use_cycle_is_an_error() -> None:
     with pytest.raises(SvgParseError, match="cycle"):
         load('<g id="a"><use href="#b"/></g><g id="b"><use href="#a"/></g>')

@@ -211,7 +211,7 @@ class _Loader:
         if href is None or _local(el) == "a":
             return
         h = href.strip()
-        if h.startswith("#"):
+        if not h or h.startswith("#"):  # an empty href references nothing
             return
         if h.startswith("data:") and _local(el) in ("image", "feImage"):
             return
