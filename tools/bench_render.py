@@ -54,7 +54,7 @@ from svgshade.raster import gl, gl_backward, pack  # noqa: E402
 from svgshade.scene import Canvas, Scene  # noqa: E402
 from svgshade.scene import Path as SPath  # noqa: E402
 
-EMOJI = ["1f408.svg", "1f3c3.svg", "1f401.svg", "1f98a.svg", "1f33b.svg"]
+EMOJI = ["1f408.svg", "1f3c3.svg", "1f401.svg", "1f600.svg", "1f9d1.svg"]
 
 
 def random_scene(n: int, size: int, seed: int) -> Scene:
