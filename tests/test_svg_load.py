@@ -268,6 +268,10 @@ BAD = {
     "not_svg": '<html xmlns="http://www.w3.org/1999/xhtml"><body/></html>',
     "bad_viewbox": f'<svg {NS} viewBox="0 0 -1 5"/>',
     "bad_transform": f'<svg {NS}><rect width="1" height="1" transform="rotate(oops)"/></svg>',
+    "float32_overflow": f'<svg {NS}><rect width="1" height="1" transform="scale(1e200)"/></svg>',
+    "gradient_overflow": (f'<svg {NS}><linearGradient id="g" gradientTransform="scale(1e308) scale(1e308)">'
+                          '<stop/><stop offset="1" stop-color="red"/></linearGradient>'
+                          '<rect width="1" height="1" fill="url(#g)"/></svg>'),
     "empty": "",
     "not_xml": "this is not xml",
 }

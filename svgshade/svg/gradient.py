@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import SvgParseError
 from ..scene import Gradient, GradientStop
 from . import transform as tf
 from .color import RGBA
@@ -139,6 +140,8 @@ def resolve(
             return None  # objectBoundingBox of a zero-width or zero-height shape: no paint
         m = m @ tf.from_abcdef(x1 - x0, 0.0, 0.0, y1 - y0, x0, y0)
     m = m @ tf.parse_transform(attr("gradientTransform"))
+    if not (np.isfinite(m).all() and np.abs(m).max() < 3e38 and all(abs(c) < 3e38 for c in coords)):
+        raise SvgParseError("gradient coordinates overflow after transforms")
     spread = (attr("spreadMethod") or "pad").strip()
     if spread not in ("pad", "reflect", "repeat"):
         spread = "pad"

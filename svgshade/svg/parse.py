@@ -456,6 +456,8 @@ class _Loader:
             sw = parse_length(comp["stroke-width"], diag)
             sw = 1.0 if sw is None else sw
             width = sw * tf.scale_factor(ctm)
+            if not math.isfinite(width) or width > 3e38:
+                raise SvgParseError("stroke width overflows after transforms")
             if width > 0.0:
                 if not tf.is_similarity(ctm):
                     self.warn("stroke-transform", "stroke under a non-uniform transform is drawn with "
@@ -511,8 +513,10 @@ class _Loader:
     def _emit(self, subpaths: list[Subpath], ctm: np.ndarray, fill: RGBA | None, fill_paint: Any,
               rule: FillRule, stroke: Stroke | None, pid: str | None, attrs: dict[str, str]) -> None:
         pts = np.concatenate([tf.apply(ctm, p) for p, _ in subpaths], axis=0)
-        if not np.isfinite(pts).all():
-            raise SvgParseError("coordinates overflow after transforms")
+        with np.errstate(over="ignore"):
+            finite = np.isfinite(pts.astype(np.float32)).all()
+        if not finite:
+            raise SvgParseError("coordinates overflow (beyond float32) after transforms")
         self.paths.append(Path(
             points=torch.tensor(pts, dtype=torch.float32),
             segments=[(p.shape[0] - (0 if c else 1)) // 3 for p, c in subpaths],
