@@ -81,3 +81,15 @@ def test_gradient_paint_record_maps_pixels_to_gradient_space():
     np.testing.assert_allclose(row[:, 0], 1 - t, atol=1e-6)
     np.testing.assert_allclose(row[:, 2], t, atol=1e-6)
     np.testing.assert_allclose(row[:, 3], 0.6, atol=1e-6)  # fill alpha is the opacity
+
+
+def test_pack_rows_match_path_cubic_index():
+    from svgshade.raster.pack import cubic_rows
+
+    pts = torch.zeros((3 * 2 + 1) + 3 * 3 + (3 * 1 + 1), 2)
+    p = Path(points=pts, segments=[2, 3, 1], closed=[False, True, False], fill=torch.ones(4))
+    for close_open in (True, False):
+        rows, spans = cubic_rows(p, close_open, base=5)
+        idx, want_spans = p.cubic_index(close_open)
+        want = torch.where(idx >= 0, idx + 5, idx)
+        assert torch.equal(torch.tensor(rows).reshape(-1, 4), want) and spans == want_spans

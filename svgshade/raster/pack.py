@@ -83,9 +83,15 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
     for p in scene.paths:
         dev, dtype = p.points.device, p.points.dtype
         break
-    pts_all, idx_all, seg_item, seg_flags = [], [], [], []
-    items, colors, widths, paints, paint_ids = [], [], [], [], {}
+    pts_all: list[torch.Tensor] = []
+    idx_all: list[list[int]] = []
+    counts: list[int] = []
+    flag_at: list[tuple[int, int]] = []  # (segment index, flag bits) for stroke caps
+    items, colors, paints, paint_ids = [], [], [], {}
+    stroke_pos: list[int] = []
+    stroke_w: list[torch.Tensor] = []
     base = 0
+    n_seg = 0
 
     def paint_index(g: Gradient | None) -> int:
         if g is None:
@@ -95,45 +101,41 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
             paints.append(paint_record(g, s, tx, ty))
         return paint_ids[id(g)]
 
-    one = torch.ones((), dtype=dtype, device=dev)
+    black = None
     for pi, p in enumerate(scene.paths):
-        n_pts = p.points.shape[0]
-        pts_all.append(p.points.to(dtype))
-        has_fill = p.fill is not None or p.fill_paint is not None
-        if has_fill:
-            idx, _ = p.cubic_index(close_open=True)
-            if idx.shape[0]:
-                k = len(items)
+        pts_all.append(p.points if p.points.dtype == dtype else p.points.to(dtype))
+        if p.fill is not None or p.fill_paint is not None:
+            idx, _ = cubic_rows(p, close_open=True, base=base)
+            if len(idx):
                 items.append((1 if p.fill_rule == "evenodd" else 0, paint_index(p.fill_paint), 0, pi))
                 if p.fill is not None:
-                    col = p.fill.to(dtype)
+                    col = p.fill if p.fill.dtype == dtype else p.fill.to(dtype)
                     if p.fill_paint is not None:  # the gradient gives rgb; fill alpha is the opacity
                         col = torch.cat([col[:3].detach(), col[3:4]])
                 else:
-                    col = torch.stack([one * 0, one * 0, one * 0, one])
+                    if black is None:
+                        black = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=dtype, device=dev)
+                    col = black
                 colors.append(col)
-                widths.append(one * 0)
-                idx_all.append(torch.where(idx >= 0, idx + base, idx))
-                seg_item.append(torch.full((idx.shape[0],), k, dtype=torch.int32))
-                seg_flags.append(torch.zeros(idx.shape[0], dtype=torch.int32))
+                idx_all.extend(idx)
+                counts.append(len(idx))
+                n_seg += len(idx)
         st = p.stroke
         if st is not None and float(st.width.detach()) > 0:
-            idx, spans = p.cubic_index(close_open=False)
-            if idx.shape[0]:
-                k = len(items)
-                cap = CAPS.get(st.linecap, 0)
-                items.append((KIND_STROKE, paint_index(st.paint), cap, pi))
-                colors.append(st.color.to(dtype))
-                widths.append(st.width.to(dtype).reshape(()) * s)
-                idx_all.append(idx + base)
-                seg_item.append(torch.full((idx.shape[0],), k, dtype=torch.int32))
-                fl = torch.zeros(idx.shape[0], dtype=torch.int32)
+            idx, spans = cubic_rows(p, close_open=False, base=base)
+            if len(idx):
+                stroke_pos.append(len(items))
+                items.append((KIND_STROKE, paint_index(st.paint), CAPS.get(st.linecap, 0), pi))
+                colors.append(st.color if st.color.dtype == dtype else st.color.to(dtype))
+                stroke_w.append(st.width.to(dtype).reshape(()) * s)
+                idx_all.extend(idx)
+                counts.append(len(idx))
                 for first, count, is_open in spans:
                     if is_open and count > 0:
-                        fl[first] |= 1
-                        fl[first + count - 1] |= 2
-                seg_flags.append(fl)
-        base += n_pts
+                        flag_at.append((n_seg + first, 1))
+                        flag_at.append((n_seg + first + count - 1, 2))
+                n_seg += len(idx)
+        base += p.points.shape[0]
 
     n_items = len(items)
     if pts_all:
@@ -141,7 +143,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
     else:
         pts = torch.zeros((0, 2), dtype=dtype, device=dev)
     if idx_all:
-        idx = torch.cat(idx_all, 0).to(dev)
+        idx = torch.tensor(idx_all, dtype=torch.long, device=dev)
         gathered = pts[idx.clamp(min=0)]  # [S, 4, 2]
         straight = (idx[:, 1] < 0)[:, None]
         p0, p3 = gathered[:, 0], gathered[:, 3]
@@ -150,14 +152,39 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         cubics = torch.stack([p0, p1, p2, p3], 1).reshape(-1, 8)
     else:
         cubics = torch.zeros((0, 8), dtype=dtype, device=dev)
+    seg_flags = np.zeros(n_seg, np.int32)
+    for at, bit in flag_at:
+        seg_flags[at] |= bit
+    widths = torch.zeros(n_items, dtype=dtype, device=dev)
+    if stroke_w:
+        widths = widths.index_put((torch.tensor(stroke_pos, device=dev),), torch.stack(stroke_w).to(dev))
     return {
         "cubics": cubics,
-        "seg_item": torch.cat(seg_item) if seg_item else torch.zeros(0, dtype=torch.int32),
-        "seg_flags": torch.cat(seg_flags) if seg_flags else torch.zeros(0, dtype=torch.int32),
+        "seg_item": torch.from_numpy(np.repeat(np.arange(n_items, dtype=np.int32), counts)),
+        "seg_flags": torch.from_numpy(seg_flags),
         "items": torch.tensor(items, dtype=torch.int32).reshape(n_items, 4),
         "item_color": (torch.stack(colors).clamp(0, 1) if colors
                        else torch.zeros((0, 4), dtype=dtype, device=dev)),
-        "item_width": (torch.stack(widths) if widths else torch.zeros(0, dtype=dtype, device=dev)),
+        "item_width": widths,
         "paints": torch.tensor(np.array(paints), dtype=torch.float32).reshape(len(paints), 96),
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
+
+
+def cubic_rows(path, close_open: bool, base: int = 0) -> tuple[list[list[int]], list[tuple[int, int, bool]]]:
+    """``Path.cubic_index`` as plain lists with ``base`` added (−1 kept for a closing line's
+    handles): one array conversion for the whole scene instead of one tensor per path."""
+    rows: list[list[int]] = []
+    spans = []
+    off = 0
+    for n, closed in zip(path.segments, path.closed, strict=True):
+        count = 3 * n + (0 if closed else 1)
+        first = len(rows)
+        b = base + off
+        for j in range(n):
+            rows.append([b + 3 * j, b + 3 * j + 1, b + 3 * j + 2, b + (3 * j + 3) % count])
+        if not closed and close_open:
+            rows.append([b + 3 * n, -1, -1, b])
+        spans.append((first, len(rows) - first, not closed))
+        off += count
+    return rows, spans
