@@ -289,6 +289,7 @@ def read(buffer: Any, dtype: Any, shape: tuple[int, ...] | int, offset: int = 0)
     dt = np.dtype(dtype)
     if count == 0:
         return np.zeros(shape, dtype=dt)
+    context()  # the calling thread must own the context
     raw = buffer.read(size=count * dt.itemsize, offset=offset)
     return np.frombuffer(raw, dtype=dt).reshape(shape).copy()
 
@@ -307,6 +308,7 @@ class BufferPool:
     def get(self, name: str, nbytes: int, binding: int | None = None) -> Any:
         """A buffer of at least ``nbytes`` bytes (contents undefined), optionally bound."""
         nbytes = max(int(nbytes), 16)
+        context()  # also: the calling thread owns the context
         limit = max_ssbo_bytes()
         if nbytes > limit:
             raise RenderError(f"buffer {name!r} needs {nbytes / 2**20:.0f} MiB, over this GPU's shader "
@@ -366,6 +368,7 @@ def set_uniforms(prog: Any, uniforms: Mapping[str, Any] | None) -> None:
 
 def dispatch(prog: Any, groups: int | tuple[int, ...], uniforms: Mapping[str, Any] | None = None) -> None:
     """Run ``prog`` over ``groups`` workgroups, then a barrier so later work sees its writes."""
+    context()  # the calling thread must own the context
     set_uniforms(prog, uniforms)
     g = (groups, 1, 1) if isinstance(groups, int) else tuple(groups) + (1,) * (3 - len(groups))
     if min(g) <= 0:
@@ -468,12 +471,15 @@ class GLRasterizer:
         self.pool = BufferPool()  # scratch for gl_backward.backward on uploaded inputs
         self._free: list[BufferPool] = []
         self._chain: GLFrame | None = None  # the stage methods' current frame
+        self._to_release: list[BufferPool] = []
 
     # ------------------------------------------------------------------ frames and pools
     def new_frame(self, width: int, height: int) -> GLFrame:
         """A frame with its own buffer pool (recycled from a dropped frame when possible)."""
         import weakref
 
+        while self._to_release:  # pools handed back by finalizers; released here, on the GL thread
+            self._to_release.pop().release()
         pool = self._free.pop() if self._free else BufferPool()
         frame = GLFrame(pool, width, height)
         frame._recycle_fn = self._recycle  # type: ignore[method-assign]
@@ -482,11 +488,14 @@ class GLRasterizer:
         return frame
 
     def _recycle(self, pool: BufferPool) -> None:
-        """Keep a few pools of dropped frames for reuse; free the rest."""
+        """Keep a few pools of dropped frames for reuse; queue the rest for release.
+
+        No GL call here: a finalizer may run on any thread (wherever the garbage collector does).
+        """
         if len(self._free) < 3:
             self._free.append(pool)
         else:
-            pool.release()
+            self._to_release.append(pool)
 
     # ------------------------------------------------------------------ GPU passes
     def _tessellate_gpu(self, fr: GLFrame) -> None:
