@@ -553,4 +553,5 @@ def load_svg(src: str | os.PathLike[str] | bytes) -> Scene:
     if isinstance(src, FsPath):
         src = os.fspath(src)
     root = _parse_xml(_read_source(src))
-    return _Loader(root).run()
+    with np.errstate(all="ignore"):  # absurd numbers end in a finiteness check, not a numpy warning
+        return _Loader(root).run()

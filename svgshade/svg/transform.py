@@ -75,8 +75,11 @@ def parse_transform(text: str | None) -> Affine:
             t = from_abcdef(1.0, 0.0, math.tan(math.radians(vals[0])), 1.0, 0.0, 0.0)
         else:
             t = from_abcdef(1.0, math.tan(math.radians(vals[0])), 0.0, 1.0, 0.0, 0.0)
-        m = m @ t
+        with np.errstate(over="ignore", invalid="ignore"):
+            m = m @ t
         pos = mt.end()
+    if not np.isfinite(m).all():
+        raise SvgParseError(f"transform {text.strip()[:60]!r} overflows")
     return m
 
 
