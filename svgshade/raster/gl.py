@@ -416,8 +416,10 @@ class GLFrame:
     ``lines`` f32 [L, 4], ``line_seg`` i32 [L], ``line_t`` f32 [L, 2], ``line_flags`` i32 [L],
     ``items`` i32 [I, 4], ``item_color`` f32 [I, 4], ``item_width`` f32 [I], ``paints`` f32
     [G, 96], ``item_bbox`` i32 [I, 4], ``item_tile_offset`` i32 [I], ``tile_start`` i32 [PT + 1],
-    ``tile_refs`` i32 [R] (ascending per tile), ``tile_backdrop`` f32 [PT, 16], ``image`` f32
-    [H, W, 4] (mode 0) or ``ids`` i32 [H, W] (mode 1). Buffers may be larger than their content.
+    ``tile_refs`` i32 [R] (ascending per tile), ``tile_backdrop`` f32 [PT, 16], fine's per-tile
+    item lists ``tile_item_start`` i32 [TX*TY + 1] and ``tile_items`` i32 [PT, 2] (item, path-tile)
+    in draw order, ``image`` f32 [H, W, 4] (mode 0; with a canvas over the SSBO limit only the last
+    band of rows) or ``ids`` i32 [H, W] (mode 1). Buffers may be larger than their content.
     Small arrays also stay on the CPU: ``seg_count``, ``line_offset``, ``item_bbox``,
     ``item_tile_offset``, ``tile_start`` (numpy). The frame owns its buffers until it is garbage
     collected (or :meth:`release` is called); then the rasterizer reuses them for a later frame.
