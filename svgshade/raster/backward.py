@@ -9,6 +9,7 @@ from .binning import KIND_FILL_EVENODD, KIND_STROKE, TILE, backdrop_rows
 from .fine import (
     ALPHA_OPAQUE,
     _stroke_eval,
+    chunks,
     coverage,
     fill_contrib,
     fill_cov_slope,
@@ -88,13 +89,14 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
     dacc = dcov * fill_cov_slope(cv.acc, (kind == KIND_FILL_EVENODD)[:, None])
     dacc = np.where((kind == KIND_STROKE)[:, None], 0.0, dacc)
     fc = cv.fills
-    if len(fc.line):
-        ln = lines[fc.line]
-        _, parts = fill_contrib(ln[:, 0:1], ln[:, 1:2], ln[:, 2:3], ln[:, 3:4], fc.px.astype(dt),
-                                fc.row[:, None].astype(dt), grad=True)
-        w = dacc.reshape(-1, TILE, TILE)[fc.tile, fc.row % TILE]  # [N, 16]
+    dacc_rows = dacc.reshape(-1, TILE, TILE)
+    for sl in chunks(len(fc.line)):
+        ln = lines[fc.line[sl]]
+        _, parts = fill_contrib(ln[:, 0:1], ln[:, 1:2], ln[:, 2:3], ln[:, 3:4], fc.px(tm, sl).astype(dt),
+                                fc.row[sl, None].astype(dt), grad=True)
+        w = dacc_rows[fc.tile[sl], fc.row[sl] % TILE]  # [n, 16]
         for j in range(4):
-            grad_lines[:, j] += np.bincount(fc.line, np.sum(w * parts[j], axis=1), minlength=n_lines)
+            grad_lines[:, j] += np.bincount(fc.line[sl], np.sum(w * parts[j], axis=1), minlength=n_lines)
     _backdrop_grad(binned, tm, lines, items, bbox, off, dacc, grad_lines)
 
     # Strokes: the arg-max line of each pixel takes dL/dcov.
@@ -105,8 +107,9 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         ci, xi = cand // TILE, cand % TILE
         line = sc.line[ci]
         item = tm.tile_item[sc.tile[ci]]
+        px = tm.tile_tx[sc.tile[ci]] * TILE + xi
         _, parts = _stroke_eval(lines, line_flags, items, np.asarray(item_width, dt), item, line,
-                                sc.px[ci, xi], sc.row[ci], grad=True)
+                                px, sc.row[ci], grad=True)
         w = dcov.ravel()[hit]
         for j in range(4):
             grad_lines[:, j] += np.bincount(line, w * parts[j], minlength=n_lines)

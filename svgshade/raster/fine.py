@@ -108,7 +108,21 @@ class FillCands:
     tile: np.ndarray
     line: np.ndarray
     row: np.ndarray  # absolute pixel row
-    px: np.ndarray  # [N, 16] absolute pixel columns
+
+    def px(self, tm: TileMap, sl: slice) -> np.ndarray:
+        """[n, 16] absolute pixel columns of candidates ``sl``."""
+        return tm.tile_tx[self.tile[sl]][:, None] * TILE + np.arange(TILE)[None, :]
+
+    def keys(self, sl: slice) -> np.ndarray:
+        """[n, 16] flat path-tile pixel indices (pt·256 + r·16 + x) of candidates ``sl``."""
+        return (self.tile[sl] * TILE * TILE + (self.row[sl] % TILE) * TILE)[:, None] + np.arange(TILE)
+
+
+CHUNK = 1 << 15  # candidates per vectorized block: bounds the temporaries to a few MB
+
+
+def chunks(n: int) -> list[slice]:
+    return [slice(i, min(i + CHUNK, n)) for i in range(0, n, CHUNK)]
 
 
 def fill_candidates(tm: TileMap, lines: np.ndarray, items: np.ndarray) -> FillCands:
@@ -120,9 +134,7 @@ def fill_candidates(tm: TileMap, lines: np.ndarray, items: np.ndarray) -> FillCa
         lo = np.maximum(np.floor(np.minimum(ln[:, 1], ln[:, 3])), ty * TILE)
         hi = np.minimum(np.floor(np.maximum(ln[:, 1], ln[:, 3])), ty * TILE + TILE - 1)
     ref, row = expand_rows(sel, lo.astype(np.int64), hi.astype(np.int64))
-    tile = tm.ref_tile[ref]
-    px = tm.tile_tx[tile][:, None] * TILE + np.arange(TILE)[None, :]
-    return FillCands(tile, tm.ref_line[ref], row, px)
+    return FillCands(tm.ref_tile[ref], tm.ref_line[ref], row)
 
 
 def fill_cov_from_acc(acc: np.ndarray, evenodd: np.ndarray) -> np.ndarray:
@@ -243,12 +255,8 @@ def stroke_cov(x0, y0, x1, y1, cx, cy, h, flags, cap, grad: bool = False):
 
 
 @dataclass
-class StrokeCands:
-    tile: np.ndarray  # [N]
-    line: np.ndarray  # [N]
-    row: np.ndarray  # [N]
-    px: np.ndarray  # [N, 16]
-    cov: np.ndarray  # [N, 16]
+class StrokeCands(FillCands):
+    """(ref, row) candidates of stroke items (same layout as fills)."""
 
 
 def stroke_candidates(tm: TileMap, lines, line_flags, items, item_width) -> StrokeCands:
@@ -260,11 +268,7 @@ def stroke_candidates(tm: TileMap, lines, line_flags, items, item_width) -> Stro
     lo = np.maximum(np.floor(np.minimum(ln[:, 1], ln[:, 3]) - h - 1), ty * TILE)
     hi = np.minimum(np.floor(np.maximum(ln[:, 1], ln[:, 3]) + h + 1), ty * TILE + TILE - 1)
     ref, row = expand_rows(sel, lo.astype(np.int64), hi.astype(np.int64))
-    tile = tm.ref_tile[ref]
-    line = tm.ref_line[ref]
-    px = tm.tile_tx[tile][:, None] * TILE + np.arange(TILE)[None, :]
-    cov = _stroke_eval(lines, line_flags, items, item_width, tm.tile_item[tile], line, px, row)
-    return StrokeCands(tile, line, row, px, cov)
+    return StrokeCands(tm.ref_tile[ref], tm.ref_line[ref], row)
 
 
 def _stroke_eval(lines, line_flags, items, item_width, item, line, px, row, grad=False):
@@ -303,25 +307,35 @@ def coverage(binned, lines, line_flags, items, item_width) -> Coverage:
     tm = tile_map(binned)
     npx = tm.pt_total * TILE * TILE
     fc = fill_candidates(tm, lines, items)
-    ln = lines[fc.line]
-    contrib = fill_contrib(ln[:, 0:1], ln[:, 1:2], ln[:, 2:3], ln[:, 3:4], fc.px.astype(dt),
-                           fc.row[:, None].astype(dt))
-    key = (fc.tile * TILE * TILE + (fc.row % TILE) * TILE)[:, None] + np.arange(TILE)[None, :]
-    acc = np.bincount(key.ravel(), contrib.ravel().astype(np.float64), minlength=npx)
+    acc = np.zeros(npx, np.float64)
+    for sl in chunks(len(fc.line)):
+        ln = lines[fc.line[sl]]
+        contrib = fill_contrib(ln[:, 0:1], ln[:, 1:2], ln[:, 2:3], ln[:, 3:4], fc.px(tm, sl).astype(dt),
+                               fc.row[sl, None].astype(dt))
+        acc += np.bincount(fc.keys(sl).ravel(), contrib.ravel().astype(np.float64), minlength=npx)
     backdrop = np.asarray(binned["tile_backdrop"], np.float64).reshape(-1, TILE)
     acc = acc.reshape(-1, TILE, TILE) + backdrop[:, :, None]
     acc = acc.reshape(-1, TILE * TILE)
     kind = items[tm.tile_item, 0] if tm.pt_total else np.zeros(0, np.int64)
     cov = fill_cov_from_acc(acc, (kind == KIND_FILL_EVENODD)[:, None])
+    # Strokes: max over lines; the arg-max (first in reference order) takes the gradient.
     sc = stroke_candidates(tm, lines, line_flags, items, item_width)
-    skey = (sc.tile * TILE * TILE + (sc.row % TILE) * TILE)[:, None] + np.arange(TILE)[None, :]
     smax = np.zeros(npx, np.float64)
-    np.maximum.at(smax, skey.ravel(), sc.cov.ravel())
-    win = (sc.cov.ravel() == smax[skey.ravel()]) & (sc.cov.ravel() > 0)
-    arg = np.full(npx, np.iinfo(np.int64).max, np.int64)
-    idx = np.nonzero(win)[0]
-    np.minimum.at(arg, skey.ravel()[idx], idx)
-    arg[arg == np.iinfo(np.int64).max] = -1
+    scov = []
+    for sl in chunks(len(sc.line)):
+        c = _stroke_eval(lines, line_flags, items, item_width, tm.tile_item[sc.tile[sl]], sc.line[sl],
+                         sc.px(tm, sl), sc.row[sl])
+        np.maximum.at(smax, sc.keys(sl).ravel(), c.ravel())
+        scov.append(c)
+    big = np.iinfo(np.int64).max
+    arg = np.full(npx, big, np.int64)
+    for sl, c in zip(chunks(len(sc.line)), scov, strict=True):
+        key = sc.keys(sl).ravel()
+        c = c.ravel()
+        idx = np.nonzero((c == smax[key]) & (c > 0))[0]
+        np.minimum.at(arg, key[idx], idx + sl.start * TILE)
+    del scov
+    arg[arg == big] = -1
     is_stroke = (kind == KIND_STROKE)[:, None]
     cov = np.where(is_stroke, smax.reshape(-1, TILE * TILE), cov)
     acc = np.where(is_stroke, 0.0, acc)
