@@ -238,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=FsPath, default=REPO.parent / "shared" / "data")
     ap.add_argument("--out", type=FsPath, default=FsPath("eval_out"))
     ap.add_argument("--limit", type=int, default=0)
+    ap.add_argument("--per-source", type=int, default=0, metavar="N",
+                    help="the first N pairs of each source (twemoji, openmoji, fluent-emoji-flat)")
     ap.add_argument("--pairs", default="", help="regex on 'exemplar -> target' to select pairs")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--iterations", type=int, default=200)
@@ -264,6 +266,14 @@ def main(argv: list[str] | None = None) -> int:
         rows = list(csv.DictReader(f, delimiter="\t"))
     if args.pairs:
         rows = [r for r in rows if re.search(args.pairs, f'{r["exemplar_file"]} -> {r["target_file"]}')]
+    if args.per_source:
+        seen: dict[str, int] = defaultdict(int)
+        picked = []
+        for r in rows:
+            if seen[r["source"]] < args.per_source:
+                seen[r["source"]] += 1
+                picked.append(r)
+        rows = picked
     if args.limit:
         rows = rows[: args.limit]
     gt: dict = defaultdict(list)
