@@ -52,11 +52,24 @@ layout(std430, binding = 12) buffer OutLinesBuf { float out_lines[]; };
 // both: the backdrop gradients G [PT*16] from u_row_base
 layout(std430, binding = 13) buffer OutItemsBuf { float out_items[]; };
 // per-pixel coverage cache of the path-tiles that have references, written by pass 1, read by
-// pass 2 (BW_COV_CACHE 1): [0, PT) the cache slot of each path-tile (int bits, -1 none), then from
+// pass 2 (BW_COV_CACHE 1): [0, PT) the cache slot of each path-tile (int bits, -1 none), from
+// u_fix_base the BW_SNAP backdrop counts [PT*16] (int bits, backward_prep.comp), then from
 // u_cache_base per slot 256 floats (fills acc, strokes cov, at slot*256 + row*16 + i), then from
-// u_arg_base the strokes' arg-max reference (int bits) at the same offsets
+// +u_arg_base (relative) the strokes' arg-max reference (int bits) at the same offsets
 layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
-layout(std430, binding = 15) buffer LineItemBuf { int line_item[]; };  // item of each line, -1
+
+// Contract (twin's snap_shift): line coordinates that are exact multiples of 1/2 px (|v| < 2^20)
+// are moved by +BW_SNAP before the backward evaluates anything, so pixel-aligned geometry gets
+// the (+x, +y) one-sided derivative instead of the zero the strict rules give on the kinks.
+vec4 bw_snap(vec4 v) {
+#ifdef BW_SNAP
+    vec4 t = 2.0 * v;
+    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(1048576.0)));
+    return v + on * BW_SNAP;
+#else
+    return v;
+#endif
+}
 
 uniform int u_width;
 uniform int u_height;
@@ -64,6 +77,7 @@ uniform int u_width_base;
 uniform int u_row_base;
 uniform int u_arg_base;
 uniform int u_cache_base;
+uniform int u_fix_base;  // BW_SNAP: backdrop change of the moved lines, in BW_SNAP units
 #ifndef BW_COV_CACHE
 #define BW_COV_CACHE 1
 #endif
@@ -229,14 +243,21 @@ void bw_flush(int k0, int cnt, int row) {
 }
 #endif
 
+#ifdef BW_SNAP
+#define BW_BACKDROP(pt) (tile_backdrop[(pt) * TILE + row] \
+    + BW_SNAP * float(floatBitsToInt(cov_cache[u_fix_base + (pt) * TILE + row])))
+#else
+#define BW_BACKDROP(pt) tile_backdrop[(pt) * TILE + row]
+#endif
+
 // Coverage of item (it, pt) on this row: fills leave acc in ACC; strokes the arg-max reference
 // offset in ARG (ties to the lowest line index, so the order of tile_refs does not matter).
 #define FILL_COV_ROW \
     { \
-        float bd = tile_backdrop[pt * TILE + row]; \
+        float bd = BW_BACKDROP(pt); \
         U16(INIT_ACC) \
         for (int k = s; k < e; ++k) { \
-            vec4 ln = lines[tile_refs[k]]; \
+            vec4 ln = bw_snap(lines[tile_refs[k]]); \
             float ya, yb, xa, xb; \
             if (fill_piece(ln, py, ya, yb, xa, xb)) { \
                 float D = yb - ya; \
@@ -257,7 +278,7 @@ void bw_flush(int k0, int cnt, int row) {
         U16(INIT_STROKE) \
         for (int k = s; k < e; ++k) { \
             int l = tile_refs[k]; \
-            vec4 ln = lines[l]; \
+            vec4 ln = bw_snap(lines[l]); \
             int fl = line_flags[l]; \
             float dy = ln.w - ln.y; \
             float ta = 0.0, tb = 1.0; \
@@ -335,7 +356,7 @@ shared vec4 sh_paint[16][16];
             sA += DA[i] * A_; sAa += DA[i] * Aa_; sAb += DA[i] * Ab_; } } }
 #define SPART_PX(i) if (ARG[i] >= 0 && DA[i] != 0.0) { \
         int l_ = tile_refs[s + ARG[i]]; vec4 gp_; float gh_; \
-        bw_stroke(lines[l_], line_flags[l_], cap, h, vec2(X0 + float(i) + 0.5, pyc), true, gp_, gh_); \
+        bw_stroke(bw_snap(lines[l_]), line_flags[l_], cap, h, vec2(X0 + float(i) + 0.5, pyc), true, gp_, gh_); \
         PG[i] = DA[i] * gp_; wsum += 0.5 * DA[i] * gh_; } else { PG[i] = vec4(0.0); }
 #define SSUM_PX(i) if (ARG[i] == j) sum += PG[i];
 
@@ -368,7 +389,6 @@ void main() {
         ivec2 ip = tile_items[jj];
         int it = ip.x, pt = ip.y;
         int s = tile_start[pt], e = tile_start[pt + 1];
-        for (int p = s + row; p < e; p += TILE) line_item[tile_refs[p]] = it;
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
         bool evenodd = item.x == KIND_EVENODD;
@@ -395,7 +415,7 @@ void main() {
     float keep_ = 0.0;
 #define KEEP_PX(i) keep_ += LS[i] + float(ZI[i]);
     U16(KEEP_PX)
-    if (keep_ == 12345.0) line_item[0] = 0;
+    if (keep_ == 12345.0) out_lines[0] = 0.0;
     return;
 #endif
     int zrow = 0x7fffffff;
@@ -432,7 +452,7 @@ void main() {
         } else if (stroke) {
             U16(EMPTY_SC)
         } else {
-            float bd = tile_backdrop[pt * TILE + row];
+            float bd = BW_BACKDROP(pt);
             U16(INIT_ACC)
             U16(RULE_PX)
         }
@@ -476,7 +496,7 @@ void main() {
                     } else
 #endif
                     {
-                        vec4 ln = lines[l];
+                        vec4 ln = bw_snap(lines[l]);
                         bool horiz = ln.y == ln.w;
                         bool hit = horiz ? floor(ln.y) == py
                                          : !(min(ln.y, ln.w) >= py + 1.0 || max(ln.y, ln.w) <= py);

@@ -2,7 +2,7 @@
 // "Stage 4: backward"). One invocation per line (index < u_lines), then one per item.
 //
 // Lines: the backdrop gradient of fill lines, sum over the columns right of the line's last
-// column c_max of G[(c, b)][r] times d dy / d(y0, y1) (non-zero only in the row holding y0 or
+// column c_max (line_info, from backward_prep.comp mode 0) of G[(c, b)][r] times d dy / d(y0, y1) (non-zero only in the row holding y0 or
 // y1); in the fallback (u_fallback = 1) also the sum of the line's per-reference slots written by
 // backward.comp (ref_order lists slot indices grouped by line, line_ref_start delimits them).
 // Items (fallback only): the sum of the per-(path-tile, row) colour and width slots.
@@ -11,7 +11,7 @@
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
 
 layout(std430, binding = 0) readonly buffer LinesBuf { vec4 lines[]; };
-layout(std430, binding = 1) readonly buffer LineItemBuf { int line_item[]; };
+layout(std430, binding = 1) readonly buffer LineInfoBuf { int line_info[]; };  // [L, 2] item, c_max
 layout(std430, binding = 2) readonly buffer ItemsBuf { ivec4 items[]; };
 layout(std430, binding = 3) readonly buffer ItemBboxBuf { ivec4 item_bbox[]; };
 layout(std430, binding = 4) readonly buffer ItemTileOffsetBuf { int item_tile_offset[]; };
@@ -22,6 +22,19 @@ layout(std430, binding = 8) readonly buffer RefOrderBuf { int ref_order[]; };
 layout(std430, binding = 9) readonly buffer LineRefStartBuf { int line_ref_start[]; };
 layout(std430, binding = 10) readonly buffer ItemSlotsBuf { float item_slots[]; };
 layout(std430, binding = 11) buffer GradItemsBuf { float grad_items[]; };
+
+// Contract (twin's snap_shift): line coordinates that are exact multiples of 1/2 px (|v| < 2^20)
+// are moved by +BW_SNAP before the backward evaluates anything, so pixel-aligned geometry gets
+// the (+x, +y) one-sided derivative instead of the zero the strict rules give on the kinks.
+vec4 bw_snap(vec4 v) {
+#ifdef BW_SNAP
+    vec4 t = 2.0 * v;
+    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(1048576.0)));
+    return v + on * BW_SNAP;
+#else
+    return v;
+#endif
+}
 
 uniform int u_lines;
 uniform int u_items;
@@ -58,17 +71,13 @@ void main() {
         } else {
             acc = grad_lines[l];
         }
-        int k = line_item[l];
+        int k = line_info[2 * l];
         if (k >= 0 && items[k].x != KIND_STROKE) {
-            vec4 ln = lines[l];
-            ivec4 reach = line_reach_tiles(ln, false, 0.0, float(u_width), float(u_height),
-                                           u_tiles_x, u_tiles_y);
+            vec4 ln = bw_snap(lines[l]);
             ivec4 bb = item_bbox[k];
-            if (reach.z > reach.x) {
-                int cmax = min(reach.z - 1, bb.z - 1);
-                acc.y -= backdrop_sum(ln.y, k, bb, cmax);
-                acc.w += backdrop_sum(ln.w, k, bb, cmax);
-            }
+            int cmax = line_info[2 * l + 1];  // the line's last column (from its references)
+            acc.y -= backdrop_sum(ln.y, k, bb, cmax);
+            acc.w += backdrop_sum(ln.w, k, bb, cmax);
         }
         grad_lines[l] = acc;
         return;

@@ -215,7 +215,7 @@ def rect(x0: float, y0: float, x1: float, y1: float) -> np.ndarray:
 
 
 def test_backward_matches_twin_on_integer_rectangles(glr, monkeypatch):
-    """Horizontal edges on pixel boundaries (the usual case in real SVGs) follow the twin."""
+    """Edges on pixel boundaries (the usual case in real SVGs) follow the twin, snap shift included."""
     sc = Scene(48, 48)
     sc.fill(rect(4, 16, 30, 32), [1, 0, 0, 0.7])
     sc.fill(rect(10, 8, 40, 20.5), [0, 1, 0, 0.6], evenodd=True)
@@ -228,6 +228,8 @@ def test_backward_matches_twin_on_integer_rectangles(glr, monkeypatch):
         assert rel_err(sc.to_points(out["grad_lines"], tess), sc.to_points(ref["grad_lines"], tess)) < 1e-3
         assert rel_err(out["grad_color"], ref["grad_color"]) < 1e-3
         assert rel_err(out["grad_width"], ref["grad_width"]) < 1e-3
+        # contract item 12 (snap shift): pixel-aligned edges get one-sided, non-zero gradients
+        assert np.abs(sc.to_points(out["grad_lines"], tess)[:12]).max() > 1e-2
 
 
 def test_fast_and_fallback_reductions_agree(glr, monkeypatch):

@@ -10,6 +10,7 @@ the per-pixel math and the backdrop reduction (docs/architecture.md, "Stage 4: b
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from typing import Any
 
@@ -26,7 +27,7 @@ KIND_STROKE = 2
 # recomputes coverage (slower, no memory). Module level so tests can force either path.
 COV_CACHE_BYTES = 96 << 20
 _EXT_MARKER = "// @float-atomics-extension@"
-_programs: dict[tuple[str, str, int, int, int], Any] = {}
+_programs: dict[tuple[Any, ...], Any] = {}
 _own_pool: gl.BufferPool | None = None
 
 
@@ -38,9 +39,25 @@ def _float_atomic_extension() -> str | None:
     return "GL_NV_shader_atomic_float" if "GL_NV_shader_atomic_float" in ext else "GL_EXT_shader_atomic_float"
 
 
+def snap_shift() -> float | None:
+    """The twin's snap shift (px) for coordinates on multiples of 1/2, or None without one.
+
+    Read from ``svgshade.raster.backward.SHIFT`` so that both backends follow the same contract.
+    """
+    twin = importlib.import_module("svgshade.raster.backward")  # the module, not the function
+    v = getattr(twin, "SHIFT", None)
+    return float(v) if v else None
+
+
+def _snap_defines() -> dict[str, Any]:
+    v = snap_shift()
+    return {} if v is None else {"BW_SNAP": repr(v)}
+
+
 def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached)."""
-    key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache))
+    snap = _snap_defines()
+    key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""))
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
@@ -48,7 +65,7 @@ def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: b
             raise RenderError(f"shader shaders/backward.comp not found in {gl.shader_dir()}")
         lines = path.read_text(encoding="utf-8").split("\n")
         defines: dict[str, Any] = {"PAINTS_BINDING": 5, "HAS_STROKES": int(strokes),
-                                   "HAS_PAINTS": int(paints), "BW_COV_CACHE": int(cov_cache)}
+                                   "HAS_PAINTS": int(paints), "BW_COV_CACHE": int(cov_cache), **snap}
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -236,26 +253,46 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     # coverage cache: a slot per path-tile with references (the others are backdrop only)
     has_refs = np.diff(np.asarray(tile_start_host, np.int64)) > 0
     n_slots = int(has_refs.sum())
-    cache_floats = n_pt + n_slots * 256 * (2 if strokes else 1)
+    # layout: slot table [PT], snap backdrop counts [PT*16], then the cached coverage
+    fix_base, cache_base = n_pt, n_pt * (1 + TILE)
+    cache_floats = cache_base + n_slots * 256 * (2 if strokes else 1)
     cov_cache = cache_floats * 4 <= COV_CACHE_BYTES
-    if cov_cache:
-        slots = np.where(has_refs, np.cumsum(has_refs) - 1, -1).astype(np.int32)
-        cache_buf = pool.get("bw_cov_cache", cache_floats * 4, 14)
-        cache_buf.write(slots.tobytes())
-    else:
-        pool.get("bw_cov_cache", 16, 14)
-    line_item = pool.put("bw_line_item", np.full(n_lines, -1, np.int32), 15)
+    cache_buf = pool.get("bw_cov_cache", (cache_floats if cov_cache else cache_base) * 4, 14)
+    slots = np.where(has_refs, np.cumsum(has_refs) - 1, -1).astype(np.int32)
+    cache_buf.write(slots.tobytes())
+    cache_buf.clear(size=n_pt * TILE * 4, offset=fix_base * 4)
+    # backward_prep.comp: per line its item and last reference column (mode 0), and with the
+    # twin's snap shift the backdrop counts of the moved lines (mode 1)
+    snap = _snap_defines()
+    line_info = pool.put("bw_line_info", np.full(2 * n_lines, -1, np.int32), 8)
+    for b, name in enumerate(("lines", "items", "item_bbox", "item_tile_offset", "tile_items",
+                              "tile_start", "tile_refs")):
+        bufs[name].bind_to_storage_buffer(b)
+    cache_buf.bind_to_storage_buffer(7)
+    prep = gl.program("backward_prep", snap)
+    prep_uni = {"u_path_tiles": n_pt, "u_fix_base": fix_base, "u_tiles_y": tiles_y, "u_mode": 0}
+    gl.dispatch(prep, gl.groups_1d(n_pt, 64), prep_uni)
+    if snap:
+        gl.dispatch(prep, gl.groups_1d(n_pt, 64), {**prep_uni, "u_mode": 1})
+    for b, name in enumerate(("lines", "line_flags", "items", "item_color", "item_width", "paints",
+                              "tile_item_start", "tile_items", "tile_start", "tile_refs",
+                              "tile_backdrop")):
+        bufs[name].bind_to_storage_buffer(b)
+    pool.buffers["bw_grad_image"].bind_to_storage_buffer(11)
+    out_lines.bind_to_storage_buffer(12)
+    out_items.bind_to_storage_buffer(13)
+    cache_buf.bind_to_storage_buffer(14)
 
     prog = _backward_program(ext, strokes, use_paints, cov_cache)
     gl.dispatch(prog, (tiles_x, tiles_y, 1), {
         "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
-        "u_cache_base": n_pt, "u_arg_base": n_pt + n_slots * 256,
+        "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256,
     })
 
     # reduce.comp: backdrop gradients per line, plus the slot sums in the fallback
-    red = gl.program("reduce")
+    red = gl.program("reduce", snap)
     bufs["lines"].bind_to_storage_buffer(0)
-    line_item.bind_to_storage_buffer(1)
+    line_info.bind_to_storage_buffer(1)
     bufs["items"].bind_to_storage_buffer(2)
     bufs["item_bbox"].bind_to_storage_buffer(3)
     bufs["item_tile_offset"].bind_to_storage_buffer(4)
