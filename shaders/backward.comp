@@ -334,14 +334,10 @@ shared vec4 sh_paint[16][16];
     if (a_ >= 1.0 - 1e-6) { ZI[i] = n; LS[i] = 0.0; } else { LS[i] += log(1.0 - a_); } }
 #define ZMIN_PX(i) if (i < nx) zrow = min(zrow, max(ZI[i], 0));
 
-#ifdef BW_EXP_NO_LOG
-#define BW_EXP_LOGT(i) float T_ = LS[i];
-#else
-#define BW_EXP_LOGT(i) if (idx > ZI[i]) LS[i] -= log(1.0 - a_); float T_ = exp(LS[i]);
-#endif
+#define BW_LOGT(i) if (idx > ZI[i]) LS[i] -= log(1.0 - a_); float T_ = exp(LS[i]);
 #define GRAD_PX(i) { float a_ = CA[i] * COV[i]; DA[i] = 0.0; \
     if (idx >= max(ZI[i], 0)) { \
-        BW_EXP_LOGT(i) \
+        BW_LOGT(i) \
         float dA_ = T_ * dot(G[i], vec4(CRGB[i], 1.0) - R[i]); \
         csum += vec4(T_ * a_ * G[i].rgb, dA_ * COV[i]); \
         DA[i] = dA_ * CA[i]; } }
@@ -411,13 +407,6 @@ void main() {
         U16(PASS1_PX)
         ++n;
     }
-#ifdef BW_EXP_PASS1_ONLY
-    float keep_ = 0.0;
-#define KEEP_PX(i) keep_ += LS[i] + float(ZI[i]);
-    U16(KEEP_PX)
-    if (keep_ == 12345.0) out_lines[0] = 0.0;
-    return;
-#endif
     int zrow = 0x7fffffff;
     U16(ZMIN_PX)
     barrier();  // sh_zmin initialised
@@ -461,11 +450,7 @@ void main() {
 #endif
         PAINT_ROW
         U16(PAINT_PX)
-#ifdef BW_EXP_NO_GRAD
-        if (false) {
-#else
         if (idx >= zmin) {  // uniform: some pixel of the tile takes this item's gradient
-#endif
             vec4 csum = vec4(0.0);
             float gsum = 0.0, wsum = 0.0;
             U16(GRAD_PX)
@@ -481,9 +466,6 @@ void main() {
 #endif
             // per reference: the row sum of its partials (one loop, so the fallback's barriers
             // appear once in the code)
-#ifdef BW_EXP_NO_TASKS
-            e = s;
-#endif
             for (int k0 = s; k0 < e; k0 += 16) {
                 int cnt = min(16, e - k0);
                 for (int b = 0; b < cnt; ++b) {
@@ -531,7 +513,7 @@ void main() {
                 bw_flush(k0, cnt, row);
 #endif
             }
-#if defined(BW_FLOAT_ATOMICS) && !defined(BW_EXP_COLOR_SLOTS)
+#ifdef BW_FLOAT_ATOMICS
             uint oc = uint(it) * 4u;
             if (csum.x != 0.0) atomicAdd(out_items[oc], csum.x);
             if (csum.y != 0.0) atomicAdd(out_items[oc + 1u], csum.y);
