@@ -38,7 +38,7 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
     n_items = items.shape[0]
     item_color = np.asarray(item_color, np.float64).reshape(-1, 4)
     binned = shifted_backdrop(binned, lines, items)
-    cv = coverage(binned, lines, line_flags, items, item_width)
+    cv = coverage(binned, lines, line_flags, items, item_width, for_backward=True)
     tm = cv.tm
     bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
     off = np.asarray(binned["item_tile_offset"], np.int64)

@@ -299,8 +299,9 @@ class Coverage:
     tm: TileMap
 
 
-def coverage(binned, lines, line_flags, items, item_width) -> Coverage:
-    """Coverage of every pixel of every path-tile (the part of fine shared with backward)."""
+def coverage(binned, lines, line_flags, items, item_width, for_backward: bool = False) -> Coverage:
+    """Coverage of every pixel of every path-tile (the part of fine shared with backward); the
+    stroke arg-max lines only ``for_backward``."""
     dt = float_dtype(lines)
     lines = np.asarray(lines, dt).reshape(-1, 4)
     items = np.asarray(items, np.int64).reshape(-1, 4)
@@ -326,10 +327,11 @@ def coverage(binned, lines, line_flags, items, item_width) -> Coverage:
         c = _stroke_eval(lines, line_flags, items, item_width, tm.tile_item[sc.tile[sl]], sc.line[sl],
                          sc.px(tm, sl), sc.row[sl])
         np.maximum.at(smax, sc.keys(sl).ravel(), c.ravel())
-        scov.append(c)
+        if for_backward:
+            scov.append(c)
     big = np.iinfo(np.int64).max
-    arg = np.full(npx, big, np.int64)
-    for sl, c in zip(chunks(len(sc.line)), scov, strict=True):
+    arg = np.full(npx if for_backward else 0, big, np.int64)
+    for sl, c in zip(chunks(len(sc.line)) if for_backward else [], scov, strict=True):
         key = sc.keys(sl).ravel()
         c = c.ravel()
         idx = np.nonzero((c == smax[key]) & (c > 0))[0]
