@@ -5,7 +5,8 @@ original file and ``svgshade.render`` renders ``load_svg`` of it, at 128 px on t
 map the same viewBox onto the same pixel viewport: the harness sets the root's width/height to
 the pixel size (adding the viewBox when the file has none) so that resvg's own size rounding does
 not shift the drawing. Premultiplied RGBA is compared; the mean absolute difference must be at
-most 1/255 per file. ``REFUSED`` lists the files svgshade knowingly draws differently and why.
+most 1/255 per file. ``REFUSED`` would list the files svgshade knowingly draws differently and
+why; it is empty now. ``LOOSER`` lists files compared at a looser bound, with the reason.
 
 By default every 10th file of each folder runs (the whole set takes minutes per backend on two
 cores); ``SVGSHADE_CONFORMANCE=all`` runs every file.
@@ -29,22 +30,10 @@ FOLDERS = ["corpus/twemoji", "corpus/openmoji", "corpus/fluent-emoji-flat", "cor
 SIZE = 128
 TOL = 1.0  # mean |diff| in 1/255 units
 
-_CLIP = "clip-path: clipping is not supported; the shapes are drawn unclipped"
 # Knowingly refused: each file uses a feature svgshade does not draw, and drawing it without that
 # feature differs visibly from resvg. (Files that use the feature where it makes no visible
 # difference are not listed: they pass.)
-REFUSED: dict[str, str] = {
-    **{f"corpus/noto/{n}.svg": _CLIP for n in (
-        "crossed-fingers-medium-light-skin-tone", "hand-with-fingers-splayed-light-skin-tone",
-        "hand-with-index-finger-and-thumb-crossed-light-skin-tone",
-        "handshake-medium-light-skin-tone-dark-skin-tone",
-        "handshake-medium-light-skin-tone-medium-dark-skin-tone", "handshake-medium-light-skin-tone",
-        "man-elf-tone2", "middle-finger-medium-light-skin-tone", "oncoming-fist-medium-dark-skin-tone",
-        "open-hands-medium-light-skin-tone", "palms-up-together-light-skin-tone", "raised-back-of-hand",
-        "rightwards-pushing-hand", "sign-of-the-horns", "victory-hand-dark-skin-tone",
-        "vulcan-salute-dark-skin-tone", "woman-climbing-tone3", "writing-hand-light-skin-tone",
-    )},
-}
+REFUSED: dict[str, str] = {}  # empty: since clip-path is drawn by geometry every file is compared
 
 _THIN = ("rasterizer: outline strokes thinner than 1 px at 128 px; the stroke coverage ramp "
          "clamp(w/2 + 0.5 - d) overestimates them (fill-only and 512 px renders pass)")
@@ -123,18 +112,6 @@ def test_render_matches_resvg(shared_data: Path, folder: str, backend: str) -> N
             failures.append(f"{rel}: mean |diff| {d:.3f}/255 (warnings: {scene.warnings})")
     assert checked > 0
     assert not failures, f"{len(failures)} of {checked} files differ from resvg:\n" + "\n".join(failures)
-
-
-def test_refused_files_exist_and_warn(shared_data: Path) -> None:
-    """The refused list stays honest: each file exists and load_svg warns about its reason."""
-    for rel, reason in REFUSED.items():
-        f = shared_data / rel
-        assert f.is_file(), rel
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", SvgUnsupportedWarning)
-            scene = svgshade.load_svg(f)
-        kind = reason.split(":", 1)[0]
-        assert any(w.startswith(kind) for w in scene.warnings), (rel, scene.warnings)
 
 
 def test_harness_viewport_matches_plain_resvg(shared_data: Path) -> None:

@@ -314,7 +314,8 @@ def test_one_warning_per_unsupported_kind() -> None:
             '<pattern id="pt"/></defs>'
             '<rect id="a" width="1" height="1" mask="url(#m)"/>'
             '<rect id="b" width="1" height="1" mask="url(#m)"/>'
-            '<rect id="c1" width="1" height="1" clip-path="url(#c)" filter="url(#f)"/>'
+            '<rect id="c1" width="1" height="1" filter="url(#f)"/><rect id="c2" width="1" height="1" '
+            'filter="url(#f)" clip-path="url(#c)"/>'
             '<text>hi</text><text>again</text><image href="data:image/png;base64,AAAA"/>'
             '<rect id="p" width="1" height="1" fill="url(#pt) green"/><rect id="q" width="1" height="1" '
             'fill="url(#pt)"/></svg>')
@@ -322,11 +323,36 @@ def test_one_warning_per_unsupported_kind() -> None:
         warnings.simplefilter("always")
         s = svgshade.load_svg(text)
     msgs = [str(w.message) for w in rec if issubclass(w.category, SvgUnsupportedWarning)]
-    assert len(msgs) == 6, msgs  # mask, clip-path, filter, text, image, pattern
+    assert len(msgs) == 5, msgs  # mask, filter, text, image, pattern
     assert msgs == s.warnings
-    # never silently dropped: masked/clipped shapes are still drawn, the pattern uses its fallback
+    # never silently dropped: masked/filtered shapes are still drawn, the pattern uses its fallback;
+    # c2 is clipped by an empty clipPath, which (as SVG says) hides it entirely
     assert [p.id for p in s.paths] == ["a", "b", "c1", "p"]
     assert rgba(s.paths[3])[:3] == [0, round(128 / 255, 6), 0]
+
+
+def test_clip_path_by_geometry() -> None:
+    s = load('<defs><circle id="disc" cx="10" cy="10" r="10"/></defs>'
+             '<clipPath id="c" transform="translate(5 0)"><use href="#disc"/></clipPath>'
+             '<g clip-path="url(#c)"><rect id="r" width="40" height="20" fill="red" stroke="blue" '
+             'stroke-width="2"/></g>'
+             '<clipPath id="half"><rect width="50" height="100"/></clipPath>'
+             '<path id="l" d="M0 50H100" stroke="#000" stroke-width="4" stroke-linecap="butt" '
+             'clip-path="url(#half)" transform="translate(0 1)"/>')
+    assert s.warnings == []
+    fill, stroke, line = s.paths
+    assert (fill.id, stroke.id, line.id) == ("r", "r-stroke", "l")
+    # the fill is the disc (centre (15, 10), r 10) cut by the rectangle: x in [5, 25], y in [0, 20]
+    pts = fill.points.numpy()
+    assert pts.min(0) == pytest.approx([5, 0], abs=1e-3) and pts.max(0) == pytest.approx([25, 20], abs=1e-3)
+    assert fill.stroke is None and all(fill.closed)
+    assert np.abs(np.linalg.norm(pts[::3] - [15, 10], axis=1) - 10).max() < 1e-3  # on-curve points
+    # the stroke became a filled outline in the stroke colour, also inside the disc
+    assert stroke.stroke is None and rgba(stroke)[:3] == [0, 0, 1]
+    assert np.linalg.norm(stroke.points.numpy()[::3] - [15, 10], axis=1).max() < 10.01
+    # a clipped stroke of a line: its outline is the 4-wide band, cut at x = 50 (in the clip's space)
+    lp = line.points.numpy()
+    assert lp.min(0) == pytest.approx([0, 49], abs=1e-4) and lp.max(0) == pytest.approx([50, 53], abs=1e-4)
 
 
 def test_clean_file_has_no_warnings() -> None:

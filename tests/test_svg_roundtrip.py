@@ -26,24 +26,12 @@ from PIL import Image  # noqa: E402
 FOLDERS = ["corpus/twemoji", "corpus/openmoji", "corpus/fluent-emoji-flat", "corpus/noto", "openclipart",
            "twemoji", "openmoji", "fluent-emoji-flat", "dicebear", "facesjs"]
 
-_CLIP = "clip-path (clipping is not supported; drawing unclipped differs visibly)"
 # Files whose flattened drawing differs from the original because of a refused feature.
 REFUSED: dict[str, str] = {
-    **{f"corpus/noto/{n}.svg": _CLIP for n in (
-        "crossed-fingers-medium-light-skin-tone", "hand-with-fingers-splayed-light-skin-tone",
-        "hand-with-index-finger-and-thumb-crossed-light-skin-tone",
-        "handshake-medium-light-skin-tone-dark-skin-tone",
-        "handshake-medium-light-skin-tone-medium-dark-skin-tone", "handshake-medium-light-skin-tone",
-        "man-elf-tone2", "middle-finger-medium-light-skin-tone", "oncoming-fist-medium-dark-skin-tone",
-        "open-hands-medium-light-skin-tone", "palms-up-together-light-skin-tone", "raised-back-of-hand",
-        "rightwards-pushing-hand", "sign-of-the-horns", "victory-hand-dark-skin-tone",
-        "vulcan-salute-dark-skin-tone", "woman-climbing-tone3", "writing-hand-light-skin-tone",
-    )},
     "dicebear/bottts_alice_base.svg": "mask (masks are not supported)",
     "dicebear/bottts_alice_top-glowingBulb02.svg": "mask and filter (not supported)",
 }
-_REASON_WARNING = {"clip-path": "clip-path", "mask": "mask",
-                   "filter": "filter"}
+_REASON_WARNING = {"mask": "mask", "filter": "filter"}
 
 
 def _files(root: Path, folder: str) -> list[Path]:

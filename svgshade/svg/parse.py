@@ -28,6 +28,7 @@ import torch
 
 from ..errors import SvgParseError
 from ..scene import Canvas, FillRule, Path, Scene, Stroke
+from . import clip as clipping
 from . import gradient as grad
 from . import transform as tf
 from .color import RGBA, parse_color
@@ -183,6 +184,7 @@ class _Loader:
         self.messages: list[str] = []
         self.paths: list[Path] = []
         self.visits = 0
+        self.clip: Any = None  # current clip region (pathops.Path, root user space) or None
         self.sheet = StyleSheet(self.warn)
         for el in root.iter():
             for kid in el:
@@ -319,13 +321,26 @@ class _Loader:
         comp = self.style(el, path, parent)
         if comp["display"] == "none":
             return
-        for prop in ("clip-path", "mask", "filter"):
+        for prop in ("mask", "filter"):
             if comp[prop].strip() not in ("none", ""):
                 self.warn(prop, f"{prop} is not supported: drawn without it")
         if comp["mix-blend-mode"].strip() not in ("normal", ""):
             self.warn("mix-blend-mode", "mix-blend-mode is not supported: drawn with normal blending")
         op = self._opacity(comp, op)
         ctm = ctm @ tf.parse_transform(el.get("transform"))
+        outer_clip = self.clip
+        if comp["clip-path"].strip() not in ("none", ""):
+            region = self._clip_region(comp["clip-path"].strip(), ctm, vp)
+            if region is not None:
+                self.clip = region if outer_clip is None else clipping.intersect(outer_clip, region)
+        try:
+            self._dispatch(el, tag, comp, ctm, op, path, vp, uses, use_el)
+        finally:
+            self.clip = outer_clip
+
+    def _dispatch(self, el: Element, tag: str, comp: dict[str, str], ctm: np.ndarray, op: float,
+                  path: list[tuple[str, dict[str, str]]], vp: tuple[float, float],
+                  uses: tuple[int, ...], use_el: Element | None) -> None:
         if tag == "use":
             self.use(el, comp, ctm, op, vp, uses)
         elif tag == "svg":
@@ -349,6 +364,59 @@ class _Loader:
             self.children(el, comp, ctm, op, path, vp, uses)
         else:
             self.shape(el, tag, comp, ctm, op, vp, use_el)
+
+    def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0) -> Any:
+        """The clip region of ``clip-path: url(#id)`` in root user space, or None (warned)."""
+        m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)$", ref)
+        target = self.ids.get(m.group(1)) if m else None
+        if target is None or _local(target) != "clipPath":
+            self.warn("clip-path-ref", f"clip-path {ref[:40]!r} does not reference a <clipPath>: ignored")
+            return None
+        if not clipping.available():
+            self.warn("clip-path", "clip-path is not supported without skia-pathops: drawn without it")
+            return None
+        if target.get("clipPathUnits", "userSpaceOnUse").strip() == "objectBoundingBox":
+            self.warn("clip-path-units", "clipPathUnits=objectBoundingBox is not supported: drawn unclipped")
+            return None
+        m2 = ctm @ tf.parse_transform(target.get("transform"))
+        comp = self.style(target, self.css_path(target), None)
+        shapes: list[Any] = []
+        for kid in target:
+            if self._is_svg(kid):
+                self._clip_shape(kid, comp, m2, vp, shapes, ())
+        region = clipping.union(shapes)
+        inner = comp["clip-path"].strip()
+        if inner not in ("none", "") and depth < 8:
+            nested = self._clip_region(inner, ctm, vp, depth + 1)
+            if nested is not None:
+                region = clipping.intersect(region, nested)
+        return region
+
+    def _clip_shape(self, el: Element, parent: dict[str, str], ctm: np.ndarray, vp: tuple[float, float],
+                    out: list[Any], uses: tuple[int, ...]) -> None:
+        tag = _local(el)
+        comp = self.style(el, self.css_path(el), parent)
+        if comp["display"] == "none":
+            return
+        m = ctm @ tf.parse_transform(el.get("transform"))
+        if tag == "use":
+            target = self.ids.get((_href(el) or "").strip()[1:])
+            if target is None or id(target) in uses or len(uses) > 32:
+                return
+            x = parse_length(el.get("x"), vp[0]) or 0.0
+            y = parse_length(el.get("y"), vp[1]) or 0.0
+            self._clip_shape(target, comp, m @ tf.translate(x, y), vp, out, uses + (id(target),))
+        elif tag in SHAPES:
+            if comp["visibility"] in ("hidden", "collapse"):
+                return
+            if comp["clip-path"].strip() not in ("none", ""):
+                self.warn("clip-path-child", "clip-path on a clipPath child is not supported: ignored")
+            subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1])
+            if subs:
+                root = [(tf.apply(m, p), c) for p, c in subs]
+                out.append(clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd"))
+        elif tag in UNSUPPORTED:
+            self.warn(tag, f"<{tag}> is not supported: skipped")
 
     def use(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
             vp: tuple[float, float], uses: tuple[int, ...]) -> None:
@@ -490,6 +558,10 @@ class _Loader:
         rule: FillRule = "evenodd" if comp["fill-rule"].strip() == "evenodd" else "nonzero"
         order = [t for t in comp["paint-order"].split() if t in ("fill", "stroke")]
         stroke_first = bool(order) and order[0] == "stroke"
+        if self.clip is not None:
+            self._emit_clipped(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid,
+                               attrs)
+            return
         if fill is not None and stroke is not None and (dashed is not None or stroke_first):
             # Two paths: the fill with the element's id, and a stroke-only path (dash pieces when
             # dashed) drawn after it, or before it for paint-order="stroke".
@@ -509,6 +581,40 @@ class _Loader:
                 self._emit(dashed, ctm, None, None, rule, stroke, pid, attrs)
             return
         self._emit(subpaths, ctm, fill, fill_paint, rule, stroke, pid, attrs)
+
+    def _emit_clipped(self, subpaths: list[Subpath], dashed: list[Subpath] | None, ctm: np.ndarray,
+                      fill: RGBA | None, fill_paint: Any, rule: FillRule, stroke: Stroke | None,
+                      stroke_first: bool, pid: str | None, attrs: dict[str, str]) -> None:
+        """Emit the visible part of a clipped element: fill ∩ clip and stroke outline ∩ clip."""
+        eye = tf.identity()
+        jobs: list[tuple[str, Any]] = []
+        if fill is not None:
+            region = clipping.to_skia([(tf.apply(ctm, p), c) for p, c in subpaths], rule == "evenodd")
+            jobs.append(("fill", clipping.intersect(region, self.clip)))
+        if stroke is not None:
+            geom = subpaths if dashed is None else dashed
+            if geom:
+                root = [(tf.apply(ctm, p), c) for p, c in geom]
+                outline = clipping.stroke_outline(root, float(stroke.width), stroke.linecap, stroke.linejoin,
+                                                  stroke.miterlimit)
+                jobs.append(("stroke", clipping.intersect(outline, self.clip)))
+        done = [(kind, *clipping.from_skia(region)) for kind, region in jobs]
+        done = [d for d in done if d[1]]
+        has_fill = any(kind == "fill" for kind, _, _ in done)
+        if stroke_first:
+            done.reverse()
+        for kind, subs, evenodd in done:
+            r: FillRule = "evenodd" if evenodd else "nonzero"
+            if kind == "fill":
+                self._emit(subs, eye, fill, fill_paint, r, None, pid, attrs)
+            else:
+                assert stroke is not None
+                sid = f"{pid}-stroke" if has_fill and pid is not None else pid
+                sattrs = dict(attrs)
+                if sid is not None:
+                    sattrs["id"] = sid
+                color = tuple(float(v) for v in stroke.color)
+                self._emit(subs, eye, color, stroke.paint, r, None, sid, sattrs)  # type: ignore[arg-type]
 
     def _emit(self, subpaths: list[Subpath], ctm: np.ndarray, fill: RGBA | None, fill_paint: Any,
               rule: FillRule, stroke: Stroke | None, pid: str | None, attrs: dict[str, str]) -> None:

@@ -1,0 +1,90 @@
+"""``clip-path`` by geometry: the clipped fill (and stroke outline) intersected with the clip region.
+
+The Scene has no clipping, so a clipped element is replaced by its visible part: Skia's path ops
+(the optional ``skia-pathops`` package) intersect the element's fill region with the union of the
+clipPath's shapes; a clipped stroke is first turned into its outline (a filled region) and then
+intersected, so it becomes a filled path with the stroke's colour. The results are cubic outlines
+again (Skia splits the curves at the intersections; it computes in float32). Without
+skia-pathops, clip-path is skipped with a warning as before.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .shapes import Subpath, _Builder
+
+try:  # optional dependency
+    import pathops
+except ImportError:  # pragma: no cover - depends on the environment
+    pathops = None
+
+
+def available() -> bool:
+    return pathops is not None
+
+
+def to_skia(subpaths: list[Subpath], evenodd: bool, close_open: bool = True) -> Any:
+    """A pathops.Path of cubic subpaths (points already in root user space)."""
+    p = pathops.Path()
+    for pts, closed in subpaths:
+        k = pts.shape[0]
+        n = k // 3
+        if n == 0:
+            continue
+        p.moveTo(float(pts[0, 0]), float(pts[0, 1]))
+        for j in range(n):
+            c1, c2, e = pts[3 * j + 1], pts[3 * j + 2], pts[(3 * j + 3) % k]
+            p.cubicTo(float(c1[0]), float(c1[1]), float(c2[0]), float(c2[1]), float(e[0]), float(e[1]))
+        if closed or close_open:
+            p.close()
+    p.fillType = pathops.FillType.EVEN_ODD if evenodd else pathops.FillType.WINDING
+    return p
+
+
+def from_skia(path: Any) -> tuple[list[Subpath], bool]:
+    """Closed cubic subpaths of a pathops.Path, and whether its fill type is even-odd."""
+    path.convertConicsToQuads()
+    b = _Builder()
+    for verb, pts in path.segments:
+        if verb == "moveTo":
+            b.move(pts[0])
+        elif verb == "lineTo":
+            b.line(pts[0])
+        elif verb == "curveTo":
+            b.cubic(pts[0], pts[1], pts[2])
+        elif verb == "qCurveTo":
+            for off, on in pathops.decompose_quadratic_segment(tuple(pts)):
+                b.quad(off, on)
+        elif verb in ("closePath", "endPath"):
+            b.close()
+    b.flush(False)
+    subs = [(p, c) for p, c in b.subpaths if c and p.shape[0] >= 3]
+    evenodd = path.fillType in (pathops.FillType.EVEN_ODD, pathops.FillType.INVERSE_EVEN_ODD)
+    return subs, evenodd
+
+
+def union(paths: list[Any]) -> Any:
+    """The union of clip shapes (each with its own clip-rule)."""
+    if not paths:
+        return pathops.Path()
+    out = paths[0]
+    for p in paths[1:]:
+        out = pathops.op(out, p, pathops.PathOp.UNION)
+    return out
+
+
+def intersect(a: Any, b: Any) -> Any:
+    return pathops.op(a, b, pathops.PathOp.INTERSECTION)
+
+
+def stroke_outline(subpaths: list[Subpath], width: float, cap: str, join: str, miterlimit: float) -> Any:
+    """The filled outline of a stroke, in the same space as ``subpaths``."""
+    p = to_skia(subpaths, False, close_open=False)
+    caps = {"butt": pathops.LineCap.BUTT_CAP, "round": pathops.LineCap.ROUND_CAP,
+            "square": pathops.LineCap.SQUARE_CAP}
+    joins = {"miter": pathops.LineJoin.MITER_JOIN, "round": pathops.LineJoin.ROUND_JOIN,
+             "bevel": pathops.LineJoin.BEVEL_JOIN}
+    p.stroke(float(width), caps[cap], joins[join], float(miterlimit))
+    p.convertConicsToQuads()
+    return p
