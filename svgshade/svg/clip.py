@@ -20,6 +20,12 @@ except ImportError:  # pragma: no cover - depends on the environment
     pathops = None
 
 
+# What a failed path operation raises (caught by the loader, which then draws unclipped with a warning).
+ClipError: tuple[type[BaseException], ...] = (ValueError, OverflowError)
+if pathops is not None:
+    ClipError = (pathops.PathOpsError, pathops.UnsupportedVerbError, ValueError, OverflowError)
+
+
 def available() -> bool:
     return pathops is not None
 

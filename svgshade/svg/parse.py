@@ -559,9 +559,12 @@ class _Loader:
         order = [t for t in comp["paint-order"].split() if t in ("fill", "stroke")]
         stroke_first = bool(order) and order[0] == "stroke"
         if self.clip is not None:
-            self._emit_clipped(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid,
-                               attrs)
-            return
+            try:
+                self._emit_clipped(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid,
+                                   attrs)
+                return
+            except clipping.ClipError:
+                self.warn("clip-path-failed", "a clip-path intersection failed: drawn unclipped")
         if fill is not None and stroke is not None and (dashed is not None or stroke_first):
             # Two paths: the fill with the element's id, and a stroke-only path (dash pieces when
             # dashed) drawn after it, or before it for paint-order="stroke".
