@@ -195,8 +195,11 @@ def render(scene: Scene, width: int, height: int, *, background: ColorLike = Non
         premult = torch.zeros((h, w, 4), dtype=dt, device=dev)
     else:
         st = _static(packed, _np_dtype(backend, dt))
-        premult = _Raster.apply(packed["cubics"], packed["item_color"], packed["item_width"],
-                                backend, st, w, h)
+        # The stages run on the CPU: copy there *before* the Function (differentiably), so that
+        # its backward is a CPU node that autograd runs on the calling thread, the one that owns
+        # the GL context (a CUDA input would put it on autograd's CUDA worker thread).
+        cpu = [packed[k].cpu() for k in ("cubics", "item_color", "item_width")]
+        premult = _Raster.apply(*cpu, backend, st, w, h).to(dev)
     bg = parse_background(background, premult.dtype, premult.device)
     if bg is None:
         return _unpremultiply(premult)
