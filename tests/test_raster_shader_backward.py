@@ -429,3 +429,32 @@ def test_bad_input_raises_render_error(glr):
     del bad["tile_refs"]
     with pytest.raises(RenderError, match="tile_refs"):
         glr.backward(bad, *args[1:], np.zeros((32, 32, 4), np.float32))
+
+
+def test_render_gradients_match_twin_on_real_files(glr, shared_data):
+    """End to end through ``svgshade.render`` (pack → shader forward → backward_frame → control
+    points, fills and stroke widths) against the reference backend, on real clipart."""
+    import torch
+
+    import svgshade
+
+    files = []
+    for sub in ("corpus/noto", "corpus/openmoji", "corpus/fluent-emoji-flat", "openclipart"):
+        files += sorted((shared_data / sub).rglob("*.svg"))[:2]
+    if not files:
+        pytest.skip("no SVG files under the shared data")
+    for f in files:
+        grads = {}
+        for be in ("shader", "reference"):
+            sc = svgshade.load_svg(f)
+            params = [p.points for p in sc.paths] + [p.fill for p in sc.paths if p.fill is not None]
+            params += [p.stroke.width for p in sc.paths if p.stroke is not None]
+            for t in params:
+                t.requires_grad_(True)
+            img = svgshade.render(sc, 96, 96, backend=be)
+            w = torch.rand(img.shape, generator=torch.Generator().manual_seed(0))
+            (img * w).sum().backward()
+            grads[be] = torch.cat([t.grad.reshape(-1) if t.grad is not None else torch.zeros(t.numel())
+                                   for t in params]).double().numpy()
+        assert np.linalg.norm(grads["reference"]) > 0, f.name
+        assert rel_err(grads["shader"], grads["reference"]) < 1e-3, f.name
