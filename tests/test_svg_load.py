@@ -382,3 +382,13 @@ def test_paint_order_stroke_first() -> None:
     assert s.paths[0].fill is None and s.paths[0].stroke is not None and s.paths[1].stroke is None
     assert s.paths[2].fill is not None and s.paths[2].stroke is not None
     assert s.warnings == []
+
+
+def test_clip_path_without_skia_pathops_warns(monkeypatch: pytest.MonkeyPatch) -> None:
+    import svgshade.svg.clip as clip_mod
+
+    monkeypatch.setattr(clip_mod, "pathops", None)
+    s = load('<clipPath id="c"><rect width="1" height="1"/></clipPath>'
+             '<rect id="r" width="10" height="10" clip-path="url(#c)"/>')
+    assert [p.id for p in s.paths] == ["r"] and s.paths[0].points.numpy().max() == 10
+    assert len(s.warnings) == 1 and s.warnings[0].startswith("clip-path")
