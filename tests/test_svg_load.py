@@ -157,9 +157,16 @@ def test_transforms_baked_into_points() -> None:
 
 
 def test_nested_svg_viewport() -> None:
-    s = load('<svg x="10" y="10" width="20" height="20" viewBox="0 0 2 2"><rect width="1" height="1"/></svg>')
+    s = load('<svg x="10" y="10" width="20" height="20" viewBox="0 0 2 2"><rect width="1" height="1"/>'
+             '<circle cx="2" cy="2" r="1"/></svg>'
+             '<svg x="10" y="10" width="20" height="20" viewBox="0 0 2 2" overflow="visible">'
+             '<circle id="free" cx="2" cy="2" r="1"/></svg>')
     pts = s.paths[0].points.numpy()
     assert pts.min(0).tolist() == pytest.approx([10, 10]) and pts.max(0).tolist() == pytest.approx([20, 20])
+    # the circle at the viewport's corner is clipped to its quarter inside the viewport
+    q = s.paths[1].points.numpy()
+    assert q.min(0) == pytest.approx([20, 20], abs=1e-3) and q.max(0) == pytest.approx([30, 30], abs=1e-3)
+    assert s.paths[2].points.numpy().max(0) == pytest.approx([40, 40], abs=1e-3)
 
 
 # -- use / symbol / switch -----------------------------------------------------------------------

@@ -32,8 +32,8 @@ from . import clip as clipping
 from . import gradient as grad
 from . import transform as tf
 from .color import RGBA, parse_color
-from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths
-from .style import StyleSheet, compute, parse_length, parse_number, specified
+from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths, rect_subpath
+from .style import StyleSheet, compute, parse_declarations, parse_length, parse_number, specified
 
 SVG_NS = "http://www.w3.org/2000/svg"
 XLINK_NS = "http://www.w3.org/1999/xlink"
@@ -351,14 +351,25 @@ class _Loader:
             if w is None or h is None or w <= 0 or h <= 0:
                 return
             vb = _parse_viewbox(el.get("viewBox"))
+            # Nested viewports clip to their rectangle unless overflow says otherwise (the UA sheet
+            # has overflow: hidden for them).
+            overflow = el.get("overflow") or ""
+            for name, value, _imp in parse_declarations(el.get("style", "")):
+                if name == "overflow":
+                    overflow = value
+            if overflow.strip() not in ("visible", "auto"):
+                if clipping.available():
+                    rect = [(tf.apply(ctm, rect_subpath(x, y, w, h, 0.0, 0.0)[0]), True)]
+                    region = clipping.to_skia(rect, False)
+                    self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
+                else:
+                    self.warn("nested-svg-clip", "clipping of nested <svg> viewports needs skia-pathops")
             ctm = ctm @ tf.translate(x, y)
             if vb is not None:
                 ctm = ctm @ _viewport_transform(vb, w, h, el.get("preserveAspectRatio"))
                 vp = (vb[2], vb[3])
             else:
                 vp = (w, h)
-            if comp["overflow"] not in ("visible", "auto"):
-                self.warn("nested-svg-clip", "clipping of nested <svg> viewports is not supported")
             self.children(el, comp, ctm, op, path, vp, uses)
         elif tag in CONTAINERS:
             self.children(el, comp, ctm, op, path, vp, uses)
