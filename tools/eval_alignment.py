@@ -110,7 +110,7 @@ def scene_image(scene: svgshade.Scene, w: int, h: int, backend: str) -> np.ndarr
 
 def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], variants: list[str],
                   seed: int, size: int, backend: str, temperature: float | None,
-                  threshold: float | None = None) -> list[dict]:
+                  threshold: float | None = None, extra: dict | None = None) -> list[dict]:
     ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -142,6 +142,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 kw = {} if temperature is None else {"temperature": temperature}
                 if threshold is not None:
                     kw["threshold"] = threshold
+                kw.update(extra or {})
                 scene, rep = align(exemplar, img, features=feat, size=size, backend=backend, **kw)
                 w, h = rep.size
                 reused = {}
@@ -246,6 +247,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="auto")
     ap.add_argument("--temperature", type=float, default=None)
     ap.add_argument("--threshold", type=float, default=None)
+    ap.add_argument("--option", action="append", default=[],
+                    help="an AlignOptions field as key=value (float), repeatable")
     ap.add_argument("--json", default=None, help="write per-pair results here")
     ap.add_argument("--by", default="category", help="group rows by this field (category or pair)")
     ap.add_argument("--bench", action="store_true",
@@ -270,6 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]
+    extra = {k: float(v) for k, v in (o.split("=", 1) for o in args.option)}
     feats = args.features.split(",")
     variants = args.variants.split(",")
     results = []
@@ -278,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     for i, row in enumerate(tqdm(rows, desc="pairs", file=sys.stderr)):
         try:
             results += evaluate_pair(row, data, mp, gt, feats, variants, i, args.size, args.backend,
-                                     args.temperature, args.threshold)
+                                     args.temperature, args.threshold, extra)
         except svgshade.SvgshadeError as exc:
             print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
     for variant in variants:

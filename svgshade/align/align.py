@@ -42,9 +42,9 @@ class AlignOptions:
     min_visible: int = 4  # exemplar paths with fewer visible pixels cannot be matched
     share_components: bool = True  # a path may take its best component even if another path won it
     in_place: bool = True  # first reuse paths whose visible segment is still there in its colour
-    min_fit: float = 0.3  # a descriptor match whose moved segment fits its region worse is dropped
+    min_fit: float = 0.4  # a descriptor match whose moved segment fits its region worse is dropped
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
-    in_place_cover: float = 0.6  # a path is in place if one component covers this share of it
+    in_place_cover: float = 0.5  # a path is in place if one component covers this share of it
     in_place_delta_e: float = 25.0  # ... and has its colour within this Delta E (jitter-tolerant)
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
