@@ -768,20 +768,6 @@ class GLRasterizer:
         self._put_items(fr, items, item_color, item_width, paints)
         return gl_backward.backward_frame(self, fr, grad_image)
 
-    def upload_frame(self, binned: Mapping[str, np.ndarray], lines: np.ndarray,
-                     line_flags: np.ndarray, items: np.ndarray, item_color: np.ndarray,
-                     item_width: np.ndarray, paints: np.ndarray, width: int, height: int) -> GLFrame:
-        """A frame built from stage outputs (numpy), as the backward stage method needs it."""
-        W, H = _check_size(width, height)
-        fr = self.new_frame(W, H)
-        lines = _f32(lines).reshape(-1, 4)
-        fr.n_lines = lines.shape[0]
-        fr.pool.put("lines", lines)
-        fr.pool.put("line_flags", _i32(line_flags).reshape(-1))
-        self._put_items(fr, items, item_color, item_width, paints)
-        self._put_binned(fr, binned)
-        return fr
-
     # ------------------------------------------------------------------ fused path
     def backward_frame(self, frame: GLFrame, grad_image: np.ndarray) -> dict[str, np.ndarray]:
         """The backward stage on a fused forward's frame (``gl_backward.backward_frame``)."""
