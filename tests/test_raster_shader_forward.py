@@ -467,6 +467,17 @@ def test_empty_scene(glr):
     img, frame = glr.forward(d["cubics"], d["seg_flags"], d["seg_item"], d["items"], d["item_color"],
                              d["item_width"], None, 17, 9)
     assert img.shape == (9, 17, 4) and not img.any() and frame.n_path_tiles == 0
+    # The numpy twin agrees on the same degenerate buffers.
+    from svgshade.raster import binning as twin_binning
+    from svgshade.raster import fine as twin_fine
+    from svgshade.raster import tessellate as twin_tessellate
+
+    t = twin_tessellate(d["cubics"], d["seg_flags"], 17, 9)
+    b = twin_binning(t["lines"], t["line_seg"], t["line_flags"], d["seg_item"], d["items"],
+                     d["item_width"], 17, 9)
+    twin = twin_fine(b, t["lines"], t["line_flags"], d["items"], d["item_color"], d["item_width"],
+                     None, 17, 9)
+    np.testing.assert_array_equal(img, twin)
 
 
 def test_ten_thousand_paths(glr):

@@ -142,6 +142,8 @@ def fill_cov_from_acc(acc: np.ndarray, evenodd: np.ndarray) -> np.ndarray:
     ``evenodd`` broadcasts against ``acc`` (per row of path-tiles, or a scalar)."""
     a = np.abs(acc)
     out = np.minimum(a, 1)
+    if a.size == 0:
+        return out
     eo = np.broadcast_to(evenodd, acc.shape) if np.ndim(evenodd) else np.full(acc.shape, bool(evenodd))
     rows = np.nonzero(eo.reshape(acc.shape[0], -1).any(axis=1))[0] if acc.ndim else []
     if len(rows):
