@@ -75,7 +75,7 @@ class Path:
     def __post_init__(self) -> None:
         if len(self.segments) != len(self.closed):
             raise ValueError("segments and closed must have one entry per subpath")
-        expected = sum(3 * n + (0 if c else 1) for n, c in zip(self.segments, self.closed))
+        expected = sum(3 * n + (0 if c else 1) for n, c in zip(self.segments, self.closed, strict=True))
         if self.points.ndim != 2 or self.points.shape[1] != 2 or self.points.shape[0] != expected:
             raise ValueError(
                 f"points must have shape [{expected}, 2] for segments {self.segments}, "
@@ -85,7 +85,7 @@ class Path:
     def subpath_offsets(self) -> list[int]:
         """Index of each subpath's first point in ``points``."""
         offsets, at = [], 0
-        for n, c in zip(self.segments, self.closed):
+        for n, c in zip(self.segments, self.closed, strict=True):
             offsets.append(at)
             at += 3 * n + (0 if c else 1)
         return offsets
@@ -99,7 +99,7 @@ class Path:
         """
         rows: list[list[int]] = []
         spans: list[tuple[int, int, bool]] = []
-        for off, n, c in zip(self.subpath_offsets(), self.segments, self.closed):
+        for off, n, c in zip(self.subpath_offsets(), self.segments, self.closed, strict=True):
             count = 3 * n + (0 if c else 1)
             first = len(rows)
             for j in range(n):

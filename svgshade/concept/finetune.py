@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -21,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from ..errors import InputError, ModelNotFoundError
+from ..fileio import atomic_write
+from ..fileio import atomic_write_json as _atomic_write_json
 
 ATTN_WEIGHTS = "pytorch_custom_diffusion_weights.bin"
 EMBED_WEIGHTS = "learned_embeds.safetensors"
@@ -221,26 +222,9 @@ def augment(rgb: np.ndarray, rng: np.random.Generator, flip_p: float,
     return np.ascontiguousarray(scaled[y:y + h, x:x + w])
 
 
-def _atomic_write_bytes(path: Path, writer: Any) -> None:
-    """Write through a temp file in the same folder, then os.replace it into place."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        writer(tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def atomic_write_json(path: Path, data: Any) -> None:
-    def w(tmp: str) -> None:
-        with open(tmp, "w", encoding="utf-8") as f:
-            json.dump(data, f, indent=2, sort_keys=True)
-
-    _atomic_write_bytes(Path(path), w)
+    """Sorted keys: the manifest compares these files by content."""
+    _atomic_write_json(path, data, sort_keys=True)
 
 
 def save_concept(concept_dir: str | Path, unet: Any, text_encoder: Any, token: str, token_id: int,
@@ -258,9 +242,9 @@ def save_concept(concept_dir: str | Path, unet: Any, text_encoder: Any, token: s
     state = unet._get_custom_diffusion_state_dict()
     state = {k: (v.detach().to("cpu", torch.float32).clone() if isinstance(v, torch.Tensor) else v)
              for k, v in state.items()}
-    _atomic_write_bytes(concept_dir / ATTN_WEIGHTS, lambda tmp: torch.save(state, tmp))
+    atomic_write(concept_dir / ATTN_WEIGHTS, lambda tmp: torch.save(state, tmp))
     vec = text_encoder.get_input_embeddings().weight[token_id].detach().to("cpu", torch.float32).clone()
-    _atomic_write_bytes(concept_dir / EMBED_WEIGHTS, lambda tmp: save_file({token: vec}, tmp))
+    atomic_write(concept_dir / EMBED_WEIGHTS, lambda tmp: save_file({token: vec}, tmp))
     atomic_write_json(concept_dir / CONCEPT_JSON, {**meta, "token": token})
     return concept_dir
 

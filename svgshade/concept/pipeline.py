@@ -111,9 +111,9 @@ class _Manifest:
 def _save_png(path: Path, img: np.ndarray) -> None:
     from PIL import Image
 
-    from .finetune import _atomic_write_bytes
+    from ..fileio import atomic_write
 
-    _atomic_write_bytes(path, lambda tmp: Image.fromarray(img).save(tmp, format="PNG"))
+    atomic_write(path, lambda tmp: Image.fromarray(img).save(tmp, format="PNG"))
 
 
 def _load_png(path: Path) -> np.ndarray:

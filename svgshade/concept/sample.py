@@ -116,12 +116,12 @@ def save_samples(images: list[np.ndarray], folder: str | Path) -> list[Path]:
     """Write sample_XX.png atomically; return the paths."""
     from PIL import Image
 
-    from .finetune import _atomic_write_bytes
+    from ..fileio import atomic_write
 
     folder = Path(folder)
     paths = []
     for i, img in enumerate(images):
         p = folder / f"sample_{i:02d}.png"
-        _atomic_write_bytes(p, lambda tmp, img=img: Image.fromarray(img).save(tmp, format="PNG"))
+        atomic_write(p, lambda tmp, img=img: Image.fromarray(img).save(tmp, format="PNG"))
         paths.append(p)
     return paths

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import argparse
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
+from ..fileio import atomic_write_png
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -34,24 +33,6 @@ def default_height(canvas_w: float, canvas_h: float, width: int) -> int:
     return max(1, int(round(width * canvas_h / canvas_w)))
 
 
-def write_png_atomic(image: np.ndarray, path: Path) -> None:
-    """Write uint8 [H, W, C] to ``path`` through a temp file in the same folder + os.replace."""
-    from PIL import Image
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=str(path.parent))
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            Image.fromarray(image).save(fh, format="PNG")
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
 def run(args: argparse.Namespace) -> int:
     from ..svg import load_svg
     from .render import parse_background, render
@@ -71,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
     arr = np.clip(img.detach().cpu().numpy() * 255 + 0.5, 0, 255).astype(np.uint8)
     if bg_check is not None and float(bg_check[3]) >= 1.0:
         arr = np.ascontiguousarray(arr[..., :3])
-    write_png_atomic(arr, out)
+    atomic_write_png(out, arr)
     print(f"wrote {out} ({args.width}x{height}, {len(scene.paths)} paths)")
     return 0
 

@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import math
 import os
-import tempfile
 from xml.sax.saxutils import quoteattr
 
 import torch
 
 from ..errors import InputError
+from ..fileio import atomic_write_text
 from ..scene import Gradient, Path, Scene
 
 _KEEP_PREFIXES = ("data-", "aria-")
@@ -172,15 +172,5 @@ def save_svg(scene: Scene, path: str | os.PathLike[str]) -> str:
     folder = os.path.dirname(os.path.abspath(dest))
     if not os.path.isdir(folder):
         raise InputError(f"output folder {folder!r} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".svgshade-", suffix=".svg.tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, dest)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    atomic_write_text(dest, text)
     return dest
