@@ -122,6 +122,8 @@ def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
         opt.update(lambda_start=a, lambda_end=b)
     if args.lr_points is not None:
         opt["lr_points"] = args.lr_points
+    if args.lr_final is not None:
+        opt["lr_final"] = args.lr_final
     return opt
 
 
@@ -250,6 +252,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lambda", dest="lam", default=None, metavar="START,END",
                     help="Procrustes weight ramp (default: the optimizer's)")
     ap.add_argument("--lr-points", type=float, default=None, help="points lr in px at 224² (default 1)")
+    ap.add_argument("--lr-final", type=float, default=None, help="lr factor at the last iteration (0.4)")
     args = ap.parse_args(argv)
     if not (args.data / "pairs.tsv").is_file():
         print(f"eval: no pairs.tsv in {args.data}", file=sys.stderr)
