@@ -82,8 +82,8 @@ uniform int u_fix_base;  // BW_SNAP: backdrop change of the moved lines, in BW_S
 #define BW_COV_CACHE 1
 #endif
 
-shared int sh_zmin;
 #ifndef BW_FLOAT_ATOMICS
+shared int sh_zmin;
 shared vec4 sh_red[16][16];  // [reference in batch][row]
 #endif
 
@@ -262,14 +262,19 @@ void bw_flush(int k0, int cnt, int row) {
             if (fill_piece(ln, py, ya, yb, xa, xb)) { \
                 float D = yb - ya; \
                 float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0); \
-                U16(FILL_PX) \
+                int i0_ = int(clamp(ilo, 0.0, 16.0)), i1_ = int(clamp(ifull, 0.0, 16.0)); \
+                for (int q_ = i0_; q_ < i1_; ++q_) { \
+                    float v_ = D * mean_f(xa - X0 - float(q_), xb - X0 - float(q_)); \
+                    U16(FILL_PX) \
+                } \
+                U16(FILL_FULL) \
             } \
         } \
         U16(RULE_PX) \
     }
 #define INIT_ACC(i) ACC[i] = bd;
-#define FILL_PX(i) { float fi = float(i); if (fi >= ilo) { \
-        ACC[i] += fi >= ifull ? D : D * mean_f(xa - X0 - fi, xb - X0 - fi); } }
+#define FILL_PX(i) ACC[i] += (i == q_) ? v_ : 0.0;
+#define FILL_FULL(i) ACC[i] += (float(i) >= ifull) ? D : 0.0;
 #define RULE_PX(i) COV[i] = fill_rule_cov(ACC[i], evenodd);
 
 #define STROKE_COV_ROW \
@@ -329,6 +334,8 @@ shared vec4 sh_paint[16][16];
 #define LOAD_FC(i) ACC[i] = cov_cache[oc + i]; COV[i] = fill_rule_cov(ACC[i], evenodd);
 #define LOAD_SC(i) COV[i] = cov_cache[oc + i]; ARG[i] = floatBitsToInt(cov_cache[u_arg_base + oc + i]);
 #define EMPTY_SC(i) COV[i] = 0.0; ARG[i] = -1;
+#define LIVE_FC(i) live = live || ACC[i] != 0.0;
+#define LIVE_SC(i) live = live || COV[i] != 0.0;
 
 #define PASS1_PX(i) { float a_ = CA[i] * COV[i]; \
     if (a_ >= 1.0 - 1e-6) { ZI[i] = n; LS[i] = 0.0; } else { LS[i] += log(1.0 - a_); } }
@@ -346,10 +353,8 @@ shared vec4 sh_paint[16][16];
 
 // Fill partials of one reference on this row, weighted by dL/dacc: pixels left of the line get
 // nothing, pixels wholly right of it only the dy terms (A = 1, A' = 0).
-#define FPART_PX(i) { float fi = float(i); if (fi >= ilo && DA[i] != 0.0) { \
-        if (fi >= ifull) { sA += DA[i]; } else { \
-            float A_, Aa_, Ab_; bw_mean_partials(xa - X0 - fi, w, iw, small, A_, Aa_, Ab_); \
-            sA += DA[i] * A_; sAa += DA[i] * Aa_; sAb += DA[i] * Ab_; } } }
+#define FPICK_PX(i) d_ = (i == q_) ? DA[i] : d_;
+#define FFULL_PX(i) sA += (float(i) >= ifull) ? DA[i] : 0.0;
 #define SPART_PX(i) if (ARG[i] >= 0 && DA[i] != 0.0) { \
         int l_ = tile_refs[s + ARG[i]]; vec4 gp_; float gh_; \
         bw_stroke(bw_snap(lines[l_]), line_flags[l_], cap, h, vec2(X0 + float(i) + 0.5, pyc), true, gp_, gh_); \
@@ -374,7 +379,9 @@ void main() {
     int ZI[TILE], ARG[TILE], BL[TILE];
 #define INIT_P1(i) LS[i] = 0.0; ZI[i] = -1; ARG[i] = -1;
     U16(INIT_P1)
+#ifndef BW_FLOAT_ATOMICS
     if (row == 0) sh_zmin = 0x7fffffff;
+#endif
 
     int tile = ty * TX + tx;
     int j0 = tile_item_start[tile], j1 = tile_item_start[tile + 1];
@@ -402,17 +409,34 @@ void main() {
             }
         }
 #endif
-        PAINT_ROW
-        U16(PAINT_PX)
-        U16(PASS1_PX)
+        // A row the item does not touch (acc, or a stroke's coverage, 0 at every pixel) changes
+        // nothing: alpha 0 leaves z and the log-sum as they are (log(1) = 0).
+        bool live = false;
+        if (stroke) {
+            U16(LIVE_SC)
+        } else {
+            U16(LIVE_FC)
+        }
+        if (live) {
+            PAINT_ROW
+            U16(PAINT_PX)
+            U16(PASS1_PX)
+        }
         ++n;
     }
     int zrow = 0x7fffffff;
     U16(ZMIN_PX)
-    barrier();  // sh_zmin initialised
+#ifdef BW_FLOAT_ATOMICS
+    // No barrier on the fast path: llvmpipe skips a branch only when all 8 lanes of a SIMD group
+    // skip it, so a per-row bound skips the same work as the tile's, and a shader without
+    // barriers runs without llvmpipe's coroutines (measured 8 % faster).
+    int zmin = zrow;
+#else
+    barrier();  // sh_zmin initialised (the fallback's barriers need a tile-uniform bound)
     atomicMin(sh_zmin, zrow);
     barrier();
     int zmin = sh_zmin;
+#endif
 
     // ---- pass 2: composite and gradients
     vec4 R[TILE];
@@ -448,6 +472,19 @@ void main() {
 #else
         ITEM_COV
 #endif
+#ifdef BW_FLOAT_ATOMICS
+        // As in pass 1: a row with zero coverage has zero gradients (dL/dacc is multiplied by
+        // the rule's slope, 0 at acc = 0; the stroke has no arg-max line) and leaves R as it is.
+        bool live = false;
+        if (stroke) {
+            U16(LIVE_SC)
+        } else {
+            U16(LIVE_FC)
+        }
+#else
+        bool live = true;  // the fallback's barriers need tile-uniform control flow
+#endif
+        if (live) {
         PAINT_ROW
         U16(PAINT_PX)
         if (idx >= zmin) {  // uniform: some pixel of the tile takes this item's gradient
@@ -501,7 +538,19 @@ void main() {
                             float iw = small ? 0.0 : 1.0 / w;
                             float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0);
                             float sA = 0.0, sAa = 0.0, sAb = 0.0;
-                            U16(FPART_PX)
+                            // the pixels the line crosses (a short loop, usually 1-3), then
+                            // the ones right of it (A = 1), in pixel order as one sum
+                            int i0_ = int(clamp(ilo, 0.0, 16.0)), i1_ = int(clamp(ifull, 0.0, 16.0));
+                            for (int q_ = i0_; q_ < i1_; ++q_) {
+                                float d_ = 0.0;
+                                U16(FPICK_PX)
+                                if (d_ != 0.0) {
+                                    float A_, Aa_, Ab_;
+                                    bw_mean_partials(xa - X0 - float(q_), w, iw, small, A_, Aa_, Ab_);
+                                    sA += d_ * A_; sAa += d_ * Aa_; sAb += d_ * Ab_;
+                                }
+                            }
+                            U16(FFULL_PX)
                             vec4 VA = vec4(D * (1.0 - la), Ds * (ia - 1.0 + la), D * la, -Ds * la);
                             vec4 VB = vec4(D * (1.0 - lb), Ds * (lb - 1.0), D * lb, Ds * (ib - lb));
                             sum = sAa * VA + sAb * VB + sA * vec4(0.0, -ia, 0.0, ib);
@@ -530,6 +579,7 @@ void main() {
 #endif
         }
         U16(COMP_PX)
+        }
         ++idx;
     }
 }

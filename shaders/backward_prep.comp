@@ -6,6 +6,7 @@
 // +BW_SNAP changes dy(l, row) by +-BW_SNAP in the one row that holds the moved endpoint (and the
 // tile structure, c_max included, stays the forward's), so each path-tile row right of the line's
 // c_max gets a count of +-1 per moved endpoint; backward.comp adds BW_SNAP * count to the backdrop.
+// Mode 0 also flags (line_info[u_flag_index]) whether any referenced line moves at all.
 // One invocation per (item, path-tile) of tile_items; integer atomics only (core GLSL).
 
 layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
@@ -21,6 +22,7 @@ layout(std430, binding = 7) buffer FixBuf { int fix[]; };  // counts from u_fix_
 layout(std430, binding = 8) buffer LineInfoBuf { int line_info[]; };  // [L, 2] item, c_max; -1
 
 uniform int u_path_tiles;
+uniform int u_flag_index;  // line_info[u_flag_index]: set to 1 (mode 0) when some line moves
 uniform int u_mode;
 uniform int u_fix_base;
 uniform int u_tiles_y;
@@ -43,11 +45,19 @@ void main() {
     int local = pt - item_tile_offset[it];
     int tx = bb.x + local % w, ty = bb.y + local / w;
     if (u_mode == 0) {
+        bool moved = false;
         for (int p = tile_start[pt]; p < tile_start[pt + 1]; ++p) {
             int l = tile_refs[p];
             line_info[2 * l] = it;
             atomicMax(line_info[2 * l + 1], tx);
+#ifdef BW_SNAP
+            vec4 ln = lines[l];
+            moved = moved || any(notEqual(bw_snap(ln), ln));
+#endif
         }
+        // Whether any referenced line moves: without one, gl_backward skips mode 1 and runs the
+        // backward without BW_SNAP (the snap is then the identity, so the results are the same).
+        if (moved) atomicOr(line_info[u_flag_index], 1);
         return;
     }
 #ifdef BW_SNAP

@@ -24,8 +24,10 @@ __all__ = ["backward", "backward_frame", "tile_item_lists"]
 TILE = 16
 KIND_STROKE = 2
 # Largest per-pixel coverage cache (bytes) kept between the two passes; above it, pass 2
-# recomputes coverage (slower, no memory). Module level so tests can force either path.
-COV_CACHE_BYTES = 96 << 20
+# recomputes coverage. Off by default: on llvmpipe recomputing is faster than the cache's
+# per-lane stores and loads (random 64 paths at 256²: backward.comp 54 ms CPU recomputing,
+# 57 ms cached; with strokes 158 vs 170). Module level so tests can force either path.
+COV_CACHE_BYTES = 0
 _EXT_MARKER = "// @float-atomics-extension@"
 _programs: dict[tuple[Any, ...], Any] = {}
 _own_pool: gl.BufferPool | None = None
@@ -54,9 +56,11 @@ def _snap_defines() -> dict[str, Any]:
     return {} if v is None else {"BW_SNAP": repr(v)}
 
 
-def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool) -> Any:
-    """backward.comp compiled with or without the float-atomics extension (cached)."""
-    snap = _snap_defines()
+def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool,
+                      use_snap: bool = True) -> Any:
+    """backward.comp compiled with or without the float-atomics extension (cached); without
+    the snap shift when ``use_snap`` is false (no line moves)."""
+    snap = _snap_defines() if use_snap else {}
     key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""))
     prog = _programs.get(key)
     if prog is None:
@@ -264,14 +268,21 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     # backward_prep.comp: per line its item and last reference column (mode 0), and with the
     # twin's snap shift the backdrop counts of the moved lines (mode 1)
     snap = _snap_defines()
-    line_info = pool.put("bw_line_info", np.full(2 * n_lines, -1, np.int32), 8)
+    info = np.full(2 * n_lines + 1, -1, np.int32)
+    info[-1] = 0  # the "some line moves" flag of mode 0
+    line_info = pool.put("bw_line_info", info, 8)
     for b, name in enumerate(("lines", "items", "item_bbox", "item_tile_offset", "tile_items",
                               "tile_start", "tile_refs")):
         bufs[name].bind_to_storage_buffer(b)
     cache_buf.bind_to_storage_buffer(7)
     prep = gl.program("backward_prep", snap)
-    prep_uni = {"u_path_tiles": n_pt, "u_fix_base": fix_base, "u_tiles_y": tiles_y, "u_mode": 0}
+    prep_uni = {"u_path_tiles": n_pt, "u_fix_base": fix_base, "u_tiles_y": tiles_y, "u_mode": 0,
+                "u_flag_index": 2 * n_lines}
     gl.dispatch(prep, gl.groups_1d(n_pt, 64), prep_uni)
+    if snap and not int(gl.read(line_info, np.int32, 1, offset=8 * n_lines)[0]):
+        # No referenced line sits on a multiple of 1/2 px: the snap is the identity, so the
+        # backward runs without it (same results; saves mode 1 and the per-line snap tests).
+        snap = {}
     if snap:
         gl.dispatch(prep, gl.groups_1d(n_pt, 64), {**prep_uni, "u_mode": 1})
     for b, name in enumerate(("lines", "line_flags", "items", "item_color", "item_width", "paints",
@@ -283,7 +294,7 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     out_items.bind_to_storage_buffer(13)
     cache_buf.bind_to_storage_buffer(14)
 
-    prog = _backward_program(ext, strokes, use_paints, cov_cache)
+    prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap))
     gl.dispatch(prog, (tiles_x, tiles_y, 1), {
         "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
         "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256,
