@@ -137,6 +137,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 scene = exemplar
                 w, h = size, size
                 reused = {i: i for i, p in enumerate(exemplar.paths)}
+                methods = {i: "as-is|a=1|s=0" for i in reused}
+                agree = []
                 n_out = len(exemplar.paths)
             else:
                 kw = {} if temperature is None else {"temperature": temperature}
@@ -145,35 +147,43 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 kw.update(extra or {})
                 scene, rep = align(exemplar, img, features=feat, size=size, backend=backend, **kw)
                 w, h = rep.size
-                reused = {}
+                reused, methods = {}, {}
                 for k, p in enumerate(scene.paths):
                     src = p.attrs.get("data-source", "")
                     if src.startswith("exemplar:"):
                         m = next(m for m in rep.matches if m.path_id == src[len("exemplar:"):])
                         reused[m.path_index] = k
+                        methods[m.path_index] = f"{m.method}|a={m.agree:.2f}|s={m.spill:.2f}"
                 n_out = len(scene.paths)
+                agree = rep.agree_in_place
             dt = time.perf_counter() - t0
             a_out = pixel_affine(scene, w, h)
             a_tg = pixel_affine(target, w, h)
             tp, tp_any, ious = 0, 0, []
             tmasks = None
+            detail = []  # per reused path: exemplar index, method, IoU with its counterpart or None
             for e, k in reused.items():
                 mine = path_mask(scene.paths[k], w, h, a_out)
                 if e not in counterpart:  # lenient: does it stand for any target shape at all?
                     if tmasks is None:
                         tmasks = [path_mask(p, w, h, a_tg) for p in target.paths]
                     tp_any += any(iou(mine, t) >= 0.5 for t in tmasks)
+                    detail.append((e, methods[e], None))
                     continue
                 v = iou(mine, path_mask(target.paths[counterpart[e]], w, h, a_tg))
                 ious.append(v)
+                detail.append((e, methods[e], round(v, 3)))
                 tp += v >= 0.5
                 tp_any += v >= 0.5
+            missed = sorted(set(counterpart) - {e for e, _, v in detail if v is not None and v >= 0.5})
             ref, _ = prepare_image(clean, w, h)
             mse = float(((scene_image(scene, w, h, "polygon") - ref) ** 2).mean())
             out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
                             variant=variant, features=feat, n_gt=n_gt, n_reused=len(reused), tp=int(tp),
                             tp_any=int(tp_any),
-                            ious=ious, n_out=n_out, n_target=len(target.paths), mse=mse, time=dt))
+                            ious=ious, detail=detail, missed=missed,
+                            missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)], n_out=n_out,
+                            n_target=len(target.paths), mse=mse, time=dt))
     return out
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 import copy
 import time
 from dataclasses import dataclass, field
+from functools import partial
 
 import cv2
 import numpy as np
@@ -46,6 +47,11 @@ class AlignOptions:
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
     in_place_cover: float = 0.5  # a path is in place if one component covers this share of it
     in_place_delta_e: float = 25.0  # ... and has its colour within this Delta E (jitter-tolerant)
+    keep_agree: float = 0.6  # a path whose visible pixels agree this much in place stays there
+    agree_delta_e: float = 35.0  # a pixel agrees when its image colour is within this Delta E
+    agree_reach: int = 1  # ... anywhere within this many pixels of where it lands
+    accept_agree: float = 0.4  # a moved path whose moved pixels agree less is dropped
+    max_spill: float = 0.5  # a reused path whose surroundings show its colour more is a reshaped part
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
 
@@ -190,6 +196,59 @@ def in_place(visible: np.ndarray, seg_lab: np.ndarray, comps: Components, cover:
     return c if float(np.linalg.norm(colour - comps.lab[c])) < delta_e else -1
 
 
+def colour_agreement(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
+                     delta_e: float, reach: int = 1) -> float:
+    """Share of a path's visible pixels that, moved by ``m_px``, land on the image in their colour.
+
+    Per pixel, so gradients and partial occlusion count for what they are; a pixel agrees when
+    the image has its colour within ``reach`` px of where it lands (blur and resampling shift thin
+    outlines by a pixel); pixels moved off the frame disagree. This is the evidence for "leave it
+    where it is" against "move it".
+    """
+    ys, xs = np.nonzero(visible)
+    if len(ys) == 0:
+        return 0.0
+    h, w = visible.shape
+    tx = np.rint(m_px[0, 0] * xs + m_px[0, 1] * ys + m_px[0, 2]).astype(np.int64)
+    ty = np.rint(m_px[1, 0] * xs + m_px[1, 1] * ys + m_px[1, 2]).astype(np.int64)
+    ok = (tx >= 0) & (tx < w) & (ty >= 0) & (ty < h)
+    col = seg_lab[ys[ok], xs[ok]]
+    tx, ty = tx[ok], ty[ok]
+    hit = np.zeros(len(tx), bool)
+    r = int(reach)
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            qx, qy = np.clip(tx + dx, 0, w - 1), np.clip(ty + dy, 0, h - 1)
+            hit |= np.linalg.norm(col - img_lab[qy, qx], axis=-1) < delta_e
+    return float(hit.sum()) / len(ys)
+
+
+def colour_spill(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
+                 delta_e: float, full: np.ndarray | None = None, ring: int = 2) -> float:
+    """Share of a ``ring``-px band around the moved visible segment where the image has the path's
+    colour but the (equally moved) exemplar does not: the image's part is larger or shaped
+    differently there, so the path is a reshaped relative rather than the same part."""
+    if not visible.any():
+        return 0.0
+    h, w = visible.shape
+    m2 = m_px[:2].astype(np.float64)
+    mv = cv2.warpAffine(visible.astype(np.uint8), m2, (w, h), flags=cv2.INTER_NEAREST).astype(bool)
+    if not mv.any():
+        return 0.0
+    ex = cv2.warpAffine(np.ascontiguousarray(seg_lab, np.float32), m2, (w, h), flags=cv2.INTER_NEAREST,
+                        borderMode=cv2.BORDER_REPLICATE)
+    k = np.ones((2 * ring + 1, 2 * ring + 1), np.uint8)
+    band = cv2.dilate(mv.astype(np.uint8), k).astype(bool) & ~mv
+    if full is not None:  # the path's own hidden part showing is no spill: only outside its shape
+        band &= ~full
+    if not band.any():
+        return 0.0
+    colour = seg_lab[visible].mean(0)
+    img_like = np.linalg.norm(img_lab[band] - colour, axis=-1) < delta_e
+    ex_like = np.linalg.norm(ex[band] - colour, axis=-1) < delta_e
+    return float((img_like & ~ex_like).sum()) / float(band.sum())
+
+
 def _moved(path: Path, index: int, m_user: np.ndarray) -> Path:
     """Copy of an exemplar path moved by a user-space affine, with its id and provenance."""
     q = copy.copy(path)
@@ -299,32 +358,63 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     # registration of every matched path; a match whose moved path does not fit is dropped
     t = time.perf_counter()
     bg = ~comps.fg
+    img_lab = to_lab(comps.image)
+    agree_at = partial(colour_agreement, seg_lab=seg_lab, img_lab=img_lab, delta_e=opt.agree_delta_e,
+                       reach=opt.agree_reach)
     items: list[dict] = []
     matches: list[Match] = []
+    agree_in_place = [0.0] * n_paths
     for p in range(n_paths):
         cs = regions[p]
-        if not cs:
-            continue
-        region = np.isin(comps.labels, cs)
+        visible = segs.ids == p
         path = exemplar.paths[p]
-        m_px, method, fit, pm = register(path, segs.ids == p, region, bg, a, W, H, opt.registration,
-                                         shared=p in shared)
-        if p in placed:
-            method = f"in-place:{method}"
-        elif fit < opt.min_fit:
+        agree_in = (agree_at(visible, m_px=np.eye(3))
+                    if valid[p] else 0.0)
+        agree_in_place[p] = agree_in
+        m_px, method, fit = None, "", 0.0
+        if cs:
+            region = np.isin(comps.labels, cs)
+            m_px, method, fit, _ = register(path, visible, region, bg, a, W, H, opt.registration,
+                                            shared=p in shared)
+            if p in placed:
+                method = f"in-place:{method}"
+            elif fit < opt.min_fit:
+                m_px = None
+            if m_px is not None and not np.allclose(m_px, np.eye(3)):
+                agree_mv = agree_at(visible, m_px=m_px)
+                if agree_in >= opt.keep_agree and agree_in >= agree_mv:
+                    m_px, method = np.eye(3), "kept:" + method  # moving fits the image no better
+                elif agree_mv < opt.accept_agree:
+                    m_px = None
+        if m_px is None and valid[p] and agree_in >= opt.keep_agree:
+            # no (acceptable) match, but the image still shows the path where it stands
+            m_px, method, fit = np.eye(3), "kept", agree_in
+            lab = comps.labels[visible]
+            cnt = np.bincount(lab[lab >= 0], minlength=comps.n)
+            colour = seg_lab[visible].mean(0)
+            cs = [int(c) for c in np.nonzero(cnt >= 0.5 * np.maximum(comps.area, 1))[0]
+                  if np.linalg.norm(comps.lab[c] - colour) < opt.in_place_delta_e]
+        if m_px is None:
             regions[p] = []
             continue
+        pm = path_mask(path, W, H, m_px @ a)
+        spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
+        if spill > opt.max_spill:  # the image's part has another shape: trace it instead
+            regions[p] = []
+            continue
+        regions[p] = cs
         m_user = a_inv @ m_px @ a
         q = _moved(path, p, m_user)
-        if opt.colors == "image" and path.fill is not None:
+        if opt.colors == "image" and path.fill is not None and cs:
             rgb = np.average(comps.rgb[cs], axis=0, weights=comps.area[cs])
             q.fill = torch.tensor([*rgb, float(path.fill[3])], dtype=torch.float32)
             q.fill_paint = None
         items.append(dict(path=q, mask=pm, owners=cs, fixed=p, px=m_px))
-        matches.append(Match(path_index=p, path_id=q.id, components=cs,
-                             score=1.0 if p in placed else float(prob[p, cs].max()),
-                             transform=m_user.tolist(),
-                             method=method, fit=float(fit)))
+        score = 1.0 if p in placed else (float(prob[p, cs].max()) if cs else 0.0)
+        matches.append(Match(path_index=p, path_id=q.id, components=cs, score=score,
+                             transform=m_user.tolist(), method=method, fit=float(fit),
+                             agree=agree_at(visible, m_px=m_px),
+                             spill=spill))
     # hidden undercoats: a path the exemplar shows nowhere moves with the matched path covering it
     if opt.keep_hidden:
         by_index = {it["fixed"]: it for it in items}
@@ -383,5 +473,6 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         threshold=opt.threshold, backend=segs.backend, matches=matches, traced=traced,
         unmatched_paths=[i for i in range(n_paths) if i not in matched], n_components=comps.n,
         order=[p.id or "" for p in out.paths], cycles_broken=dropped, timings=timings, warnings=warnings,
-        exemplar_image=segs.image, exemplar_ids=segs.ids, image=comps.image, labels=comps.labels)
+        agree_in_place=agree_in_place, exemplar_image=segs.image, exemplar_ids=segs.ids,
+        image=comps.image, labels=comps.labels)
     return out, report

@@ -20,6 +20,8 @@ class Match:
     transform: list[list[float]]  # 3x3 affine in the exemplar's user units
     method: str  # registration that won: cpd-similarity, cpd-affine, bbox, translation, identity
     fit: float  # overlap score of the moved path with its region (1 is perfect)
+    agree: float = 0.0  # share of its visible pixels that land on the image in their colour
+    spill: float = 0.0  # share of the band around it where the image has its colour, the exemplar not
 
 
 @dataclass
@@ -37,6 +39,7 @@ class AlignReport:
     cycles_broken: int = 0
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    agree_in_place: list[float] = field(default_factory=list)  # per exemplar path, unmoved
     # arrays for the picture (not serialized)
     exemplar_image: np.ndarray | None = field(default=None, repr=False)
     exemplar_ids: np.ndarray | None = field(default=None, repr=False)
