@@ -415,7 +415,9 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                              transform=m_user.tolist(), method=method, fit=float(fit),
                              agree=agree_at(visible, m_px=m_px),
                              spill=spill))
-    # hidden undercoats: a path the exemplar shows nowhere moves with the matched path covering it
+    # hidden undercoats and faint overlays: a path the ID pass shows nowhere moves with the matched
+    # path covering it, or stays in place when the exemplar's render over its whole shape (where
+    # it shows through, translucent shadows included) still agrees with the image
     if opt.keep_hidden:
         by_index = {it["fixed"]: it for it in items}
         for p in range(n_paths):
@@ -424,18 +426,19 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             full = path_mask(exemplar.paths[p], W, H, a)
             over = segs.ids[full]
             over = over[over > p]
-            if over.size == 0:
+            q_idx = int(np.bincount(over).argmax()) if over.size else -1
+            if q_idx in by_index:
+                m_px, method = by_index[q_idx]["px"], f"hidden-under:{q_idx}"
+            elif full.sum() >= opt.min_visible and agree_at(full, m_px=np.eye(3)) >= opt.keep_agree:
+                m_px, method = np.eye(3), "kept-hidden"
+            else:
                 continue
-            q_idx = int(np.bincount(over).argmax())
-            if q_idx not in by_index:
-                continue
-            m_px = by_index[q_idx]["px"]
             m_user = a_inv @ m_px @ a
             q = _moved(exemplar.paths[p], p, m_user)
             items.append(dict(path=q, mask=path_mask(exemplar.paths[p], W, H, m_px @ a), owners=[],
                               fixed=p, px=m_px))
             matches.append(Match(path_index=p, path_id=q.id, components=[], score=0.0,
-                                 transform=m_user.tolist(), method=f"hidden-under:{q_idx}", fit=0.0))
+                                 transform=m_user.tolist(), method=method, fit=0.0))
     timings["registration"] = time.perf_counter() - t
 
     # new paths for unmatched components
