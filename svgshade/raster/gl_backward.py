@@ -28,6 +28,9 @@ KIND_STROKE = 2
 # per-lane stores and loads (random 64 paths at 256²: backward.comp 54 ms CPU recomputing,
 # 57 ms cached; with strokes 158 vs 170). Module level so tests can force either path.
 COV_CACHE_BYTES = 0
+# Run the backward without the snap shift when no referenced line sits on a multiple of 1/2 px
+# (the shift is then the identity). Module level so a test can compare both paths.
+SKIP_UNMOVED_SNAP = True
 _EXT_MARKER = "// @float-atomics-extension@"
 _programs: dict[tuple[Any, ...], Any] = {}
 _own_pool: gl.BufferPool | None = None
@@ -279,7 +282,7 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     prep_uni = {"u_path_tiles": n_pt, "u_fix_base": fix_base, "u_tiles_y": tiles_y, "u_mode": 0,
                 "u_flag_index": 2 * n_lines}
     gl.dispatch(prep, gl.groups_1d(n_pt, 64), prep_uni)
-    if snap and not int(gl.read(line_info, np.int32, 1, offset=8 * n_lines)[0]):
+    if snap and SKIP_UNMOVED_SNAP and not int(gl.read(line_info, np.int32, 1, offset=8 * n_lines)[0]):
         # No referenced line sits on a multiple of 1/2 px: the snap is the identity, so the
         # backward runs without it (same results; saves mode 1 and the per-line snap tests).
         snap = {}
