@@ -8,8 +8,10 @@ Scene tensors.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import types
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -46,6 +48,26 @@ def get_backend(name: str) -> Any:
                 _shader = GLRasterizer()
         return _shader
     raise RenderError(f"unknown backend {name!r} (use 'shader' or 'reference')")
+
+
+@contextlib.contextmanager
+def _one_torch_thread() -> Iterator[None]:
+    """Run the glue's torch ops on one intra-op thread, restoring the caller's setting after.
+
+    Why: llvmpipe's worker threads need the same CPU cores as torch's OpenMP workers, which spin
+    after every parallel op; with torch's default of one thread per core, one render of a tiny
+    scene took 70-76 ms instead of 4-8 ms on this 2-core machine (tools/bench_render.py
+    --torch-threads 0). The glue's tensors are small, so one thread loses nothing.
+    """
+    old = torch.get_num_threads()
+    if old == 1:
+        yield
+        return
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
 
 
 def _np_dtype(backend: str, dtype: torch.dtype) -> type:
@@ -94,6 +116,11 @@ class _Raster(torch.autograd.Function):
     @staticmethod
     @once_differentiable
     def backward(ctx, grad_img):  # type: ignore[override]
+        with _one_torch_thread():
+            return _Raster._backward(ctx, grad_img)
+
+    @staticmethod
+    def _backward(ctx: Any, grad_img: torch.Tensor) -> tuple[Any, ...]:
         be, np_dt, tess, binned, col, wid, st, w, h, n_seg = ctx.saved
         g = grad_img.detach().cpu().numpy().astype(np_dt)
         if binned is None:  # fused shader frame
@@ -186,6 +213,11 @@ def render(scene: Scene, width: int, height: int, *, background: ColorLike = Non
            backend: str = "shader") -> torch.Tensor:
     """Rasterize ``scene`` to [H, W, 4] straight RGBA in [0, 1] (RGB 0 where alpha is 0), or
     composited over ``background`` (opaque background → opaque image). Differentiable."""
+    with _one_torch_thread():
+        return _render(scene, width, height, background, backend)
+
+
+def _render(scene: Scene, width: int, height: int, background: ColorLike, backend: str) -> torch.Tensor:
     w, h = _check_size(width, height)
     if backend not in ("shader", "reference"):
         raise RenderError(f"unknown backend {backend!r} (use 'shader' or 'reference')")
@@ -219,6 +251,11 @@ def render_ids(scene: Scene, width: int, height: int, *,
     The visible sums come from the backend's ``backward`` stage run with every item colour set to
     opaque white, paints off and dL/dR = (1, 0, 0, 0): then grad_color[k].r is exactly that sum.
     """
+    with _one_torch_thread():
+        return _render_ids(scene, width, height, backend)
+
+
+def _render_ids(scene: Scene, width: int, height: int, backend: str) -> tuple[np.ndarray, np.ndarray]:
     w, h = _check_size(width, height)
     n_paths = len(scene.paths)
     packed = pack(scene, w, h)
