@@ -259,6 +259,7 @@ def test_fallback_uses_no_vendor_extension(monkeypatch):
 def test_coverage_cache_off_gives_same_gradients(glr, monkeypatch):
     sc = random_scene(8, 10, 64, 64, strokes=0.4, evenodd=0.4)
     g = grad_image(8, 64, 64)
+    monkeypatch.setattr(gl_backward, "COV_CACHE_BYTES", 1 << 28)  # the cache is off by default
     _, with_cache, _, _ = shader_and_twin(glr, sc, g)
     monkeypatch.setattr(gl_backward, "COV_CACHE_BYTES", 0)
     _, without, _, _ = shader_and_twin(glr, sc, g)
