@@ -43,14 +43,14 @@ class AlignOptions:
     min_visible: int = 4  # exemplar paths with fewer visible pixels cannot be matched
     share_components: bool = True  # a path may take its best component even if another path won it
     in_place: bool = True  # first reuse paths whose visible segment is still there in its colour
-    min_fit: float = 0.4  # a descriptor match whose moved segment fits its region worse is dropped
+    min_fit: float = 0.6  # a descriptor match whose moved segment fits its region worse is dropped
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
     in_place_cover: float = 0.5  # a path is in place if one component covers this share of it
     in_place_delta_e: float = 25.0  # ... and has its colour within this Delta E (jitter-tolerant)
     keep_agree: float = 0.6  # a path whose visible pixels agree this much in place stays there
     agree_delta_e: float = 35.0  # a pixel agrees when its image colour is within this Delta E
     agree_reach: int = 1  # ... anywhere within this many pixels of where it lands
-    accept_agree: float = 0.4  # a moved path whose moved pixels agree less is dropped
+    accept_agree: float = 0.8  # a moved path whose moved pixels agree less is dropped
     max_spill: float = 0.5  # a reused path whose surroundings show its colour more is a reshaped part
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
