@@ -18,7 +18,12 @@ Shape indices of pairs_matches.tsv follow match_paths.py's shapes() order; they 
 Scene paths by walking both lists in document order and comparing bounding boxes.
 
     python tools/eval_alignment.py [--data DIR] [--features weightfree,color,shape,as-is]
-        [--variants clean,degraded] [--limit N] [--json out.json]
+        [--variants clean,degraded] [--backend auto|shader|reference|polygon] [--every K]
+        [--limit N] [--option key=value] [--json out.json]
+
+``--json`` keeps per pair the per-path diagnostic: ``detail`` (each reused path: exemplar index,
+``method|a=agreement|s=spill``, IoU with its listed counterpart or None), ``missed`` (listed paths
+not reused correctly) and ``missed_agree`` (their in-place colour agreement).
 """
 
 from __future__ import annotations
