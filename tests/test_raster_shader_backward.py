@@ -30,15 +30,6 @@ def rel_err(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / (np.linalg.norm(b) + 1e-6))
 
 
-@pytest.fixture(scope="module")
-def glr() -> gl.GLRasterizer:
-    try:
-        gl.context()
-    except Exception as exc:  # pragma: no cover - machines without EGL
-        pytest.skip(f"no OpenGL 4.3 context: {exc}")
-    return gl.GLRasterizer()
-
-
 class Scene:
     """Draw items built from shared control points (so gradients can be taken per point)."""
 

@@ -34,11 +34,6 @@ pytestmark = pytest.mark.skipif(not HAVE_GL, reason="no OpenGL 4.3 context over 
 EMOJI = ["1f408.svg", "1f3c3.svg", "1f401.svg"]
 
 
-@pytest.fixture(scope="module")
-def glr() -> gl.GLRasterizer:
-    return gl.GLRasterizer()
-
-
 def inputs(sc: Scene, w: int, h: int) -> dict[str, np.ndarray]:
     """pack() as float32 / int32 numpy arrays."""
     out = {}

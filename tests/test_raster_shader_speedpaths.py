@@ -14,15 +14,6 @@ import pytest
 from svgshade.raster import gl, gl_backward
 
 
-@pytest.fixture(scope="module")
-def glr() -> gl.GLRasterizer:
-    try:
-        gl.context()
-    except Exception as exc:  # pragma: no cover - machines without EGL
-        pytest.skip(f"no OpenGL 4.3 context: {exc}")
-    return gl.GLRasterizer()
-
-
 def scene(seed: int, n: int, size: int, *, integer: bool = False, strokes: bool = True):
     """Closed random cubic paths (every other one stroked, some evenodd), as packed arrays."""
     rng = np.random.default_rng(seed)
