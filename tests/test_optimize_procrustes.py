@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 import torch
 
+from svgshade.optimize.optimizer import procrustes_path_weights
 from svgshade.optimize.procrustes import LocalProcrustes, procrustes_distances, window_index
 from svgshade.scene import Canvas, Path, Scene
 
@@ -109,3 +111,31 @@ def test_sum_over_windows_and_mean() -> None:
     assert torch.isclose(s, m * n_windows)
     # Coordinates scaled by 2 before comparison: distances double.
     assert torch.isclose(LocalProcrustes(scene, scale=2.0)(cur), 2 * s, rtol=1e-6)
+
+
+def test_path_weights_scale_each_paths_windows() -> None:
+    """Weighted loss = Σ_paths w_p · (that path's own loss), independently computed per path."""
+    scene = _scene(3)
+    cur = scene.clone()
+    for p in cur.paths:
+        p.points = p.points + 0.7 * torch.cos(p.points)
+    weights = [3.0, 1.0, 0.5]
+    total = LocalProcrustes(scene, path_weights=weights)(cur)
+    parts = [
+        LocalProcrustes(Scene(canvas=scene.canvas, paths=[p0]))([p1.points])
+        for p0, p1 in zip(scene.paths, cur.paths, strict=True)
+    ]
+    expect = sum(w * v for w, v in zip(weights, parts, strict=True))
+    assert torch.isclose(total, expect, rtol=1e-9)
+    assert not torch.isclose(total, LocalProcrustes(scene)(cur), rtol=1e-3)
+    n_windows = 12 + (7 - 3) + 15
+    mean = LocalProcrustes(scene, reduction="mean", path_weights=weights)(cur)
+    assert torch.isclose(mean * n_windows, expect, rtol=1e-9)
+    with pytest.raises(ValueError):
+        LocalProcrustes(scene, path_weights=[1.0])
+
+
+def test_traced_paths_get_the_traced_weight() -> None:
+    scene = _scene(4)
+    scene.paths[1].attrs = {"data-source": "traced"}
+    assert procrustes_path_weights(scene, 4.0) == [1.0, 4.0, 1.0]

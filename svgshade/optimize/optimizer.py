@@ -33,6 +33,7 @@ from ..errors import InputError
 from ..scene import Scene
 from .losses import CombinedLoss, build_image_loss, image_to_tensor
 from .procrustes import LocalProcrustes
+from .smoothness import curvature_variation
 
 RenderFn = Callable[[Scene, int, int], torch.Tensor]
 Callback = Callable[[int, dict[str, float]], None]
@@ -58,6 +59,12 @@ class OptimizeConfig:
     # "mean" as the released code: with its 300x pyramid loss and lambda 0.01-0.04 the paper's sum
     # over windows outweighs the image term and the fit oscillates (docs/optimization.md).
     procrustes_reduction: str = "mean"
+    # Procrustes weight of paths the tracer made (attrs data-source="traced"): they already fit the
+    # target, so the image term only roughens them; stiffer windows keep them as traced.
+    traced_procrustes_weight: float = 4.0
+    # weight of the mean curvature variation per segment (the Smooth metric's v_path, made
+    # differentiable in smoothness.py); 0 disables it
+    smooth_weight: float = 0.0
     optimize_points: bool = True
     optimize_colors: bool = True
     backend: str = "shader"
@@ -80,6 +87,11 @@ class OptimizeResult:
     resumed_from: int | None = None
     final_image: np.ndarray | None = None  # [H, W, 3] float RGB of the result
     extra: dict[str, Any] = field(default_factory=dict)
+
+
+def procrustes_path_weights(scene: Scene, traced_weight: float) -> list[float]:
+    """Per-path Procrustes weights: ``traced_weight`` for traced paths, 1 for reused ones."""
+    return [traced_weight if (p.attrs or {}).get("data-source") == "traced" else 1.0 for p in scene.paths]
 
 
 def working_size(scene: Scene, size: int) -> tuple[int, int]:
@@ -315,7 +327,8 @@ def _optimize(
 
     image_loss: CombinedLoss = build_image_loss(cfg.loss, clip=clip, seed=cfg.seed)
     procrustes = LocalProcrustes(initial, window=cfg.procrustes_window, scale=224.0 / extent,
-                                 reduction=cfg.procrustes_reduction)  # type: ignore[arg-type]
+                                 reduction=cfg.procrustes_reduction,  # type: ignore[arg-type]
+                                 path_weights=procrustes_path_weights(initial, cfg.traced_procrustes_weight))
     history: list[dict[str, float]] = []
     start_iter = 0
     if state is not None:
@@ -377,6 +390,9 @@ def _optimize(
         l_img = image_loss(img, tgt)
         l_pro = procrustes(current) if lam else img.new_zeros(())
         total = l_img + lam * l_pro
+        l_smooth = curvature_variation(current, initial) if cfg.smooth_weight else img.new_zeros(())
+        if cfg.smooth_weight:
+            total = total + cfg.smooth_weight * l_smooth
         t2 = time.perf_counter()
         finite = bool(torch.isfinite(total))
         if opt is not None and finite and total.requires_grad:
@@ -397,7 +413,8 @@ def _optimize(
         timings["step"] += t4 - t3
 
         record = {"iteration": i, "loss": float(total.detach()), "image": float(l_img.detach()),
-                  "procrustes": float(l_pro.detach()), "lambda": lam, "lr_factor": lr_factor}
+                  "procrustes": float(l_pro.detach()), "curvature": float(l_smooth.detach()),
+                  "lambda": lam, "lr_factor": lr_factor}
         record.update({f"image_{k}": v for k, v in image_loss.last.items()})
         history.append(record)
         bar.set_postfix(loss=f"{record['loss']:.4f}", img=f"{record['image']:.4f}")

@@ -79,11 +79,21 @@ class LocalProcrustes:
         window: int = 4,
         scale: float = 1.0,
         reduction: Literal["sum", "mean"] = "sum",
+        path_weights: Sequence[float] | None = None,
     ):
         self.window = window
         self.scale = float(scale)
         self.reduction = reduction
         self.index = window_index(scene_spans(reference), window)
+        self.weights: torch.Tensor | None = None
+        if path_weights is not None:
+            if len(path_weights) != len(reference.paths):
+                raise ValueError(f"{len(path_weights)} path weights for {len(reference.paths)} paths")
+            per_window: list[float] = []
+            for p, wgt in zip(reference.paths, path_weights, strict=True):
+                spans = [(3 * n + (0 if c else 1), c) for n, c in zip(p.segments, p.closed, strict=True)]
+                per_window += [float(wgt)] * len(window_index(spans, window))
+            self.weights = torch.tensor(per_window, dtype=torch.float64)
         ref = self._concat([p.points for p in reference.paths]).detach()
         self.reference_windows = ref[self.index] if len(self.index) else ref.new_zeros((0, window, 2))
 
@@ -106,4 +116,8 @@ class LocalProcrustes:
         d = self.distances(scene_or_points)
         if len(d) == 0:
             return d.sum()
+        if self.weights is not None:
+            # per-path weights scale each window; the mean still divides by the window count so
+            # that weight 1 everywhere is the plain loss
+            d = d * self.weights.to(d.dtype)
         return d.sum() if self.reduction == "sum" else d.mean()

@@ -1,0 +1,69 @@
+"""Differentiable curvature variation: equal to the Smooth metric's v_path, gradient by finite differences."""
+
+from __future__ import annotations
+
+import torch
+
+from svgshade.metrics import path_curvature_variation, smoothness
+from svgshade.optimize.smoothness import curvature_variation, path_variation
+from svgshade.scene import Canvas, Path, Scene
+
+
+def _scene(seed: int = 0) -> Scene:
+    g = torch.Generator().manual_seed(seed)
+    fill = torch.tensor([1.0, 0.0, 0.0, 1.0])
+    paths = [
+        Path(points=torch.rand(12, 2, generator=g, dtype=torch.float64) * 30, segments=[4], closed=[True],
+             fill=fill),
+        Path(points=torch.rand(7, 2, generator=g, dtype=torch.float64) * 30, segments=[2], closed=[False],
+             fill=fill),
+        Path(points=torch.rand(9 + 6, 2, generator=g, dtype=torch.float64) * 30, segments=[3, 2],
+             closed=[True, True], fill=fill),
+    ]
+    return Scene(canvas=Canvas(36, 36, (0, 0, 36, 36)), paths=paths)
+
+
+def test_matches_the_metric() -> None:
+    scene = _scene(1)
+    for p in scene.paths:
+        assert abs(float(path_variation(p, size=36.0)) - path_curvature_variation(p, scene)) < 1e-9
+    assert abs(1.0 / (1.0 + float(curvature_variation(scene, scene))) - smoothness(scene)) < 1e-12
+    # Zero-length handles (coincident samples) are merged as in the metric, and stay finite.
+    sq = torch.tensor([[0, 0], [0, 0], [10, 0], [10, 0], [10, 0], [10, 10], [10, 10], [10, 10],
+                       [0, 10], [0, 10], [0, 10], [0, 0]], dtype=torch.float64)
+    scene.paths[0].points = sq.clone().requires_grad_(True)
+    v = path_variation(scene.paths[0], size=36.0)
+    assert abs(float(v.detach()) - path_curvature_variation(scene.paths[0], scene)) < 1e-9
+    v.backward()
+    assert torch.isfinite(scene.paths[0].points.grad).all()
+
+
+def test_gradient_matches_finite_differences() -> None:
+    scene = _scene(2)
+    pts = [p.points.clone().requires_grad_(True) for p in scene.paths]
+    curvature_variation(pts, scene).backward()
+    h = 1e-6
+    for k in (0, 2):
+        for i in (1, 5):
+            for d in (0, 1):
+                plus = [q.detach().clone() for q in pts]
+                minus = [q.detach().clone() for q in pts]
+                plus[k][i, d] += h
+                minus[k][i, d] -= h
+                fd = (curvature_variation(plus, scene) - curvature_variation(minus, scene)) / (2 * h)
+                assert abs(float(fd) - float(pts[k].grad[i, d])) < 1e-4 * max(1.0, abs(float(fd)))
+
+
+def test_descent_raises_the_smooth_metric() -> None:
+    scene = _scene(3)
+    before = smoothness(scene)
+    pts = [p.points.clone().requires_grad_(True) for p in scene.paths]
+    opt = torch.optim.Adam(pts, lr=0.05)
+    for _ in range(30):
+        opt.zero_grad()
+        curvature_variation(pts, scene).backward()
+        opt.step()
+    out = scene.clone()
+    for p, q in zip(out.paths, pts, strict=True):
+        p.points = q.detach()
+    assert smoothness(out) > before + 0.02
