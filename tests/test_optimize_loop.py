@@ -201,3 +201,28 @@ def test_snapshots_gif_and_contact_sheet(tmp_path) -> None:
     assert sheet.shape == (64 + 18, 128, 3)
     assert tuple(sheet[32, 32]) == (255, 0, 0)
     assert math.isclose(np.asarray(Image.open(tmp_path / "sheet.png")).mean(), sheet.mean())
+
+
+def test_curvature_term_and_traced_weight_act_in_the_loop() -> None:
+    """smooth_weight raises the Smooth metric of the result; a stiffer traced path keeps its shape."""
+    from svgshade.metrics import smoothness
+    from svgshade.optimize.procrustes import LocalProcrustes
+
+    start = _scene()
+    goal = _scene(shift=2.0, scale=1.15)
+    # A bumpy target outline: the image term alone bends the square's edges.
+    goal.paths[0].points = goal.paths[0].points + 1.2 * torch.sin(3 * goal.paths[0].points.flip(1))
+    tgt = _target(goal)
+    kw = dict(config=CFG, render_fn=soft_render, iterations=60, lambda_start=0.0, lambda_end=0.0)
+    plain = optimize(start, tgt, smooth_weight=0.0, **kw).scene
+    smooth = optimize(start, tgt, smooth_weight=1.0, **kw).scene
+    assert smoothness(smooth) > smoothness(plain) + 0.01, (smoothness(plain), smoothness(smooth))
+
+    traced = _scene()
+    traced.paths[0].attrs = {"data-source": "traced"}
+    kw = dict(config=CFG, render_fn=soft_render, iterations=60, lambda_start=0.05, lambda_end=0.05,
+              smooth_weight=0.0)
+    loose = optimize(traced, tgt, traced_procrustes_weight=1.0, **kw).scene
+    stiff = optimize(traced, tgt, traced_procrustes_weight=50.0, **kw).scene
+    pro = LocalProcrustes(Scene(canvas=traced.canvas, paths=traced.paths[:1]))
+    assert float(pro([stiff.paths[0].points])) < 0.5 * float(pro([loose.paths[0].points]))

@@ -59,12 +59,14 @@ class OptimizeConfig:
     # "mean" as the released code: with its 300x pyramid loss and lambda 0.01-0.04 the paper's sum
     # over windows outweighs the image term and the fit oscillates (docs/optimization.md).
     procrustes_reduction: str = "mean"
-    # Procrustes weight of paths the tracer made (attrs data-source="traced"): they already fit the
-    # target, so the image term only roughens them; stiffer windows keep them as traced.
-    traced_procrustes_weight: float = 4.0
+    # Procrustes weight of paths the tracer made (attrs data-source="traced"). 4 alone raised Smooth
+    # (0.590 -> 0.605, 12 pairs) but with the curvature term below it holds traced roughness in
+    # place (0.771 at 1 vs 0.706 at 4): 1 by default (docs/optimization.md).
+    traced_procrustes_weight: float = 1.0
     # weight of the mean curvature variation per segment (the Smooth metric's v_path, made
-    # differentiable in smoothness.py); 0 disables it
-    smooth_weight: float = 0.0
+    # differentiable in smoothness.py): the image term bends reused shapes and refits traced ones
+    # with wiggles the Procrustes windows do not see; 0 disables it
+    smooth_weight: float = 0.3
     optimize_points: bool = True
     optimize_colors: bool = True
     backend: str = "shader"
