@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 
 import numpy as np
 
@@ -312,6 +313,19 @@ def polyline_subpath(points: str, closed: bool) -> Subpath | None:
     return b.subpaths[0] if b.subpaths else None
 
 
+def _auto_radii(attrs: dict[str, str], ln: Callable[[str, float], float], vp_w: float,
+                vp_h: float) -> tuple[float, float]:
+    """rx / ry with SVG 2's ``auto``: a radius given alone serves for both."""
+    has_rx = attrs.get("rx", "auto").strip() != "auto"
+    has_ry = attrs.get("ry", "auto").strip() != "auto"
+    rx, ry = ln("rx", vp_w), ln("ry", vp_h)
+    if has_rx and not has_ry:
+        ry = rx
+    elif has_ry and not has_rx:
+        rx = ry
+    return rx, ry
+
+
 def element_subpaths(
     tag: str, attrs: dict[str, str], vp_w: float, vp_h: float, font_size: float = 16.0
 ) -> list[Subpath]:
@@ -333,13 +347,7 @@ def element_subpaths(
         w, h = ln("width", vp_w), ln("height", vp_h)
         if w <= 0.0 or h <= 0.0:
             return []
-        has_rx = attrs.get("rx", "auto").strip() != "auto"
-        has_ry = attrs.get("ry", "auto").strip() != "auto"
-        rx, ry = ln("rx", vp_w), ln("ry", vp_h)
-        if has_rx and not has_ry:
-            ry = rx
-        elif has_ry and not has_rx:
-            rx = ry
+        rx, ry = _auto_radii(attrs, ln, vp_w, vp_h)
         rx = min(max(rx, 0.0), w / 2.0)
         ry = min(max(ry, 0.0), h / 2.0)
         return [rect_subpath(ln("x", vp_w), ln("y", vp_h), w, h, rx, ry)]
@@ -349,13 +357,7 @@ def element_subpaths(
             return []
         return [ellipse_subpath(ln("cx", vp_w), ln("cy", vp_h), r, r)]
     if tag == "ellipse":
-        has_rx = attrs.get("rx", "auto").strip() != "auto"
-        has_ry = attrs.get("ry", "auto").strip() != "auto"
-        rx, ry = ln("rx", vp_w), ln("ry", vp_h)
-        if has_rx and not has_ry:
-            ry = rx
-        elif has_ry and not has_rx:
-            rx = ry
+        rx, ry = _auto_radii(attrs, ln, vp_w, vp_h)
         if rx <= 0.0 or ry <= 0.0:
             return []
         return [ellipse_subpath(ln("cx", vp_w), ln("cy", vp_h), rx, ry)]
