@@ -129,16 +129,8 @@ def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
 
 def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict, methods: list[str],
                   args: argparse.Namespace, seed: int, sheets: FsPath) -> list[dict[str, Any]]:
-    ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        exemplar = svgshade.load_svg(ex_fn)
-        target = svgshade.load_svg(tg_fn)
-    ex_shapes, ex_w = mp.shapes(str(ex_fn))
-    tg_shapes, tg_w = mp.shapes(str(tg_fn))
-    ex_map, tg_map = ea.shape_to_path(ex_shapes, ex_w, exemplar), ea.shape_to_path(tg_shapes, tg_w, target)
-    counterpart = {ex_map[e]: tg_map[t] for e, t in gt.get((row["exemplar_file"], row["target_file"]), [])
-                   if e in ex_map and t in tg_map}
+    tg_fn = data / row["target_file"]
+    exemplar, target, counterpart, _ = ea.load_pair(row, data, mp, gt)
     image = ea.degrade(ea.render_target(tg_fn), seed)  # uint8 RGB
     target_img = image.astype(np.float32) / 255.0
     common = dict(iterations=args.iterations, size=args.size, backend=args.backend, progress=False,

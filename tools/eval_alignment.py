@@ -113,9 +113,9 @@ def scene_image(scene: svgshade.Scene, w: int, h: int, backend: str) -> np.ndarr
     return exemplar_segments(scene, w, h, backend).image
 
 
-def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], variants: list[str],
-                  seed: int, size: int, backend: str, temperature: float | None,
-                  threshold: float | None = None, extra: dict | None = None) -> list[dict]:
+def load_pair(row: dict, data: FsPath, mp, gt: dict) -> tuple[svgshade.Scene, svgshade.Scene, dict, int]:
+    """Both scenes of a pairs.tsv row, the ground truth as {exemplar path: target path}, and the
+    number of listed matches (shape indices mapped through match_paths.py's shape order)."""
     ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -126,11 +126,15 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
     ex_map = shape_to_path(ex_shapes, ex_w, exemplar)
     tg_map = shape_to_path(tg_shapes, tg_w, target)
     pairs = gt.get((row["exemplar_file"], row["target_file"]), [])
-    counterpart = {}
-    for e, t in pairs:
-        if e in ex_map and t in tg_map:
-            counterpart[ex_map[e]] = tg_map[t]
-    n_gt = len(pairs)
+    counterpart = {ex_map[e]: tg_map[t] for e, t in pairs if e in ex_map and t in tg_map}
+    return exemplar, target, counterpart, len(pairs)
+
+
+def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], variants: list[str],
+                  seed: int, size: int, backend: str, temperature: float | None,
+                  threshold: float | None = None, extra: dict | None = None) -> list[dict]:
+    tg_fn = data / row["target_file"]
+    exemplar, target, counterpart, n_gt = load_pair(row, data, mp, gt)
     clean = render_target(tg_fn)
     images = {"clean": clean, "degraded": degrade(clean, seed)}
     out = []
