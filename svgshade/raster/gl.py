@@ -459,6 +459,31 @@ class GLFrame:
         pass
 
 
+def tile_item_lists(bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int, tiles_x: int, tiles_y: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per canvas tile, the (item, path-tile) pairs whose bbox covers it, in draw order.
+
+    Returns ``tile_item_start`` [TX*TY + 1] and ``tile_items`` [PT, 2], built on the CPU from
+    item_bbox (PT entries, vectorized numpy): fine.comp and backward.comp then loop only over the
+    items of their tile instead of every item.
+    """
+    ntiles = tiles_x * tiles_y
+    w = (bbox[:, 2] - bbox[:, 0]).astype(np.int64)
+    n = w * (bbox[:, 3] - bbox[:, 1])
+    item_of = np.repeat(np.arange(bbox.shape[0], dtype=np.int64), n)
+    local = np.arange(n_pt, dtype=np.int64) - tile_offset.astype(np.int64)[item_of]
+    wi = np.maximum(w[item_of], 1)
+    tile = (bbox[item_of, 1] + local // wi) * tiles_x + bbox[item_of, 0] + local % wi
+    key = tile.astype(np.uint16) if ntiles <= 65536 else tile  # same order, faster sort
+    order = np.argsort(key, kind="stable")  # stable: draw order within a tile
+    pairs = np.empty((n_pt, 2), np.int32)
+    pairs[:, 0] = item_of[order]
+    pairs[:, 1] = order
+    start = np.zeros(ntiles + 1, np.int32)
+    np.cumsum(np.bincount(tile, minlength=ntiles), out=start[1:])
+    return start, pairs
+
+
 class GLRasterizer:
     """The shader backend: the numpy stage functions of ``svgshade.raster``, run as GLSL.
 
@@ -574,34 +599,11 @@ class GLRasterizer:
                 b[name].bind_to_storage_buffer(k)
             dispatch(program("backdrop"), groups_1d(I * fr.ty, self.LOCAL), uni)
 
-    @staticmethod
-    def _tile_items(fr: GLFrame) -> tuple[np.ndarray, np.ndarray]:
-        """Per canvas tile, the (item, path-tile) pairs whose bbox covers it, in draw order.
-
-        Built on the CPU from item_bbox (PT entries, vectorized numpy): the fine pass then loops
-        only over the items of its tile instead of every item.
-        """
-        bbox, off = fr.host["item_bbox"], fr.host["item_tile_offset"]
-        PT, ntiles = fr.n_path_tiles, fr.tx * fr.ty
-        w = (bbox[:, 2] - bbox[:, 0]).astype(np.int64)
-        n = w * (bbox[:, 3] - bbox[:, 1])
-        item_of = np.repeat(np.arange(bbox.shape[0], dtype=np.int64), n)
-        local = np.arange(PT, dtype=np.int64) - off[item_of]
-        wi = np.maximum(w[item_of], 1)
-        tile = (bbox[item_of, 1] + local // wi) * fr.tx + bbox[item_of, 0] + local % wi
-        key = tile.astype(np.uint16) if ntiles <= 65536 else tile
-        order = np.argsort(key, kind="stable")  # stable: draw order within a tile
-        pairs = np.empty((PT, 2), np.int32)
-        pairs[:, 0] = item_of[order]
-        pairs[:, 1] = order
-        start = np.zeros(ntiles + 1, np.int32)
-        np.cumsum(np.bincount(tile, minlength=ntiles), out=start[1:])
-        return start, pairs
-
     def _fine_gpu(self, fr: GLFrame, mode: int) -> np.ndarray:
         b, pool = fr.buffers, fr.pool
         W, H = fr.width, fr.height
-        start, pairs = self._tile_items(fr)
+        start, pairs = tile_item_lists(fr.host["item_bbox"], fr.host["item_tile_offset"], fr.n_path_tiles,
+                                       fr.tx, fr.ty)
         pool.put("tile_item_start", start)
         pool.put("tile_items", pairs)
         out = "image" if mode == 0 else "ids"

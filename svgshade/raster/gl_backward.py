@@ -18,6 +18,7 @@ import numpy as np
 
 from svgshade.errors import RenderError
 from svgshade.raster import gl
+from svgshade.raster.gl import tile_item_lists
 
 __all__ = ["backward", "backward_frame", "tile_item_lists"]
 
@@ -99,28 +100,6 @@ def _arr(x: Any, dtype: Any, name: str, shape_tail: tuple[int, ...] = ()) -> np.
         want = "[N" + "".join(f", {s}" for s in shape_tail) + "]"
         raise RenderError(f"backward: {name} must have shape {want}, got {tuple(a.shape)}")
     return a
-
-
-def tile_item_lists(bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int, tiles_x: int, tiles_y: int
-                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Per canvas tile, its (item, path-tile) pairs in draw order, as fine.comp reads them.
-
-    Returns ``tile_item_start`` [TX*TY + 1] and ``tile_items`` [PT, 2] (numpy, from item_bbox).
-    """
-    ntiles = tiles_x * tiles_y
-    w = (bbox[:, 2] - bbox[:, 0]).astype(np.int64)
-    n = w * (bbox[:, 3] - bbox[:, 1])
-    item_of = np.repeat(np.arange(bbox.shape[0], dtype=np.int64), n)
-    local = np.arange(n_pt, dtype=np.int64) - tile_offset.astype(np.int64)[item_of]
-    wi = np.maximum(w[item_of], 1)
-    tile = (bbox[item_of, 1] + local // wi) * tiles_x + bbox[item_of, 0] + local % wi
-    order = np.argsort(tile, kind="stable")  # stable: draw order within a tile
-    pairs = np.empty((n_pt, 2), np.int32)
-    pairs[:, 0] = item_of[order]
-    pairs[:, 1] = order
-    start = np.zeros(ntiles + 1, np.int32)
-    np.cumsum(np.bincount(tile, minlength=ntiles), out=start[1:])
-    return start, pairs
 
 
 def _zeros_out(n_lines: int, n_items: int) -> dict[str, np.ndarray]:
