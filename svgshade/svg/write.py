@@ -74,6 +74,15 @@ class _Writer:
                 out.append("Z")
         return "".join(out)
 
+    def paint_attrs(self, prop: str, color: torch.Tensor, paint: Gradient | None) -> list[str]:
+        """``fill``/``stroke`` and its opacity: a gradient reference or the solid colour."""
+        c = color.detach().to(torch.float64).cpu().tolist()
+        out = [f'{prop}="url(#{self.gradient(paint)})"' if paint is not None else f'{prop}="{_color(c)}"']
+        al = _alpha(c[3])
+        if al is not None:
+            out.append(f'{prop}-opacity="{al}"')
+        return out
+
     def gradient(self, g: Gradient) -> str:
         key = (g.kind, tuple(g.coords), tuple((s.offset, tuple(s.color)) for s in g.stops), g.spread,
                tuple(g.transform))
@@ -117,26 +126,12 @@ class _Writer:
         if p.fill is None:
             a.append('fill="none"')
         else:
-            f = p.fill.detach().to(torch.float64).cpu().tolist()
-            if p.fill_paint is not None:
-                a.append(f'fill="url(#{self.gradient(p.fill_paint)})"')
-            else:
-                a.append(f'fill="{_color(f)}"')
-            al = _alpha(f[3])
-            if al is not None:
-                a.append(f'fill-opacity="{al}"')
+            a += self.paint_attrs("fill", p.fill, p.fill_paint)
         if p.fill_rule == "evenodd":  # kept even without a fill: the rule is part of the Path
             a.append('fill-rule="evenodd"')
         st = p.stroke
         if st is not None:
-            c = st.color.detach().to(torch.float64).cpu().tolist()
-            if st.paint is not None:
-                a.append(f'stroke="url(#{self.gradient(st.paint)})"')
-            else:
-                a.append(f'stroke="{_color(c)}"')
-            al = _alpha(c[3])
-            if al is not None:
-                a.append(f'stroke-opacity="{al}"')
+            a += self.paint_attrs("stroke", st.color, st.paint)
             a.append(f'stroke-width="{self.n(float(st.width.detach().cpu()))}"')
             if st.linecap != "butt":
                 a.append(f'stroke-linecap="{st.linecap}"')
