@@ -22,8 +22,8 @@ Scene paths by walking both lists in document order and comparing bounding boxes
         [--limit N] [--option key=value] [--json out.json]
 
 ``--json`` keeps per pair the per-path diagnostic: ``detail`` (each reused path: exemplar index,
-``method|a=agreement|s=spill``, IoU with its listed counterpart or None), ``missed`` (listed paths
-not reused correctly) and ``missed_agree`` (their in-place colour agreement).
+``method|a=agreement|s=spill|f=fit|p=score|n=visible px``, IoU with its listed counterpart or
+None), ``missed`` (listed paths not reused correctly) and ``missed_agree`` (their in-place colour agreement).
 """
 
 from __future__ import annotations
@@ -162,7 +162,9 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                     if src.startswith("exemplar:"):
                         m = next(m for m in rep.matches if m.path_id == src[len("exemplar:"):])
                         reused[m.path_index] = k
-                        methods[m.path_index] = f"{m.method}|a={m.agree:.2f}|s={m.spill:.2f}"
+                        n_vis = int((rep.exemplar_ids == m.path_index).sum())
+                        methods[m.path_index] = (f"{m.method}|a={m.agree:.2f}|s={m.spill:.2f}|f={m.fit:.2f}"
+                                                 f"|p={m.score:.2f}|n={n_vis}")
                 n_out = len(scene.paths)
                 agree = rep.agree_in_place
             dt = time.perf_counter() - t0

@@ -48,10 +48,16 @@ class AlignOptions:
     in_place_cover: float = 0.5  # a path is in place if one component covers this share of it
     in_place_delta_e: float = 25.0  # ... and has its colour within this Delta E (jitter-tolerant)
     keep_agree: float = 0.6  # a path whose visible pixels agree this much in place stays there
+    keep_agree_unmatched: float = 0.85  # ... this much when no descriptor match supports it either
     agree_delta_e: float = 35.0  # a pixel agrees when its image colour is within this Delta E
     agree_reach: int = 1  # ... anywhere within this many pixels of where it lands
     accept_agree: float = 0.8  # a moved path whose moved pixels agree less is dropped
     max_spill: float = 0.5  # a reused path whose surroundings show its colour more is a reshaped part
+    soft_spill: float = 0.2  # ... or more than this while its own pixels agree less than
+    soft_spill_agree: float = 0.95  # ... this share
+    spill_fit: float = 0.85  # ... unless its moved segment and its region coincide this well (IoU)
+    recolor_iou: float = 0.8  # paths tiling one image component this well stay in place, recoloured
+    recolor_cover: float = 0.85  # ... each with at least this share of its visible pixels inside it
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
 
@@ -196,6 +202,36 @@ def in_place(visible: np.ndarray, seg_lab: np.ndarray, comps: Components, cover:
     return c if float(np.linalg.norm(colour - comps.lab[c])) < delta_e else -1
 
 
+def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Components, cover: float,
+                       min_iou: float) -> list[tuple[int, int]]:
+    """(path, component) pairs for paths that jointly tile one image component where they stand.
+
+    A recoloured part keeps its shape and place but fails the colour test; when one or several
+    exemplar segments (a recoloured body, head and tail that now merge into one black region) each
+    lie almost wholly inside one component and together cover it, the shapes are the evidence.
+    """
+    groups: dict[int, list[int]] = {}
+    for p in np.nonzero(candidates)[0]:
+        lab = comps.labels[ids == p]
+        lab = lab[lab >= 0]
+        if lab.size == 0:
+            continue
+        cnt = np.bincount(lab)
+        c = int(cnt.argmax())
+        if cnt[c] >= cover * (ids == p).sum():
+            groups.setdefault(c, []).append(int(p))
+    out = []
+    for c, ps in sorted(groups.items()):
+        if _iou(np.isin(ids, ps), comps.labels == c) >= min_iou:
+            out += [(p, c) for p in ps]
+    return out
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    u = float((a | b).sum())
+    return float((a & b).sum()) / u if u else 0.0
+
+
 def colour_agreement(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
                      delta_e: float, reach: int = 1) -> float:
     """Share of a path's visible pixels that, moved by ``m_px``, land on the image in their colour.
@@ -324,6 +360,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     regions: dict[int, list[int]] = {p: [] for p in range(n_paths)}
     shared: set[int] = set()
     placed: set[int] = set()
+    recolored: set[int] = set()
     if opt.in_place and comps.n:  # still where it was, in its colour: reuse it as it is
         for p in np.nonzero(valid)[0]:
             c = in_place(segs.ids == p, seg_lab, comps, opt.in_place_cover, opt.in_place_delta_e)
@@ -331,6 +368,13 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                 regions[int(p)] = [c]
                 shared.add(int(p))
                 placed.add(int(p))
+    if opt.in_place and comps.n and opt.recolor_iou > 0:
+        for p, c in recolored_in_place(segs.ids, valid & ~np.isin(np.arange(n_paths), list(placed)),
+                                       comps, opt.recolor_cover, opt.recolor_iou):
+            regions[p] = [c]
+            shared.add(p)
+            placed.add(p)
+            recolored.add(p)
     taken = {c for p in placed for c in regions[p]}
     cidx = np.array([c for c in range(comps.n) if c not in taken], np.int64)
     rest = valid.copy()
@@ -377,7 +421,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             m_px, method, fit, _ = register(path, visible, region, bg, a, W, H, opt.registration,
                                             shared=p in shared)
             if p in placed:
-                method = f"in-place:{method}"
+                method = f"{'recolored' if p in recolored else 'in-place'}:{method}"
             elif fit < opt.min_fit:
                 m_px = None
             if m_px is not None and not np.allclose(m_px, np.eye(3)):
@@ -386,21 +430,27 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                     m_px, method = np.eye(3), "kept:" + method  # moving fits the image no better
                 elif agree_mv < opt.accept_agree:
                     m_px = None
+        if m_px is not None and p in placed and p not in recolored and agree_in < opt.keep_agree:
+            m_px = None  # its colour is there on average, but most of its pixels disagree
         if m_px is None and valid[p] and agree_in >= opt.keep_agree:
             # no (acceptable) match, but the image still shows the path where it stands
-            m_px, method, fit = np.eye(3), "kept", agree_in
             lab = comps.labels[visible]
             cnt = np.bincount(lab[lab >= 0], minlength=comps.n)
             colour = seg_lab[visible].mean(0)
             cs = [int(c) for c in np.nonzero(cnt >= 0.5 * np.maximum(comps.area, 1))[0]
                   if np.linalg.norm(comps.lab[c] - colour) < opt.in_place_delta_e]
+            supported = bool(cs) and float(prob[p, cs].max()) >= opt.threshold
+            if supported or agree_in >= opt.keep_agree_unmatched:
+                m_px, method, fit = np.eye(3), "kept", agree_in
         if m_px is None:
             regions[p] = []
             continue
         pm = path_mask(path, W, H, m_px @ a)
         spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
-        if spill > opt.max_spill:  # the image's part has another shape: trace it instead
-            regions[p] = []
+        agree_final = agree_at(visible, m_px=m_px)
+        reshaped = spill > opt.max_spill or (spill > opt.soft_spill and agree_final < opt.soft_spill_agree)
+        if reshaped and not (cs and _iou(_warp(visible, m_px), np.isin(comps.labels, cs)) >= opt.spill_fit):
+            regions[p] = []  # the image's part has another shape there: trace it instead
             continue
         regions[p] = cs
         m_user = a_inv @ m_px @ a
@@ -413,7 +463,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         score = 1.0 if p in placed else (float(prob[p, cs].max()) if cs else 0.0)
         matches.append(Match(path_index=p, path_id=q.id, components=cs, score=score,
                              transform=m_user.tolist(), method=method, fit=float(fit),
-                             agree=agree_at(visible, m_px=m_px),
+                             agree=agree_final,
                              spill=spill))
     # hidden undercoats and faint overlays: a path the ID pass shows nowhere moves with the matched
     # path covering it, or stays in place when the exemplar's render over its whole shape (where
