@@ -10,7 +10,10 @@ traced; layer order from occlusion.
 from __future__ import annotations
 
 import copy
+import dataclasses
+import functools
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import partial
 
@@ -55,6 +58,7 @@ class AlignOptions:
     max_spill: float = 0.5  # a reused path whose surroundings show its colour more is a reshaped part
     soft_spill: float = 0.2  # ... or more than this while its own pixels agree less than
     soft_spill_agree: float = 0.95  # ... this share
+    container_share: float = 0.5  # a moved part must keep this share inside its reused container
     spill_fit: float = 0.85  # ... unless its moved segment and its region coincide this well (IoU)
     recolor_iou: float = 0.8  # paths tiling one image component this well stay in place, recoloured
     recolor_cover: float = 0.85  # ... each with at least this share of its visible pixels inside it
@@ -230,6 +234,22 @@ def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Component
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
     u = float((a | b).sum())
     return float((a & b).sum()) / u if u else 0.0
+
+
+def container(p: int, full: Callable[[int], np.ndarray], min_cover: float = 0.9) -> int | None:
+    """The smallest earlier path whose shape holds ``min_cover`` of path ``p``'s (a pupil's eye, an
+    eye's face), or None."""
+    mp = full(p)
+    n = float(mp.sum())
+    if n == 0:
+        return None
+    best, best_area = None, np.inf
+    for j in range(p - 1, -1, -1):
+        mj = full(j)
+        area = float(mj.sum())
+        if area < best_area and float((mj & mp).sum()) >= min_cover * n:
+            best, best_area = j, area
+    return best
 
 
 def colour_agreement(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
@@ -408,6 +428,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     items: list[dict] = []
     matches: list[Match] = []
     agree_in_place = [0.0] * n_paths
+    full = functools.cache(lambda j: path_mask(exemplar.paths[j], W, H, a))
     for p in range(n_paths):
         cs = regions[p]
         visible = segs.ids == p
@@ -465,6 +486,36 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                              transform=m_user.tolist(), method=method, fit=float(fit),
                              agree=agree_final,
                              spill=spill))
+    if opt.container_share > 0:  # a part that leaves the part it sat in (reused, or still shown) strayed
+        by_index = {it["fixed"]: k for k, it in enumerate(items)}
+        for k in range(len(items)):
+            it, p = items[k], items[k]["fixed"]
+            if np.allclose(it["px"], np.eye(3)):
+                continue
+            q_idx = container(p, full, min_cover=0.9)
+            if q_idx is None:
+                continue
+            if q_idx in by_index:
+                there = items[by_index[q_idx]]["mask"]
+            elif agree_in_place[q_idx] >= opt.keep_agree:
+                there = full(q_idx)  # not reused, but the image still shows it where it was
+            else:
+                continue
+            moved = it["mask"]
+            inside = float((moved & there).sum()) / max(float(moved.sum()), 1.0)
+            if inside >= opt.container_share:
+                continue
+            if agree_in_place[p] >= opt.keep_agree:
+                q = _moved(exemplar.paths[p], p, np.eye(3))
+                items[k] = dict(path=q, mask=full(p), owners=it["owners"], fixed=p, px=np.eye(3))
+                matches[k] = dataclasses.replace(matches[k], transform=np.eye(3).tolist(),
+                                          method="kept:astray-" + matches[k].method,
+                                          agree=agree_in_place[p])
+            else:
+                items[k] = matches[k] = None
+                regions[p] = []
+        items = [it for it in items if it is not None]
+        matches = [m for m in matches if m is not None]
     # hidden undercoats and faint overlays: a path the ID pass shows nowhere moves with the matched
     # path covering it, or stays in place when the exemplar's render over its whole shape (where
     # it shows through, translucent shadows included) still agrees with the image

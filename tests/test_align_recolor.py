@@ -1,0 +1,118 @@
+"""Shape evidence in align(): recoloured parts stay in place, a part whose own component fits it is
+not mistaken for a reshaped one, and a moved part may not leave the part it sits in."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from svgshade.align import align
+from svgshade.align.align import container, recolored_in_place
+from svgshade.align.components import find_components
+from svgshade.align.segments import exemplar_segments
+from svgshade.scene import Canvas, Path, Scene
+
+
+def _scene(paths: list[Path]) -> Scene:
+    return Scene(canvas=Canvas(100.0, 100.0, (0.0, 0.0, 100.0, 100.0)), paths=paths)
+
+
+def _rect(x0: float, y0: float, w: float, h: float, rgba: tuple) -> Path:
+    pts = []
+    corners = [(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)]
+    for k in range(4):
+        p, q = np.array(corners[k]), np.array(corners[(k + 1) % 4])
+        pts += [p, p + (q - p) / 3, p + 2 * (q - p) / 3]
+    return Path(points=torch.tensor(np.array(pts), dtype=torch.float32), segments=[4], closed=[True],
+                fill=torch.tensor(rgba, dtype=torch.float32))
+
+
+def _image(boxes: list[tuple[int, int, int, int, tuple]], size: int = 100) -> np.ndarray:
+    img = np.full((size, size, 3), 255, np.uint8)
+    for y0, y1, x0, x1, rgb in boxes:
+        img[y0:y1, x0:x1] = rgb
+    return img
+
+
+RED = (0.86, 0.16, 0.16, 1.0)
+BLUE = (0.16, 0.16, 0.86, 1.0)
+NO_MATCH = dict(backend="polygon", size=100, threshold=1.01)  # no descriptor match can pass
+
+
+def _sources(scene: Scene) -> list[str]:
+    return [p.attrs["data-source"] for p in scene.paths]
+
+
+def test_a_recoloured_part_stays_in_place() -> None:
+    ex = _scene([_rect(20, 20, 30, 30, RED), _rect(60, 60, 20, 20, BLUE)])
+    img = _image([(20, 50, 20, 50, (40, 180, 60)), (60, 80, 60, 80, (40, 40, 220))])  # red -> green
+    out, rep = align(ex, img, **NO_MATCH)
+    methods = {m.path_index: m.method for m in rep.matches}
+    assert methods[0].startswith("recolored")
+    assert "exemplar:p0" in _sources(out)
+    moved = next(p for p in out.paths if p.attrs["data-source"] == "exemplar:p0")
+    assert np.allclose(moved.points.numpy(), ex.paths[0].points.numpy())
+    off, _ = align(ex, img, recolor_iou=0.0, **NO_MATCH)  # the rule off: the green square is traced
+    assert "exemplar:p0" not in _sources(off)
+    assert _sources(off).count("traced") == 1
+
+
+def test_parts_recoloured_into_one_region_stay_in_place_together() -> None:
+    ex = _scene([_rect(20, 20, 20, 40, RED), _rect(40, 20, 20, 40, (0.95, 0.6, 0.1, 1.0))])
+    merged = _image([(20, 60, 20, 60, (30, 30, 30))])  # both now black: one component
+    out, rep = align(ex, merged, **NO_MATCH)
+    assert {m.path_index for m in rep.matches if m.method.startswith("recolored")} == {0, 1}
+    assert "traced" not in _sources(out)
+    # the black block 15 px to the right no longer lies where the parts are: nothing is kept
+    shifted, _ = align(ex, _image([(20, 60, 35, 75, (30, 30, 30))]), **NO_MATCH)
+    assert "exemplar:p0" not in _sources(shifted) and "exemplar:p1" not in _sources(shifted)
+
+
+def test_recolored_in_place_needs_the_parts_to_tile_the_component() -> None:
+    ex = _scene([_rect(20, 20, 20, 20, RED)])
+    segs = exemplar_segments(ex, 100, 100, "polygon")
+    valid = np.ones(1, bool)
+    tight = find_components(_image([(20, 40, 20, 40, (40, 180, 60))]), 100, 100)
+    big = find_components(_image([(20, 60, 20, 60, (40, 180, 60))]), 100, 100)  # 4x the part
+    assert [p for p, _ in recolored_in_place(segs.ids, valid, tight, 0.85, 0.8)] == [0]
+    assert recolored_in_place(segs.ids, valid, big, 0.85, 0.8) == []
+
+
+def test_a_part_whose_own_component_fits_it_is_not_a_reshaped_one() -> None:
+    # a dark wheel on a body that turned dark grey: the wheel's surroundings now have nearly its
+    # colour (spill), but the wheel's own component still has exactly its shape
+    ex = _scene([_rect(20, 20, 60, 50, RED), _rect(40, 40, 12, 12, (0.12, 0.12, 0.12, 1.0))])
+    img = _image([(20, 70, 20, 80, (85, 85, 85)), (40, 52, 40, 52, (30, 30, 30))])
+    out, rep = align(ex, img, backend="polygon", size=100)
+    assert "exemplar:p1" in _sources(out)
+    spill = {m.path_index: m.spill for m in rep.matches}[1]
+    assert spill > 0.5  # the old rule alone would have dropped it
+    strict, _ = align(ex, img, backend="polygon", size=100, spill_fit=1.01)
+    assert "exemplar:p1" not in _sources(strict)
+
+
+def test_container_is_the_smallest_earlier_path_holding_the_part() -> None:
+    masks = {}
+    for k, (y0, y1, x0, x1) in enumerate([(0, 100, 0, 100), (20, 80, 20, 80), (40, 50, 40, 50),
+                                          (45, 60, 45, 60), (85, 95, 85, 95)]):
+        m = np.zeros((100, 100), bool)
+        m[y0:y1, x0:x1] = True
+        masks[k] = m
+    full = masks.__getitem__
+    assert container(2, full) == 1  # the inner square, not the frame
+    assert container(1, full) == 0
+    assert container(0, full) is None
+    assert container(3, full) == 1  # path 2 holds only a ninth of it
+    assert container(4, full) == 0  # outside square 1
+
+
+def test_a_part_may_not_leave_the_part_it_sits_in() -> None:
+    eye = _rect(40, 40, 10, 10, (0.1, 0.1, 0.1, 1.0))
+    ex = _scene([_rect(20, 20, 60, 60, RED), eye])
+    img = _image([(20, 80, 20, 80, (220, 40, 40)), (84, 94, 84, 94, (25, 25, 25))])  # eye outside the face
+    loose, rep = align(ex, img, backend="polygon", size=100, container_share=0.0)
+    assert "exemplar:p1" in _sources(loose)  # without the rule the eye is moved onto the dark blob
+    assert not np.allclose(rep.matches[[m.path_index for m in rep.matches].index(1)].transform, np.eye(3))
+    out, _ = align(ex, img, backend="polygon", size=100)
+    assert "exemplar:p1" not in _sources(out)
+    assert _sources(out) == ["exemplar:p0", "traced"]
