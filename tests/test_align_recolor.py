@@ -1,5 +1,6 @@
-"""Shape evidence in align(): recoloured parts stay in place, a part whose own component fits it is
-not mistaken for a reshaped one, and a moved part may not leave the part it sits in."""
+"""Shape and colour evidence in align(): recoloured parts stay in place, a part whose own component
+fits it is not mistaken for a reshaped one, a moved part may not leave the part it sits in, and the
+image's global colour shift is fitted before the colour tests."""
 
 from __future__ import annotations
 
@@ -7,7 +8,7 @@ import numpy as np
 import torch
 
 from svgshade.align import align
-from svgshade.align.align import container, recolored_in_place
+from svgshade.align.align import colour_calibration, container, recolored_in_place
 from svgshade.align.components import find_components
 from svgshade.align.segments import exemplar_segments
 from svgshade.scene import Canvas, Path, Scene
@@ -116,3 +117,29 @@ def test_a_part_may_not_leave_the_part_it_sits_in() -> None:
     out, _ = align(ex, img, backend="polygon", size=100)
     assert "exemplar:p1" not in _sources(out)
     assert _sources(out) == ["exemplar:p0", "traced"]
+
+
+def test_colour_calibration_recovers_a_known_gain_and_offset() -> None:
+    rng = np.random.default_rng(3)
+    ex = np.repeat(np.repeat(rng.uniform(0.1, 0.9, (8, 8, 3)), 8, 0), 8, 1).astype(np.float32)
+    g, o = np.array([1.06, 0.95, 1.02]), np.array([-0.03, 0.02, 0.01])
+    img = np.clip(ex * g + o + rng.normal(0, 0.01, ex.shape), 0, 1).astype(np.float32)
+    mask = np.ones(ex.shape[:2], bool)
+    img[:16, :16] = (0.1, 0.9, 0.1)  # a recoloured part: not part of the fit
+    g_fit, o_fit = colour_calibration(ex, img, mask)
+    assert np.abs(g_fit - g).max() < 0.03 and np.abs(o_fit - o).max() < 0.02
+    # too few agreeing pixels: identity, never a guess
+    g0, o0 = colour_calibration(ex, img, np.zeros_like(mask))
+    assert np.array_equal(g0, np.ones(3)) and np.array_equal(o0, np.zeros(3))
+
+
+def test_calibration_lets_a_shifted_palette_stay_in_place() -> None:
+    ex = _scene([_rect(20, 20, 30, 30, RED), _rect(60, 60, 20, 20, BLUE)])
+    # the whole image 0.8x + 0.02: Delta E 16-18 from the exemplar, beyond the tolerances used here
+    shifted = _image([(20, 50, 20, 50, (180, 38, 38)), (60, 80, 60, 80, (38, 38, 180))])
+    tight = dict(recolor_iou=0.0, agree_delta_e=12.0, in_place_delta_e=12.0, **NO_MATCH)
+    out, rep = align(ex, shifted, **tight)
+    assert _sources(out) == ["exemplar:p0", "exemplar:p1"]
+    assert all(m.method.startswith("in-place") for m in rep.matches)
+    raw, _ = align(ex, shifted, calibrate=False, **tight)
+    assert _sources(raw) == ["traced", "traced"]

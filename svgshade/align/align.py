@@ -49,10 +49,11 @@ class AlignOptions:
     min_fit: float = 0.6  # a descriptor match whose moved segment fits its region worse is dropped
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
     in_place_cover: float = 0.5  # a path is in place if one component covers this share of it
-    in_place_delta_e: float = 25.0  # ... and has its colour within this Delta E (jitter-tolerant)
+    in_place_delta_e: float = 18.0  # ... and has its colour within this Delta E (after calibration)
+    calibrate: bool = True  # fit the image's global colour shift before the colour tests
     keep_agree: float = 0.6  # a path whose visible pixels agree this much in place stays there
     keep_agree_unmatched: float = 0.85  # ... this much when no descriptor match supports it either
-    agree_delta_e: float = 35.0  # a pixel agrees when its image colour is within this Delta E
+    agree_delta_e: float = 30.0  # a pixel agrees when its image colour is within this Delta E
     agree_reach: int = 1  # ... anywhere within this many pixels of where it lands
     accept_agree: float = 0.8  # a moved path whose moved pixels agree less is dropped
     max_spill: float = 0.5  # a reused path whose surroundings show its colour more is a reshaped part
@@ -252,6 +253,34 @@ def container(p: int, full: Callable[[int], np.ndarray], min_cover: float = 0.9)
     return best
 
 
+def colour_calibration(ex_rgb: np.ndarray, img_rgb: np.ndarray, mask: np.ndarray,
+                       delta_e: float = 35.0, min_pixels: int = 200) -> tuple[np.ndarray, np.ndarray]:
+    """Per-channel gain and offset taking the exemplar's colours to the image's (img ≈ g·ex + o).
+
+    Generators (and the degraded evaluation targets) shift the whole palette a little; fitted on
+    the pixels that already roughly agree where they stand (trimmed least squares), the map lets
+    the colour tests stay tight without flagging every slightly shifted part. Identity when too
+    few pixels agree; gains are clamped to [0.7, 1.3] and offsets to ±0.2.
+    """
+    ex_lab, img_lab = to_lab(ex_rgb), to_lab(img_rgb)
+    sel = mask & (np.linalg.norm(ex_lab - img_lab, axis=-1) < delta_e)
+    x, y = ex_rgb[sel].astype(np.float64), img_rgb[sel].astype(np.float64)
+    g, o = np.ones(3), np.zeros(3)
+    if len(x) < min_pixels:
+        return g, o
+    keep = np.ones(len(x), bool)
+    for _ in range(3):
+        for c in range(3):
+            xc, yc = x[keep, c], y[keep, c]
+            var = float(((xc - xc.mean()) ** 2).mean())
+            g[c] = float(((xc - xc.mean()) * (yc - yc.mean())).mean()) / var if var > 1e-4 else 1.0
+            g[c] = float(np.clip(g[c], 0.7, 1.3))
+            o[c] = float(np.clip((yc - g[c] * xc).mean(), -0.2, 0.2))
+        res = np.linalg.norm(y - (x * g + o), axis=1)
+        keep = res <= np.quantile(res, 0.8)
+    return g, o
+
+
 def colour_agreement(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
                      delta_e: float, reach: int = 1) -> float:
     """Share of a path's visible pixels that, moved by ``m_px``, land on the image in their colour.
@@ -376,7 +405,11 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     else:
         pdesc, cdesc = np.zeros((n_paths, 1)), np.zeros((comps.n, 1))
     timings["features"] = time.perf_counter() - t
-    seg_lab = to_lab(segs.image)
+    seg_rgb = segs.image
+    if opt.calibrate and valid.any():
+        gain, offset = colour_calibration(segs.image, comps.image, (segs.ids >= 0) & comps.fg)
+        seg_rgb = np.clip(segs.image * gain + offset, 0.0, 1.0).astype(np.float32)
+    seg_lab = to_lab(seg_rgb)
     regions: dict[int, list[int]] = {p: [] for p in range(n_paths)}
     shared: set[int] = set()
     placed: set[int] = set()
