@@ -143,3 +143,17 @@ def test_calibration_lets_a_shifted_palette_stay_in_place() -> None:
     assert all(m.method.startswith("in-place") for m in rep.matches)
     raw, _ = align(ex, shifted, calibrate=False, **tight)
     assert _sources(raw) == ["traced", "traced"]
+
+
+def test_a_part_inside_a_dropped_stray_is_handled() -> None:
+    # the eye leaves the face and is dropped; its pupil (whose container is the eye) must not trip
+    # over the dropped entry (a crash found on fluent person -> astronaut)
+    light = (0.55, 0.75, 0.95, 1.0)
+    pupil = _rect(26, 26, 8, 8, (0.1, 0.1, 0.1, 1.0))
+    ex = _scene([_rect(10, 10, 50, 50, RED), _rect(20, 20, 20, 20, light), pupil])
+    img = _image([(10, 60, 10, 60, (220, 40, 40)), (70, 90, 70, 90, (140, 190, 242)),
+                  (76, 84, 76, 84, (25, 25, 25))])
+    out, rep = align(ex, img, backend="polygon", size=100)
+    methods = {m.path_index: m.method for m in rep.matches}
+    assert methods[0].startswith("in-place") and 1 not in methods
+    assert _sources(out)[0] == "exemplar:p0"

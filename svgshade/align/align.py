@@ -528,7 +528,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             q_idx = container(p, full, min_cover=0.9)
             if q_idx is None:
                 continue
-            if q_idx in by_index:
+            if q_idx in by_index and items[by_index[q_idx]] is not None:
                 there = items[by_index[q_idx]]["mask"]
             elif agree_in_place[q_idx] >= opt.keep_agree:
                 there = full(q_idx)  # not reused, but the image still shows it where it was
