@@ -1,4 +1,4 @@
-"""Scene builders shared by the rasterizer tests (polygons, circles, random curvy paths)."""
+"""Scene builders shared by the tests (polygons, rectangles, circles, random curvy paths)."""
 
 from __future__ import annotations
 
@@ -44,6 +44,14 @@ def fill_path(points: torch.Tensor, color, rule: str = "nonzero", segments=None,
     n = points.shape[0] // 3
     return Path(points=points, segments=segments or [n], closed=closed or [True],
                 fill=torch.tensor(color, dtype=points.dtype), fill_rule=rule, **kw)
+
+
+def rect_path(x0: float, y0: float, w: float, h: float, color, **kw) -> Path:
+    """Axis-aligned rectangle as four straight float32 cubics; ``color`` RGB, RGBA or None (no fill)."""
+    pts = poly_points([(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)], dtype=torch.float32)
+    fill = None if color is None else torch.tensor([*color, 1.0][:4] if len(color) == 3 else color,
+                                                   dtype=torch.float32)
+    return Path(points=pts, segments=[4], closed=[True], fill=fill, **kw)
 
 
 def scene(paths, w: float = 64, h: float = 64, view_box=None) -> Scene:

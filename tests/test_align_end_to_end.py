@@ -8,6 +8,7 @@ import warnings
 import numpy as np
 import pytest
 import torch
+from _raster_scenes import rect_path
 from skimage.draw import disk
 
 import svgshade
@@ -73,13 +74,7 @@ def _flat_scene(paths: list[Path]) -> Scene:
 
 
 def _square(x0: float, y0: float, s: float, rgb: tuple, **kw) -> Path:
-    pts = []
-    corners = [(x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)]
-    for k in range(4):
-        p, q = np.array(corners[k]), np.array(corners[(k + 1) % 4])
-        pts += [p, p + (q - p) / 3, p + 2 * (q - p) / 3]
-    return Path(points=torch.tensor(np.array(pts), dtype=torch.float32), segments=[4], closed=[True],
-                fill=None if rgb is None else torch.tensor([*rgb, 1.0]), **kw)
+    return rect_path(x0, y0, s, s, rgb, **kw)
 
 
 def _two_squares_image(shift: int = 0) -> np.ndarray:

@@ -4,7 +4,7 @@ keeps where they stand (unmatched ones, faint overlays) or drops (reshaped parts
 from __future__ import annotations
 
 import numpy as np
-import torch
+from _raster_scenes import rect_path
 
 from svgshade.align import align
 from svgshade.align.align import colour_agreement, colour_spill
@@ -17,13 +17,7 @@ def _scene(paths: list[Path]) -> Scene:
 
 
 def _square(x0: float, y0: float, s: float, rgba: tuple) -> Path:
-    pts = []
-    corners = [(x0, y0), (x0 + s, y0), (x0 + s, y0 + s), (x0, y0 + s)]
-    for k in range(4):
-        p, q = np.array(corners[k]), np.array(corners[(k + 1) % 4])
-        pts += [p, p + (q - p) / 3, p + 2 * (q - p) / 3]
-    return Path(points=torch.tensor(np.array(pts), dtype=torch.float32), segments=[4], closed=[True],
-                fill=torch.tensor(rgba, dtype=torch.float32))
+    return rect_path(x0, y0, s, s, rgba)
 
 
 def _lab_canvas(boxes: list[tuple[int, int, int, int, tuple]], size: int = 64) -> np.ndarray:

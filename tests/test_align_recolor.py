@@ -5,27 +5,18 @@ image's global colour shift is fitted before the colour tests."""
 from __future__ import annotations
 
 import numpy as np
-import torch
+from _raster_scenes import rect_path as _rect
+from _raster_scenes import scene
 
 from svgshade.align import align
 from svgshade.align.align import colour_calibration, container, recolored_in_place
 from svgshade.align.components import find_components
 from svgshade.align.segments import exemplar_segments
-from svgshade.scene import Canvas, Path, Scene
+from svgshade.scene import Scene
 
 
-def _scene(paths: list[Path]) -> Scene:
-    return Scene(canvas=Canvas(100.0, 100.0, (0.0, 0.0, 100.0, 100.0)), paths=paths)
-
-
-def _rect(x0: float, y0: float, w: float, h: float, rgba: tuple) -> Path:
-    pts = []
-    corners = [(x0, y0), (x0 + w, y0), (x0 + w, y0 + h), (x0, y0 + h)]
-    for k in range(4):
-        p, q = np.array(corners[k]), np.array(corners[(k + 1) % 4])
-        pts += [p, p + (q - p) / 3, p + 2 * (q - p) / 3]
-    return Path(points=torch.tensor(np.array(pts), dtype=torch.float32), segments=[4], closed=[True],
-                fill=torch.tensor(rgba, dtype=torch.float32))
+def _scene(paths: list) -> Scene:
+    return scene(paths, 100, 100)
 
 
 def _image(boxes: list[tuple[int, int, int, int, tuple]], size: int = 100) -> np.ndarray:
