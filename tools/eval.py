@@ -124,6 +124,10 @@ def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
         opt["lr_points"] = args.lr_points
     if args.lr_final is not None:
         opt["lr_final"] = args.lr_final
+    if args.size_lr_ref is not None:
+        opt["size_lr_ref"] = args.size_lr_ref
+    if args.points_warmup is not None:
+        opt["points_warmup"] = args.points_warmup
     return opt
 
 
@@ -245,6 +249,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="Procrustes weight ramp (default: the optimizer's)")
     ap.add_argument("--lr-points", type=float, default=None, help="points lr in px at 224² (default 1)")
     ap.add_argument("--lr-final", type=float, default=None, help="lr factor at the last iteration (0.4)")
+    ap.add_argument("--size-lr-ref", type=float, default=None,
+                    help="paths smaller than this (px at 224²) get a smaller points lr (32; 0: off)")
+    ap.add_argument("--points-warmup", type=float, default=None,
+                    help="share of the iterations over which the points lr ramps up (0.1; 0: off)")
     args = ap.parse_args(argv)
     if not (args.data / "pairs.tsv").is_file():
         print(f"eval: no pairs.tsv in {args.data}", file=sys.stderr)

@@ -51,6 +51,14 @@ class OptimizeConfig:
     lr_points: float = 1.0  # pixels at 224²
     lr_colors: float = 0.01
     lr_final: float = 0.4  # learning-rate factor reached at the last iteration
+    # a path smaller than this (px at 224², geometric mean of its initial bounding box) moves with
+    # its lr scaled by size / this (at least 0.1): Adam takes ~lr steps whatever the gradient's
+    # size, so a 6 px spot on a flat region otherwise random-walks off its place; 0 disables
+    size_lr_ref: float = 32.0
+    # the points' lr ramps up over this share of the iterations while colours already move: a path
+    # whose colour is still the exemplar's (a recoloured part) otherwise shrinks or slides to hide
+    # its wrong colour before the colour has caught up; 0 disables
+    points_warmup: float = 0.1
     # 5x the paper's 0.01 -> 0.04 because the loss averages over windows (the paper sums); measured
     # in docs/optimization.md: smoother paths at the same Sim_cus.
     lambda_start: float = 0.05
@@ -94,6 +102,21 @@ class OptimizeResult:
 def procrustes_path_weights(scene: Scene, traced_weight: float) -> list[float]:
     """Per-path Procrustes weights: ``traced_weight`` for traced paths, 1 for reused ones."""
     return [traced_weight if (p.attrs or {}).get("data-source") == "traced" else 1.0 for p in scene.paths]
+
+
+def path_lr_factors(scene: Scene, ref: float, floor: float = 0.1) -> list[float]:
+    """Per-path factor on the points' learning rate: min(1, size / ``ref``), at least ``floor``,
+    size being the geometric mean of the path's bounding box (scene units); all 1 when ``ref`` <= 0."""
+    out = []
+    for p in scene.paths:
+        pts = p.points.detach()
+        if ref <= 0 or pts.numel() == 0:
+            out.append(1.0)
+            continue
+        wh = (pts.max(0).values - pts.min(0).values).clamp_min(0).double()
+        size = float(torch.sqrt(wh[0] * wh[1]))
+        out.append(round(float(min(1.0, max(floor, size / ref))), 3))
+    return out
 
 
 def working_size(scene: Scene, size: int) -> tuple[int, int]:
@@ -322,7 +345,10 @@ def _optimize(
     colour_params = [c.requires_grad_(True) for c in _colour_tensors(current)] if cfg.optimize_colors else []
     groups = []
     if point_params:
-        groups.append({"params": point_params, "lr": lr_points, "base_lr": lr_points})
+        factors = path_lr_factors(initial, cfg.size_lr_ref * extent / 224.0)
+        for f in sorted(set(factors)):  # one group per distinct factor (usually a handful)
+            ps = [q for q, g in zip(point_params, factors, strict=True) if g == f]
+            groups.append({"params": ps, "lr": lr_points * f, "base_lr": lr_points * f, "points": True})
     if colour_params:
         groups.append({"params": colour_params, "lr": cfg.lr_colors, "base_lr": cfg.lr_colors})
     opt = torch.optim.Adam(groups) if groups else None
@@ -381,9 +407,11 @@ def _optimize(
         frac = i / max(n - 1, 1)
         lam = cfg.lambda_start + (cfg.lambda_end - cfg.lambda_start) * frac
         lr_factor = 1.0 + (cfg.lr_final - 1.0) * frac
+        n_warm = cfg.points_warmup * n
+        warm = min(1.0, (i + 1) / n_warm) if n_warm > 0 else 1.0
         if opt is not None:
             for g in opt.param_groups:
-                g["lr"] = g["base_lr"] * lr_factor
+                g["lr"] = g["base_lr"] * lr_factor * (warm if g.get("points") else 1.0)
             opt.zero_grad(set_to_none=True)
 
         t0 = time.perf_counter()
