@@ -226,3 +226,41 @@ def test_curvature_term_and_traced_weight_act_in_the_loop() -> None:
     stiff = optimize(traced, tgt, traced_procrustes_weight=50.0, **kw).scene
     pro = LocalProcrustes(Scene(canvas=traced.canvas, paths=traced.paths[:1]))
     assert float(pro([stiff.paths[0].points])) < 0.5 * float(pro([loose.paths[0].points]))
+
+
+def test_small_paths_take_smaller_steps_and_points_warm_up() -> None:
+    # Adam's first step moves every coordinate with a nonzero gradient by exactly its lr, so the
+    # largest first-step displacement of each path is its points lr
+    red, blue = (0.9, 0.2, 0.2, 1.0), (0.1, 0.3, 0.8, 1.0)
+    start = Scene(canvas=Canvas(36, 36, (0, 0, 36, 36)),
+                  paths=[_square(14, 15, 7, red), _square(26, 26, 0.5, blue)])
+    goal = Scene(canvas=start.canvas, paths=[_square(15, 16, 7, red), _square(27, 27, 0.5, blue)])
+    target = _target(goal)
+    lr = 36 / 224  # 1 px at 224² in scene units
+
+    def first_step(**kw) -> list[float]:
+        res = optimize(start, target, config=CFG, render_fn=soft_render, iterations=1, lr_colors=0.0,
+                       lambda_start=0.0, lambda_end=0.0, smooth_weight=0.0, **kw)
+        return [(a.points - b.points).abs().max().item() for a, b in zip(res.scene.paths, start.paths,
+                                                                          strict=True)]
+
+    big, small = first_step(points_warmup=0.0, size_lr_ref=0.0)
+    assert big == pytest.approx(lr, rel=1e-3) and small == pytest.approx(lr, rel=1e-3)
+    ref_px = 32.0
+    factor = round(1.0 / (ref_px * 36 / 224), 3)  # the small square is 1 unit wide
+    big, small = first_step(points_warmup=0.0, size_lr_ref=ref_px)
+    assert big == pytest.approx(lr, rel=1e-3)
+    assert small == pytest.approx(lr * factor, rel=1e-3)
+    # warm-up over 10 iterations' worth: the first step is a tenth of the lr
+    big, _ = first_step(points_warmup=10.0, size_lr_ref=0.0)
+    assert big == pytest.approx(lr / 10, rel=1e-3)
+
+
+def test_path_lr_factors() -> None:
+    from svgshade.optimize.optimizer import path_lr_factors
+
+    sc = Scene(canvas=Canvas(100, 100, (0, 0, 100, 100)),
+               paths=[_square(50, 50, 20, (1, 0, 0, 1)), _square(10, 10, 1, (1, 0, 0, 1)),
+                      _square(80, 80, 0.01, (1, 0, 0, 1))])
+    assert path_lr_factors(sc, 8.0) == [1.0, 0.25, 0.1]  # 40 wide: 1; 2 wide: 2/8; a dot: the floor
+    assert path_lr_factors(sc, 0.0) == [1.0, 1.0, 1.0]
