@@ -2,38 +2,40 @@
 
 from __future__ import annotations
 
-import io
+import functools
+import importlib.util
+from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from _resvg import resvg_over_white
 from skimage.draw import disk
 
 from svgshade.align.components import find_components, prepare_image
 from svgshade.errors import InputError
 
+REPO = Path(__file__).resolve().parents[1]
 
-def _render(fn: str, size: int = 512) -> np.ndarray:
-    resvg_py = pytest.importorskip("resvg_py")
-    from PIL import Image
 
-    b = resvg_py.svg_to_bytes(svg_path=fn, width=size, height=size, background="#ffffff")
-    return np.asarray(Image.open(io.BytesIO(bytes(b))).convert("RGB"))
+@functools.cache
+def _eval_alignment():  # noqa: ANN202 - a module
+    spec = importlib.util.spec_from_file_location("eval_alignment", REPO / "tools" / "eval_alignment.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    return mod
 
 
 def _degrade(img: np.ndarray, seed: int) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    x = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0)
-    x = x * rng.uniform(0.93, 1.07, 3) + rng.uniform(-8, 8, 3)
-    x = np.clip(x + rng.normal(0, 4, x.shape), 0, 255).astype(np.uint8)
-    _, enc = cv2.imencode(".jpg", np.ascontiguousarray(x[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 70])
-    return cv2.imdecode(enc, cv2.IMREAD_COLOR)[..., ::-1]
+    """The evaluation's own degradation (tools/eval_alignment.py): what it measures is what is tested."""
+    return _eval_alignment().degrade(img, seed)
 
 
 @pytest.mark.parametrize("name,regions", [("twemoji/1f642.svg", 4), ("twemoji/1f648.svg", 13),
                                           ("openmoji/1F642.svg", 5)])
 def test_rendered_emoji_regions_survive_noise_and_jpeg(shared_data, name: str, regions: int) -> None:
-    img = _render(str(shared_data / name))
+    pytest.importorskip("resvg_py")
+    img = resvg_over_white(str(shared_data / name))
     assert find_components(img).n == regions
     for seed in (0, 1):
         c = find_components(_degrade(img, seed))

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import io
 import warnings
 
 import numpy as np
 import pytest
 import torch
 from _raster_scenes import rect_path
+from _resvg import resvg_over_white
 from skimage.draw import disk
 
 import svgshade
@@ -17,14 +17,6 @@ from svgshade.align.geometry import path_mask, pixel_affine
 from svgshade.align.segments import exemplar_segments
 from svgshade.errors import InputError
 from svgshade.scene import Canvas, Path, Scene, Stroke
-
-
-def _render(fn: str, size: int = 512) -> np.ndarray:
-    resvg_py = pytest.importorskip("resvg_py")
-    from PIL import Image
-
-    b = resvg_py.svg_to_bytes(svg_path=fn, width=size, height=size, background="#ffffff")
-    return np.asarray(Image.open(io.BytesIO(bytes(b))).convert("RGB"))
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -37,7 +29,8 @@ def test_real_pair_reuses_the_shared_paths(shared_data, tmp_path) -> None:
         warnings.simplefilter("ignore")
         ex = svgshade.load_svg(shared_data / "twemoji/1f600.svg")
         tg = svgshade.load_svg(shared_data / "twemoji/1f603.svg")
-    img = _render(str(shared_data / "twemoji/1f603.svg"))
+    pytest.importorskip("resvg_py")
+    img = resvg_over_white(str(shared_data / "twemoji/1f603.svg"))
     out, rep = align(ex, img, backend="reference")
     w, h = rep.size
     a = pixel_affine(ex, w, h)

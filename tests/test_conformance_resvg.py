@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import io
 import os
-import re
 import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
+from _resvg import pixel_size, premultiplied, resvg_at
 
 import svgshade
 from svgshade.svg import SvgUnsupportedWarning
@@ -53,35 +53,6 @@ def _files(root: Path, folder: str) -> list[Path]:
     if os.environ.get("SVGSHADE_CONFORMANCE", "") != "all":
         files = files[::10]
     return files
-
-
-def pixel_size(scene: svgshade.Scene, size: int = SIZE) -> tuple[int, int]:
-    w, h = scene.canvas.width, scene.canvas.height
-    s = size / max(w, h)
-    return max(1, round(w * s)), max(1, round(h * s))
-
-
-def resvg_at(text: str, scene: svgshade.Scene, width: int, height: int) -> np.ndarray:
-    """resvg's straight RGBA [H, W, 4] of ``text`` with the root viewport set to width × height px."""
-    import resvg_py
-    from PIL import Image
-
-    m = re.search(r"<svg\b[^>]*>", text)
-    assert m, "no <svg> start tag"
-    tag = re.sub(r"\s(width|height)\s*=\s*(\"[^\"]*\"|'[^']*')", "", m.group(0))
-    extra = f' width="{width}" height="{height}"'
-    if not re.search(r"\sviewBox\s*=", tag):
-        vb = " ".join(repr(float(v)) for v in scene.canvas.view_box)
-        extra += f' viewBox="{vb}"'
-    tag = tag[:4] + extra + tag[4:]
-    png = resvg_py.svg_to_bytes(svg_string=text[: m.start()] + tag + text[m.end():], dpi=96.0)
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"), dtype=np.float64) / 255.0
-    assert img.shape[:2] == (height, width), (img.shape, width, height)
-    return img
-
-
-def premultiplied(img: np.ndarray) -> np.ndarray:
-    return np.concatenate([img[..., :3] * img[..., 3:], img[..., 3:]], axis=-1)
 
 
 @pytest.mark.parametrize("backend", ["shader", "reference"])

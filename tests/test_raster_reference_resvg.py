@@ -3,43 +3,25 @@ mean absolute difference of premultiplied RGBA ≤ 1/255 at 128 px."""
 
 from __future__ import annotations
 
-import io
-
 import numpy as np
 import pytest
+from _resvg import premultiplied, resvg_at
 
 import svgshade
 
-resvg_py = pytest.importorskip("resvg_py")
-etree = pytest.importorskip("lxml.etree")
-Image = pytest.importorskip("PIL.Image")
+pytest.importorskip("resvg_py")
+pytest.importorskip("PIL.Image")
 
 N = 128
 
 
-def resvg_premult(svg_text: str) -> np.ndarray:
-    png = resvg_py.svg_to_bytes(svg_string=svg_text)
-    ref = np.asarray(Image.open(io.BytesIO(bytes(png))).convert("RGBA"), np.float64) / 255
-    return np.concatenate([ref[..., :3] * ref[..., 3:], ref[..., 3:]], -1)
-
-
-def ours_premult(scene, w: int, h: int) -> np.ndarray:
-    img = svgshade.render(scene, w, h, backend="reference").detach().numpy().astype(np.float64)
-    return np.concatenate([img[..., :3] * img[..., 3:], img[..., 3:]], -1)
-
-
 def mad_vs_resvg(svg_text: str) -> float:
-    """Both renderers at N px wide: the root's width/height are set so both apply the same meet."""
+    """Both renderers at N px wide (the harness sets the root's width/height, so both apply the same meet)."""
     scene = svgshade.load_svg(svg_text)
     h = max(1, round(N * scene.canvas.height / scene.canvas.width))
-    root = etree.fromstring(svg_text.encode(), etree.XMLParser(resolve_entities=False, no_network=True))
-    root.set("width", str(N))
-    root.set("height", str(h))
-    if root.get("viewBox") is None:
-        vx, vy, vw, vh = scene.canvas.view_box
-        root.set("viewBox", f"{vx} {vy} {vw} {vh}")
-    ref = resvg_premult(etree.tostring(root).decode())
-    ours = ours_premult(scene, N, h)
+    ref = premultiplied(resvg_at(svg_text, scene, N, h))
+    ours = svgshade.render(scene, N, h, backend="reference").detach().numpy().astype(np.float64)
+    ours = premultiplied(ours)
     assert ref.shape == ours.shape
     return float(np.abs(ours - ref).mean())
 

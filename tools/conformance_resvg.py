@@ -12,7 +12,6 @@ every file over the threshold with the warnings load_svg gave for it.
 from __future__ import annotations
 
 import argparse
-import io
 import statistics
 import sys
 import warnings
@@ -24,34 +23,22 @@ from tqdm import tqdm
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "tests"))
+
+from _resvg import premultiplied, resvg_at  # noqa: E402
 
 import svgshade  # noqa: E402
 
 
-def premult(rgba: np.ndarray) -> np.ndarray:
-    return np.concatenate([rgba[..., :3] * rgba[..., 3:], rgba[..., 3:]], -1)
-
-
 def mad_vs_resvg(path: Path, size: int, backend: str) -> tuple[float, list[str]]:
-    import resvg_py
-    from lxml import etree
-    from PIL import Image
-
     text = path.read_text()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         scene = svgshade.load_svg(text)
     h = max(1, round(size * scene.canvas.height / scene.canvas.width))
-    root = etree.fromstring(text.encode(), etree.XMLParser(resolve_entities=False, no_network=True))
-    root.set("width", str(size))
-    root.set("height", str(h))
-    if root.get("viewBox") is None:
-        vx, vy, vw, vh = scene.canvas.view_box
-        root.set("viewBox", f"{vx} {vy} {vw} {vh}")
-    png = resvg_py.svg_to_bytes(svg_string=etree.tostring(root).decode())
-    ref = np.asarray(Image.open(io.BytesIO(bytes(png))).convert("RGBA"), np.float64) / 255
+    ref = premultiplied(resvg_at(text, scene, size, h))
     ours = svgshade.render(scene, size, h, backend=backend).detach().cpu().numpy().astype(np.float64)
-    return float(np.abs(premult(ours) - premult(ref)).mean()) * 255, list(scene.warnings)
+    return float(np.abs(premultiplied(ours) - ref).mean()) * 255, list(scene.warnings)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -18,7 +18,8 @@ from tqdm import tqdm
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from test_conformance_resvg import FOLDERS, REFUSED, pixel_size, premultiplied, resvg_at  # noqa: E402
+from _resvg import pixel_size, premultiplied, resvg_at  # noqa: E402
+from test_conformance_resvg import FOLDERS, REFUSED  # noqa: E402
 
 import svgshade  # noqa: E402
 from svgshade.svg import SvgUnsupportedWarning, scene_to_svg_string  # noqa: E402
