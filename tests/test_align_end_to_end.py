@@ -13,14 +13,10 @@ from skimage.draw import disk
 
 import svgshade
 from svgshade.align import align
-from svgshade.align.geometry import path_mask, pixel_affine
+from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
 from svgshade.align.segments import exemplar_segments
 from svgshade.errors import InputError
 from svgshade.scene import Canvas, Path, Scene, Stroke
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    return float((a & b).sum()) / max(float((a | b).sum()), 1.0)
 
 
 def test_real_pair_reuses_the_shared_paths(shared_data, tmp_path) -> None:
@@ -41,7 +37,7 @@ def test_real_pair_reuses_the_shared_paths(shared_data, tmp_path) -> None:
     good = 0
     for p in reused:
         assert p.id in ids and p.attrs["data-source"] == f"exemplar:{p.id}"
-        good += max(_iou(path_mask(p, w, h, a), t) for t in tmasks) >= 0.5
+        good += max(mask_iou(path_mask(p, w, h, a), t) for t in tmasks) >= 0.5
     assert good >= 3
     for p in out.paths:
         assert p.attrs["data-source"] == "traced" or p.attrs["data-source"].startswith("exemplar:")

@@ -43,7 +43,7 @@ REPO = FsPath(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import svgshade  # noqa: E402
-from svgshade.align.geometry import path_mask, pixel_affine  # noqa: E402
+from svgshade.align.geometry import mask_iou, path_mask, pixel_affine  # noqa: E402
 from svgshade.metrics import compute_metrics  # noqa: E402
 from svgshade.optimize.optimizer import atomic_write_bytes, contact_sheet  # noqa: E402
 from svgshade.pipeline import customize, render_rgb  # noqa: E402
@@ -109,8 +109,7 @@ def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgsha
         if e in counterpart:
             m = path_mask(scene.paths[k], size, size, a_out)
             t = path_mask(target.paths[counterpart[e]], size, size, a_tg)
-            u = float((m | t).sum())
-            tp += u > 0 and float((m & t).sum()) / u >= 0.5
+            tp += mask_iou(m, t) >= 0.5
     return int(tp), len(counterpart)
 
 

@@ -50,7 +50,7 @@ sys.path.insert(0, str(REPO))
 import svgshade  # noqa: E402
 from svgshade.align import align  # noqa: E402
 from svgshade.align.components import prepare_image  # noqa: E402
-from svgshade.align.geometry import outline_points, path_mask, pixel_affine  # noqa: E402
+from svgshade.align.geometry import mask_iou, outline_points, path_mask, pixel_affine  # noqa: E402
 from svgshade.align.segments import exemplar_segments  # noqa: E402
 
 
@@ -102,11 +102,6 @@ def shape_to_path(shapes: list[dict], w_norm: float, scene: svgshade.Scene) -> d
                 j = k + 1
                 break
     return out
-
-
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    u = float((a | b).sum())
-    return float((a & b).sum()) / u if u else 0.0
 
 
 def scene_image(scene: svgshade.Scene, w: int, h: int, backend: str) -> np.ndarray:
@@ -178,10 +173,10 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 if e not in counterpart:  # lenient: does it stand for any target shape at all?
                     if tmasks is None:
                         tmasks = [path_mask(p, w, h, a_tg) for p in target.paths]
-                    tp_any += any(iou(mine, t) >= 0.5 for t in tmasks)
+                    tp_any += any(mask_iou(mine, t) >= 0.5 for t in tmasks)
                     detail.append((e, methods[e], None))
                     continue
-                v = iou(mine, path_mask(target.paths[counterpart[e]], w, h, a_tg))
+                v = mask_iou(mine, path_mask(target.paths[counterpart[e]], w, h, a_tg))
                 ious.append(v)
                 detail.append((e, methods[e], round(v, 3)))
                 tp += v >= 0.5

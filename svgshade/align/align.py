@@ -26,7 +26,7 @@ from ..scene import Path, Scene
 from .components import ComponentOptions, Components, find_components, to_lab
 from .cpd import bbox_similarity, cpd, is_degenerate
 from .features import Features, get_features
-from .geometry import outline_points, path_mask, pixel_affine
+from .geometry import mask_iou, outline_points, path_mask, pixel_affine
 from .layers import layer_order
 from .matching import DEFAULT_TEMPERATURE, DEFAULT_THRESHOLD, match
 from .report import AlignReport, Match
@@ -217,24 +217,20 @@ def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Component
     """
     groups: dict[int, list[int]] = {}
     for p in np.nonzero(candidates)[0]:
-        lab = comps.labels[ids == p]
+        seg = ids == p
+        lab = comps.labels[seg]
         lab = lab[lab >= 0]
         if lab.size == 0:
             continue
         cnt = np.bincount(lab)
         c = int(cnt.argmax())
-        if cnt[c] >= cover * (ids == p).sum():
+        if cnt[c] >= cover * seg.sum():
             groups.setdefault(c, []).append(int(p))
     out = []
     for c, ps in sorted(groups.items()):
-        if _iou(np.isin(ids, ps), comps.labels == c) >= min_iou:
+        if mask_iou(np.isin(ids, ps), comps.labels == c) >= min_iou:
             out += [(p, c) for p in ps]
     return out
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    u = float((a | b).sum())
-    return float((a & b).sum()) / u if u else 0.0
 
 
 def container(p: int, full: Callable[[int], np.ndarray], min_cover: float = 0.9) -> int | None:
@@ -503,7 +499,8 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
         agree_final = agree_at(visible, m_px=m_px)
         reshaped = spill > opt.max_spill or (spill > opt.soft_spill and agree_final < opt.soft_spill_agree)
-        if reshaped and not (cs and _iou(_warp(visible, m_px), np.isin(comps.labels, cs)) >= opt.spill_fit):
+        fits_own = bool(cs) and mask_iou(_warp(visible, m_px), np.isin(comps.labels, cs)) >= opt.spill_fit
+        if reshaped and not fits_own:
             regions[p] = []  # the image's part has another shape there: trace it instead
             continue
         regions[p] = cs

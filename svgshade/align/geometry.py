@@ -12,6 +12,12 @@ import numpy as np
 from ..scene import Path, Scene
 
 
+def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
+    """Intersection over union of two boolean masks (0 when both are empty)."""
+    u = float((a | b).sum())
+    return float((a & b).sum()) / u if u else 0.0
+
+
 def pixel_affine(scene: Scene, width: int, height: int) -> np.ndarray:
     """3x3 matrix mapping the scene's user units to working pixels (viewBox stretched to W x H)."""
     mx, my, vw, vh = scene.canvas.view_box
