@@ -2,8 +2,9 @@
 
 Usage: python tools/svg_conformance.py [--data ../shared/data] [--size 128] [--step 1]
 Prints, per folder and backend, the file count, median / p95 / max mean-absolute difference
-(premultiplied RGBA, in 1/255) and how many files exceed 1/255, using the harness of
-tests/test_conformance_resvg.py (refused files excluded and counted separately).
+(premultiplied RGBA, in 1/255) and how many files exceed 1/255, with the resvg harness of
+tests/_resvg.py and the folders and refusals of tests/test_conformance_resvg.py (refused files
+excluded and counted separately).
 """
 
 from __future__ import annotations
