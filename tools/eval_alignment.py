@@ -185,8 +185,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
             ref, _ = prepare_image(clean, w, h)
             mse = float(((scene_image(scene, w, h, "polygon") - ref) ** 2).mean())
             out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
-                            variant=variant, features=feat, n_gt=n_gt, n_reused=len(reused), tp=int(tp),
-                            tp_any=int(tp_any),
+                            table=row.get("table", ""), variant=variant, features=feat, n_gt=n_gt,
+                            n_reused=len(reused), tp=int(tp), tp_any=int(tp_any),
                             ious=ious, detail=detail, missed=missed,
                             missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)], n_out=n_out,
                             n_target=len(target.paths), mse=mse, time=dt))
@@ -213,6 +213,23 @@ def summarize(rows: list[dict], key: str) -> dict:
                       time=float(np.mean([r["time"] for r in rs])),
                       time_max=float(np.max([r["time"] for r in rs])))
     return res
+
+
+def wrong_reuses(rows: list[dict]) -> str:
+    """One line: how many reused paths are wrong, how many of those have no listed counterpart
+    at all, and wrong / reused per registration method."""
+    wrong = unlisted = 0
+    kinds: dict[str, list[int]] = defaultdict(lambda: [0, 0])
+    for r in rows:
+        for _, method, v in r["detail"]:
+            kind = method.split("|")[0].split(":")[0]
+            bad = v is None or v < 0.5
+            kinds[kind][0] += bad
+            kinds[kind][1] += 1
+            wrong += bad
+            unlisted += v is None
+    per = ", ".join(f"{k} {b}/{n}" for k, (b, n) in sorted(kinds.items()))
+    return f"\nwrong reuses: {wrong} ({unlisted} with no listed counterpart); wrong / reused by method: {per}"
 
 
 def table(res: dict, title: str) -> str:
@@ -280,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for name in ("pairs.tsv", "pairs_generated.tsv"):
         with open(data / name, newline="") as f:
-            rows += list(csv.DictReader(f, delimiter="\t"))
+            rows += [dict(r, table=name) for r in csv.DictReader(f, delimiter="\t")]
     gt: dict = defaultdict(list)
     with open(data / "pairs_matches.tsv", newline="") as f:
         for r in csv.DictReader(f, delimiter="\t"):
@@ -308,7 +325,9 @@ def main(argv: list[str] | None = None) -> int:
             shared = [r for r in sel if r["n_gt"] > 0]
             res.update({"ALL": summarize(sel, "variant")[variant] if sel else {},
                         "ALL shared>0": summarize(shared, "variant")[variant] if shared else {}})
+            res.update({f"shared>0, {k}": v for k, v in summarize(shared, "table").items()})
             print(table({k: v for k, v in res.items() if v}, f"{variant} / {feat}"))
+            print(wrong_reuses(shared))
     if args.json:
         out = FsPath(args.json)
         fd, tmp = tempfile.mkstemp(dir=out.parent or ".", suffix=".json")
