@@ -148,3 +148,28 @@ def test_a_part_inside_a_dropped_stray_is_handled() -> None:
     methods = {m.path_index: m.method for m in rep.matches}
     assert methods[0].startswith("in-place") and 1 not in methods
     assert _sources(out)[0] == "exemplar:p0"
+
+
+def test_a_recoloured_part_takes_its_regions_colour() -> None:
+    ex = _scene([_rect(20, 20, 30, 30, RED), _rect(60, 60, 20, 20, BLUE)])
+    img = _image([(20, 50, 20, 50, (40, 180, 60)), (60, 80, 60, 80, (40, 40, 220))])  # red -> green
+    out, _ = align(ex, img, **NO_MATCH)
+    moved = next(p for p in out.paths if p.attrs["data-source"] == "exemplar:p0")
+    assert np.allclose(moved.fill.numpy()[:3], np.array([40, 180, 60]) / 255, atol=0.03)
+    kept = next(p for p in out.paths if p.attrs["data-source"] == "exemplar:p1")
+    assert np.allclose(kept.fill.numpy(), BLUE)  # an in-place part keeps the exemplar's fill
+
+
+def test_a_component_its_claimants_barely_cover_is_traced_too() -> None:
+    # an orange block with a yellow patch in its corner; the image: one big yellow block with the
+    # same corner. The patch stays in place on the yellow component, the orange block is dropped
+    # (another colour, another size), and the rest of the yellow block must not vanish with it
+    ex = _scene([_rect(10, 10, 30, 30, (0.95, 0.55, 0.1, 1.0)), _rect(10, 10, 8, 8, (0.98, 0.85, 0.2, 1.0))])
+    img = _image([(10, 90, 10, 90, (250, 217, 51))])
+    out, rep = align(ex, img, **NO_MATCH)
+    assert {m.path_index for m in rep.matches} == {1}
+    assert _sources(out) == ["traced", "exemplar:p1"]  # the traced block beneath the patch
+    seg = exemplar_segments(out, 100, 100, "polygon")
+    assert (seg.ids >= 0).sum() >= 0.95 * 80 * 80
+    off, _ = align(ex, img, claim_cover=0.0, **NO_MATCH)  # the rule off: only the patch is left
+    assert _sources(off) == ["exemplar:p1"]

@@ -63,6 +63,7 @@ class AlignOptions:
     spill_fit: float = 0.85  # ... unless its moved segment and its region coincide this well (IoU)
     recolor_iou: float = 0.8  # paths tiling one image component this well stay in place, recoloured
     recolor_cover: float = 0.85  # ... each with at least this share of its visible pixels inside it
+    claim_cover: float = 0.5  # a claimed component its reused paths cover less is traced as well
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
 
@@ -506,7 +507,8 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         regions[p] = cs
         m_user = a_inv @ m_px @ a
         q = _moved(path, p, m_user)
-        if opt.colors == "image" and path.fill is not None and cs:
+        if (opt.colors == "image" or p in recolored) and path.fill is not None and cs:
+            # a recoloured part's exemplar colour is known to be gone: it takes the region's
             rgb = np.average(comps.rgb[cs], axis=0, weights=comps.area[cs])
             q.fill = torch.tensor([*rgb, float(path.fill[3])], dtype=torch.float32)
             q.fill_paint = None
@@ -578,6 +580,14 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     traced: list[int] = []
     k = 0
     claimed = {c for cs in regions.values() for c in cs}
+    if opt.claim_cover > 0:  # a component its claimants barely cover (inner ears kept on a head
+        # whose own path was dropped) would vanish from the output: trace it, beneath them
+        union: dict[int, np.ndarray] = {}
+        for it in items:
+            for c in it["owners"]:
+                union[c] = union[c] | it["mask"] if c in union else it["mask"]
+        claimed = {c for c in claimed if c in union
+                   and (union[c] & (comps.labels == c)).sum() >= opt.claim_cover * comps.area[c]}
     for c in range(comps.n):
         if c in claimed:
             continue
