@@ -168,8 +168,20 @@ def test_a_component_its_claimants_barely_cover_is_traced_too() -> None:
     img = _image([(10, 90, 10, 90, (250, 217, 51))])
     out, rep = align(ex, img, **NO_MATCH)
     assert {m.path_index for m in rep.matches} == {1}
+    assert rep.left_out == {0: "no match"}
     assert _sources(out) == ["traced", "exemplar:p1"]  # the traced block beneath the patch
     seg = exemplar_segments(out, 100, 100, "polygon")
     assert (seg.ids >= 0).sum() >= 0.95 * 80 * 80
     off, _ = align(ex, img, claim_cover=0.0, **NO_MATCH)  # the rule off: only the patch is left
     assert _sources(off) == ["exemplar:p1"]
+
+
+def test_the_report_says_why_each_path_was_left_out() -> None:
+    # a block hidden under a later one but for 2 px, and a block whose image part moved 15 px
+    ex = _scene([_rect(20, 20, 30, 30, RED), _rect(20, 20, 30, 28, BLUE), _rect(60, 60, 20, 20, RED)])
+    img = _image([(20, 50, 20, 50, (40, 40, 220)), (60, 80, 75, 95, (220, 40, 40))])
+    _, rep = align(ex, img, backend="polygon", size=100, accept_agree=1.01, keep_agree=1.01,
+                   min_visible=100, keep_hidden=False)
+    assert set(rep.left_out) == set(rep.unmatched_paths)
+    assert rep.left_out[0] == "60 visible px < min_visible"
+    assert rep.left_out[2].startswith("moved agreement")  # found and moved, but held to agree > 1

@@ -125,6 +125,47 @@ def load_pair(row: dict, data: FsPath, mp, gt: dict) -> tuple[svgshade.Scene, sv
     return exemplar, target, counterpart, len(pairs)
 
 
+def listing_accepts(mp, ex_fn: str, tg_fn: str, e_shape: int, t_shape: int) -> bool:
+    """Whether match_paths.py's own rules (any level) accept exemplar shape ``e_shape`` and target
+    shape ``t_shape`` as the same shape: its match() run on just these two shapes."""
+    a, wa = mp.shapes(ex_fn)
+    b, wb = mp.shapes(tg_fn)
+    orig = mp.shapes
+    mp.shapes = lambda fn: ([a[e_shape]], wa) if fn == "A" else ([b[t_shape]], wb)
+    try:
+        return bool(mp.match("A", "B")[3])
+    finally:
+        mp.shapes = orig
+
+
+def listing_ties(mp, row: dict, data: FsPath, exemplar: svgshade.Scene, target: svgshade.Scene,
+                 wrong: dict[int, np.ndarray], taken: set[int], w: int, h: int) -> int:
+    """How many wrong reuses land (IoU >= 0.5) on a target shape that the listing's own rules
+    accept as the same shape and that no other reuse already stands for, one to one.
+
+    The listing is one-to-one and greedy by level, blind to position: two identical eyes can be
+    listed crosswise, and an exemplar path's duplicate can take its counterpart. Diagnostic only:
+    the precision in the tables does not count these as right."""
+    ex_fn, tg_fn = str(data / row["exemplar_file"]), str(data / row["target_file"])
+    ex_shapes, ex_w = mp.shapes(ex_fn)
+    tg_shapes, tg_w = mp.shapes(tg_fn)
+    ex_shape = {p: i for i, p in shape_to_path(ex_shapes, ex_w, exemplar).items()}
+    tg_shape = {p: i for i, p in shape_to_path(tg_shapes, tg_w, target).items()}
+    a_tg = pixel_affine(target, w, h)
+    tmasks = {k: path_mask(target.paths[k], w, h, a_tg) for k in tg_shape}
+    ties = 0
+    for e, mine in sorted(wrong.items()):
+        if e not in ex_shape:
+            continue
+        for k, t in tmasks.items():
+            if k not in taken and mask_iou(mine, t) >= 0.5 and listing_accepts(
+                    mp, ex_fn, tg_fn, ex_shape[e], tg_shape[k]):
+                taken.add(k)
+                ties += 1
+                break
+    return ties
+
+
 def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], variants: list[str],
                   seed: int, size: int, backend: str, temperature: float | None,
                   threshold: float | None = None, extra: dict | None = None) -> list[dict]:
@@ -168,6 +209,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
             tp, tp_any, ious = 0, 0, []
             tmasks = None
             detail = []  # per reused path: exemplar index, method, IoU with its counterpart or None
+            wrong, taken = {}, set()
             for e, k in reused.items():
                 mine = path_mask(scene.paths[k], w, h, a_out)
                 if e not in counterpart:  # lenient: does it stand for any target shape at all?
@@ -175,18 +217,24 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                         tmasks = [path_mask(p, w, h, a_tg) for p in target.paths]
                     tp_any += any(mask_iou(mine, t) >= 0.5 for t in tmasks)
                     detail.append((e, methods[e], None))
+                    wrong[e] = mine
                     continue
                 v = mask_iou(mine, path_mask(target.paths[counterpart[e]], w, h, a_tg))
                 ious.append(v)
                 detail.append((e, methods[e], round(v, 3)))
                 tp += v >= 0.5
                 tp_any += v >= 0.5
+                if v >= 0.5:
+                    taken.add(counterpart[e])
+                else:
+                    wrong[e] = mine
+            ties = listing_ties(mp, row, data, exemplar, target, wrong, taken, w, h) if feat != "as-is" else 0
             missed = sorted(set(counterpart) - {e for e, _, v in detail if v is not None and v >= 0.5})
             ref, _ = prepare_image(clean, w, h)
             mse = float(((scene_image(scene, w, h, "polygon") - ref) ** 2).mean())
             out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
                             table=row.get("table", ""), variant=variant, features=feat, n_gt=n_gt,
-                            n_reused=len(reused), tp=int(tp), tp_any=int(tp_any),
+                            n_reused=len(reused), tp=int(tp), tp_any=int(tp_any), ties=int(ties),
                             ious=ious, detail=detail, missed=missed,
                             missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)], n_out=n_out,
                             n_target=len(target.paths), mse=mse, time=dt))
@@ -229,7 +277,14 @@ def wrong_reuses(rows: list[dict]) -> str:
             wrong += bad
             unlisted += v is None
     per = ", ".join(f"{k} {b}/{n}" for k, (b, n) in sorted(kinds.items()))
-    return f"\nwrong reuses: {wrong} ({unlisted} with no listed counterpart); wrong / reused by method: {per}"
+    ties = sum(r.get("ties", 0) for r in rows)
+    tp = sum(r["tp"] for r in rows)
+    reused = sum(r["n_reused"] for r in rows)
+    return (f"\nwrong reuses: {wrong} ({unlisted} with no listed counterpart); "
+            f"wrong / reused by method: {per}"
+            f"\nof the wrong ones, {ties} land on a target shape the listing's own rules accept as the "
+            f"same shape, one to one (listed crosswise, or given to a duplicate); counted right, precision "
+            f"would be {(tp + ties) / max(reused, 1):.3f} (diagnostic, not the table's)")
 
 
 def table(res: dict, title: str) -> str:

@@ -458,6 +458,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     items: list[dict] = []
     matches: list[Match] = []
     agree_in_place = [0.0] * n_paths
+    why: dict[int, str] = {}  # why each exemplar path left out was left out
     full = functools.cache(lambda j: path_mask(exemplar.paths[j], W, H, a))
     for p in range(n_paths):
         cs = regions[p]
@@ -474,15 +475,16 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             if p in placed:
                 method = f"{'recolored' if p in recolored else 'in-place'}:{method}"
             elif fit < opt.min_fit:
-                m_px = None
+                m_px, why[p] = None, f"fit {fit:.2f} < min_fit"
             if m_px is not None and not np.allclose(m_px, np.eye(3)):
                 agree_mv = agree_at(visible, m_px=m_px)
                 if agree_in >= opt.keep_agree and agree_in >= agree_mv:
                     m_px, method = np.eye(3), "kept:" + method  # moving fits the image no better
                 elif agree_mv < opt.accept_agree:
-                    m_px = None
+                    m_px, why[p] = None, f"moved agreement {agree_mv:.2f} < accept_agree"
         if m_px is not None and p in placed and p not in recolored and agree_in < opt.keep_agree:
             m_px = None  # its colour is there on average, but most of its pixels disagree
+            why[p] = f"in place, but agreement {agree_in:.2f} < keep_agree"
         if m_px is None and valid[p] and agree_in >= opt.keep_agree:
             # no (acceptable) match, but the image still shows the path where it stands
             lab = comps.labels[visible]
@@ -495,6 +497,8 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                 m_px, method, fit = np.eye(3), "kept", agree_in
         if m_px is None:
             regions[p] = []
+            if valid[p]:
+                why.setdefault(p, "no match" if not cs else "no acceptable placement")
             continue
         pm = path_mask(path, W, H, m_px @ a)
         spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
@@ -503,6 +507,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         fits_own = bool(cs) and mask_iou(_warp(visible, m_px), np.isin(comps.labels, cs)) >= opt.spill_fit
         if reshaped and not fits_own:
             regions[p] = []  # the image's part has another shape there: trace it instead
+            why[p] = f"reshaped: spill {spill:.2f}, agreement {agree_final:.2f}"
             continue
         regions[p] = cs
         m_user = a_inv @ m_px @ a
@@ -546,6 +551,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             else:
                 items[k] = matches[k] = None
                 regions[p] = []
+                why[p] = f"strayed from path {q_idx}: {inside:.2f} inside"
         items = [it for it in items if it is not None]
         matches = [m for m in matches if m is not None]
     # hidden undercoats and faint overlays: a path the ID pass shows nowhere moves with the matched
@@ -616,6 +622,9 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         size=(W, H), features=getattr(feats, "name", str(features)), temperature=opt.temperature,
         threshold=opt.threshold, backend=segs.backend, matches=matches, traced=traced,
         unmatched_paths=[i for i in range(n_paths) if i not in matched], n_components=comps.n,
+        left_out={i: why.get(i, "draws nothing" if i not in segs.filled else
+                             f"{int(vis[i])} visible px < min_visible" if not valid[i] else "no match")
+                  for i in range(n_paths) if i not in matched},
         order=[p.id or "" for p in out.paths], cycles_broken=dropped, timings=timings, warnings=warnings,
         agree_in_place=agree_in_place, exemplar_image=segs.image, exemplar_ids=segs.ids,
         image=comps.image, labels=comps.labels)

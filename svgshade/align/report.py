@@ -34,6 +34,7 @@ class AlignReport:
     matches: list[Match] = field(default_factory=list)
     traced: list[int] = field(default_factory=list)  # components traced into new paths
     unmatched_paths: list[int] = field(default_factory=list)  # exemplar paths left out
+    left_out: dict[int, str] = field(default_factory=dict)  # ... and the test each one failed
     n_components: int = 0
     order: list[str] = field(default_factory=list)  # output path ids, bottom to top
     cycles_broken: int = 0
