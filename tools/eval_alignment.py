@@ -184,6 +184,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 reused = {i: i for i, p in enumerate(exemplar.paths)}
                 methods = {i: "as-is|a=1|s=0" for i in reused}
                 agree = []
+                left_out = {}
                 n_out = len(exemplar.paths)
             else:
                 kw = {} if temperature is None else {"temperature": temperature}
@@ -203,6 +204,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                                                  f"|p={m.score:.2f}|n={n_vis}")
                 n_out = len(scene.paths)
                 agree = rep.agree_in_place
+                left_out = rep.left_out
             dt = time.perf_counter() - t0
             a_out = pixel_affine(scene, w, h)
             a_tg = pixel_affine(target, w, h)
@@ -236,7 +238,9 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                             table=row.get("table", ""), variant=variant, features=feat, n_gt=n_gt,
                             n_reused=len(reused), tp=int(tp), tp_any=int(tp_any), ties=int(ties),
                             ious=ious, detail=detail, missed=missed,
-                            missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)], n_out=n_out,
+                            missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)],
+                            missed_why=[left_out.get(e, "reused, but not on its counterpart") for e in missed],
+                            n_out=n_out,
                             n_target=len(target.paths), mse=mse, time=dt))
     return out
 
