@@ -23,7 +23,9 @@ Scene paths by walking both lists in document order and comparing bounding boxes
 
 ``--json`` keeps per pair the per-path diagnostic: ``detail`` (each reused path: exemplar index,
 ``method|a=agreement|s=spill|f=fit|p=score|n=visible px``, IoU with its listed counterpart or
-None), ``missed`` (listed paths not reused correctly) and ``missed_agree`` (their in-place colour agreement).
+None), ``missed`` (listed paths not reused correctly), ``missed_agree`` (their in-place colour
+agreement), ``missed_why`` (the test each failed: the report's ``left_out``) and ``ties`` (wrong
+reuses on a target shape the listing's own rules accept as the same shape, see listing_ties).
 """
 
 from __future__ import annotations
@@ -239,7 +241,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                             n_reused=len(reused), tp=int(tp), tp_any=int(tp_any), ties=int(ties),
                             ious=ious, detail=detail, missed=missed,
                             missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)],
-                            missed_why=[left_out.get(e, "reused, but not on its counterpart") for e in missed],
+                            missed_why=[left_out.get(e, "reused, not on its counterpart") for e in missed],
                             n_out=n_out,
                             n_target=len(target.paths), mse=mse, time=dt))
     return out
