@@ -9,8 +9,8 @@ from _raster_scenes import rect_path as _rect
 from _raster_scenes import scene
 
 from svgshade.align import align
-from svgshade.align.align import colour_calibration, container, recolored_in_place
-from svgshade.align.components import find_components
+from svgshade.align.align import colour_calibration, container, edge_support, recolored_in_place
+from svgshade.align.components import find_components, to_lab
 from svgshade.align.segments import exemplar_segments
 from svgshade.scene import Scene
 
@@ -185,3 +185,36 @@ def test_the_report_says_why_each_path_was_left_out() -> None:
     assert set(rep.left_out) == set(rep.unmatched_paths)
     assert rep.left_out[0] == "60 visible px < min_visible"
     assert rep.left_out[2].startswith("moved agreement")  # found and moved, but held to agree > 1
+
+
+def test_a_part_whose_outline_is_gone_is_not_kept_in_place() -> None:
+    # a hand of nearly the face's colour over the face; the image shows the face alone. Every
+    # pixel of the hand "agrees" (Delta E < 30), but the step between hand and face is gone
+    # (Delta E 14); an unchanged blue block keeps the colour calibration honest
+    skin, hand = (0.84, 0.62, 0.52, 1.0), (0.70, 0.47, 0.37, 1.0)
+    ex = _scene([_rect(10, 10, 60, 80, skin), _rect(25, 30, 25, 30, hand), _rect(75, 10, 20, 80, BLUE)])
+    face, blue = (10, 90, 10, 70, (214, 158, 133)), (10, 90, 75, 95, (41, 41, 219))
+    out, rep = align(ex, _image([face, blue]), **NO_MATCH)
+    assert rep.agree_in_place[1] > 0.9  # the colour evidence alone would keep it
+    assert rep.left_out[1].startswith("outline gone")
+    assert _sources(out) == ["exemplar:p0", "exemplar:p2"]
+    kept, _ = align(ex, _image([face, blue]), min_edges=0.0, **NO_MATCH)  # the rule off: it stays
+    assert _sources(kept) == ["exemplar:p0", "exemplar:p1", "exemplar:p2"]
+    # the image showing the hand: its outline is there, it stays
+    shown, _ = align(ex, _image([face, (30, 60, 25, 50, (178, 120, 94)), blue]), **NO_MATCH)
+    assert _sources(shown) == ["exemplar:p0", "exemplar:p1", "exemplar:p2"]
+
+
+def test_outlines_on_a_changed_part_are_no_evidence_either_way() -> None:
+    # a black ring on an orange body; in the image the body turned black: the ring's edge to the
+    # body is gone, but the body changed, so that says nothing about the ring
+    ids = np.full((40, 40), -1)
+    ids[5:35, 5:35] = 0
+    ids[12:28, 12:28] = 1
+    orange, black = to_lab(np.array([[[0.95, 0.55, 0.1]]]))[0, 0], to_lab(np.array([[[0.1, 0.1, 0.1]]]))[0, 0]
+    seg = np.where((ids == 1)[..., None], black, orange).astype(np.float32)
+    img = np.broadcast_to(black, seg.shape).astype(np.float32)
+    support, n = edge_support(ids, 1, seg, img, np.array([True, True]))
+    assert n > 0 and support == 0.0  # an unchanged body would mean the ring is gone
+    assert edge_support(ids, 1, seg, img, np.array([False, True])) == (1.0, 0)  # a changed one: no samples
+    assert edge_support(ids, 1, seg, seg, np.array([True, True]))[0] == 1.0  # the image as the exemplar

@@ -203,7 +203,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                         reused[m.path_index] = k
                         n_vis = int((rep.exemplar_ids == m.path_index).sum())
                         methods[m.path_index] = (f"{m.method}|a={m.agree:.2f}|s={m.spill:.2f}|f={m.fit:.2f}"
-                                                 f"|p={m.score:.2f}|n={n_vis}")
+                                                 f"|p={m.score:.2f}|n={n_vis}|e={m.edges:.2f}")
                 n_out = len(scene.paths)
                 agree = rep.agree_in_place
                 left_out = rep.left_out

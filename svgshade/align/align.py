@@ -63,6 +63,8 @@ class AlignOptions:
     spill_fit: float = 0.85  # ... unless its moved segment and its region coincide this well (IoU)
     recolor_iou: float = 0.8  # paths tiling one image component this well stay in place, recoloured
     recolor_cover: float = 0.85  # ... each with at least this share of its visible pixels inside it
+    min_edges: float = 0.2  # a path left in place must show this share of its outline on steady parts
+    min_edge_samples: int = 20  # ... when it has at least this many outline samples there
     claim_cover: float = 0.5  # a claimed component its reused paths cover less is traced as well
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
@@ -331,6 +333,39 @@ def colour_spill(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, 
     return float((img_like & ~ex_like).sum()) / float(band.sum())
 
 
+def edge_support(ids: np.ndarray, p: int, seg_lab: np.ndarray, img_lab: np.ndarray, steady: np.ndarray,
+                 min_contrast: float = 10.0, step: int = 2, min_step: float = 0.25) -> tuple[float, int]:
+    """Share of path ``p``'s outline against unchanged parts beneath it that the image still shows
+    where ``p`` stands, and the number of outline samples.
+
+    Colour agreement cannot tell a part from what lies under it when the palette gives both one
+    colour (a hand of skin colour over a face of that skin): the pixels agree either way. The
+    outline can: at each visible pixel of ``p`` whose neighbour ``step`` px away is an earlier path
+    that still shows where it stood (``steady``), of clearly other colour in the exemplar (Delta E
+    > ``min_contrast``), the image must show at least ``min_step`` of that step, in its direction
+    (a quarter: a translucent lens over an eye weakens its outline, a vanished part leaves none).
+    Neighbours that changed (a body turned black under its black outlines) say nothing.
+    """
+    h, w = ids.shape
+    num = den = 0
+    for dy, dx in ((0, step), (step, 0), (0, -step), (-step, 0)):
+        sl_here = (slice(max(0, -dy), h - max(0, dy)), slice(max(0, -dx), w - max(0, dx)))
+        sl_there = (slice(max(0, dy), h - max(0, -dy)), slice(max(0, dx), w - max(0, -dx)))
+        here, there = ids[sl_here], ids[sl_there]
+        sel = (here == p) & (there >= 0) & (there < p)
+        sel[sel] = steady[there[sel]]
+        if not sel.any():
+            continue
+        e = seg_lab[sl_here][sel] - seg_lab[sl_there][sel]
+        n2 = (e * e).sum(-1)
+        strong = n2 > min_contrast ** 2
+        i = img_lab[sl_here][sel][strong] - img_lab[sl_there][sel][strong]
+        r = (i * e[strong]).sum(-1) / n2[strong]
+        num += int((r > min_step).sum())
+        den += int(strong.sum())
+    return (num / den if den else 1.0), den
+
+
 def _moved(path: Path, index: int, m_user: np.ndarray) -> Path:
     """Copy of an exemplar path moved by a user-space affine, with its id and provenance."""
     q = copy.copy(path)
@@ -509,6 +544,14 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             regions[p] = []  # the image's part has another shape there: trace it instead
             why[p] = f"reshaped: spill {spill:.2f}, agreement {agree_final:.2f}"
             continue
+        edges = 1.0
+        if opt.min_edges > 0 and p not in recolored and np.allclose(m_px, np.eye(3)):
+            edges, n_edges = edge_support(segs.ids, p, seg_lab, img_lab,
+                                          np.array(agree_in_place) >= opt.keep_agree)
+            if n_edges >= opt.min_edge_samples and edges < opt.min_edges:
+                regions[p] = []  # its colour is there, its outline is not: what lies beneath shows
+                why[p] = f"outline gone: {edges:.2f} of {n_edges} edge samples"
+                continue
         regions[p] = cs
         m_user = a_inv @ m_px @ a
         q = _moved(path, p, m_user)
@@ -522,7 +565,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         matches.append(Match(path_index=p, path_id=q.id, components=cs, score=score,
                              transform=m_user.tolist(), method=method, fit=float(fit),
                              agree=agree_final,
-                             spill=spill))
+                             spill=spill, edges=edges))
     if opt.container_share > 0:  # a part that leaves the part it sat in (reused, or still shown) strayed
         by_index = {it["fixed"]: k for k, it in enumerate(items)}
         for k in range(len(items)):

@@ -22,6 +22,7 @@ class Match:
     fit: float  # overlap score of the moved path with its region (1 is perfect)
     agree: float = 0.0  # share of its visible pixels that land on the image in their colour
     spill: float = 0.0  # share of the band around it where the image has its colour, the exemplar not
+    edges: float = 1.0  # share of its outline on steady parts beneath that the image shows (in place)
 
 
 @dataclass
