@@ -1,10 +1,12 @@
 """Conformance numbers: svgshade.render (both backends) and the flattened save_svg vs resvg.
 
 Usage: python tools/svg_conformance.py [--data ../shared/data] [--size 128] [--step 1]
+       [--backends flattened,shader,reference] [--list]
 Prints, per folder and backend, the file count, median / p95 / max mean-absolute difference
 (premultiplied RGBA, in 1/255) and how many files exceed 1/255, with the resvg harness of
 tests/_resvg.py and the folders and refusals of tests/test_conformance_resvg.py (refused files
-excluded and counted separately).
+excluded and counted separately); ``--list`` then lists every file over 1/255 per backend with
+the warnings load_svg gave for it (what explains most of them).
 """
 
 from __future__ import annotations
@@ -32,12 +34,14 @@ def main() -> int:
     ap.add_argument("--size", type=int, default=128)
     ap.add_argument("--step", type=int, default=1, help="every n-th file of each folder")
     ap.add_argument("--backends", default="flattened,shader,reference")
+    ap.add_argument("--list", action="store_true", help="list each file over 1/255 with its warnings")
     args = ap.parse_args()
     from svgshade.raster.render import render
 
     backends = args.backends.split(",")
     print("| folder | backend | files | refused | median | p95 | max | > 1/255 |")
     print("|---|---|---|---|---|---|---|---|")
+    over: list[tuple[float, str, str, list[str]]] = []
     for folder in FOLDERS:
         files = sorted((args.data / folder).rglob("*.svg"))[:: args.step]
         diffs: dict[str, list[float]] = {b: [] for b in backends}
@@ -59,10 +63,16 @@ def main() -> int:
                 else:
                     img = render(scene, w, h, backend=b).detach().double().cpu().numpy()
                 diffs[b].append(float(np.abs(premultiplied(img) - ref).mean() * 255.0))
+                if diffs[b][-1] > 1.0:
+                    over.append((diffs[b][-1], rel, b, list(scene.warnings)))
         for b in backends:
             d = np.array(diffs[b])
             stats = f"{np.median(d):.3f} | {np.percentile(d, 95):.3f} | {d.max():.3f}"
             print(f"| {folder} | {b} | {len(d)} | {refused} | {stats} | {(d > 1.0).sum()} |")
+    if args.list:
+        print(f"\nfiles over 1/255: {len(over)}")
+        for d, rel, b, warns in sorted(over, reverse=True):
+            print(f"{d:7.2f}  {b:9s}  {rel}" + (f"  [{'; '.join(warns)}]" if warns else ""))
     return 0
 
 
