@@ -24,6 +24,7 @@ target shape, at 224²), seconds per pair. Markdown and CSV out, one contact she
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import importlib.util
 import io
@@ -151,10 +152,11 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
             scene = target
         elif method == "vtracer":
             scene = rescale_to(vtracer_scene(image), target)
-        elif method == "tracing":
-            no_match = {"threshold": 1.01, "backend": args.backend}
-            scene = customize(exemplar, target_img, align_options=no_match,
-                              **{**common, "iterations": 0}).scene
+        elif method == "tracing":  # an exemplar with no paths: every component is traced, none reused
+            from svgshade.pipeline import run_alignment
+
+            blank = svgshade.Scene(canvas=copy.deepcopy(exemplar.canvas), paths=[])
+            scene, _ = run_alignment(blank, target_img, options={"backend": args.backend})
         elif method == "no-align":
             identity = True
             scene = customize(exemplar, target_img, initial=exemplar,
