@@ -47,7 +47,7 @@ import svgshade  # noqa: E402
 from svgshade.align.geometry import mask_iou, path_mask, pixel_affine  # noqa: E402
 from svgshade.metrics import compute_metrics  # noqa: E402
 from svgshade.optimize.optimizer import atomic_write_bytes, contact_sheet  # noqa: E402
-from svgshade.pipeline import customize, render_rgb  # noqa: E402
+from svgshade.pipeline import customize, render_rgb, run_alignment  # noqa: E402
 
 METHODS = ("svgshade", "no-align", "color", "shape", "tracing", "vtracer", "no-procrustes", "gt")
 
@@ -153,8 +153,6 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
         elif method == "vtracer":
             scene = rescale_to(vtracer_scene(image), target)
         elif method == "tracing":  # an exemplar with no paths: every component is traced, none reused
-            from svgshade.pipeline import run_alignment
-
             blank = svgshade.Scene(canvas=copy.deepcopy(exemplar.canvas), paths=[])
             scene, _ = run_alignment(blank, target_img, options={"backend": args.backend})
         elif method == "no-align":
@@ -170,8 +168,6 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
             init = aligned.get(feats)
             reused_alignment = init is not None
             if init is None:
-                from svgshade.pipeline import run_alignment
-
                 ta = time.perf_counter()
                 init, _ = run_alignment(exemplar, target_img, features=feats,
                                         options={"backend": args.backend})

@@ -140,28 +140,22 @@ def listing_accepts(mp, ex_fn: str, tg_fn: str, e_shape: int, t_shape: int) -> b
         mp.shapes = orig
 
 
-def listing_ties(mp, row: dict, data: FsPath, exemplar: svgshade.Scene, target: svgshade.Scene,
-                 wrong: dict[int, np.ndarray], taken: set[int], w: int, h: int) -> int:
+def listing_ties(mp, ex_fn: str, tg_fn: str, ex_shape: dict[int, int], tg_shape: dict[int, int],
+                 tmasks: list[np.ndarray], wrong: dict[int, np.ndarray], taken: set[int]) -> int:
     """How many wrong reuses land (IoU >= 0.5) on a target shape that the listing's own rules
     accept as the same shape and that no other reuse already stands for, one to one.
 
-    The listing is one-to-one and greedy by level, blind to position: two identical eyes can be
-    listed crosswise, and an exemplar path's duplicate can take its counterpart. Diagnostic only:
-    the precision in the tables does not count these as right."""
-    ex_fn, tg_fn = str(data / row["exemplar_file"]), str(data / row["target_file"])
-    ex_shapes, ex_w = mp.shapes(ex_fn)
-    tg_shapes, tg_w = mp.shapes(tg_fn)
-    ex_shape = {p: i for i, p in shape_to_path(ex_shapes, ex_w, exemplar).items()}
-    tg_shape = {p: i for i, p in shape_to_path(tg_shapes, tg_w, target).items()}
-    a_tg = pixel_affine(target, w, h)
-    tmasks = {k: path_mask(target.paths[k], w, h, a_tg) for k in tg_shape}
+    ``ex_shape`` / ``tg_shape``: Scene path index -> match_paths shape index; ``tmasks``: every
+    target path's mask. The listing is one-to-one and greedy by level, blind to position: two
+    identical eyes can be listed crosswise, and an exemplar path's duplicate can take its
+    counterpart. Diagnostic only: the precision in the tables does not count these as right."""
     ties = 0
     for e, mine in sorted(wrong.items()):
         if e not in ex_shape:
             continue
-        for k, t in tmasks.items():
-            if k not in taken and mask_iou(mine, t) >= 0.5 and listing_accepts(
-                    mp, ex_fn, tg_fn, ex_shape[e], tg_shape[k]):
+        for k, t_shape in tg_shape.items():
+            if k not in taken and mask_iou(mine, tmasks[k]) >= 0.5 and listing_accepts(
+                    mp, ex_fn, tg_fn, ex_shape[e], t_shape):
                 taken.add(k)
                 ties += 1
                 break
@@ -173,6 +167,9 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                   threshold: float | None = None, extra: dict | None = None) -> list[dict]:
     tg_fn = data / row["target_file"]
     exemplar, target, counterpart, n_gt = load_pair(row, data, mp, gt)
+    ex_key, tg_key = str(data / row["exemplar_file"]), str(tg_fn)  # match_paths' cache keys
+    ex_shape = {p: i for i, p in shape_to_path(*mp.shapes(ex_key), exemplar).items()}
+    tg_shape = {p: i for i, p in shape_to_path(*mp.shapes(tg_key), target).items()}
     clean = render_target(tg_fn)
     images = {"clean": clean, "degraded": degrade(clean, seed)}
     out = []
@@ -211,19 +208,17 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
             a_out = pixel_affine(scene, w, h)
             a_tg = pixel_affine(target, w, h)
             tp, tp_any, ious = 0, 0, []
-            tmasks = None
+            tmasks = [path_mask(p, w, h, a_tg) for p in target.paths]
             detail = []  # per reused path: exemplar index, method, IoU with its counterpart or None
             wrong, taken = {}, set()
             for e, k in reused.items():
                 mine = path_mask(scene.paths[k], w, h, a_out)
                 if e not in counterpart:  # lenient: does it stand for any target shape at all?
-                    if tmasks is None:
-                        tmasks = [path_mask(p, w, h, a_tg) for p in target.paths]
                     tp_any += any(mask_iou(mine, t) >= 0.5 for t in tmasks)
                     detail.append((e, methods[e], None))
                     wrong[e] = mine
                     continue
-                v = mask_iou(mine, path_mask(target.paths[counterpart[e]], w, h, a_tg))
+                v = mask_iou(mine, tmasks[counterpart[e]])
                 ious.append(v)
                 detail.append((e, methods[e], round(v, 3)))
                 tp += v >= 0.5
@@ -232,7 +227,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                     taken.add(counterpart[e])
                 else:
                     wrong[e] = mine
-            ties = listing_ties(mp, row, data, exemplar, target, wrong, taken, w, h) if feat != "as-is" else 0
+            ties = (listing_ties(mp, ex_key, tg_key, ex_shape, tg_shape, tmasks, wrong, taken)
+                    if feat != "as-is" else 0)
             missed = sorted(set(counterpart) - {e for e, _, v in detail if v is not None and v >= 0.5})
             ref, _ = prepare_image(clean, w, h)
             mse = float(((scene_image(scene, w, h, "polygon") - ref) ** 2).mean())

@@ -605,13 +605,13 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         for p in range(n_paths):
             if p in by_index or vis[p] >= opt.min_visible or p not in segs.filled:
                 continue
-            full = path_mask(exemplar.paths[p], W, H, a)
-            over = segs.ids[full]
+            shape = full(p)
+            over = segs.ids[shape]
             over = over[over > p]
             q_idx = int(np.bincount(over).argmax()) if over.size else -1
             if q_idx in by_index:
                 m_px, method = by_index[q_idx]["px"], f"hidden-under:{q_idx}"
-            elif full.sum() >= opt.min_visible and agree_at(full, m_px=np.eye(3)) >= opt.keep_agree:
+            elif shape.sum() >= opt.min_visible and agree_at(shape, m_px=np.eye(3)) >= opt.keep_agree:
                 m_px, method = np.eye(3), "kept-hidden"
             else:
                 continue
