@@ -12,7 +12,7 @@ import pytest
 from _resvg import resvg_over_white
 from skimage.draw import disk
 
-from svgshade.align.components import find_components, prepare_image
+from svgshade.align.components import ComponentOptions, find_components, foreground, prepare_image, to_lab
 from svgshade.errors import InputError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -91,3 +91,62 @@ def test_huge_image_is_resized_to_the_working_size() -> None:
     rgb, alpha = prepare_image(big, 224, 224)
     assert rgb.shape == (224, 224, 3) and alpha is None
     assert find_components(big, 224, 224).n == 3
+
+
+def _fg(img: np.ndarray, pale: bool, size: int = 224) -> np.ndarray:
+    rgb, alpha = prepare_image(img, size, size)
+    return foreground(rgb, alpha, to_lab(rgb), ComponentOptions(pale_parts=pale))
+
+
+def test_pale_part_next_to_the_background_is_figure(shared_data) -> None:
+    """fluent-emoji-flat's woman scientist wears a #f4f4f4 lab coat whose hem is on the white
+    background: Delta E 4 from it, well inside the background tolerance, so the border flood
+    runs straight into the coat."""
+    pytest.importorskip("resvg_py")
+    clean = resvg_over_white(str(shared_data / "fluent-emoji-flat/woman-scientist.svg"))
+    rgb, _ = prepare_image(clean, 224, 224)
+    coat = np.linalg.norm(to_lab(rgb) - to_lab(np.full(3, 0xF4 / 255, np.float32)), axis=-1) < 1.0
+    white = np.linalg.norm(to_lab(rgb) - np.array([100.0, 0, 0]), axis=-1) < 1.0
+    hem = cv2.dilate(coat.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & white
+    assert coat.sum() > 2000 and hem.sum() > 100  # a large part, on the background
+    coat = cv2.erode(coat.astype(np.uint8), np.ones((3, 3), np.uint8), borderValue=1).astype(bool)
+    for img in (clean, _degrade(clean, 0), _degrade(clean, 1)):
+        assert _fg(img, True)[coat].mean() > 0.97
+        assert _fg(img, False)[coat].mean() < 0.05  # the single wide flood takes it
+
+
+def _pale_scene() -> np.ndarray:
+    img = np.full((512, 512, 3), 255, np.uint8)
+    img[300:, 80:432] = 0xF4  # a pale coat cut by the bottom edge
+    img[disk((180, 256), 100)] = (230, 160, 40)  # a head
+    return img
+
+
+def test_pale_parts_leave_rims_and_noise_to_the_background() -> None:
+    for seed in range(3):  # blur, colour jitter, noise, JPEG: the evaluation's degradation
+        fg = _fg(_degrade(_pale_scene(), seed), True)
+        assert fg[140:, 45:180].mean() > 0.97  # the coat, down to the border
+        # no ring: nothing beyond a pixel of the drawn head and coat
+        drawn = np.zeros((224, 224), bool)
+        drawn[131:, 35:189] = True
+        drawn[disk((79, 112), 44)] = True
+        grown = cv2.dilate(drawn.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        assert not (fg & ~grown).any()
+    # noise alone around a dark part: the second look adds nothing
+    rng = np.random.default_rng(0)
+    plain = np.clip(np.full((512, 512, 3), 250.0) + rng.normal(0, 4, (512, 512, 3)), 0, 255)
+    plain[disk((256, 256), 120)] = (20, 20, 20)
+    plain = _degrade(plain.astype(np.uint8), 0)
+    np.testing.assert_array_equal(_fg(plain, True), _fg(plain, False))
+
+
+def test_pale_parts_are_steps_not_shading() -> None:
+    """A shaded background (a vignette) is a slope from the border colour, not a part: the second
+    look leaves it to the background rather than cutting the shading into parts."""
+    yy, xx = np.mgrid[:512, :512]
+    shade = 255 - 14 * (((yy - 256) ** 2 + (xx - 256) ** 2) / 256**2)
+    img = np.repeat(shade[..., None], 3, 2)
+    img[disk((256, 256), 80)] = (20, 20, 200)
+    img = img.clip(0, 255).astype(np.uint8)
+    for x in (img, _degrade(img, 0)):
+        np.testing.assert_array_equal(_fg(x, True), _fg(x, False))

@@ -264,6 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     mp = ea.load_match_paths(args.data)
     with open(args.data / "pairs.tsv", newline="") as f:
         rows = list(csv.DictReader(f, delimiter="\t"))
+    for i, r in enumerate(rows):  # the degradation seed: a pair's target is the same in any subset
+        r["_seed"] = str(i)
     if args.pairs:
         rows = [r for r in rows if re.search(args.pairs, f'{r["exemplar_file"]} -> {r["target_file"]}')]
     if args.per_source:
@@ -287,9 +289,9 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
     results: list[dict[str, Any]] = []
-    for i, row in enumerate(tqdm(rows, desc="pairs", file=sys.stderr)):
+    for row in tqdm(rows, desc="pairs", file=sys.stderr):
         try:
-            results += evaluate_pair(row, args.data, ea, mp, gt, methods, args, i, sheets)
+            results += evaluate_pair(row, args.data, ea, mp, gt, methods, args, int(row["_seed"]), sheets)
         except svgshade.SvgshadeError as exc:
             print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
         # Partial results survive an interrupted run.

@@ -360,6 +360,8 @@ def main(argv: list[str] | None = None) -> int:
         for r in csv.DictReader(f, delimiter="\t"):
             key = (r["exemplar_file"], r["target_file"])
             gt[key].append((int(r["exemplar_shape"]), int(r["target_shape"])))
+    for i, r in enumerate(rows):  # the degradation seed: a pair's target is the same in any subset
+        r["_seed"] = str(i)
     rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]
@@ -369,10 +371,10 @@ def main(argv: list[str] | None = None) -> int:
     results = []
     from tqdm import tqdm
 
-    for i, row in enumerate(tqdm(rows, desc="pairs", file=sys.stderr)):
+    for row in tqdm(rows, desc="pairs", file=sys.stderr):
         try:
-            results += evaluate_pair(row, data, mp, gt, feats, variants, i, args.size, args.backend,
-                                     args.temperature, args.threshold, extra)
+            results += evaluate_pair(row, data, mp, gt, feats, variants, int(row["_seed"]), args.size,
+                                     args.backend, args.temperature, args.threshold, extra)
         except svgshade.SvgshadeError as exc:
             print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
     for variant in variants:

@@ -22,6 +22,11 @@ from ..errors import InputError
 @dataclass
 class ComponentOptions:
     bg_tolerance: float = 12.0  # Delta E from the border colour that still counts as background
+    pale_parts: bool = True  # look again, at the border's noise level, for pale parts it took
+    pale_noise: float = 2.0  # ... that second flood's tolerance: this times the border's noise
+    pale_floor: float = 2.0  # ... and at least this Delta E
+    pale_erode: int = 2  # ... a pale part must survive an erosion of this many pixels
+    pale_min_area: float = 0.01  # ... and keep this share of the image after it
     merge_delta_e: float = 10.0  # palette colours closer than this are one colour
     min_area: float = 0.0002  # specks below this share of the image are merged (at least 6 px)
     thin_width: float = 1.0  # components whose distance-transform max is <= this are specks
@@ -96,22 +101,77 @@ def lab_to_rgb(lab: np.ndarray) -> np.ndarray:
     return np.clip(cv2.cvtColor(arr.reshape(-1, 1, 3), cv2.COLOR_LAB2RGB).reshape(shp), 0, 1)
 
 
-def foreground(rgb: np.ndarray, alpha: np.ndarray | None, lab: np.ndarray, tol: float) -> np.ndarray:
-    """Foreground mask: alpha > 0.5, else everything not reachable from the border in bg colour."""
-    h, w = rgb.shape[:2]
-    if alpha is not None:
-        return alpha > 0.5
-    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])
-    bg = np.median(border, axis=0)
+def _border_flood(lab: np.ndarray, bg: np.ndarray, tol: float) -> np.ndarray:
+    """Pixels within ``tol`` of ``bg`` connected (4-neighbour) to the image border."""
     near = np.linalg.norm(lab - bg, axis=-1) < tol
-    if np.linalg.norm(border - bg, axis=-1).__lt__(tol).mean() < 0.5:
-        return np.ones((h, w), bool)  # no uniform background around the figure
     n, cc = cv2.connectedComponents(near.astype(np.uint8), connectivity=4)
     touching = np.unique(np.concatenate([cc[0], cc[-1], cc[:, 0], cc[:, -1]]))
     touching = touching[touching > 0]
     is_bg = np.zeros(n, bool)
     is_bg[touching] = True
-    return ~is_bg[cc]
+    return is_bg[cc]
+
+
+def foreground(rgb: np.ndarray, alpha: np.ndarray | None, lab: np.ndarray,
+               options: ComponentOptions | None = None) -> np.ndarray:
+    """Foreground mask: alpha > 0.5, else everything not reachable from the border in bg colour.
+
+    The tolerance is wide enough for a noisy, JPEG-ed or slightly shaded background, which also
+    swallows pale figure parts that touch the border (a white lab coat: #f4f4f4 on white is
+    Delta E 4). With ``pale_parts``, a second flood at the border's own noise level (99th
+    percentile of its Delta E) finds them: regions the wide flood took and the narrow one did not,
+    kept when they are solid (they survive an erosion, so anti-aliased rims, JPEG halos and noise
+    stay background) and large. A pale part whose colour the image no longer tells from the
+    background (clipped to white) stays lost.
+    """
+    opt = options or ComponentOptions()
+    h, w = rgb.shape[:2]
+    if alpha is not None:
+        return alpha > 0.5
+    tol = opt.bg_tolerance
+    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])
+    bg = np.median(border, axis=0)
+    d_border = np.linalg.norm(border - bg, axis=-1)
+    if (d_border < tol).mean() < 0.5:
+        return np.ones((h, w), bool)  # no uniform background around the figure
+    wide = _border_flood(lab, bg, tol)
+    if not opt.pale_parts:
+        return ~wide
+    sm = cv2.medianBlur(np.ascontiguousarray(lab, np.float32), 3)  # noise in a pale part cannot leak
+    narrow = min(tol, max(opt.pale_floor, opt.pale_noise * _border_noise(sm, bg, tol)))
+    if narrow >= tol:
+        return ~wide
+    cand = wide & ~_border_flood(sm, bg, narrow)
+    k = np.ones((3, 3), np.uint8)
+    core = cv2.erode(cand.astype(np.uint8), k, iterations=opt.pale_erode)
+    n, cc = cv2.connectedComponents(core, connectivity=8)
+    d = np.linalg.norm(sm - bg, axis=-1)
+    plain = wide & ~cand  # background the narrow flood reached
+    pale = np.zeros((h, w), bool)
+    for i in np.flatnonzero(np.bincount(cc.ravel(), minlength=n) >= opt.pale_min_area * h * w):
+        if i == 0:
+            continue
+        part = cv2.dilate((cc == i).astype(np.uint8), k, iterations=opt.pale_erode).astype(bool) & cand
+        # a part is a step from the background, not a slope of it (shading, a vignette): its own
+        # edge stands apart from the background just outside
+        rim = (cc == i) & ~cv2.erode((cc == i).astype(np.uint8), k).astype(bool)
+        out = cv2.dilate(part.astype(np.uint8), k, iterations=2).astype(bool) & plain
+        if out.any() and np.median(d[rim]) - np.percentile(d[out], 10) >= 0.5 * narrow:
+            pale |= part
+    return ~wide | pale
+
+
+def _border_noise(lab: np.ndarray, bg: np.ndarray, tol: float) -> float:
+    """The background's pixel-to-pixel noise along the image border (99th percentile of the Delta E
+    between neighbours, both near ``bg``): a pale part on the border is a plateau there, two steps
+    in hundreds of pairs, so it does not count as noise the way its distance from ``bg`` would."""
+    steps = []
+    for line in (lab[0], lab[-1], lab[:, 0], lab[:, -1]):
+        near = np.linalg.norm(line - bg, axis=-1) < tol
+        both = near[1:] & near[:-1]
+        steps.append(np.linalg.norm(line[1:] - line[:-1], axis=-1)[both])
+    s = np.concatenate(steps)
+    return float(np.percentile(s, 99)) if s.size else 0.0
 
 
 def _palette(x: np.ndarray, merge: float, iters: int, min_count: int) -> np.ndarray:
@@ -266,7 +326,7 @@ def find_components(image: np.ndarray, width: int = 224, height: int = 224,
     opt = options or ComponentOptions()
     rgb, alpha = prepare_image(image, width, height)
     lab0 = to_lab(rgb)
-    fg = foreground(rgb, alpha, lab0, opt.bg_tolerance)
+    fg = foreground(rgb, alpha, lab0, opt)
     border = np.concatenate([lab0[0], lab0[-1], lab0[:, 0], lab0[:, -1]])
     bg_lab = np.median(border, axis=0) if alpha is None else np.array([100.0, 0.0, 0.0])
     min_area = max(6, int(round(opt.min_area * width * height)))

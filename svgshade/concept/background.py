@@ -61,8 +61,8 @@ def mask_flood(image: np.ndarray, tolerance: float | None = None) -> np.ndarray:
     from ..align.components import ComponentOptions, foreground, to_lab
 
     rgb = _as_rgb_u8(image).astype(np.float32) / 255.0
-    tol = ComponentOptions().bg_tolerance if tolerance is None else float(tolerance)
-    return np.asarray(foreground(rgb, None, to_lab(rgb), tol), dtype=bool)
+    opt = ComponentOptions() if tolerance is None else ComponentOptions(bg_tolerance=float(tolerance))
+    return np.asarray(foreground(rgb, None, to_lab(rgb), opt), dtype=bool)
 
 
 def foreground_mask(image: np.ndarray, method: Method = "auto") -> tuple[np.ndarray, str]:
