@@ -221,7 +221,8 @@ def markdown(table: list[dict[str, Any]], title: str) -> str:
              "| method | pairs | Sim_s | Smooth | Sim_cus | paths (÷ GT) | reuse recall | s/pair |",
              "|---|---|---|---|---|---|---|---|"]
     for t in table:
-        rec = "—" if t["method"] == "gt" or np.isnan(t["reuse_recall"]) else f"{t['reuse_recall']:.3f}"
+        reuses_nothing = t["method"] in ("gt", "tracing", "vtracer")  # by construction, not measured
+        rec = "—" if reuses_nothing or np.isnan(t["reuse_recall"]) else f"{t['reuse_recall']:.3f}"
         lines.append(f"| {t['method']} | {t['pairs']} | {t['sim_s']:.4f} | {t['smooth']:.4f} | "
                      f"{t['sim_cus']:.4f} | {t['paths']:.1f} ({t['paths_ratio']:.2f}) | {rec} | "
                      f"{t['seconds']:.1f} |")

@@ -33,7 +33,7 @@ from ..errors import InputError
 from ..scene import Scene
 from .losses import CombinedLoss, build_image_loss, image_to_tensor
 from .procrustes import LocalProcrustes
-from .smoothness import curvature_variation
+from .smoothness import CurvatureVariation
 
 RenderFn = Callable[[Scene, int, int], torch.Tensor]
 Callback = Callable[[int, dict[str, float]], None]
@@ -357,6 +357,7 @@ def _optimize(
     procrustes = LocalProcrustes(initial, window=cfg.procrustes_window, scale=224.0 / extent,
                                  reduction=cfg.procrustes_reduction,  # type: ignore[arg-type]
                                  path_weights=procrustes_path_weights(initial, cfg.traced_procrustes_weight))
+    curvature = CurvatureVariation(initial) if cfg.smooth_weight else None
     history: list[dict[str, float]] = []
     start_iter = 0
     if state is not None:
@@ -420,7 +421,7 @@ def _optimize(
         l_img = image_loss(img, tgt)
         l_pro = procrustes(current) if lam else img.new_zeros(())
         total = l_img + lam * l_pro
-        l_smooth = curvature_variation(current, initial) if cfg.smooth_weight else img.new_zeros(())
+        l_smooth = curvature([p.points for p in current.paths]) if curvature else img.new_zeros(())
         if cfg.smooth_weight:
             total = total + cfg.smooth_weight * l_smooth
         t2 = time.perf_counter()

@@ -6,12 +6,18 @@ that the optimizer can penalize the roughness it adds when it bends reused shape
 traced ones. The terms are scale invariant, so no canvas normalization is needed. Coincident
 samples (zero-length handles) are dropped with a mask computed without gradient, as the metric
 merges them; their angle would be undefined.
+
+:class:`CurvatureVariation` does the whole scene in a few tensor operations (the topology is
+indexed once; the masks, which depend on the current points, are rebuilt each call in numpy):
+per path and per subpath, a loop of small torch operations cost a third of every optimization
+iteration, forward and backward, on a 22-path emoji.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 
 from ..scene import Path, Scene
@@ -25,25 +31,123 @@ def _bernstein(dtype: torch.dtype) -> torch.Tensor:
     return torch.stack([(1 - t) ** 3, 3 * (1 - t) ** 2 * t, 3 * (1 - t) * t**2, t**3], dim=1)
 
 
-def _terms(verts: torch.Tensor, closed: bool) -> torch.Tensor:
-    """|κ_{i+1} − κ_i| · e_i over one sampled outline (torch twin of the metric's terms)."""
-    ring = torch.cat([verts, verts[:1]]) if closed else verts
-    d = ring[1:] - ring[:-1]
-    with torch.no_grad():
-        keep = d.norm(dim=1) > _EDGE_EPS
-    d = d[keep]
-    if len(d) < 3:
-        return d.new_zeros((0,))
-    e = torch.sqrt((d * d).sum(dim=1) + 1e-30)
-    if closed:
-        dp, ep = torch.roll(d, 1, dims=0), torch.roll(e, 1)
-        theta = torch.atan2(dp[:, 0] * d[:, 1] - dp[:, 1] * d[:, 0], (dp * d).sum(dim=1))
-        kappa = 2.0 * theta / (ep + e)
-        return (torch.roll(kappa, -1) - kappa).abs() * e
-    dp, dn = d[:-1], d[1:]
-    theta = torch.atan2(dp[:, 0] * dn[:, 1] - dp[:, 1] * dn[:, 0], (dp * dn).sum(dim=1))
-    kappa = 2.0 * theta / (e[:-1] + e[1:])
-    return (kappa[1:] - kappa[:-1]).abs() * e[1:-1]
+class CurvatureVariation:
+    """Per-path curvature variation of any points with ``reference``'s topology.
+
+    Each subpath is sampled as in the metric (16 samples per cubic; an open subpath adds its end
+    point unless that end is within 1e-6 of the canvas from its start, which makes it closed);
+    edges shorter than 1e-9 are dropped; each kept edge pair gives a turning angle θ and
+    κ = 2θ / (e_prev + e), each consecutive κ pair one term |Δκ| · e. A path's value is the sum of
+    its terms over the segments of the subpaths that have terms."""
+
+    def __init__(self, reference: Scene | Sequence[Path], size: float | None = None) -> None:
+        paths = list(reference.paths) if isinstance(reference, Scene) else list(reference)
+        if size is None:
+            if not isinstance(reference, Scene):
+                raise TypeError("size is needed when reference is a list of paths")
+            size = float(max(reference.canvas.view_box[2], reference.canvas.view_box[3]))
+        self.size = float(size)
+        self.n_paths = len(paths)
+        cubics: list[torch.Tensor] = []
+        self._subpaths: list[tuple[int, int, np.ndarray, int, int]] = []  # path, count, samples, start, end
+        point_at = cubic_at = 0
+        for k, path in enumerate(paths):
+            idx, spans = path.cubic_index(close_open=False)
+            if idx.numel():
+                cubics.append(idx + point_at)
+            for (first, count, is_open), off in zip(spans, path.subpath_offsets(), strict=True):
+                if count == 0:
+                    continue
+                g = cubic_at + first
+                samples = np.arange(g * _SAMPLES, (g + count) * _SAMPLES)
+                end = int(idx[first + count - 1, 3]) + point_at if is_open else -1
+                self._subpaths.append((k, count, samples, off + point_at, end))
+            point_at += int(path.points.shape[0])
+            cubic_at += int(idx.shape[0])
+        self._cubics = torch.cat(cubics) if cubics else torch.zeros((0, 4), dtype=torch.long)
+        self._n_samples = cubic_at * _SAMPLES
+
+    def per_path(self, points: Sequence[torch.Tensor]) -> tuple[torch.Tensor, np.ndarray]:
+        """(value per path [P], which paths have any term [P] bool)."""
+        pts = list(points)
+        if len(pts) != self.n_paths:
+            raise ValueError(f"{len(pts)} point tensors for {self.n_paths} paths")
+        allp = torch.cat(pts) if pts else torch.zeros((0, 2))
+        out = allp.new_zeros((self.n_paths,))
+        valid = np.zeros(self.n_paths, bool)
+        if not self._subpaths:
+            return out, valid
+        verts = torch.einsum("nk,skd->snd", _bernstein(allp.dtype), allp[self._cubics]).reshape(-1, 2)
+        ends = [e for *_, e in self._subpaths if e >= 0]
+        if ends:
+            verts = torch.cat([verts, allp[torch.tensor(ends, dtype=torch.long)]])
+        vd = verts.detach().cpu().double().numpy()
+        pd = allp.detach().cpu().double().numpy()
+        edge_a, edge_b, ang_p, ang_c, term_i, term_j, term_e, term_path = ([] for _ in range(8))
+        segments = np.zeros(self.n_paths)
+        n_edges = n_kappa = 0
+        end_slot = self._n_samples
+        for k, count, samples, start, end in self._subpaths:
+            closed = end < 0
+            ring = samples
+            if not closed:
+                if np.linalg.norm(pd[end] - pd[start]) / self.size <= 1e-6:
+                    closed = True
+                else:
+                    ring = np.append(samples, end_slot)
+                end_slot += 1
+            a, b = (ring, np.roll(ring, -1)) if closed else (ring[:-1], ring[1:])
+            keep = np.linalg.norm(vd[b] - vd[a], axis=1) > _EDGE_EPS
+            a, b = a[keep], b[keep]
+            m = len(a)
+            if m < 3:
+                continue
+            g = n_edges + np.arange(m)
+            if closed:  # every edge has a predecessor (cyclic), every κ a successor
+                ang_p.append(np.roll(g, 1))
+                ang_c.append(g)
+                kk = n_kappa + np.arange(m)
+                term_i.append(np.roll(kk, -1))
+                term_j.append(kk)
+                term_e.append(g)
+                n_kappa += m
+            else:  # κ at the m − 1 inner vertices, m − 2 terms
+                ang_p.append(g[:-1])
+                ang_c.append(g[1:])
+                kk = n_kappa + np.arange(m - 1)
+                term_i.append(kk[1:])
+                term_j.append(kk[:-1])
+                term_e.append(g[1:-1])
+                n_kappa += m - 1
+            term_path.append(np.full(len(term_e[-1]), k))
+            edge_a.append(a)
+            edge_b.append(b)
+            n_edges += m
+            segments[k] += count
+            valid[k] = True
+        if not edge_a:
+            return out, valid
+
+        def cat(xs: list[np.ndarray]) -> torch.Tensor:
+            return torch.from_numpy(np.concatenate(xs).astype(np.int64))
+
+        d = verts[cat(edge_b)] - verts[cat(edge_a)]
+        e = torch.sqrt((d * d).sum(dim=1) + 1e-30)
+        ip, ic = cat(ang_p), cat(ang_c)
+        dp, dc = d[ip], d[ic]
+        theta = torch.atan2(dp[:, 0] * dc[:, 1] - dp[:, 1] * dc[:, 0], (dp * dc).sum(dim=1))
+        kappa = 2.0 * theta / (e[ip] + e[ic])
+        terms = (kappa[cat(term_i)] - kappa[cat(term_j)]).abs() * e[cat(term_e)]
+        out = out.index_add(0, cat(term_path), terms)
+        seg = torch.from_numpy(np.maximum(segments, 1.0)).to(out.dtype)
+        return out / seg, valid
+
+    def __call__(self, points: Sequence[torch.Tensor]) -> torch.Tensor:
+        """Mean over the paths that have terms (0 when none has)."""
+        values, valid = self.per_path(points)
+        if not valid.any():
+            return values.new_zeros(())
+        return values[torch.from_numpy(valid)].mean()
 
 
 def path_variation(path: Path, points: torch.Tensor | None = None, size: float = 1.0) -> torch.Tensor | None:
@@ -51,46 +155,18 @@ def path_variation(path: Path, points: torch.Tensor | None = None, size: float =
 
     ``size`` is the canvas' longer viewBox side: an open subpath ending within 1e-6 of it from its
     start counts as closed, as in the metric."""
-    pts = path.points if points is None else points
-    idx, spans = path.cubic_index(close_open=False)
-    if idx.numel() == 0:
-        return None
-    cubics = pts[idx]  # [S, 4, 2]
-    basis = _bernstein(pts.dtype)
-    total: torch.Tensor | None = None
-    segments = 0
-    for (first, count, is_open), off in zip(spans, path.subpath_offsets(), strict=True):
-        if count == 0:
-            continue
-        seg = cubics[first:first + count]
-        verts = torch.einsum("nk,skd->snd", basis, seg).reshape(-1, 2)
-        closed = not is_open
-        if is_open:
-            end = seg[-1, 3]
-            if float((end - pts[off]).detach().norm()) / size <= 1e-6:
-                closed = True
-            else:
-                verts = torch.cat([verts, end[None]])
-        terms = _terms(verts, closed)
-        if len(terms):
-            s = terms.sum()
-            total = s if total is None else total + s
-            segments += count
-    return total / segments if total is not None and segments else None
+    values, valid = CurvatureVariation([path], size).per_path([path.points if points is None else points])
+    return values[0] if valid[0] else None
 
 
 def curvature_variation(scene_or_points: Scene | Sequence[torch.Tensor], reference: Scene) -> torch.Tensor:
     """Mean over paths of ``path_variation`` (the quantity Smooth = 1 / (1 + ·) is built on).
 
     ``reference`` supplies the topology; points may come from another Scene of it or a list.
+    Build one :class:`CurvatureVariation` instead when calling this in a loop.
     """
     if isinstance(scene_or_points, Scene):
         points = [p.points for p in scene_or_points.paths]
     else:
         points = list(scene_or_points)
-    size = float(max(reference.canvas.view_box[2], reference.canvas.view_box[3]))
-    values = [v for p, q in zip(reference.paths, points, strict=True)
-              if (v := path_variation(p, q, size)) is not None]
-    if not values:
-        return points[0].new_zeros(()) if points else torch.zeros(())
-    return torch.stack(values).mean()
+    return CurvatureVariation(reference)(points)
