@@ -67,3 +67,27 @@ def test_descent_raises_the_smooth_metric() -> None:
     for p, q in zip(out.paths, pts, strict=True):
         p.points = q.detach()
     assert smoothness(out) > before + 0.02
+
+
+def test_whole_scene_equals_the_metric_on_real_svgs(shared_data) -> None:
+    """The vectorized scene term against the metric's numpy loop, path by path, on emoji with open
+    subpaths, multi-subpath paths and zero-length handles (openmoji strokes, fluent outlines)."""
+    import warnings
+
+    import svgshade
+    from svgshade.optimize.smoothness import CurvatureVariation
+
+    names = ["openmoji/1F600.svg", "openmoji/1F9D1-200D-1F680.svg", "fluent-emoji-flat/man-cook.svg",
+             "twemoji/1f3c3.svg"]
+    for name in names:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            scene = svgshade.load_svg(shared_data / name)
+        values, valid = CurvatureVariation(scene).per_path([p.points.double() for p in scene.paths])
+        for k, p in enumerate(scene.paths):
+            ref = path_curvature_variation(p, scene)
+            assert valid[k] == (ref is not None), (name, k)
+            if ref is not None:
+                assert abs(float(values[k]) - ref) < 1e-9 * max(1.0, ref), (name, k)
+        mean = curvature_variation([p.points.double() for p in scene.paths], scene)
+        assert abs(1.0 / (1.0 + float(mean)) - smoothness(scene)) < 1e-9
