@@ -77,10 +77,12 @@ class CurvatureVariation:
         valid = np.zeros(self.n_paths, bool)
         if not self._subpaths:
             return out, valid
-        verts = torch.einsum("nk,skd->snd", _bernstein(allp.dtype), allp[self._cubics]).reshape(-1, 2)
+        dev = allp.device
+        basis = _bernstein(allp.dtype).to(dev)
+        verts = torch.einsum("nk,skd->snd", basis, allp[self._cubics.to(dev)]).reshape(-1, 2)
         ends = [e for *_, e in self._subpaths if e >= 0]
         if ends:
-            verts = torch.cat([verts, allp[torch.tensor(ends, dtype=torch.long)]])
+            verts = torch.cat([verts, allp[torch.tensor(ends, dtype=torch.long, device=dev)]])
         vd = verts.detach().cpu().double().numpy()
         pd = allp.detach().cpu().double().numpy()
         edge_a, edge_b, ang_p, ang_c, term_i, term_j, term_e, term_path = ([] for _ in range(8))
@@ -129,7 +131,7 @@ class CurvatureVariation:
             return out, valid
 
         def cat(xs: list[np.ndarray]) -> torch.Tensor:
-            return torch.from_numpy(np.concatenate(xs).astype(np.int64))
+            return torch.from_numpy(np.concatenate(xs).astype(np.int64)).to(dev)
 
         d = verts[cat(edge_b)] - verts[cat(edge_a)]
         e = torch.sqrt((d * d).sum(dim=1) + 1e-30)
@@ -139,7 +141,7 @@ class CurvatureVariation:
         kappa = 2.0 * theta / (e[ip] + e[ic])
         terms = (kappa[cat(term_i)] - kappa[cat(term_j)]).abs() * e[cat(term_e)]
         out = out.index_add(0, cat(term_path), terms)
-        seg = torch.from_numpy(np.maximum(segments, 1.0)).to(out.dtype)
+        seg = torch.from_numpy(np.maximum(segments, 1.0)).to(device=dev, dtype=out.dtype)
         return out / seg, valid
 
     def __call__(self, points: Sequence[torch.Tensor]) -> torch.Tensor:
@@ -147,7 +149,7 @@ class CurvatureVariation:
         values, valid = self.per_path(points)
         if not valid.any():
             return values.new_zeros(())
-        return values[torch.from_numpy(valid)].mean()
+        return values[torch.from_numpy(valid).to(values.device)].mean()
 
 
 def path_variation(path: Path, points: torch.Tensor | None = None, size: float = 1.0) -> torch.Tensor | None:
