@@ -116,13 +116,14 @@ def foreground(rgb: np.ndarray, alpha: np.ndarray | None, lab: np.ndarray,
                options: ComponentOptions | None = None) -> np.ndarray:
     """Foreground mask: alpha > 0.5, else everything not reachable from the border in bg colour.
 
-    The tolerance is wide enough for a noisy, JPEG-ed or slightly shaded background, which also
-    swallows pale figure parts that touch the border (a white lab coat: #f4f4f4 on white is
-    Delta E 4). With ``pale_parts``, a second flood at the border's own noise level (99th
-    percentile of its Delta E) finds them: regions the wide flood took and the narrow one did not,
-    kept when they are solid (they survive an erosion, so anti-aliased rims, JPEG halos and noise
-    stay background) and large. A pale part whose colour the image no longer tells from the
-    background (clipped to white) stays lost.
+    The tolerance is wide enough for a noisy, JPEG-ed or slightly shaded background, so the flood
+    also runs into pale figure parts that sit on the background (a white lab coat: #f4f4f4 on
+    white is Delta E 4). With ``pale_parts``, a second flood at the background's own noise level
+    (see :func:`_border_noise`), on a 3 x 3 median so noise inside a part cannot let it leak in,
+    finds them: regions the wide flood took and the narrow one did not, kept when they are solid
+    (they survive an erosion, so anti-aliased rims, JPEG halos and noise stay background), large,
+    and a step from the background rather than a slope of it. A pale part whose colour the image
+    no longer tells from the background (both clipped to white) stays lost.
     """
     opt = options or ComponentOptions()
     h, w = rgb.shape[:2]
