@@ -23,7 +23,7 @@ import torch
 
 from ..errors import InputError
 from ..scene import Path, Scene
-from .components import ComponentOptions, Components, find_components, to_lab
+from .components import ComponentOptions, Components, border_pixels, find_components, to_lab
 from .cpd import bbox_similarity, cpd, is_degenerate
 from .features import Features, get_features
 from .geometry import mask_iou, outline_points, path_mask, pixel_affine
@@ -179,7 +179,7 @@ def _trace_mask_for(comps: Components, i: int) -> np.ndarray:
     holes = (~sub).astype(np.uint8)
     cnt, cc = cv2.connectedComponents(np.pad(holes, 1, constant_values=1), connectivity=4)
     cc = cc[1:-1, 1:-1]
-    outside = set(np.unique(np.concatenate([cc[0], cc[-1], cc[:, 0], cc[:, -1]])).tolist())
+    outside = set(np.unique(border_pixels(cc)).tolist())
     fgsub = comps.fg[y0:y1, x0:x1]
     out = sub.copy()
     for k in range(1, cnt):

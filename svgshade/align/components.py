@@ -101,11 +101,16 @@ def lab_to_rgb(lab: np.ndarray) -> np.ndarray:
     return np.clip(cv2.cvtColor(arr.reshape(-1, 1, 3), cv2.COLOR_LAB2RGB).reshape(shp), 0, 1)
 
 
+def border_pixels(a: np.ndarray) -> np.ndarray:
+    """The image frame's pixels (top, bottom, left, right rows; corners twice), [4 * side, ...]."""
+    return np.concatenate([a[0], a[-1], a[:, 0], a[:, -1]])
+
+
 def _border_flood(lab: np.ndarray, bg: np.ndarray, tol: float) -> np.ndarray:
     """Pixels within ``tol`` of ``bg`` connected (4-neighbour) to the image border."""
     near = np.linalg.norm(lab - bg, axis=-1) < tol
     n, cc = cv2.connectedComponents(near.astype(np.uint8), connectivity=4)
-    touching = np.unique(np.concatenate([cc[0], cc[-1], cc[:, 0], cc[:, -1]]))
+    touching = np.unique(border_pixels(cc))
     touching = touching[touching > 0]
     is_bg = np.zeros(n, bool)
     is_bg[touching] = True
@@ -130,7 +135,7 @@ def foreground(rgb: np.ndarray, alpha: np.ndarray | None, lab: np.ndarray,
     if alpha is not None:
         return alpha > 0.5
     tol = opt.bg_tolerance
-    border = np.concatenate([lab[0], lab[-1], lab[:, 0], lab[:, -1]])
+    border = border_pixels(lab)
     bg = np.median(border, axis=0)
     d_border = np.linalg.norm(border - bg, axis=-1)
     if (d_border < tol).mean() < 0.5:
@@ -152,10 +157,11 @@ def foreground(rgb: np.ndarray, alpha: np.ndarray | None, lab: np.ndarray,
     for i in np.flatnonzero(np.bincount(cc.ravel(), minlength=n) >= opt.pale_min_area * h * w):
         if i == 0:
             continue
-        part = cv2.dilate((cc == i).astype(np.uint8), k, iterations=opt.pale_erode).astype(bool) & cand
+        own = (cc == i).astype(np.uint8)
+        part = cv2.dilate(own, k, iterations=opt.pale_erode).astype(bool) & cand
         # a part is a step from the background, not a slope of it (shading, a vignette): its own
         # edge stands apart from the background just outside
-        rim = (cc == i) & ~cv2.erode((cc == i).astype(np.uint8), k).astype(bool)
+        rim = own.astype(bool) & ~cv2.erode(own, k).astype(bool)
         out = cv2.dilate(part.astype(np.uint8), k, iterations=2).astype(bool) & plain
         if out.any() and np.median(d[rim]) - np.percentile(d[out], 10) >= 0.5 * narrow:
             pale |= part
@@ -328,7 +334,7 @@ def find_components(image: np.ndarray, width: int = 224, height: int = 224,
     rgb, alpha = prepare_image(image, width, height)
     lab0 = to_lab(rgb)
     fg = foreground(rgb, alpha, lab0, opt)
-    border = np.concatenate([lab0[0], lab0[-1], lab0[:, 0], lab0[:, -1]])
+    border = border_pixels(lab0)
     bg_lab = np.median(border, axis=0) if alpha is None else np.array([100.0, 0.0, 0.0])
     min_area = max(6, int(round(opt.min_area * width * height)))
     if fg.sum() < min_area:
