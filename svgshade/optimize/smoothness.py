@@ -9,8 +9,9 @@ merges them; their angle would be undefined.
 
 :class:`CurvatureVariation` does the whole scene in a few tensor operations (the topology is
 indexed once; the masks, which depend on the current points, are rebuilt each call in numpy):
-per path and per subpath, a loop of small torch operations cost a third of every optimization
-iteration, forward and backward, on a 22-path emoji.
+per path and per subpath, a loop of small torch operations was the larger part of the loss and a
+third of the backward time on a 22-path emoji (tools/bench_customize.py: loss 11.9 -> 6.3 ms,
+backward 19.8 -> 13.3 ms per iteration).
 """
 
 from __future__ import annotations
