@@ -65,6 +65,10 @@ class AlignOptions:
     recolor_cover: float = 0.85  # ... each with at least this share of its visible pixels inside it
     min_edges: float = 0.2  # a path left in place must show this share of its outline on steady parts
     min_edge_samples: int = 20  # ... when it has at least this many outline samples there
+    follow_container: bool = True  # a part left out may move with the reused part that holds it
+    follow_agree: float = 0.95  # ... when this share of its pixels agrees there (no match of its own)
+    follow_min_visible: int = 50  # ... and it shows at least this many pixels
+    group_tolerance: float = 0.04  # ... or with two reused parts held alike that moved alike (share of frame)
     claim_cover: float = 0.5  # a claimed component its reused paths cover less is traced as well
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
@@ -234,6 +238,21 @@ def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Component
         if mask_iou(np.isin(ids, ps), comps.labels == c) >= min_iou:
             out += [(p, c) for p in ps]
     return out
+
+
+def _same_motion(m1: np.ndarray, m2: np.ndarray, width: int, height: int, tol: float) -> bool:
+    """Whether two pixel-space transforms move the frame's corners to within ``tol`` of its size."""
+    corners = np.array([[0, 0, 1], [width, 0, 1], [0, height, 1], [width, height, 1]], np.float64).T
+    return float(np.abs((m1 - m2) @ corners)[:2].max()) <= tol * max(width, height)
+
+
+def owned_components(mask: np.ndarray, colour: np.ndarray, comps: Components, delta_e: float) -> list[int]:
+    """Components of about ``colour`` (Lab) that ``mask`` covers at least half of: the regions a
+    part reused without a descriptor match stands for, so they are not traced a second time."""
+    lab = comps.labels[mask]
+    cnt = np.bincount(lab[lab >= 0], minlength=comps.n)
+    return [int(c) for c in np.nonzero(cnt >= 0.5 * np.maximum(comps.area, 1))[0]
+            if np.linalg.norm(comps.lab[c] - colour) < delta_e]
 
 
 def container(p: int, full: Callable[[int], np.ndarray], min_cover: float = 0.9) -> int | None:
@@ -522,11 +541,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             why[p] = f"in place, but agreement {agree_in:.2f} < keep_agree"
         if m_px is None and valid[p] and agree_in >= opt.keep_agree:
             # no (acceptable) match, but the image still shows the path where it stands
-            lab = comps.labels[visible]
-            cnt = np.bincount(lab[lab >= 0], minlength=comps.n)
-            colour = seg_lab[visible].mean(0)
-            cs = [int(c) for c in np.nonzero(cnt >= 0.5 * np.maximum(comps.area, 1))[0]
-                  if np.linalg.norm(comps.lab[c] - colour) < opt.in_place_delta_e]
+            cs = owned_components(visible, seg_lab[visible].mean(0), comps, opt.in_place_delta_e)
             supported = bool(cs) and float(prob[p, cs].max()) >= opt.threshold
             if supported or agree_in >= opt.keep_agree_unmatched:
                 m_px, method, fit = np.eye(3), "kept", agree_in
@@ -597,6 +612,55 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                 why[p] = f"strayed from path {q_idx}: {inside:.2f} inside"
         items = [it for it in items if it is not None]
         matches = [m for m in matches if m is not None]
+    if opt.follow_container:  # a part left out moves with the part that holds it, or with a group
+        # of reused parts that moved alike (a face's nose and mouth scaled onto a smaller head)
+        by_index = {it["fixed"]: it for it in items}
+        parent = functools.cache(lambda j: container(j, full, min_cover=0.9))
+        moved = [it for it in items if not np.allclose(it["px"], np.eye(3))]
+        groups = []  # (motion, what holds the parts that share it) for motions two parts share
+        for it in moved:
+            alike = [o for o in moved if _same_motion(it["px"], o["px"], W, H, opt.group_tolerance)]
+            if len(alike) >= 2:
+                groups.append((it["px"], {parent(o["fixed"]) for o in alike} - {None}))
+        for p in range(n_paths):
+            if p in by_index or not valid[p]:
+                continue
+            q_idx = container(p, full, min_cover=0.9)
+            while q_idx is not None and q_idx not in by_index:
+                q_idx = container(q_idx, full, min_cover=0.9)
+            held = by_index[q_idx] if q_idx is not None else None
+            cands = ([] if held is None else [held["px"]]) + [m for m, holders in groups
+                                                              if parent(p) in holders]
+            cands = [m for m in cands if not np.allclose(m, np.eye(3))]  # in place was tried
+            if not cands:
+                continue
+            visible = segs.ids == p
+            agrees = [agree_at(visible, m_px=m) for m in cands]
+            k = int(np.argmax(agrees))
+            m_px, agree_mv = cands[k], agrees[k]
+            if agree_mv < opt.follow_agree or visible.sum() < opt.follow_min_visible:
+                continue
+            pm = path_mask(exemplar.paths[p], W, H, m_px @ a)
+            spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
+            if spill > opt.max_spill or (spill > opt.soft_spill and agree_mv < opt.soft_spill_agree):
+                continue
+            if held is not None:
+                inside = float((pm & held["mask"]).sum()) / max(float(pm.sum()), 1.0)
+                if inside < opt.container_share:
+                    continue
+            owners = owned_components(_warp(visible, m_px), seg_lab[visible].mean(0), comps,
+                                      opt.in_place_delta_e)
+            m_user = a_inv @ m_px @ a
+            q = _moved(exemplar.paths[p], p, m_user)
+            it = dict(path=q, mask=pm, owners=owners, fixed=p, px=m_px)
+            items.append(it)
+            by_index[p] = it
+            regions[p] = owners
+            why.pop(p, None)
+            how = f"with-container:{q_idx}" if held is not None and k == 0 else "with-group"
+            matches.append(Match(path_index=p, path_id=q.id, components=owners, score=0.0,
+                                 transform=m_user.tolist(), method=how, fit=0.0, agree=agree_mv,
+                                 spill=spill))
     # hidden undercoats and faint overlays: a path the ID pass shows nowhere moves with the matched
     # path covering it, or stays in place when the exemplar's render over its whole shape (where
     # it shows through, translucent shadows included) still agrees with the image

@@ -18,7 +18,8 @@ class Match:
     components: list[int]  # image components forming the target region
     score: float  # dual-softmax probability (max over its components)
     transform: list[list[float]]  # 3x3 affine in the exemplar's user units
-    method: str  # registration that won: cpd-similarity, cpd-affine, bbox, translation, identity
+    method: str  # registration that won (cpd-similarity, bbox, shift, ...) or why it stayed or moved
+    # without one (kept, hidden-under:Q, with-container:Q, with-group)
     fit: float  # overlap score of the moved path with its region (1 is perfect)
     agree: float = 0.0  # share of its visible pixels that land on the image in their colour
     spill: float = 0.0  # share of the band around it where the image has its colour, the exemplar not
