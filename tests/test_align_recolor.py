@@ -66,7 +66,7 @@ def test_recolored_in_place_needs_the_parts_to_tile_the_component() -> None:
     valid = np.ones(1, bool)
     tight = find_components(_image([(20, 40, 20, 40, (40, 180, 60))]), 100, 100)
     big = find_components(_image([(20, 60, 20, 60, (40, 180, 60))]), 100, 100)  # 4x the part
-    assert [p for p, _ in recolored_in_place(segs.ids, valid, tight, 0.85, 0.8)] == [0]
+    assert recolored_in_place(segs.ids, valid, tight, 0.85, 0.8) == [(0, [0])]
     assert recolored_in_place(segs.ids, valid, big, 0.85, 0.8) == []
 
 
@@ -218,3 +218,22 @@ def test_outlines_on_a_changed_part_are_no_evidence_either_way() -> None:
     assert n > 0 and support == 0.0  # an unchanged body would mean the ring is gone
     assert edge_support(ids, 1, seg, img, np.array([False, True])) == (1.0, 0)  # a changed one: no samples
     assert edge_support(ids, 1, seg, seg, np.array([True, True]))[0] == 1.0  # the image as the exemplar
+
+
+def test_a_recoloured_part_split_in_two_by_an_occluder_stays_in_place() -> None:
+    # a red bar under a blue post: its visible segment is two pieces, and so is the image's region
+    ex = _scene([_rect(10, 40, 80, 20, RED), _rect(45, 20, 10, 60, BLUE)])
+    segs = exemplar_segments(ex, 100, 100, "polygon")
+    valid = np.ones(2, bool)
+    green = find_components(_image([(40, 60, 10, 90, (40, 180, 60)), (20, 80, 45, 55, (40, 40, 220))]),
+                            100, 100)
+    pairs = dict(recolored_in_place(segs.ids, valid, green, 0.85, 0.8))
+    assert 0 in pairs and len(pairs[0]) == 2
+    out, rep = align(ex, _image([(40, 60, 10, 90, (40, 180, 60)), (20, 80, 45, 55, (40, 40, 220))]),
+                     **NO_MATCH)
+    assert {m.path_index: m.method for m in rep.matches}[0].startswith("recolored")
+    assert _sources(out).count("traced") == 0
+    # repainted in two colours (green left, yellow right), the pieces are not one recoloured part
+    two = find_components(_image([(40, 60, 10, 50, (40, 180, 60)), (40, 60, 50, 90, (230, 200, 40)),
+                                  (20, 80, 45, 55, (40, 40, 220))]), 100, 100)
+    assert 0 not in dict(recolored_in_place(segs.ids, valid, two, 0.85, 0.8))

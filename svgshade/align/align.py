@@ -215,29 +215,38 @@ def in_place(visible: np.ndarray, seg_lab: np.ndarray, comps: Components, cover:
 
 
 def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Components, cover: float,
-                       min_iou: float) -> list[tuple[int, int]]:
-    """(path, component) pairs for paths that jointly tile one image component where they stand.
+                       min_iou: float, delta_e: float = 18.0) -> list[tuple[int, list[int]]]:
+    """(path, components) pairs for paths that tile image components where they stand.
 
     A recoloured part keeps its shape and place but fails the colour test; when one or several
     exemplar segments (a recoloured body, head and tail that now merge into one black region) each
     lie almost wholly inside one component and together cover it, the shapes are the evidence.
+    So it is when one segment is split into several components that each lie almost wholly
+    inside it and together fill it, all of one colour (within ``delta_e`` of their mean: two
+    recoloured legs of one path, apart in the image; not a body repainted in two colours).
     """
     groups: dict[int, list[int]] = {}
+    out: list[tuple[int, list[int]]] = []
     for p in np.nonzero(candidates)[0]:
         seg = ids == p
         lab = comps.labels[seg]
         lab = lab[lab >= 0]
         if lab.size == 0:
             continue
-        cnt = np.bincount(lab)
+        cnt = np.bincount(lab, minlength=comps.n)
         c = int(cnt.argmax())
         if cnt[c] >= cover * seg.sum():
             groups.setdefault(c, []).append(int(p))
-    out = []
+            continue
+        pieces = np.nonzero(cnt >= cover * np.maximum(comps.area, 1))[0]
+        one_colour = len(pieces) >= 2 and float(np.linalg.norm(
+            comps.lab[pieces] - comps.lab[pieces].mean(0), axis=1).max()) < delta_e
+        if one_colour and mask_iou(seg, np.isin(comps.labels, pieces)) >= min_iou:
+            out.append((int(p), [int(q) for q in pieces]))
     for c, ps in sorted(groups.items()):
         if mask_iou(np.isin(ids, ps), comps.labels == c) >= min_iou:
-            out += [(p, c) for p in ps]
-    return out
+            out += [(p, [c]) for p in ps]
+    return sorted(out)
 
 
 def _same_motion(m1: np.ndarray, m2: np.ndarray, width: int, height: int, tol: float) -> bool:
@@ -473,9 +482,10 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                 shared.add(int(p))
                 placed.add(int(p))
     if opt.in_place and comps.n and opt.recolor_iou > 0:
-        for p, c in recolored_in_place(segs.ids, valid & ~np.isin(np.arange(n_paths), list(placed)),
-                                       comps, opt.recolor_cover, opt.recolor_iou):
-            regions[p] = [c]
+        for p, cs in recolored_in_place(segs.ids, valid & ~np.isin(np.arange(n_paths), list(placed)),
+                                        comps, opt.recolor_cover, opt.recolor_iou,
+                                        opt.in_place_delta_e):
+            regions[p] = cs
             shared.add(p)
             placed.add(p)
             recolored.add(p)
