@@ -635,20 +635,20 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         for p in range(n_paths):
             if p in by_index or not valid[p]:
                 continue
-            q_idx = container(p, full, min_cover=0.9)
+            q_idx = parent(p)
             while q_idx is not None and q_idx not in by_index:
-                q_idx = container(q_idx, full, min_cover=0.9)
+                q_idx = parent(q_idx)
             held = by_index[q_idx] if q_idx is not None else None
-            cands = ([] if held is None else [held["px"]]) + [m for m, holders in groups
-                                                              if parent(p) in holders]
+            cands = ([] if held is None else [held["px"]]) + [
+                m for m, holders in groups if parent(p) in holders or p in holders]  # siblings, holder
             cands = [m for m in cands if not np.allclose(m, np.eye(3))]  # in place was tried
-            if not cands:
-                continue
             visible = segs.ids == p
+            if not cands or visible.sum() < opt.follow_min_visible:
+                continue
             agrees = [agree_at(visible, m_px=m) for m in cands]
             k = int(np.argmax(agrees))
             m_px, agree_mv = cands[k], agrees[k]
-            if agree_mv < opt.follow_agree or visible.sum() < opt.follow_min_visible:
+            if agree_mv < opt.follow_agree:
                 continue
             pm = path_mask(exemplar.paths[p], W, H, m_px @ a)
             spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
