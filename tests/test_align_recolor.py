@@ -237,3 +237,14 @@ def test_a_recoloured_part_split_in_two_by_an_occluder_stays_in_place() -> None:
     two = find_components(_image([(40, 60, 10, 50, (40, 180, 60)), (40, 60, 50, 90, (230, 200, 40)),
                                   (20, 80, 45, 55, (40, 40, 220))]), 100, 100)
     assert 0 not in dict(recolored_in_place(segs.ids, valid, two, 0.85, 0.8))
+
+
+def test_a_split_part_of_unchanged_colour_is_not_called_recoloured() -> None:
+    # the same red bar under its post, still red: the pieces rule is for a colour that changed
+    ex = _scene([_rect(10, 40, 80, 20, RED), _rect(45, 20, 10, 60, BLUE)])
+    segs = exemplar_segments(ex, 100, 100, "polygon")
+    red = find_components(_image([(40, 60, 10, 90, (219, 41, 41)), (20, 80, 45, 55, (40, 40, 220))]),
+                          100, 100)
+    seg_lab = to_lab(segs.image)
+    assert 0 in dict(recolored_in_place(segs.ids, np.ones(2, bool), red, 0.85, 0.8))
+    assert 0 not in dict(recolored_in_place(segs.ids, np.ones(2, bool), red, 0.85, 0.8, 18.0, seg_lab))

@@ -215,7 +215,8 @@ def in_place(visible: np.ndarray, seg_lab: np.ndarray, comps: Components, cover:
 
 
 def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Components, cover: float,
-                       min_iou: float, delta_e: float = 18.0) -> list[tuple[int, list[int]]]:
+                       min_iou: float, delta_e: float = 18.0,
+                       seg_lab: np.ndarray | None = None) -> list[tuple[int, list[int]]]:
     """(path, components) pairs for paths that tile image components where they stand.
 
     A recoloured part keeps its shape and place but fails the colour test; when one or several
@@ -223,7 +224,9 @@ def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Component
     lie almost wholly inside one component and together cover it, the shapes are the evidence.
     So it is when one segment is split into several components that each lie almost wholly
     inside it and together fill it, all of one colour (within ``delta_e`` of their mean: two
-    recoloured legs of one path, apart in the image; not a body repainted in two colours).
+    recoloured legs of one path, apart in the image; not a body repainted in two colours) and,
+    where ``seg_lab`` (the exemplar's Lab render) is given, not the path's own colour: a part of
+    unchanged colour keeps it and goes through the descriptor match as before.
     """
     groups: dict[int, list[int]] = {}
     out: list[tuple[int, list[int]]] = []
@@ -241,6 +244,8 @@ def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Component
         pieces = np.nonzero(cnt >= cover * np.maximum(comps.area, 1))[0]
         one_colour = len(pieces) >= 2 and float(np.linalg.norm(
             comps.lab[pieces] - comps.lab[pieces].mean(0), axis=1).max()) < delta_e
+        if one_colour and seg_lab is not None:
+            one_colour = float(np.linalg.norm(seg_lab[seg].mean(0) - comps.lab[pieces].mean(0))) >= delta_e
         if one_colour and mask_iou(seg, np.isin(comps.labels, pieces)) >= min_iou:
             out.append((int(p), [int(q) for q in pieces]))
     for c, ps in sorted(groups.items()):
@@ -484,7 +489,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     if opt.in_place and comps.n and opt.recolor_iou > 0:
         for p, cs in recolored_in_place(segs.ids, valid & ~np.isin(np.arange(n_paths), list(placed)),
                                         comps, opt.recolor_cover, opt.recolor_iou,
-                                        opt.in_place_delta_e):
+                                        opt.in_place_delta_e, seg_lab):
             regions[p] = cs
             shared.add(p)
             placed.add(p)
