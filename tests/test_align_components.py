@@ -2,33 +2,15 @@
 
 from __future__ import annotations
 
-import functools
-import importlib.util
-from pathlib import Path
-
 import cv2
 import numpy as np
 import pytest
+from _eval_tools import degrade
 from _resvg import resvg_over_white
 from skimage.draw import disk
 
 from svgshade.align.components import ComponentOptions, find_components, foreground, prepare_image, to_lab
 from svgshade.errors import InputError
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-@functools.cache
-def _eval_alignment():  # noqa: ANN202 - a module
-    spec = importlib.util.spec_from_file_location("eval_alignment", REPO / "tools" / "eval_alignment.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)  # type: ignore[union-attr]
-    return mod
-
-
-def _degrade(img: np.ndarray, seed: int) -> np.ndarray:
-    """The evaluation's own degradation (tools/eval_alignment.py): what it measures is what is tested."""
-    return _eval_alignment().degrade(img, seed)
 
 
 @pytest.mark.parametrize("name,regions", [("twemoji/1f642.svg", 4), ("twemoji/1f648.svg", 13),
@@ -38,7 +20,7 @@ def test_rendered_emoji_regions_survive_noise_and_jpeg(shared_data, name: str, r
     img = resvg_over_white(str(shared_data / name))
     assert find_components(img).n == regions
     for seed in (0, 1):
-        c = find_components(_degrade(img, seed))
+        c = find_components(degrade(img, seed))
         big = int((c.area >= 30).sum())  # soft-edge slivers of a few px may remain at the frame
         assert big == regions
 
@@ -110,7 +92,7 @@ def test_pale_part_next_to_the_background_is_figure(shared_data) -> None:
     hem = cv2.dilate(coat.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool) & white
     assert coat.sum() > 2000 and hem.sum() > 100  # a large part, on the background
     coat = cv2.erode(coat.astype(np.uint8), np.ones((3, 3), np.uint8), borderValue=1).astype(bool)
-    for img in (clean, _degrade(clean, 0), _degrade(clean, 1)):
+    for img in (clean, degrade(clean, 0), degrade(clean, 1)):
         assert _fg(img, True)[coat].mean() > 0.97
         assert _fg(img, False)[coat].mean() < 0.05  # the single wide flood takes it
 
@@ -124,7 +106,7 @@ def _pale_scene() -> np.ndarray:
 
 def test_pale_parts_leave_rims_and_noise_to_the_background() -> None:
     for seed in range(3):  # blur, colour jitter, noise, JPEG: the evaluation's degradation
-        fg = _fg(_degrade(_pale_scene(), seed), True)
+        fg = _fg(degrade(_pale_scene(), seed), True)
         assert fg[140:, 45:180].mean() > 0.97  # the coat, down to the border
         # no ring: nothing beyond a pixel of the drawn head and coat
         drawn = np.zeros((224, 224), bool)
@@ -136,7 +118,7 @@ def test_pale_parts_leave_rims_and_noise_to_the_background() -> None:
     rng = np.random.default_rng(0)
     plain = np.clip(np.full((512, 512, 3), 250.0) + rng.normal(0, 4, (512, 512, 3)), 0, 255)
     plain[disk((256, 256), 120)] = (20, 20, 20)
-    plain = _degrade(plain.astype(np.uint8), 0)
+    plain = degrade(plain.astype(np.uint8), 0)
     np.testing.assert_array_equal(_fg(plain, True), _fg(plain, False))
 
 
@@ -148,5 +130,5 @@ def test_pale_parts_are_steps_not_shading() -> None:
     img = np.repeat(shade[..., None], 3, 2)
     img[disk((256, 256), 80)] = (20, 20, 200)
     img = img.clip(0, 255).astype(np.uint8)
-    for x in (img, _degrade(img, 0)):
+    for x in (img, degrade(img, 0)):
         np.testing.assert_array_equal(_fg(x, True), _fg(x, False))

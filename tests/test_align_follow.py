@@ -4,28 +4,16 @@ scientist) and the eyes' own matches fail while the head's succeeds."""
 
 from __future__ import annotations
 
-import functools
-import importlib.util
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _eval_tools import degrade
 from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
 from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
-
-REPO = Path(__file__).resolve().parents[1]
-
-
-@functools.cache
-def _degrade():  # noqa: ANN202 - the evaluation's own degradation
-    spec = importlib.util.spec_from_file_location("eval_alignment", REPO / "tools" / "eval_alignment.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)  # type: ignore[union-attr]
-    return mod.degrade
 
 
 def _good_reuses(out: svgshade.Scene, rep, target: svgshade.Scene) -> dict[int, float]:
@@ -47,7 +35,7 @@ def test_eye_parts_move_with_the_scaled_head(shared_data, seed: int | None) -> N
         tg = svgshade.load_svg(shared_data / "fluent-emoji-flat/woman-scientist.svg")
     img = resvg_over_white(str(shared_data / "fluent-emoji-flat/woman-scientist.svg"))
     if seed is not None:
-        img = _degrade()(img, seed)
+        img = degrade(img, seed)
     out, rep = align(ex, img, backend="reference")
     followed = [m for m in rep.matches if m.method.startswith("with-")]
     assert len(followed) >= 3
