@@ -184,7 +184,7 @@ def test_backward_matches_twin(glr, monkeypatch, case):
     sc = random_scene(seed, n, w, h, strokes=strokes, evenodd=evenodd, wild=wild)
     g = grad_image(seed, w, h)
     for no_atomics in ("0", "1"):
-        monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", no_atomics)
+        monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", str(1 - int(no_atomics)))
         tess, out, ref, _ = shader_and_twin(glr, sc, g)
         ep = rel_err(sc.to_points(out["grad_lines"], tess), sc.to_points(ref["grad_lines"], tess))
         ec = rel_err(out["grad_color"], ref["grad_color"])
@@ -214,7 +214,7 @@ def test_backward_matches_twin_on_integer_rectangles(glr, monkeypatch):
     sc.stroke(rect(6, 6, 26, 40)[[0, 1, 2, 3, 4, 5, 6]], [0, 0, 0, 0.9], 2.0, 2)
     g = grad_image(3, 48, 48)
     for no_atomics in ("0", "1"):
-        monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", no_atomics)
+        monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", str(1 - int(no_atomics)))
         tess, out, ref, _ = shader_and_twin(glr, sc, g)
         assert rel_err(sc.to_points(out["grad_lines"], tess), sc.to_points(ref["grad_lines"], tess)) < 1e-3
         assert rel_err(out["grad_color"], ref["grad_color"]) < 1e-3
@@ -225,22 +225,43 @@ def test_backward_matches_twin_on_integer_rectangles(glr, monkeypatch):
 
 def test_fast_and_fallback_reductions_agree(glr, monkeypatch):
     """The portable slot reduction gives the float-atomics gradients within 1e-5 relative."""
+    monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", "1")
     if not gl.has_float_atomics():
         pytest.skip("no float atomics here: only the fallback path exists")
     sc = random_scene(7, 16, 80, 64, strokes=0.4, evenodd=0.4)
     g = grad_image(7, 80, 64)
     outs = {}
     for no_atomics in ("0", "1"):
-        monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", no_atomics)
+        monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", str(1 - int(no_atomics)))
         _, outs[no_atomics], _, _ = shader_and_twin(glr, sc, g)
     for k in ("grad_lines", "grad_color", "grad_width"):
         assert rel_err(outs["1"][k], outs["0"][k]) < 1e-5, k
         assert np.linalg.norm(outs["0"][k]) > 0
 
 
+def _shader_grads(glr, sc: Scene, g: np.ndarray) -> dict:
+    tess, binned, a = sc.stages()
+    return glr.backward(binned, tess["lines"], tess["line_flags"], a["items"], a["item_color"],
+                        a["item_width"], a["paints"], sc.width, sc.height, g)
+
+
+def test_default_reduction_repeats_to_the_bit(glr, monkeypatch):
+    """The optimizer's 200 Adam steps grow any last-bit difference into a visibly different result,
+    so by default a backward must repeat exactly; float atomics (opt-in) add in the threads' order."""
+    monkeypatch.delenv("SVGSHADE_FLOAT_ATOMICS", raising=False)
+    sc = random_scene(11, 48, 192, 160, strokes=0.3, evenodd=0.3)
+    g = grad_image(11, 192, 160)
+    first = _shader_grads(glr, sc, g)
+    assert np.linalg.norm(first["grad_lines"]) > 0
+    for _ in range(3):
+        again = _shader_grads(glr, sc, g)
+        for k in ("grad_lines", "grad_color", "grad_width"):
+            assert np.array_equal(again[k], first[k]), k
+
+
 def test_fallback_uses_no_vendor_extension(monkeypatch):
-    """With SVGSHADE_NO_FLOAT_ATOMICS=1 the program is compiled without any #extension line."""
-    monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", "1")
+    """Without SVGSHADE_FLOAT_ATOMICS=1 the program is compiled without any #extension line."""
+    monkeypatch.delenv("SVGSHADE_FLOAT_ATOMICS", raising=False)
     assert gl_backward._float_atomic_extension() is None
     src = (gl.shader_dir() / "backward.comp").read_text()
     assert "#extension" not in src.split("\n", 1)[1]
@@ -384,7 +405,7 @@ def test_degenerate_inputs_give_finite_gradients(glr, monkeypatch):
     sc.fill(np.array([[2, 2], [np.nan, 4], [8, 2], [8, 8], [5, 9], [2, 8]], float), [0, 1, 1, 0.5])  # NaN
     g = grad_image(12, w, h)
     for no_atomics in ("0", "1"):
-        monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", no_atomics)
+        monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", str(1 - int(no_atomics)))
         tess, out, ref, _ = shader_and_twin(glr, sc, g)
         for k, v in out.items():
             assert np.all(np.isfinite(v)), (no_atomics, k)

@@ -340,9 +340,11 @@ def test_program_loads_installed_shaders_and_caches():
 def test_float_atomics_switch(monkeypatch):
     ext = gl.context().extensions
     expected = "GL_NV_shader_atomic_float" in ext or "GL_EXT_shader_atomic_float" in ext
-    monkeypatch.delenv("SVGSHADE_NO_FLOAT_ATOMICS", raising=False)
+    monkeypatch.delenv("SVGSHADE_FLOAT_ATOMICS", raising=False)
+    assert gl.has_float_atomics() is False  # off by default: their order varies from run to run
+    monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", "1")
     assert gl.has_float_atomics() == expected
-    monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", "1")
+    monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", "0")
     assert gl.has_float_atomics() is False
 
 

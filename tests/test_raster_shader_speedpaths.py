@@ -63,7 +63,7 @@ def close(a: dict, b: dict, tol: float) -> None:
 
 @pytest.mark.parametrize("no_atomics", ["0", "1"])
 def test_recomputed_coverage_equals_cached(glr, monkeypatch, no_atomics):
-    monkeypatch.setenv("SVGSHADE_NO_FLOAT_ATOMICS", no_atomics)
+    monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", str(1 - int(no_atomics)))
     args = scene(1, 12, 80)
     recomputed, cached = both(glr, args, monkeypatch, "COV_CACHE_BYTES", 0, 1 << 30)
     assert np.abs(cached["grad_lines"]).max() > 0

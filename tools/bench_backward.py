@@ -73,11 +73,11 @@ def bench_case(ras: GLRasterizer, scene: tuple[np.ndarray, ...], size: int, runs
     out = {"fwd": median_ms(fwd, runs)}
     out["fwd_cpu"] = CPU_MS[0]
     grad = (2.0 / target.size) * (state["img"] - target)  # type: ignore[operator]
-    for mode, key in (("0", "fast"), ("1", "fallback")):
-        os.environ["SVGSHADE_NO_FLOAT_ATOMICS"] = mode
+    for mode, key in (("1", "fast"), ("0", "fallback")):
+        os.environ["SVGSHADE_FLOAT_ATOMICS"] = mode
         out[key] = median_ms(lambda: gl_backward.backward_frame(ras, state["fr"], grad), runs)
         out[key + "_cpu"] = CPU_MS[0]
-    os.environ.pop("SVGSHADE_NO_FLOAT_ATOMICS")
+    os.environ.pop("SVGSHADE_FLOAT_ATOMICS")
     out["step"] = median_ms(step, runs)
     out["step_cpu"] = CPU_MS[0]
     return out

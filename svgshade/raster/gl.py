@@ -23,8 +23,11 @@ Helper API (all module level; the context is created lazily on first use):
 ``compile_source(source, name="<string>", defines=None) -> moderngl.ComputeShader``
     The same for a source string (used by ``program`` and by the compile-error test).
 ``has_float_atomics() -> bool``
-    ``GL_NV_shader_atomic_float`` or ``GL_EXT_shader_atomic_float`` is present and the environment
-    variable ``SVGSHADE_NO_FLOAT_ATOMICS`` is not ``1``. Read the env variable on every call so a
+    The environment variable ``SVGSHADE_FLOAT_ATOMICS`` is ``1`` and ``GL_NV_shader_atomic_float``
+    or ``GL_EXT_shader_atomic_float`` is present. Off by default: float atomics add in whatever
+    order the threads arrive, so two runs of one optimization differ in the last bits, and 200
+    Adam steps grow that into visibly different results; the slot reduction adds in a fixed order
+    (bit-identical runs, about 2 ms more per backward on llvmpipe at 224²). Read on every call so a
     test can flip it.
 ``upload(array, binding=None) -> moderngl.Buffer``
     A new SSBO holding ``array`` (converted to a C-contiguous 4-byte dtype; at least 16 bytes so
@@ -137,8 +140,8 @@ def max_ssbo_bytes() -> int:
 
 
 def has_float_atomics() -> bool:
-    """Whether the fast backward path may ``atomicAdd`` floats (vendor extension, env override)."""
-    if os.environ.get("SVGSHADE_NO_FLOAT_ATOMICS", "") == "1":
+    """Whether the backward may ``atomicAdd`` floats: asked for (env) and offered (vendor extension)."""
+    if os.environ.get("SVGSHADE_FLOAT_ATOMICS", "") != "1":
         return False
     ext = context().extensions
     return "GL_NV_shader_atomic_float" in ext or "GL_EXT_shader_atomic_float" in ext
