@@ -264,3 +264,17 @@ def test_path_lr_factors() -> None:
                       _square(80, 80, 0.01, (1, 0, 0, 1))])
     assert path_lr_factors(sc, 8.0) == [1.0, 0.25, 0.1]  # 40 wide: 1; 2 wide: 2/8; a dot: the floor
     assert path_lr_factors(sc, 0.0) == [1.0, 1.0, 1.0]
+
+
+def test_the_loop_runs_with_the_fixed_order_reduction(glr, monkeypatch) -> None:
+    """Float atomics made two runs of one customization differ (Sim_s per pair by up to 0.1): the
+    loop runs inside gl.reproducible(), and leaves it on the way out."""
+    from svgshade.raster import gl
+
+    monkeypatch.delenv("SVGSHADE_FLOAT_ATOMICS", raising=False)
+    outside = gl.has_float_atomics()
+    seen: list[bool] = []
+    optimize(_scene(), _target(_scene(shift=2.0)), config=CFG, render_fn=soft_render, iterations=3,
+             callback=lambda i, r: seen.append(gl.has_float_atomics()))
+    assert seen == [False, False, False]
+    assert gl.has_float_atomics() == outside

@@ -245,23 +245,25 @@ def _shader_grads(glr, sc: Scene, g: np.ndarray) -> dict:
                         a["item_width"], a["paints"], sc.width, sc.height, g)
 
 
-def test_default_reduction_repeats_to_the_bit(glr, monkeypatch):
+def test_reproducible_reduction_repeats_to_the_bit(glr, monkeypatch):
     """The optimizer's 200 Adam steps grow any last-bit difference into a visibly different result,
-    so by default a backward must repeat exactly; float atomics (opt-in) add in the threads' order."""
+    so inside gl.reproducible() a backward must repeat exactly (float atomics, which add in the
+    threads' order, never did in five tries on this scene)."""
     monkeypatch.delenv("SVGSHADE_FLOAT_ATOMICS", raising=False)
     sc = random_scene(11, 48, 192, 160, strokes=0.3, evenodd=0.3)
     g = grad_image(11, 192, 160)
-    first = _shader_grads(glr, sc, g)
-    assert np.linalg.norm(first["grad_lines"]) > 0
-    for _ in range(3):
-        again = _shader_grads(glr, sc, g)
-        for k in ("grad_lines", "grad_color", "grad_width"):
-            assert np.array_equal(again[k], first[k]), k
+    with gl.reproducible():
+        first = _shader_grads(glr, sc, g)
+        assert np.linalg.norm(first["grad_lines"]) > 0
+        for _ in range(3):
+            again = _shader_grads(glr, sc, g)
+            for k in ("grad_lines", "grad_color", "grad_width"):
+                assert np.array_equal(again[k], first[k]), k
 
 
 def test_fallback_uses_no_vendor_extension(monkeypatch):
-    """Without SVGSHADE_FLOAT_ATOMICS=1 the program is compiled without any #extension line."""
-    monkeypatch.delenv("SVGSHADE_FLOAT_ATOMICS", raising=False)
+    """With SVGSHADE_FLOAT_ATOMICS=0 the program is compiled without any #extension line."""
+    monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", "0")
     assert gl_backward._float_atomic_extension() is None
     src = (gl.shader_dir() / "backward.comp").read_text()
     assert "#extension" not in src.split("\n", 1)[1]

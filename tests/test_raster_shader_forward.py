@@ -341,9 +341,11 @@ def test_float_atomics_switch(monkeypatch):
     ext = gl.context().extensions
     expected = "GL_NV_shader_atomic_float" in ext or "GL_EXT_shader_atomic_float" in ext
     monkeypatch.delenv("SVGSHADE_FLOAT_ATOMICS", raising=False)
-    assert gl.has_float_atomics() is False  # off by default: their order varies from run to run
-    monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", "1")
     assert gl.has_float_atomics() == expected
+    with gl.reproducible():  # the optimizer's loop: fixed-order sums
+        assert gl.has_float_atomics() is False
+        monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", "1")  # asked for explicitly: allowed even there
+        assert gl.has_float_atomics() == expected
     monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", "0")
     assert gl.has_float_atomics() is False
 

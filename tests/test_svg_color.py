@@ -69,3 +69,16 @@ def test_hsl_matches_pillow(h: int, s: int, l: int) -> None:
 
 def test_to_hex() -> None:
     assert to_hex((1.0, 0.5, 0.0, 0.3)) == "#ff8000"
+
+
+def test_named_colours_survive_pillows_cache(monkeypatch) -> None:
+    """Pillow's getrgb() writes parsed tuples back into ImageColor.colormap; a table copied after
+    that held tuples, and parse_color("red") raised TypeError (seen with the tests in one order)."""
+    from svgshade.svg import color
+
+    monkeypatch.setitem(ImageColor.colormap, "red", (255, 0, 0))
+    monkeypatch.setitem(ImageColor.colormap, "teal", "#008080")
+    table = color._named_table()
+    assert table["red"] == "#ff0000" and table["teal"] == "#008080"
+    monkeypatch.setattr(color, "_NAMED", table)
+    assert color.parse_color("red") == (1.0, 0.0, 0.0, 1.0)

@@ -14,6 +14,7 @@ run resumed from one ends exactly where an uninterrupted run ends.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import os
 import random
@@ -291,14 +292,26 @@ def optimize(
     every iteration. Keyword overrides set fields of ``config``.
     """
     cfg = dataclasses.replace(config or OptimizeConfig(), **overrides)
-    if not cfg.threads:
-        return _optimize(scene, target, cfg, clip, checkpoint, resume, snapshots, render_fn, callback)
     old = torch.get_num_threads()
-    torch.set_num_threads(cfg.threads)
+    if cfg.threads:
+        torch.set_num_threads(cfg.threads)
     try:
-        return _optimize(scene, target, cfg, clip, checkpoint, resume, snapshots, render_fn, callback)
+        with _reproducible(cfg.backend):
+            return _optimize(scene, target, cfg, clip, checkpoint, resume, snapshots, render_fn, callback)
     finally:
         torch.set_num_threads(old)
+
+
+def _reproducible(backend: str) -> contextlib.AbstractContextManager[None]:
+    """The shader backward's fixed-order reduction for the loop (``svgshade.raster.gl``): with
+    float atomics two runs of one customization came out different (Sim_s per pair by up to 0.1)."""
+    if backend == "reference":
+        return contextlib.nullcontext()
+    try:
+        from ..raster import gl
+    except ImportError:  # pragma: no cover - no moderngl: only the reference backend exists
+        return contextlib.nullcontext()
+    return gl.reproducible()
 
 
 def _optimize(

@@ -23,12 +23,15 @@ Helper API (all module level; the context is created lazily on first use):
 ``compile_source(source, name="<string>", defines=None) -> moderngl.ComputeShader``
     The same for a source string (used by ``program`` and by the compile-error test).
 ``has_float_atomics() -> bool``
-    The environment variable ``SVGSHADE_FLOAT_ATOMICS`` is ``1`` and ``GL_NV_shader_atomic_float``
-    or ``GL_EXT_shader_atomic_float`` is present. Off by default: float atomics add in whatever
-    order the threads arrive, so two runs of one optimization differ in the last bits, and 200
-    Adam steps grow that into visibly different results; the slot reduction adds in a fixed order
-    (bit-identical runs, about 2 ms more per backward on llvmpipe at 224²). Read on every call so a
-    test can flip it.
+    ``GL_NV_shader_atomic_float`` or ``GL_EXT_shader_atomic_float`` is present, and neither the
+    environment (``SVGSHADE_FLOAT_ATOMICS=0``) nor a :func:`reproducible` block forbids it
+    (``SVGSHADE_FLOAT_ATOMICS=1`` allows it even there). Float atomics add in whatever order the
+    threads arrive, so a backward differs from run to run in the last bits; the slot reduction
+    adds in a fixed order (bit-identical, about 2 ms more per backward on llvmpipe at 224², 30 ms
+    more at 64 paths 256²). Read on every call so a test can flip it.
+``reproducible()``
+    Context manager: the slot reduction inside it. The optimizer runs its loop in one, so a
+    customization repeats to the bit.
 ``upload(array, binding=None) -> moderngl.Buffer``
     A new SSBO holding ``array`` (converted to a C-contiguous 4-byte dtype; at least 16 bytes so
     empty arrays still bind), optionally bound to ``binding``.
@@ -63,10 +66,11 @@ The rasterizer (:class:`GLRasterizer`):
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import threading
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +81,7 @@ from svgshade.errors import RenderError
 
 __all__ = [
     "BufferPool", "GLFrame", "GLRasterizer", "compile_source", "context", "dispatch", "groups_1d",
-    "has_float_atomics", "max_ssbo_bytes", "program", "read", "shader_dir", "upload",
+    "has_float_atomics", "max_ssbo_bytes", "program", "read", "reproducible", "shader_dir", "upload",
 ]
 
 _MISSING_GL = (
@@ -139,9 +143,27 @@ def max_ssbo_bytes() -> int:
     return _max_ssbo
 
 
+_reproducible_depth = 0
+
+
+@contextlib.contextmanager
+def reproducible() -> Iterator[None]:
+    """Inside this block the backward sums in a fixed order (the optimizer runs its loop in one):
+    float atomics add in the threads' order, and 200 Adam steps grow those last-bit differences
+    into visibly different results from one run to the next."""
+    global _reproducible_depth
+    _reproducible_depth += 1
+    try:
+        yield
+    finally:
+        _reproducible_depth -= 1
+
+
 def has_float_atomics() -> bool:
-    """Whether the backward may ``atomicAdd`` floats: asked for (env) and offered (vendor extension)."""
-    if os.environ.get("SVGSHADE_FLOAT_ATOMICS", "") != "1":
+    """Whether the backward may ``atomicAdd`` floats: allowed here (env, :func:`reproducible`) and
+    offered (vendor extension)."""
+    env = os.environ.get("SVGSHADE_FLOAT_ATOMICS", "")
+    if env == "0" or (env != "1" and _reproducible_depth):
         return False
     ext = context().extensions
     return "GL_NV_shader_atomic_float" in ext or "GL_EXT_shader_atomic_float" in ext

@@ -2,8 +2,9 @@
 
 Why two reduction paths: float ``atomicAdd`` (``GL_NV_shader_atomic_float`` /
 ``GL_EXT_shader_atomic_float``) is the cheapest way to sum per-pixel gradients into lines, but it is
-a vendor extension and its sums depend on the threads' order, so runs are not reproducible; it is
-used only with ``SVGSHADE_FLOAT_ATOMICS=1``. By default (and without the extension) every workgroup writes one
+a vendor extension and its sums depend on the threads' order, so runs are not bit-reproducible.
+Without it, inside ``gl.reproducible()`` (the optimizer's loop) or with ``SVGSHADE_FLOAT_ATOMICS=0``,
+every workgroup writes one
 slot per (path-tile, reference) and per path-tile, and ``reduce.comp`` sums the slots per line and
 per item, so every output element has one writer and no extension is needed. Both paths share
 the per-pixel math and the backdrop reduction (docs/architecture.md, "Stage 4: backward").

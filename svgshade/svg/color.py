@@ -12,8 +12,17 @@ from PIL import ImageColor
 
 RGBA = tuple[float, float, float, float]
 
-# Pillow ships the CSS Color Module Level 4 named-colour table (the 147 SVG names + rebeccapurple).
-_NAMED: dict[str, str] = dict(ImageColor.colormap)
+
+
+def _named_table() -> dict[str, str]:
+    """Pillow's CSS Color Module Level 4 named-colour table (the 147 SVG names + rebeccapurple) as
+    #hex strings. ``ImageColor.getrgb`` caches the tuples it parses into that same dict, so names
+    anything in the process looked up before this module was imported hold tuples there."""
+    return {k: v if isinstance(v, str) else "#" + "".join(f"{int(c):02x}" for c in v[:3])
+            for k, v in ImageColor.colormap.items()}
+
+
+_NAMED: dict[str, str] = _named_table()
 
 _FUNC_RE = re.compile(r"^(rgba?|hsla?)\(\s*(.*?)\s*\)$", re.IGNORECASE)
 
