@@ -254,6 +254,16 @@ def recolored_in_place(ids: np.ndarray, candidates: np.ndarray, comps: Component
     return sorted(out)
 
 
+def _spills(opt: AlignOptions, spill: float, agree: float) -> bool:
+    """Whether a placed part's colour spill says the image's part is a reshaped relative."""
+    return spill > opt.max_spill or (spill > opt.soft_spill and agree < opt.soft_spill_agree)
+
+
+def _share_inside(mask: np.ndarray, there: np.ndarray) -> float:
+    """Share of ``mask`` inside ``there`` (0 for an empty mask)."""
+    return float((mask & there).sum()) / max(float(mask.sum()), 1.0)
+
+
 def _same_motion(m1: np.ndarray, m2: np.ndarray, width: int, height: int, tol: float) -> bool:
     """Whether two pixel-space transforms move the frame's corners to within ``tol`` of its size."""
     corners = np.array([[0, 0, 1], [width, 0, 1], [0, height, 1], [width, height, 1]], np.float64).T
@@ -529,6 +539,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     agree_in_place = [0.0] * n_paths
     why: dict[int, str] = {}  # why each exemplar path left out was left out
     full = functools.cache(lambda j: path_mask(exemplar.paths[j], W, H, a))
+    parent = functools.cache(lambda j: container(j, full, min_cover=0.9))  # what holds path j
     for p in range(n_paths):
         cs = regions[p]
         visible = segs.ids == p
@@ -568,7 +579,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         pm = path_mask(path, W, H, m_px @ a)
         spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
         agree_final = agree_at(visible, m_px=m_px)
-        reshaped = spill > opt.max_spill or (spill > opt.soft_spill and agree_final < opt.soft_spill_agree)
+        reshaped = _spills(opt, spill, agree_final)
         fits_own = bool(cs) and mask_iou(_warp(visible, m_px), np.isin(comps.labels, cs)) >= opt.spill_fit
         if reshaped and not fits_own:
             regions[p] = []  # the image's part has another shape there: trace it instead
@@ -602,7 +613,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             it, p = items[k], items[k]["fixed"]
             if np.allclose(it["px"], np.eye(3)):
                 continue
-            q_idx = container(p, full, min_cover=0.9)
+            q_idx = parent(p)
             if q_idx is None:
                 continue
             if q_idx in by_index and items[by_index[q_idx]] is not None:
@@ -612,7 +623,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             else:
                 continue
             moved = it["mask"]
-            inside = float((moved & there).sum()) / max(float(moved.sum()), 1.0)
+            inside = _share_inside(moved, there)
             if inside >= opt.container_share:
                 continue
             if agree_in_place[p] >= opt.keep_agree:
@@ -630,7 +641,6 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     if opt.follow_container:  # a part left out moves with the part that holds it, or with a group
         # of reused parts that moved alike (a face's nose and mouth scaled onto a smaller head)
         by_index = {it["fixed"]: it for it in items}
-        parent = functools.cache(lambda j: container(j, full, min_cover=0.9))
         moved = [it for it in items if not np.allclose(it["px"], np.eye(3))]
         groups = []  # (motion, what holds the parts that share it) for motions two parts share
         for it in moved:
@@ -657,12 +667,10 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                 continue
             pm = path_mask(exemplar.paths[p], W, H, m_px @ a)
             spill = colour_spill(visible, seg_lab, img_lab, m_px, opt.agree_delta_e, pm)
-            if spill > opt.max_spill or (spill > opt.soft_spill and agree_mv < opt.soft_spill_agree):
+            if _spills(opt, spill, agree_mv):
                 continue
-            if held is not None:
-                inside = float((pm & held["mask"]).sum()) / max(float(pm.sum()), 1.0)
-                if inside < opt.container_share:
-                    continue
+            if held is not None and _share_inside(pm, held["mask"]) < opt.container_share:
+                continue
             owners = owned_components(_warp(visible, m_px), seg_lab[visible].mean(0), comps,
                                       opt.in_place_delta_e)
             m_user = a_inv @ m_px @ a
