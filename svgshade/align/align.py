@@ -47,6 +47,7 @@ class AlignOptions:
     share_components: bool = True  # a path may take its best component even if another path won it
     in_place: bool = True  # first reuse paths whose visible segment is still there in its colour
     min_fit: float = 0.6  # a descriptor match whose moved segment fits its region worse is dropped
+    refine: int = 2  # a fitting move is polished by a local search from this many best candidates
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
     in_place_cover: float = 0.5  # a path is in place if one component covers this share of it
     in_place_delta_e: float = 18.0  # ... and has its colour within this Delta E (after calibration)
@@ -139,15 +140,54 @@ def best_shift(visible: np.ndarray, region: np.ndarray, bg: np.ndarray, reach: i
     return _translate(np.array([rx - reach, ry - reach], np.float64))
 
 
+def refine_fit(visible: np.ndarray, region: np.ndarray, bg: np.ndarray, m0: np.ndarray, f0: float,
+               steps: tuple[float, float, float] = (4.0, 0.15, 0.15),
+               rounds: int = 4) -> tuple[np.ndarray, float]:
+    """Pattern search over a similarity composed after ``m0`` (shift, rotation, log scale about the
+    moved segment's centroid) for the best fit; each round halves the steps."""
+    ys, xs = np.nonzero(visible)
+    if len(ys) == 0:
+        return m0, f0
+    c = (m0 @ np.array([xs.mean(), ys.mean(), 1.0]))[:2]
+
+    def compose(q: np.ndarray) -> np.ndarray:
+        dx, dy, th, ls = q
+        k = float(np.exp(ls))
+        r = np.array([[k * np.cos(th), -k * np.sin(th)], [k * np.sin(th), k * np.cos(th)]])
+        m = np.eye(3)
+        m[:2, :2] = r
+        m[:2, 2] = c + np.array([dx, dy]) - r @ c
+        return m @ m0
+
+    q, best = np.zeros(4), f0
+    step = np.array([steps[0], steps[0], steps[1], steps[2]])
+    for _ in range(rounds):
+        improved, sweeps = True, 0
+        while improved and sweeps < 25:  # bounded: each sweep is 8 warps
+            improved, sweeps = False, sweeps + 1
+            for i in range(4):
+                for sgn in (1.0, -1.0):
+                    t = q.copy()
+                    t[i] += sgn * step[i]
+                    f = _fit_score(_warp(visible, compose(t)), region, bg)
+                    if f > best + 1e-9:
+                        q, best, improved = t, f, True
+        step = step / 2
+    return compose(q), best
+
+
 def register(path: Path, visible: np.ndarray, region: np.ndarray, bg: np.ndarray, a: np.ndarray,
              width: int, height: int, mode: str,
-             shared: bool = False) -> tuple[np.ndarray, str, float, np.ndarray]:
+             shared: bool = False, refine: int = 2,
+             refine_min: float = 0.6) -> tuple[np.ndarray, str, float, np.ndarray]:
     """Best pixel-space transform of ``path`` onto ``region``: (3x3, method, fit, moved mask).
 
     Candidates: identity, the best integer shift, a centroid shift, a bounding-box similarity and
     CPD of the path's convex hull onto the region's; the one whose moved visible segment fits the
     region best wins. A region shared with other paths (one component standing for several
-    exemplar paths) only allows identity and shifts: its hull says nothing about this path.
+    exemplar paths) only allows identity and shifts: its hull says nothing about this path. A
+    winning move that fits at least ``refine_min`` is then polished (:func:`refine_fit`) from the
+    ``refine`` best moving candidates.
     """
     src = outline_points(path, a, 256)
     dst_all = mask_points(region)
@@ -167,10 +207,21 @@ def register(path: Path, visible: np.ndarray, region: np.ndarray, bg: np.ndarray
                 cands.append((f"cpd-{mode}", res.matrix @ t0))
     margin = 0.05 if shared else 0.02  # moving must pay: ties and near-ties stay where they are
     best = ("identity", np.eye(3), -np.inf)
+    scored = []
     for name, m in cands:
         f = _fit_score(_warp(visible, m), region, bg)
+        scored.append((f, name, m))
         if f > best[2] + (margin if best[0] == "identity" and np.isfinite(best[2]) else 1e-9):
             best = (name, m, f)
+    # a move that already fits is polished: the candidates above are coarse (integer shift, bbox
+    # scale, CPD of hulls), so a part scaled or turned a little lands a few px off its region and
+    # fails the IoU test of the evaluation although it is the right part; a match that does not
+    # fit yet is not helped over the threshold (on wrong components that was half the gain)
+    if refine and not shared and best[0] != "identity" and best[2] >= refine_min:
+        for f0, name, m in sorted([r for r in scored if r[1] != "identity"], key=lambda r: -r[0])[:refine]:
+            m2, f2 = refine_fit(visible, region, bg, m, f0)
+            if f2 > best[2] + (margin if best[0] == "identity" else 1e-9):
+                best = (f"{name}+refined", m2, f2)
     return best[1], best[0], float(best[2]), path_mask(path, width, height, best[1] @ a)
 
 
@@ -551,7 +602,8 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         if cs:
             region = np.isin(comps.labels, cs)
             m_px, method, fit, _ = register(path, visible, region, bg, a, W, H, opt.registration,
-                                            shared=p in shared)
+                                            shared=p in shared, refine=opt.refine,
+                                            refine_min=opt.min_fit)
             if p in placed:
                 method = f"{'recolored' if p in recolored else 'in-place'}:{method}"
             elif fit < opt.min_fit:

@@ -1,0 +1,57 @@
+"""The registration polish: a local search recovers a known similarity that the coarse candidates miss."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from svgshade.align.align import _fit_score, _warp, refine_fit
+
+
+def _blob(h: int = 160, w: int = 160) -> np.ndarray:
+    """An asymmetric shape (no rotation or mirror of it looks like itself)."""
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    r = 30 + 8 * np.cos(3 * t) + 4 * np.sin(2 * t)
+    pts = np.stack([70 + r * np.cos(t), 80 + 0.7 * r * np.sin(t)], 1)
+    m = np.zeros((h, w), np.uint8)
+    cv2.fillPoly(m, [np.rint(pts).astype(np.int32)], 1)
+    return m.astype(bool)
+
+
+def _similarity(scale: float, theta: float, shift: tuple[float, float], centre: np.ndarray) -> np.ndarray:
+    c, s = scale * np.cos(theta), scale * np.sin(theta)
+    m = np.eye(3)
+    m[:2, :2] = [[c, -s], [s, c]]
+    m[:2, 2] = centre + np.array(shift) - m[:2, :2] @ centre
+    return m
+
+
+def test_refine_recovers_a_turned_scaled_part_from_a_centroid_shift() -> None:
+    vis = _blob()
+    ys, xs = np.nonzero(vis)
+    centre = np.array([xs.mean(), ys.mean()])
+    truth = _similarity(1.12, 0.2, (6.0, -4.0), centre)
+    region = _warp(vis, truth)
+    bg = ~region
+    # the coarse guess: the centroids aligned, no turn, no scale (what "translation" gives)
+    ry, rx = np.nonzero(region)
+    m0 = np.eye(3)
+    m0[:2, 2] = np.array([rx.mean(), ry.mean()]) - centre
+    f0 = _fit_score(_warp(vis, m0), region, bg)
+    m, f = refine_fit(vis, region, bg, m0, f0)
+    assert f0 < 0.75  # the guess is off enough to fail a strict test
+    assert f > 0.93 and f > f0 + 0.15
+    # and it found the transform itself, not just some other pose that overlaps well
+    corners = np.array([[20, 20, 1], [140, 20, 1], [20, 140, 1], [140, 140, 1]], float).T
+    assert np.abs((m - truth) @ corners)[:2].max() < 3.0
+
+
+def test_refine_never_returns_a_worse_fit() -> None:
+    vis = _blob()
+    region = np.zeros_like(vis)
+    region[10:40, 100:150] = True  # nothing like the part: no move helps much
+    bg = ~region
+    f0 = _fit_score(vis, region, bg)
+    m, f = refine_fit(vis, region, bg, np.eye(3), f0)
+    assert f >= f0
+    assert np.isclose(_fit_score(_warp(vis, m), region, bg), f)
