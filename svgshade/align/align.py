@@ -57,6 +57,8 @@ class AlignOptions:
     agree_delta_e: float = 30.0  # a pixel agrees when its image colour is within this Delta E
     agree_reach: int = 1  # ... anywhere within this many pixels of where it lands
     accept_agree: float = 0.8  # a moved path whose moved pixels agree less is dropped
+    occluded_floor: float = 0.6  # ... unless they agree this much and pass once those landing on
+    # other foreground (what a part over it may hide) are left out
     max_spill: float = 0.5  # a reused path whose surroundings show its colour more is a reshaped part
     soft_spill: float = 0.2  # ... or more than this while its own pixels agree less than
     soft_spill_agree: float = 0.95  # ... this share
@@ -374,6 +376,27 @@ def colour_calibration(ex_rgb: np.ndarray, img_rgb: np.ndarray, mask: np.ndarray
     return g, o
 
 
+def _landing(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
+             delta_e: float, reach: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per visible pixel moved by ``m_px``: whether it agrees, whether it lands on the frame, and
+    where it lands (x, y; valid where on the frame)."""
+    ys, xs = np.nonzero(visible)
+    h, w = visible.shape
+    tx = np.rint(m_px[0, 0] * xs + m_px[0, 1] * ys + m_px[0, 2]).astype(np.int64)
+    ty = np.rint(m_px[1, 0] * xs + m_px[1, 1] * ys + m_px[1, 2]).astype(np.int64)
+    ok = (tx >= 0) & (tx < w) & (ty >= 0) & (ty < h)
+    col = seg_lab[ys[ok], xs[ok]]
+    hit = np.zeros(len(ys), bool)
+    sub = np.zeros(int(ok.sum()), bool)
+    r = int(reach)
+    for dy in range(-r, r + 1):
+        for dx in range(-r, r + 1):
+            qx, qy = np.clip(tx[ok] + dx, 0, w - 1), np.clip(ty[ok] + dy, 0, h - 1)
+            sub |= np.linalg.norm(col - img_lab[qy, qx], axis=-1) < delta_e
+    hit[ok] = sub
+    return hit, ok, tx, ty
+
+
 def colour_agreement(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
                      delta_e: float, reach: int = 1) -> float:
     """Share of a path's visible pixels that, moved by ``m_px``, land on the image in their colour.
@@ -383,22 +406,23 @@ def colour_agreement(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarr
     outlines by a pixel); pixels moved off the frame disagree. This is the evidence for "leave it
     where it is" against "move it".
     """
-    ys, xs = np.nonzero(visible)
-    if len(ys) == 0:
+    if not visible.any():
         return 0.0
-    h, w = visible.shape
-    tx = np.rint(m_px[0, 0] * xs + m_px[0, 1] * ys + m_px[0, 2]).astype(np.int64)
-    ty = np.rint(m_px[1, 0] * xs + m_px[1, 1] * ys + m_px[1, 2]).astype(np.int64)
-    ok = (tx >= 0) & (tx < w) & (ty >= 0) & (ty < h)
-    col = seg_lab[ys[ok], xs[ok]]
-    tx, ty = tx[ok], ty[ok]
-    hit = np.zeros(len(tx), bool)
-    r = int(reach)
-    for dy in range(-r, r + 1):
-        for dx in range(-r, r + 1):
-            qx, qy = np.clip(tx + dx, 0, w - 1), np.clip(ty + dy, 0, h - 1)
-            hit |= np.linalg.norm(col - img_lab[qy, qx], axis=-1) < delta_e
-    return float(hit.sum()) / len(ys)
+    hit, _, _, _ = _landing(visible, seg_lab, img_lab, m_px, delta_e, reach)
+    return float(hit.mean())
+
+
+def occluded_share(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
+                   fg: np.ndarray, delta_e: float, reach: int = 1) -> float:
+    """Share of a path's moved visible pixels that disagree but land on other foreground: what a
+    part drawn over it (a hat over a face, a helmet over hair) would hide, as against pixels that
+    land on background, where the image plainly says the path is not."""
+    if not visible.any():
+        return 0.0
+    hit, ok, tx, ty = _landing(visible, seg_lab, img_lab, m_px, delta_e, reach)
+    on_fg = np.zeros(len(hit), bool)
+    on_fg[ok] = fg[ty[ok], tx[ok]]
+    return float((~hit & on_fg).mean())
 
 
 def colour_spill(visible: np.ndarray, seg_lab: np.ndarray, img_lab: np.ndarray, m_px: np.ndarray,
@@ -612,7 +636,11 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                 agree_mv = agree_at(visible, m_px=m_px)
                 if agree_in >= opt.keep_agree and agree_in >= agree_mv:
                     m_px, method = np.eye(3), "kept:" + method  # moving fits the image no better
-                elif agree_mv < opt.accept_agree:
+                elif agree_mv < opt.accept_agree and not (
+                        agree_mv >= opt.occluded_floor and agree_mv / max(1.0 - occluded_share(
+                            visible, seg_lab, img_lab, m_px, comps.fg, opt.agree_delta_e, opt.agree_reach),
+                            1e-6) >= opt.accept_agree):
+                    # too many pixels disagree, and not because something now covers them
                     m_px, why[p] = None, f"moved agreement {agree_mv:.2f} < accept_agree"
         if m_px is not None and p in placed and p not in recolored and agree_in < opt.keep_agree:
             m_px = None  # its colour is there on average, but most of its pixels disagree
