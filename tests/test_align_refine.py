@@ -2,9 +2,16 @@
 
 from __future__ import annotations
 
+import warnings
+
 import cv2
 import numpy as np
+import pytest
+from _eval_tools import degrade
+from _resvg import resvg_over_white
 
+import svgshade
+from svgshade.align import align
 from svgshade.align.align import _fit_score, _warp, refine_fit
 
 
@@ -55,3 +62,23 @@ def test_refine_never_returns_a_worse_fit() -> None:
     m, f = refine_fit(vis, region, bg, np.eye(3), f0)
     assert f >= f0
     assert np.isclose(_fit_score(_warp(vis, m), region, bg), f)
+
+
+@pytest.mark.parametrize("seed", [None, 76])
+def test_a_turned_clock_hand_is_rescued_by_the_polish(shared_data, seed: int | None) -> None:
+    """fluent's one o'clock -> two o'clock: the hour hand turns 30 degrees about the dial's centre;
+    no coarse candidate fits it (0.54), the polished move fits it almost exactly."""
+    pytest.importorskip("resvg_py")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        ex = svgshade.load_svg(shared_data / "fluent-emoji-flat/one-oclock.svg")
+    img = resvg_over_white(str(shared_data / "fluent-emoji-flat/two-oclock.svg"))
+    if seed is not None:
+        img = degrade(img, seed)
+    _, rep = align(ex, img, backend="reference")
+    m = next(m for m in rep.matches if m.path_index == 2)
+    assert m.method.endswith("+refined") and m.fit >= 0.85
+    theta = np.degrees(np.arctan2(m.transform[1][0], m.transform[0][0]))
+    assert 20 <= abs(theta) <= 40  # it turned the hand, by about the hour's 30 degrees
+    _, rep0 = align(ex, img, backend="reference", refine_rescue=2.0)  # no rescue: left out
+    assert rep0.left_out[2].startswith("fit ")

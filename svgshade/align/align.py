@@ -48,6 +48,7 @@ class AlignOptions:
     in_place: bool = True  # first reuse paths whose visible segment is still there in its colour
     min_fit: float = 0.6  # a descriptor match whose moved segment fits its region worse is dropped
     refine: int = 2  # a fitting move is polished by a local search from this many best candidates
+    refine_rescue: float = 0.85  # ... and one that does not fit is taken when polished it fits this well
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
     in_place_cover: float = 0.5  # a path is in place if one component covers this share of it
     in_place_delta_e: float = 18.0  # ... and has its colour within this Delta E (after calibration)
@@ -181,7 +182,7 @@ def refine_fit(visible: np.ndarray, region: np.ndarray, bg: np.ndarray, m0: np.n
 def register(path: Path, visible: np.ndarray, region: np.ndarray, bg: np.ndarray, a: np.ndarray,
              width: int, height: int, mode: str,
              shared: bool = False, refine: int = 2,
-             refine_min: float = 0.6) -> tuple[np.ndarray, str, float, np.ndarray]:
+             refine_min: float = 0.6, rescue: float = 0.85) -> tuple[np.ndarray, str, float, np.ndarray]:
     """Best pixel-space transform of ``path`` onto ``region``: (3x3, method, fit, moved mask).
 
     Candidates: identity, the best integer shift, a centroid shift, a bounding-box similarity and
@@ -189,7 +190,7 @@ def register(path: Path, visible: np.ndarray, region: np.ndarray, bg: np.ndarray
     region best wins. A region shared with other paths (one component standing for several
     exemplar paths) only allows identity and shifts: its hull says nothing about this path. A
     winning move that fits at least ``refine_min`` is then polished (:func:`refine_fit`) from the
-    ``refine`` best moving candidates.
+    ``refine`` best moving candidates; one that fits less only when polished it fits ``rescue``.
     """
     src = outline_points(path, a, 256)
     dst_all = mask_points(region)
@@ -218,11 +219,13 @@ def register(path: Path, visible: np.ndarray, region: np.ndarray, bg: np.ndarray
     # a move that already fits is polished: the candidates above are coarse (integer shift, bbox
     # scale, CPD of hulls), so a part scaled or turned a little lands a few px off its region and
     # fails the IoU test of the evaluation although it is the right part; a match that does not
-    # fit yet is not helped over the threshold (on wrong components that was half the gain)
-    if refine and not shared and best[0] != "identity" and best[2] >= refine_min:
+    # fit yet is not helped over the threshold (on wrong components that was half the gain) unless
+    # its polished move fits almost exactly (``rescue``)
+    if refine and not shared and best[0] != "identity":
+        fits = best[2] >= refine_min
         for f0, name, m in sorted([r for r in scored if r[1] != "identity"], key=lambda r: -r[0])[:refine]:
             m2, f2 = refine_fit(visible, region, bg, m, f0)
-            if f2 > best[2] + (margin if best[0] == "identity" else 1e-9):
+            if f2 > best[2] + 1e-9 and (fits or f2 >= rescue):
                 best = (f"{name}+refined", m2, f2)
     return best[1], best[0], float(best[2]), path_mask(path, width, height, best[1] @ a)
 
@@ -627,7 +630,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
             region = np.isin(comps.labels, cs)
             m_px, method, fit, _ = register(path, visible, region, bg, a, W, H, opt.registration,
                                             shared=p in shared, refine=opt.refine,
-                                            refine_min=opt.min_fit)
+                                            refine_min=opt.min_fit, rescue=opt.refine_rescue)
             if p in placed:
                 method = f"{'recolored' if p in recolored else 'in-place'}:{method}"
             elif fit < opt.min_fit:
