@@ -4,11 +4,11 @@ keeps where they stand (unmatched ones, faint overlays) or drops (reshaped parts
 from __future__ import annotations
 
 import numpy as np
+from _lab import lab_canvas
 from _raster_scenes import rect_path
 
 from svgshade.align import align
 from svgshade.align.align import colour_agreement, colour_spill
-from svgshade.align.components import to_lab
 from svgshade.scene import Canvas, Path, Scene
 
 
@@ -20,17 +20,10 @@ def _square(x0: float, y0: float, s: float, rgba: tuple) -> Path:
     return rect_path(x0, y0, s, s, rgba)
 
 
-def _lab_canvas(boxes: list[tuple[int, int, int, int, tuple]], size: int = 64) -> np.ndarray:
-    img = np.ones((size, size, 3), np.float32)
-    for y0, y1, x0, x1, rgb in boxes:
-        img[y0:y1, x0:x1] = rgb
-    return to_lab(img)
-
-
 def test_agreement_follows_a_known_translation() -> None:
     red = (0.9, 0.1, 0.1)
-    seg = _lab_canvas([(10, 20, 10, 30, red)])
-    img = _lab_canvas([(15, 25, 17, 37, red)])  # moved by (+7, +5)
+    seg = lab_canvas([(10, 20, 10, 30, red)])
+    img = lab_canvas([(15, 25, 17, 37, red)])  # moved by (+7, +5)
     vis = np.zeros((64, 64), bool)
     vis[10:20, 10:30] = True
     m = np.eye(3)
@@ -46,8 +39,8 @@ def test_agreement_follows_a_known_translation() -> None:
 
 def test_agreement_reach_tolerates_a_one_pixel_offset_of_a_thin_line() -> None:
     black = (0.0, 0.0, 0.0)
-    seg = _lab_canvas([(30, 31, 5, 60, black)])
-    img = _lab_canvas([(31, 32, 5, 60, black)])
+    seg = lab_canvas([(30, 31, 5, 60, black)])
+    img = lab_canvas([(31, 32, 5, 60, black)])
     vis = np.zeros((64, 64), bool)
     vis[30, 5:60] = True
     assert colour_agreement(vis, seg, img, np.eye(3), 20.0, reach=0) == 0.0
@@ -56,17 +49,17 @@ def test_agreement_reach_tolerates_a_one_pixel_offset_of_a_thin_line() -> None:
 
 def test_spill_measures_a_grown_part_and_not_an_unchanged_one() -> None:
     red = (0.9, 0.1, 0.1)
-    seg = _lab_canvas([(20, 30, 20, 30, red)])
+    seg = lab_canvas([(20, 30, 20, 30, red)])
     vis = np.zeros((64, 64), bool)
     vis[20:30, 20:30] = True
-    same = colour_spill(vis, seg, _lab_canvas([(20, 30, 20, 30, red)]), np.eye(3), 20.0)
-    grown = colour_spill(vis, seg, _lab_canvas([(16, 34, 16, 34, red)]), np.eye(3), 20.0)
+    same = colour_spill(vis, seg, lab_canvas([(20, 30, 20, 30, red)]), np.eye(3), 20.0)
+    grown = colour_spill(vis, seg, lab_canvas([(16, 34, 16, 34, red)]), np.eye(3), 20.0)
     assert same == 0.0
     assert grown == 1.0  # the whole 2 px band around it is red in the image only
     # the band inside the path's own (hidden) shape does not count
     full = np.zeros((64, 64), bool)
     full[16:34, 16:34] = True
-    assert colour_spill(vis, seg, _lab_canvas([(16, 34, 16, 34, red)]), np.eye(3), 20.0, full) == 0.0
+    assert colour_spill(vis, seg, lab_canvas([(16, 34, 16, 34, red)]), np.eye(3), 20.0, full) == 0.0
 
 
 def _image(boxes: list[tuple[int, int, int, int, tuple]], size: int = 100) -> np.ndarray:

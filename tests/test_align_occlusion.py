@@ -8,38 +8,31 @@ import warnings
 import numpy as np
 import pytest
 from _eval_tools import degrade
+from _lab import lab_canvas
 from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
 from svgshade.align.align import colour_agreement, occluded_share
-from svgshade.align.components import to_lab
 from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
-
-
-def _lab(boxes: list[tuple[int, int, int, int, tuple]], size: int = 64) -> np.ndarray:
-    img = np.ones((size, size, 3), np.float32)
-    for y0, y1, x0, x1, rgb in boxes:
-        img[y0:y1, x0:x1] = rgb
-    return to_lab(img)
 
 
 def test_occluded_share_counts_disagreement_on_foreground_only() -> None:
     yellow, brown = (0.95, 0.8, 0.2), (0.5, 0.25, 0.1)
-    seg = _lab([(10, 30, 10, 30, yellow)])
+    seg = lab_canvas([(10, 30, 10, 30, yellow)])
     vis = np.zeros((64, 64), bool)
     vis[10:30, 10:30] = True
     m = np.eye(3)
     m[:2, 2] = (20, 20)  # lands on rows 30..50, cols 30..50
     # the image: the part there, its top quarter under a hat
-    img = _lab([(30, 50, 30, 50, yellow), (30, 35, 25, 55, brown)])
+    img = lab_canvas([(30, 50, 30, 50, yellow), (30, 35, 25, 55, brown)])
     fg = np.zeros((64, 64), bool)
     fg[30:50, 25:55] = True
     agree = colour_agreement(vis, seg, img, m, 20.0, reach=0)
     occ = occluded_share(vis, seg, img, m, fg, 20.0, reach=0)
     assert abs(agree - 0.75) < 1e-9 and abs(occ - 0.25) < 1e-9
     # the same quarter cut off, with background there: nothing hides it, nothing is excused
-    img_cut = _lab([(35, 50, 30, 50, yellow)])
+    img_cut = lab_canvas([(35, 50, 30, 50, yellow)])
     fg_cut = np.zeros((64, 64), bool)
     fg_cut[35:50, 30:50] = True
     assert abs(colour_agreement(vis, seg, img_cut, m, 20.0, reach=0) - 0.75) < 1e-9
