@@ -640,10 +640,12 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
                 if agree_in >= opt.keep_agree and agree_in >= agree_mv:
                     m_px, method = np.eye(3), "kept:" + method  # moving fits the image no better
                 elif agree_mv < opt.accept_agree and not (
-                        agree_mv >= opt.occluded_floor and agree_mv / max(1.0 - occluded_share(
-                            visible, seg_lab, img_lab, m_px, comps.fg, opt.agree_delta_e, opt.agree_reach),
-                            1e-6) >= opt.accept_agree):
-                    # too many pixels disagree, and not because something now covers them
+                        agree_mv >= opt.occluded_floor
+                        and agree_mv >= opt.accept_agree * (1.0 - occluded_share(
+                            visible, seg_lab, img_lab, m_px, comps.fg, opt.agree_delta_e,
+                            opt.agree_reach))):
+                    # too many pixels disagree, and not because something now covers them: of the
+                    # pixels not landing on other foreground, accept_agree must agree
                     m_px, why[p] = None, f"moved agreement {agree_mv:.2f} < accept_agree"
         if m_px is not None and p in placed and p not in recolored and agree_in < opt.keep_agree:
             m_px = None  # its colour is there on average, but most of its pixels disagree
