@@ -15,7 +15,9 @@ the "customized image" every method gets. Methods:
 
 Columns: Sim_s, Smooth, Sim_cus (``svgshade.metrics``, against the degraded image), paths, reuse
 recall (listed counterparts in pairs_matches.tsv whose reused path ends with IoU >= 0.5 against the
-target shape, at 224²), seconds per pair. Markdown and CSV out, one contact sheet per pair.
+target shape, at 224²), seconds per pair. Markdown and CSV out, one contact sheet per pair. After
+the table, for svgshade and each other reusing method: how many counterparts either one recovers
+(the headroom of a per-path choice between them; ``reuse_right`` in per_pair.json lists them).
 
     python tools/eval.py [--data DIR] [--out DIR] [--limit N] [--pairs REGEX] [--iterations 200]
         [--methods svgshade,no-align,...] [--backend reference|shader]
@@ -88,8 +90,8 @@ def rescale_to(scene: svgshade.Scene, like: svgshade.Scene) -> svgshade.Scene:
 
 
 def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgshade.Scene,
-                 counterpart: dict[int, int], identity: bool, size: int = 224) -> tuple[int, int]:
-    """(counterparts recovered with IoU >= 0.5, counterparts listed)."""
+                 counterpart: dict[int, int], identity: bool, size: int = 224) -> tuple[list[int], int]:
+    """(exemplar paths whose reuse lands on its counterpart with IoU >= 0.5, counterparts listed)."""
     reused: dict[int, int] = {}
     if identity:
         reused = {i: i for i in range(len(scene.paths))}
@@ -105,13 +107,14 @@ def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgsha
                     reused[int(key[1:])] = k
     a_out = pixel_affine(scene, size, size)
     a_tg = pixel_affine(target, size, size)
-    tp = 0
-    for e, k in reused.items():
+    right = []
+    for e, k in sorted(reused.items()):
         if e in counterpart:
             m = path_mask(scene.paths[k], size, size, a_out)
             t = path_mask(target.paths[counterpart[e]], size, size, a_tg)
-            tp += mask_iou(m, t) >= 0.5
-    return int(tp), len(counterpart)
+            if mask_iou(m, t) >= 0.5:
+                right.append(int(e))
+    return right, len(counterpart)
 
 
 def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
@@ -142,6 +145,7 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
     aligned: dict[str, svgshade.Scene] = {}
     align_seconds: dict[str, float] = {}
     out: list[dict[str, Any]] = []
+    results_svg: dict[str, svgshade.Scene] = {}
     panels = [("exemplar", render_rgb(exemplar, args.size, backend=args.backend)),
               ("target", target_img)]
     for method in methods:
@@ -179,16 +183,20 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
         if reused_alignment:
             seconds += align_seconds[feats]  # charge the shared alignment to every method using it
         m = compute_metrics(exemplar, scene, target_img, backend=args.backend)
-        tp, n_gt = (0, len(counterpart)) if method in ("tracing", "vtracer") else \
+        right, n_gt = ([], len(counterpart)) if method in ("tracing", "vtracer", "gt") else \
             reuse_recall(scene, exemplar, target, counterpart, identity)
-        if method == "gt":
-            tp = n_gt
+        tp = n_gt if method == "gt" else len(right)
         out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
                         method=method, sim_s=m["sim_s"], smooth=m["smoothness"], sim_cus=m["sim_cus"],
                         paths=len(scene.paths), target_paths=len(target.paths), reuse_tp=tp, reuse_n=n_gt,
-                        seconds=seconds))
+                        reuse_right=right, seconds=seconds))
         panels.append((method, render_rgb(scene, args.size, backend=args.backend)))
+        results_svg[method] = scene
     name = re.sub(r"[^A-Za-z0-9._-]+", "_", f'{row["exemplar_file"]}__{row["target_file"]}')
+    if args.save_svg:
+        (sheets.parent / "svg" / name).mkdir(parents=True, exist_ok=True)
+        for method, scene in results_svg.items():
+            svgshade.save_svg(scene, sheets.parent / "svg" / name / f"{method}.svg")
     contact_sheet(panels, sheets / f"{name}.png", cell=160)
     return out
 
@@ -216,6 +224,27 @@ def summarize(rows: list[dict[str, Any]], methods: list[str]) -> list[dict[str, 
     return table
 
 
+def recall_unions(rows: list[dict[str, Any]], methods: list[str], first: str = "svgshade") -> str:
+    """How many listed counterparts ``first`` or another reusing method recovers: the headroom a
+    per-path choice between their results would have (diagnostic, not a column of the table)."""
+    reusing = [m for m in methods if m not in ("gt", "tracing", "vtracer")]
+    if first not in reusing or len(reusing) < 2:
+        return ""
+    right: dict[str, set] = defaultdict(set)
+    n_gt: dict[str, int] = {}
+    for r in rows:
+        right[r["method"]] |= {(r["pair"], e) for e in r["reuse_right"]}
+        n_gt[r["pair"]] = r["reuse_n"]
+    total = sum(n_gt.values())
+    lines = []
+    for m in reusing:
+        if m != first and total:
+            both = right[first] | right[m]
+            lines.append(f"recovered by {first} or {m}: {len(both)} of {total} ({len(both) / total:.3f}); "
+                         f"{m} alone recovers {len(right[m] - right[first])} that {first} misses")
+    return "\n".join(lines) + ("\n" if lines else "")
+
+
 def markdown(table: list[dict[str, Any]], title: str) -> str:
     lines = [f"**{title}**", "",
              "| method | pairs | Sim_s | Smooth | Sim_cus | paths (÷ GT) | reuse recall | s/pair |",
@@ -239,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--pairs", default="", help="regex on 'exemplar -> target' to select pairs")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--iterations", type=int, default=200)
+    ap.add_argument("--save-svg", action="store_true",
+                    help="also write each method's result SVG (svg/PAIR/METHOD.svg)")
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
     ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
@@ -287,6 +318,8 @@ def main(argv: list[str] | None = None) -> int:
     args.out.mkdir(parents=True, exist_ok=True)
     sheets = args.out / "sheets"
     sheets.mkdir(exist_ok=True)
+    if args.save_svg:
+        (args.out / "svg").mkdir(exist_ok=True)
     from tqdm import tqdm
 
     results: list[dict[str, Any]] = []
@@ -302,6 +335,7 @@ def main(argv: list[str] | None = None) -> int:
              f"{args.size}², backend {args.backend}, optimizer overrides {optimize_options(args)}")
     md = markdown(table, title)
     print(md)
+    print(recall_unions(results, methods))
     atomic_write_bytes(args.out / "table.md", md.encode())
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(table[0]) if table else ["method"])
