@@ -151,12 +151,30 @@ def input_key(exemplar: Scene, target: np.ndarray, settings: dict[str, Any]) -> 
     return h.hexdigest()
 
 
-def _save_scene_pt(path: FsPath, scene: Scene, report: Any, key: str) -> None:
+def _save_scene_pt(path: FsPath, scene: Scene, report: Any, key: str, **extra: Any) -> None:
     import io
 
     buf = io.BytesIO()
-    torch.save({"scene": scene, "report": _jsonable(report), "key": key}, buf)
+    torch.save({"scene": scene, "report": _jsonable(report), "key": key, **extra}, buf)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def _reclaim(exemplar: Scene, init_scene: Scene, target: np.ndarray, cfg: OptimizeConfig,
+             render_fn: Callable[[Scene, int, int], torch.Tensor] | None,
+             options: dict[str, Any]) -> tuple[Scene, list[dict[str, Any]]]:
+    """The initial Scene with left-out exemplar paths taken back, and what was taken back
+    (:mod:`svgshade.optimize.reclaim`)."""
+    from .optimize import reclaim as rc
+
+    if not (rc.traced(init_scene) and rc.left_out(init_scene, exemplar)):
+        return init_scene, []
+    free_cfg = dataclasses.replace(cfg, iterations=int(options.pop("iterations", cfg.iterations)),
+                                   size=int(options.pop("size", cfg.size)), checkpoint_every=0,
+                                   snapshot_every=0, gif=False)
+    free = optimize(exemplar, target, config=free_cfg, render_fn=render_fn).scene
+    w, h = working_size(init_scene, cfg.size)
+    merged, found = rc.reclaim(init_scene, free, exemplar, width=w, height=h, **options)
+    return merged, [dataclasses.asdict(r) for r in found]
 
 
 def customize(
@@ -184,13 +202,21 @@ def customize(
     optimize_options: dict[str, Any] | None = None,
     metrics: bool = True,
     render_fn: Callable[[Scene, int, int], torch.Tensor] | None = None,
+    reclaim: bool = False,
+    reclaim_options: dict[str, Any] | None = None,
 ) -> CustomizeResult:
     """Align ``exemplar`` on ``target`` ([H, W, 3|4] float in [0, 1]) and optimize the result.
 
     ``initial`` skips alignment and optimizes that Scene instead (the "no alignment" baseline
     passes the exemplar). ``clip`` is an already loaded CLIP model; otherwise ``clip_model`` is
     loaded when the clip loss or the CLIP metrics need it. ``align_options`` and
-    ``optimize_options`` are passed through to ``align`` and :class:`OptimizeConfig`.
+    ``optimize_options`` are passed through to ``align`` and :class:`OptimizeConfig`. With
+    ``reclaim``, exemplar paths the alignment left out are taken back where a free optimization
+    of the exemplar lands them on a traced region (:mod:`svgshade.optimize.reclaim`; options
+    ``min_iou``, ``max_delta_e``, and ``iterations`` / ``size`` of the free run). It costs one more
+    optimization, and runs only when the initial Scene has both traced paths and left-out ones.
+    Off by default: it keeps more exemplar paths but costs some smoothness and shape similarity
+    (measured in docs/optimization.md, "Reclaiming left-out paths").
     """
     t_all = time.perf_counter()
     timings: dict[str, Any] = {}
@@ -220,7 +246,8 @@ def customize(
     key = input_key(initial if initial is not None else exemplar, target,
                     {"features": features, "size": size, "backend": backend, "align": align_options,
                      "initial": initial is not None, "iterations": iterations, "loss": weights,
-                     "optimize": optimize_options, "seed": seed})
+                     "optimize": optimize_options, "seed": seed, "reclaim": reclaim,
+                     "reclaim_options": reclaim_options})
     saved = None
     if resume and aligned_pt is not None and aligned_pt.exists():
         saved = torch.load(aligned_pt, map_location="cpu", weights_only=False)
@@ -249,6 +276,16 @@ def customize(
                          snapshot_every=snapshot_every, gif=gif, progress=progress)
     if optimize_options:
         cfg = dataclasses.replace(cfg, **optimize_options)
+    reclaimed: list[dict[str, Any]] = []
+    if saved is not None and "reclaimed" in saved:
+        reclaimed = saved["reclaimed"]  # init_scene is already the merged Scene
+    elif reclaim:
+        t0 = time.perf_counter()
+        init_scene, reclaimed = _reclaim(exemplar, init_scene, target, cfg, render_fn,
+                                         dict(reclaim_options or {}))
+        timings["reclaim"] = time.perf_counter() - t0
+        if aligned_pt is not None:  # a resumed run takes these back instead of a second free run
+            _save_scene_pt(aligned_pt, init_scene, align_report, key, reclaimed=reclaimed)
     opt = optimize(
         init_scene, target, config=cfg, clip=clip,
         checkpoint=work_dir / "checkpoint.pt" if work_dir is not None else None, resume=resume,
@@ -280,6 +317,7 @@ def customize(
         "paths": {"exemplar": len(exemplar.paths), "initial": len(init_scene.paths),
                   "result": len(result.paths)},
         "alignment": align_report,
+        "reclaimed": reclaimed,
         "metrics": metric_values,
         "resumed_from": opt.resumed_from,
         "loss": {"first": opt.history[0] if opt.history else None,

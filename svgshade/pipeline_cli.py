@@ -113,6 +113,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--snapshots", type=int, default=0, metavar="N", help="save a frame every N iterations")
     p.add_argument("--gif", action="store_true", help="animated GIF of the snapshots")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--reclaim", action="store_true",
+                   help="take back exemplar paths the alignment left out where a free optimization of the "
+                        "exemplar lands them on a traced region (one more optimization)")
     g = p.add_argument_group("prompt mode (concept fine-tuning and sampling)")
     g.add_argument("--sd-model", type=FsPath, help="local Stable Diffusion directory")
     g.add_argument("--samples", type=int, default=8)
@@ -170,7 +173,7 @@ def run(args: argparse.Namespace) -> int:
         dino_model=args.dino_model, loss=args.loss, clip_model=args.clip_model, backend=args.backend,
         seed=args.seed, checkpoint_every=args.checkpoint_every, resume=not args.no_resume,
         snapshot_every=args.snapshots, gif=args.gif, progress=not args.quiet, prompt=args.prompt,
-        optimize_options=opt,
+        optimize_options=opt, reclaim=args.reclaim,
     )
     save_svg(res.scene, output)
     _summary(res.report, output, work)
@@ -187,6 +190,8 @@ def _summary(report: dict[str, Any], output: FsPath, work: FsPath) -> None:
     opt_t = t.get("optimize", {})
     metrics = {k: v for k, v in report.get("metrics", {}).items() if isinstance(v, (int, float))}
     print(f"wrote {output} ({n['result']} paths from {n['exemplar']} exemplar paths)")
+    if report.get("reclaimed"):
+        print("reclaimed: " + ", ".join(f"{r['path_id']} (for {r['replaced']})" for r in report["reclaimed"]))
     if metrics:
         print("metrics: " + ", ".join(f"{k} {_fmt(v)}" for k, v in metrics.items()))
     print(f"time: align {t.get('align', 0):.1f}s, optimize {opt_t.get('total', 0):.1f}s "

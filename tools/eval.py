@@ -141,7 +141,8 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
     image = ea.degrade(ea.render_target(tg_fn), seed)  # uint8 RGB
     target_img = image.astype(np.float32) / 255.0
     common = dict(iterations=args.iterations, size=args.size, backend=args.backend, progress=False,
-                  metrics=False, checkpoint_every=0)
+                  metrics=False, checkpoint_every=0, reclaim=args.reclaim,
+                  reclaim_options=dict(args.reclaim_option) or None)
     aligned: dict[str, svgshade.Scene] = {}
     align_seconds: dict[str, float] = {}
     out: list[dict[str, Any]] = []
@@ -258,6 +259,13 @@ def markdown(table: list[dict[str, Any]], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _key_value(text: str) -> tuple[str, float]:
+    key, sep, value = text.partition("=")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
+    return key, float(value)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=FsPath, default=REPO.parent / "shared" / "data")
@@ -271,6 +279,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--save-svg", action="store_true",
                     help="also write each method's result SVG (svg/PAIR/METHOD.svg)")
     ap.add_argument("--size", type=int, default=224)
+    ap.add_argument("--reclaim", action="store_true",
+                    help="customize(reclaim=True): left-out exemplar paths taken back after a free run")
+    ap.add_argument("--reclaim-option", action="append", default=[], type=_key_value, metavar="KEY=VALUE",
+                    help="reclaim option (min_iou, max_delta_e, iterations, size); repeatable")
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
     ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
                     help="Procrustes over windows: mean (released code, default) or sum (paper)")
