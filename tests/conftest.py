@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+import torch
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED_DATA = (REPO / ".." / "shared" / "data").resolve()
@@ -27,3 +28,12 @@ def glr():
     except Exception as exc:  # pragma: no cover - machines without EGL
         pytest.skip(f"no OpenGL 4.3 context: {exc}")
     return gl.GLRasterizer()
+
+
+@pytest.fixture
+def one_thread():
+    """Tiny tensors: one intra-op thread is ~10x faster than two on a busy 2-core machine."""
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)

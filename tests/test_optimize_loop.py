@@ -17,14 +17,7 @@ from svgshade.errors import InputError
 from svgshade.optimize.optimizer import OptimizeConfig, contact_sheet, optimize
 from svgshade.scene import Canvas, Path, Scene
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    """Tiny tensors: one intra-op thread is ~10x faster than two on a busy 2-core machine."""
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def soft_render(scene: Scene, w: int, h: int, tau: float = 0.6) -> torch.Tensor:

@@ -19,12 +19,7 @@ from svgshade.svg import load_svg
 DATA = Path(svgshade.__file__).parent / "data"
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _target_png(tmp_path: Path, size: int = 64) -> tuple[Path, np.ndarray]:

@@ -20,12 +20,7 @@ EX, TG = "twemoji/1f642.svg", "twemoji/1f920.svg"  # slightly smiling -> cowboy 
 SEED = 1  # tools/eval.py's degradation seed of this pair (its row in pairs.tsv)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
+pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 def _face_iou(scene: svgshade.Scene, ex: svgshade.Scene, tg: svgshade.Scene) -> float | None:
