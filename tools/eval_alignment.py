@@ -24,8 +24,10 @@ Scene paths by walking both lists in document order and comparing bounding boxes
 ``--json`` keeps per pair the per-path diagnostic: ``detail`` (each reused path: exemplar index,
 ``method|a=agreement|s=spill|f=fit|p=score|n=visible px``, IoU with its listed counterpart or
 None), ``missed`` (listed paths not reused correctly), ``missed_agree`` (their in-place colour
-agreement), ``missed_why`` (the test each failed: the report's ``left_out``) and ``ties`` (wrong
-reuses on a target shape the listing's own rules accept as the same shape, see listing_ties).
+agreement), ``missed_why`` (the test each failed: the report's ``left_out``), ``missed_level`` /
+``listed_level`` (the listing's kind of match: exact, recolored, translated, rigid, scaled,
+similar) and ``ties`` (wrong reuses on a target shape the listing's own rules accept as the same
+shape, see listing_ties).
 """
 
 from __future__ import annotations
@@ -164,7 +166,8 @@ def listing_ties(mp, ex_fn: str, tg_fn: str, ex_shape: dict[int, int], tg_shape:
 
 def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], variants: list[str],
                   seed: int, size: int, backend: str, temperature: float | None,
-                  threshold: float | None = None, extra: dict | None = None) -> list[dict]:
+                  threshold: float | None = None, extra: dict | None = None,
+                  levels: dict | None = None) -> list[dict]:
     tg_fn = data / row["target_file"]
     exemplar, target, counterpart, n_gt = load_pair(row, data, mp, gt)
     ex_key, tg_key = str(data / row["exemplar_file"]), str(tg_fn)  # match_paths' cache keys
@@ -230,6 +233,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
             ties = (listing_ties(mp, ex_key, tg_key, ex_shape, tg_shape, tmasks, wrong, taken)
                     if feat != "as-is" else 0)
             missed = sorted(set(counterpart) - {e for e, _, v in detail if v is not None and v >= 0.5})
+            level = (levels or {}).get((row["exemplar_file"], row["target_file"]), {})
+            level_of = {e: level.get(ex_shape.get(e), "?") for e in counterpart}
             ref, _ = prepare_image(clean, w, h)
             mse = float(((scene_image(scene, w, h, "polygon") - ref) ** 2).mean())
             out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
@@ -238,6 +243,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                             ious=ious, detail=detail, missed=missed,
                             missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)],
                             missed_why=[left_out.get(e, "reused, not on its counterpart") for e in missed],
+                            missed_level=[level_of[e] for e in missed],
+                            listed_level=sorted(level_of.values()),
                             n_out=n_out,
                             n_target=len(target.paths), mse=mse, time=dt))
     return out
@@ -287,6 +294,19 @@ def wrong_reuses(rows: list[dict]) -> str:
             f"\nof the wrong ones, {ties} land on a target shape the listing's own rules accept as the "
             f"same shape, one to one (listed crosswise, or given to a duplicate); counted right, precision "
             f"would be {(tp + ties) / max(reused, 1):.3f} (diagnostic, not the table's)")
+
+
+def missed_by_level(rows: list[dict], name: str) -> str:
+    """One line: listed counterparts missed / listed, per kind of match the listing gives them."""
+    listed: dict[str, int] = defaultdict(int)
+    missed: dict[str, int] = defaultdict(int)
+    for r in rows:
+        for lv in r["listed_level"]:
+            listed[lv] += 1
+        for lv in r["missed_level"]:
+            missed[lv] += 1
+    per = ", ".join(f"{lv} {missed[lv]}/{n}" for lv, n in sorted(listed.items()))
+    return f"missed / listed by the listing's level ({name}): {per}" if rows else ""
 
 
 def table(res: dict, title: str) -> str:
@@ -356,10 +376,12 @@ def main(argv: list[str] | None = None) -> int:
         with open(data / name, newline="") as f:
             rows += [dict(r, table=name) for r in csv.DictReader(f, delimiter="\t")]
     gt: dict = defaultdict(list)
+    levels: dict = defaultdict(dict)  # the listing's kind of match per exemplar shape
     with open(data / "pairs_matches.tsv", newline="") as f:
         for r in csv.DictReader(f, delimiter="\t"):
             key = (r["exemplar_file"], r["target_file"])
             gt[key].append((int(r["exemplar_shape"]), int(r["target_shape"])))
+            levels[key][int(r["exemplar_shape"])] = r["level"]
     for i, r in enumerate(rows):  # the degradation seed: a pair's target is the same in any subset
         r["_seed"] = str(i)
     rows = rows[:: max(args.every, 1)]
@@ -374,7 +396,7 @@ def main(argv: list[str] | None = None) -> int:
     for row in tqdm(rows, desc="pairs", file=sys.stderr):
         try:
             results += evaluate_pair(row, data, mp, gt, feats, variants, int(row["_seed"]), args.size,
-                                     args.backend, args.temperature, args.threshold, extra)
+                                     args.backend, args.temperature, args.threshold, extra, levels)
         except svgshade.SvgshadeError as exc:
             print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
     for variant in variants:
@@ -387,6 +409,7 @@ def main(argv: list[str] | None = None) -> int:
             res.update({f"shared>0, {k}": v for k, v in summarize(shared, "table").items()})
             print(table({k: v for k, v in res.items() if v}, f"{variant} / {feat}"))
             print(wrong_reuses(shared))
+            print(missed_by_level([r for r in shared if r["table"] == "pairs.tsv"], "pairs.tsv"))
     if args.json:
         out = FsPath(args.json)
         fd, tmp = tempfile.mkstemp(dir=out.parent or ".", suffix=".json")
