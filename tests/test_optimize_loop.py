@@ -215,10 +215,14 @@ def test_curvature_term_and_traced_weight_act_in_the_loop() -> None:
     traced.paths[0].attrs = {"data-source": "traced"}
     kw = dict(config=CFG, render_fn=soft_render, iterations=60, lambda_start=0.05, lambda_end=0.05,
               smooth_weight=0.0)
-    loose = optimize(traced, tgt, traced_procrustes_weight=1.0, **kw).scene
-    stiff = optimize(traced, tgt, traced_procrustes_weight=50.0, **kw).scene
+    # Free (weight 0) against held (weight 5). Not a huge weight: Adam's steps are about lr
+    # whatever the gradient's size, so a term weighted 50x is held only to the jitter of those
+    # steps, and where that jitter ends depends on the CPU's float rounding (on an AVX2 machine
+    # weight 50 ended at 2.7 and weight 1 at 4.4, against 39 for weight 0 and 0.16 for weight 5).
+    loose = optimize(traced, tgt, traced_procrustes_weight=0.0, **kw).scene
+    stiff = optimize(traced, tgt, traced_procrustes_weight=5.0, **kw).scene
     pro = LocalProcrustes(Scene(canvas=traced.canvas, paths=traced.paths[:1]))
-    assert float(pro([stiff.paths[0].points])) < 0.5 * float(pro([loose.paths[0].points]))
+    assert float(pro([stiff.paths[0].points])) < 0.25 * float(pro([loose.paths[0].points]))
 
 
 def test_small_paths_take_smaller_steps_and_points_warm_up() -> None:
