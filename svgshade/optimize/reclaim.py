@@ -4,12 +4,12 @@ The alignment drops a match whose registration does not fit (a head redrawn smal
 face half under a new hat, a hand reshaped a little) and traces the image region instead, so the
 output loses that exemplar path. Optimizing the exemplar itself towards the image (the "no
 alignment" run) often carries such a path onto its region by the image gradient alone, because
-there no traced path explains the region for it. When a left-out path, freely optimized, covers a
-traced path's region (IoU >= ``min_iou``) in that path's colour (Delta E <= ``max_delta_e``), the
-traced path is replaced by it, one to one, at the traced path's place in the layer order. What is
-tested and kept is the exemplar shape moved by the similarity closest to where the free run took
-its control points, not the free run's bent shape: the main optimization starts from a path that
-is still the exemplar's, and its Procrustes term holds it there.
+there no traced path explains the region for it. Each left-out path's exemplar shape is moved by
+the similarity closest to where the free run took its control points (not the free run's bent
+shape: the main optimization then starts from a path that is still the exemplar's, and its
+Procrustes term holds it there). Where that covers a traced path's region (IoU >= ``min_iou``)
+in the traced path's colour (Delta E <= ``max_delta_e``, the free run's fill against it), it
+replaces the traced path, one to one, at its place in the layer order.
 
 Measured in docs/optimization.md ("Reclaiming left-out paths").
 """
@@ -32,7 +32,7 @@ class Reclaim:
     exemplar_index: int
     path_id: str
     replaced: str  # id of the traced path it stands for now
-    iou: float  # of its freely optimized shape with that traced path
+    iou: float  # of its placed exemplar shape with that traced path
     delta_e: float  # between their fills
 
 
