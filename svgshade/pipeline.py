@@ -225,6 +225,9 @@ def customize(
         raise InputError(f"target must be an [H, W, 3|4] image, got shape {target.shape}")
     if not exemplar.paths:
         raise InputError("the exemplar has no paths to customize")
+    unknown = set(reclaim_options or {}) - {"min_iou", "max_delta_e", "iterations", "size"}
+    if unknown:  # checked before any work: a typo should not cost an alignment and a free run
+        raise InputError(f"unknown reclaim options {sorted(unknown)}: min_iou, max_delta_e, iterations, size")
     work_dir = prepare_work_folder(work) if work is not None else None
 
     from .optimize.losses import parse_loss_spec

@@ -78,3 +78,15 @@ def test_nothing_is_reclaimed_in_another_colour_or_off_the_region() -> None:
     ex, aligned, free = _scenes(traced_at=35.0)  # the blob is elsewhere: the moved eye misses it
     merged, found = reclaim(aligned, free, ex, width=100, height=100)
     assert found == [] and [p.id for p in merged.paths] == ["body", "traced0", "traced1"]
+
+
+def test_an_unknown_reclaim_option_is_a_clear_error() -> None:
+    import pytest
+
+    from svgshade.errors import InputError
+    from svgshade.pipeline import customize
+
+    ex = svgshade.load_svg(SVG)
+    with pytest.raises(InputError, match="unknown reclaim options"):
+        customize(ex, np.ones((32, 32, 3), np.float32), iterations=0, backend="reference", progress=False,
+                  metrics=False, reclaim=True, reclaim_options={"min_iuo": 0.5})
