@@ -36,6 +36,7 @@ from .optimize.optimizer import (
 from .scene import Scene
 
 MARKER = ".svgshade-work"
+RECLAIM_OPTIONS = ("min_iou", "max_delta_e", "iterations", "size")  # reclaim(), then the free run's
 WORK_FILES = {
     MARKER, "result.svg", "initial.svg", "contact.png", "report.json", "checkpoint.pt", "aligned.pt",
     "target.png", "snapshots", "concept",
@@ -225,9 +226,9 @@ def customize(
         raise InputError(f"target must be an [H, W, 3|4] image, got shape {target.shape}")
     if not exemplar.paths:
         raise InputError("the exemplar has no paths to customize")
-    unknown = set(reclaim_options or {}) - {"min_iou", "max_delta_e", "iterations", "size"}
+    unknown = set(reclaim_options or {}) - set(RECLAIM_OPTIONS)
     if unknown:  # checked before any work: a typo should not cost an alignment and a free run
-        raise InputError(f"unknown reclaim options {sorted(unknown)}: min_iou, max_delta_e, iterations, size")
+        raise InputError(f"unknown reclaim options {sorted(unknown)}: {', '.join(RECLAIM_OPTIONS)}")
     work_dir = prepare_work_folder(work) if work is not None else None
 
     from .optimize.losses import parse_loss_spec

@@ -52,6 +52,7 @@ from svgshade.optimize.optimizer import atomic_write_bytes, contact_sheet  # noq
 from svgshade.pipeline import customize, render_rgb, run_alignment  # noqa: E402
 
 METHODS = ("svgshade", "no-align", "color", "shape", "tracing", "vtracer", "no-procrustes", "gt")
+REUSES_NOTHING = ("tracing", "vtracer", "gt")  # by construction: no reuse recall is measured for them
 
 
 def _eval_alignment():  # noqa: ANN202 - a module
@@ -184,7 +185,7 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
         if reused_alignment:
             seconds += align_seconds[feats]  # charge the shared alignment to every method using it
         m = compute_metrics(exemplar, scene, target_img, backend=args.backend)
-        right, n_gt = ([], len(counterpart)) if method in ("tracing", "vtracer", "gt") else \
+        right, n_gt = ([], len(counterpart)) if method in REUSES_NOTHING else \
             reuse_recall(scene, exemplar, target, counterpart, identity)
         tp = n_gt if method == "gt" else len(right)
         out.append(dict(pair=f'{row["exemplar_file"]} -> {row["target_file"]}', category=row["category"],
@@ -228,7 +229,7 @@ def summarize(rows: list[dict[str, Any]], methods: list[str]) -> list[dict[str, 
 def recall_unions(rows: list[dict[str, Any]], methods: list[str], first: str = "svgshade") -> str:
     """How many listed counterparts ``first`` or another reusing method recovers: the headroom a
     per-path choice between their results would have (diagnostic, not a column of the table)."""
-    reusing = [m for m in methods if m not in ("gt", "tracing", "vtracer")]
+    reusing = [m for m in methods if m not in REUSES_NOTHING]
     if first not in reusing or len(reusing) < 2:
         return ""
     right: dict[str, set] = defaultdict(set)
@@ -251,7 +252,7 @@ def markdown(table: list[dict[str, Any]], title: str) -> str:
              "| method | pairs | Sim_s | Smooth | Sim_cus | paths (÷ GT) | reuse recall | s/pair |",
              "|---|---|---|---|---|---|---|---|"]
     for t in table:
-        reuses_nothing = t["method"] in ("gt", "tracing", "vtracer")  # by construction, not measured
+        reuses_nothing = t["method"] in REUSES_NOTHING
         rec = "—" if reuses_nothing or np.isnan(t["reuse_recall"]) else f"{t['reuse_recall']:.3f}"
         lines.append(f"| {t['method']} | {t['pairs']} | {t['sim_s']:.4f} | {t['smooth']:.4f} | "
                      f"{t['sim_cus']:.4f} | {t['paths']:.1f} ({t['paths_ratio']:.2f}) | {rec} | "
@@ -259,14 +260,8 @@ def markdown(table: list[dict[str, Any]], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _key_value(text: str) -> tuple[str, float]:
-    key, sep, value = text.partition("=")
-    if not sep:
-        raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
-    return key, float(value)
-
-
 def main(argv: list[str] | None = None) -> int:
+    ea = _eval_alignment()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=FsPath, default=REPO.parent / "shared" / "data")
     ap.add_argument("--out", type=FsPath, default=FsPath("eval_out"))
@@ -281,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--reclaim", action="store_true",
                     help="customize(reclaim=True): left-out exemplar paths taken back after a free run")
-    ap.add_argument("--reclaim-option", action="append", default=[], type=_key_value, metavar="KEY=VALUE",
+    ap.add_argument("--reclaim-option", action="append", default=[], type=ea.key_value, metavar="KEY=VALUE",
                     help="reclaim option (min_iou, max_delta_e, iterations, size); repeatable")
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
     ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
@@ -304,7 +299,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"eval: unknown methods {sorted(bad)}; choose from {', '.join(METHODS)}", file=sys.stderr)
         return 2
     torch.set_num_threads(1)
-    ea = _eval_alignment()
     mp = ea.load_match_paths(args.data)
     with open(args.data / "pairs.tsv", newline="") as f:
         rows = list(csv.DictReader(f, delimiter="\t"))

@@ -58,6 +58,17 @@ from svgshade.align.geometry import mask_iou, outline_points, path_mask, pixel_a
 from svgshade.align.segments import exemplar_segments  # noqa: E402
 
 
+def key_value(text: str) -> tuple[str, float]:
+    """argparse type of a ``KEY=VALUE`` option with a number value."""
+    key, sep, value = text.partition("=")
+    try:
+        if sep:
+            return key, float(value)
+    except ValueError:
+        pass
+    raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}")
+
+
 def load_match_paths(data: FsPath):  # noqa: ANN201 - a module
     spec = importlib.util.spec_from_file_location("match_paths", data / "match_paths.py")
     mod = importlib.util.module_from_spec(spec)
@@ -357,7 +368,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--backend", default="auto")
     ap.add_argument("--temperature", type=float, default=None)
     ap.add_argument("--threshold", type=float, default=None)
-    ap.add_argument("--option", action="append", default=[],
+    ap.add_argument("--option", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                     help="an AlignOptions field as key=value (float), repeatable")
     ap.add_argument("--json", default=None, help="write per-pair results here")
     ap.add_argument("--by", default="category", help="group rows by this field (category or pair)")
@@ -387,7 +398,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]
-    extra = {k: float(v) for k, v in (o.split("=", 1) for o in args.option)}
+    extra = dict(args.option)
     feats = args.features.split(",")
     variants = args.variants.split(",")
     results = []

@@ -487,13 +487,18 @@ def edge_support(ids: np.ndarray, p: int, seg_lab: np.ndarray, img_lab: np.ndarr
     return (num / den if den else 1.0), den
 
 
+def path_key(path: Path, index: int) -> str:
+    """The name a reused exemplar path goes by (its id, or ``p<index>`` when it has none)."""
+    return path.id or f"p{index}"
+
+
 def _moved(path: Path, index: int, m_user: np.ndarray) -> Path:
     """Copy of an exemplar path moved by a user-space affine, with its id and provenance."""
     q = copy.copy(path)
     pts = path.points.detach().cpu().numpy().astype(np.float64)
     q.points = torch.tensor(pts @ m_user[:2, :2].T + m_user[:2, 2], dtype=torch.float32)
     q.attrs = dict(path.attrs)
-    q.id = path.id or f"p{index}"
+    q.id = path_key(path, index)
     q.attrs["data-source"] = f"exemplar:{q.id}"
     q.fill = None if path.fill is None else path.fill.detach().clone()
     if path.stroke is not None:

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..align.align import path_key
 from ..align.components import to_lab
 from ..align.geometry import mask_iou, path_mask, pixel_affine
 from ..scene import Path, Scene
@@ -34,10 +35,6 @@ class Reclaim:
     replaced: str  # id of the traced path it stands for now
     iou: float  # of its placed exemplar shape with that traced path
     delta_e: float  # between their fills
-
-
-def _key(path: Path, index: int) -> str:
-    return path.id or f"p{index}"  # the alignment's name for an id-less exemplar path
 
 
 def _fill_lab(path: Path) -> np.ndarray | None:
@@ -63,7 +60,8 @@ def left_out(aligned: Scene, exemplar: Scene) -> list[int]:
     """Exemplar paths with a plain fill that the aligned Scene does not reuse."""
     reused = {(p.attrs or {}).get("data-source", "")[len("exemplar:"):] for p in aligned.paths
               if (p.attrs or {}).get("data-source", "").startswith("exemplar:")}
-    return [i for i, p in enumerate(exemplar.paths) if _key(p, i) not in reused and _fill_lab(p) is not None]
+    return [i for i, p in enumerate(exemplar.paths)
+            if path_key(p, i) not in reused and _fill_lab(p) is not None]
 
 
 def traced(aligned: Scene) -> list[int]:
@@ -115,7 +113,7 @@ def reclaim(aligned: Scene, free: Scene, exemplar: Scene, *, width: int, height:
         done_k.add(k)
         src = exemplar.paths[e]
         q = placed[e]
-        q.id = _key(src, e)
+        q.id = path_key(src, e)
         q.attrs = dict(src.attrs or {})
         q.attrs["data-source"] = f"exemplar:{q.id}"
         q.attrs["data-reclaimed"] = aligned.paths[k].id or ""
