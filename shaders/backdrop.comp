@@ -7,7 +7,7 @@
 
 #define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
 
-layout(local_size_x = 64) in;
+layout(local_size_x = LOCAL_1D) in;
 
 layout(std430, binding = 0) readonly buffer Lines { vec4 lines[]; };           // [L]
 layout(std430, binding = 1) readonly buffer Items { ivec4 items[]; };          // [I]

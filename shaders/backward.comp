@@ -7,7 +7,7 @@
 // reference line cost 2 SIMD passes per tile instead of 32). Items come from the tile's item list
 // (tile_item_start / tile_items, as fine.comp), in draw order.
 //   pass 1 (bottom-up): coverage of every item; per pixel z = topmost item with
-//           alpha >= 1 - 1e-6 and sum_{j>z} log(1 - alpha_j);
+//           alpha >= 1 - ALPHA_EPS and sum_{j>z} log(1 - alpha_j);
 //   pass 2 (bottom-up): coverage again, composite R, and from z on dL/dalpha_k =
 //           T_k g.(c_k - R_{k-1}) with T_k = exp(sum_{j>k} log(1 - alpha_j)) (the contract's
 //           passes 2 and 3 in one loop; items below every pixel's z skip the gradient work).
@@ -31,7 +31,7 @@
 
 #define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
 
-layout(local_size_x = 16, local_size_y = 1, local_size_z = 1) in;
+layout(local_size_x = TILE, local_size_y = 1, local_size_z = 1) in;
 
 layout(std430, binding = 0) readonly buffer LinesBuf { vec4 lines[]; };
 layout(std430, binding = 1) readonly buffer LineFlagsBuf { int line_flags[]; };
@@ -64,7 +64,7 @@ layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
 vec4 bw_snap(vec4 v) {
 #ifdef BW_SNAP
     vec4 t = 2.0 * v;
-    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(1048576.0)));
+    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(SNAP_LIMIT)));
     return v + on * BW_SNAP;
 #else
     return v;
@@ -95,8 +95,8 @@ float bw_stroke(vec4 ln, int flags, int cap, float h, vec2 c, bool want, out vec
     gh = 0.0;
     vec2 p0 = ln.xy, p1 = ln.zw, d = p1 - p0;
     float len = sqrt(dot(d, d));
-    bool scap = (flags & 1) != 0, ecap = (flags & 2) != 0;
-    if (len < 1e-6) {
+    bool scap = (flags & LINE_START_CAP) != 0, ecap = (flags & LINE_END_CAP) != 0;
+    if (len < EPS_SMALL) {
         if ((scap || ecap) && cap == CAP_BUTT) return 0.0;
         vec2 r = c - p0;
         float e0 = length(r);
@@ -311,7 +311,7 @@ void bw_flush(int k0, int cnt, int row) {
 
 #if HAS_PAINTS
 // Paint colours of the row go through shared memory (a loop, not 16 inlined copies of
-// paint_color: that took minutes to JIT on llvmpipe).
+// paint_color: those are slow to JIT on llvmpipe; docs/architecture.md has the compile times).
 shared vec4 sh_paint[16][16];
 #define PAINT_ROW if (paint >= 0) { \
         for (int q_ = 0; q_ < TILE; ++q_) sh_paint[row][q_] = paint_color(paint, vec2(X0 + float(q_) + 0.5, pyc)); }
@@ -338,7 +338,7 @@ shared vec4 sh_paint[16][16];
 #define LIVE_SC(i) live = live || COV[i] != 0.0;
 
 #define PASS1_PX(i) { float a_ = CA[i] * COV[i]; \
-    if (a_ >= 1.0 - 1e-6) { ZI[i] = n; LS[i] = 0.0; } else { LS[i] += log(1.0 - a_); } }
+    if (a_ >= 1.0 - ALPHA_EPS) { ZI[i] = n; LS[i] = 0.0; } else { LS[i] += log(1.0 - a_); } }
 #define ZMIN_PX(i) if (i < nx) zrow = min(zrow, max(ZI[i], 0));
 
 #define BW_LOGT(i) if (idx > ZI[i]) LS[i] -= log(1.0 - a_); float T_ = exp(LS[i]);
@@ -429,7 +429,7 @@ void main() {
 #ifdef BW_FLOAT_ATOMICS
     // No barrier on the fast path: llvmpipe skips a branch only when all 8 lanes of a SIMD group
     // skip it, so a per-row bound skips the same work as the tile's, and a shader without
-    // barriers runs without llvmpipe's coroutines (measured 8 % faster).
+    // barriers runs without llvmpipe's coroutines (faster: docs/architecture.md, "Backward speed paths").
     int zmin = zrow;
 #else
     barrier();  // sh_zmin initialised (the fallback's barriers need a tile-uniform bound)
@@ -534,7 +534,7 @@ void main() {
                             float ib = (py < ln.w && ln.w < py + 1.0) ? 1.0 : 0.0;
                             float xa = ln.x + la * dx, xb = ln.x + lb * dx;
                             float w = xb - xa;
-                            bool small = abs(w) <= 1e-6;
+                            bool small = abs(w) <= EPS_SMALL;
                             float iw = small ? 0.0 : 1.0 / w;
                             float ilo = floor(min(xa, xb) - X0), ifull = ceil(max(xa, xb) - X0);
                             float sA = 0.0, sAa = 0.0, sAb = 0.0;

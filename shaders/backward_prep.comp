@@ -9,7 +9,7 @@
 // Mode 0 also flags (line_info[u_flag_index]) whether any referenced line moves at all.
 // One invocation per (item, path-tile) of tile_items; integer atomics only (core GLSL).
 
-layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
+layout(local_size_x = LOCAL_1D, local_size_y = 1, local_size_z = 1) in;
 
 layout(std430, binding = 0) readonly buffer LinesBuf { vec4 lines[]; };
 layout(std430, binding = 1) readonly buffer ItemsBuf { ivec4 items[]; };
@@ -30,7 +30,7 @@ uniform int u_tiles_y;
 #ifdef BW_SNAP
 vec4 bw_snap(vec4 v) {  // as in backward.comp
     vec4 t = 2.0 * v;
-    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(1048576.0)));
+    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(SNAP_LIMIT)));
     return v + on * BW_SNAP;
 }
 #endif

@@ -3,7 +3,7 @@
 // within a tile is made ascending afterwards by backdrop.comp. One invocation per line.
 #include "common.glsl"
 
-layout(local_size_x = 64) in;
+layout(local_size_x = LOCAL_1D) in;
 
 layout(std430, binding = 0) readonly buffer Lines { vec4 lines[]; };           // [L]
 layout(std430, binding = 1) readonly buffer LineSeg { int line_seg[]; };       // [L]

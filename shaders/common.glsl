@@ -1,22 +1,18 @@
-// common.glsl: shared constants and helpers, spliced in by svgshade.raster.gl (after #version,
-// #extension and the loader's #defines; a shader may #define switches before including it).
-// Every formula is the one of docs/architecture.md, so that the numpy twin agrees.
+// common.glsl: shared helpers, spliced in by svgshade.raster.gl_core (after #version, #extension,
+// the contract's #defines and the caller's; a shader may #define switches before including it).
+// Every formula is the one of docs/architecture.md, so that the numpy twin agrees. The constants
+// (TILE, TESS_*, KIND_*, CAP_*, LINE_*_CAP, PAINT_*, EPS_SMALL, ALPHA_EPS, SNAP_LIMIT, LOCAL_1D)
+// are not written here: the loader emits them from svgshade/raster/contract.py.
 //
-// Optional switch: PAINTS_BINDING (the SSBO binding of the [G, 96] gradient records) enables
+// Optional switch: PAINTS_BINDING (the SSBO binding of the [G, PAINT_STRIDE] gradient records) enables
 // paint_color().
 
-#define TILE 16
-#define TESS_TOL 0.05
-#define TESS_MAX 64
+// The U16 unrolls of fine.comp, backward.comp and backdrop.comp spell out 16 rows and columns.
+#if TILE != 16
+#error "the U16 unrolls assume TILE == 16 (svgshade/raster/contract.py)"
+#endif
 // Flat invocation index of a 1D dispatch folded into y by gl.groups_1d (past 65535 workgroups).
 #define GLOBAL_INDEX_1D (gl_GlobalInvocationID.y * gl_NumWorkGroups.x * gl_WorkGroupSize.x + gl_GlobalInvocationID.x)
-
-#define KIND_NONZERO 0
-#define KIND_EVENODD 1
-#define KIND_STROKE 2
-#define CAP_BUTT 0
-#define CAP_ROUND 1
-#define CAP_SQUARE 2
 
 // ---------------------------------------------------------------------------------- tessellation
 
@@ -26,13 +22,13 @@ vec2 bezier(vec2 p0, vec2 p1, vec2 p2, vec2 p3, float t) {
 }
 
 // Number of lines for one cubic (Wang's bound: chord error at most TESS_TOL), at least 2 for a
-// chord >= 2 px. No off-canvas shortcut: tessellate does not know stroke widths.
+// chord >= TESS_MIN_SPLIT_CHORD px. No off-canvas shortcut: tessellate does not know stroke widths.
 int cubic_line_count(vec2 p0, vec2 p1, vec2 p2, vec2 p3) {
     float m = max(length(p0 - 2.0 * p1 + p2), length(p1 - 2.0 * p2 + p3));
     if (isnan(m)) return 1;
     float n = ceil(sqrt(0.75 * m / TESS_TOL));
-    // At least two lines when the chord is >= 2 px: with one line the handles get no gradient.
-    if (length(p3 - p0) >= 2.0) n = max(n, 2.0);
+    // At least two lines when the chord is >= TESS_MIN_SPLIT_CHORD px: with one line the handles get no gradient.
+    if (length(p3 - p0) >= TESS_MIN_SPLIT_CHORD) n = max(n, 2.0);
     if (!(n >= 1.0)) return 1;
     return int(min(n, float(TESS_MAX)));
 }
@@ -99,7 +95,7 @@ float area_F(float u) {
 // (F(ub) - F(ua)) / (ub - ua) in f32 (docs/architecture.md, "Fill coverage").
 float mean_f(float ua, float ub) {
     float lo = min(ua, ub), hi = max(ua, ub), L = hi - lo;
-    if (L <= 1e-6) return clamp(1.0 - 0.5 * (ua + ub), 0.0, 1.0);
+    if (L <= EPS_SMALL) return clamp(1.0 - 0.5 * (ua + ub), 0.0, 1.0);
     float m0 = clamp(lo, 0.0, 1.0), m1 = clamp(hi, 0.0, 1.0);
     float I = (min(hi, 0.0) - min(lo, 0.0)) + (m1 - m0) * (1.0 - 0.5 * (m0 + m1));
     return I / L;
@@ -138,8 +134,8 @@ float fill_rule_cov(float acc, bool evenodd) {
 float stroke_line_cov(vec4 ln, int flags, int cap, float h, vec2 c) {
     vec2 p0 = ln.xy, p1 = ln.zw, d = p1 - p0;
     float len = length(d);
-    bool start_cap = (flags & 1) != 0, end_cap = (flags & 2) != 0;
-    if (len < 1e-6) {
+    bool start_cap = (flags & LINE_START_CAP) != 0, end_cap = (flags & LINE_END_CAP) != 0;
+    if (len < EPS_SMALL) {
         if ((start_cap || end_cap) && cap == CAP_BUTT) return 0.0;
         return clamp(min(h + 0.5 - length(c - p0), 2.0 * h), 0.0, 1.0);
     }
@@ -164,7 +160,7 @@ layout(std430, binding = PAINTS_BINDING) readonly buffer PaintsBuf { float paint
 
 // Gradient parameter of record g at pixel-space point p, spread applied (in [0, 1]).
 float paint_t(int g, vec2 p) {
-    int b = g * 96;
+    int b = g * PAINT_STRIDE;
     float type = paints[b + 0], spread = paints[b + 1];
     vec2 q = vec2(paints[b + 4] * p.x + paints[b + 6] * p.y + paints[b + 8],
                   paints[b + 5] * p.x + paints[b + 7] * p.y + paints[b + 9]);
@@ -198,21 +194,21 @@ float paint_t(int g, vec2 p) {
 }
 
 vec4 paint_stop_color(int g, int k) {
-    int o = g * 96 + 32 + 4 * k;
+    int o = g * PAINT_STRIDE + PAINT_STOP_COLORS + 4 * k;
     return vec4(paints[o], paints[o + 1], paints[o + 2], paints[o + 3]);
 }
 
 // Straight RGBA of record g at parameter t: the stops interpolated (alpha not yet times
 // item_color.a). Stop offsets ascend; t below the first / above the last takes its colour.
 vec4 paint_color_t(int g, float t) {
-    int b = g * 96;
+    int b = g * PAINT_STRIDE;
     int n = int(paints[b + 2]);
     if (n <= 0) return vec4(0.0);
-    if (t <= paints[b + 16]) return paint_stop_color(g, 0);
+    if (t <= paints[b + PAINT_STOP_OFFSETS]) return paint_stop_color(g, 0);
     int last = n - 1;
-    if (t >= paints[b + 16 + last]) return paint_stop_color(g, last);
+    if (t >= paints[b + PAINT_STOP_OFFSETS + last]) return paint_stop_color(g, last);
     for (int k = 0; k < last; ++k) {
-        float o0 = paints[b + 16 + k], o1 = paints[b + 17 + k];
+        float o0 = paints[b + PAINT_STOP_OFFSETS + k], o1 = paints[b + PAINT_STOP_OFFSETS + 1 + k];
         if (t < o1) {
             float s = o1 > o0 ? (t - o0) / (o1 - o0) : 1.0;
             return mix(paint_stop_color(g, k), paint_stop_color(g, k + 1), s);

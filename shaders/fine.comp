@@ -30,7 +30,7 @@
 
 #define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
 
-layout(local_size_x = 16) in;
+layout(local_size_x = TILE) in;
 
 layout(std430, binding = 0) readonly buffer Lines { vec4 lines[]; };           // [L]
 layout(std430, binding = 1) readonly buffer LineFlags { int line_flags[]; };   // [L]
@@ -146,8 +146,8 @@ void main() {
 #if HAS_PAINTS
         if (item.y >= 0) {
             // Gradient: t per pixel (unrolled), then one loop over the stops updating all 16
-            // colours, so the stop search is not inlined 16 times (it made compiles take 20 s).
-            int g = item.y, gb = item.y * 96;
+            // colours, so the stop search is not inlined 16 times (slow compiles: docs/architecture.md).
+            int g = item.y, gb = item.y * PAINT_STRIDE;
             int n_stops = int(paints[gb + 2]);
             float tt[TILE];
             vec4 pc[TILE];
@@ -155,14 +155,14 @@ void main() {
 #define PAINT_T(i) tt[i] = paint_t(g, vec2(X0 + float(i) + 0.5, pyc)); pc[i] = c_first;
             U16(PAINT_T)
             for (int k = 0; k + 1 < n_stops; ++k) {
-                float o0 = paints[gb + 16 + k], o1 = paints[gb + 17 + k];
+                float o0 = paints[gb + PAINT_STOP_OFFSETS + k], o1 = paints[gb + PAINT_STOP_OFFSETS + 1 + k];
                 vec4 c0 = paint_stop_color(g, k), c1 = paint_stop_color(g, k + 1);
                 float inv = o1 > o0 ? 1.0 / (o1 - o0) : 0.0;
 #define PAINT_STOP(i) if (tt[i] >= o0 && tt[i] < o1) pc[i] = mix(c0, c1, o1 > o0 ? (tt[i] - o0) * inv : 1.0);
                 U16(PAINT_STOP)
             }
             if (n_stops > 0) {
-                float ol = paints[gb + 16 + n_stops - 1];
+                float ol = paints[gb + PAINT_STOP_OFFSETS + n_stops - 1];
                 vec4 cl = paint_stop_color(g, n_stops - 1);
 #define PAINT_LAST(i) if (tt[i] >= ol) pc[i] = cl;
                 U16(PAINT_LAST)

@@ -8,7 +8,7 @@
 // Items (fallback only): the sum of the per-(path-tile, row) colour and width slots.
 // Needs no vendor extension: every output element has exactly one writer.
 
-layout(local_size_x = 64, local_size_y = 1, local_size_z = 1) in;
+layout(local_size_x = LOCAL_1D, local_size_y = 1, local_size_z = 1) in;
 
 layout(std430, binding = 0) readonly buffer LinesBuf { vec4 lines[]; };
 layout(std430, binding = 1) readonly buffer LineInfoBuf { int line_info[]; };  // [L, 2] item, c_max
@@ -29,7 +29,7 @@ layout(std430, binding = 11) buffer GradItemsBuf { float grad_items[]; };
 vec4 bw_snap(vec4 v) {
 #ifdef BW_SNAP
     vec4 t = 2.0 * v;
-    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(1048576.0)));
+    vec4 on = vec4(equal(floor(t), t)) * vec4(lessThan(abs(v), vec4(SNAP_LIMIT)));
     return v + on * BW_SNAP;
 #else
     return v;

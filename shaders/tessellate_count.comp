@@ -1,7 +1,7 @@
 // Stage 1a: lines per cubic (docs/architecture.md, "Stage 1"). One invocation per cubic.
 #include "common.glsl"
 
-layout(local_size_x = 64) in;
+layout(local_size_x = LOCAL_1D) in;
 
 layout(std430, binding = 0) readonly buffer Cubics { float cubics[]; };   // [S, 8]
 layout(std430, binding = 1) writeonly buffer SegCount { int seg_count[]; };  // [S]

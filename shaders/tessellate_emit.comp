@@ -2,7 +2,7 @@
 // computed between the dispatches). One invocation per cubic; the ends are P0 and P3 exactly.
 #include "common.glsl"
 
-layout(local_size_x = 64) in;
+layout(local_size_x = LOCAL_1D) in;
 
 layout(std430, binding = 0) readonly buffer Cubics { float cubics[]; };       // [S, 8]
 layout(std430, binding = 1) readonly buffer SegCount { int seg_count[]; };    // [S]
@@ -36,8 +36,8 @@ void main() {
         line_seg[l] = int(s);
         line_t[l] = vec2(float(i) / fn, t1);
         int fl = 0;
-        if (i == 0) fl |= (sf & 1);
-        if (i + 1 == n) fl |= (sf & 2);
+        if (i == 0) fl |= (sf & LINE_START_CAP);
+        if (i + 1 == n) fl |= (sf & LINE_END_CAP);
         line_flags[l] = fl;
         a = z;
     }

@@ -18,7 +18,7 @@ from _raster_scenes import circle_points, fill_path, poly_points, random_scene, 
 
 import svgshade
 from svgshade.errors import RenderError
-from svgshade.raster import binning, fine, gl, pack, tessellate
+from svgshade.raster import binning, fine, gl, gl_core, pack, tessellate
 from svgshade.raster.fine import coverage
 from svgshade.scene import Path as SPath
 from svgshade.scene import Scene
@@ -511,7 +511,7 @@ def test_big_canvas_runs_in_bands(glr, monkeypatch):
             d["paints"], w, h)
     whole, _ = glr.forward(*args)
     ids_whole, _ = glr.forward(*args, mode=1)
-    monkeypatch.setattr(gl, "_max_ssbo", 16 * w * 16 * 2 + 100)  # two tile rows of RGBA per band
+    monkeypatch.setattr(gl_core, "_max_ssbo", 16 * w * 16 * 2 + 100)  # two tile rows of RGBA per band
     banded, _ = gl.GLRasterizer().forward(*args)
     ids_banded, _ = gl.GLRasterizer().forward(*args, mode=1)
     np.testing.assert_array_equal(banded, whole)
@@ -557,7 +557,7 @@ def test_missing_egl_gives_clear_error(monkeypatch):
     def fail(*a, **k):
         raise Exception("eglGetDisplay failed")
 
-    monkeypatch.setattr(gl, "_ctx", None)
+    monkeypatch.setattr(gl_core, "_ctx", None)
     monkeypatch.setattr(moderngl, "create_standalone_context", fail)
     with pytest.raises(RenderError) as err:
         gl.context()

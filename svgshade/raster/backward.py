@@ -1,13 +1,14 @@
-"""Stage 4, numpy twin of ``backward.comp`` / ``reduce.comp``: gradients of the image w.r.t.
-line endpoints, item colours and stroke widths (reduced with ``np.add.at``-style sums)."""
+"""Stage 4, numpy twin of ``backward_prep.comp`` (:func:`backward_prep`), ``backward.comp``
+(:func:`backward`) and ``reduce.comp`` (:func:`reduce`): gradients of the image w.r.t. line
+endpoints, item colours and stroke widths (reduced with ``np.add.at``-style sums)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from .binning import KIND_FILL_EVENODD, KIND_STROKE, TILE, backdrop_rows
+from .binning import backdrop_rows
+from .contract import ALPHA_OPAQUE, KIND_EVENODD, KIND_STROKE, SNAP_LIMIT, SNAP_SHIFT, TILE
 from .fine import (
-    ALPHA_OPAQUE,
     _stroke_eval,
     chunks,
     coverage,
@@ -21,7 +22,8 @@ from .fine import (
 )
 from .tessellate import float_dtype
 
-SHIFT = 2.0 ** -12  # px, see backward()
+SHIFT = SNAP_SHIFT  # px, see backward()
+KIND_FILL_EVENODD = KIND_EVENODD
 
 
 def backward(binned, lines, line_flags, items, item_color, item_width, paints, width, height, grad_image):
@@ -97,7 +99,7 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         w = dacc_rows[fc.tile[sl], fc.row[sl] % TILE]  # [n, 16]
         for j in range(4):
             grad_lines[:, j] += np.bincount(fc.line[sl], np.sum(w * parts[j], axis=1), minlength=n_lines)
-    _backdrop_grad(binned, tm, lines, items, bbox, off, dacc, grad_lines)
+    reduce(binned, tm, lines, items, bbox, off, dacc, grad_lines)
 
     # Strokes: the arg-max line of each pixel takes dL/dcov.
     sc = cv.strokes
@@ -121,8 +123,28 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
 def snap_shift(lines: np.ndarray) -> np.ndarray:
     """Coordinates that are exact multiples of 1/2 get +SHIFT (see ``backward``)."""
     with np.errstate(invalid="ignore"):
-        on_grid = np.isfinite(lines) & (np.abs(lines) < 2.0 ** 20) & (lines * 2 == np.round(lines * 2))
+        on_grid = np.isfinite(lines) & (np.abs(lines) < SNAP_LIMIT) & (lines * 2 == np.round(lines * 2))
     return np.where(on_grid, lines + lines.dtype.type(SHIFT), lines)
+
+
+def backward_prep(tm, items: np.ndarray, n_lines: int) -> dict[str, np.ndarray]:
+    """Per line, read from its references (as ``backward_prep.comp`` mode 0): ``line_item`` [L]
+    (-1 without references) and ``line_cmax`` [L], its largest tile column (-1 without); and the
+    first / last tile row band ``line_b0`` / ``line_b1`` (mode 1 moves the backdrops there).
+    ``fill`` [L] marks the lines of fill items (the only ones with a backdrop)."""
+    cmax = np.full(n_lines, -1, np.int64)
+    b0 = np.full(n_lines, np.iinfo(np.int64).max, np.int64)
+    b1 = np.full(n_lines, -1, np.int64)
+    litem = np.full(n_lines, -1, np.int64)
+    rl, rt = tm.ref_line, tm.ref_tile
+    np.maximum.at(cmax, rl, tm.tile_tx[rt])
+    np.minimum.at(b0, rl, tm.tile_ty[rt])
+    np.maximum.at(b1, rl, tm.tile_ty[rt])
+    litem[rl] = tm.tile_item[rt]
+    fill = litem >= 0
+    if fill.any():
+        fill &= np.asarray(items)[np.maximum(litem, 0), 0] != KIND_STROKE
+    return {"line_item": litem, "line_cmax": cmax, "line_b0": b0, "line_b1": b1, "fill": fill}
 
 
 def shifted_backdrop(binned, lines, items) -> dict:
@@ -131,25 +153,19 @@ def shifted_backdrop(binned, lines, items) -> dict:
     tm = tile_map(binned)
     bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
     off = np.asarray(binned["item_tile_offset"], np.int64)
-    n_lines = lines.shape[0]
-    fill_ref = items[tm.tile_item[tm.ref_tile], 0] != KIND_STROKE if len(tm.ref_tile) else np.zeros(0, bool)
-    rl, rt = tm.ref_line[fill_ref], tm.ref_tile[fill_ref]
-    cmax = np.full(n_lines, -1, np.int64)
-    b0 = np.full(n_lines, np.iinfo(np.int64).max, np.int64)
-    b1 = np.full(n_lines, -1, np.int64)
-    litem = np.full(n_lines, -1, np.int64)
-    np.maximum.at(cmax, rl, tm.tile_tx[rt])
-    np.minimum.at(b0, rl, tm.tile_ty[rt])
-    np.maximum.at(b1, rl, tm.tile_ty[rt])
-    litem[rl] = tm.tile_item[rt]
-    idx = np.nonzero(litem >= 0)[0]
+    prep = backward_prep(tm, items, lines.shape[0])
+    litem, cmax = prep["line_item"], prep["line_cmax"]
+    idx = np.nonzero(prep["fill"])[0]
     idx = idx[cmax[idx] + 1 < bbox[litem[idx], 2]]
-    bd = backdrop_rows(lines, idx, litem[idx], cmax[idx], b0[idx], b1[idx], bbox, off, tm.pt_total)
+    bd = backdrop_rows(lines, idx, litem[idx], cmax[idx], prep["line_b0"][idx], prep["line_b1"][idx],
+                       bbox, off, tm.pt_total)
     return dict(binned, tile_backdrop=bd)
 
 
-def _backdrop_grad(binned, tm, lines, items, bbox, off, dacc, grad_lines) -> None:
-    """Lines left of a tile shift its backdrop: d/dy0, d/dy1 from the row sums of dacc to the right."""
+def reduce(binned, tm, lines, items, bbox, off, dacc, grad_lines) -> None:
+    """Twin of ``reduce.comp``'s per-line half: lines left of a tile shift its backdrop, so add
+    d/dy0, d/dy1 from the row sums of dacc to the right into ``grad_lines`` (in place). (The
+    shader's other half, summing the fallback's slots, is the ``np.bincount`` in :func:`backward`.)"""
     if tm.pt_total == 0 or len(tm.ref_line) == 0:
         return
     row_sum = dacc.reshape(-1, TILE, TILE).sum(axis=2)  # G[t][r]
@@ -160,17 +176,11 @@ def _backdrop_grad(binned, tm, lines, items, bbox, off, dacc, grad_lines) -> Non
     csuf[:-1] = np.cumsum(row_sum[::-1], axis=0)[::-1]
     suffix = csuf[:-1] - csuf[run_end]
     # Per fill line: its item and c_max from its references.
-    fill_ref = items[tm.tile_item[tm.ref_tile], 0] != KIND_STROKE
-    rl = tm.ref_line[fill_ref]
-    if len(rl) == 0:
+    prep = backward_prep(tm, items, lines.shape[0])
+    if not prep["fill"].any():
         return
-    rt = tm.ref_tile[fill_ref]
-    n_lines = lines.shape[0]
-    cmax = np.full(n_lines, -1, np.int64)
-    np.maximum.at(cmax, rl, tm.tile_tx[rt])
-    litem = np.full(n_lines, -1, np.int64)
-    litem[rl] = tm.tile_item[rt]
-    has = np.nonzero(litem >= 0)[0]
+    litem, cmax = prep["line_item"], prep["line_cmax"]
+    has = np.nonzero(prep["fill"])[0]
     it = litem[has]
     col = cmax[has] + 1
     ok = col < bbox[it, 2]

@@ -3,16 +3,20 @@
 Sorts lines into 16×16 tiles per draw item and precomputes each path-tile's backdrop (the
 winding that lines wholly left of the tile contribute to each of its rows), so that the fine
 stage only looks at the lines that cross a tile.
+
+:func:`binning` computes the whole stage in one vectorized pass; :func:`binning_count`,
+:func:`binning_fill` and :func:`backdrop` are the parts of its result that each shader writes
+(the twins the stage table pairs with the shaders), not second implementations.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .contract import KIND_EVENODD, KIND_NONZERO, KIND_STROKE, TILE
 from .tessellate import float_dtype
 
-TILE = 16
-KIND_FILL_NONZERO, KIND_FILL_EVENODD, KIND_STROKE = 0, 1, 2
+KIND_FILL_NONZERO, KIND_FILL_EVENODD = KIND_NONZERO, KIND_EVENODD
 
 
 def tile_index(v: np.ndarray, hi: int) -> np.ndarray:
@@ -161,3 +165,28 @@ def backdrop_rows(lines: np.ndarray, line_idx: np.ndarray, line_item: np.ndarray
     run_start = pt_all - (pt_all - item_tile_offset[item_of]) % np.maximum(ntx[item_of], 1)
     before = np.where(run_start[:, None] > 0, csum[np.maximum(run_start - 1, 0)], 0.0)
     return csum - before
+
+
+def binning_count(lines: np.ndarray, line_seg: np.ndarray, seg_item: np.ndarray, items: np.ndarray,
+                  item_width: np.ndarray, width: int, height: int) -> dict[str, np.ndarray]:
+    """What ``binning_count.comp`` writes: PASS 0 the item tile bboxes [I, 4] (empty ones zeroed,
+    as the host does), PASS 1 the reference count of every path-tile [PT]."""
+    b = binning(lines, line_seg, None, seg_item, items, item_width, width, height)
+    return {"item_bbox": b["item_bbox"], "item_tile_offset": b["item_tile_offset"],
+            "tile_count": np.diff(b["tile_start"]).astype(np.int32)}
+
+
+def binning_fill(lines: np.ndarray, line_seg: np.ndarray, seg_item: np.ndarray, items: np.ndarray,
+                 item_width: np.ndarray, width: int, height: int) -> dict[str, np.ndarray]:
+    """What ``binning_fill.comp`` writes: the reference lists ``tile_refs`` [R] delimited by
+    ``tile_start`` [PT + 1]. The shader writes each list in arrival order; ``backdrop.comp``
+    sorts it ascending, the order given here."""
+    b = binning(lines, line_seg, None, seg_item, items, item_width, width, height)
+    return {"tile_start": b["tile_start"], "tile_refs": b["tile_refs"]}
+
+
+def backdrop(lines: np.ndarray, line_seg: np.ndarray, seg_item: np.ndarray, items: np.ndarray,
+             item_width: np.ndarray, width: int, height: int) -> dict[str, np.ndarray]:
+    """What ``backdrop.comp`` writes: the sorted ``tile_refs`` [R] and ``tile_backdrop`` [PT, 16]."""
+    b = binning(lines, line_seg, None, seg_item, items, item_width, width, height)
+    return {"tile_refs": b["tile_refs"], "tile_backdrop": b["tile_backdrop"]}

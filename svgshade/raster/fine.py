@@ -10,12 +10,28 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .binning import KIND_FILL_EVENODD, KIND_STROKE, TILE
+from .contract import (
+    ALPHA_OPAQUE,
+    CAP_BUTT,
+    CAP_ROUND,
+    CAP_SQUARE,
+    KIND_EVENODD,
+    KIND_STROKE,
+    LINE_END_CAP,
+    LINE_START_CAP,
+    PAINT_AFFINE,
+    PAINT_COORDS,
+    PAINT_LINEAR,
+    PAINT_STOP_COLORS,
+    PAINT_STOP_OFFSETS,
+    SPREAD_REFLECT,
+    SPREAD_REPEAT,
+    TILE,
+)
+from .contract import EPS_SMALL as SMALL
 from .tessellate import float_dtype
 
-CAP_BUTT, CAP_ROUND, CAP_SQUARE = 0, 1, 2
-SMALL = 1e-6
-ALPHA_OPAQUE = 1.0 - 1e-6
+KIND_FILL_EVENODD = KIND_EVENODD
 
 
 @dataclass
@@ -190,8 +206,8 @@ def stroke_cov(x0, y0, x1, y1, cx, cy, h, flags, cap, grad: bool = False):
     q = np.abs(cross)
     sgn = np.sign(cross)
     nx, ny = -uy * sgn, ux * sgn  # unit normal from the line towards c
-    start_cap = (flags & 1) != 0
-    end_cap = (flags & 2) != 0
+    start_cap = (flags & LINE_START_CAP) != 0
+    end_cap = (flags & LINE_END_CAP) != 0
     flat = cap != CAP_ROUND
     ext = np.where(cap == CAP_SQUARE, h, 0.0)
     before = t < 0
@@ -351,16 +367,16 @@ def coverage(binned, lines, line_flags, items, item_width, for_backward: bool = 
 def paint_colors(rec: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """Straight RGBA [h, w, 4] of a gradient record at pixel centres xs [w], ys [h]."""
     rec = np.asarray(rec, np.float64)
-    a, b, c, d, e, f = rec[4:10]
+    a, b, c, d, e, f = rec[PAINT_AFFINE:PAINT_AFFINE + 6]
     gx = a * xs[None, :] + c * ys[:, None] + e
     gy = b * xs[None, :] + d * ys[:, None] + f
-    if int(rec[0]) == 1:
-        x1, y1, x2, y2 = rec[10:14]
+    if int(rec[0]) == PAINT_LINEAR:
+        x1, y1, x2, y2 = rec[PAINT_COORDS:PAINT_COORDS + 4]
         vx, vy = x2 - x1, y2 - y1
         den = vx * vx + vy * vy
         t = ((gx - x1) * vx + (gy - y1) * vy) / den if den > 0 else np.zeros_like(gx)
     else:
-        cx, cy, r, fx, fy = rec[10:15]
+        cx, cy, r, fx, fy = rec[PAINT_COORDS:PAINT_COORDS + 5]
         dfx, dfy = gx - fx, gy - fy
         cdx, cdy = cx - fx, cy - fy
         qa = cdx * cdx + cdy * cdy - r * r
@@ -373,14 +389,14 @@ def paint_colors(rec: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         else:
             t = (qb - np.sqrt(np.maximum(qb * qb - qa * qc, 0))) / qa
     spread = int(rec[1])
-    if spread == 1:
+    if spread == SPREAD_REFLECT:
         m = np.mod(t, 2.0)
         t = np.where(m > 1, 2 - m, m)
-    elif spread == 2:
+    elif spread == SPREAD_REPEAT:
         t = t - np.floor(t)
     n = max(int(rec[2]), 1)
-    offs = rec[16:16 + n]
-    cols = rec[32:32 + 4 * n].reshape(n, 4)
+    offs = rec[PAINT_STOP_OFFSETS:PAINT_STOP_OFFSETS + n]
+    cols = rec[PAINT_STOP_COLORS:PAINT_STOP_COLORS + 4 * n].reshape(n, 4)
     out = np.empty(t.shape + (4,))
     for k in range(4):
         out[..., k] = np.interp(np.clip(t, 0, 1), offs, cols[:, k])

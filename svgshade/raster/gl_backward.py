@@ -3,33 +3,36 @@
 Why two reduction paths: float ``atomicAdd`` (``GL_NV_shader_atomic_float`` /
 ``GL_EXT_shader_atomic_float``) is the cheapest way to sum per-pixel gradients into lines, but it is
 a vendor extension and its sums depend on the threads' order, so runs are not bit-reproducible.
-Without it, inside ``gl.reproducible()`` (the optimizer's loop) or with ``SVGSHADE_FLOAT_ATOMICS=0``,
-every workgroup writes one
-slot per (path-tile, reference) and per path-tile, and ``reduce.comp`` sums the slots per line and
-per item, so every output element has one writer and no extension is needed. Both paths share
-the per-pixel math and the backdrop reduction (docs/architecture.md, "Stage 4: backward").
+Without it, inside ``gl_core.reproducible()`` (the optimizer's loop) or with
+``SVGSHADE_FLOAT_ATOMICS=0``, every workgroup writes one slot per (path-tile, reference) and per
+path-tile, and ``reduce.comp`` sums the slots per line and per item, so every output element has
+one writer and no extension is needed. Both paths share the per-pixel math and the backdrop
+reduction (docs/architecture.md, "Stage 4: backward").
+
+This module sits on ``gl_core`` and ``gl_frame`` only; the host (``gl.GLRasterizer``) calls it,
+and it never imports the host.
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 
 from svgshade.errors import RenderError
-from svgshade.raster import gl
-from svgshade.raster.gl import tile_item_lists
+from svgshade.raster import contract
+from svgshade.raster import gl_core as gl
+from svgshade.raster.contract import KIND_STROKE, LOCAL_1D, PAINT_STRIDE, TILE
+from svgshade.raster.gl_frame import tile_item_lists
+from svgshade.raster.stages import stage
 
-__all__ = ["backward", "backward_frame", "tile_item_lists"]
+__all__ = ["backward", "backward_frame", "snap_shift"]
 
-TILE = 16
-KIND_STROKE = 2
 # Largest per-pixel coverage cache (bytes) kept between the two passes; above it, pass 2
 # recomputes coverage. Off by default: on llvmpipe recomputing is faster than the cache's
-# per-lane stores and loads (random 64 paths at 256²: backward.comp 54 ms CPU recomputing,
-# 57 ms cached; with strokes 158 vs 170). Module level so tests can force either path.
+# per-lane stores and loads (docs/architecture.md, "Backward speed paths", has the numbers and
+# the command). Module level so tests can force either path.
 COV_CACHE_BYTES = 0
 # Run the backward without the snap shift when no referenced line sits on a multiple of 1/2 px
 # (the shift is then the identity). Module level so a test can compare both paths.
@@ -48,12 +51,12 @@ def _float_atomic_extension() -> str | None:
 
 
 def snap_shift() -> float | None:
-    """The twin's snap shift (px) for coordinates on multiples of 1/2, or None without one.
+    """The contract's snap shift (px) for coordinates on multiples of 1/2, or None without one.
 
-    Read from ``svgshade.raster.backward.SHIFT`` so that both backends follow the same contract.
+    Read from ``svgshade.raster.contract.SNAP_SHIFT``, the value the numpy twin uses too; a
+    function so that a test can switch the shift off and compare.
     """
-    twin = importlib.import_module("svgshade.raster.backward")  # the module, not the function
-    v = getattr(twin, "SHIFT", None)
+    v = contract.SNAP_SHIFT
     return float(v) if v else None
 
 
@@ -171,7 +174,7 @@ def backward(
         "lines": put("bw_lines", lines_a), "line_flags": put("bw_line_flags", flags_a),
         "items": put("bw_items", items_a), "item_color": put("bw_item_color", color_a),
         "item_width": put("bw_item_width", width_a),
-        "paints": put("bw_paints", paints_a if paints_a.size else np.zeros(96, np.float32)),
+        "paints": put("bw_paints", paints_a if paints_a.size else np.zeros(PAINT_STRIDE, np.float32)),
         "item_bbox": put("bw_item_bbox", bbox), "item_tile_offset": put("bw_item_tile_offset", tile_offset),
         "tile_item_start": put("bw_tile_item_start", item_start),
         "tile_items": put("bw_tile_items", tile_items),
@@ -179,7 +182,7 @@ def backward(
         "tile_backdrop": put("bw_tile_backdrop", backdrop),
     }
     strokes = bool((items_a[:, 0] == KIND_STROKE).any())
-    use_paints = bool((items_a[:, 1] >= 0).any()) and paints_a.size >= 96
+    use_paints = bool((items_a[:, 1] >= 0).any()) and paints_a.size >= PAINT_STRIDE
     return _run(pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height, lambda: tile_refs,
                 tile_start, strokes, use_paints)
 
@@ -212,7 +215,7 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
     strokes = bool((items_h[:, 0] == KIND_STROKE).any())
     use_paints = bool((items_h[:, 1] >= 0).any()) and int(frame.n_paints) > 0
     if not use_paints:
-        bufs["paints"] = frame.pool.get("bw_paints_dummy", 96 * 4)
+        bufs["paints"] = frame.pool.get("bw_paints_dummy", PAINT_STRIDE * 4)
     return _run(frame.pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height,
                 lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), frame.host["tile_start"],
                 strokes, use_paints)
@@ -221,23 +224,21 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
 def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines: int, n_items: int,
          n_pt: int, n_refs: int, width: int, height: int, host_refs: Callable[[], np.ndarray],
          tile_start_host: np.ndarray, strokes: bool, use_paints: bool) -> dict[str, np.ndarray]:
-    """Dispatch backward.comp and reduce.comp over the named input buffers; read the gradients."""
+    """Dispatch backward_prep.comp, backward.comp and reduce.comp over the named input buffers
+    (``bufs``, keyed by the stage table's names); read the gradients."""
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     ext = _float_atomic_extension()
     fast = ext is not None
-    for b, name in enumerate(("lines", "line_flags", "items", "item_color", "item_width", "paints",
-                              "tile_item_start", "tile_items", "tile_start", "tile_refs",
-                              "tile_backdrop")):
-        bufs[name].bind_to_storage_buffer(b)
-    pool.put("bw_grad_image", grad_a, 11)
+    bufs = dict(bufs)
+    bufs["grad_image"] = pool.put("bw_grad_image", grad_a)
     # out_items: colour and width gradients (fast) or slots (fallback), then G from row_base
     if fast:
-        out_lines = pool.zeros("bw_out_lines", n_lines * 16, 12)
+        bufs["out_lines"] = pool.zeros("bw_out_lines", n_lines * 16)
         width_base, row_base = n_items * 4, n_items * 5
     else:
-        out_lines = pool.zeros("bw_out_lines", n_refs * 16, 12)
+        bufs["out_lines"] = pool.zeros("bw_out_lines", n_refs * 16)
         width_base, row_base = n_pt * TILE * 4, n_pt * TILE * 5
-    out_items = pool.zeros("bw_out_items", (row_base + n_pt * TILE) * 4, 13)
+    bufs["out_items"] = pool.zeros("bw_out_items", (row_base + n_pt * TILE) * 4)
     # coverage cache: a slot per path-tile with references (the others are backdrop only)
     has_refs = np.diff(np.asarray(tile_start_host, np.int64)) > 0
     n_slots = int(has_refs.sum())
@@ -245,74 +246,21 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     fix_base, cache_base = n_pt, n_pt * (1 + TILE)
     cache_floats = cache_base + n_slots * 256 * (2 if strokes else 1)
     cov_cache = cache_floats * 4 <= COV_CACHE_BYTES
-    cache_buf = pool.get("bw_cov_cache", (cache_floats if cov_cache else cache_base) * 4, 14)
+    cache_buf = pool.get("bw_cov_cache", (cache_floats if cov_cache else cache_base) * 4)
     slots = np.where(has_refs, np.cumsum(has_refs) - 1, -1).astype(np.int32)
     cache_buf.write(slots.tobytes())
     cache_buf.clear(size=n_pt * TILE * 4, offset=fix_base * 4)
-    # backward_prep.comp: per line its item and last reference column (mode 0), and with the
-    # twin's snap shift the backdrop counts of the moved lines (mode 1)
-    snap = _snap_defines()
-    info = np.full(2 * n_lines + 1, -1, np.int32)
-    info[-1] = 0  # the "some line moves" flag of mode 0
-    line_info = pool.put("bw_line_info", info, 8)
-    for b, name in enumerate(("lines", "items", "item_bbox", "item_tile_offset", "tile_items",
-                              "tile_start", "tile_refs")):
-        bufs[name].bind_to_storage_buffer(b)
-    cache_buf.bind_to_storage_buffer(7)
-    prep = gl.program("backward_prep", snap)
-    prep_uni = {"u_path_tiles": n_pt, "u_fix_base": fix_base, "u_tiles_y": tiles_y, "u_mode": 0,
-                "u_flag_index": 2 * n_lines}
-    gl.dispatch(prep, gl.groups_1d(n_pt, 64), prep_uni)
-    if snap and SKIP_UNMOVED_SNAP and not int(gl.read(line_info, np.int32, 1, offset=8 * n_lines)[0]):
-        # No referenced line sits on a multiple of 1/2 px: the snap is the identity, so the
-        # backward runs without it (same results; saves mode 1 and the per-line snap tests).
-        snap = {}
-    if snap:
-        gl.dispatch(prep, gl.groups_1d(n_pt, 64), {**prep_uni, "u_mode": 1})
-    for b, name in enumerate(("lines", "line_flags", "items", "item_color", "item_width", "paints",
-                              "tile_item_start", "tile_items", "tile_start", "tile_refs",
-                              "tile_backdrop")):
-        bufs[name].bind_to_storage_buffer(b)
-    pool.buffers["bw_grad_image"].bind_to_storage_buffer(11)
-    out_lines.bind_to_storage_buffer(12)
-    out_items.bind_to_storage_buffer(13)
-    cache_buf.bind_to_storage_buffer(14)
+    bufs["cov_cache"] = bufs["fix"] = cache_buf
+    snap = _prep(pool, bufs, n_lines, n_pt, fix_base, tiles_y)
 
+    gl.bind(stage("backward").bindings, bufs)
     prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap))
     gl.dispatch(prog, (tiles_x, tiles_y, 1), {
         "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
         "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256,
     })
-
-    # reduce.comp: backdrop gradients per line, plus the slot sums in the fallback
-    red = gl.program("reduce", snap)
-    bufs["lines"].bind_to_storage_buffer(0)
-    line_info.bind_to_storage_buffer(1)
-    bufs["items"].bind_to_storage_buffer(2)
-    bufs["item_bbox"].bind_to_storage_buffer(3)
-    bufs["item_tile_offset"].bind_to_storage_buffer(4)
-    out_items.bind_to_storage_buffer(5)
-    if fast:
-        grad_lines = out_lines
-        grad_items = out_items
-        grad_lines.bind_to_storage_buffer(6)
-        for b in (7, 8, 9, 10):
-            pool.get(f"bw_dummy{b}", 16, b)
-        grad_items.bind_to_storage_buffer(11)
-        n_inv = n_lines
-    else:
-        tile_refs = np.asarray(host_refs(), np.int32)
-        grad_lines = pool.get("bw_grad_lines", n_lines * 16, 6)
-        out_lines.bind_to_storage_buffer(7)
-        order = np.argsort(tile_refs, kind="stable").astype(np.int32)
-        start = np.zeros(n_lines + 1, np.int32)
-        np.cumsum(np.bincount(tile_refs, minlength=n_lines), out=start[1:])
-        pool.put("bw_ref_order", order, 8)
-        pool.put("bw_line_ref_start", start, 9)
-        out_items.bind_to_storage_buffer(10)
-        grad_items = pool.get("bw_grad_items", n_items * 20, 11)
-        n_inv = n_lines + n_items
-    gl.dispatch(red, gl.groups_1d(n_inv, 64), {
+    grad_lines, grad_items = _reduce(pool, bufs, fast, snap, host_refs, n_lines, n_items)
+    gl.dispatch(gl.program("reduce", snap), gl.groups_1d(n_lines if fast else n_lines + n_items, LOCAL_1D), {
         "u_lines": n_lines, "u_items": n_items, "u_fallback": 0 if fast else 1,
         "u_width": width, "u_height": height, "u_tiles_x": tiles_x, "u_tiles_y": tiles_y,
         "u_width_base": n_items * 4, "u_slot_width_base": n_pt * TILE * 4, "u_row_base": row_base,
@@ -322,3 +270,52 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
         "grad_color": gl.read(grad_items, np.float32, (n_items, 4)),
         "grad_width": gl.read(grad_items, np.float32, n_items, offset=n_items * 16),
     }
+
+
+def _prep(pool: gl.BufferPool, bufs: dict[str, Any], n_lines: int, n_pt: int, fix_base: int,
+          tiles_y: int) -> dict[str, Any]:
+    """backward_prep.comp: per line its item and last reference column (mode 0), and with the
+    snap shift the backdrop counts of the moved lines (mode 1). Returns the snap defines the
+    later stages compile with (none when no referenced line moves)."""
+    snap = _snap_defines()
+    info = np.full(2 * n_lines + 1, -1, np.int32)
+    info[-1] = 0  # the "some line moves" flag of mode 0
+    bufs["line_info"] = line_info = pool.put("bw_line_info", info)
+    gl.bind(stage("backward_prep").bindings, bufs)
+    prep = gl.program("backward_prep", snap)
+    prep_uni = {"u_path_tiles": n_pt, "u_fix_base": fix_base, "u_tiles_y": tiles_y, "u_mode": 0,
+                "u_flag_index": 2 * n_lines}
+    gl.dispatch(prep, gl.groups_1d(n_pt, LOCAL_1D), prep_uni)
+    if snap and SKIP_UNMOVED_SNAP and not int(gl.read(line_info, np.int32, 1, offset=8 * n_lines)[0]):
+        # No referenced line sits on a multiple of 1/2 px: the snap is the identity, so the
+        # backward runs without it (same results; saves mode 1 and the per-line snap tests).
+        snap = {}
+    if snap:
+        gl.dispatch(prep, gl.groups_1d(n_pt, LOCAL_1D), {**prep_uni, "u_mode": 1})
+    return snap
+
+
+def _reduce(pool: gl.BufferPool, bufs: dict[str, Any], fast: bool, snap: dict[str, Any],
+            host_refs: Callable[[], np.ndarray], n_lines: int, n_items: int) -> tuple[Any, Any]:
+    """Bind reduce.comp's buffers: the backdrop gradients per line, plus in the fallback the
+    slot sums (the line-to-slot map built here from ``tile_refs``). Returns the output buffers
+    (grad_lines, grad_items)."""
+    bufs["row_grad"] = bufs["out_items"]
+    if fast:
+        bufs["grad_lines"], bufs["grad_items"] = bufs["out_lines"], bufs["out_items"]
+        for b, name in zip((7, 8, 9, 10), ("ref_slots", "ref_order", "line_ref_start", "item_slots"),
+                           strict=True):
+            bufs[name] = pool.get(f"bw_dummy{b}", 16)
+    else:
+        tile_refs = np.asarray(host_refs(), np.int32)
+        bufs["grad_lines"] = pool.get("bw_grad_lines", n_lines * 16)
+        bufs["ref_slots"] = bufs["out_lines"]
+        order = np.argsort(tile_refs, kind="stable").astype(np.int32)
+        start = np.zeros(n_lines + 1, np.int32)
+        np.cumsum(np.bincount(tile_refs, minlength=n_lines), out=start[1:])
+        bufs["ref_order"] = pool.put("bw_ref_order", order)
+        bufs["line_ref_start"] = pool.put("bw_line_ref_start", start)
+        bufs["item_slots"] = bufs["out_items"]
+        bufs["grad_items"] = pool.get("bw_grad_items", n_items * 20)
+    gl.bind(stage("reduce").bindings, bufs)
+    return bufs["grad_lines"], bufs["grad_items"]

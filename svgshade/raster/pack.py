@@ -15,11 +15,23 @@ import torch
 
 from ..errors import RenderError
 from ..scene import Gradient, Scene
-
-KIND_STROKE = 2
-CAPS = {"butt": 0, "round": 1, "square": 2}
-SPREADS = {"pad": 0, "reflect": 1, "repeat": 2}
-MAX_STOPS = 16
+from .contract import (
+    CAPS,
+    KIND_EVENODD,
+    KIND_NONZERO,
+    KIND_STROKE,
+    LINE_END_CAP,
+    LINE_START_CAP,
+    MAX_STOPS,
+    PAINT_AFFINE,
+    PAINT_COORDS,
+    PAINT_LINEAR,
+    PAINT_RADIAL,
+    PAINT_STOP_COLORS,
+    PAINT_STOP_OFFSETS,
+    PAINT_STRIDE,
+    SPREADS,
+)
 
 
 def viewbox_transform(scene: Scene, width: int, height: int) -> tuple[float, float, float]:
@@ -42,13 +54,13 @@ def _affine_inv(m: tuple[float, ...]) -> tuple[float, ...] | None:
 
 def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
     """The 96-float record of a gradient; the affine maps pixel space to gradient space."""
-    rec = np.zeros(96, np.float64)
-    rec[0] = 1 if g.kind == "linear" else 2
+    rec = np.zeros(PAINT_STRIDE, np.float64)
+    rec[0] = PAINT_LINEAR if g.kind == "linear" else PAINT_RADIAL
     rec[1] = SPREADS.get(g.spread, 0)
     stops = sorted(g.stops, key=lambda st: st.offset)[:MAX_STOPS] if g.stops else []
     if not stops:
         rec[2] = 1
-        rec[32:36] = 0.0
+        rec[PAINT_STOP_COLORS:PAINT_STOP_COLORS + 4] = 0.0
     a, b, c, d, e, f = (float(v) for v in g.transform)
     # gradient → pixel: scale·(G·p) + t
     m = (s * a, s * b, s * c, s * d, s * e + tx, s * f + ty)
@@ -56,22 +68,22 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
     if inv is None:  # degenerate transform: paint the last stop colour everywhere
         inv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         stops = stops[-1:]
-    rec[4:10] = inv
+    rec[PAINT_AFFINE:PAINT_AFFINE + 6] = inv
     coords = list(g.coords)[:5]
-    rec[10:10 + len(coords)] = coords
+    rec[PAINT_COORDS:PAINT_COORDS + len(coords)] = coords
     if g.kind == "radial" and len(coords) >= 5:
         cx, cy, r, fx, fy = coords
         dist = math.hypot(fx - cx, fy - cy)
         if r > 0 and dist > 0.99 * r:  # SVG: a focal point outside the circle moves onto it
             k = 0.99 * r / dist
-            rec[13], rec[14] = cx + (fx - cx) * k, cy + (fy - cy) * k
+            rec[PAINT_COORDS + 3], rec[PAINT_COORDS + 4] = cx + (fx - cx) * k, cy + (fy - cy) * k
     if stops:
         rec[2] = len(stops)
         last = 0.0
         for i, st in enumerate(stops):
             last = max(last, min(max(float(st.offset), 0.0), 1.0))
-            rec[16 + i] = last
-            rec[32 + 4 * i: 36 + 4 * i] = [float(v) for v in st.color]
+            rec[PAINT_STOP_OFFSETS + i] = last
+            rec[PAINT_STOP_COLORS + 4 * i: PAINT_STOP_COLORS + 4 * i + 4] = [float(v) for v in st.color]
     return rec
 
 
@@ -107,7 +119,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         if p.fill is not None or p.fill_paint is not None:
             idx, _ = cubic_rows(p, close_open=True, base=base)
             if len(idx):
-                items.append((1 if p.fill_rule == "evenodd" else 0, paint_index(p.fill_paint), 0, pi))
+                items.append((KIND_EVENODD if p.fill_rule == "evenodd" else KIND_NONZERO, paint_index(p.fill_paint), 0, pi))
                 if p.fill is not None:
                     col = p.fill if p.fill.dtype == dtype else p.fill.to(dtype)
                     if p.fill_paint is not None:  # the gradient gives rgb; fill alpha is the opacity
@@ -132,8 +144,8 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
                 counts.append(len(idx))
                 for first, count, is_open in spans:
                     if is_open and count > 0:
-                        flag_at.append((n_seg + first, 1))
-                        flag_at.append((n_seg + first + count - 1, 2))
+                        flag_at.append((n_seg + first, LINE_START_CAP))
+                        flag_at.append((n_seg + first + count - 1, LINE_END_CAP))
                 n_seg += len(idx)
         base += p.points.shape[0]
 
@@ -166,7 +178,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         "item_color": (torch.stack(colors).clamp(0, 1) if colors
                        else torch.zeros((0, 4), dtype=dtype, device=dev)),
         "item_width": widths,
-        "paints": torch.tensor(np.array(paints), dtype=torch.float32).reshape(len(paints), 96),
+        "paints": torch.tensor(np.array(paints), dtype=torch.float32).reshape(len(paints), PAINT_STRIDE),
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
 

@@ -1,4 +1,5 @@
-"""Stage 1, numpy twin of ``tessellate_count.comp`` / ``tessellate_emit.comp``.
+"""Stage 1, numpy twin of ``tessellate_count.comp`` (:func:`tessellate_count`) and
+``tessellate_emit.comp`` (:func:`tessellate_emit`); :func:`tessellate` runs both.
 
 Flattens each cubic into ``n`` line segments, ``n`` chosen from Wang's bound so that the chord
 error stays under ``TOL`` pixels. The forward pass decides ``n``; backward reuses the same lines.
@@ -8,9 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-TOL = 0.05  # px, maximum chord error
-MAX_LINES = 64
-MIN_SPLIT_CHORD = 2.0  # px: cubics at least this long get two lines or more (handles get gradients)
+from .contract import LINE_END_CAP, LINE_START_CAP, TESS_MAX, TESS_MIN_SPLIT_CHORD, TESS_TOL
+
+TOL = TESS_TOL  # px, maximum chord error
+MAX_LINES = TESS_MAX
+MIN_SPLIT_CHORD = TESS_MIN_SPLIT_CHORD  # px: cubics this long get two lines or more
 
 
 def float_dtype(a: np.ndarray) -> type:
@@ -18,7 +21,7 @@ def float_dtype(a: np.ndarray) -> type:
     return np.float64 if np.asarray(a).dtype == np.float64 else np.float32
 
 
-def segment_counts(cubics: np.ndarray) -> np.ndarray:
+def tessellate_count(cubics: np.ndarray) -> np.ndarray:
     """Lines per cubic: ``clamp(ceil(sqrt(0.75·M/TOL)), 1, 64)``, at least 2 when the chord
     |P3 − P0| ≥ 2 px (with one line, B(0) and B(1) give the handles no gradient at all); 1 where
     M is NaN."""
@@ -42,14 +45,25 @@ def bernstein(t: np.ndarray) -> np.ndarray:
 
 def tessellate(cubics: np.ndarray, seg_flags: np.ndarray, width: int, height: int) -> dict[str, np.ndarray]:
     """Cubics [S, 8] (pixel space) → lines [L, 4] with their segment, parameters and cap flags."""
+    c = np.asarray(cubics, dtype=float_dtype(cubics)).reshape(-1, 8)
+    seg_count = tessellate_count(c)
+    line_offset = np.zeros(c.shape[0], dtype=np.int32)
+    if c.shape[0]:
+        line_offset[1:] = np.cumsum(seg_count[:-1], dtype=np.int64).astype(np.int32)
+    return {"seg_count": seg_count, "line_offset": line_offset,
+            **tessellate_emit(c, seg_flags, seg_count, line_offset)}
+
+
+def tessellate_emit(cubics: np.ndarray, seg_flags: np.ndarray, seg_count: np.ndarray,
+                    line_offset: np.ndarray) -> dict[str, np.ndarray]:
+    """The lines of each cubic at ``line_offset`` (exclusive sum of ``seg_count``): lines [L, 4],
+    line_seg [L], line_t [L, 2] and line_flags [L] (cap bits on a subpath's first / last line)."""
     dt = float_dtype(cubics)
     c = np.asarray(cubics, dtype=dt).reshape(-1, 8)
     flags = np.asarray(seg_flags, dtype=np.int32).reshape(-1)
+    seg_count = np.asarray(seg_count, dtype=np.int32)
+    line_offset = np.asarray(line_offset, dtype=np.int32)
     s_count = c.shape[0]
-    seg_count = segment_counts(c)
-    line_offset = np.zeros(s_count, dtype=np.int32)
-    if s_count:
-        line_offset[1:] = np.cumsum(seg_count[:-1], dtype=np.int64).astype(np.int32)
     total = int(seg_count.sum())
     line_seg = np.repeat(np.arange(s_count, dtype=np.int32), seg_count)
     i = (np.arange(total, dtype=np.int64) - line_offset[line_seg]).astype(dt)
@@ -68,11 +82,9 @@ def tessellate(cubics: np.ndarray, seg_flags: np.ndarray, width: int, height: in
     p1[last] = pts[last, 3]
     lines = np.concatenate([p0, p1], axis=1).astype(dt)
     lf = flags[line_seg] if total else np.zeros(0, np.int32)
-    line_flags = (np.where(first, lf & 1, 0) | np.where(last, lf & 2, 0)).astype(np.int32)
+    line_flags = (np.where(first, lf & LINE_START_CAP, 0) | np.where(last, lf & LINE_END_CAP, 0)).astype(np.int32)
     line_t = np.stack([t0, t1], axis=1).astype(dt)
     return {
-        "seg_count": seg_count,
-        "line_offset": line_offset,
         "lines": lines.reshape(-1, 4),
         "line_seg": line_seg,
         "line_t": line_t.reshape(-1, 2),

@@ -1,0 +1,95 @@
+"""The rasterizer's contract: every constant and code that GLSL and Python share, written once.
+
+Why one module: the numpy twin and the shaders must agree bit for bit on the tile size, the item
+kinds, the cap codes, the tolerances and the snap shift; a number written in two places drifts.
+The shader loader (``gl_core``) prepends :func:`glsl_defines` to every shader, so the GLSL names
+below (``TILE``, ``KIND_STROKE``, ...) come from here; Python imports the same names.
+
+Buffer layouts (std430, tightly packed; ``docs/architecture.md`` describes each):
+``items`` i32 [I, ITEM_FIELDS] = (kind, paint or -1, cap, scene path index);
+``lines`` f32 [L, 4] = (x0, y0, x1, y1) in pixels; ``line_flags`` i32 [L], bits LINE_START_CAP /
+LINE_END_CAP mark capped ends (an unmarked end is a join); ``tile_backdrop`` f32 [PT, TILE];
+``paints`` f32 [G, PAINT_STRIDE], one gradient record per paint laid out as PAINT_* below.
+"""
+
+from __future__ import annotations
+
+# Tiles: binning, fine and backward all work on TILE × TILE pixel tiles.
+TILE = 16
+
+# Tessellation (Wang's bound): chord error at most TESS_TOL px, at most TESS_MAX lines per cubic,
+# at least two lines for a chord of TESS_MIN_SPLIT_CHORD px or more (one line gives the handles
+# no gradient at all).
+TESS_TOL = 0.05
+TESS_MAX = 64
+TESS_MIN_SPLIT_CHORD = 2.0
+
+# Item kinds (items[:, 0]).
+KIND_NONZERO = 0
+KIND_EVENODD = 1
+KIND_STROKE = 2
+ITEM_FIELDS = 4
+
+# Cap codes (items[:, 2]) and the SVG names they stand for.
+CAP_BUTT = 0
+CAP_ROUND = 1
+CAP_SQUARE = 2
+CAPS = {"butt": CAP_BUTT, "round": CAP_ROUND, "square": CAP_SQUARE}
+
+# Line flags: the line starts / ends a capped (open) subpath; other ends are round joins.
+LINE_START_CAP = 1
+LINE_END_CAP = 2
+
+# Paint records (paints[g, :]): type, spread, stop count, 3 unused, the pixel → gradient affine
+# (a b c d e f), the gradient's coordinates, then stop offsets and stop RGBA colours.
+PAINT_STRIDE = 96
+PAINT_LINEAR = 1
+PAINT_RADIAL = 2
+SPREAD_PAD = 0
+SPREAD_REFLECT = 1
+SPREAD_REPEAT = 2
+SPREADS = {"pad": SPREAD_PAD, "reflect": SPREAD_REFLECT, "repeat": SPREAD_REPEAT}
+PAINT_AFFINE = 4
+PAINT_COORDS = 10
+PAINT_STOP_OFFSETS = 16
+PAINT_STOP_COLORS = 32
+MAX_STOPS = 16
+
+# Tolerances: a line or span shorter than EPS_SMALL px is degenerate; alpha at or above
+# 1 - ALPHA_EPS is opaque (the transmittance below it is exactly zero).
+EPS_SMALL = 1e-6
+ALPHA_EPS = 1e-6
+ALPHA_OPAQUE = 1.0 - ALPHA_EPS
+
+# The backward's snap shift: coordinates on exact multiples of 1/2 px (|v| < SNAP_LIMIT) sit on
+# kinks where only one-sided derivatives exist; the backward moves them by +SNAP_SHIFT px first.
+SNAP_SHIFT = 2.0 ** -12
+SNAP_LIMIT = 2.0 ** 20
+
+# Dispatch: workgroup size of the one-invocation-per-element passes (cubics, lines, path-tiles).
+LOCAL_1D = 64
+
+#: The names emitted as ``#define NAME VALUE`` into every shader, in this order.
+GLSL_NAMES = (
+    "TILE", "TESS_TOL", "TESS_MAX", "TESS_MIN_SPLIT_CHORD",
+    "KIND_NONZERO", "KIND_EVENODD", "KIND_STROKE",
+    "CAP_BUTT", "CAP_ROUND", "CAP_SQUARE", "LINE_START_CAP", "LINE_END_CAP",
+    "PAINT_STRIDE", "PAINT_STOP_OFFSETS", "PAINT_STOP_COLORS",
+    "EPS_SMALL", "ALPHA_EPS", "SNAP_LIMIT", "LOCAL_1D",
+)
+
+
+def _glsl_literal(value: int | float) -> str:
+    """A GLSL literal of ``value``: ints as ints, floats with a decimal point or exponent."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise TypeError(f"contract value {value!r} is not a number")
+    if isinstance(value, int):
+        return str(value)
+    text = repr(float(value))
+    return text if ("." in text or "e" in text) else text + ".0"
+
+
+def glsl_defines() -> list[str]:
+    """``#define NAME VALUE`` lines of the contract, the block the loader prepends to shaders."""
+    g = globals()
+    return [f"#define {name} {_glsl_literal(g[name])}" for name in GLSL_NAMES]

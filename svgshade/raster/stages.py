@@ -1,0 +1,76 @@
+"""The stage table: every shader of ``shaders/`` with its numpy twin and its bindings.
+
+Why a table: the shader backend and the numpy twin are two ports of one pipeline (as Vello's
+``shaders.rs`` pairs each WGSL stage with its CPU port). Listing each stage once, with the
+function that computes the same outputs in numpy and the buffer bound at each binding index,
+makes a stage without a twin visible: the shader-vs-twin tests iterate over :data:`STAGES`, and
+the hosts (``gl.py``, ``glpy``) bind buffers by these lists (``gl_core.bind``).
+
+Binding names are the array names of the shader's ``layout(std430, binding = k)`` blocks
+(``a|b`` where a switch picks one of two); a test reads every shader and checks them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from .backward import backward, backward_prep, reduce
+from .binning import backdrop, binning_count, binning_fill
+from .fine import fine
+from .tessellate import tessellate_count, tessellate_emit
+
+
+@dataclass(frozen=True)
+class Stage:
+    """One compute shader ``shaders/<name>.comp``: its twin, bindings and dispatch grid."""
+
+    name: str
+    twin: Callable[..., Any]
+    bindings: tuple[str, ...]
+    grid: str  # what one invocation handles
+
+    def binding(self, name: str) -> int:
+        """The binding index of buffer ``name`` (one of the ``a|b`` alternatives counts)."""
+        for k, entry in enumerate(self.bindings):
+            if name in entry.split("|"):
+                return k
+        raise KeyError(f"{self.name}.comp has no buffer {name!r}")
+
+
+STAGES: tuple[Stage, ...] = (
+    Stage("tessellate_count", tessellate_count, ("cubics", "seg_count"), "cubic"),
+    Stage("tessellate_emit", tessellate_emit,
+          ("cubics", "seg_count", "line_offset", "seg_flags", "lines", "line_seg", "line_t", "line_flags"),
+          "cubic"),
+    Stage("binning_count", binning_count,
+          ("lines", "line_seg", "seg_item", "items", "item_width", "item_bbox", "item_tile_offset",
+           "tile_count"), "line (PASS 0: the first six bindings)"),
+    Stage("binning_fill", binning_fill,
+          ("lines", "line_seg", "seg_item", "items", "item_width", "item_bbox", "item_tile_offset",
+           "tile_cursor", "tile_start", "tile_refs"), "line"),
+    Stage("backdrop", backdrop,
+          ("lines", "items", "item_width", "item_bbox", "item_tile_offset", "tile_start", "tile_refs",
+           "tile_backdrop"), "(item, tile row band)"),
+    Stage("fine", fine,
+          ("lines", "line_flags", "items", "item_color", "item_width", "tile_item_start", "tile_items",
+           "tile_start", "tile_refs", "tile_backdrop", "paints", "image|ids"), "pixel row of a tile"),
+    Stage("backward_prep", backward_prep,
+          ("lines", "items", "item_bbox", "item_tile_offset", "tile_items", "tile_start", "tile_refs",
+           "fix", "line_info"), "(item, path-tile)"),
+    Stage("backward", backward,
+          ("lines", "line_flags", "items", "item_color", "item_width", "paints", "tile_item_start",
+           "tile_items", "tile_start", "tile_refs", "tile_backdrop", "grad_image", "out_lines",
+           "out_items", "cov_cache"), "pixel row of a tile"),
+    Stage("reduce", reduce,
+          ("lines", "line_info", "items", "item_bbox", "item_tile_offset", "row_grad", "grad_lines",
+           "ref_slots", "ref_order", "line_ref_start", "item_slots", "grad_items"), "line, then item"),
+)
+
+BY_NAME: dict[str, Stage] = {s.name: s for s in STAGES}
+
+
+def stage(name: str) -> Stage:
+    """The table entry of ``shaders/<name>.comp``."""
+    return BY_NAME[name]
