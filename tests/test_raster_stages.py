@@ -17,7 +17,6 @@ from _raster_scenes import fill_path, poly_points, random_scene, rect_path, scen
 
 from svgshade.errors import RenderError
 from svgshade.raster import contract, gl, gl_core, pack
-from svgshade.raster.backward import backward_prep
 from svgshade.raster.binning import binning
 from svgshade.raster.fine import tile_map
 from svgshade.raster.stages import STAGES

@@ -11,7 +11,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from .contract import (
-    ALPHA_OPAQUE,
     CAP_BUTT,
     CAP_ROUND,
     CAP_SQUARE,

@@ -18,10 +18,11 @@ Helper API (all module level; the context is created lazily on first use):
     every ``#extension`` line of the file (hoisted, so they come first), then the contract's
     ``#define`` block (``svgshade.raster.contract.glsl_defines``: TILE, item kinds, caps,
     tolerances, ...), then ``#define KEY VALUE`` for each entry of ``defines``, then the file
-    with each ``#include "X.glsl"`` line replaced by ``shaders/X.glsl``; a file with no ``#include`` gets ``common.glsl`` prepended. (So a shader
-    can ``#define`` switches, e.g. ``PAINTS_BINDING``, before including common.glsl.) Compile
-    errors become ``RenderError("shaders/NAME.comp:LINE: ...")`` with the file and line mapped
-    back through the concatenation.
+    with each ``#include "X.glsl"`` line replaced by ``shaders/X.glsl``; a file with no
+    ``#include`` gets ``common.glsl`` prepended. (So a shader can ``#define`` switches, e.g.
+    ``PAINTS_BINDING``, before including common.glsl.) Compile errors become
+    ``RenderError("shaders/NAME.comp:LINE: ...")`` with the file and line mapped back through
+    the concatenation.
 ``compile_source(source, name="<string>", defines=None) -> moderngl.ComputeShader``
     The same for a source string (used by ``program`` and by the compile-error test).
 ``has_float_atomics() -> bool``
@@ -72,8 +73,9 @@ from svgshade.errors import RenderError
 from svgshade.raster import contract
 
 __all__ = [
-    "MAX_GROUPS", "BufferPool", "bind", "compile_source", "context", "dispatch", "groups_1d", "has_float_atomics",
-    "max_ssbo_bytes", "program", "read", "reproducible", "set_uniforms", "shader_dir", "upload",
+    "MAX_GROUPS", "BufferPool", "bind", "compile_source", "context", "dispatch", "groups_1d",
+    "has_float_atomics", "max_ssbo_bytes", "program", "read", "reproducible", "set_uniforms",
+    "shader_dir", "upload",
 ]
 
 _MISSING_GL = (

@@ -119,7 +119,8 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         if p.fill is not None or p.fill_paint is not None:
             idx, _ = cubic_rows(p, close_open=True, base=base)
             if len(idx):
-                items.append((KIND_EVENODD if p.fill_rule == "evenodd" else KIND_NONZERO, paint_index(p.fill_paint), 0, pi))
+                kind = KIND_EVENODD if p.fill_rule == "evenodd" else KIND_NONZERO
+                items.append((kind, paint_index(p.fill_paint), 0, pi))
                 if p.fill is not None:
                     col = p.fill if p.fill.dtype == dtype else p.fill.to(dtype)
                     if p.fill_paint is not None:  # the gradient gives rgb; fill alpha is the opacity

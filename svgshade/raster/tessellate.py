@@ -82,7 +82,8 @@ def tessellate_emit(cubics: np.ndarray, seg_flags: np.ndarray, seg_count: np.nda
     p1[last] = pts[last, 3]
     lines = np.concatenate([p0, p1], axis=1).astype(dt)
     lf = flags[line_seg] if total else np.zeros(0, np.int32)
-    line_flags = (np.where(first, lf & LINE_START_CAP, 0) | np.where(last, lf & LINE_END_CAP, 0)).astype(np.int32)
+    line_flags = np.where(first, lf & LINE_START_CAP, 0) | np.where(last, lf & LINE_END_CAP, 0)
+    line_flags = line_flags.astype(np.int32)
     line_t = np.stack([t0, t1], axis=1).astype(dt)
     return {
         "lines": lines.reshape(-1, 4),
