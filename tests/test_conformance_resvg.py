@@ -21,19 +21,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from _resvg import pixel_size, premultiplied, resvg_at
 
 import svgshade
+from svgshade.evaluation.resvg import FOLDERS, REFUSED, pixel_size, premultiplied, resvg_at
 from svgshade.svg import SvgUnsupportedWarning
 
-FOLDERS = ["corpus/twemoji", "corpus/openmoji", "corpus/fluent-emoji-flat", "corpus/noto", "openclipart"]
 SIZE = 128
 TOL = 1.0  # mean |diff| in 1/255 units
 
-# Knowingly refused: each file uses a feature svgshade does not draw, and drawing it without that
-# feature differs visibly from resvg. (Files that use the feature where it makes no visible
-# difference are not listed: they pass.)
-REFUSED: dict[str, str] = {}  # empty: since clip-path is drawn by geometry every file is compared
 
 _THIN = ("rasterizer: outline strokes thinner than 1 px at 128 px; the stroke coverage ramp "
          "clamp(w/2 + 0.5 - d) overestimates them (fill-only and 512 px renders pass)")

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _resvg import premultiplied, resvg_at
 
 import svgshade
+from svgshade.evaluation.resvg import premultiplied, resvg_at
 
 pytest.importorskip("resvg_py")
 pytest.importorskip("PIL.Image")

@@ -1,9 +1,9 @@
-"""Benchmark of the shader backward stage (``gl_backward``) on the bench_render random scenes.
+"""Benchmark of the shader backward stage (``GLRasterizer.backward_frame``) on the bench_render random scenes.
 
 Random scenes as in issue 2: N closed paths of 4-8 cubic segments with random control points over
 the canvas, random fills with alpha 0.5-1. Prints, per (N, size), the median of 5 runs after a
 warm-up of: the fused GL forward (``GLRasterizer.forward``), the backward on its frame
-(``gl_backward.backward_frame``) for the fast (float atomics) and the fallback reduction, and one
+(``GLRasterizer.backward_frame``) for the fast (float atomics) and the fallback reduction, and one
 forward + backward step (loss = MSE to a random target, fast path).
 
     python tools/bench_backward.py [--sizes 256 512] [--paths 16 64 256] [--runs 5]
@@ -18,7 +18,6 @@ import time
 
 import numpy as np
 
-from svgshade.raster import gl_backward
 from svgshade.raster.gl import GLRasterizer
 
 
@@ -68,14 +67,14 @@ def bench_case(ras: GLRasterizer, scene: tuple[np.ndarray, ...], size: int, runs
 
     def step() -> None:
         img, fr = ras.forward(*scene, size, size)
-        gl_backward.backward_frame(ras, fr, (2.0 / target.size) * (img - target))
+        ras.backward_frame(fr, (2.0 / target.size) * (img - target))
 
     out = {"fwd": median_ms(fwd, runs)}
     out["fwd_cpu"] = CPU_MS[0]
     grad = (2.0 / target.size) * (state["img"] - target)  # type: ignore[operator]
     for mode, key in (("1", "fast"), ("0", "fallback")):
         os.environ["SVGSHADE_FLOAT_ATOMICS"] = mode
-        out[key] = median_ms(lambda: gl_backward.backward_frame(ras, state["fr"], grad), runs)
+        out[key] = median_ms(lambda: ras.backward_frame(state["fr"], grad), runs)
         out[key + "_cpu"] = CPU_MS[0]
     os.environ.pop("SVGSHADE_FLOAT_ATOMICS")
     out["step"] = median_ms(step, runs)

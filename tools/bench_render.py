@@ -9,7 +9,7 @@ Per scene and backend:
                  un-premultiply), median of ``--repeats`` after one warm-up run;
   * ``bwd ms``   ``loss.backward()`` for loss = MSE to a fixed random target, same statistics;
   * ``fused``    (shader only) the kernel-level path without torch: ``GLRasterizer.forward`` and
-                 ``gl_backward.backward_frame`` on numpy buffers packed once;
+                 ``GLRasterizer.backward_frame`` on numpy buffers packed once;
   * ``MB``       peak resident memory (RSS, sampled every 1 ms by a thread) during one forward +
                  backward after the warm-up, minus the RSS just before it (what a warm
                  optimization loop adds per step; buffers are pooled). ``--mem-only`` measures
@@ -50,7 +50,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import svgshade  # noqa: E402
-from svgshade.raster import gl, gl_backward, pack  # noqa: E402
+from svgshade.raster import gl, pack  # noqa: E402
 from svgshade.scene import Canvas, Scene  # noqa: E402
 from svgshade.scene import Path as SPath  # noqa: E402
 
@@ -217,13 +217,13 @@ def bench_fused(sc: Scene, size: int, repeats: int) -> dict[str, float]:
     glr = gl.GLRasterizer()
     grad = np.random.default_rng(1).standard_normal((size, size, 4)).astype(np.float32) * 1e-3
     img, fr = glr.forward(*args)
-    gl_backward.backward_frame(glr, fr, grad)
+    glr.backward_frame(fr, grad)
     del fr
     f_ms, f_cpu = median_ms(lambda: glr.forward(*args), repeats)
 
     def both() -> None:
         _, fr = glr.forward(*args)
-        gl_backward.backward_frame(glr, fr, grad)
+        glr.backward_frame(fr, grad)
 
     fb_ms, fb_cpu = median_ms(both, repeats)
     _, fr = glr.forward(*args)

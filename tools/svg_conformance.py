@@ -3,8 +3,8 @@
 Usage: python tools/svg_conformance.py [--data ../shared/data] [--size 128] [--step 1]
        [--backends flattened,shader,reference] [--list]
 Prints, per folder and backend, the file count, median / p95 / max mean-absolute difference
-(premultiplied RGBA, in 1/255) and how many files exceed 1/255, with the resvg harness of
-tests/_resvg.py and the folders and refusals of tests/test_conformance_resvg.py (refused files
+(premultiplied RGBA, in 1/255) and how many files exceed 1/255, with the resvg harness, folders
+and refusals of ``svgshade.evaluation.resvg`` (the ones the conformance tests use; refused files
 excluded and counted separately); ``--list`` then lists every file over 1/255 per backend with
 the warnings load_svg gave for it (what explains most of them).
 """
@@ -19,13 +19,10 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-
-from _resvg import pixel_size, premultiplied, resvg_at  # noqa: E402
-from test_conformance_resvg import FOLDERS, REFUSED  # noqa: E402
-
-import svgshade  # noqa: E402
-from svgshade.svg import SvgUnsupportedWarning, scene_to_svg_string  # noqa: E402
+import svgshade
+from svgshade.evaluation.resvg import FOLDERS, REFUSED, pixel_size, premultiplied, resvg_at
+from svgshade.raster.render import render
+from svgshade.svg import SvgUnsupportedWarning, scene_to_svg_string
 
 
 def main() -> int:
@@ -36,7 +33,6 @@ def main() -> int:
     ap.add_argument("--backends", default="flattened,shader,reference")
     ap.add_argument("--list", action="store_true", help="list each file over 1/255 with its warnings")
     args = ap.parse_args()
-    from svgshade.raster.render import render
 
     backends = args.backends.split(",")
     print("| folder | backend | files | refused | median | p95 | max | > 1/255 |")

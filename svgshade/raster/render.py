@@ -55,9 +55,10 @@ def _one_torch_thread() -> Iterator[None]:
     """Run the glue's torch ops on one intra-op thread, restoring the caller's setting after.
 
     Why: llvmpipe's worker threads need the same CPU cores as torch's OpenMP workers, which spin
-    after every parallel op; with torch's default of one thread per core, one render of a tiny
-    scene took 70-76 ms instead of 4-8 ms on this 2-core machine (tools/bench_render.py
-    --torch-threads 0). The glue's tensors are small, so one thread loses nothing.
+    after every parallel op; with torch's default of one thread per core a render of a tiny
+    scene is many times slower (docs/architecture.md, "Torch threads", gives the numbers of
+    ``tools/bench_render.py --torch-threads 0``). The glue's tensors are small, so one thread
+    loses nothing.
     """
     old = torch.get_num_threads()
     if old == 1:
@@ -124,10 +125,8 @@ class _Raster(torch.autograd.Function):
         be, np_dt, tess, binned, col, wid, st, w, h, n_seg = ctx.saved
         g = grad_img.detach().cpu().numpy().astype(np_dt)
         if binned is None:  # fused shader frame
-            from . import gl_backward
-
             frame = tess
-            out = gl_backward.backward_frame(be, frame, g)
+            out = be.backward_frame(frame, g)
             n_lines = int(frame.n_lines)
             tess = {"line_t": frame.read("line_t", np.float32, (n_lines, 2)),
                     "line_seg": frame.read("line_seg", np.int32, (n_lines,))}
