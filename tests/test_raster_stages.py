@@ -213,3 +213,38 @@ def test_shader_matches_twin(glr, case, st, monkeypatch):
         check(glr, case, st.twin, monkeypatch)
     else:
         check(glr, case, st.twin)
+
+
+def test_raster_modules_import_no_cycle():
+    """The rooms stack: contract → gl_core → gl_frame → gl_backward → gl (no module imports one
+    that imports it back; today's gl.py / gl_backward.py pair did)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(gl_core.__file__).parent
+    graph: dict[str, set[str]] = {}
+    for p in root.glob("*.py"):
+        deps = set()
+        for node in ast.walk(ast.parse(p.read_text(encoding="utf-8"))):
+            if isinstance(node, ast.ImportFrom):
+                mod = node.module or ""
+                if node.level == 1:
+                    deps.add(mod.split(".")[0]) if mod else deps.update(a.name for a in node.names)
+                elif mod.startswith("svgshade.raster"):
+                    rest = mod[len("svgshade.raster"):].lstrip(".")
+                    deps.add(rest.split(".")[0]) if rest else deps.update(a.name for a in node.names)
+        graph[p.stem] = {d for d in deps if (root / f"{d}.py").is_file() and d != p.stem}
+    assert graph["gl_backward"] >= {"gl_core", "gl_frame"} and "gl" not in graph["gl_backward"]
+    state: dict[str, int] = {}
+
+    def visit(m: str, path: list[str]) -> None:
+        state[m] = 1
+        for d in graph.get(m, ()):
+            assert state.get(d) != 1, f"import cycle: {' -> '.join([*path, m, d])}"
+            if d not in state:
+                visit(d, [*path, m])
+        state[m] = 2
+
+    for m in graph:
+        if m not in state:
+            visit(m, [])
