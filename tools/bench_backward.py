@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from svgshade.raster.contract import PAINT_STRIDE
 from svgshade.raster.gl import GLRasterizer
 
 
@@ -36,7 +37,7 @@ def random_scene(rng: np.random.Generator, n: int, size: int) -> tuple[np.ndarra
     items[:, 3] = np.arange(n)
     color = np.concatenate([rng.uniform(0, 1, (n, 3)), rng.uniform(0.5, 1, (n, 1))], 1)
     return (np.array(cubics, np.float32), np.zeros(len(cubics), np.int32), np.array(seg_item, np.int32),
-            items, color.astype(np.float32), np.zeros(n, np.float32), np.zeros((0, 96), np.float32))
+            items, color.astype(np.float32), np.zeros(n, np.float32), np.zeros((0, PAINT_STRIDE), np.float32))
 
 
 CPU_MS: dict[int, float] = {}  # id(fn) -> median CPU ms of the last median_ms call

@@ -320,7 +320,7 @@ class GLRasterizer:
             "item_bbox": fr.host["item_bbox"], "item_tile_offset": fr.host["item_tile_offset"],
             "tile_start": fr.host["tile_start"],
             "tile_refs": fr.read("tile_refs", np.int32, (fr.n_refs,)),
-            "tile_backdrop": fr.read("tile_backdrop", np.float32, (fr.n_path_tiles, 16)),
+            "tile_backdrop": fr.read("tile_backdrop", np.float32, (fr.n_path_tiles, TILE)),
         }
         fr.refs["binned"] = out
         return out
