@@ -1,7 +1,9 @@
 """The rasterizer: pack (Scene → buffers), the numpy twin of the shader stages, and ``render``.
 
 Stages (``docs/architecture.md``): :func:`tessellate`, :func:`binning`, :func:`fine`,
-:func:`backward`; the shader backend is ``svgshade.raster.gl.GLRasterizer``.
+:func:`backward`; the shader backend is ``svgshade.raster.gl.GLRasterizer``. The numbers both
+share are in ``svgshade.raster.contract``; ``svgshade.raster.stages`` pairs every shader with its
+numpy twin.
 """
 
 from __future__ import annotations
