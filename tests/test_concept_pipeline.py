@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
@@ -130,8 +129,6 @@ def test_cli_finetune_and_sample(models: dict[str, Path], tmp_path: Path,
     assert rc == 2
 
 
-@pytest.mark.skipif(importlib.util.find_spec("svgshade.pipeline_cli") is None,
-                    reason="svgshade.pipeline_cli (customize) not there yet")
 def test_customize_prompt_end_to_end(models: dict[str, Path], tmp_path: Path) -> None:
     out = tmp_path / "out.svg"
     rc = main(["customize", str(EXEMPLAR), "--prompt", "a cat", "--sd-model", str(models["sd"]),

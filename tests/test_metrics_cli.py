@@ -12,8 +12,8 @@ from PIL import Image
 
 import svgshade
 from svgshade.cli import main
+from svgshade.images import load_image as _load_image
 from svgshade.metrics import compute_metrics
-from svgshade.metrics_cli import load_image
 from svgshade.models.clip import load_clip, openai_state_dict, random_openai_clip, write_clip_tokenizer
 
 DATA = Path(svgshade.__file__).parent / "data"
@@ -31,6 +31,10 @@ def target_png(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("cli") / "target.png"
     Image.fromarray((rgba * 255 + 0.5).astype(np.uint8)).save(path)
     return path
+
+
+def load_image(path: Path) -> np.ndarray:
+    return _load_image(path, exact=True)  # the command's loader, as it calls it
 
 
 def _run(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
@@ -92,8 +96,8 @@ def test_bad_input_exits_2(capsys, tmp_path: Path, target_png: Path) -> None:
     cases = [
         ((tmp_path / "missing.svg", RES, "--target", target_png), "exemplar SVG not found"),
         ((EX, tmp_path / "missing.svg", "--target", target_png), "result SVG not found"),
-        ((EX, RES, "--target", tmp_path / "missing.png"), "target image not found"),
-        ((EX, RES, "--target", not_png), "cannot read the target image"),
+        ((EX, RES, "--target", tmp_path / "missing.png"), "target image"),
+        ((EX, RES, "--target", not_png), "cannot read target image"),
         ((EX, not_svg, "--target", target_png), "malformed"),
         ((EX, RES, "--target", target_png, "--clip-model", tmp_path / "nowhere"), "CLIP model not found"),
         ((EX, RES, "--target", target_png, "--size", "4"), "--size"),

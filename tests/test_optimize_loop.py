@@ -14,7 +14,8 @@ import torch
 from PIL import Image
 
 from svgshade.errors import InputError
-from svgshade.optimize.optimizer import OptimizeConfig, contact_sheet, optimize
+from svgshade.fileio import contact_sheet
+from svgshade.optimize.optimizer import OptimizeConfig, optimize
 from svgshade.scene import Canvas, Path, Scene
 
 pytestmark = pytest.mark.usefixtures("one_thread")

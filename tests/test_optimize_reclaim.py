@@ -83,10 +83,8 @@ def test_nothing_is_reclaimed_in_another_colour_or_off_the_region() -> None:
 def test_an_unknown_reclaim_option_is_a_clear_error() -> None:
     import pytest
 
+    from svgshade.config import CustomizeConfig
     from svgshade.errors import InputError
-    from svgshade.pipeline import customize
 
-    ex = svgshade.load_svg(SVG)
-    with pytest.raises(InputError, match="unknown reclaim options"):
-        customize(ex, np.ones((32, 32, 3), np.float32), iterations=0, backend="reference", progress=False,
-                  metrics=False, reclaim=True, reclaim_options={"min_iuo": 0.5})
+    with pytest.raises(InputError, match="unknown reclaim option 'min_iuo'"):
+        CustomizeConfig.from_options({"reclaim": True, "reclaim.min_iuo": 0.5})

@@ -12,6 +12,7 @@ from PIL import Image
 
 import svgshade
 from svgshade.cli import main as cli
+from svgshade.config import CustomizeConfig
 from svgshade.errors import InputError
 from svgshade.pipeline import customize
 from svgshade.svg import load_svg
@@ -49,8 +50,9 @@ def test_customize_writes_work_folder_and_improves_fit(tmp_path: Path) -> None:
         p.attrs["data-source"] = f"exemplar:shape{i}"
         p.attrs["class"] = "keep-me"
     work = tmp_path / "work"
-    res = customize(exemplar, target, work=work, initial=init, iterations=20, size=64,
-                    backend="reference", progress=False, checkpoint_every=10)
+    config = CustomizeConfig(work=work, iterations=20, size=64, backend="reference", progress=False,
+                             checkpoint_every=10)
+    res = customize(exemplar, target, config, initial=init)
     names = {p.name for p in work.iterdir()}
     assert {"result.svg", "initial.svg", "contact.png", "report.json", "checkpoint.pt"} <= names
     back = load_svg(work / "result.svg")
@@ -71,14 +73,12 @@ def test_customize_writes_work_folder_and_improves_fit(tmp_path: Path) -> None:
     assert sheet.shape == (64 + 18, 4 * 64, 3)
     # Running again in the same folder resumes from the final checkpoint: nothing left to do,
     # same result.
-    again = customize(exemplar, target, work=work, initial=init, iterations=20, size=64,
-                      backend="reference", progress=False, checkpoint_every=10)
+    again = customize(exemplar, target, config, initial=init)
     assert again.report["resumed_from"] == 20
     for a, b in zip(res.scene.paths, again.scene.paths, strict=True):
         assert torch.equal(a.points, b.points)
     # Another target in the same folder is a new run, not a resume of the old one.
-    other = customize(exemplar, target[::-1].copy(), work=work, initial=init, iterations=20, size=64,
-                      backend="reference", progress=False, checkpoint_every=10)
+    other = customize(exemplar, target[::-1].copy(), config, initial=init)
     assert other.report["resumed_from"] is None
 
 
@@ -88,8 +88,8 @@ def test_work_folder_with_other_files_is_refused(tmp_path: Path) -> None:
     work.mkdir()
     (work / "notes.txt").write_text("mine")
     with pytest.raises(InputError, match="other files"):
-        customize(load_svg(DATA / "exemplar.svg"), target, work=work, iterations=1, size=32,
-                  backend="reference", progress=False)
+        customize(load_svg(DATA / "exemplar.svg"), target,
+                  CustomizeConfig(work=work, iterations=1, size=32, backend="reference", progress=False))
     assert (work / "notes.txt").read_text() == "mine" and len(list(work.iterdir())) == 1
 
 

@@ -14,6 +14,8 @@ from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
+from svgshade.config import CustomizeConfig
+from svgshade.optimize.reclaim import ReclaimConfig
 from svgshade.pipeline import customize
 
 EX, TG = "twemoji/1f642.svg", "twemoji/1f920.svg"  # slightly smiling -> cowboy hat, 1 listed counterpart
@@ -41,15 +43,17 @@ def test_reclaim_brings_back_the_face_under_the_hat(shared_data, glr, tmp_path) 
         tg = svgshade.load_svg(shared_data / TG)
     img = degrade(resvg_over_white(str(shared_data / TG)), SEED).astype(np.float32) / 255.0
     kw = dict(iterations=200, backend="shader", progress=False, metrics=False)
-    plain = customize(ex, img, **kw)
+    plain = customize(ex, img, CustomizeConfig(**kw))
     assert _face_iou(plain.scene, ex, tg) is None  # the alignment traces the face instead
-    res = customize(ex, img, reclaim=True, work=tmp_path / "w", checkpoint_every=0, **kw)
+    with_reclaim = CustomizeConfig(**kw, reclaim=ReclaimConfig(enabled=True), work=tmp_path / "w",
+                                   checkpoint_every=0)
+    res = customize(ex, img, with_reclaim)
     got = res.report["reclaimed"]
     assert [r["exemplar_index"] for r in got if r["exemplar_index"] == 0] == [0]
     assert _face_iou(res.scene, ex, tg) >= 0.5
     # the reclaimed face stands where a traced path stood: the path count does not grow
     assert len(res.scene.paths) == len(plain.scene.paths)
-    again = customize(ex, img, reclaim=True, work=tmp_path / "w", checkpoint_every=0, **kw)
+    again = customize(ex, img, with_reclaim)
     assert "reclaim" not in again.report["timings"] and again.report["reclaimed"] == got
     for p, q in zip(again.scene.paths, res.scene.paths, strict=True):
         assert p.id == q.id and torch.allclose(p.points, q.points, atol=1e-5)

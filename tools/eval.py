@@ -47,8 +47,9 @@ sys.path.insert(0, str(REPO))
 
 import svgshade  # noqa: E402
 from svgshade.align.geometry import mask_iou, path_mask, pixel_affine  # noqa: E402
+from svgshade.config import CustomizeConfig, set_align_option  # noqa: E402
+from svgshade.fileio import atomic_write_bytes, contact_sheet  # noqa: E402
 from svgshade.metrics import compute_metrics  # noqa: E402
-from svgshade.optimize.optimizer import atomic_write_bytes, contact_sheet  # noqa: E402
 from svgshade.pipeline import customize, render_rgb, run_alignment  # noqa: E402
 
 METHODS = ("svgshade", "no-align", "color", "shape", "tracing", "vtracer", "no-procrustes", "gt")
@@ -118,6 +119,24 @@ def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgsha
     return right, len(counterpart)
 
 
+def align_options(args: argparse.Namespace) -> Any:
+    """The alignment's options here: the defaults (224² whatever --size) on the chosen backend."""
+    from svgshade.align.align import AlignOptions
+
+    opts = AlignOptions()
+    set_align_option(opts, "backend", args.backend)
+    return opts
+
+
+def customize_config(args: argparse.Namespace, optimize: dict[str, Any]) -> CustomizeConfig:
+    """customize's config for one method: the run's settings, reclaim, the optimizer overrides."""
+    options: dict[str, Any] = dict(iterations=args.iterations, size=args.size, backend=args.backend,
+                                   quiet=True, metrics=False, checkpoint_every=0, reclaim=args.reclaim)
+    options.update({f"reclaim.{k}": v for k, v in args.reclaim_option})
+    options.update({f"optimize.{k}": v for k, v in optimize.items()})
+    return CustomizeConfig.from_options(options)
+
+
 def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
     """OptimizeConfig overrides from the command line (tuning runs)."""
     opt: dict[str, Any] = {"procrustes_reduction": args.procrustes_reduction}
@@ -141,9 +160,6 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
     exemplar, target, counterpart, _ = ea.load_pair(row, data, mp, gt)
     image = ea.degrade(ea.render_target(tg_fn), seed)  # uint8 RGB
     target_img = image.astype(np.float32) / 255.0
-    common = dict(iterations=args.iterations, size=args.size, backend=args.backend, progress=False,
-                  metrics=False, checkpoint_every=0, reclaim=args.reclaim,
-                  reclaim_options=dict(args.reclaim_option) or None)
     aligned: dict[str, svgshade.Scene] = {}
     align_seconds: dict[str, float] = {}
     out: list[dict[str, Any]] = []
@@ -160,12 +176,11 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
             scene = rescale_to(vtracer_scene(image), target)
         elif method == "tracing":  # an exemplar with no paths: every component is traced, none reused
             blank = svgshade.Scene(canvas=copy.deepcopy(exemplar.canvas), paths=[])
-            scene, _ = run_alignment(blank, target_img, options={"backend": args.backend})
+            scene, _ = run_alignment(blank, target_img, options=align_options(args))
         elif method == "no-align":
             identity = True
-            scene = customize(exemplar, target_img, initial=exemplar,
-                              optimize_options=optimize_options(args),
-                              **common).scene
+            scene = customize(exemplar, target_img, customize_config(args, optimize_options(args)),
+                              initial=exemplar).scene
         else:
             feats = {"color": "color", "shape": "shape"}.get(method, "weightfree")
             opt = optimize_options(args)
@@ -175,11 +190,10 @@ def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict,
             reused_alignment = init is not None
             if init is None:
                 ta = time.perf_counter()
-                init, _ = run_alignment(exemplar, target_img, features=feats,
-                                        options={"backend": args.backend})
+                init, _ = run_alignment(exemplar, target_img, features=feats, options=align_options(args))
                 aligned[feats] = init
                 align_seconds[feats] = time.perf_counter() - ta
-            scene = customize(exemplar, target_img, initial=init, optimize_options=opt, **common).scene
+            scene = customize(exemplar, target_img, customize_config(args, opt), initial=init).scene
             # customize(initial=...) copies the attrs, so data-source provenance is kept.
         seconds = time.perf_counter() - t0
         if reused_alignment:

@@ -7,9 +7,8 @@ linearly over the run (0.05 → 0.2 on the window-averaged Procrustes loss; the 
 is ``lambda_start=0.01, lambda_end=0.04``), colours clamped to [0, 1] after every step. Alpha is kept (the
 exemplar's opacity is part of its layer structure); gradient paints are not optimized.
 
-Checkpoints hold everything the next iteration depends on (points, colours, the initial Scene,
-Adam's state, every RNG state, the iteration and the loss history), written atomically, so a
-run resumed from one ends exactly where an uninterrupted run ends.
+This module is the loop only: checkpoints are :mod:`.checkpoint`, the images it compares
+:mod:`svgshade.images`, the snapshot PNGs and GIF :mod:`svgshade.fileio`.
 """
 
 from __future__ import annotations
@@ -18,7 +17,6 @@ import contextlib
 import dataclasses
 import os
 import random
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -27,19 +25,21 @@ from typing import Any
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 from tqdm.auto import tqdm
 
+from ..backends import REFERENCE, check_backend
 from ..errors import InputError
+from ..fileio import atomic_write_png as save_png
+from ..fileio import image_to_uint8, write_gif
+from ..images import prepare_target, to_rgb, working_size
 from ..scene import Scene
-from .losses import CombinedLoss, build_image_loss, image_to_tensor
+from . import checkpoint as ck
+from .losses import CombinedLoss, build_image_loss
 from .procrustes import LocalProcrustes
 from .smoothness import CurvatureVariation
 
 RenderFn = Callable[[Scene, int, int], torch.Tensor]
 Callback = Callable[[int, dict[str, float]], None]
-
-CHECKPOINT_VERSION = 1
 
 
 @dataclass
@@ -120,16 +120,6 @@ def path_lr_factors(scene: Scene, ref: float, floor: float = 0.1) -> list[float]
     return out
 
 
-def working_size(scene: Scene, size: int) -> tuple[int, int]:
-    """(W, H) with the longer side ``size`` and the viewBox's aspect ratio."""
-    _, _, vw, vh = scene.canvas.view_box
-    if vw <= 0 or vh <= 0:
-        raise InputError(f"viewBox must have a positive size, got {scene.canvas.view_box}")
-    if vw >= vh:
-        return size, max(1, round(size * vh / vw))
-    return max(1, round(size * vw / vh)), size
-
-
 def default_render_fn(backend: str, background: Sequence[float]) -> RenderFn:
     """``svgshade.render`` with the chosen backend, composited over an opaque ``background``."""
     bg = tuple(float(c) for c in background)[:3]
@@ -142,23 +132,6 @@ def default_render_fn(backend: str, background: Sequence[float]) -> RenderFn:
     return fn
 
 
-def to_rgb(image: torch.Tensor, background: Sequence[float]) -> torch.Tensor:
-    """Render output [H, W, 3] or premultiplied (or opaque) [H, W, 4] → [1, 3, H, W] RGB."""
-    return image_to_tensor(image, background, premultiplied=True)
-
-
-def prepare_target(
-    target: np.ndarray | torch.Tensor, w: int, h: int, background: Sequence[float]
-) -> torch.Tensor:
-    """Target image (straight RGBA or RGB, float [0, 1] or uint8) → [1, 3, h, w] over background."""
-    t = image_to_tensor(target, background, premultiplied=False)
-    if not torch.isfinite(t).all():
-        raise InputError("target image has non-finite values")
-    if t.shape[-2:] != (h, w):
-        t = F.interpolate(t, size=(h, w), mode="bilinear", antialias=True, align_corners=False)
-    return t.clamp(0, 1)
-
-
 def _colour_tensors(scene: Scene) -> list[torch.Tensor]:
     out = []
     for p in scene.paths:
@@ -167,107 +140,6 @@ def _colour_tensors(scene: Scene) -> list[torch.Tensor]:
         if p.stroke is not None and p.stroke.paint is None:
             out.append(p.stroke.color)
     return out
-
-
-def _state_tensors(scene: Scene) -> list[torch.Tensor]:
-    """Every tensor the loop changes or depends on, in a fixed order (for checkpoints)."""
-    out: list[torch.Tensor] = []
-    for p in scene.paths:
-        out.append(p.points)
-        if p.fill is not None:
-            out.append(p.fill)
-        if p.stroke is not None:
-            out += [p.stroke.color, p.stroke.width]
-    return out
-
-
-def _fingerprint(scene: Scene) -> list[Any]:
-    return [[list(p.segments), list(p.closed), p.fill is not None, p.stroke is not None] for p in scene.paths]
-
-
-def atomic_write_bytes(path: FsPath, data: bytes) -> None:
-    """Write via a temporary file in the same folder and ``os.replace`` (never a half file)."""
-    path = FsPath(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
-def save_checkpoint(path: FsPath, payload: dict[str, Any]) -> None:
-    import io
-
-    buf = io.BytesIO()
-    torch.save(payload, buf)
-    atomic_write_bytes(FsPath(path), buf.getvalue())
-
-
-def load_checkpoint(path: FsPath) -> dict[str, Any]:
-    try:
-        return torch.load(path, map_location="cpu", weights_only=False)
-    except Exception as exc:  # noqa: BLE001 - any unreadable file is the same user error
-        raise InputError(f"cannot read checkpoint {path}: {exc}") from exc
-
-
-def image_to_uint8(rgb: torch.Tensor | np.ndarray) -> np.ndarray:
-    """[1, 3, H, W] tensor or [H, W, 3] array in [0, 1] → [H, W, 3] uint8."""
-    a = rgb.detach().cpu().numpy() if isinstance(rgb, torch.Tensor) else np.asarray(rgb)
-    if a.ndim == 4:
-        a = a[0].transpose(1, 2, 0)
-    return (np.clip(a, 0, 1) * 255 + 0.5).astype(np.uint8)
-
-
-def save_png(path: FsPath, image: np.ndarray) -> None:
-    """Atomic PNG write of an [H, W, 3|4] uint8 or float image."""
-    import io
-
-    from PIL import Image
-
-    if image.dtype != np.uint8:
-        image = (np.clip(image, 0, 1) * 255 + 0.5).astype(np.uint8)
-    buf = io.BytesIO()
-    Image.fromarray(image).save(buf, format="PNG")
-    atomic_write_bytes(FsPath(path), buf.getvalue())
-
-
-def contact_sheet(panels: Sequence[tuple[str, np.ndarray]], path: FsPath | None = None,
-                  cell: int = 224) -> np.ndarray:
-    """Panels side by side with a label under each (exemplar | target | initial | result)."""
-    from PIL import Image, ImageDraw
-
-    label_h = 18
-    sheet = Image.new("RGB", (cell * len(panels), cell + label_h), "white")
-    draw = ImageDraw.Draw(sheet)
-    for i, (label, img) in enumerate(panels):
-        im = Image.fromarray(image_to_uint8(img) if img.dtype != np.uint8 else img[..., :3])
-        im.thumbnail((cell, cell))
-        sheet.paste(im, (i * cell + (cell - im.width) // 2, (cell - im.height) // 2))
-        draw.text((i * cell + 4, cell + 3), label, fill="black")
-    out = np.asarray(sheet)
-    if path is not None:
-        save_png(FsPath(path), out)
-    return out
-
-
-def write_gif(frames_dir: FsPath, path: FsPath, duration_ms: int = 80) -> int:
-    """Animated GIF of the snapshot PNGs in ``frames_dir`` (sorted by name); returns frame count."""
-    import io
-
-    from PIL import Image
-
-    files = sorted(FsPath(frames_dir).glob("iter_*.png"))
-    if not files:
-        return 0
-    frames = [Image.open(f).convert("RGB") for f in files]
-    buf = io.BytesIO()
-    frames[0].save(buf, format="GIF", save_all=True, append_images=frames[1:], duration=duration_ms, loop=0)
-    atomic_write_bytes(FsPath(path), buf.getvalue())
-    return len(frames)
 
 
 def optimize(
@@ -292,6 +164,8 @@ def optimize(
     every iteration. Keyword overrides set fields of ``config``.
     """
     cfg = dataclasses.replace(config or OptimizeConfig(), **overrides)
+    if render_fn is None:  # the backend renders; with a render_fn it only names the caller's
+        check_backend(cfg.backend)
     old = torch.get_num_threads()
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
@@ -305,13 +179,105 @@ def optimize(
 def _reproducible(backend: str) -> contextlib.AbstractContextManager[None]:
     """The shader backward's fixed-order reduction for the loop (``svgshade.raster.gl``): with
     float atomics two runs of one customization came out different (Sim_s per pair by up to 0.1)."""
-    if backend == "reference":
+    if backend == REFERENCE:
         return contextlib.nullcontext()
     try:
         from ..raster import gl
     except ImportError:  # pragma: no cover - no moderngl: only the reference backend exists
         return contextlib.nullcontext()
     return gl.reproducible()
+
+
+def _param_groups(current: Scene, initial: Scene, cfg: OptimizeConfig,
+                  extent: float) -> tuple[torch.optim.Adam | None, list[torch.Tensor]]:
+    """Adam over the points (one group per distinct size factor) and the plain colours."""
+    lr_points = cfg.lr_points * extent / 224.0
+    point_params = [p.points.requires_grad_(True) for p in current.paths] if cfg.optimize_points else []
+    colour_params = [c.requires_grad_(True) for c in _colour_tensors(current)] if cfg.optimize_colors else []
+    groups = []
+    if point_params:
+        factors = path_lr_factors(initial, cfg.size_lr_ref * extent / 224.0)
+        for f in sorted(set(factors)):  # one group per distinct factor (usually a handful)
+            ps = [q for q, g in zip(point_params, factors, strict=True) if g == f]
+            groups.append({"params": ps, "lr": lr_points * f, "base_lr": lr_points * f, "points": True})
+    if colour_params:
+        groups.append({"params": colour_params, "lr": cfg.lr_colors, "base_lr": cfg.lr_colors})
+    return (torch.optim.Adam(groups) if groups else None), colour_params
+
+
+@dataclass
+class _Terms:
+    """The objective: image loss + λ·Procrustes (+ the curvature term)."""
+
+    image: CombinedLoss
+    procrustes: LocalProcrustes
+    curvature: CurvatureVariation | None
+
+
+def _step(i: int, cfg: OptimizeConfig, current: Scene, tgt: torch.Tensor, size: tuple[int, int],
+          render: RenderFn, terms: _Terms, opt: torch.optim.Adam | None, colour_params: list[torch.Tensor],
+          timings: dict[str, float]) -> tuple[dict[str, float], torch.Tensor]:
+    """One iteration: schedules, render, loss, backward, Adam step; returns (record, image)."""
+    n = cfg.iterations
+    w, h = size
+    frac = i / max(n - 1, 1)
+    lam = cfg.lambda_start + (cfg.lambda_end - cfg.lambda_start) * frac
+    lr_factor = 1.0 + (cfg.lr_final - 1.0) * frac
+    n_warm = cfg.points_warmup * n
+    warm = min(1.0, (i + 1) / n_warm) if n_warm > 0 else 1.0
+    if opt is not None:
+        for g in opt.param_groups:
+            g["lr"] = g["base_lr"] * lr_factor * (warm if g.get("points") else 1.0)
+        opt.zero_grad(set_to_none=True)
+
+    t0 = time.perf_counter()
+    img = to_rgb(render(current, w, h), cfg.background)
+    t1 = time.perf_counter()
+    l_img = terms.image(img, tgt)
+    l_pro = terms.procrustes(current) if lam else img.new_zeros(())
+    total = l_img + lam * l_pro
+    l_smooth = terms.curvature([p.points for p in current.paths]) if terms.curvature else img.new_zeros(())
+    if cfg.smooth_weight:
+        total = total + cfg.smooth_weight * l_smooth
+    t2 = time.perf_counter()
+    finite = bool(torch.isfinite(total))
+    if opt is not None and finite and total.requires_grad:
+        total.backward()
+    t3 = time.perf_counter()
+    if opt is not None and finite:
+        for c in colour_params:
+            if c.grad is not None:
+                c.grad[..., 3:] = 0  # keep alpha
+        opt.step()
+        with torch.no_grad():
+            for c in colour_params:
+                c.clamp_(0.0, 1.0)
+    t4 = time.perf_counter()
+    timings["render"] += t1 - t0
+    timings["loss"] += t2 - t1
+    timings["backward"] += t3 - t2
+    timings["step"] += t4 - t3
+
+    record = {"iteration": i, "loss": float(total.detach()), "image": float(l_img.detach()),
+              "procrustes": float(l_pro.detach()), "curvature": float(l_smooth.detach()),
+              "lambda": lam, "lr_factor": lr_factor}
+    record.update({f"image_{k}": v for k, v in terms.image.last.items()})
+    return record, img
+
+
+def _start(state: dict[str, Any] | None, opt: torch.optim.Adam | None, terms: _Terms,
+           seed: int) -> tuple[int, list[dict[str, float]]]:
+    """(first iteration, history so far): Adam's and every RNG's state from the checkpoint, or
+    the seeds of a fresh run."""
+    if state is None:
+        torch.manual_seed(seed)
+        np.random.seed(seed)
+        random.seed(seed)
+        return 0, []
+    if opt is not None:
+        opt.load_state_dict(state["optimizer"])
+    ck.restore_rng(state, terms.image.generators())
+    return int(state["iteration"]), list(state["history"])
 
 
 def _optimize(
@@ -338,55 +304,24 @@ def _optimize(
     initial = scene.clone()
     current = scene.clone()
     ckpt_path = FsPath(checkpoint) if checkpoint is not None else None
-    state = load_checkpoint(ckpt_path) if (ckpt_path is not None and resume and ckpt_path.exists()) else None
+    resuming = ckpt_path is not None and resume and ckpt_path.exists()
+    state = ck.load_checkpoint(ckpt_path) if resuming else None
     if state is not None:
-        if state.get("version") != CHECKPOINT_VERSION or state.get("fingerprint") != _fingerprint(scene):
-            raise InputError(f"checkpoint {ckpt_path} belongs to a different scene or version")
-        if state.get("config", {}).get("iterations") != cfg.iterations:
-            raise InputError(f"checkpoint {ckpt_path} was made for {state['config']['iterations']} "
-                             f"iterations, not {cfg.iterations}")
-        with torch.no_grad():
-            for t, v in zip(_state_tensors(initial), state["initial"], strict=True):
-                t.copy_(v)
-            for t, v in zip(_state_tensors(current), state["current"], strict=True):
-                t.copy_(v)
+        ck.check_checkpoint(state, ckpt_path, scene, cfg.iterations)
+        ck.restore_scenes(state, initial, current)
 
     _, _, vw, vh = scene.canvas.view_box
     extent = max(vw, vh)
-    lr_points = cfg.lr_points * extent / 224.0
-    point_params = [p.points.requires_grad_(True) for p in current.paths] if cfg.optimize_points else []
-    colour_params = [c.requires_grad_(True) for c in _colour_tensors(current)] if cfg.optimize_colors else []
-    groups = []
-    if point_params:
-        factors = path_lr_factors(initial, cfg.size_lr_ref * extent / 224.0)
-        for f in sorted(set(factors)):  # one group per distinct factor (usually a handful)
-            ps = [q for q, g in zip(point_params, factors, strict=True) if g == f]
-            groups.append({"params": ps, "lr": lr_points * f, "base_lr": lr_points * f, "points": True})
-    if colour_params:
-        groups.append({"params": colour_params, "lr": cfg.lr_colors, "base_lr": cfg.lr_colors})
-    opt = torch.optim.Adam(groups) if groups else None
-
-    image_loss: CombinedLoss = build_image_loss(cfg.loss, clip=clip, seed=cfg.seed)
-    procrustes = LocalProcrustes(initial, window=cfg.procrustes_window, scale=224.0 / extent,
-                                 reduction=cfg.procrustes_reduction,  # type: ignore[arg-type]
-                                 path_weights=procrustes_path_weights(initial, cfg.traced_procrustes_weight))
-    curvature = CurvatureVariation(initial) if cfg.smooth_weight else None
-    history: list[dict[str, float]] = []
-    start_iter = 0
-    if state is not None:
-        start_iter = int(state["iteration"])
-        history = list(state["history"])
-        if opt is not None:
-            opt.load_state_dict(state["optimizer"])
-        torch.set_rng_state(state["rng"]["torch"])
-        np.random.set_state(state["rng"]["numpy"])
-        random.setstate(state["rng"]["python"])
-        for g, s in zip(image_loss.generators(), state["rng"]["generators"], strict=False):
-            g.set_state(s)
-    else:
-        torch.manual_seed(cfg.seed)
-        np.random.seed(cfg.seed)
-        random.seed(cfg.seed)
+    opt, colour_params = _param_groups(current, initial, cfg, extent)
+    pro_weights = procrustes_path_weights(initial, cfg.traced_procrustes_weight)
+    terms = _Terms(
+        image=build_image_loss(cfg.loss, clip=clip, seed=cfg.seed),
+        procrustes=LocalProcrustes(initial, window=cfg.procrustes_window, scale=224.0 / extent,
+                                   reduction=cfg.procrustes_reduction,  # type: ignore[arg-type]
+                                   path_weights=pro_weights),
+        curvature=CurvatureVariation(initial) if cfg.smooth_weight else None,
+    )
+    start_iter, history = _start(state, opt, terms, cfg.seed)
 
     snap_dir = FsPath(snapshots) if snapshots is not None else None
     if snap_dir is not None and cfg.snapshot_every:
@@ -395,71 +330,16 @@ def _optimize(
     def save_state(next_iter: int) -> None:
         assert ckpt_path is not None
         t0 = time.perf_counter()
-        payload = {
-            "version": CHECKPOINT_VERSION,
-            "fingerprint": _fingerprint(scene),
-            "config": dataclasses.asdict(cfg),
-            "iteration": next_iter,
-            "initial": [t.detach().clone() for t in _state_tensors(initial)],
-            "current": [t.detach().clone() for t in _state_tensors(current)],
-            "optimizer": opt.state_dict() if opt is not None else None,
-            "history": history,
-            "rng": {
-                "torch": torch.get_rng_state(),
-                "numpy": np.random.get_state(),
-                "python": random.getstate(),
-                "generators": [g.get_state() for g in image_loss.generators()],
-            },
-        }
-        save_checkpoint(ckpt_path, payload)
+        ck.save_checkpoint(ckpt_path, scene=scene, config=cfg, next_iter=next_iter, initial=initial,
+                           current=current, optimizer=opt, history=history,
+                           generators=terms.image.generators())
         timings["checkpoint"] += time.perf_counter() - t0
 
     n = cfg.iterations
     bar = tqdm(range(start_iter, n), total=n, initial=start_iter, disable=not cfg.progress,
                desc="optimize", leave=False, dynamic_ncols=True)
     for i in bar:
-        frac = i / max(n - 1, 1)
-        lam = cfg.lambda_start + (cfg.lambda_end - cfg.lambda_start) * frac
-        lr_factor = 1.0 + (cfg.lr_final - 1.0) * frac
-        n_warm = cfg.points_warmup * n
-        warm = min(1.0, (i + 1) / n_warm) if n_warm > 0 else 1.0
-        if opt is not None:
-            for g in opt.param_groups:
-                g["lr"] = g["base_lr"] * lr_factor * (warm if g.get("points") else 1.0)
-            opt.zero_grad(set_to_none=True)
-
-        t0 = time.perf_counter()
-        img = to_rgb(render(current, w, h), cfg.background)
-        t1 = time.perf_counter()
-        l_img = image_loss(img, tgt)
-        l_pro = procrustes(current) if lam else img.new_zeros(())
-        total = l_img + lam * l_pro
-        l_smooth = curvature([p.points for p in current.paths]) if curvature else img.new_zeros(())
-        if cfg.smooth_weight:
-            total = total + cfg.smooth_weight * l_smooth
-        t2 = time.perf_counter()
-        finite = bool(torch.isfinite(total))
-        if opt is not None and finite and total.requires_grad:
-            total.backward()
-        t3 = time.perf_counter()
-        if opt is not None and finite:
-            for c in colour_params:
-                if c.grad is not None:
-                    c.grad[..., 3:] = 0  # keep alpha
-            opt.step()
-            with torch.no_grad():
-                for c in colour_params:
-                    c.clamp_(0.0, 1.0)
-        t4 = time.perf_counter()
-        timings["render"] += t1 - t0
-        timings["loss"] += t2 - t1
-        timings["backward"] += t3 - t2
-        timings["step"] += t4 - t3
-
-        record = {"iteration": i, "loss": float(total.detach()), "image": float(l_img.detach()),
-                  "procrustes": float(l_pro.detach()), "curvature": float(l_smooth.detach()),
-                  "lambda": lam, "lr_factor": lr_factor}
-        record.update({f"image_{k}": v for k, v in image_loss.last.items()})
+        record, img = _step(i, cfg, current, tgt, (w, h), render, terms, opt, colour_params, timings)
         history.append(record)
         bar.set_postfix(loss=f"{record['loss']:.4f}", img=f"{record['image']:.4f}")
 
@@ -473,7 +353,7 @@ def _optimize(
             callback(i, record)
     bar.close()
 
-    for t in _state_tensors(current):
+    for t in ck.state_tensors(current):
         t.requires_grad_(False)
     with torch.no_grad():
         t0 = time.perf_counter()

@@ -29,6 +29,18 @@ from ..scene import Path, Scene
 
 
 @dataclass
+class ReclaimConfig:
+    """``customize``'s reclaim step: off by default (it keeps more exemplar paths but costs some
+    smoothness and shape similarity, and one more optimization: docs/optimization.md)."""
+
+    enabled: bool = False
+    min_iou: float = 0.5  # of the placed exemplar shape with the traced path it replaces
+    max_delta_e: float = 20.0  # between the free run's fill and the traced path's
+    iterations: int | None = None  # of the free run (None: the main run's)
+    size: int | None = None  # working size of the free run (None: the main run's)
+
+
+@dataclass
 class Reclaim:
     exemplar_index: int
     path_id: str
@@ -70,7 +82,8 @@ def traced(aligned: Scene) -> list[int]:
 
 
 def reclaim(aligned: Scene, free: Scene, exemplar: Scene, *, width: int, height: int,
-            min_iou: float = 0.5, max_delta_e: float = 20.0) -> tuple[Scene, list[Reclaim]]:
+            min_iou: float = ReclaimConfig.min_iou,
+            max_delta_e: float = ReclaimConfig.max_delta_e) -> tuple[Scene, list[Reclaim]]:
     """(new initial Scene, what was reclaimed).
 
     ``free``: the exemplar optimized towards the image (same paths, same order). Masks are

@@ -4,19 +4,16 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-from pathlib import Path
-from typing import Any
 
-import numpy as np
+from ..errors import InputError
+from ._common import add_backend, load_scene
 
-from .errors import InputError
-
+NEEDS: tuple[str, ...] = ()
 _LABELS = (("sim_s", "Sim_s"), ("smoothness", "Smooth"), ("sim_cus", "Sim_cus"), ("sim_exp", "Sim_exp"),
            ("sim_clip", "Sim_CLIP"), ("paths", "paths"))
 
 
-def register(subparsers: Any) -> None:
+def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     sp = subparsers.add_parser(
         "metrics", help="score a result SVG: Sim_s, Smooth, Sim_cus, Sim_exp, Sim_CLIP",
         description="Score RESULT.svg against EXEMPLAR.svg and the customized image (definitions in "
@@ -30,35 +27,9 @@ def register(subparsers: Any) -> None:
     sp.add_argument("--clip-model",
                     help="local CLIP weights (Hugging Face dir or OpenAI/open_clip checkpoint)")
     sp.add_argument("--size", type=int, default=224, help="render size for the CLIP metrics (default 224)")
-    sp.add_argument("--backend", choices=("shader", "reference"), default="shader",
-                    help="rasterizer backend (default shader)")
+    add_backend(sp, "rasterizer backend (default shader)")
     sp.add_argument("--json", action="store_true", help="print JSON instead of a table")
-    sp.set_defaults(func=run)
-
-
-def load_image(path: str | os.PathLike[str]) -> np.ndarray:
-    """An image file as uint8 RGB or RGBA (RGBA when it has any transparency)."""
-    from PIL import Image, UnidentifiedImageError
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"target image not found: {p}")
-    try:
-        with Image.open(p) as im:
-            im.load()
-            has_alpha = im.mode in ("RGBA", "LA", "PA") or "transparency" in im.info
-            return np.asarray(im.convert("RGBA" if has_alpha else "RGB"))
-    except (UnidentifiedImageError, OSError, ValueError) as exc:
-        raise InputError(f"cannot read the target image {p}: {exc}") from None
-
-
-def _load_scene(path: str, what: str) -> Any:
-    from .svg import load_svg
-
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{what} SVG not found: {p}")
-    return load_svg(p)
+    return sp
 
 
 def format_table(metrics: dict[str, float | None], *, clip: bool, prompt: bool) -> str:
@@ -81,16 +52,17 @@ def format_table(metrics: dict[str, float | None], *, clip: bool, prompt: bool) 
 
 
 def run(args: argparse.Namespace) -> int:
-    from .metrics import compute_metrics
+    from ..images import load_image
+    from ..metrics import compute_metrics
 
     if args.size < 16:
         raise InputError(f"--size must be at least 16, got {args.size}")
-    exemplar = _load_scene(args.exemplar, "exemplar")
-    result = _load_scene(args.result, "result")
-    target = load_image(args.target)
+    exemplar = load_scene(args.exemplar, "exemplar")
+    result = load_scene(args.result, "result")
+    target = load_image(args.target, exact=True)
     clip = None
     if args.clip_model:
-        from .models.clip import load_clip
+        from ..models.clip import load_clip
 
         clip = load_clip(args.clip_model)
         if args.prompt and not clip.has_text:

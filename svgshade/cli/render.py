@@ -5,13 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from ..errors import InputError
-from ..fileio import atomic_write_png
+from ._common import add_backend
+
+NEEDS: tuple[str, ...] = ()
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
+def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p = subparsers.add_parser("render", help="render an SVG to a PNG with svgshade's rasterizer",
                               description="Render an SVG to a PNG with svgshade's rasterizer.")
     p.add_argument("input", metavar="IN.svg", help="SVG file to render")
@@ -21,9 +21,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                    help="output height in pixels (default: from the SVG's aspect ratio)")
     p.add_argument("--background", default=None,
                    help="colour to composite over (name, #hex, rgb(...)); default transparent")
-    p.add_argument("--backend", choices=("shader", "reference"), default="shader",
-                   help="GLSL compute shaders (default) or the numpy reference twin")
-    p.set_defaults(func=run)
+    add_backend(p)
+    return p
 
 
 def default_height(canvas_w: float, canvas_h: float, width: int) -> int:
@@ -34,8 +33,12 @@ def default_height(canvas_w: float, canvas_h: float, width: int) -> int:
 
 
 def run(args: argparse.Namespace) -> int:
+    import numpy as np
+    import torch
+
+    from ..fileio import atomic_write_png
+    from ..raster.render import parse_background, render
     from ..svg import load_svg
-    from .render import parse_background, render
 
     src = Path(args.input)
     out = Path(args.output)
@@ -45,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"output {out} would overwrite the input")
     if args.width <= 0 or (args.height is not None and args.height <= 0):
         raise InputError("--width and --height must be positive")
-    bg_check = parse_background(args.background, *_cpu_f32()) if args.background else None
+    cpu = torch.device("cpu")
+    bg_check = parse_background(args.background, torch.float32, cpu) if args.background else None
     scene = load_svg(src)
     height = args.height or default_height(scene.canvas.width, scene.canvas.height, args.width)
     img = render(scene, args.width, height, background=args.background, backend=args.backend)
@@ -55,9 +59,3 @@ def run(args: argparse.Namespace) -> int:
     atomic_write_png(out, arr)
     print(f"wrote {out} ({args.width}x{height}, {len(scene.paths)} paths)")
     return 0
-
-
-def _cpu_f32():
-    import torch
-
-    return torch.float32, torch.device("cpu")
