@@ -99,7 +99,8 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
 
 @pytest.mark.parametrize("case", [
     "missing-exemplar", "missing-target", "unreadable-target", "exemplar-not-svg", "output-is-exemplar",
-    "output-is-target", "work-has-files", "clip-without-model", "dino-without-model",
+    "output-is-target", "work-has-files", "clip-without-model", "dino-without-model", "unknown-option",
+    "bad-option-value",
 ])
 def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path: Path, case: str, capsys) -> None:
     target, _ = _target_png(tmp_path, 32)
@@ -130,6 +131,10 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path: Path, case: str, cap
         args += ["--loss", "clip"]
     elif case == "dino-without-model":
         args += ["--features", "dino"]
+    elif case == "unknown-option":
+        args += ["-O", "optimize.lr_pionts=2"]
+    elif case == "bad-option-value":
+        args += ["--option", "align.min_fit=high"]
     before = _snapshot(tmp_path)
     assert cli(["customize", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -220,3 +225,18 @@ def test_killed_cli_run_resumes_to_the_uninterrupted_result(tmp_path: Path) -> N
     for p, q in zip(a.paths, b.paths, strict=True):
         assert (p.points - q.points).abs().max() <= 1e-6
         assert torch.equal(p.fill, q.fill)
+
+
+def test_cli_option_reaches_the_optimizer(tmp_path: Path) -> None:
+    target, _ = _target_png(tmp_path, 32)
+    out = tmp_path / "frozen.svg"
+    rc = cli(["customize", str(DATA / "exemplar.svg"), "--target", str(target), "-o", str(out),
+              "--iterations", "3", "--size", "32", "--backend", "reference", "--quiet",
+              "-O", "optimize.optimize_points=false", "--option", "optimize.optimize_colors=0"])
+    assert rc == 0
+    work = tmp_path / "frozen_work"
+    report = json.loads((work / "report.json").read_text())
+    assert report["config"]["optimize_points"] is False and report["config"]["optimize_colors"] is False
+    # nothing may move: the result is the aligned initial Scene
+    for p, q in zip(load_svg(out).paths, load_svg(work / "initial.svg").paths, strict=True):
+        assert torch.equal(p.points, q.points) and torch.equal(p.fill, q.fill)
