@@ -22,7 +22,8 @@ from svgshade.scene import Canvas, Scene
 
 def test_flat_string_options_reach_every_stage() -> None:
     cfg = CustomizeConfig.from_options({
-        "iterations": "20", "--size": "64", "backend": "reference", "checkpoint-every": "5", "lambda": "0.1,0.3",
+        "iterations": "20", "--size": "64", "backend": "reference", "checkpoint-every": "5",
+        "lambda": "0.1,0.3",
         "procrustes": "sum", "no-resume": "true", "quiet": "yes", "reclaim": "1", "snapshots": "4",
         "optimize.lr_points": "2", "align.min_fit": "0.5", "align.refine": "3", "align.calibrate": "false",
         "reclaim.min_iou": "0.4", "reclaim.iterations": "50", "concept.steps": "7", "sd_model": "/sd",

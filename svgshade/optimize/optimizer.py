@@ -68,9 +68,9 @@ class OptimizeConfig:
     # "mean" as the released code: with its 300x pyramid loss and lambda 0.01-0.04 the paper's sum
     # over windows outweighs the image term and the fit oscillates (docs/optimization.md).
     procrustes_reduction: str = "mean"
-    # Procrustes weight of paths the tracer made (attrs data-source="traced"). 4 alone raised Smooth
-    # (0.590 -> 0.605, 12 pairs) but with the curvature term below it holds traced roughness in
-    # place (0.771 at 1 vs 0.706 at 4): 1 by default (docs/optimization.md).
+    # Procrustes weight of paths the tracer made (attrs data-source="traced"): above 1 it pins the
+    # tracer's roughness in place once the curvature term below is on, so 1 by default
+    # (docs/optimization.md, "Per-path Procrustes weight").
     traced_procrustes_weight: float = 1.0
     # weight of the mean curvature variation per segment (the Smooth metric's v_path, made
     # differentiable in smoothness.py): the image term bends reused shapes and refits traced ones
@@ -178,7 +178,8 @@ def optimize(
 
 def _reproducible(backend: str) -> contextlib.AbstractContextManager[None]:
     """The shader backward's fixed-order reduction for the loop (``svgshade.raster.gl``): with
-    float atomics two runs of one customization came out different (Sim_s per pair by up to 0.1)."""
+    float atomics two runs of one customization came out different (docs/optimization.md,
+    "Reproducible")."""
     if backend == REFERENCE:
         return contextlib.nullcontext()
     try:
