@@ -16,6 +16,7 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
+from .backends import check_backend
 from .errors import InputError
 from .scene import Path, Scene
 
@@ -253,6 +254,7 @@ def compute_metrics(exemplar: Scene, result: Scene, target: np.ndarray, *, promp
     """
     if size < 16:
         raise InputError(f"size must be at least 16, got {size}")
+    check_backend(backend)
     out: dict[str, float | None] = {
         "sim_s": shape_similarity(exemplar, result),
         "smoothness": smoothness(result),

@@ -26,9 +26,9 @@ def require(command: str, modules: tuple[str, ...]) -> None:
         raise MissingPackageError(f"svgshade {command} needs {', '.join(missing)}: install it{extra}")
 
 
-def add_backend(p: argparse.ArgumentParser, help: str | None = None) -> None:  # noqa: A002
+def add_backend(p: argparse.ArgumentParser, text: str | None = None) -> None:
     p.add_argument("--backend", choices=RENDER_BACKENDS, default=DEFAULT,
-                   help=help or "GLSL compute shaders (default) or the numpy reference twin")
+                   help=text or "GLSL compute shaders (default) or the numpy reference twin")
 
 
 def load_scene(path: str | os.PathLike[str], what: str) -> Any:
