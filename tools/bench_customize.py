@@ -19,6 +19,10 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from svgshade.backends import DEFAULT, RENDER_BACKENDS  # noqa: E402
+
 DATA = REPO.parent / "shared" / "data"
 # woman -> woman scientist: the customized result has 20 paths.
 PAIR = ("twemoji/1f469.svg", "twemoji/1f469-200d-1f52c.svg")
@@ -53,7 +57,7 @@ def run_child(cmd: list[str]) -> tuple[int, float, float, str]:
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--backend", default="shader", choices=("shader", "reference"))
+    ap.add_argument("--backend", default=DEFAULT, choices=RENDER_BACKENDS)
     ap.add_argument("--iterations", type=int, default=200)
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--exemplar", type=Path)
