@@ -106,11 +106,11 @@ class CustomizeConfig:
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any], base: CustomizeConfig | None = None) -> CustomizeConfig:
-        """A copy of ``base`` (default: the defaults) with ``options`` applied; None values are
-        skipped (an option not given)."""
+        """A copy of ``base`` (default: the defaults) with ``options`` applied; None and blank
+        values are skipped (an option not given, an empty CSV cell)."""
         cfg = copy_config(base) if base is not None else cls()
         for raw, value in options.items():
-            if value is not None:
+            if value is not None and not (isinstance(value, str) and not value.strip()):
                 set_option(cfg, raw, value)
         return cfg
 

@@ -27,7 +27,7 @@ def test_flat_string_options_reach_every_stage() -> None:
         "procrustes": "sum", "no-resume": "true", "quiet": "yes", "reclaim": "1", "snapshots": "4",
         "optimize.lr_points": "2", "align.min_fit": "0.5", "align.refine": "3", "align.calibrate": "false",
         "reclaim.min_iou": "0.4", "reclaim.iterations": "50", "concept.steps": "7", "sd_model": "/sd",
-        "dino_model": None,  # not given: the default stays
+        "dino_model": None, "clip_model": " ",  # not given, an empty CSV cell: the defaults stay
     })
     assert (cfg.iterations, cfg.size, cfg.backend, cfg.checkpoint_every, cfg.snapshot_every) == \
         (20, 64, "reference", 5, 4)
