@@ -13,6 +13,7 @@ import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path as FsPath
 from typing import Any
 
 import numpy as np
@@ -75,13 +76,13 @@ def target_from_prompt(exemplar: Scene, config: CustomizeConfig, work: os.PathLi
     from .concept import pipeline as concept
 
     c = config.concept
-    work = os.fspath(work)
+    work = FsPath(work)
     target = concept.prompt_to_image(
         exemplar, config.prompt, sd_model=c.sd_model, clip_model=config.clip_model, samples=c.samples,
-        steps=c.steps, concept=c.concept, work=os.path.join(work, "concept"), seed=config.seed,
+        steps=c.steps, concept=c.concept, work=work / "concept", seed=config.seed,
         negative_prompt=c.negative_prompt, device=c.device,
     )
-    atomic_write_png(os.path.join(work, "target.png"), np.asarray(target, dtype=np.float32))
+    atomic_write_png(work / "target.png", np.asarray(target, dtype=np.float32))
     return target
 
 
