@@ -1,6 +1,6 @@
-"""The `svgshade` command line: one module per subcommand, registered here.
+"""The `svgshade` command line: one subcommand per pipeline stage.
 
-Each subcommand module has ``register(subparsers)`` (its arguments), ``run(args)`` and ``NEEDS``
+One module per subcommand, registered in ``COMMANDS`` below. Each module has ``register(subparsers)`` (its arguments), ``run(args)`` and ``NEEDS``
 (the optional packages it cannot run without). Modules import only argparse-level names, so every
 subcommand shows in ``--help`` whatever is installed; one whose packages are missing says what to
 install when run. Every :class:`SvgshadeError` becomes one line on stderr and exit code 2.
