@@ -1,7 +1,8 @@
 """The `svgshade` command line: one subcommand per pipeline stage.
 
-One module per subcommand, registered in ``COMMANDS`` below. Each module has ``register(subparsers)`` (its arguments), ``run(args)`` and ``NEEDS``
-(the optional packages it cannot run without). Modules import only argparse-level names, so every
+One module per subcommand, registered in ``COMMANDS`` below. Each module has
+``register(subparsers)`` (its arguments), ``run(args)`` and ``NEEDS`` (the optional packages it
+cannot run without). Modules import only argparse-level names, so every
 subcommand shows in ``--help`` whatever is installed; one whose packages are missing says what to
 install when run. Every :class:`SvgshadeError` becomes one line on stderr and exit code 2.
 """

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 from torch.autograd.function import once_differentiable
 
+from ..backends import check_backend
 from ..errors import RenderError
 from ..scene import Scene
 from .backward import backward as _backward
@@ -47,7 +48,8 @@ def get_backend(name: str) -> Any:
 
                 _shader = GLRasterizer()
         return _shader
-    raise RenderError(f"unknown backend {name!r} (use 'shader' or 'reference')")
+    check_backend(name, error=RenderError)  # raises: every render backend is handled above
+    raise AssertionError(name)
 
 
 @contextlib.contextmanager
@@ -218,8 +220,7 @@ def render(scene: Scene, width: int, height: int, *, background: ColorLike = Non
 
 def _render(scene: Scene, width: int, height: int, background: ColorLike, backend: str) -> torch.Tensor:
     w, h = _check_size(width, height)
-    if backend not in ("shader", "reference"):
-        raise RenderError(f"unknown backend {backend!r} (use 'shader' or 'reference')")
+    check_backend(backend, error=RenderError)
     dev, dt = _scene_device(scene)
     packed = pack(scene, w, h)
     if packed["items"].shape[0] == 0:
