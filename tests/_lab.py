@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from svgshade.align.components import to_lab
+from svgshade.lab import to_lab
 
 
 def lab_canvas(boxes: list[tuple[int, int, int, int, tuple]], size: int = 64) -> np.ndarray:

@@ -9,8 +9,10 @@ from _eval_tools import degrade
 from _resvg import resvg_over_white
 from skimage.draw import disk
 
-from svgshade.align.components import ComponentOptions, find_components, foreground, prepare_image, to_lab
+from svgshade.align.components import ComponentOptions, find_components, prepare_image
 from svgshade.errors import InputError
+from svgshade.foreground import foreground
+from svgshade.lab import to_lab
 
 
 @pytest.mark.parametrize("name,regions", [("twemoji/1f642.svg", 4), ("twemoji/1f648.svg", 13),

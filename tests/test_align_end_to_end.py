@@ -13,9 +13,9 @@ from skimage.draw import disk
 
 import svgshade
 from svgshade.align import align
-from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
 from svgshade.align.segments import exemplar_segments
 from svgshade.errors import InputError
+from svgshade.geometry import mask_iou, path_mask, pixel_affine
 from svgshade.scene import Canvas, Path, Scene, Stroke
 
 

@@ -13,7 +13,7 @@ from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
-from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
+from svgshade.geometry import mask_iou, path_mask, pixel_affine
 
 
 def _good_reuses(out: svgshade.Scene, rep, target: svgshade.Scene) -> dict[int, float]:

@@ -8,7 +8,7 @@ from _lab import lab_canvas
 from _raster_scenes import rect_path
 
 from svgshade.align import align
-from svgshade.align.align import colour_agreement, colour_spill
+from svgshade.align.evidence import colour_agreement, colour_spill
 from svgshade.scene import Canvas, Path, Scene
 
 

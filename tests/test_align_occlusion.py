@@ -13,8 +13,8 @@ from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
-from svgshade.align.align import colour_agreement, occluded_share
-from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
+from svgshade.align.evidence import colour_agreement, occluded_share
+from svgshade.geometry import mask_iou, path_mask, pixel_affine
 
 
 def test_occluded_share_counts_disagreement_on_foreground_only() -> None:

@@ -9,9 +9,12 @@ from _raster_scenes import rect_path as _rect
 from _raster_scenes import scene
 
 from svgshade.align import align
-from svgshade.align.align import colour_calibration, container, edge_support, recolored_in_place
-from svgshade.align.components import find_components, to_lab
+from svgshade.align.components import find_components
+from svgshade.align.evidence import colour_calibration, edge_support
+from svgshade.align.frame import container
+from svgshade.align.keep import recolored_in_place
 from svgshade.align.segments import exemplar_segments
+from svgshade.lab import to_lab
 from svgshade.scene import Scene
 
 

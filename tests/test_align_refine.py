@@ -12,7 +12,7 @@ from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
-from svgshade.align.align import _fit_score, _warp, refine_fit
+from svgshade.align.register import fit_score, refine_fit, warp_mask
 
 
 def _blob(h: int = 160, w: int = 160) -> np.ndarray:
@@ -38,13 +38,13 @@ def test_refine_recovers_a_turned_scaled_part_from_a_centroid_shift() -> None:
     ys, xs = np.nonzero(vis)
     centre = np.array([xs.mean(), ys.mean()])
     truth = _similarity(1.12, 0.2, (6.0, -4.0), centre)
-    region = _warp(vis, truth)
+    region = warp_mask(vis, truth)
     bg = ~region
     # the coarse guess: the centroids aligned, no turn, no scale (what "translation" gives)
     ry, rx = np.nonzero(region)
     m0 = np.eye(3)
     m0[:2, 2] = np.array([rx.mean(), ry.mean()]) - centre
-    f0 = _fit_score(_warp(vis, m0), region, bg)
+    f0 = fit_score(warp_mask(vis, m0), region, bg)
     m, f = refine_fit(vis, region, bg, m0, f0)
     assert f0 < 0.75  # the guess is off enough to fail a strict test
     assert f > 0.93 and f > f0 + 0.15
@@ -58,10 +58,10 @@ def test_refine_never_returns_a_worse_fit() -> None:
     region = np.zeros_like(vis)
     region[10:40, 100:150] = True  # nothing like the part: no move helps much
     bg = ~region
-    f0 = _fit_score(vis, region, bg)
+    f0 = fit_score(vis, region, bg)
     m, f = refine_fit(vis, region, bg, np.eye(3), f0)
     assert f >= f0
-    assert np.isclose(_fit_score(_warp(vis, m), region, bg), f)
+    assert np.isclose(fit_score(warp_mask(vis, m), region, bg), f)
 
 
 @pytest.mark.parametrize("seed", [None, 76])

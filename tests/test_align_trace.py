@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from skimage.draw import disk, ellipse, polygon
 
-from svgshade.align.geometry import path_mask
 from svgshade.align.trace import chains_mask, chains_to_path, contours, find_corners, trace_mask
+from svgshade.geometry import path_mask
 
 H = W = 224
 

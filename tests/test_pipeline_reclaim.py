@@ -13,7 +13,7 @@ from _eval_tools import degrade
 from _resvg import resvg_over_white
 
 import svgshade
-from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
+from svgshade.geometry import mask_iou, path_mask, pixel_affine
 from svgshade.pipeline import customize
 
 EX, TG = "twemoji/1f642.svg", "twemoji/1f920.svg"  # slightly smiling -> cowboy hat, 1 listed counterpart

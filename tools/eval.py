@@ -46,7 +46,7 @@ REPO = FsPath(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import svgshade  # noqa: E402
-from svgshade.align.geometry import mask_iou, path_mask, pixel_affine  # noqa: E402
+from svgshade.geometry import mask_iou, path_mask, pixel_affine  # noqa: E402
 from svgshade.metrics import compute_metrics  # noqa: E402
 from svgshade.optimize.optimizer import atomic_write_bytes, contact_sheet  # noqa: E402
 from svgshade.pipeline import customize, render_rgb, run_alignment  # noqa: E402

@@ -54,8 +54,8 @@ sys.path.insert(0, str(REPO))
 import svgshade  # noqa: E402
 from svgshade.align import align  # noqa: E402
 from svgshade.align.components import prepare_image  # noqa: E402
-from svgshade.align.geometry import mask_iou, outline_points, path_mask, pixel_affine  # noqa: E402
 from svgshade.align.segments import exemplar_segments  # noqa: E402
+from svgshade.geometry import mask_iou, outline_points, path_mask, pixel_affine  # noqa: E402
 
 
 def key_value(text: str) -> tuple[str, float]:

@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError, ModelNotFoundError
-from .components import to_lab
+from ..lab import to_lab
 
 
 def _grid(*axes: np.ndarray) -> np.ndarray:

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError, RenderError
+from ..geometry import fill_mask, pixel_affine, stroke_mask
 from ..scene import Path, Scene
-from .geometry import fill_mask, pixel_affine, stroke_mask
 
 BACKENDS = ("auto", "shader", "reference", "polygon")
 

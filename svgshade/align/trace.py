@@ -14,8 +14,8 @@ from __future__ import annotations
 import numpy as np
 from skimage import measure
 
+from ..geometry import apply_affine, bezier, fill_polygons, flatten
 from ..scene import Path
-from .geometry import apply_affine, bezier, fill_polygons, flatten
 
 
 def contours(mask: np.ndarray, min_area: float = 2.0) -> list[np.ndarray]:

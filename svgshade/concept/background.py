@@ -3,7 +3,7 @@
 U2-Net runs through rembg when rembg is installed and its model file is already on disk (rembg
 would otherwise download it; we never do). Otherwise the model-free mask of the alignment stage is
 used: a flood fill from the image border over background-coloured pixels
-(:func:`svgshade.align.components.foreground`), which keeps white parts inside the figure.
+(:func:`svgshade.foreground.foreground`), which keeps white parts inside the figure.
 """
 
 from __future__ import annotations
@@ -58,10 +58,11 @@ def mask_rembg(image: np.ndarray, model: str = REMBG_MODEL) -> np.ndarray:
 
 def mask_flood(image: np.ndarray, tolerance: float | None = None) -> np.ndarray:
     """Model-free mask [H, W] bool: the alignment stage's border flood fill in Lab."""
-    from ..align.components import ComponentOptions, foreground, to_lab
+    from ..foreground import ForegroundOptions, foreground
+    from ..lab import to_lab
 
     rgb = _as_rgb_u8(image).astype(np.float32) / 255.0
-    opt = ComponentOptions() if tolerance is None else ComponentOptions(bg_tolerance=float(tolerance))
+    opt = ForegroundOptions() if tolerance is None else ForegroundOptions(bg_tolerance=float(tolerance))
     return np.asarray(foreground(rgb, None, to_lab(rgb), opt), dtype=bool)
 
 

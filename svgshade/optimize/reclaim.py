@@ -22,9 +22,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..align.align import path_key
-from ..align.components import to_lab
-from ..align.geometry import mask_iou, path_mask, pixel_affine
+from ..align import path_key
+from ..geometry import mask_iou, path_mask, pixel_affine
+from ..lab import to_lab
 from ..scene import Path, Scene
 
 

@@ -1,15 +1,16 @@
 """Scene geometry in working-resolution pixels: cubics, flattening and an exact scanline fill.
 
-The alignment stage needs many binary masks (moved paths, traced paths, ground-truth shapes) at
-the working resolution. A numpy scanline fill at pixel centres is exact for polygons, needs no
-OpenGL context and is fast enough to score candidate transforms, so it lives here.
+Alignment (moved and traced paths), reclaim (left-out paths against traced ones) and the
+evaluation tools (ground-truth shapes) all need binary masks of paths at a working resolution. A
+numpy scanline fill at pixel centres is exact for polygons, needs no OpenGL context and is fast
+enough to score candidate transforms, so it lives at package level beside the Scene it reads.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..scene import Path, Scene
+from .scene import Path, Scene
 
 
 def mask_iou(a: np.ndarray, b: np.ndarray) -> float:
