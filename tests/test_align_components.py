@@ -5,12 +5,12 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from _eval_tools import degrade
 from _resvg import resvg_over_white
 from skimage.draw import disk
 
 from svgshade.align.components import ComponentOptions, find_components, prepare_image
 from svgshade.errors import InputError
+from svgshade.evaluation.degrade import degrade
 from svgshade.foreground import foreground
 from svgshade.lab import to_lab
 

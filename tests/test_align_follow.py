@@ -8,11 +8,11 @@ import warnings
 
 import numpy as np
 import pytest
-from _eval_tools import degrade
 from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
+from svgshade.evaluation.degrade import degrade
 from svgshade.geometry import mask_iou, path_mask, pixel_affine
 
 

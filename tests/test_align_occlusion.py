@@ -7,13 +7,13 @@ import warnings
 
 import numpy as np
 import pytest
-from _eval_tools import degrade
 from _lab import lab_canvas
 from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
 from svgshade.align.evidence import colour_agreement, occluded_share
+from svgshade.evaluation.degrade import degrade
 from svgshade.geometry import mask_iou, path_mask, pixel_affine
 
 

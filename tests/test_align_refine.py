@@ -7,12 +7,12 @@ import warnings
 import cv2
 import numpy as np
 import pytest
-from _eval_tools import degrade
 from _resvg import resvg_over_white
 
 import svgshade
 from svgshade.align import align
 from svgshade.align.register import fit_score, refine_fit, warp_mask
+from svgshade.evaluation.degrade import degrade
 
 
 def _blob(h: int = 160, w: int = 160) -> np.ndarray:

@@ -9,10 +9,10 @@ import warnings
 import numpy as np
 import pytest
 import torch
-from _eval_tools import degrade
 from _resvg import resvg_over_white
 
 import svgshade
+from svgshade.evaluation.degrade import degrade
 from svgshade.geometry import mask_iou, path_mask, pixel_affine
 from svgshade.pipeline import customize
 

@@ -2,7 +2,8 @@
 """The paper's Table 1 on ../shared/data/pairs.tsv: svgshade against its ablations and baselines.
 
 For each exemplar -> target pair the target SVG is rendered (resvg, 512 px over white) and degraded
-exactly as in ``tools/eval_alignment.py`` (blur, colour jitter, noise, JPEG q70); that image is
+exactly as in ``tools/eval_alignment.py`` (blur, colour jitter, noise, JPEG q70: both use
+``svgshade.evaluation.degrade``); that image is
 the "customized image" every method gets. Methods:
 
 * ``svgshade``: weight-free alignment + optimization (the defaults);
@@ -28,7 +29,6 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
-import importlib.util
 import io
 import json
 import re
@@ -46,6 +46,8 @@ REPO = FsPath(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 import svgshade  # noqa: E402
+from svgshade.evaluation.degrade import degrade, render_target  # noqa: E402
+from svgshade.evaluation.tables import key_value, load_match_paths, load_pair  # noqa: E402
 from svgshade.geometry import mask_iou, path_mask, pixel_affine  # noqa: E402
 from svgshade.metrics import compute_metrics  # noqa: E402
 from svgshade.optimize.optimizer import atomic_write_bytes, contact_sheet  # noqa: E402
@@ -53,13 +55,6 @@ from svgshade.pipeline import customize, render_rgb, run_alignment  # noqa: E402
 
 METHODS = ("svgshade", "no-align", "color", "shape", "tracing", "vtracer", "no-procrustes", "gt")
 REUSES_NOTHING = ("tracing", "vtracer", "gt")  # by construction: no reuse recall is measured for them
-
-
-def _eval_alignment():  # noqa: ANN202 - a module
-    spec = importlib.util.spec_from_file_location("eval_alignment", REPO / "tools" / "eval_alignment.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)  # type: ignore[union-attr]
-    return mod
 
 
 def vtracer_scene(rgb: np.ndarray) -> svgshade.Scene:
@@ -135,11 +130,11 @@ def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
     return opt
 
 
-def evaluate_pair(row: dict[str, str], data: FsPath, ea: Any, mp: Any, gt: dict, methods: list[str],
+def evaluate_pair(row: dict[str, str], data: FsPath, mp: Any, gt: dict, methods: list[str],
                   args: argparse.Namespace, seed: int, sheets: FsPath) -> list[dict[str, Any]]:
     tg_fn = data / row["target_file"]
-    exemplar, target, counterpart, _ = ea.load_pair(row, data, mp, gt)
-    image = ea.degrade(ea.render_target(tg_fn), seed)  # uint8 RGB
+    exemplar, target, counterpart, _ = load_pair(row, data, mp, gt)
+    image = degrade(render_target(tg_fn), seed)  # uint8 RGB
     target_img = image.astype(np.float32) / 255.0
     common = dict(iterations=args.iterations, size=args.size, backend=args.backend, progress=False,
                   metrics=False, checkpoint_every=0, reclaim=args.reclaim,
@@ -261,7 +256,6 @@ def markdown(table: list[dict[str, Any]], title: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ea = _eval_alignment()
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=FsPath, default=REPO.parent / "shared" / "data")
     ap.add_argument("--out", type=FsPath, default=FsPath("eval_out"))
@@ -276,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--reclaim", action="store_true",
                     help="customize(reclaim=True): left-out exemplar paths taken back after a free run")
-    ap.add_argument("--reclaim-option", action="append", default=[], type=ea.key_value, metavar="KEY=VALUE",
+    ap.add_argument("--reclaim-option", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                     help="reclaim option (min_iou, max_delta_e, iterations, size); repeatable")
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
     ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
@@ -299,7 +293,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"eval: unknown methods {sorted(bad)}; choose from {', '.join(METHODS)}", file=sys.stderr)
         return 2
     torch.set_num_threads(1)
-    mp = ea.load_match_paths(args.data)
+    mp = load_match_paths(args.data)
     with open(args.data / "pairs.tsv", newline="") as f:
         rows = list(csv.DictReader(f, delimiter="\t"))
     for i, r in enumerate(rows):  # the degradation seed: a pair's target is the same in any subset
@@ -331,7 +325,7 @@ def main(argv: list[str] | None = None) -> int:
     results: list[dict[str, Any]] = []
     for row in tqdm(rows, desc="pairs", file=sys.stderr):
         try:
-            results += evaluate_pair(row, args.data, ea, mp, gt, methods, args, int(row["_seed"]), sheets)
+            results += evaluate_pair(row, args.data, mp, gt, methods, args, int(row["_seed"]), sheets)
         except svgshade.SvgshadeError as exc:
             print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
         # Partial results survive an interrupted run.

@@ -14,8 +14,8 @@ diffusion output, align the exemplar onto each image and score:
   working size vs the target render, RGB in [0, 1]); time: seconds per align() call.
 
 Descriptors: weightfree, color, shape and "as-is" (the exemplar unchanged, no alignment).
-Shape indices of pairs_matches.tsv follow match_paths.py's shapes() order; they are mapped to
-Scene paths by walking both lists in document order and comparing bounding boxes.
+The degradation and the tables' reading (shape indices of pairs_matches.tsv mapped to Scene
+paths) are ``svgshade.evaluation``'s, shared with tools/eval.py and the tests.
 
     python tools/eval_alignment.py [--data DIR] [--features weightfree,color,shape,as-is]
         [--variants clean,degraded] [--backend auto|shader|reference|polygon] [--every K]
@@ -33,9 +33,6 @@ shape, see listing_ties).
 from __future__ import annotations
 
 import argparse
-import csv
-import importlib.util
-import io
 import json
 import os
 import sys
@@ -45,7 +42,6 @@ import warnings
 from collections import defaultdict
 from pathlib import Path as FsPath
 
-import cv2
 import numpy as np
 
 REPO = FsPath(__file__).resolve().parents[1]
@@ -55,89 +51,20 @@ import svgshade  # noqa: E402
 from svgshade.align import align  # noqa: E402
 from svgshade.align.components import prepare_image  # noqa: E402
 from svgshade.align.segments import exemplar_segments  # noqa: E402
-from svgshade.geometry import mask_iou, outline_points, path_mask, pixel_affine  # noqa: E402
-
-
-def key_value(text: str) -> tuple[str, float]:
-    """argparse type of a ``KEY=VALUE`` option with a number value."""
-    key, sep, value = text.partition("=")
-    try:
-        if sep:
-            return key, float(value)
-    except ValueError:
-        pass
-    raise argparse.ArgumentTypeError(f"expected KEY=NUMBER, got {text!r}")
-
-
-def load_match_paths(data: FsPath):  # noqa: ANN201 - a module
-    spec = importlib.util.spec_from_file_location("match_paths", data / "match_paths.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-def render_target(fn: FsPath, size: int = 512) -> np.ndarray:
-    """RGB uint8 render of an SVG over white."""
-    try:
-        import resvg_py
-        from PIL import Image
-
-        b = resvg_py.svg_to_bytes(svg_path=str(fn), width=size, height=size, background="#ffffff")
-        return np.asarray(Image.open(io.BytesIO(bytes(b))).convert("RGB"))
-    except ImportError:
-        sc = svgshade.load_svg(fn)
-        img = svgshade.render(sc, size, size, background=(1.0, 1.0, 1.0), backend="reference")
-        return (img[..., :3].detach().numpy() * 255 + 0.5).astype(np.uint8)
-
-
-def degrade(img: np.ndarray, seed: int) -> np.ndarray:
-    """Blur, colour jitter, noise and JPEG q70: what a diffusion sample looks like up close."""
-    rng = np.random.default_rng(seed)
-    x = cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0)
-    x = x * rng.uniform(0.93, 1.07, 3) + rng.uniform(-8, 8, 3)
-    x = np.clip(x + rng.normal(0, 4, x.shape), 0, 255).astype(np.uint8)
-    ok, enc = cv2.imencode(".jpg", np.ascontiguousarray(x[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, 70])
-    return cv2.imdecode(enc, cv2.IMREAD_COLOR)[..., ::-1]
-
-
-def shape_to_path(shapes: list[dict], w_norm: float, scene: svgshade.Scene) -> dict[int, int]:
-    """Shape index (match_paths order) -> Scene path index, by bounding boxes in document order."""
-    boxes = []
-    for p in scene.paths:
-        o = outline_points(p, np.eye(3), 64)
-        boxes.append((o.min(0), o.max(0)) if len(o) else None)
-    out, j = {}, 0
-    tol = 0.02 * w_norm
-    for i, s in enumerate(shapes):
-        lo, hi = s["bb"][0] * w_norm, s["bb"][1] * w_norm
-        for k in range(j, min(j + 6, len(boxes))):
-            b = boxes[k]
-            if b is not None and max(np.abs(b[0] - lo).max(), np.abs(b[1] - hi).max()) < tol:
-                out[i] = k
-                j = k + 1
-                break
-    return out
+from svgshade.evaluation.degrade import degrade, render_target  # noqa: E402
+from svgshade.evaluation.tables import (  # noqa: E402
+    key_value,
+    load_match_paths,
+    load_pair,
+    read_matches,
+    read_pairs,
+    shape_to_path,
+)
+from svgshade.geometry import mask_iou, path_mask, pixel_affine  # noqa: E402
 
 
 def scene_image(scene: svgshade.Scene, w: int, h: int, backend: str) -> np.ndarray:
     return exemplar_segments(scene, w, h, backend).image
-
-
-def load_pair(row: dict, data: FsPath, mp, gt: dict) -> tuple[svgshade.Scene, svgshade.Scene, dict, int]:
-    """Both scenes of a pairs.tsv row, the ground truth as {exemplar path: target path}, and the
-    number of listed matches (shape indices mapped through match_paths.py's shape order)."""
-    ex_fn, tg_fn = data / row["exemplar_file"], data / row["target_file"]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        exemplar = svgshade.load_svg(ex_fn)
-        target = svgshade.load_svg(tg_fn)
-    ex_shapes, ex_w = mp.shapes(str(ex_fn))
-    tg_shapes, tg_w = mp.shapes(str(tg_fn))
-    ex_map = shape_to_path(ex_shapes, ex_w, exemplar)
-    tg_map = shape_to_path(tg_shapes, tg_w, target)
-    pairs = gt.get((row["exemplar_file"], row["target_file"]), [])
-    counterpart = {ex_map[e]: tg_map[t] for e, t in pairs if e in ex_map and t in tg_map}
-    return exemplar, target, counterpart, len(pairs)
 
 
 def listing_accepts(mp, ex_fn: str, tg_fn: str, e_shape: int, t_shape: int) -> bool:
@@ -334,10 +261,7 @@ def table(res: dict, title: str) -> str:
 
 def bench(data: FsPath, backend: str, size: int, repeats: int = 3) -> int:
     """Seconds per align() of every 18-22-path exemplar onto its degraded 512 px target."""
-    rows = []
-    for name in ("pairs.tsv", "pairs_generated.tsv"):
-        with open(data / name, newline="") as f:
-            rows += list(csv.DictReader(f, delimiter="\t"))
+    rows = read_pairs(data, ("pairs.tsv", "pairs_generated.tsv"))
     print("| exemplar -> target | paths | backend | best of 3 s | stages (s) |\n|---|---|---|---|---|")
     for i, row in enumerate(rows):
         with warnings.catch_warnings():
@@ -382,19 +306,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"eval_alignment: no pairs.tsv in {data}", file=sys.stderr)
         return 2
     mp = load_match_paths(data)
-    rows = []
-    for name in ("pairs.tsv", "pairs_generated.tsv"):
-        with open(data / name, newline="") as f:
-            rows += [dict(r, table=name) for r in csv.DictReader(f, delimiter="\t")]
-    gt: dict = defaultdict(list)
-    levels: dict = defaultdict(dict)  # the listing's kind of match per exemplar shape
-    with open(data / "pairs_matches.tsv", newline="") as f:
-        for r in csv.DictReader(f, delimiter="\t"):
-            key = (r["exemplar_file"], r["target_file"])
-            gt[key].append((int(r["exemplar_shape"]), int(r["target_shape"])))
-            levels[key][int(r["exemplar_shape"])] = r["level"]
-    for i, r in enumerate(rows):  # the degradation seed: a pair's target is the same in any subset
-        r["_seed"] = str(i)
+    rows = read_pairs(data, ("pairs.tsv", "pairs_generated.tsv"))  # each with its degradation seed
+    gt, levels = read_matches(data)
     rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]

@@ -1,0 +1,1 @@
+"""Evaluation helpers shared by tools/ and tests/: the resvg harness, the target degradation, the tables."""
