@@ -151,8 +151,8 @@ def register(path: Path, visible: np.ndarray, region: np.ndarray, bg: np.ndarray
     # a move that already fits is polished: the candidates above are coarse (integer shift, bbox
     # scale, CPD of hulls), so a part scaled or turned a little lands a few px off its region and
     # fails the IoU test of the evaluation although it is the right part; a match that does not
-    # fit yet is not helped over the threshold (on wrong components that was half the gain) unless
-    # its polished move fits almost exactly (``rescue``)
+    # fit yet is not helped over the threshold (it would as often be a wrong component: see
+    # docs/alignment.md, sixth round) unless its polished move fits almost exactly (``rescue``)
     if refine and not shared and best[0] != "identity":
         fits = best[2] >= refine_min
         for f0, name, m in sorted([r for r in scored if r[1] != "identity"], key=lambda r: -r[0])[:refine]:
