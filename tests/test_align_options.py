@@ -42,6 +42,14 @@ def test_with_flat_sets_the_field_in_its_group_and_leaves_the_original() -> None
     assert AlignOptions.from_flat(min_fit=0.3) == AlignOptions(register=RegisterOptions(min_fit=0.3))
 
 
+def test_to_flat_round_trips() -> None:
+    opt = AlignOptions.from_flat(min_fit=0.3, colors="image", smooth=False)
+    flat = opt.to_flat()
+    assert flat["min_fit"] == 0.3 and flat["colors"] == "image" and flat["smooth"] is False
+    assert "keep" not in flat and "components" not in flat
+    assert AlignOptions.from_flat(**flat) == opt
+
+
 def test_flat_names_are_unique_and_cover_every_group_field() -> None:
     names = AlignOptions.flat_names()
     assert set(FLAT_DEFAULTS) <= set(names)

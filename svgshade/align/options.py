@@ -145,6 +145,12 @@ class AlignOptions:
             raise InputError(f"unknown alignment option {name!r}")
         return getattr(self if g is None else getattr(self, g), name)
 
+    def to_flat(self) -> dict[str, Any]:
+        """Every field by its flat name, groups unfolded: ``AlignOptions.from_flat(**o.to_flat()) == o``
+        (for reports and resume keys, which want plain values)."""
+        return {k: self.flat(k) for k, g in self.flat_names().items()
+                if not (g is None and k in _GROUPS)}
+
     def validate(self) -> None:
         """InputError for values no phase can work with (checked before any work)."""
         if self.register.registration not in ("similarity", "affine"):
