@@ -189,9 +189,11 @@ def _set_path(cfg: CustomizeConfig, path: str, value: Any, name: str) -> None:
 def set_align_option(opts: AlignOptions, name: str, value: Any) -> None:
     """The one place that sets an :class:`AlignOptions` field, by its flat name (InputError when
     it has none); a string value takes the type of the field's current value."""
-    if name.startswith("_") or not hasattr(opts, name) or dataclasses.is_dataclass(getattr(opts, name)):
+    group = AlignOptions.flat_names().get(name, "")
+    holder = opts if group is None else getattr(opts, group, None) if group else None
+    if holder is None or dataclasses.is_dataclass(getattr(holder, name)):
         raise InputError(f"unknown alignment option {name!r}")
-    setattr(opts, name, _coerce(f"align.{name}", value, _kind_of(getattr(opts, name), f"align.{name}")))
+    setattr(holder, name, _coerce(f"align.{name}", value, _kind_of(getattr(holder, name), f"align.{name}")))
 
 
 def copy_options(opts: AlignOptions) -> AlignOptions:

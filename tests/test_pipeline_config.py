@@ -35,13 +35,14 @@ def test_flat_string_options_reach_every_stage() -> None:
     o = cfg.optimize
     assert (o.lambda_start, o.lambda_end, o.procrustes_reduction, o.lr_points) == (0.1, 0.3, "sum", 2.0)
     a = cfg.align
-    assert (a.min_fit, a.refine, a.calibrate) == (0.5, 3, False) and isinstance(a.refine, int)
+    assert (a.flat("min_fit"), a.flat("refine"), a.calibrate) == (0.5, 3, False)
+    assert isinstance(a.flat("refine"), int)
     r = cfg.reclaim
     assert (r.enabled, r.min_iou, r.iterations, r.size) == (True, 0.4, 50, None)
     assert cfg.concept.steps == 7 and cfg.concept.sd_model == Path("/sd")
     # typed values (argparse's) give the same config as strings (a CSV manifest's)
     typed = CustomizeConfig.from_options({"iterations": 20, "optimize.lr_points": 2, "align.min_fit": 0.5})
-    assert typed.iterations == 20 and typed.optimize.lr_points == 2.0 and typed.align.min_fit == 0.5
+    assert typed.iterations == 20 and typed.optimize.lr_points == 2.0 and typed.align.flat("min_fit") == 0.5
     assert CustomizeConfig.from_options({}) == CustomizeConfig()
 
 
@@ -92,7 +93,7 @@ def test_stage_configs_are_what_customize_built_before() -> None:
 def test_set_align_option_refuses_unknown_names() -> None:
     opts = AlignOptions()
     set_align_option(opts, "threshold", "0.25")
-    assert opts.threshold == 0.25
+    assert opts.flat("threshold") == 0.25
     with pytest.raises(InputError, match="unknown alignment option"):
         set_align_option(opts, "__class__", 1)
 

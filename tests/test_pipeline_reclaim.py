@@ -9,12 +9,12 @@ import warnings
 import numpy as np
 import pytest
 import torch
-from _eval_tools import degrade
 from _resvg import resvg_over_white
 
 import svgshade
-from svgshade.align.geometry import mask_iou, path_mask, pixel_affine
 from svgshade.config import CustomizeConfig
+from svgshade.evaluation.degrade import degrade
+from svgshade.geometry import mask_iou, path_mask, pixel_affine
 from svgshade.optimize.reclaim import ReclaimConfig
 from svgshade.pipeline import customize
 

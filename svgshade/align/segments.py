@@ -12,11 +12,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError, RenderError
+from ..backends import AUTO, POLYGON, candidates, check_backend
+from ..errors import RenderError
+from ..geometry import fill_mask, pixel_affine, stroke_mask
 from ..scene import Path, Scene
-from .geometry import fill_mask, pixel_affine, stroke_mask
-
-BACKENDS = ("auto", "shader", "reference", "polygon")
 
 
 @dataclass
@@ -80,9 +79,8 @@ def _raster(scene: Scene, width: int, height: int, backend: str) -> tuple[np.nda
 
     import svgshade.raster.render as rr  # noqa: PLC0415 - optional dependency inside the package
 
-    order = ("shader", "reference") if backend == "auto" else (backend,)
     last: Exception | None = None
-    for b in order:
+    for b in candidates(backend):
         try:
             ids, _vis = rr.render_ids(scene, width, height, backend=b)
             with torch.no_grad():
@@ -96,11 +94,10 @@ def _raster(scene: Scene, width: int, height: int, backend: str) -> tuple[np.nda
 
 def exemplar_segments(scene: Scene, width: int, height: int, backend: str = "auto") -> Segments:
     """Visible region of every exemplar path at the working resolution."""
-    if backend not in BACKENDS:
-        raise InputError(f"unknown render backend {backend!r}; choose one of {', '.join(BACKENDS)}")
+    check_backend(backend, also=(AUTO, POLYGON))
     filled = [i for i, p in enumerate(scene.paths)
               if p.fill is not None or p.fill_paint is not None or p.stroke is not None]
-    if backend == "polygon" or not scene.paths:
+    if backend == POLYGON or not scene.paths:
         ids, img = _polygon(scene, width, height)
         used = "polygon"
     else:
