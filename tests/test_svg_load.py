@@ -192,9 +192,13 @@ def test_empty_or_missing_use_reference_draws_nothing() -> None:
     assert len(s.paths) == 1 and s.warnings and "missing" in s.warnings[0]
 
 
-def test_use_cycle_is_an_error() -> None:
-    with pytest.raises(SvgParseError, match="cycle"):
-        load('<g id="a"><use href="#b"/></g><g id="b"><use href="#a"/></g>')
+def test_use_cycle_is_skipped_and_the_rest_drawn() -> None:
+    with pytest.warns(SvgUnsupportedWarning, match="recursive <use>"):
+        s = svgshade.load_svg(f'<svg {NS}><g id="a"><use href="#b"/><rect width="1" height="1"/></g>'
+                              '<g id="b"><use href="#a"/></g><use id="u" href="#u"/></svg>')
+    # resvg (structure/use/indirect-recursive-*) skips every <use> in the cycle: the rect of
+    # group a is drawn once, where it stands, and not again through the uses.
+    assert len(s.paths) == 1
 
 
 def test_switch_picks_first_passing_child() -> None:
@@ -260,8 +264,9 @@ def test_degenerate_gradients() -> None:
 BAD = {
     "malformed": "<svg><path d='M0 0'></svg>",
     "billion_laughs": ('<?xml version="1.0"?><!DOCTYPE lolz [<!ENTITY lol "lol">'
-                       '<!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">]>'
-                       f'<svg {NS}><text>&lol2;</text></svg>'),
+                       + "".join(f'<!ENTITY lol{i} "{("&lol%s;" % (i - 1 if i > 1 else "")) * 10}">'
+                                 for i in range(1, 10))
+                       + f']><svg {NS}><text>&lol9;</text></svg>'),
     "external_entity": ('<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>'
                         f'<svg {NS}><desc>&xxe;</desc></svg>'),
     "external_dtd_entity": ('<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY % remote SYSTEM '
@@ -274,7 +279,6 @@ BAD = {
     "no_command": f'<svg {NS}><path d="10 10 20 20"/></svg>',
     "not_svg": '<html xmlns="http://www.w3.org/1999/xhtml"><body/></html>',
     "bad_viewbox": f'<svg {NS} viewBox="0 0 -1 5"/>',
-    "bad_transform": f'<svg {NS}><rect width="1" height="1" transform="rotate(oops)"/></svg>',
     "float32_overflow": f'<svg {NS}><rect width="1" height="1" transform="scale(1e200)"/></svg>',
     "gradient_overflow": (f'<svg {NS}><linearGradient id="g" gradientTransform="scale(1e308) scale(1e308)">'
                           '<stop/><stop offset="1" stop-color="red"/></linearGradient>'

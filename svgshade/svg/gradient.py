@@ -23,7 +23,7 @@ from .style import parse_length, parse_number
 GRADIENT_TAGS = ("linearGradient", "radialGradient")
 _LINEAR = ("x1", "y1", "x2", "y2")
 _RADIAL = ("cx", "cy", "r", "fx", "fy")
-_COMMON = ("gradientUnits", "gradientTransform", "spreadMethod")
+_COMMON = ("gradientUnits", "gradientTransform", "spreadMethod", "transform-origin")
 
 
 def _chain(el: Any, lookup: Callable[[str], Any | None], local: Callable[[Any], str]) -> list[Any]:
@@ -32,7 +32,9 @@ def _chain(el: Any, lookup: Callable[[str], Any | None], local: Callable[[Any], 
     seen = {id(el)}
     cur = el
     while True:
-        href = cur.get("{http://www.w3.org/1999/xlink}href") or cur.get("href")
+        href = cur.get("href")  # SVG 2's href wins over xlink:href
+        if href is None:
+            href = cur.get("{http://www.w3.org/1999/xlink}href")
         if not href or not href.strip().startswith("#"):
             break
         nxt = lookup(href.strip()[1:])
@@ -132,14 +134,28 @@ def resolve(
         return ("solid", stops[-1].color)
 
     m = ctm.copy()
+    bmap = tf.identity()
     if obb:
         if bbox is None:
             return None
         x0, y0, x1, y1 = bbox
         if x1 - x0 <= 0.0 or y1 - y0 <= 0.0:
             return None  # objectBoundingBox of a zero-width or zero-height shape: no paint
-        m = m @ tf.from_abcdef(x1 - x0, 0.0, 0.0, y1 - y0, x0, y0)
-    m = m @ tf.parse_transform(attr("gradientTransform"))
+        bmap = tf.from_abcdef(x1 - x0, 0.0, 0.0, y1 - y0, x0, y0)
+        m = m @ bmap
+    try:
+        g = tf.parse_transform(attr("gradientTransform"))
+    except tf.TransformSyntaxError:
+        g = tf.identity()  # an invalid attribute is as if not given (SVG 2)
+    if abs(float(np.linalg.det(g[:2, :2]))) < 1e-12:
+        g = tf.identity()  # a singular gradientTransform is ignored, as resvg and Chromium do
+    origin = attr("transform-origin")
+    if origin is not None and not np.allclose(g, np.eye(3)):
+        o = tf.parse_origin(origin, viewport, lambda v, ref: parse_length(v, ref))
+        if o is not None:  # the origin is a point of user space, the gradient's is m's space
+            about = np.linalg.inv(bmap) @ tf.translate(*o) @ bmap
+            g = about @ g @ np.linalg.inv(about)
+    m = m @ g
     if not (np.isfinite(m).all() and np.abs(m).max() < 3e38 and all(abs(c) < 3e38 for c in coords)):
         raise SvgParseError("gradient coordinates overflow after transforms")
     spread = (attr("spreadMethod") or "pad").strip()

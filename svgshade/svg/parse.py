@@ -29,11 +29,21 @@ import torch
 from ..errors import SvgParseError
 from ..scene import Canvas, FillRule, Path, Scene, Stroke
 from . import clip as clipping
+from . import entities
 from . import gradient as grad
 from . import transform as tf
 from .color import RGBA, parse_color
 from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths, rect_subpath
-from .style import StyleSheet, compute, parse_declarations, parse_length, parse_number, specified
+from .style import (
+    LengthContext,
+    StyleSheet,
+    compute,
+    parse_declarations,
+    parse_length,
+    parse_number,
+    resolve_font_size,
+    specified,
+)
 
 SVG_NS = "http://www.w3.org/2000/svg"
 XLINK_NS = "http://www.w3.org/1999/xlink"
@@ -87,7 +97,9 @@ def _plain_attrs(el: Element) -> dict[str, str]:
 
 
 def _href(el: Element) -> str | None:
-    return el.get(f"{{{XLINK_NS}}}href") or el.get("href")
+    """SVG 2's ``href``, else ``xlink:href`` (the plain one wins when both are given)."""
+    plain = el.get("href")
+    return plain if plain is not None else el.get(f"{{{XLINK_NS}}}href")
 
 
 def _read_source(src: str | os.PathLike[str] | bytes) -> bytes:
@@ -113,6 +125,7 @@ def _read_source(src: str | os.PathLike[str] | bytes) -> bytes:
 
 
 def _parse_xml(data: bytes) -> Element:
+    data = entities.expand(data)  # internal entities within a budget; the parser refuses the rest
     try:
         return SafeET.fromstring(data, forbid_dtd=False, forbid_entities=True, forbid_external=True)
     except defusedxml.EntitiesForbidden:
@@ -185,6 +198,9 @@ class _Loader:
         self.paths: list[Path] = []
         self.visits = 0
         self.clip: Any = None  # current clip region (pathops.Path, root user space) or None
+        self.root_font_size = 16.0
+        self._recursive: dict[int, bool] = {}
+        self.viewport_px = (100.0, 100.0)  # the root viewport in CSS px (what vw/vh refer to)
         self.sheet = StyleSheet(self.warn)
         for el in root.iter():
             for kid in el:
@@ -229,10 +245,51 @@ class _Loader:
               ) -> dict[str, str]:
         spec = specified(_local(el), dict(el.attrib), self.sheet.matching(path) if self.sheet.rules else [])
         comp = compute(spec, parent)
+        pfs = float(parent["font-size"]) if parent is not None else 16.0
+        if "font-size" in spec:  # computed as px, so that children inherit a number
+            ctx = LengthContext(pfs, self.root_font_size, self.viewport_px)
+            comp["font-size"] = repr(resolve_font_size(comp["font-size"], pfs, ctx))
         for k in ("fill", "stroke"):  # an invalid paint is an ignored declaration (CSS)
             if not _is_paint(comp[k]):
                 comp[k] = parent[k] if parent is not None else ("black" if k == "fill" else "none")
         return comp
+
+    def ctx(self, comp: dict[str, str]) -> LengthContext:
+        """What relative units mean for an element with computed style ``comp``."""
+        return LengthContext(float(comp["font-size"]), self.root_font_size, self.viewport_px)
+
+    def length(self, value: str | None, ref: float, comp: dict[str, str]) -> float | None:
+        return parse_length(value, ref, ctx=self.ctx(comp))
+
+    def bad_length(self, msg: str) -> None:
+        self.warn("bad-length", f"{msg}: read as unspecified")
+
+    def local_transform(self, el: Element, comp: dict[str, str], vp: tuple[float, float]) -> np.ndarray:
+        """The element's ``transform`` (the CSS property wins over the attribute) about its
+        ``transform-origin`` (SVG 2 / CSS Transforms; the reference box is the viewport)."""
+        text = el.get("transform")
+        css = comp.get("transform")
+        if css is not None and css != text:
+            try:
+                return self._about_origin(tf.parse_css_transform(css), comp, vp)
+            except tf.TransformSyntaxError:
+                self.warn("css-transform", f"CSS transform {css[:40]!r} not understood: ignored")
+        try:
+            m = tf.parse_transform(text)
+        except tf.TransformSyntaxError as exc:  # an invalid attribute is as if not given (SVG 2)
+            self.warn("bad-transform", f"{exc}: ignored")
+            return tf.identity()
+        return self._about_origin(m, comp, vp)
+
+    def _about_origin(self, m: np.ndarray, comp: dict[str, str], vp: tuple[float, float]) -> np.ndarray:
+        origin = comp.get("transform-origin")
+        if origin is None or np.allclose(m, np.eye(3)):
+            return m
+        o = tf.parse_origin(origin, vp, lambda v, ref: self.length(v, ref, comp))
+        if o is None:
+            self.warn("transform-origin", f"transform-origin {origin[:40]!r} not understood: ignored")
+            return m
+        return tf.translate(*o) @ m @ tf.translate(-o[0], -o[1])
 
     def color_of(self, comp: dict[str, str]) -> RGBA:
         c = parse_color(comp.get("color", "black"), None)
@@ -254,12 +311,14 @@ class _Loader:
             raise SvgParseError(f"SVG has an empty size {w} x {h}")
         if vb is None:
             vb = (0.0, 0.0, w, h)
+        self.viewport_px = (float(w), float(h))
         view_box = self._effective_viewbox(vb, w, h, root.get("preserveAspectRatio"))
         self.canvas = Canvas(float(w), float(h), view_box)
         comp = self.style(root, self.css_path(root), None)
+        self.root_font_size = float(comp["font-size"])
         if comp["display"] == "none":
             return Scene(self.canvas, [], self.messages)
-        self.children(root, comp, tf.parse_transform(root.get("transform")), self._opacity(comp, 1.0),
+        self.children(root, comp, self.local_transform(root, comp, (vb[2], vb[3])), self._opacity(comp, 1.0),
                       [(_local(root), dict(root.attrib))], (vb[2], vb[3]), ())
         return Scene(self.canvas, self.paths, self.messages)
 
@@ -318,6 +377,8 @@ class _Loader:
         if tag not in SHAPES and tag not in CONTAINERS and tag != "use":
             self.warn("element:" + tag, f"unknown element <{tag}> skipped")
             return
+        if not self._passes_conditions(el):
+            return  # conditional processing attributes apply to every element (SVG 2 5.7)
         comp = self.style(el, path, parent)
         if comp["display"] == "none":
             return
@@ -327,7 +388,7 @@ class _Loader:
         if comp["mix-blend-mode"].strip() not in ("normal", ""):
             self.warn("mix-blend-mode", "mix-blend-mode is not supported: drawn with normal blending")
         op = self._opacity(comp, op)
-        ctm = ctm @ tf.parse_transform(el.get("transform"))
+        ctm = ctm @ self.local_transform(el, comp, vp)
         outer_clip = self.clip
         if comp["clip-path"].strip() not in ("none", ""):
             region = self._clip_region(comp["clip-path"].strip(), ctm, vp)
@@ -344,10 +405,10 @@ class _Loader:
         if tag == "use":
             self.use(el, comp, ctm, op, vp, uses)
         elif tag == "svg":
-            x = parse_length(el.get("x"), vp[0]) or 0.0
-            y = parse_length(el.get("y"), vp[1]) or 0.0
-            w = parse_length(el.get("width", "100%"), vp[0])
-            h = parse_length(el.get("height", "100%"), vp[1])
+            x = self.length(el.get("x"), vp[0], comp) or 0.0
+            y = self.length(el.get("y"), vp[1], comp) or 0.0
+            w = self.length(el.get("width", "100%"), vp[0], comp)
+            h = self.length(el.get("height", "100%"), vp[1], comp)
             if w is None or h is None or w <= 0 or h <= 0:
                 return
             vb = _parse_viewbox(el.get("viewBox"))
@@ -409,7 +470,7 @@ class _Loader:
         comp = self.style(el, self.css_path(el), parent)
         if comp["display"] == "none":
             return
-        m = ctm @ tf.parse_transform(el.get("transform"))
+        m = ctm @ self.local_transform(el, comp, vp)
         if tag == "use":
             target = self.ids.get((_href(el) or "").strip()[1:])
             if target is None or id(target) in uses or len(uses) > 32:
@@ -422,12 +483,38 @@ class _Loader:
                 return
             if comp["clip-path"].strip() not in ("none", ""):
                 self.warn("clip-path-child", "clip-path on a clipPath child is not supported: ignored")
-            subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1])
+            subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
+                                    on_bad=self.bad_length)
             if subs:
                 root = [(tf.apply(m, p), c) for p, c in subs]
                 out.append(clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd"))
         elif tag in UNSUPPORTED:
             self.warn(tag, f"<{tag}> is not supported: skipped")
+
+    def _contains_recursive_use(self, target: Element, use_el: Element) -> bool:
+        """Whether ``use_el`` can be reached again from ``target`` (its subtree and the
+        elements ``<use>`` references lead to): then ``use_el`` takes part in a cycle."""
+        key = id(use_el)
+        if key in self._recursive:
+            return self._recursive[key]
+        seen: set[int] = set()
+        stack = [target]
+        found = False
+        budget = MAX_ELEMENTS
+        while stack and not found and budget > 0:
+            node = stack.pop()
+            for sub in node.iter():
+                budget -= 1
+                if sub is use_el:
+                    found = True
+                    break
+                if _local(sub) == "use":
+                    ref = self.ids.get((_href(sub) or "").strip()[1:])
+                    if ref is not None and id(ref) not in seen:
+                        seen.add(id(ref))
+                        stack.append(ref)
+        self._recursive[key] = found or budget <= 0
+        return self._recursive[key]
 
     def use(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
             vp: tuple[float, float], uses: tuple[int, ...]) -> None:
@@ -438,10 +525,12 @@ class _Loader:
         if target is None:
             self.warn("missing-reference", f"<use> of a missing element {href.strip()[:40]!r} skipped")
             return
-        if id(target) in uses or len(uses) > 32 or target is el:
-            raise SvgParseError(f"<use> cycle through {href.strip()[:40]!r}")
-        x = parse_length(el.get("x"), vp[0]) or 0.0
-        y = parse_length(el.get("y"), vp[1]) or 0.0
+        if id(target) in uses or len(uses) > 32 or target is el or self._contains_recursive_use(target, el):
+            # resvg and browsers skip the recursive reference and draw the rest of the file.
+            self.warn("use-cycle", f"recursive <use> of {href.strip()[:40]!r} skipped")
+            return
+        x = self.length(el.get("x"), vp[0], comp) or 0.0
+        y = self.length(el.get("y"), vp[1], comp) or 0.0
         ctm = ctm @ tf.translate(x, y)
         uses = uses + (id(target),)
         tpath = self.css_path(target)
@@ -450,8 +539,8 @@ class _Loader:
             if tcomp["display"] == "none":
                 return
             op = self._opacity(tcomp, op)
-            w = parse_length(el.get("width", "100%"), vp[0])
-            h = parse_length(el.get("height", "100%"), vp[1])
+            w = self.length(el.get("width", "100%"), vp[0], comp)
+            h = self.length(el.get("height", "100%"), vp[1], comp)
             vb = _parse_viewbox(target.get("viewBox"))
             if w is None or h is None or w <= 0 or h <= 0:
                 return
@@ -517,7 +606,8 @@ class _Loader:
               vp: tuple[float, float], use_el: Element | None) -> None:
         if comp["visibility"] in ("hidden", "collapse"):
             return
-        subpaths = element_subpaths(tag, dict(el.attrib), vp[0], vp[1])
+        subpaths = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
+                                    on_bad=self.bad_length)
         if not subpaths:
             return
         bbox = cubic_bbox(subpaths) if "url(" in comp["fill"] + comp["stroke"] else None
@@ -532,7 +622,7 @@ class _Loader:
         dashed: list[Subpath] | None = None
         if stroke_c is not None:
             diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
-            sw = parse_length(comp["stroke-width"], diag)
+            sw = self.length(comp["stroke-width"], diag, comp)
             sw = 1.0 if sw is None else sw
             width = sw * tf.scale_factor(ctm)
             if not math.isfinite(width) or width > 3e38:
@@ -654,10 +744,10 @@ class _Loader:
         text = comp["stroke-dasharray"].strip()
         if text in ("none", ""):
             return None
-        vals = [parse_length(t, diag) for t in re.split(r"[\s,]+", text) if t]
+        vals = [self.length(t, diag, comp) for t in re.split(r"[\s,]+", text) if t]
         if not vals or any(v is None or v < 0 for v in vals) or sum(v or 0.0 for v in vals) <= 0.0:
             return None  # invalid or all-zero lists draw solid (SVG)
-        offset = parse_length(comp["stroke-dashoffset"], diag) or 0.0
+        offset = self.length(comp["stroke-dashoffset"], diag, comp) or 0.0
         out = dash_subpaths(subpaths, [float(v or 0.0) for v in vals], offset)
         if out is None:
             self.warn("dash-count", "stroke-dasharray makes too many dashes: drawn solid")

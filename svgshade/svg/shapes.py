@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import SvgParseError
-from .style import parse_length
+from .style import LengthContext, parse_length
 
 Subpath = tuple[np.ndarray, bool]
 
@@ -327,18 +327,27 @@ def _auto_radii(attrs: dict[str, str], ln: Callable[[str, float], float], vp_w: 
 
 
 def element_subpaths(
-    tag: str, attrs: dict[str, str], vp_w: float, vp_h: float, font_size: float = 16.0
+    tag: str, attrs: dict[str, str], vp_w: float, vp_h: float, font_size: float = 16.0,
+    ctx: LengthContext | None = None, on_bad: Callable[[str], None] | None = None,
 ) -> list[Subpath]:
-    """The geometry of one shape element in its own user space ([] when it renders nothing)."""
+    """The geometry of one shape element in its own user space ([] when it renders nothing).
+
+    A length that does not parse raises SvgParseError, or with ``on_bad`` is reported to it and
+    read as unspecified (SVG 2: an invalid attribute value is as if not given).
+    """
     diag = math.sqrt((vp_w * vp_w + vp_h * vp_h) / 2.0)
 
     def ln(name: str, ref: float, default: float = 0.0) -> float:
         v = attrs.get(name)
         if v is None or v.strip() in ("", "auto"):
             return default
-        out = parse_length(v, ref, font_size)
+        out = parse_length(v, ref, font_size, ctx)
         if out is None:
-            raise SvgParseError(f"bad length {name}={v.strip()[:30]!r} on <{tag}>")
+            msg = f"bad length {name}={v.strip()[:30]!r} on <{tag}>"
+            if on_bad is None:
+                raise SvgParseError(msg)
+            on_bad(msg)
+            return default
         return out
 
     if tag == "path":

@@ -25,7 +25,11 @@ NOT_INHERITED = {
     "opacity", "display", "clip-path", "mask", "filter", "stop-color", "stop-opacity",
     "overflow", "mix-blend-mode", "isolation",
 }
-PROPERTIES = INHERITED | NOT_INHERITED | {"marker"}
+# Read from the cascade but not computed for every element (the loader reads them from the
+# specified values where they apply): the CSS ``transform`` property and ``transform-origin``.
+SPECIFIED_ONLY = {"transform", "transform-origin"}
+PROPERTIES = INHERITED | NOT_INHERITED | SPECIFIED_ONLY | {"marker"}
+_OWN_TRANSFORM_ATTR = ("linearGradient", "radialGradient", "pattern")  # gradientTransform instead
 
 INITIAL: dict[str, str] = {
     "fill": "black", "fill-opacity": "1", "fill-rule": "nonzero", "stroke": "none",
@@ -41,28 +45,71 @@ INITIAL: dict[str, str] = {
 
 _UNITS = {"": 1.0, "px": 1.0, "pt": 96.0 / 72.0, "pc": 16.0, "mm": 96.0 / 25.4, "cm": 96.0 / 2.54,
           "in": 96.0, "q": 96.0 / 101.6}
-_LEN_RE = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(px|pt|pc|mm|cm|in|q|em|ex|%)?\s*$",
-                     re.IGNORECASE)
+# Font-relative units as multiples of the element's (or, ``r…``, the root's) font size. Without
+# font metrics: ex = ch = 0.5 em, cap = 0.7 em, ic = 1 em, lh = line-height "normal" = 1.2 em.
+_FONT_UNITS = {"em": 1.0, "ex": 0.5, "ch": 0.5, "cap": 0.7, "ic": 1.0, "lh": 1.2}
+_VIEWPORT_UNITS = ("vw", "vh", "vi", "vb", "vmin", "vmax")
+_ALL_UNITS = sorted([*_UNITS, *_FONT_UNITS, *("r" + u for u in _FONT_UNITS), *_VIEWPORT_UNITS, "%"],
+                    key=len, reverse=True)
+_LEN_RE = re.compile(r"^\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*("
+                     + "|".join(re.escape(u) for u in _ALL_UNITS if u) + r")?\s*$", re.IGNORECASE)
+FONT_SIZE_KEYWORDS = {"xx-small": 9.0, "x-small": 10.0, "small": 13.0, "medium": 16.0, "large": 18.0,
+                      "x-large": 24.0, "xx-large": 32.0, "xxx-large": 48.0}
 
 
-def parse_length(value: str | None, ref: float = 100.0, font_size: float = 16.0) -> float | None:
+@dataclass(frozen=True)
+class LengthContext:
+    """What relative CSS units refer to: font sizes (em, rem, ...) and the root viewport (vw, ...).
+
+    ``viewport`` is the root ``<svg>``'s size in CSS px (its width/height, else its viewBox size),
+    the viewport a standalone SVG document's vw/vh refer to; inline direction is horizontal
+    (vi = vw, vb = vh).
+    """
+
+    font_size: float = 16.0
+    root_font_size: float = 16.0
+    viewport: tuple[float, float] = (100.0, 100.0)
+
+
+def parse_length(value: str | None, ref: float = 100.0, font_size: float = 16.0,
+                 ctx: LengthContext | None = None) -> float | None:
     """A length in user units; percentages are of ``ref``. None when ``value`` is not a length."""
     if value is None:
         return None
     m = _LEN_RE.match(value)
     if not m:
         return None
+    if ctx is None:
+        ctx = LengthContext(font_size=font_size, root_font_size=font_size)
     v = float(m.group(1))
     unit = (m.group(2) or "").lower()
+    vw, vh = ctx.viewport
     if unit == "%":
         out = v * ref / 100.0
-    elif unit == "em":
-        out = v * font_size
-    elif unit == "ex":
-        out = v * font_size / 2.0
+    elif unit in _FONT_UNITS:
+        out = v * ctx.font_size * _FONT_UNITS[unit]
+    elif unit[:1] == "r" and unit[1:] in _FONT_UNITS:
+        out = v * ctx.root_font_size * _FONT_UNITS[unit[1:]]
+    elif unit in _VIEWPORT_UNITS:
+        size = {"vw": vw, "vi": vw, "vh": vh, "vb": vh, "vmin": min(vw, vh), "vmax": max(vw, vh)}[unit]
+        out = v * size / 100.0
     else:
         out = v * _UNITS[unit]
     return out if math.isfinite(out) else None
+
+
+def resolve_font_size(value: str, parent: float, ctx: LengthContext | None = None) -> float:
+    """A computed ``font-size`` in px: keywords, lengths, % and em of the parent's size."""
+    v = value.strip().lower()
+    if v in FONT_SIZE_KEYWORDS:
+        return FONT_SIZE_KEYWORDS[v]
+    if v == "larger":
+        return parent * 1.2
+    if v == "smaller":
+        return parent / 1.2
+    base = ctx or LengthContext()
+    out = parse_length(v, parent, ctx=LengthContext(parent, base.root_font_size, base.viewport))
+    return parent if out is None or out < 0 else out
 
 
 def parse_number(value: str | None, percent_ok: bool = False) -> float | None:
@@ -222,7 +269,7 @@ def specified(tag: str, attrs: dict[str, str], rules: list[_Rule]) -> dict[str, 
     out: dict[str, str] = {}
     important: dict[str, str] = {}
     for k, v in attrs.items():
-        if k in PROPERTIES:
+        if k in PROPERTIES and not (k == "transform" and tag in _OWN_TRANSFORM_ATTR):
             out[k] = v.strip()
     for r in rules:
         for name, value, imp in r.decls:
@@ -239,7 +286,7 @@ def specified(tag: str, attrs: dict[str, str], rules: list[_Rule]) -> dict[str, 
 
 def compute(spec: dict[str, str], parent: dict[str, str] | None) -> dict[str, str]:
     """Computed values: inherited properties from ``parent`` unless set, ``inherit`` resolved."""
-    out: dict[str, str] = {}
+    out: dict[str, str] = {k: spec[k] for k in SPECIFIED_ONLY if k in spec}
     for name in INHERITED | NOT_INHERITED:
         v = spec.get(name)
         if v is None or v == "inherit":

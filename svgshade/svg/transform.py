@@ -4,12 +4,17 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 
 import numpy as np
 
 from ..errors import SvgParseError
 
 Affine = np.ndarray  # [3, 3] float64
+
+
+class TransformSyntaxError(SvgParseError):
+    """A transform list that is not valid syntax (SVG 2: the attribute is then ignored)."""
 
 _NUM = r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?"
 _ITEM_RE = re.compile(r"\s*(matrix|translate|scale|rotate|skewX|skewY)\s*\(([^()]*)\)\s*,?", re.ASCII)
@@ -57,12 +62,12 @@ def parse_transform(text: str | None) -> Affine:
     while pos < len(s):
         mt = _ITEM_RE.match(s, pos)
         if mt is None:
-            raise SvgParseError(f"bad transform {text.strip()[:60]!r}")
+            raise TransformSyntaxError(f"bad transform {text.strip()[:60]!r}")
         name, body = mt.group(1), mt.group(2)
         rest = _NUM_RE.sub(" ", body).replace(",", " ").strip()
         vals = [float(v) for v in _NUM_RE.findall(body)]
         if rest or len(vals) not in _ARGS[name] or not all(math.isfinite(v) for v in vals):
-            raise SvgParseError(f"bad transform {text.strip()[:60]!r}")
+            raise TransformSyntaxError(f"bad transform {text.strip()[:60]!r}")
         if name == "matrix":
             t = from_abcdef(*vals)
         elif name == "translate":
@@ -81,6 +86,61 @@ def parse_transform(text: str | None) -> Affine:
     if not np.isfinite(m).all():
         raise SvgParseError(f"transform {text.strip()[:60]!r} overflows")
     return m
+
+
+_CSS_UNIT_RE = re.compile(r"(" + _NUM + r")(px|deg|grad|rad|turn)?(?![\w.])", re.ASCII)
+_ANGLE = {"deg": 1.0, "grad": 0.9, "rad": 180.0 / math.pi, "turn": 360.0}
+
+
+def parse_css_transform(text: str) -> Affine:
+    """The CSS ``transform`` property (2D): SVG's list syntax plus ``px`` and angle units
+    (``translate(10px, 5px) rotate(0.25turn)``); raises SvgParseError on anything else."""
+
+    def plain(m: re.Match[str]) -> str:
+        unit = m.group(2)
+        if unit in _ANGLE:
+            return repr(float(m.group(1)) * _ANGLE[unit])
+        return m.group(1)
+
+    s = text.strip()
+    s = re.sub(r"\b(translate|scale|skew)([XY])\s*\(([^()]*)\)",
+               lambda m: _axis_item(m.group(1), m.group(2), m.group(3)), s)
+    return parse_transform(_CSS_UNIT_RE.sub(plain, s))
+
+
+def _axis_item(name: str, axis: str, body: str) -> str:
+    if name == "skew":
+        return f"skew{axis}({body})"
+    neutral = "1" if name == "scale" else "0"
+    return f"{name}({body}, {neutral})" if axis == "X" else f"{name}({neutral}, {body})"
+
+
+_ORIGIN_X = {"left": "0%", "center": "50%", "right": "100%"}
+_ORIGIN_Y = {"top": "0%", "center": "50%", "bottom": "100%"}
+
+
+def parse_origin(text: str, box: tuple[float, float], length: Callable[[str, float], float | None]
+                 ) -> tuple[float, float] | None:
+    """``transform-origin`` as a point, keywords and percentages of ``box`` (the reference box
+    of SVG's default ``transform-box: view-box``); None when it is not valid CSS."""
+    toks = text.replace(",", " ").split()
+    if not 1 <= len(toks) <= 3:
+        return None
+    toks = toks[:2]  # a third value is the z offset
+    if len(toks) == 1:
+        t = toks[0]
+        toks = ["center", t] if t in ("top", "bottom") else [t, "center"]
+    a, b = toks
+    # Keywords may come in either order ("top left"); a y keyword first means swapped.
+    if a in ("top", "bottom") or b in ("left", "right"):
+        a, b = b, a
+    xs, ys = _ORIGIN_X.get(a, a), _ORIGIN_Y.get(b, b)
+    if xs in ("top", "bottom") or ys in ("left", "right"):
+        return None
+    x, y = length(xs, box[0]), length(ys, box[1])
+    if x is None or y is None:
+        return None
+    return (x, y)
 
 
 def apply(m: Affine, pts: np.ndarray) -> np.ndarray:

@@ -1,0 +1,225 @@
+"""Structure features of SVG 2 / CSS: transform-origin, the CSS transform property, every CSS
+length unit, internal entities, conditional attributes, invalid attributes read as unspecified.
+
+Checked against known geometry, and on resvg's own suite (its reference PNGs) with the criterion
+of tools/resvg_suite.py where ../shared/data/resvg-suite is present.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import svgshade
+from svgshade.errors import SvgParseError
+from svgshade.svg import SvgUnsupportedWarning
+from svgshade.svg.style import LengthContext, parse_length
+
+NS = 'xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink"'
+REPO = Path(__file__).resolve().parents[1]
+SUITE = (REPO / ".." / "shared" / "data" / "resvg-suite").resolve()
+
+
+def load(body: str, head: str = 'viewBox="0 0 200 200"') -> svgshade.Scene:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", SvgUnsupportedWarning)
+        return svgshade.load_svg(f"<svg {NS} {head}>{body}</svg>")
+
+
+def corners(p: svgshade.Path) -> np.ndarray:
+    """The on-curve points of a path (every third point)."""
+    return p.points.numpy()[::3]
+
+
+# -- transform-origin and the CSS transform property ------------------------------------------
+@pytest.mark.parametrize("origin, point", [
+    ("center", (100, 100)), ("50% 50%", (100, 100)), ("100px 100px", (100, 100)),
+    ("bottom", (100, 200)), ("25% top", (50, 0)), ("top left", (0, 0)), ("right 10", (200, 10)),
+    ("left bottom", (0, 200)), ("30", (30, 100)),
+])
+def test_transform_origin_equals_translate_rotate_translate(origin: str, point: tuple[float, float]) -> None:
+    ox, oy = point
+    s = load(f'<rect x="80" y="80" width="40" height="40" transform="rotate(45)" '
+             f'transform-origin="{origin}"/>'
+             f'<rect x="80" y="80" width="40" height="40" '
+             f'transform="translate({ox} {oy}) rotate(45) translate({-ox} {-oy})"/>')
+    a, b = s.paths
+    assert np.allclose(a.points.numpy(), b.points.numpy(), atol=1e-4)
+
+
+def test_transform_origin_in_style_and_on_groups() -> None:
+    s = load('<g transform="scale(2)" style="transform-origin: 100px 100px"><rect x="90" y="90" '
+             'width="20" height="20"/></g>')
+    pts = corners(s.paths[0])
+    assert pts.min(0).tolist() == pytest.approx([80, 80]) and pts.max(0).tolist() == pytest.approx([120, 120])
+
+
+def test_transform_origin_without_transform_changes_nothing() -> None:
+    s = load('<rect x="80" y="80" width="40" height="40" transform-origin="top left"/>')
+    assert corners(s.paths[0]).min(0).tolist() == pytest.approx([80, 80])
+
+
+def test_css_transform_property_wins_over_the_attribute() -> None:
+    s = load('<rect x="10" y="10" width="80" height="80" transform="scale(5)" style="transform: scale(2)"/>'
+             '<rect width="10" height="10" style="transform: translate(10px, 20px) rotate(0.25turn)"/>')
+    a, b = s.paths
+    assert corners(a).max(0).tolist() == pytest.approx([180, 180])
+    # rotate 90° then translate: (10, 0) → (0, 10) → (10, 30)
+    assert corners(b)[1].tolist() == pytest.approx([10, 30], abs=1e-5)
+
+
+def test_transform_origin_on_a_user_space_gradient() -> None:
+    s = load('<radialGradient id="g" gradientUnits="userSpaceOnUse" gradientTransform="scale(2)" '
+             'transform-origin="center" cx="100" cy="100" r="50"><stop/><stop offset="1" stop-color="red"/>'
+             '</radialGradient><rect width="200" height="200" fill="url(#g)"/>')
+    g = s.paths[0].fill_paint
+    assert g is not None
+    # scale(2) about (100, 100) keeps the centre where it is: x' = 2x - 100
+    assert g.transform == pytest.approx((2, 0, 0, 2, -100, -100))
+
+
+def test_invalid_or_singular_transforms_are_ignored() -> None:
+    with pytest.warns(SvgUnsupportedWarning, match="bad transform"):
+        s = svgshade.load_svg(f'<svg {NS}><rect width="10" height="10" transform="qwe"/></svg>')
+    assert corners(s.paths[0]).max(0).tolist() == pytest.approx([10, 10])
+    s = load('<linearGradient id="g" gradientTransform="matrix(0 0 0 0 0 0)"><stop/>'
+             '<stop offset="1" stop-color="red"/></linearGradient>'
+             '<rect width="10" height="10" fill="url(#g)"/>')
+    g = s.paths[0].fill_paint
+    assert g is not None and g.transform == pytest.approx((10, 0, 0, 10, 0, 0))  # the bbox mapping only
+
+
+# -- lengths ---------------------------------------------------------------------------------
+def test_every_css_length_unit() -> None:
+    ctx = LengthContext(font_size=20.0, root_font_size=32.0, viewport=(400.0, 200.0))
+    want = {
+        "2em": 40, "2ex": 20, "2ch": 20, "1ic": 20, "1lh": 24, "2rem": 64, "1rex": 16, "1rlh": 38.4,
+        "10vw": 40, "10vh": 20, "10vi": 40, "10vb": 20, "10vmin": 20, "10vmax": 40,
+        "1in": 96, "72pt": 96, "6pc": 96, "25.4mm": 96, "2.54cm": 96, "101.6Q": 96, "7px": 7, "7": 7,
+        "50%": 25, "1E1PX": 10,
+    }
+    for text, value in want.items():
+        assert parse_length(text, 50.0, ctx=ctx) == pytest.approx(value), text
+    for bad in ("44mmx", "inherit", "1 0", "px", "10 px%"):
+        assert parse_length(bad, ctx=ctx) is None, bad
+
+
+def test_font_relative_lengths_follow_the_cascade() -> None:
+    s = load('<g font-size="20"><rect x="1em" y="1em" width="8em" height="8em"/>'
+             '<g font-size="50%"><rect width="2em" height="1rem"/></g></g>', head='viewBox="0 0 200 200" '
+             'font-size="32"')
+    a, b = s.paths
+    assert corners(a).min(0).tolist() == pytest.approx([20, 20])
+    assert corners(a).max(0).tolist() == pytest.approx([180, 180])
+    assert corners(b).max(0).tolist() == pytest.approx([20, 32])  # 2 × 10 px, 1 × the root's 32 px
+
+
+def test_viewport_units_use_the_root_viewport() -> None:
+    s = load('<rect x="5vw" y="5vh" width="30vw" height="30vh"/>', head='width="400" height="200" '
+             'viewBox="0 0 400 200"')
+    pts = corners(s.paths[0])
+    assert pts.min(0).tolist() == pytest.approx([20, 10]) and pts.max(0).tolist() == pytest.approx([140, 70])
+
+
+def test_stroke_lengths_in_em() -> None:
+    s = load('<path d="M0 0 H100" stroke="red" stroke-width="0.5em" font-size="20"/>')
+    assert s.paths[0].stroke is not None and float(s.paths[0].stroke.width) == pytest.approx(10)
+
+
+def test_invalid_length_reads_as_unspecified() -> None:
+    with pytest.warns(SvgUnsupportedWarning, match="bad length"):
+        s = svgshade.load_svg(f'<svg {NS}><rect width="44mmx" height="10"/><rect x="inherit" width="5" '
+                              'height="5"/></svg>')
+    assert len(s.paths) == 1  # no width: the first rect is not drawn
+    assert corners(s.paths[0]).min(0).tolist() == pytest.approx([0, 0])
+
+
+# -- entities --------------------------------------------------------------------------------
+def test_internal_entities_expand_like_illustrator_exports() -> None:
+    text = ('<?xml version="1.0"?><!DOCTYPE svg PUBLIC "-//W3C//DTD SVG 1.1//EN" '
+            '"http://www.w3.org/Graphics/SVG/1.1/DTD/svg11.dtd" [\n'
+            '<!ENTITY ns_svg "http://www.w3.org/2000/svg">\n<!-- a comment -->\n'
+            '<!ENTITY st0 "fill:#FF0000;">'
+            '<!ENTITY shape "<rect width=\'4\' height=\'2\' style=\'&st0;\'/>">\n'
+            ']><svg xmlns="&ns_svg;" viewBox="0 0 10 10"><!-- &undefined; in a comment -->&shape;'
+            '<rect x="5" width="1" height="1" style="&st0;"/><desc>&amp;&lt;</desc></svg>')
+    s = svgshade.load_svg(text)
+    assert len(s.paths) == 2
+    assert [float(v) for v in s.paths[0].fill] == pytest.approx([1, 0, 0, 1])
+    assert corners(s.paths[0]).max(0).tolist() == pytest.approx([4, 2])
+
+
+@pytest.mark.parametrize("decl, msg", [
+    ('<!ENTITY x SYSTEM "file:///etc/passwd">', "external"),
+    ('<!ENTITY x PUBLIC "-//x" "http://example.com/x">', "external"),
+    ('<!ENTITY % x "a">', "parameter"),
+    ('<!ENTITY x "&y;"><!ENTITY y "&x;">', "itself"),
+    ('<!ENTITY x "&nope;">', "undefined"),
+])
+def test_unsafe_entities_are_refused(decl: str, msg: str) -> None:
+    with pytest.raises(SvgParseError, match=msg):
+        svgshade.load_svg(f'<!DOCTYPE svg [{decl}]><svg xmlns="http://www.w3.org/2000/svg"><desc>&x;</desc></svg>')
+
+
+def test_billion_laughs_fails_fast() -> None:
+    decls = '<!ENTITY lol "lol">' + "".join(
+        f'<!ENTITY lol{i} "{("&lol%s;" % (i - 1 if i > 1 else "")) * 10}">' for i in range(1, 10))
+    t0 = time.perf_counter()
+    with pytest.raises(SvgParseError, match="budget"):
+        svgshade.load_svg(f'<!DOCTYPE svg [{decls}]><svg xmlns="http://www.w3.org/2000/svg">&lol9;</svg>')
+    assert time.perf_counter() - t0 < 0.5
+    # Many references to a modest entity also hit the budget of the whole document.
+    big = "x" * 5000
+    with pytest.raises(SvgParseError, match="budget"):
+        svgshade.load_svg(f'<!DOCTYPE svg [<!ENTITY a "{big}">]><svg xmlns="http://www.w3.org/2000/svg">'
+                          + "<desc>&a;</desc>" * 300 + "</svg>")
+
+
+# -- conditional processing, href precedence -------------------------------------------------
+def test_system_language_applies_outside_switch() -> None:
+    s = load('<rect width="1" height="1" systemLanguage="ru-RU"/>'
+             '<rect width="2" height="2" systemLanguage="en"/>'
+             '<rect width="3" height="3" requiredExtensions="http://example.com/x"/>')
+    assert len(s.paths) == 1 and corners(s.paths[0]).max() == pytest.approx(2)
+
+
+def test_plain_href_wins_over_xlink_href() -> None:
+    s = load('<rect id="a" width="1" height="1"/><rect id="b" width="5" height="5"/>'
+             '<g id="defs" display="none"/><use href="#b" xlink:href="#a" x="100"/>')
+    assert corners(s.paths[-1]).max(0).tolist() == pytest.approx([105, 5])
+
+
+# -- resvg's suite: the features above against resvg's reference PNGs ------------------------
+SUITE_TESTS = [
+    "structure/transform-origin/on-shape", "structure/transform-origin/on-group",
+    "structure/transform-origin/bottom", "structure/transform-origin/keyword-length",
+    "structure/transform-origin/on-gradient-user-space-on-use",
+    "structure/style-attribute/transform", "structure/systemLanguage/ru-Ru",
+    "structure/svg/elements-via-ENTITY-reference-1", "structure/svg/elements-via-ENTITY-reference-3",
+    "structure/use/indirect-recursive-3", "structure/use/self-recursive", "shapes/rect/em-values",
+    "shapes/rect/invalid-length", "shapes/rect/invalid-coordinates",
+    "paint-servers/linearGradient/href-precedence-over-xlink",
+    "paint-servers/linearGradient/invalid-gradientTransform",
+]
+
+
+def _suite_tool():  # type: ignore[no-untyped-def]
+    spec = importlib.util.spec_from_file_location("resvg_suite", REPO / "tools" / "resvg_suite.py")
+    assert spec and spec.loader
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.mark.parametrize("name", SUITE_TESTS)
+def test_against_resvg_reference(name: str) -> None:
+    svg = SUITE / "tests" / f"{name}.svg"
+    if not svg.is_file():
+        pytest.skip("../shared/data/resvg-suite is not present")
+    res = _suite_tool().run_one(svg, "reference", None, name)
+    assert res["status"] == "pass", res
