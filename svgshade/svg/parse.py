@@ -33,7 +33,7 @@ from . import entities
 from . import gradient as grad
 from . import transform as tf
 from .color import RGBA, parse_color
-from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths, rect_subpath
+from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths, marker_vertices, rect_subpath
 from .style import (
     LengthContext,
     StyleSheet,
@@ -184,7 +184,30 @@ def _parse_viewbox(v: str | None) -> tuple[float, float, float, float] | None:
 
 def _is_paint(v: str) -> bool:
     s = v.strip()
-    return s == "none" or s.startswith("url(") or parse_color(s) is not None
+    if s in ("none", "context-fill", "context-stroke") or s.startswith("url("):
+        return True
+    return parse_color(s) is not None
+
+
+def paint_order(value: str) -> list[str]:
+    """``paint-order`` as the full order of fill, stroke and markers (CSS: the named ones first,
+    the rest in their normal order; a repeated or unknown keyword makes it ``normal``)."""
+    normal = ["fill", "stroke", "markers"]
+    toks = value.split()
+    if not toks or toks == ["normal"] or len(set(toks)) != len(toks) or not set(toks) <= set(normal):
+        return normal
+    return toks + [t for t in normal if t not in toks]
+
+
+_ANGLE_UNITS = {"": 1.0, "deg": 1.0, "grad": 0.9, "rad": 180.0 / math.pi, "turn": 360.0}
+
+
+def _parse_angle(v: str) -> float | None:
+    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(deg|grad|rad|turn)?\s*", v)
+    if not m:
+        return None
+    out = float(m.group(1)) * _ANGLE_UNITS[m.group(2) or ""]
+    return out if math.isfinite(out) else None
 
 
 class _Loader:
@@ -200,6 +223,11 @@ class _Loader:
         self.clip: Any = None  # current clip region (pathops.Path, root user space) or None
         self.root_font_size = 16.0
         self._recursive: dict[int, bool] = {}
+        # The context element's paints (SVG 2 context-fill / context-stroke): the referencing
+        # shape inside a marker, the <use> inside used content. Entries: (value, comp, ctm, bbox).
+        self.context: dict[str, tuple[str, dict[str, str], np.ndarray, Any] | None] = {"fill": None,
+                                                                                       "stroke": None}
+        self.in_marker = False
         self.viewport_px = (100.0, 100.0)  # the root viewport in CSS px (what vw/vh refer to)
         self.sheet = StyleSheet(self.warn)
         for el in root.iter():
@@ -529,6 +557,22 @@ class _Loader:
             # resvg and browsers skip the recursive reference and draw the rest of the file.
             self.warn("use-cycle", f"recursive <use> of {href.strip()[:40]!r} skipped")
             return
+        saved = self.context
+        self.context = {k: self._context_entry(k, comp, ctm, None) for k in ("fill", "stroke")}
+        try:
+            self._use(el, target, comp, ctm, op, vp, uses)
+        finally:
+            self.context = saved
+
+    def _context_entry(self, key: str, comp: dict[str, str], ctm: np.ndarray, bbox: Any
+                       ) -> tuple[str, dict[str, str], np.ndarray, Any] | None:
+        v = comp[key].strip()
+        if v in ("context-fill", "context-stroke"):
+            return self.context[v[8:]]
+        return (v, comp, ctm, bbox)
+
+    def _use(self, el: Element, target: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
+             vp: tuple[float, float], uses: tuple[int, ...]) -> None:
         x = self.length(el.get("x"), vp[0], comp) or 0.0
         y = self.length(el.get("y"), vp[1], comp) or 0.0
         ctm = ctm @ tf.translate(x, y)
@@ -561,6 +605,14 @@ class _Loader:
         v = value.strip()
         if v == "none":
             return None, None
+        if v in ("context-fill", "context-stroke"):
+            entry = self.context[v[8:]]
+            if entry is None:
+                return None, None  # no context element: none
+            cval, ccomp, cctm, cbbox = entry
+            if cbbox is None:  # a <use> context: its own bounding box is not known, the shape's is used
+                cbbox, cctm = bbox, ctm
+            return self._paint(cval, ccomp, opacity, cbbox, cctm, vp)
         if v.startswith("url("):
             m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)\s*(.*)$", v)
             fallback = m.group(2).strip() if m else ""
@@ -610,7 +662,8 @@ class _Loader:
                                     on_bad=self.bad_length)
         if not subpaths:
             return
-        bbox = cubic_bbox(subpaths) if "url(" in comp["fill"] + comp["stroke"] else None
+        paints = comp["fill"] + comp["stroke"]
+        bbox = cubic_bbox(subpaths) if "url(" in paints or "context-" in paints else None
 
         def opacity(name: str) -> float:
             v = parse_number(comp[name], percent_ok=True)
@@ -643,11 +696,9 @@ class _Loader:
                     paint=stroke_paint,
                 )
                 dashed = self._dashes(comp, subpaths, diag)
-                if tag in ("path", "line", "polyline", "polygon") and any(
-                    comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end")
-                ):
-                    self.warn("marker", "markers are not supported: skipped")
-        if fill is None and stroke is None:
+        has_markers = any(  # SVG 2: every shape takes markers
+            comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end"))
+        if fill is None and stroke is None and not has_markers:
             return
         attrs = _plain_attrs(el)
         pid = attrs.get("id")
@@ -657,8 +708,139 @@ class _Loader:
                 pid = uid
                 attrs["id"] = uid
         rule: FillRule = "evenodd" if comp["fill-rule"].strip() == "evenodd" else "nonzero"
-        order = [t for t in comp["paint-order"].split() if t in ("fill", "stroke")]
-        stroke_first = bool(order) and order[0] == "stroke"
+        full = paint_order(comp["paint-order"])
+        order = [t for t in full if t != "markers"]
+        stroke_first = order[0] == "stroke"
+
+        def markers() -> None:
+            if has_markers:
+                self._markers(comp, subpaths, ctm, op, vp, bbox)
+
+        at = full.index("markers")
+        if at == 0:
+            markers()
+        if at == 1 and fill is not None and stroke is not None:
+            # fill / markers / stroke (or stroke / markers / fill): two paths around the markers
+            first_fill = not stroke_first
+            sid = None if pid is None else f"{pid}-stroke"
+            sattrs = dict(attrs) if sid is None else {**attrs, "id": sid}
+            if first_fill:
+                self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid, attrs)
+                markers()
+                self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
+            else:
+                self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
+                markers()
+                self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid, attrs)
+            return
+        if fill is not None or stroke is not None:
+            self._paint_items(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid, attrs)
+        if at >= 1:
+            markers()
+
+    def _markers(self, comp: dict[str, str], subpaths: list[Subpath], ctm: np.ndarray, op: float,
+                 vp: tuple[float, float], bbox: Any) -> None:
+        """Instantiate marker-start / -mid / -end on the vertices of a shape, as paths."""
+        if self.in_marker:
+            self.warn("marker-in-marker", "markers inside marker content are not drawn")
+            return
+        verts = marker_vertices(subpaths)
+        if not verts:
+            return
+        diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
+        sw = self.length(comp["stroke-width"], diag, comp)
+        sw = 1.0 if sw is None else sw
+        if bbox is None:
+            bbox = cubic_bbox(subpaths)
+        context = {k: self._context_entry(k, comp, ctm, bbox) for k in ("fill", "stroke")}
+        refs = {}
+        for k in ("marker-start", "marker-mid", "marker-end"):
+            v = comp[k].strip()
+            m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)$", v)
+            target = self.ids.get(m.group(1)) if m else None
+            if target is not None and _local(target) == "marker":
+                refs[k] = target
+            elif v not in ("none", ""):
+                self.warn("marker-ref", f"{k} {v[:40]!r} does not reference a <marker>: ignored")
+        last = len(verts) - 1
+        saved = (self.context, self.in_marker)
+        self.context, self.in_marker = context, True
+        try:
+            for i, (x, y, angle) in enumerate(verts):
+                kind = "marker-start" if i == 0 else "marker-end" if i == last else "marker-mid"
+                kinds = [kind] if last > 0 else ["marker-start", "marker-end"]
+                for k in kinds:
+                    if k in refs:
+                        self._draw_marker(refs[k], x, y, angle, k == "marker-start", sw, ctm, op)
+        finally:
+            self.context, self.in_marker = saved
+
+    def _draw_marker(self, marker: Element, x: float, y: float, angle: float, is_start: bool, sw: float,
+                     ctm: np.ndarray, op: float) -> None:
+        mcomp = self._ancestral_style(marker)
+        vp0 = self.canvas.view_box[2:]
+        mw = self.length(marker.get("markerWidth", "3"), vp0[0], mcomp)
+        mh = self.length(marker.get("markerHeight", "3"), vp0[1], mcomp)
+        if mw is None or mh is None or mw <= 0 or mh <= 0:
+            return
+        units = marker.get("markerUnits", "strokeWidth").strip()
+        scale = 1.0 if units == "userSpaceOnUse" else sw
+        orient = marker.get("orient", "0").strip()
+        if orient == "auto":
+            a = angle
+        elif orient == "auto-start-reverse":
+            a = angle + 180.0 if is_start else angle
+        else:
+            a = _parse_angle(orient) or 0.0
+        try:
+            vb = _parse_viewbox(marker.get("viewBox"))
+        except SvgParseError:
+            vb = None
+        if vb is not None:
+            m_vb = _viewport_transform(vb, mw, mh, marker.get("preserveAspectRatio"))
+            mvp = (vb[2], vb[3])
+        else:
+            m_vb, mvp = tf.identity(), (mw, mh)
+        rx = self.length(marker.get("refX", "0"), mvp[0], mcomp) or 0.0
+        ry = self.length(marker.get("refY", "0"), mvp[1], mcomp) or 0.0
+        ref = tf.apply(m_vb, np.array([[rx, ry]]))[0]
+        base = ctm @ tf.translate(x, y) @ tf.rotate(a) @ tf.scale(scale) @ tf.translate(-ref[0], -ref[1])
+        outer_clip = self.clip
+        overflow = marker.get("overflow") or ""
+        for name, value, _imp in parse_declarations(marker.get("style", "")):
+            if name == "overflow":
+                overflow = value
+        if overflow.strip() == "inherit":
+            parent = self.parent.get(id(marker))
+            overflow = self._ancestral_style(parent)["overflow"] if parent is not None else "visible"
+        try:
+            if overflow.strip() not in ("visible", "auto"):  # the UA sheet clips markers
+                if clipping.available():
+                    rect = [(tf.apply(base, rect_subpath(0.0, 0.0, mw, mh, 0.0, 0.0)[0]), True)]
+                    region = clipping.to_skia(rect, False)
+                    self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
+                else:
+                    self.warn("marker-clip", "clipping of markers to their viewport needs skia-pathops")
+            self.children(marker, mcomp, base @ m_vb, op, self.css_path(marker), mvp, (id(marker),))
+        finally:
+            self.clip = outer_clip
+
+    def _ancestral_style(self, el: Element) -> dict[str, str]:
+        """The computed style of ``el`` with its document ancestors (markers inherit from where
+        they are defined, not from the shape that references them)."""
+        chain = [el]
+        while id(chain[-1]) in self.parent:
+            chain.append(self.parent[id(chain[-1])])
+        comp: dict[str, str] | None = None
+        for e in reversed(chain):
+            comp = self.style(e, self.css_path(e), comp)
+        assert comp is not None
+        return comp
+
+    def _paint_items(self, subpaths: list[Subpath], dashed: list[Subpath] | None, ctm: np.ndarray,
+                     fill: RGBA | None, fill_paint: Any, rule: FillRule, stroke: Stroke | None,
+                     stroke_first: bool, pid: str | None, attrs: dict[str, str]) -> None:
+        """Emit an element's fill and stroke (one path, or two where one cannot hold them)."""
         if self.clip is not None:
             try:
                 self._emit_clipped(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid,

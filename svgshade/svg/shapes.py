@@ -504,3 +504,65 @@ def dash_subpaths(subpaths: list[Subpath], dashes: list[float], offset: float) -
             s = e
             i += 1
     return out
+
+
+def _tangent(seg: np.ndarray, at_end: bool) -> np.ndarray | None:
+    """Direction of a cubic at its start (or end), from the first distinct control point."""
+    pts = seg[::-1] if at_end else seg
+    for k in (1, 2, 3):
+        d = pts[k] - pts[0]
+        if abs(d[0]) + abs(d[1]) > 1e-12:
+            return -d if at_end else d
+    return None
+
+
+def _angle(d: np.ndarray | None) -> float | None:
+    return None if d is None else math.degrees(math.atan2(float(d[1]), float(d[0])))
+
+
+def _bisect(a_in: float | None, a_out: float | None) -> float:
+    if a_in is None:
+        return a_out or 0.0
+    if a_out is None:
+        return a_in
+    diff = (a_out - a_in + 180.0) % 360.0 - 180.0
+    return a_in + diff / 2.0
+
+
+def marker_vertices(subpaths: list[Subpath]) -> list[tuple[float, float, float]]:
+    """The vertices markers sit on, in path order, as (x, y, auto angle in degrees).
+
+    Every segment end is a vertex; a closed subpath ends on its start again. The ``auto``
+    angle bisects the incoming and outgoing directions; at a closed subpath's start and end
+    the closing segment is the incoming one (SVG 1.1 11.6.2). Zero-length segments take the
+    direction of their neighbours.
+    """
+    out: list[tuple[float, float, float]] = []
+    for pts, closed in subpaths:
+        n = pts.shape[0] // 3
+        if n == 0:
+            continue
+        ring = np.concatenate([pts, pts[:1]], axis=0) if closed else pts
+        segs = [ring[3 * j:3 * j + 4] for j in range(n)]
+        ins = [_angle(_tangent(s, True)) for s in segs]
+        outs = [_angle(_tangent(s, False)) for s in segs]
+        # carry directions over zero-length segments
+        for arr in (ins, outs):
+            last = next((a for a in arr if a is not None), None)
+            for j in range(n):
+                if arr[j] is None:
+                    arr[j] = last
+                else:
+                    last = arr[j]
+        if closed:
+            start = _bisect(ins[-1], outs[0])
+            out.append((float(ring[0, 0]), float(ring[0, 1]), start))
+            for j in range(1, n):
+                out.append((float(ring[3 * j, 0]), float(ring[3 * j, 1]), _bisect(ins[j - 1], outs[j])))
+            out.append((float(ring[0, 0]), float(ring[0, 1]), start))
+        else:
+            out.append((float(ring[0, 0]), float(ring[0, 1]), outs[0] or 0.0))
+            for j in range(1, n):
+                out.append((float(ring[3 * j, 0]), float(ring[3 * j, 1]), _bisect(ins[j - 1], outs[j])))
+            out.append((float(ring[3 * n, 0]), float(ring[3 * n, 1]), ins[-1] or 0.0))
+    return out

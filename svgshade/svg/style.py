@@ -269,7 +269,7 @@ def specified(tag: str, attrs: dict[str, str], rules: list[_Rule]) -> dict[str, 
     out: dict[str, str] = {}
     important: dict[str, str] = {}
     for k, v in attrs.items():
-        if k in PROPERTIES and not (k == "transform" and tag in _OWN_TRANSFORM_ATTR):
+        if k in PROPERTIES and k != "marker" and not (k == "transform" and tag in _OWN_TRANSFORM_ATTR):
             out[k] = v.strip()
     for r in rules:
         for name, value, imp in r.decls:
@@ -278,7 +278,7 @@ def specified(tag: str, attrs: dict[str, str], rules: list[_Rule]) -> dict[str, 
         for name, value, imp in parse_declarations(attrs["style"]):
             (important if imp else out)[name] = value
     out.update(important)
-    if "marker" in out:  # shorthand
+    if "marker" in out:  # the CSS shorthand (not a presentation attribute: ignored there)
         for k in ("marker-start", "marker-mid", "marker-end"):
             out.setdefault(k, out["marker"])
     return out
