@@ -79,7 +79,8 @@ def test_orient_angle_start_reverse_user_space_units_and_ref_point() -> None:
 def test_marker_viewbox_and_clip_to_its_viewport() -> None:
     s = load('<marker id="m" markerWidth="4" markerHeight="4" viewBox="0 0 2 2" '
              'markerUnits="userSpaceOnUse">'
-             '<rect x="-5" y="-5" width="20" height="20"/></marker><path d="M 50 50 L 60 50" marker-end="url(#m)"/>')
+             '<rect x="-5" y="-5" width="20" height="20"/></marker>'
+             '<path d="M 50 50 L 60 50" marker-end="url(#m)"/>')
     pts = s.paths[-1].points.numpy()
     # viewBox 2×2 onto 4×4, clipped to the 4×4 viewport at the vertex
     assert pts.min(0).tolist() == pytest.approx([60, 50], abs=1e-4)
