@@ -194,6 +194,17 @@ def test_plain_href_wins_over_xlink_href() -> None:
     assert corners(s.paths[-1]).max(0).tolist() == pytest.approx([105, 5])
 
 
+# -- clipPathUnits=objectBoundingBox ---------------------------------------------------------
+def test_clip_path_in_object_bounding_box_units_of_a_group() -> None:
+    pytest.importorskip("pathops")
+    s = load('<clipPath id="c" clipPathUnits="objectBoundingBox"><rect width="0.5" height="1"/></clipPath>'
+             '<g clip-path="url(#c)"><rect x="20" y="20" width="160" height="160" opacity="0"/>'
+             '<rect x="40" y="40" width="120" height="120" fill="green"/></g>')
+    # the group's box is 20..180 (the transparent rect counts): the clip keeps x < 100
+    pts = np.concatenate([p.points.numpy() for p in s.paths])
+    assert pts[:, 0].max() == pytest.approx(100, abs=1e-3) and pts[:, 0].min() == pytest.approx(20, abs=1e-3)
+
+
 # -- resvg's suite: the features above against resvg's reference PNGs ------------------------
 SUITE_TESTS = [
     "structure/transform-origin/on-shape", "structure/transform-origin/on-group",
@@ -204,7 +215,8 @@ SUITE_TESTS = [
     "structure/use/indirect-recursive-3", "structure/use/self-recursive", "shapes/rect/em-values",
     "shapes/rect/invalid-length", "shapes/rect/invalid-coordinates",
     "paint-servers/linearGradient/href-precedence-over-xlink",
-    "paint-servers/linearGradient/invalid-gradientTransform",
+    "paint-servers/linearGradient/invalid-gradientTransform", "painting/opacity/bBox-impact",
+    "masking/clipPath/transform-on-clipPath",
 ]
 
 

@@ -419,7 +419,8 @@ class _Loader:
         ctm = ctm @ self.local_transform(el, comp, vp)
         outer_clip = self.clip
         if comp["clip-path"].strip() not in ("none", ""):
-            region = self._clip_region(comp["clip-path"].strip(), ctm, vp)
+            region = self._clip_region(comp["clip-path"].strip(), ctm, vp,
+                                       bbox=lambda: self._object_bbox(el, comp, tf.identity(), vp, 0))
             if region is not None:
                 self.clip = region if outer_clip is None else clipping.intersect(outer_clip, region)
         try:
@@ -465,7 +466,45 @@ class _Loader:
         else:
             self.shape(el, tag, comp, ctm, op, vp, use_el)
 
-    def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0) -> Any:
+    def _object_bbox(self, el: Element, comp: dict[str, str], m: np.ndarray, vp: tuple[float, float],
+                     depth: int) -> tuple[float, float, float, float] | None:
+        """The object bounding box of ``el`` (its geometry, no stroke) in the space ``m`` maps
+        its user space to; hidden and transparent children count, display:none ones do not."""
+        tag = _local(el)
+        if depth > 32:
+            return None
+        if tag in SHAPES:
+            subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
+                                    on_bad=self.bad_length)
+            return cubic_bbox([(tf.apply(m, p), c) for p, c in subs]) if subs else None
+        boxes: list[tuple[float, float, float, float]] = []
+        if tag == "use":
+            target = self.ids.get((_href(el) or "").strip()[1:])
+            if target is None or self._contains_recursive_use(target, el) or target is el:
+                return None
+            x = self.length(el.get("x"), vp[0], comp) or 0.0
+            y = self.length(el.get("y"), vp[1], comp) or 0.0
+            kids = [(target, m @ tf.translate(x, y))]
+        elif tag in ("g", "a", "switch"):
+            kids = [(k, m) for k in el if self._is_svg(k)]
+        else:
+            return None
+        for kid, km in kids:
+            if _local(kid) in NON_RENDERING or not self._passes_conditions(kid):
+                continue
+            kcomp = self.style(kid, self.css_path(kid), comp)
+            if kcomp["display"] == "none":
+                continue
+            b = self._object_bbox(kid, kcomp, km @ self.local_transform(kid, kcomp, vp), vp, depth + 1)
+            if b is not None:
+                boxes.append(b)
+        if not boxes:
+            return None
+        a = np.array(boxes)
+        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+
+    def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0,
+                     bbox: Any = None) -> Any:
         """The clip region of ``clip-path: url(#id)`` in root user space, or None (warned)."""
         m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)$", ref)
         target = self.ids.get(m.group(1)) if m else None
@@ -475,10 +514,15 @@ class _Loader:
         if not clipping.available():
             self.warn("clip-path", "clip-path is not supported without skia-pathops: drawn without it")
             return None
+        try:
+            m2 = ctm @ tf.parse_transform(target.get("transform"))
+        except tf.TransformSyntaxError:
+            m2 = ctm  # an invalid transform is as if not given
         if target.get("clipPathUnits", "userSpaceOnUse").strip() == "objectBoundingBox":
-            self.warn("clip-path-units", "clipPathUnits=objectBoundingBox is not supported: drawn unclipped")
-            return None
-        m2 = ctm @ tf.parse_transform(target.get("transform"))
+            box = bbox() if bbox is not None else None
+            if box is None or box[2] - box[0] <= 0 or box[3] - box[1] <= 0:
+                return clipping.to_skia([], False)  # no bounding box: everything is clipped away
+            m2 = m2 @ tf.from_abcdef(box[2] - box[0], 0.0, 0.0, box[3] - box[1], box[0], box[1])
         comp = self.style(target, self.css_path(target), None)
         shapes: list[Any] = []
         for kid in target:
@@ -487,7 +531,7 @@ class _Loader:
         region = clipping.union(shapes)
         inner = comp["clip-path"].strip()
         if inner not in ("none", "") and depth < 8:
-            nested = self._clip_region(inner, ctm, vp, depth + 1)
+            nested = self._clip_region(inner, ctm, vp, depth + 1, bbox)
             if nested is not None:
                 region = clipping.intersect(region, nested)
         return region
