@@ -205,6 +205,28 @@ def test_clip_path_in_object_bounding_box_units_of_a_group() -> None:
     assert pts[:, 0].max() == pytest.approx(100, abs=1e-3) and pts[:, 0].min() == pytest.approx(20, abs=1e-3)
 
 
+def test_symbol_clips_to_its_viewport() -> None:
+    pytest.importorskip("pathops")
+    s = load('<symbol id="s"><rect x="-20" y="-10" width="120" height="120"/></symbol>'
+             '<use href="#s" width="50" height="60" transform="translate(50 50)"/>'
+             '<symbol id="t" overflow="visible"><rect x="-20" width="10" height="10"/></symbol>'
+             '<use href="#t"/>')
+    a, b = s.paths
+    assert a.points.numpy().min(0).tolist() == pytest.approx([50, 50], abs=1e-3)
+    assert a.points.numpy().max(0).tolist() == pytest.approx([100, 110], abs=1e-3)
+    assert b.points.numpy().min(0).tolist() == pytest.approx([-20, 0])
+
+
+def test_root_background_color() -> None:
+    s = load('<rect width="10" height="10"/>', head='viewBox="0 0 200 100" width="200" height="100" '
+             'style="background-color: #0000ff80"')
+    bg, r = s.paths
+    assert bg.fill is not None and bg.fill.tolist() == pytest.approx([0, 0, 1, 128 / 255], abs=1e-6)
+    assert bg.points.numpy().max(0).tolist() == pytest.approx([200, 100])
+    assert r.fill is not None and r.fill.tolist() == [0, 0, 0, 1]
+    assert len(load('<rect width="10" height="10" style="background-color: red"/>').paths) == 1  # root only
+
+
 # -- resvg's suite: the features above against resvg's reference PNGs ------------------------
 SUITE_TESTS = [
     "structure/transform-origin/on-shape", "structure/transform-origin/on-group",
@@ -216,7 +238,8 @@ SUITE_TESTS = [
     "shapes/rect/invalid-length", "shapes/rect/invalid-coordinates",
     "paint-servers/linearGradient/href-precedence-over-xlink",
     "paint-servers/linearGradient/invalid-gradientTransform", "painting/opacity/bBox-impact",
-    "masking/clipPath/transform-on-clipPath",
+    "masking/clipPath/transform-on-clipPath", "structure/symbol/content-outside-the-viewbox",
+    "structure/symbol/with-viewBox-and-custom-use-rect", "structure/svg/background-color",
 ]
 
 

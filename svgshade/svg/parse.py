@@ -346,9 +346,20 @@ class _Loader:
         self.root_font_size = float(comp["font-size"])
         if comp["display"] == "none":
             return Scene(self.canvas, [], self.messages)
-        self.children(root, comp, self.local_transform(root, comp, (vb[2], vb[3])), self._opacity(comp, 1.0),
-                      [(_local(root), dict(root.attrib))], (vb[2], vb[3]), ())
+        self._background(comp)
+        self.children(root, comp, self.local_transform(root, comp, (vb[2], vb[3])),
+                      self._opacity(comp, 1.0), [(_local(root), dict(root.attrib))], (vb[2], vb[3]), ())
         return Scene(self.canvas, self.paths, self.messages)
+
+    def _background(self, comp: dict[str, str]) -> None:
+        """The root's CSS ``background-color`` as a first path over the whole canvas."""
+        v = comp.get("background-color")
+        c = parse_color(v, self.color_of(comp)) if v else None
+        if c is None or c[3] <= 0.0:
+            return
+        x, y, w, h = self.canvas.view_box
+        self._emit([rect_subpath(x, y, w, h, 0.0, 0.0)], tf.identity(), c, None, "nonzero", None, None,
+                   {"data-svgshade-role": "background"})
 
     @staticmethod
     def _effective_viewbox(vb: tuple[float, float, float, float], w: float, h: float, par: str | None
@@ -633,10 +644,15 @@ class _Loader:
             if w is None or h is None or w <= 0 or h <= 0:
                 return
             ctm = ctm @ tf.parse_transform(target.get("transform"))
-            if vb is not None:
-                ctm = ctm @ _viewport_transform(vb, w, h, target.get("preserveAspectRatio"))
-                vp = (vb[2], vb[3])
-            self.children(target, tcomp, ctm, op, tpath, vp, uses)
+            outer_clip = self.clip
+            self._clip_to_viewport(target, ctm, w, h)  # the UA sheet: symbol { overflow: hidden }
+            try:
+                if vb is not None:
+                    ctm = ctm @ _viewport_transform(vb, w, h, target.get("preserveAspectRatio"))
+                    vp = (vb[2], vb[3])
+                self.children(target, tcomp, ctm, op, tpath, vp, uses)
+            finally:
+                self.clip = outer_clip
             return
         if not self._is_svg(target):
             return
@@ -850,24 +866,30 @@ class _Loader:
         ref = tf.apply(m_vb, np.array([[rx, ry]]))[0]
         base = ctm @ tf.translate(x, y) @ tf.rotate(a) @ tf.scale(scale) @ tf.translate(-ref[0], -ref[1])
         outer_clip = self.clip
-        overflow = marker.get("overflow") or ""
-        for name, value, _imp in parse_declarations(marker.get("style", "")):
-            if name == "overflow":
-                overflow = value
-        if overflow.strip() == "inherit":
-            parent = self.parent.get(id(marker))
-            overflow = self._ancestral_style(parent)["overflow"] if parent is not None else "visible"
         try:
-            if overflow.strip() not in ("visible", "auto"):  # the UA sheet clips markers
-                if clipping.available():
-                    rect = [(tf.apply(base, rect_subpath(0.0, 0.0, mw, mh, 0.0, 0.0)[0]), True)]
-                    region = clipping.to_skia(rect, False)
-                    self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
-                else:
-                    self.warn("marker-clip", "clipping of markers to their viewport needs skia-pathops")
+            self._clip_to_viewport(marker, base, mw, mh)  # the UA sheet clips markers
             self.children(marker, mcomp, base @ m_vb, op, self.css_path(marker), mvp, (id(marker),))
         finally:
             self.clip = outer_clip
+
+    def _clip_to_viewport(self, el: Element, ctm: np.ndarray, w: float, h: float) -> None:
+        """Intersect the current clip with the viewport rectangle (0, 0, w, h) under ``ctm``,
+        unless ``overflow`` (attribute or style; default hidden for viewports) is visible/auto."""
+        overflow = el.get("overflow") or ""
+        for name, value, _imp in parse_declarations(el.get("style", "")):
+            if name == "overflow":
+                overflow = value
+        if overflow.strip() == "inherit":
+            parent = self.parent.get(id(el))
+            overflow = self._ancestral_style(parent)["overflow"] if parent is not None else "visible"
+        if overflow.strip() in ("visible", "auto"):
+            return
+        if not clipping.available():
+            self.warn("viewport-clip", "clipping to <symbol>/<marker> viewports needs skia-pathops")
+            return
+        rect = [(tf.apply(ctm, rect_subpath(0.0, 0.0, w, h, 0.0, 0.0)[0]), True)]
+        region = clipping.to_skia(rect, False)
+        self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
 
     def _ancestral_style(self, el: Element) -> dict[str, str]:
         """The computed style of ``el`` with its document ancestors (markers inherit from where

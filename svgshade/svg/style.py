@@ -26,8 +26,9 @@ NOT_INHERITED = {
     "overflow", "mix-blend-mode", "isolation",
 }
 # Read from the cascade but not computed for every element (the loader reads them from the
-# specified values where they apply): the CSS ``transform`` property and ``transform-origin``.
-SPECIFIED_ONLY = {"transform", "transform-origin"}
+# specified values where they apply): the CSS ``transform`` property, ``transform-origin`` and
+# the root's ``background-color``.
+SPECIFIED_ONLY = {"transform", "transform-origin", "background-color"}
 PROPERTIES = INHERITED | NOT_INHERITED | SPECIFIED_ONLY | {"marker"}
 _OWN_TRANSFORM_ATTR = ("linearGradient", "radialGradient", "pattern")  # gradientTransform instead
 
