@@ -31,6 +31,7 @@ from ..scene import Canvas, FillRule, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
 from . import gradient as grad
+from . import pattern as patterns
 from . import transform as tf
 from .color import RGBA, parse_color
 from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths, marker_vertices, rect_subpath
@@ -228,6 +229,7 @@ class _Loader:
         self.context: dict[str, tuple[str, dict[str, str], np.ndarray, Any] | None] = {"fill": None,
                                                                                        "stroke": None}
         self.in_marker = False
+        self.active_patterns: set[int] = set()
         self.viewport_px = (100.0, 100.0)  # the root viewport in CSS px (what vw/vh refer to)
         self.sheet = StyleSheet(self.warn)
         for el in root.iter():
@@ -729,8 +731,10 @@ class _Loader:
             v = parse_number(comp[name], percent_ok=True)
             return op * (1.0 if v is None else min(max(v, 0.0), 1.0))
 
-        fill, fill_paint = self._paint(comp["fill"], comp, opacity("fill-opacity"), bbox, ctm, vp)
-        stroke_c, stroke_paint = self._paint(comp["stroke"], comp, opacity("stroke-opacity"), bbox, ctm, vp)
+        fill_pat, fill_v = self._pattern_of(comp["fill"], comp)
+        stroke_pat, stroke_v = self._pattern_of(comp["stroke"], comp)
+        fill, fill_paint = self._paint(fill_v, comp, opacity("fill-opacity"), bbox, ctm, vp)
+        stroke_c, stroke_paint = self._paint(stroke_v, comp, opacity("stroke-opacity"), bbox, ctm, vp)
         stroke: Stroke | None = None
         dashed: list[Subpath] | None = None
         if stroke_c is not None:
@@ -776,6 +780,27 @@ class _Loader:
             if has_markers:
                 self._markers(comp, subpaths, ctm, op, vp, bbox)
 
+        if fill_pat is not None or stroke_pat is not None:
+            sid = None if pid is None or fill is None else f"{pid}-stroke"
+            sattrs = dict(attrs) if sid is None else {**attrs, "id": sid}
+            for slot in full:
+                if slot == "markers":
+                    markers()
+                elif slot == "fill" and fill is not None:
+                    if fill_pat is not None:
+                        self._pattern_paint(fill_pat, subpaths, ctm, rule, None, opacity("fill-opacity"),
+                                            vp)
+                    else:
+                        self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid,
+                                          attrs)
+                elif slot == "stroke" and stroke is not None:
+                    geom = subpaths if dashed is None else dashed
+                    if stroke_pat is not None:
+                        self._pattern_paint(stroke_pat, geom, ctm, rule, stroke,
+                                            opacity("stroke-opacity"), vp, subpaths)
+                    else:
+                        self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
+            return
         at = full.index("markers")
         if at == 0:
             markers()
@@ -871,6 +896,76 @@ class _Loader:
             self.children(marker, mcomp, base @ m_vb, op, self.css_path(marker), mvp, (id(marker),))
         finally:
             self.clip = outer_clip
+
+    def _pattern_of(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str]:
+        """(the <pattern> a paint references, the value to resolve as a plain paint): a pattern
+        paints through its tiles, and the plain paint stands in for it (black, so that fill
+        and stroke are made); a pattern that is being drawn paints nothing where it recurs."""
+        v = value.strip()
+        if v.startswith("context-"):
+            entry = self.context[v[8:]]
+            if entry is None:
+                return None, v
+            v = entry[0]
+        m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)", v)
+        target = self.ids.get(m.group(1)) if m else None
+        if target is None or _local(target) != "pattern":
+            return None, value
+        if id(target) in self.active_patterns:
+            return None, "none"
+        if not clipping.available():
+            self.warn("pattern-pathops", "pattern paint needs skia-pathops: its fallback is used")
+            return None, value
+        return target, "black"
+
+    def _pattern_paint(self, target: Element, geom: list[Subpath], ctm: np.ndarray, rule: FillRule,
+                       stroke: Stroke | None, opacity: float, vp: tuple[float, float],
+                       fill_geom: list[Subpath] | None = None) -> None:
+        """Draw pattern ``target`` over the fill region of ``geom`` (or its stroke outline):
+        a copy of the content per tile, clipped to the tile and the region."""
+        bbox = cubic_bbox(fill_geom if fill_geom is not None else geom)
+        t = patterns.resolve(
+            target, lookup=self.ids.get, local=_local, bbox=bbox, viewport=vp,
+            has_children=lambda p: any(self._is_svg(k) for k in p), parse_viewbox=_parse_viewbox,
+            viewport_transform=_viewport_transform)
+        if t is None or not geom:
+            return
+        root = [(tf.apply(ctm, p), c) for p, c in geom]
+        if stroke is None:
+            region = clipping.to_skia(root, rule == "evenodd")
+        else:
+            region = clipping.stroke_outline(root, float(stroke.width), stroke.linecap, stroke.linejoin,
+                                             stroke.miterlimit)
+        outer = self.clip
+        if outer is not None:
+            region = clipping.intersect(outer, region)
+        b = region.bounds
+        if not b or b[2] <= b[0] or b[3] <= b[1]:
+            return
+        to_root = ctm @ t.to_user
+        origins = patterns.tiles(t, to_root, tuple(float(v) for v in b))  # type: ignore[arg-type]
+        if origins is None:
+            self.warn("pattern-tiles", "a pattern needs too many tiles: not drawn")
+            return
+        pcomp = self._ancestral_style(t.content_el)
+        self.active_patterns.add(id(target))
+        saved_context = self.context
+        self.context = {"fill": None, "stroke": None}
+        try:
+            for tx, ty in origins:
+                tile_m = to_root @ tf.translate(tx, ty)
+                clip = region
+                if t.clip_tiles:
+                    cell = rect_subpath(0.0, 0.0, t.rect[2], t.rect[3], 0.0, 0.0)[0]
+                    rect = [(tf.apply(tile_m, cell), True)]
+                    clip = clipping.intersect(region, clipping.to_skia(rect, False))
+                self.clip = clip
+                self.children(t.content_el, pcomp, tile_m @ t.content, opacity, self.css_path(t.content_el),
+                              t.content_vp, (id(target),))
+        finally:
+            self.clip = outer
+            self.context = saved_context
+            self.active_patterns.discard(id(target))
 
     def _clip_to_viewport(self, el: Element, ctm: np.ndarray, w: float, h: float) -> None:
         """Intersect the current clip with the viewport rectangle (0, 0, w, h) under ``ctm``,
