@@ -334,12 +334,12 @@ def test_one_warning_per_unsupported_kind() -> None:
         warnings.simplefilter("always")
         s = svgshade.load_svg(text)
     msgs = [str(w.message) for w in rec if issubclass(w.category, SvgUnsupportedWarning)]
-    assert len(msgs) == 5, msgs  # mask, filter, text, image, pattern
+    assert len(msgs) == 4, msgs  # mask, filter, text, image
     assert msgs == s.warnings
-    # never silently dropped: masked/filtered shapes are still drawn, the pattern uses its fallback;
-    # c2 is clipped by an empty clipPath, which (as SVG says) hides it entirely
-    assert [p.id for p in s.paths] == ["a", "b", "c1", "p"]
-    assert rgba(s.paths[3])[:3] == [0, round(128 / 255, 6), 0]
+    # never silently dropped: masked/filtered shapes are still drawn; c2 is clipped by an empty
+    # clipPath, which (as SVG says) hides it entirely; a pattern without children is a valid
+    # paint server that paints nothing (its fallback is for a missing reference only)
+    assert [p.id for p in s.paths] == ["a", "b", "c1"]
 
 
 def test_clip_path_by_geometry() -> None:
