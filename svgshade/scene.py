@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import torch
 
@@ -119,10 +119,29 @@ class Canvas:
 
 
 @dataclass
+class ImageLayer:
+    """A raster ``<image>``, loaded but drawn only by a renderer with a raster layer.
+
+    ``transform`` (a, b, c, d, e, f) maps image pixel coordinates (0..W, 0..H) to root user
+    space; ``index`` is its place in the paint order: it is drawn after ``paths[:index]``.
+    Forward only: no gradients.
+    """
+
+    pixels: Any  # numpy uint8 [H, W, 4], straight RGBA
+    transform: tuple[float, float, float, float, float, float]
+    opacity: float = 1.0
+    index: int = 0
+    id: str | None = None
+    rendering: str = "auto"  # image-rendering: auto / optimizeQuality / optimizeSpeed / pixelated ...
+    clip: tuple[float, float, float, float] | None = None  # the viewport rect (x, y, w, h) before transform
+
+
+@dataclass
 class Scene:
     canvas: Canvas
     paths: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # unsupported features skipped on load
+    images: list[ImageLayer] = field(default_factory=list)  # raster <image>s (not drawn yet)
 
     def clone(self) -> Scene:
         """A deep copy whose tensors are detached leaf copies (for a fresh optimization)."""
@@ -141,6 +160,7 @@ class Scene:
                 q.stroke.width = p.stroke.width.detach().clone()
             out.paths.append(q)
         out.warnings = list(self.warnings)
+        out.images = list(self.images)
         return out
 
     def parameters(self, *, points: bool = True, colors: bool = True) -> list[torch.Tensor]:

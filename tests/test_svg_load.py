@@ -272,7 +272,6 @@ BAD = {
     "external_dtd_entity": ('<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY % remote SYSTEM '
                             f'"http://example.com/x.dtd"> %remote;]><svg {NS}/>'),
     "use_file_href": f'<svg {NS}><use xlink:href="/etc/passwd#x"/></svg>',
-    "image_file_href": f'<svg {NS}><image href="file:///etc/passwd"/></svg>',
     "gradient_file_href": f'<svg {NS}><linearGradient id="g" href="other.svg#g"/></svg>',
     "unknown_command": f'<svg {NS}><path d="M0 0 L 1 1 X 2 2"/></svg>',
     "nan": f'<svg {NS}><path d="M0 0 L NaN 1"/></svg>',

@@ -5,7 +5,7 @@ Usage: python tools/resvg_suite.py DIR [CATEGORY...] [--out OUTDIR] [--json FILE
 
 DIR is a copy of resvg's suite laid out as ``DIR/tests/<category>/<feature>/<name>.svg`` with
 resvg's reference ``<name>.png`` beside each file (``../shared/data/resvg-suite``). Each test is
-loaded with ``load_svg`` (``resources=`` the test's folder where the loader accepts it) and
+loaded with ``load_svg(..., resources=DIR)`` (its images live in ``DIR/resources``) and
 rendered at the reference PNG's size; both images are composited over white and the test
 passes when at most 0.1 % of its pixels differ by more than 32/255 in some channel. A refusal
 (``SvgshadeError``) fails; any other exception, a dead worker or a test over ``--timeout``
@@ -67,21 +67,22 @@ def _diff_png(path: Path, ref_rgba: np.ndarray, ours_rgba: np.ndarray | None, ba
     tmp.replace(path)
 
 
-def _load(svg: Path) -> Any:
+def _load(svg: Path, resources: Path | None) -> Any:
     import inspect
 
     import svgshade
 
     kwargs: dict[str, Any] = {}
-    if "resources" in inspect.signature(svgshade.load_svg).parameters:
-        kwargs["resources"] = svg.parent
+    if resources is not None and "resources" in inspect.signature(svgshade.load_svg).parameters:
+        kwargs["resources"] = resources
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         scene = svgshade.load_svg(svg, **kwargs)
     return scene, sorted({str(c.message) for c in caught})
 
 
-def run_one(svg: Path, backend: str, out_dir: Path | None, name: str) -> dict[str, Any]:
+def run_one(svg: Path, backend: str, out_dir: Path | None, name: str,
+            resources: Path | None = None) -> dict[str, Any]:
     """Load, render and judge one test (runs in the worker process)."""
     from PIL import Image
 
@@ -93,7 +94,7 @@ def run_one(svg: Path, backend: str, out_dir: Path | None, name: str) -> dict[st
     res: dict[str, Any] = {"warnings": []}
     ours = bad = None
     try:
-        scene, res["warnings"] = _load(svg)
+        scene, res["warnings"] = _load(svg, resources)
         img = svgshade.render(scene, w, h, backend=backend)
         ours = img.detach().double().cpu().numpy()
         frac, bad = compare(ref, ours)
@@ -111,7 +112,7 @@ def run_one(svg: Path, backend: str, out_dir: Path | None, name: str) -> dict[st
     return res
 
 
-def _worker(conn: Any, backend: str, out_dir: str | None) -> None:
+def _worker(conn: Any, backend: str, out_dir: str | None, resources: str | None) -> None:
     import os
 
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -121,22 +122,23 @@ def _worker(conn: Any, backend: str, out_dir: str | None) -> None:
         if job is None:
             return
         svg, name = job
-        conn.send(run_one(Path(svg), backend, out, name))
+        conn.send(run_one(Path(svg), backend, out, name, Path(resources) if resources else None))
 
 
 class _Pool:
     """One worker process at a time; replaced after a timeout or a death."""
 
-    def __init__(self, backend: str, out_dir: Path | None) -> None:
-        self.backend, self.out_dir = backend, out_dir
+    def __init__(self, backend: str, out_dir: Path | None, resources: Path | None) -> None:
+        self.backend, self.out_dir, self.resources = backend, out_dir, resources
         self.ctx = mp.get_context("spawn")
         self.proc: Any = None
         self.conn: Any = None
 
     def _start(self) -> None:
         parent, child = self.ctx.Pipe()
-        self.proc = self.ctx.Process(target=_worker, args=(child, self.backend,
-                                     str(self.out_dir) if self.out_dir else None), daemon=True)
+        args = (child, self.backend, str(self.out_dir) if self.out_dir else None,
+                str(self.resources) if self.resources else None)
+        self.proc = self.ctx.Process(target=_worker, args=args, daemon=True)
         self.proc.start()
         child.close()
         self.conn = parent
@@ -204,7 +206,7 @@ def main(argv: list[str] | None = None) -> int:
     if not tests:
         print(f"error: no tests (<category>/<feature>/<name>.svg + .png) under {args.dir}", file=sys.stderr)
         return 2
-    pool = _Pool(args.backend, args.out)
+    pool = _Pool(args.backend, args.out, args.dir.resolve())
     results: list[dict[str, Any]] = []
     t0 = time.perf_counter()
     try:

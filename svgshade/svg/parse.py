@@ -27,10 +27,11 @@ import numpy as np
 import torch
 
 from ..errors import SvgParseError
-from ..scene import Canvas, FillRule, Path, Scene, Stroke
+from ..scene import Canvas, FillRule, ImageLayer, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
 from . import gradient as grad
+from . import image as images
 from . import pattern as patterns
 from . import transform as tf
 from .color import RGBA, parse_color
@@ -58,7 +59,7 @@ NON_RENDERING = (
     "color-profile", "cursor", "view",
 )
 # Elements that would draw something svgshade cannot: skipped with one warning per kind.
-UNSUPPORTED = ("text", "image", "foreignObject", "video", "audio", "canvas", "iframe",
+UNSUPPORTED = ("text", "foreignObject", "video", "audio", "canvas", "iframe",
                "animate", "animateMotion", "animateTransform", "set", "textPath", "tref")
 
 MAX_ELEMENTS = 100_000  # cap on element instances after <use> expansion (a bomb errs, not hangs)
@@ -212,8 +213,11 @@ def _parse_angle(v: str) -> float | None:
 
 
 class _Loader:
-    def __init__(self, root: Element) -> None:
+    def __init__(self, root: Element, resources: FsPath | None = None, base: FsPath | None = None,
+                 depth: int = 0, images_open: tuple[str, ...] = ()) -> None:
         self.root = root
+        self.resources, self.base, self.depth, self.images_open = resources, base, depth, images_open
+        self.images: list[ImageLayer] = []
         self.svg_ns = _ns(root)
         self.ids: dict[str, Element] = {}
         self.parent: dict[int, Element] = {}
@@ -261,8 +265,8 @@ class _Loader:
         h = href.strip()
         if not h or h.startswith("#"):  # an empty href references nothing
             return
-        if h.startswith("data:") and _local(el) in ("image", "feImage"):
-            return
+        if _local(el) in ("image", "feImage"):
+            return  # read lazily and safely (image.read): data: URIs, files inside resources only
         raise SvgParseError(f"<{_local(el)}> references {h[:60]!r}: only '#id' references are allowed")
 
     def css_path(self, el: Element) -> list[tuple[str, dict[str, str]]]:
@@ -327,6 +331,20 @@ class _Loader:
 
     # -- the walk --------------------------------------------------------------------------
     def run(self) -> Scene:
+        vb, comp = self.setup()
+        if comp["display"] == "none":
+            return Scene(self.canvas, [], self.messages)
+        self._background(comp)
+        self.walk(self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
+        return Scene(self.canvas, self.paths, self.messages, self.images)
+
+    def walk(self, ctm: np.ndarray, op: float, vb: tuple[float, float, float, float],
+             comp: dict[str, str]) -> None:
+        self.children(self.root, comp, ctm, self._opacity(comp, op),
+                      [(_local(self.root), dict(self.root.attrib))], (vb[2], vb[3]), ())
+
+    def setup(self) -> tuple[tuple[float, float, float, float], dict[str, str]]:
+        """The canvas (size, effective viewBox) and the root's computed style."""
         root = self.root
         if _local(root) != "svg" or _ns(root) not in (SVG_NS, ""):
             raise SvgParseError(f"root element is <{_local(root) or root.tag}>, not <svg>")
@@ -346,12 +364,7 @@ class _Loader:
         self.canvas = Canvas(float(w), float(h), view_box)
         comp = self.style(root, self.css_path(root), None)
         self.root_font_size = float(comp["font-size"])
-        if comp["display"] == "none":
-            return Scene(self.canvas, [], self.messages)
-        self._background(comp)
-        self.children(root, comp, self.local_transform(root, comp, (vb[2], vb[3])),
-                      self._opacity(comp, 1.0), [(_local(root), dict(root.attrib))], (vb[2], vb[3]), ())
-        return Scene(self.canvas, self.paths, self.messages)
+        return vb, comp
 
     def _background(self, comp: dict[str, str]) -> None:
         """The root's CSS ``background-color`` as a first path over the whole canvas."""
@@ -415,7 +428,7 @@ class _Loader:
         if tag in UNSUPPORTED:
             self.warn(tag, f"<{tag}> is not supported: skipped")
             return
-        if tag not in SHAPES and tag not in CONTAINERS and tag != "use":
+        if tag not in SHAPES and tag not in CONTAINERS and tag not in ("use", "image"):
             self.warn("element:" + tag, f"unknown element <{tag}> skipped")
             return
         if not self._passes_conditions(el):
@@ -446,6 +459,8 @@ class _Loader:
                   uses: tuple[int, ...], use_el: Element | None) -> None:
         if tag == "use":
             self.use(el, comp, ctm, op, vp, uses)
+        elif tag == "image":
+            self.image(el, comp, ctm, op, vp)
         elif tag == "svg":
             x = self.length(el.get("x"), vp[0], comp) or 0.0
             y = self.length(el.get("y"), vp[1], comp) or 0.0
@@ -967,6 +982,80 @@ class _Loader:
             self.context = saved_context
             self.active_patterns.discard(id(target))
 
+    def image(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
+              vp: tuple[float, float]) -> None:
+        """``<image>``: SVG content is drawn as nested vector content; raster content goes to
+        ``scene.images`` (no renderer draws it yet)."""
+        if comp["visibility"] in ("hidden", "collapse"):
+            return
+        href = _href(el)
+        if not href or not href.strip():
+            return
+        try:
+            src = images.read(href, base=self.base, resources=self.resources)
+        except images.ImageSourceError as exc:
+            self.warn("image-source", f"<image> skipped: {exc}")
+            return
+        x = self.length(el.get("x"), vp[0], comp) or 0.0
+        y = self.length(el.get("y"), vp[1], comp) or 0.0
+        w = self.length(el.get("width"), vp[0], comp)
+        h = self.length(el.get("height"), vp[1], comp)
+        par = el.get("preserveAspectRatio")
+        if src.is_svg:
+            key = str(src.path) if src.path is not None else ""
+            if self.depth >= 4 or (key and key in self.images_open):
+                self.warn("image-recursive",
+                          "<image> of an SVG that includes itself (or nested too deep) skipped")
+                return
+            try:
+                root = _parse_xml(_read_source(src.data))
+                sub = _Loader(root, self.resources, src.path.parent if src.path is not None else self.base,
+                              self.depth + 1, self.images_open + ((key,) if key else ()))
+                vb, scomp = sub.setup()
+            except SvgParseError as exc:
+                self.warn("image-svg", f"<image> of a bad SVG skipped: {exc}")
+                return
+            iw, ih = sub.canvas.width, sub.canvas.height
+        else:
+            try:
+                pixels = images.decode_raster(src.data)
+            except images.ImageSourceError as exc:
+                self.warn("image-source", f"<image> skipped: {exc}")
+                return
+            ih, iw = float(pixels.shape[0]), float(pixels.shape[1])
+        if w is None and h is None:
+            w, h = iw, ih
+        elif w is None:
+            w = h * iw / ih  # type: ignore[operator]
+        elif h is None:
+            h = w * ih / iw
+        assert w is not None and h is not None
+        if w <= 0 or h <= 0:
+            return
+        at = ctm @ tf.translate(x, y)
+        if src.is_svg:
+            sub.warn = self.warn  # type: ignore[method-assign]
+            sub.clip = self.clip
+            # the UA sheet: image { overflow: hidden } -- clip to the image's viewport
+            saved = self.clip
+            self._clip_to_viewport(el, at, w, h)
+            sub.clip, self.clip = self.clip, saved
+            if scomp["display"] == "none":
+                return
+            m = at @ _viewport_transform(sub.canvas.view_box, w, h, par)
+            start = len(self.paths)
+            sub.walk(m @ sub.local_transform(root, scomp, (vb[2], vb[3])), op, vb, scomp)
+            self.paths.extend(sub.paths)
+            for layer in sub.images:
+                layer.index += start
+            self.images.extend(sub.images)
+            return
+        m = at @ _viewport_transform((0.0, 0.0, iw, ih), w, h, par)
+        self.images.append(ImageLayer(pixels, tf.to_abcdef(m), op, len(self.paths), el.get("id"),
+                                      comp.get("image-rendering", "auto"), (x, y, w, h)))
+        self.warn("image-raster", "raster <image> loaded into scene.images but not drawn: the renderer has "
+                  "no raster layer yet")
+
     def _clip_to_viewport(self, el: Element, ctm: np.ndarray, w: float, h: float) -> None:
         """Intersect the current clip with the viewport rectangle (0, 0, w, h) under ``ctm``,
         unless ``overflow`` (attribute or style; default hidden for viewports) is visible/auto."""
@@ -1097,14 +1186,23 @@ class _Loader:
         return out
 
 
-def load_svg(src: str | os.PathLike[str] | bytes) -> Scene:
+def load_svg(src: str | os.PathLike[str] | bytes, *,
+             resources: str | os.PathLike[str] | None = None) -> Scene:
     """Load an SVG (a path, SVG text starting with '<', or bytes) into a Scene.
 
     Unsupported features are skipped with one :class:`SvgUnsupportedWarning` per kind, also
-    listed in ``scene.warnings``. Malformed or unsafe input raises SvgParseError.
+    listed in ``scene.warnings``. Malformed or unsafe input raises SvgParseError. ``<image>``
+    files are read only inside the folder ``resources`` (relative hrefs resolved against the
+    SVG file's folder); without it only ``data:`` URIs are used.
     """
     if isinstance(src, FsPath):
         src = os.fspath(src)
+    base = None
+    if isinstance(src, str) and not src.lstrip("\ufeff \t\r\n").startswith("<"):
+        base = FsPath(os.path.abspath(src)).parent
     root = _parse_xml(_read_source(src))
+    res = FsPath(resources) if resources is not None else None
+    if res is not None and not res.is_dir():
+        raise SvgParseError(f"resources folder {os.fspath(res)!r} does not exist")
     with np.errstate(all="ignore"):  # absurd numbers end in a finiteness check, not a numpy warning
-        return _Loader(root).run()
+        return _Loader(root, res, base).run()
