@@ -74,3 +74,21 @@ def test_against_resvg_reference(name: str) -> None:
         pytest.skip("../shared/data/resvg-suite is not present")
     res = _suite_tool().run_one(svg, "reference", None, name)
     assert res["status"] == "pass", res
+
+
+def test_bounding_box_paints_on_a_line_use_their_fallback() -> None:
+    s = load('<pattern id="p"><rect width="50" height="50" fill="red"/></pattern>'
+             '<linearGradient id="g"><stop stop-color="red"/><stop offset="1" stop-color="blue"/>'
+             '</linearGradient>'
+             '<line x2="100" stroke="url(#p) green"/><line x2="100" stroke="url(#g) #0000ff"/>'
+             '<line x2="100" stroke="url(#p)"/>')
+    assert [p.stroke.color.tolist() for p in s.paths if p.stroke is not None] == [
+        pytest.approx([0, 128 / 255, 0, 1]), pytest.approx([0, 0, 1, 1])]
+
+
+def test_stop_color_inherits_color_from_its_gradient() -> None:
+    s = load('<linearGradient id="g" color="#00ff00"><stop stop-color="yellow"/>'
+             '<stop offset="1" stop-color="currentColor"/></linearGradient>'
+             '<rect width="10" height="10" fill="url(#g)"/>')
+    g = s.paths[0].fill_paint
+    assert g is not None and g.stops[1].color == pytest.approx((0, 1, 0, 1))

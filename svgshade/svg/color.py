@@ -82,6 +82,8 @@ def parse_color(value: str, current_color: RGBA | None = None) -> RGBA | None:
     Returns None when ``value`` is not a valid colour (the caller then ignores the declaration).
     """
     s = value.strip()
+    # SVG 1.1's ``<color> icc-color(...)``: the ICC colour is optional, the sRGB one is used.
+    s = re.sub(r"\s+icc-color\([^()]*\)\s*$", "", s, flags=re.IGNORECASE)
     if not s:
         return None
     low = s.lower()
@@ -109,6 +111,8 @@ def parse_color(value: str, current_color: RGBA | None = None) -> RGBA | None:
     try:
         alpha = _alpha(toks[3]) if len(toks) == 4 else 1.0
         if kind.startswith("rgb"):
+            if "," in body and len({t.endswith("%") for t in toks[:3]}) > 1:
+                return None  # the legacy comma syntax takes all numbers or all percentages
             r, g, b = (_channel(t) for t in toks[:3])
         else:
             hue = _hue(toks[0])

@@ -700,6 +700,13 @@ class _Loader:
                     ctm=ctm, viewport=vp,
                 )
                 if res is None:
+                    if fallback and fallback != "none" and bbox is not None and (
+                            bbox[2] - bbox[0] <= 0.0 or bbox[3] - bbox[1] <= 0.0):
+                        # an objectBoundingBox paint on a shape without area: its fallback (resvg,
+                        # Chromium)
+                        c = parse_color(fallback, self.color_of(comp))
+                        if c is not None:
+                            return (c[0], c[1], c[2], c[3] * opacity), None
                     return None, None
                 if res[0] == "solid":
                     c = res[1]
@@ -725,7 +732,7 @@ class _Loader:
         return (c[0], c[1], c[2], c[3] * opacity), None
 
     def _stop_color(self, stop: Element) -> RGBA:
-        comp = self.style(stop, self.css_path(stop), None)
+        comp = self._ancestral_style(stop)  # a stop inherits (color, ...) from its gradient
         c = parse_color(comp["stop-color"], self.color_of(comp)) or (0.0, 0.0, 0.0, 1.0)
         so = parse_number(comp["stop-opacity"], percent_ok=True)
         so = 1.0 if so is None else min(max(so, 0.0), 1.0)
@@ -748,6 +755,13 @@ class _Loader:
 
         fill_pat, fill_v = self._pattern_of(comp["fill"], comp)
         stroke_pat, stroke_v = self._pattern_of(comp["stroke"], comp)
+        if fill_pat is not None or stroke_pat is not None:
+            geo = cubic_bbox(subpaths)
+            flat = geo is None or geo[2] - geo[0] <= 0.0 or geo[3] - geo[1] <= 0.0
+            if flat and fill_pat is not None and self._pattern_uses_bbox(fill_pat):
+                fill_pat, fill_v = None, self._fallback(comp["fill"])
+            if flat and stroke_pat is not None and self._pattern_uses_bbox(stroke_pat):
+                stroke_pat, stroke_v = None, self._fallback(comp["stroke"])
         fill, fill_paint = self._paint(fill_v, comp, opacity("fill-opacity"), bbox, ctm, vp)
         stroke_c, stroke_paint = self._paint(stroke_v, comp, opacity("stroke-opacity"), bbox, ctm, vp)
         stroke: Stroke | None = None
@@ -932,6 +946,23 @@ class _Loader:
             self.warn("pattern-pathops", "pattern paint needs skia-pathops: its fallback is used")
             return None, value
         return target, "black"
+
+    def _pattern_uses_bbox(self, target: Element) -> bool:
+        links = patterns.chain(target, self.ids.get, _local)
+        units = next((p.get("patternUnits") for p in links if p.get("patternUnits") is not None), None)
+        content = next((p.get("patternContentUnits") for p in links if p.get("patternContentUnits")
+                        is not None), None)
+        vb = next((p.get("viewBox") for p in links if p.get("viewBox") is not None), None)
+        return (units or "objectBoundingBox").strip() != "userSpaceOnUse" or (
+            vb is None and (content or "").strip() == "objectBoundingBox")
+
+    @staticmethod
+    def _fallback(value: str) -> str:
+        """The fallback of ``url(#x) fallback`` (an objectBoundingBox paint on a shape without
+        area uses it, as resvg and Chromium do), else none."""
+        m = re.match(r"url\([^)]*\)\s*(.*)$", value.strip())
+        fb = m.group(1).strip() if m else ""
+        return fb if fb and parse_color(fb) is not None else "none"
 
     def _pattern_paint(self, target: Element, geom: list[Subpath], ctm: np.ndarray, rule: FillRule,
                        stroke: Stroke | None, opacity: float, vp: tuple[float, float],
