@@ -205,6 +205,40 @@ def test_clip_path_in_object_bounding_box_units_of_a_group() -> None:
     assert pts[:, 0].max() == pytest.approx(100, abs=1e-3) and pts[:, 0].min() == pytest.approx(20, abs=1e-3)
 
 
+def test_clip_path_on_a_clip_path_child_and_recursion() -> None:
+    pytest.importorskip("pathops")
+    s = load('<clipPath id="half"><rect width="50" height="200"/></clipPath>'
+             '<clipPath id="c"><rect width="100" height="100" clip-path="url(#half)"/></clipPath>'
+             '<rect width="200" height="200" clip-path="url(#c)"/>'
+             '<clipPath id="r" clip-path="url(#r)"><rect width="10" height="10"/></clipPath>'
+             '<rect width="200" height="200" clip-path="url(#r)"/>')
+    a, b = s.paths
+    assert a.points.numpy().max(0).tolist() == pytest.approx([50, 100], abs=1e-3)
+    assert b.points.numpy().max(0).tolist() == pytest.approx([10, 10], abs=1e-3)  # recursion cut
+
+
+def test_clip_path_on_the_root_and_clip_rule_inherited_where_defined() -> None:
+    pytest.importorskip("pathops")
+    s = load('<g clip-rule="evenodd"><clipPath id="c"><path d="M0 0H100V100H0Z M25 25H75V75H25Z"/>'
+             '</clipPath></g><rect width="200" height="200"/>',
+             head='viewBox="0 0 200 200" clip-path="url(#c)"')
+    (p,) = s.paths
+    assert p.points.numpy().max(0).tolist() == pytest.approx([100, 100], abs=1e-3)
+    assert len(p.segments) == 2  # the hole of the even-odd clip
+
+
+def test_context_gradient_uses_the_use_bounding_box() -> None:
+    s = load('<linearGradient id="g"><stop/><stop offset="1" stop-color="red"/></linearGradient>'
+             '<g id="a"><rect x="50" width="50" height="10" fill="context-fill"/>'
+             '<rect width="10" height="10"/></g><use href="#a" fill="url(#g)"/>')
+    # drawn: the black rect of the group itself (context-fill outside a context is none), then
+    # through the use the context-filled rect and the rect that inherits the gradient
+    assert len(s.paths) == 3 and s.paths[0].fill_paint is None
+    ctx, own = s.paths[1].fill_paint, s.paths[2].fill_paint
+    assert ctx is not None and ctx.transform[0] == pytest.approx(100)  # the use's box is 0..100 wide
+    assert own is not None and own.transform[0] == pytest.approx(10)  # its own box
+
+
 def test_symbol_clips_to_its_viewport() -> None:
     pytest.importorskip("pathops")
     s = load('<symbol id="s"><rect x="-20" y="-10" width="120" height="120"/></symbol>'

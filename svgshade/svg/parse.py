@@ -234,6 +234,8 @@ class _Loader:
                                                                                        "stroke": None}
         self.in_marker = False
         self.active_patterns: set[int] = set()
+        self.active_clips: set[int] = set()
+        self._last_pattern_ctx: Any = None
         self.viewport_px = (100.0, 100.0)  # the root viewport in CSS px (what vw/vh refer to)
         self.sheet = StyleSheet(self.warn)
         for el in root.iter():
@@ -340,6 +342,12 @@ class _Loader:
 
     def walk(self, ctm: np.ndarray, op: float, vb: tuple[float, float, float, float],
              comp: dict[str, str]) -> None:
+        ref = comp["clip-path"].strip()
+        if ref not in ("none", ""):  # clip-path on the root <svg>
+            region = self._clip_region(ref, ctm, (vb[2], vb[3]),
+                                       bbox=lambda: self._object_bbox_of_children(comp, vb))
+            if region is not None:
+                self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
         self.children(self.root, comp, ctm, self._opacity(comp, op),
                       [(_local(self.root), dict(self.root.attrib))], (vb[2], vb[3]), ())
 
@@ -494,6 +502,23 @@ class _Loader:
         else:
             self.shape(el, tag, comp, ctm, op, vp, use_el)
 
+    def _object_bbox_of_children(self, comp: dict[str, str], vb: tuple[float, float, float, float]
+                                 ) -> tuple[float, float, float, float] | None:
+        boxes = []
+        for kid in self.root:
+            if not self._is_svg(kid) or _local(kid) in NON_RENDERING:
+                continue
+            kcomp = self.style(kid, self.css_path(kid), comp)
+            if kcomp["display"] != "none":
+                b = self._object_bbox(kid, kcomp, self.local_transform(kid, kcomp, (vb[2], vb[3])),
+                                      (vb[2], vb[3]), 1)
+                if b is not None:
+                    boxes.append(b)
+        if not boxes:
+            return None
+        a = np.array(boxes)
+        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+
     def _object_bbox(self, el: Element, comp: dict[str, str], m: np.ndarray, vp: tuple[float, float],
                      depth: int) -> tuple[float, float, float, float] | None:
         """The object bounding box of ``el`` (its geometry, no stroke) in the space ``m`` maps
@@ -551,11 +576,19 @@ class _Loader:
             if box is None or box[2] - box[0] <= 0 or box[3] - box[1] <= 0:
                 return clipping.to_skia([], False)  # no bounding box: everything is clipped away
             m2 = m2 @ tf.from_abcdef(box[2] - box[0], 0.0, 0.0, box[3] - box[1], box[0], box[1])
-        comp = self.style(target, self.css_path(target), None)
+        if id(target) in self.active_clips or depth >= 8:
+            # resvg: the recursive reference is ignored (the recursion is cut where it closes)
+            self.warn("clip-path-recursive", "recursive clip-path reference ignored")
+            return None
+        comp = self._ancestral_style(target)  # clip-rule and the rest inherit from where it is defined
         shapes: list[Any] = []
-        for kid in target:
-            if self._is_svg(kid):
-                self._clip_shape(kid, comp, m2, vp, shapes, ())
+        self.active_clips.add(id(target))
+        try:
+            for kid in target:
+                if self._is_svg(kid):
+                    self._clip_shape(kid, comp, m2, vp, shapes, ())
+        finally:
+            self.active_clips.discard(id(target))
         region = clipping.union(shapes)
         inner = comp["clip-path"].strip()
         if inner not in ("none", "") and depth < 8:
@@ -581,13 +614,18 @@ class _Loader:
         elif tag in SHAPES:
             if comp["visibility"] in ("hidden", "collapse"):
                 return
-            if comp["clip-path"].strip() not in ("none", ""):
-                self.warn("clip-path-child", "clip-path on a clipPath child is not supported: ignored")
             subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
                                     on_bad=self.bad_length)
             if subs:
                 root = [(tf.apply(m, p), c) for p, c in subs]
-                out.append(clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd"))
+                shape = clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd")
+                own = comp["clip-path"].strip()
+                if own not in ("none", ""):  # a clip-path on a clipPath child clips that child
+                    sub_box = cubic_bbox(subs)
+                    nested = self._clip_region(own, m, vp, 1, bbox=lambda: sub_box)
+                    if nested is not None:
+                        shape = clipping.intersect(shape, nested)
+                out.append(shape)
         elif tag in UNSUPPORTED:
             self.warn(tag, f"<{tag}> is not supported: skipped")
 
@@ -630,7 +668,10 @@ class _Loader:
             self.warn("use-cycle", f"recursive <use> of {href.strip()[:40]!r} skipped")
             return
         saved = self.context
-        self.context = {k: self._context_entry(k, comp, ctm, None) for k in ("fill", "stroke")}
+        box = None
+        if "url(" in comp["fill"] + comp["stroke"]:  # a paint server in context needs the use's box
+            box = self._object_bbox(el, comp, tf.identity(), vp, 0)
+        self.context = {k: self._context_entry(k, comp, ctm, box) for k in ("fill", "stroke")}
         try:
             self._use(el, target, comp, ctm, op, vp, uses)
         finally:
@@ -754,7 +795,9 @@ class _Loader:
             return op * (1.0 if v is None else min(max(v, 0.0), 1.0))
 
         fill_pat, fill_v = self._pattern_of(comp["fill"], comp)
+        fill_pctx = self._last_pattern_ctx
         stroke_pat, stroke_v = self._pattern_of(comp["stroke"], comp)
+        stroke_pctx = self._last_pattern_ctx
         if fill_pat is not None or stroke_pat is not None:
             geo = cubic_bbox(subpaths)
             flat = geo is None or geo[2] - geo[0] <= 0.0 or geo[3] - geo[1] <= 0.0
@@ -818,7 +861,7 @@ class _Loader:
                 elif slot == "fill" and fill is not None:
                     if fill_pat is not None:
                         self._pattern_paint(fill_pat, subpaths, ctm, rule, None, opacity("fill-opacity"),
-                                            vp)
+                                            vp, None, fill_pctx)
                     else:
                         self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid,
                                           attrs)
@@ -826,7 +869,7 @@ class _Loader:
                     geom = subpaths if dashed is None else dashed
                     if stroke_pat is not None:
                         self._pattern_paint(stroke_pat, geom, ctm, rule, stroke,
-                                            opacity("stroke-opacity"), vp, subpaths)
+                                            opacity("stroke-opacity"), vp, subpaths, stroke_pctx)
                     else:
                         self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
             return
@@ -927,25 +970,31 @@ class _Loader:
             self.clip = outer_clip
 
     def _pattern_of(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str]:
+        target, v, ctx = self._pattern_ctx(value, comp)
+        self._last_pattern_ctx = ctx
+        return target, v
+
+    def _pattern_ctx(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str, Any]:
         """(the <pattern> a paint references, the value to resolve as a plain paint): a pattern
         paints through its tiles, and the plain paint stands in for it (black, so that fill
         and stroke are made); a pattern that is being drawn paints nothing where it recurs."""
         v = value.strip()
+        ctx = None
         if v.startswith("context-"):
             entry = self.context[v[8:]]
             if entry is None:
-                return None, v
-            v = entry[0]
+                return None, v, None
+            v, ctx = entry[0], entry  # the context element's paint, in its space and box
         m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)", v)
         target = self.ids.get(m.group(1)) if m else None
         if target is None or _local(target) != "pattern":
-            return None, value
+            return None, value, None
         if id(target) in self.active_patterns:
-            return None, "none"
+            return None, "none", None
         if not clipping.available():
             self.warn("pattern-pathops", "pattern paint needs skia-pathops: its fallback is used")
-            return None, value
-        return target, "black"
+            return None, value, None
+        return target, "black", ctx
 
     def _pattern_uses_bbox(self, target: Element) -> bool:
         links = patterns.chain(target, self.ids.get, _local)
@@ -966,10 +1015,14 @@ class _Loader:
 
     def _pattern_paint(self, target: Element, geom: list[Subpath], ctm: np.ndarray, rule: FillRule,
                        stroke: Stroke | None, opacity: float, vp: tuple[float, float],
-                       fill_geom: list[Subpath] | None = None) -> None:
+                       fill_geom: list[Subpath] | None = None, pctx: Any = None) -> None:
         """Draw pattern ``target`` over the fill region of ``geom`` (or its stroke outline):
-        a copy of the content per tile, clipped to the tile and the region."""
+        a copy of the content per tile, clipped to the tile and the region. ``pctx`` is the
+        context element (context-fill / context-stroke) whose space and box the tiles use."""
         bbox = cubic_bbox(fill_geom if fill_geom is not None else geom)
+        space = ctm
+        if pctx is not None and pctx[3] is not None:
+            space, bbox = pctx[2], pctx[3]
         t = patterns.resolve(
             target, lookup=self.ids.get, local=_local, bbox=bbox, viewport=vp,
             has_children=lambda p: any(self._is_svg(k) for k in p), parse_viewbox=_parse_viewbox,
@@ -988,7 +1041,7 @@ class _Loader:
         b = region.bounds
         if not b or b[2] <= b[0] or b[3] <= b[1]:
             return
-        to_root = ctm @ t.to_user
+        to_root = space @ t.to_user
         origins = patterns.tiles(t, to_root, tuple(float(v) for v in b))  # type: ignore[arg-type]
         if origins is None:
             self.warn("pattern-tiles", "a pattern needs too many tiles: not drawn")
