@@ -192,9 +192,13 @@ def test_empty_or_missing_use_reference_draws_nothing() -> None:
     assert len(s.paths) == 1 and s.warnings and "missing" in s.warnings[0]
 
 
-def test_use_cycle_is_an_error() -> None:
-    with pytest.raises(SvgParseError, match="cycle"):
-        load('<g id="a"><use href="#b"/></g><g id="b"><use href="#a"/></g>')
+def test_use_cycle_is_skipped_and_the_rest_drawn() -> None:
+    with pytest.warns(SvgUnsupportedWarning, match="recursive <use>"):
+        s = svgshade.load_svg(f'<svg {NS}><g id="a"><use href="#b"/><rect width="1" height="1"/></g>'
+                              '<g id="b"><use href="#a"/></g><use id="u" href="#u"/></svg>')
+    # resvg (structure/use/indirect-recursive-*) skips every <use> in the cycle: the rect of
+    # group a is drawn once, where it stands, and not again through the uses.
+    assert len(s.paths) == 1
 
 
 def test_switch_picks_first_passing_child() -> None:
@@ -260,21 +264,20 @@ def test_degenerate_gradients() -> None:
 BAD = {
     "malformed": "<svg><path d='M0 0'></svg>",
     "billion_laughs": ('<?xml version="1.0"?><!DOCTYPE lolz [<!ENTITY lol "lol">'
-                       '<!ENTITY lol2 "&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;&lol;">]>'
-                       f'<svg {NS}><text>&lol2;</text></svg>'),
+                       + "".join(f'<!ENTITY lol{i} "{("&lol%s;" % (i - 1 if i > 1 else "")) * 10}">'
+                                 for i in range(1, 10))
+                       + f']><svg {NS}><text>&lol9;</text></svg>'),
     "external_entity": ('<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>'
                         f'<svg {NS}><desc>&xxe;</desc></svg>'),
     "external_dtd_entity": ('<?xml version="1.0"?><!DOCTYPE svg [<!ENTITY % remote SYSTEM '
                             f'"http://example.com/x.dtd"> %remote;]><svg {NS}/>'),
     "use_file_href": f'<svg {NS}><use xlink:href="/etc/passwd#x"/></svg>',
-    "image_file_href": f'<svg {NS}><image href="file:///etc/passwd"/></svg>',
     "gradient_file_href": f'<svg {NS}><linearGradient id="g" href="other.svg#g"/></svg>',
     "unknown_command": f'<svg {NS}><path d="M0 0 L 1 1 X 2 2"/></svg>',
     "nan": f'<svg {NS}><path d="M0 0 L NaN 1"/></svg>',
     "no_command": f'<svg {NS}><path d="10 10 20 20"/></svg>',
     "not_svg": '<html xmlns="http://www.w3.org/1999/xhtml"><body/></html>',
     "bad_viewbox": f'<svg {NS} viewBox="0 0 -1 5"/>',
-    "bad_transform": f'<svg {NS}><rect width="1" height="1" transform="rotate(oops)"/></svg>',
     "float32_overflow": f'<svg {NS}><rect width="1" height="1" transform="scale(1e200)"/></svg>',
     "gradient_overflow": (f'<svg {NS}><linearGradient id="g" gradientTransform="scale(1e308) scale(1e308)">'
                           '<stop/><stop offset="1" stop-color="red"/></linearGradient>'
@@ -330,12 +333,12 @@ def test_one_warning_per_unsupported_kind() -> None:
         warnings.simplefilter("always")
         s = svgshade.load_svg(text)
     msgs = [str(w.message) for w in rec if issubclass(w.category, SvgUnsupportedWarning)]
-    assert len(msgs) == 5, msgs  # mask, filter, text, image, pattern
+    assert len(msgs) == 4, msgs  # mask, filter, text, image
     assert msgs == s.warnings
-    # never silently dropped: masked/filtered shapes are still drawn, the pattern uses its fallback;
-    # c2 is clipped by an empty clipPath, which (as SVG says) hides it entirely
-    assert [p.id for p in s.paths] == ["a", "b", "c1", "p"]
-    assert rgba(s.paths[3])[:3] == [0, round(128 / 255, 6), 0]
+    # never silently dropped: masked/filtered shapes are still drawn; c2 is clipped by an empty
+    # clipPath, which (as SVG says) hides it entirely; a pattern without children is a valid
+    # paint server that paints nothing (its fallback is for a missing reference only)
+    assert [p.id for p in s.paths] == ["a", "b", "c1"]
 
 
 def test_clip_path_by_geometry() -> None:

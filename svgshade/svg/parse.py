@@ -27,13 +27,25 @@ import numpy as np
 import torch
 
 from ..errors import SvgParseError
-from ..scene import Canvas, FillRule, Path, Scene, Stroke
+from ..scene import Canvas, FillRule, ImageLayer, Path, Scene, Stroke
 from . import clip as clipping
+from . import entities
 from . import gradient as grad
+from . import image as images
+from . import pattern as patterns
 from . import transform as tf
 from .color import RGBA, parse_color
-from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths, rect_subpath
-from .style import StyleSheet, compute, parse_declarations, parse_length, parse_number, specified
+from .shapes import Subpath, cubic_bbox, dash_subpaths, element_subpaths, marker_vertices, rect_subpath
+from .style import (
+    LengthContext,
+    StyleSheet,
+    compute,
+    parse_declarations,
+    parse_length,
+    parse_number,
+    resolve_font_size,
+    specified,
+)
 
 SVG_NS = "http://www.w3.org/2000/svg"
 XLINK_NS = "http://www.w3.org/1999/xlink"
@@ -47,7 +59,7 @@ NON_RENDERING = (
     "color-profile", "cursor", "view",
 )
 # Elements that would draw something svgshade cannot: skipped with one warning per kind.
-UNSUPPORTED = ("text", "image", "foreignObject", "video", "audio", "canvas", "iframe",
+UNSUPPORTED = ("text", "foreignObject", "video", "audio", "canvas", "iframe",
                "animate", "animateMotion", "animateTransform", "set", "textPath", "tref")
 
 MAX_ELEMENTS = 100_000  # cap on element instances after <use> expansion (a bomb errs, not hangs)
@@ -87,7 +99,9 @@ def _plain_attrs(el: Element) -> dict[str, str]:
 
 
 def _href(el: Element) -> str | None:
-    return el.get(f"{{{XLINK_NS}}}href") or el.get("href")
+    """SVG 2's ``href``, else ``xlink:href`` (the plain one wins when both are given)."""
+    plain = el.get("href")
+    return plain if plain is not None else el.get(f"{{{XLINK_NS}}}href")
 
 
 def _read_source(src: str | os.PathLike[str] | bytes) -> bytes:
@@ -113,6 +127,7 @@ def _read_source(src: str | os.PathLike[str] | bytes) -> bytes:
 
 
 def _parse_xml(data: bytes) -> Element:
+    data = entities.expand(data)  # internal entities within a budget; the parser refuses the rest
     try:
         return SafeET.fromstring(data, forbid_dtd=False, forbid_entities=True, forbid_external=True)
     except defusedxml.EntitiesForbidden:
@@ -171,12 +186,38 @@ def _parse_viewbox(v: str | None) -> tuple[float, float, float, float] | None:
 
 def _is_paint(v: str) -> bool:
     s = v.strip()
-    return s == "none" or s.startswith("url(") or parse_color(s) is not None
+    if s in ("none", "context-fill", "context-stroke") or s.startswith("url("):
+        return True
+    return parse_color(s) is not None
+
+
+def paint_order(value: str) -> list[str]:
+    """``paint-order`` as the full order of fill, stroke and markers (CSS: the named ones first,
+    the rest in their normal order; a repeated or unknown keyword makes it ``normal``)."""
+    normal = ["fill", "stroke", "markers"]
+    toks = value.split()
+    if not toks or toks == ["normal"] or len(set(toks)) != len(toks) or not set(toks) <= set(normal):
+        return normal
+    return toks + [t for t in normal if t not in toks]
+
+
+_ANGLE_UNITS = {"": 1.0, "deg": 1.0, "grad": 0.9, "rad": 180.0 / math.pi, "turn": 360.0}
+
+
+def _parse_angle(v: str) -> float | None:
+    m = re.fullmatch(r"\s*([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)\s*(deg|grad|rad|turn)?\s*", v)
+    if not m:
+        return None
+    out = float(m.group(1)) * _ANGLE_UNITS[m.group(2) or ""]
+    return out if math.isfinite(out) else None
 
 
 class _Loader:
-    def __init__(self, root: Element) -> None:
+    def __init__(self, root: Element, resources: FsPath | None = None, base: FsPath | None = None,
+                 depth: int = 0, images_open: tuple[str, ...] = ()) -> None:
         self.root = root
+        self.resources, self.base, self.depth, self.images_open = resources, base, depth, images_open
+        self.images: list[ImageLayer] = []
         self.svg_ns = _ns(root)
         self.ids: dict[str, Element] = {}
         self.parent: dict[int, Element] = {}
@@ -185,6 +226,17 @@ class _Loader:
         self.paths: list[Path] = []
         self.visits = 0
         self.clip: Any = None  # current clip region (pathops.Path, root user space) or None
+        self.root_font_size = 16.0
+        self._recursive: dict[int, bool] = {}
+        # The context element's paints (SVG 2 context-fill / context-stroke): the referencing
+        # shape inside a marker, the <use> inside used content. Entries: (value, comp, ctm, bbox).
+        self.context: dict[str, tuple[str, dict[str, str], np.ndarray, Any] | None] = {"fill": None,
+                                                                                       "stroke": None}
+        self.in_marker = False
+        self.active_patterns: set[int] = set()
+        self.active_clips: set[int] = set()
+        self._last_pattern_ctx: Any = None
+        self.viewport_px = (100.0, 100.0)  # the root viewport in CSS px (what vw/vh refer to)
         self.sheet = StyleSheet(self.warn)
         for el in root.iter():
             for kid in el:
@@ -215,8 +267,8 @@ class _Loader:
         h = href.strip()
         if not h or h.startswith("#"):  # an empty href references nothing
             return
-        if h.startswith("data:") and _local(el) in ("image", "feImage"):
-            return
+        if _local(el) in ("image", "feImage"):
+            return  # read lazily and safely (image.read): data: URIs, files inside resources only
         raise SvgParseError(f"<{_local(el)}> references {h[:60]!r}: only '#id' references are allowed")
 
     def css_path(self, el: Element) -> list[tuple[str, dict[str, str]]]:
@@ -229,10 +281,51 @@ class _Loader:
               ) -> dict[str, str]:
         spec = specified(_local(el), dict(el.attrib), self.sheet.matching(path) if self.sheet.rules else [])
         comp = compute(spec, parent)
+        pfs = float(parent["font-size"]) if parent is not None else 16.0
+        if "font-size" in spec:  # computed as px, so that children inherit a number
+            ctx = LengthContext(pfs, self.root_font_size, self.viewport_px)
+            comp["font-size"] = repr(resolve_font_size(comp["font-size"], pfs, ctx))
         for k in ("fill", "stroke"):  # an invalid paint is an ignored declaration (CSS)
             if not _is_paint(comp[k]):
                 comp[k] = parent[k] if parent is not None else ("black" if k == "fill" else "none")
         return comp
+
+    def ctx(self, comp: dict[str, str]) -> LengthContext:
+        """What relative units mean for an element with computed style ``comp``."""
+        return LengthContext(float(comp["font-size"]), self.root_font_size, self.viewport_px)
+
+    def length(self, value: str | None, ref: float, comp: dict[str, str]) -> float | None:
+        return parse_length(value, ref, ctx=self.ctx(comp))
+
+    def bad_length(self, msg: str) -> None:
+        self.warn("bad-length", f"{msg}: read as unspecified")
+
+    def local_transform(self, el: Element, comp: dict[str, str], vp: tuple[float, float]) -> np.ndarray:
+        """The element's ``transform`` (the CSS property wins over the attribute) about its
+        ``transform-origin`` (SVG 2 / CSS Transforms; the reference box is the viewport)."""
+        text = el.get("transform")
+        css = comp.get("transform")
+        if css is not None and css != text:
+            try:
+                return self._about_origin(tf.parse_css_transform(css), comp, vp)
+            except tf.TransformSyntaxError:
+                self.warn("css-transform", f"CSS transform {css[:40]!r} not understood: ignored")
+        try:
+            m = tf.parse_transform(text)
+        except tf.TransformSyntaxError as exc:  # an invalid attribute is as if not given (SVG 2)
+            self.warn("bad-transform", f"{exc}: ignored")
+            return tf.identity()
+        return self._about_origin(m, comp, vp)
+
+    def _about_origin(self, m: np.ndarray, comp: dict[str, str], vp: tuple[float, float]) -> np.ndarray:
+        origin = comp.get("transform-origin")
+        if origin is None or np.allclose(m, np.eye(3)):
+            return m
+        o = tf.parse_origin(origin, vp, lambda v, ref: self.length(v, ref, comp))
+        if o is None:
+            self.warn("transform-origin", f"transform-origin {origin[:40]!r} not understood: ignored")
+            return m
+        return tf.translate(*o) @ m @ tf.translate(-o[0], -o[1])
 
     def color_of(self, comp: dict[str, str]) -> RGBA:
         c = parse_color(comp.get("color", "black"), None)
@@ -240,6 +333,26 @@ class _Loader:
 
     # -- the walk --------------------------------------------------------------------------
     def run(self) -> Scene:
+        vb, comp = self.setup()
+        if comp["display"] == "none":
+            return Scene(self.canvas, [], self.messages)
+        self._background(comp)
+        self.walk(self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
+        return Scene(self.canvas, self.paths, self.messages, self.images)
+
+    def walk(self, ctm: np.ndarray, op: float, vb: tuple[float, float, float, float],
+             comp: dict[str, str]) -> None:
+        ref = comp["clip-path"].strip()
+        if ref not in ("none", ""):  # clip-path on the root <svg>
+            region = self._clip_region(ref, ctm, (vb[2], vb[3]),
+                                       bbox=lambda: self._object_bbox_of_children(comp, vb))
+            if region is not None:
+                self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
+        self.children(self.root, comp, ctm, self._opacity(comp, op),
+                      [(_local(self.root), dict(self.root.attrib))], (vb[2], vb[3]), ())
+
+    def setup(self) -> tuple[tuple[float, float, float, float], dict[str, str]]:
+        """The canvas (size, effective viewBox) and the root's computed style."""
         root = self.root
         if _local(root) != "svg" or _ns(root) not in (SVG_NS, ""):
             raise SvgParseError(f"root element is <{_local(root) or root.tag}>, not <svg>")
@@ -254,14 +367,22 @@ class _Loader:
             raise SvgParseError(f"SVG has an empty size {w} x {h}")
         if vb is None:
             vb = (0.0, 0.0, w, h)
+        self.viewport_px = (float(w), float(h))
         view_box = self._effective_viewbox(vb, w, h, root.get("preserveAspectRatio"))
         self.canvas = Canvas(float(w), float(h), view_box)
         comp = self.style(root, self.css_path(root), None)
-        if comp["display"] == "none":
-            return Scene(self.canvas, [], self.messages)
-        self.children(root, comp, tf.parse_transform(root.get("transform")), self._opacity(comp, 1.0),
-                      [(_local(root), dict(root.attrib))], (vb[2], vb[3]), ())
-        return Scene(self.canvas, self.paths, self.messages)
+        self.root_font_size = float(comp["font-size"])
+        return vb, comp
+
+    def _background(self, comp: dict[str, str]) -> None:
+        """The root's CSS ``background-color`` as a first path over the whole canvas."""
+        v = comp.get("background-color")
+        c = parse_color(v, self.color_of(comp)) if v else None
+        if c is None or c[3] <= 0.0:
+            return
+        x, y, w, h = self.canvas.view_box
+        self._emit([rect_subpath(x, y, w, h, 0.0, 0.0)], tf.identity(), c, None, "nonzero", None, None,
+                   {"data-svgshade-role": "background"})
 
     @staticmethod
     def _effective_viewbox(vb: tuple[float, float, float, float], w: float, h: float, par: str | None
@@ -315,9 +436,11 @@ class _Loader:
         if tag in UNSUPPORTED:
             self.warn(tag, f"<{tag}> is not supported: skipped")
             return
-        if tag not in SHAPES and tag not in CONTAINERS and tag != "use":
+        if tag not in SHAPES and tag not in CONTAINERS and tag not in ("use", "image"):
             self.warn("element:" + tag, f"unknown element <{tag}> skipped")
             return
+        if not self._passes_conditions(el):
+            return  # conditional processing attributes apply to every element (SVG 2 5.7)
         comp = self.style(el, path, parent)
         if comp["display"] == "none":
             return
@@ -327,10 +450,11 @@ class _Loader:
         if comp["mix-blend-mode"].strip() not in ("normal", ""):
             self.warn("mix-blend-mode", "mix-blend-mode is not supported: drawn with normal blending")
         op = self._opacity(comp, op)
-        ctm = ctm @ tf.parse_transform(el.get("transform"))
+        ctm = ctm @ self.local_transform(el, comp, vp)
         outer_clip = self.clip
         if comp["clip-path"].strip() not in ("none", ""):
-            region = self._clip_region(comp["clip-path"].strip(), ctm, vp)
+            region = self._clip_region(comp["clip-path"].strip(), ctm, vp,
+                                       bbox=lambda: self._object_bbox(el, comp, tf.identity(), vp, 0))
             if region is not None:
                 self.clip = region if outer_clip is None else clipping.intersect(outer_clip, region)
         try:
@@ -343,11 +467,13 @@ class _Loader:
                   uses: tuple[int, ...], use_el: Element | None) -> None:
         if tag == "use":
             self.use(el, comp, ctm, op, vp, uses)
+        elif tag == "image":
+            self.image(el, comp, ctm, op, vp)
         elif tag == "svg":
-            x = parse_length(el.get("x"), vp[0]) or 0.0
-            y = parse_length(el.get("y"), vp[1]) or 0.0
-            w = parse_length(el.get("width", "100%"), vp[0])
-            h = parse_length(el.get("height", "100%"), vp[1])
+            x = self.length(el.get("x"), vp[0], comp) or 0.0
+            y = self.length(el.get("y"), vp[1], comp) or 0.0
+            w = self.length(el.get("width", "100%"), vp[0], comp)
+            h = self.length(el.get("height", "100%"), vp[1], comp)
             if w is None or h is None or w <= 0 or h <= 0:
                 return
             vb = _parse_viewbox(el.get("viewBox"))
@@ -376,7 +502,62 @@ class _Loader:
         else:
             self.shape(el, tag, comp, ctm, op, vp, use_el)
 
-    def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0) -> Any:
+    def _object_bbox_of_children(self, comp: dict[str, str], vb: tuple[float, float, float, float]
+                                 ) -> tuple[float, float, float, float] | None:
+        boxes = []
+        for kid in self.root:
+            if not self._is_svg(kid) or _local(kid) in NON_RENDERING:
+                continue
+            kcomp = self.style(kid, self.css_path(kid), comp)
+            if kcomp["display"] != "none":
+                b = self._object_bbox(kid, kcomp, self.local_transform(kid, kcomp, (vb[2], vb[3])),
+                                      (vb[2], vb[3]), 1)
+                if b is not None:
+                    boxes.append(b)
+        if not boxes:
+            return None
+        a = np.array(boxes)
+        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+
+    def _object_bbox(self, el: Element, comp: dict[str, str], m: np.ndarray, vp: tuple[float, float],
+                     depth: int) -> tuple[float, float, float, float] | None:
+        """The object bounding box of ``el`` (its geometry, no stroke) in the space ``m`` maps
+        its user space to; hidden and transparent children count, display:none ones do not."""
+        tag = _local(el)
+        if depth > 32:
+            return None
+        if tag in SHAPES:
+            subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
+                                    on_bad=self.bad_length)
+            return cubic_bbox([(tf.apply(m, p), c) for p, c in subs]) if subs else None
+        boxes: list[tuple[float, float, float, float]] = []
+        if tag == "use":
+            target = self.ids.get((_href(el) or "").strip()[1:])
+            if target is None or self._contains_recursive_use(target, el) or target is el:
+                return None
+            x = self.length(el.get("x"), vp[0], comp) or 0.0
+            y = self.length(el.get("y"), vp[1], comp) or 0.0
+            kids = [(target, m @ tf.translate(x, y))]
+        elif tag in ("g", "a", "switch"):
+            kids = [(k, m) for k in el if self._is_svg(k)]
+        else:
+            return None
+        for kid, km in kids:
+            if _local(kid) in NON_RENDERING or not self._passes_conditions(kid):
+                continue
+            kcomp = self.style(kid, self.css_path(kid), comp)
+            if kcomp["display"] == "none":
+                continue
+            b = self._object_bbox(kid, kcomp, km @ self.local_transform(kid, kcomp, vp), vp, depth + 1)
+            if b is not None:
+                boxes.append(b)
+        if not boxes:
+            return None
+        a = np.array(boxes)
+        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+
+    def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0,
+                     bbox: Any = None) -> Any:
         """The clip region of ``clip-path: url(#id)`` in root user space, or None (warned)."""
         m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)$", ref)
         target = self.ids.get(m.group(1)) if m else None
@@ -386,19 +567,32 @@ class _Loader:
         if not clipping.available():
             self.warn("clip-path", "clip-path is not supported without skia-pathops: drawn without it")
             return None
+        try:
+            m2 = ctm @ tf.parse_transform(target.get("transform"))
+        except tf.TransformSyntaxError:
+            m2 = ctm  # an invalid transform is as if not given
         if target.get("clipPathUnits", "userSpaceOnUse").strip() == "objectBoundingBox":
-            self.warn("clip-path-units", "clipPathUnits=objectBoundingBox is not supported: drawn unclipped")
+            box = bbox() if bbox is not None else None
+            if box is None or box[2] - box[0] <= 0 or box[3] - box[1] <= 0:
+                return clipping.to_skia([], False)  # no bounding box: everything is clipped away
+            m2 = m2 @ tf.from_abcdef(box[2] - box[0], 0.0, 0.0, box[3] - box[1], box[0], box[1])
+        if id(target) in self.active_clips or depth >= 8:
+            # resvg: the recursive reference is ignored (the recursion is cut where it closes)
+            self.warn("clip-path-recursive", "recursive clip-path reference ignored")
             return None
-        m2 = ctm @ tf.parse_transform(target.get("transform"))
-        comp = self.style(target, self.css_path(target), None)
+        comp = self._ancestral_style(target)  # clip-rule and the rest inherit from where it is defined
         shapes: list[Any] = []
-        for kid in target:
-            if self._is_svg(kid):
-                self._clip_shape(kid, comp, m2, vp, shapes, ())
+        self.active_clips.add(id(target))
+        try:
+            for kid in target:
+                if self._is_svg(kid):
+                    self._clip_shape(kid, comp, m2, vp, shapes, ())
+        finally:
+            self.active_clips.discard(id(target))
         region = clipping.union(shapes)
         inner = comp["clip-path"].strip()
         if inner not in ("none", "") and depth < 8:
-            nested = self._clip_region(inner, ctm, vp, depth + 1)
+            nested = self._clip_region(inner, ctm, vp, depth + 1, bbox)
             if nested is not None:
                 region = clipping.intersect(region, nested)
         return region
@@ -409,7 +603,7 @@ class _Loader:
         comp = self.style(el, self.css_path(el), parent)
         if comp["display"] == "none":
             return
-        m = ctm @ tf.parse_transform(el.get("transform"))
+        m = ctm @ self.local_transform(el, comp, vp)
         if tag == "use":
             target = self.ids.get((_href(el) or "").strip()[1:])
             if target is None or id(target) in uses or len(uses) > 32:
@@ -420,14 +614,45 @@ class _Loader:
         elif tag in SHAPES:
             if comp["visibility"] in ("hidden", "collapse"):
                 return
-            if comp["clip-path"].strip() not in ("none", ""):
-                self.warn("clip-path-child", "clip-path on a clipPath child is not supported: ignored")
-            subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1])
+            subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
+                                    on_bad=self.bad_length)
             if subs:
                 root = [(tf.apply(m, p), c) for p, c in subs]
-                out.append(clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd"))
+                shape = clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd")
+                own = comp["clip-path"].strip()
+                if own not in ("none", ""):  # a clip-path on a clipPath child clips that child
+                    sub_box = cubic_bbox(subs)
+                    nested = self._clip_region(own, m, vp, 1, bbox=lambda: sub_box)
+                    if nested is not None:
+                        shape = clipping.intersect(shape, nested)
+                out.append(shape)
         elif tag in UNSUPPORTED:
             self.warn(tag, f"<{tag}> is not supported: skipped")
+
+    def _contains_recursive_use(self, target: Element, use_el: Element) -> bool:
+        """Whether ``use_el`` can be reached again from ``target`` (its subtree and the
+        elements ``<use>`` references lead to): then ``use_el`` takes part in a cycle."""
+        key = id(use_el)
+        if key in self._recursive:
+            return self._recursive[key]
+        seen: set[int] = set()
+        stack = [target]
+        found = False
+        budget = MAX_ELEMENTS
+        while stack and not found and budget > 0:
+            node = stack.pop()
+            for sub in node.iter():
+                budget -= 1
+                if sub is use_el:
+                    found = True
+                    break
+                if _local(sub) == "use":
+                    ref = self.ids.get((_href(sub) or "").strip()[1:])
+                    if ref is not None and id(ref) not in seen:
+                        seen.add(id(ref))
+                        stack.append(ref)
+        self._recursive[key] = found or budget <= 0
+        return self._recursive[key]
 
     def use(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
             vp: tuple[float, float], uses: tuple[int, ...]) -> None:
@@ -438,10 +663,31 @@ class _Loader:
         if target is None:
             self.warn("missing-reference", f"<use> of a missing element {href.strip()[:40]!r} skipped")
             return
-        if id(target) in uses or len(uses) > 32 or target is el:
-            raise SvgParseError(f"<use> cycle through {href.strip()[:40]!r}")
-        x = parse_length(el.get("x"), vp[0]) or 0.0
-        y = parse_length(el.get("y"), vp[1]) or 0.0
+        if id(target) in uses or len(uses) > 32 or target is el or self._contains_recursive_use(target, el):
+            # resvg and browsers skip the recursive reference and draw the rest of the file.
+            self.warn("use-cycle", f"recursive <use> of {href.strip()[:40]!r} skipped")
+            return
+        saved = self.context
+        box = None
+        if "url(" in comp["fill"] + comp["stroke"]:  # a paint server in context needs the use's box
+            box = self._object_bbox(el, comp, tf.identity(), vp, 0)
+        self.context = {k: self._context_entry(k, comp, ctm, box) for k in ("fill", "stroke")}
+        try:
+            self._use(el, target, comp, ctm, op, vp, uses)
+        finally:
+            self.context = saved
+
+    def _context_entry(self, key: str, comp: dict[str, str], ctm: np.ndarray, bbox: Any
+                       ) -> tuple[str, dict[str, str], np.ndarray, Any] | None:
+        v = comp[key].strip()
+        if v in ("context-fill", "context-stroke"):
+            return self.context[v[8:]]
+        return (v, comp, ctm, bbox)
+
+    def _use(self, el: Element, target: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
+             vp: tuple[float, float], uses: tuple[int, ...]) -> None:
+        x = self.length(el.get("x"), vp[0], comp) or 0.0
+        y = self.length(el.get("y"), vp[1], comp) or 0.0
         ctm = ctm @ tf.translate(x, y)
         uses = uses + (id(target),)
         tpath = self.css_path(target)
@@ -450,16 +696,21 @@ class _Loader:
             if tcomp["display"] == "none":
                 return
             op = self._opacity(tcomp, op)
-            w = parse_length(el.get("width", "100%"), vp[0])
-            h = parse_length(el.get("height", "100%"), vp[1])
+            w = self.length(el.get("width", "100%"), vp[0], comp)
+            h = self.length(el.get("height", "100%"), vp[1], comp)
             vb = _parse_viewbox(target.get("viewBox"))
             if w is None or h is None or w <= 0 or h <= 0:
                 return
             ctm = ctm @ tf.parse_transform(target.get("transform"))
-            if vb is not None:
-                ctm = ctm @ _viewport_transform(vb, w, h, target.get("preserveAspectRatio"))
-                vp = (vb[2], vb[3])
-            self.children(target, tcomp, ctm, op, tpath, vp, uses)
+            outer_clip = self.clip
+            self._clip_to_viewport(target, ctm, w, h)  # the UA sheet: symbol { overflow: hidden }
+            try:
+                if vb is not None:
+                    ctm = ctm @ _viewport_transform(vb, w, h, target.get("preserveAspectRatio"))
+                    vp = (vb[2], vb[3])
+                self.children(target, tcomp, ctm, op, tpath, vp, uses)
+            finally:
+                self.clip = outer_clip
             return
         if not self._is_svg(target):
             return
@@ -472,6 +723,14 @@ class _Loader:
         v = value.strip()
         if v == "none":
             return None, None
+        if v in ("context-fill", "context-stroke"):
+            entry = self.context[v[8:]]
+            if entry is None:
+                return None, None  # no context element: none
+            cval, ccomp, cctm, cbbox = entry
+            if cbbox is None:  # a <use> context: its own bounding box is not known, the shape's is used
+                cbbox, cctm = bbox, ctm
+            return self._paint(cval, ccomp, opacity, cbbox, cctm, vp)
         if v.startswith("url("):
             m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)\s*(.*)$", v)
             fallback = m.group(2).strip() if m else ""
@@ -482,6 +741,13 @@ class _Loader:
                     ctm=ctm, viewport=vp,
                 )
                 if res is None:
+                    if fallback and fallback != "none" and bbox is not None and (
+                            bbox[2] - bbox[0] <= 0.0 or bbox[3] - bbox[1] <= 0.0):
+                        # an objectBoundingBox paint on a shape without area: its fallback (resvg,
+                        # Chromium)
+                        c = parse_color(fallback, self.color_of(comp))
+                        if c is not None:
+                            return (c[0], c[1], c[2], c[3] * opacity), None
                     return None, None
                 if res[0] == "solid":
                     c = res[1]
@@ -507,7 +773,7 @@ class _Loader:
         return (c[0], c[1], c[2], c[3] * opacity), None
 
     def _stop_color(self, stop: Element) -> RGBA:
-        comp = self.style(stop, self.css_path(stop), None)
+        comp = self._ancestral_style(stop)  # a stop inherits (color, ...) from its gradient
         c = parse_color(comp["stop-color"], self.color_of(comp)) or (0.0, 0.0, 0.0, 1.0)
         so = parse_number(comp["stop-opacity"], percent_ok=True)
         so = 1.0 if so is None else min(max(so, 0.0), 1.0)
@@ -517,22 +783,35 @@ class _Loader:
               vp: tuple[float, float], use_el: Element | None) -> None:
         if comp["visibility"] in ("hidden", "collapse"):
             return
-        subpaths = element_subpaths(tag, dict(el.attrib), vp[0], vp[1])
+        subpaths = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
+                                    on_bad=self.bad_length)
         if not subpaths:
             return
-        bbox = cubic_bbox(subpaths) if "url(" in comp["fill"] + comp["stroke"] else None
+        paints = comp["fill"] + comp["stroke"]
+        bbox = cubic_bbox(subpaths) if "url(" in paints or "context-" in paints else None
 
         def opacity(name: str) -> float:
             v = parse_number(comp[name], percent_ok=True)
             return op * (1.0 if v is None else min(max(v, 0.0), 1.0))
 
-        fill, fill_paint = self._paint(comp["fill"], comp, opacity("fill-opacity"), bbox, ctm, vp)
-        stroke_c, stroke_paint = self._paint(comp["stroke"], comp, opacity("stroke-opacity"), bbox, ctm, vp)
+        fill_pat, fill_v = self._pattern_of(comp["fill"], comp)
+        fill_pctx = self._last_pattern_ctx
+        stroke_pat, stroke_v = self._pattern_of(comp["stroke"], comp)
+        stroke_pctx = self._last_pattern_ctx
+        if fill_pat is not None or stroke_pat is not None:
+            geo = cubic_bbox(subpaths)
+            flat = geo is None or geo[2] - geo[0] <= 0.0 or geo[3] - geo[1] <= 0.0
+            if flat and fill_pat is not None and self._pattern_uses_bbox(fill_pat):
+                fill_pat, fill_v = None, self._fallback(comp["fill"])
+            if flat and stroke_pat is not None and self._pattern_uses_bbox(stroke_pat):
+                stroke_pat, stroke_v = None, self._fallback(comp["stroke"])
+        fill, fill_paint = self._paint(fill_v, comp, opacity("fill-opacity"), bbox, ctm, vp)
+        stroke_c, stroke_paint = self._paint(stroke_v, comp, opacity("stroke-opacity"), bbox, ctm, vp)
         stroke: Stroke | None = None
         dashed: list[Subpath] | None = None
         if stroke_c is not None:
             diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
-            sw = parse_length(comp["stroke-width"], diag)
+            sw = self.length(comp["stroke-width"], diag, comp)
             sw = 1.0 if sw is None else sw
             width = sw * tf.scale_factor(ctm)
             if not math.isfinite(width) or width > 3e38:
@@ -553,11 +832,9 @@ class _Loader:
                     paint=stroke_paint,
                 )
                 dashed = self._dashes(comp, subpaths, diag)
-                if tag in ("path", "line", "polyline", "polygon") and any(
-                    comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end")
-                ):
-                    self.warn("marker", "markers are not supported: skipped")
-        if fill is None and stroke is None:
+        has_markers = any(  # SVG 2: every shape takes markers
+            comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end"))
+        if fill is None and stroke is None and not has_markers:
             return
         attrs = _plain_attrs(el)
         pid = attrs.get("id")
@@ -567,8 +844,337 @@ class _Loader:
                 pid = uid
                 attrs["id"] = uid
         rule: FillRule = "evenodd" if comp["fill-rule"].strip() == "evenodd" else "nonzero"
-        order = [t for t in comp["paint-order"].split() if t in ("fill", "stroke")]
-        stroke_first = bool(order) and order[0] == "stroke"
+        full = paint_order(comp["paint-order"])
+        order = [t for t in full if t != "markers"]
+        stroke_first = order[0] == "stroke"
+
+        def markers() -> None:
+            if has_markers:
+                self._markers(comp, subpaths, ctm, op, vp, bbox)
+
+        if fill_pat is not None or stroke_pat is not None:
+            sid = None if pid is None or fill is None else f"{pid}-stroke"
+            sattrs = dict(attrs) if sid is None else {**attrs, "id": sid}
+            for slot in full:
+                if slot == "markers":
+                    markers()
+                elif slot == "fill" and fill is not None:
+                    if fill_pat is not None:
+                        self._pattern_paint(fill_pat, subpaths, ctm, rule, None, opacity("fill-opacity"),
+                                            vp, None, fill_pctx)
+                    else:
+                        self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid,
+                                          attrs)
+                elif slot == "stroke" and stroke is not None:
+                    geom = subpaths if dashed is None else dashed
+                    if stroke_pat is not None:
+                        self._pattern_paint(stroke_pat, geom, ctm, rule, stroke,
+                                            opacity("stroke-opacity"), vp, subpaths, stroke_pctx)
+                    else:
+                        self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
+            return
+        at = full.index("markers")
+        if at == 0:
+            markers()
+        if at == 1 and fill is not None and stroke is not None:
+            # fill / markers / stroke (or stroke / markers / fill): two paths around the markers
+            first_fill = not stroke_first
+            sid = None if pid is None else f"{pid}-stroke"
+            sattrs = dict(attrs) if sid is None else {**attrs, "id": sid}
+            if first_fill:
+                self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid, attrs)
+                markers()
+                self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
+            else:
+                self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
+                markers()
+                self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid, attrs)
+            return
+        if fill is not None or stroke is not None:
+            self._paint_items(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid, attrs)
+        if at >= 1:
+            markers()
+
+    def _markers(self, comp: dict[str, str], subpaths: list[Subpath], ctm: np.ndarray, op: float,
+                 vp: tuple[float, float], bbox: Any) -> None:
+        """Instantiate marker-start / -mid / -end on the vertices of a shape, as paths."""
+        if self.in_marker:
+            self.warn("marker-in-marker", "markers inside marker content are not drawn")
+            return
+        verts = marker_vertices(subpaths)
+        if not verts:
+            return
+        diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
+        sw = self.length(comp["stroke-width"], diag, comp)
+        sw = 1.0 if sw is None else sw
+        if bbox is None:
+            bbox = cubic_bbox(subpaths)
+        context = {k: self._context_entry(k, comp, ctm, bbox) for k in ("fill", "stroke")}
+        refs = {}
+        for k in ("marker-start", "marker-mid", "marker-end"):
+            v = comp[k].strip()
+            m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)$", v)
+            target = self.ids.get(m.group(1)) if m else None
+            if target is not None and _local(target) == "marker":
+                refs[k] = target
+            elif v not in ("none", ""):
+                self.warn("marker-ref", f"{k} {v[:40]!r} does not reference a <marker>: ignored")
+        last = len(verts) - 1
+        saved = (self.context, self.in_marker)
+        self.context, self.in_marker = context, True
+        try:
+            for i, (x, y, angle) in enumerate(verts):
+                kind = "marker-start" if i == 0 else "marker-end" if i == last else "marker-mid"
+                kinds = [kind] if last > 0 else ["marker-start", "marker-end"]
+                for k in kinds:
+                    if k in refs:
+                        self._draw_marker(refs[k], x, y, angle, k == "marker-start", sw, ctm, op)
+        finally:
+            self.context, self.in_marker = saved
+
+    def _draw_marker(self, marker: Element, x: float, y: float, angle: float, is_start: bool, sw: float,
+                     ctm: np.ndarray, op: float) -> None:
+        mcomp = self._ancestral_style(marker)
+        vp0 = self.canvas.view_box[2:]
+        mw = self.length(marker.get("markerWidth", "3"), vp0[0], mcomp)
+        mh = self.length(marker.get("markerHeight", "3"), vp0[1], mcomp)
+        if mw is None or mh is None or mw <= 0 or mh <= 0:
+            return
+        units = marker.get("markerUnits", "strokeWidth").strip()
+        scale = 1.0 if units == "userSpaceOnUse" else sw
+        orient = marker.get("orient", "0").strip()
+        if orient == "auto":
+            a = angle
+        elif orient == "auto-start-reverse":
+            a = angle + 180.0 if is_start else angle
+        else:
+            a = _parse_angle(orient) or 0.0
+        try:
+            vb = _parse_viewbox(marker.get("viewBox"))
+        except SvgParseError:
+            vb = None
+        if vb is not None:
+            m_vb = _viewport_transform(vb, mw, mh, marker.get("preserveAspectRatio"))
+            mvp = (vb[2], vb[3])
+        else:
+            m_vb, mvp = tf.identity(), (mw, mh)
+        rx = self.length(marker.get("refX", "0"), mvp[0], mcomp) or 0.0
+        ry = self.length(marker.get("refY", "0"), mvp[1], mcomp) or 0.0
+        ref = tf.apply(m_vb, np.array([[rx, ry]]))[0]
+        base = ctm @ tf.translate(x, y) @ tf.rotate(a) @ tf.scale(scale) @ tf.translate(-ref[0], -ref[1])
+        outer_clip = self.clip
+        try:
+            self._clip_to_viewport(marker, base, mw, mh)  # the UA sheet clips markers
+            self.children(marker, mcomp, base @ m_vb, op, self.css_path(marker), mvp, (id(marker),))
+        finally:
+            self.clip = outer_clip
+
+    def _pattern_of(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str]:
+        target, v, ctx = self._pattern_ctx(value, comp)
+        self._last_pattern_ctx = ctx
+        return target, v
+
+    def _pattern_ctx(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str, Any]:
+        """(the <pattern> a paint references, the value to resolve as a plain paint): a pattern
+        paints through its tiles, and the plain paint stands in for it (black, so that fill
+        and stroke are made); a pattern that is being drawn paints nothing where it recurs."""
+        v = value.strip()
+        ctx = None
+        if v.startswith("context-"):
+            entry = self.context[v[8:]]
+            if entry is None:
+                return None, v, None
+            v, ctx = entry[0], entry  # the context element's paint, in its space and box
+        m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)", v)
+        target = self.ids.get(m.group(1)) if m else None
+        if target is None or _local(target) != "pattern":
+            return None, value, None
+        if id(target) in self.active_patterns:
+            return None, "none", None
+        if not clipping.available():
+            self.warn("pattern-pathops", "pattern paint needs skia-pathops: its fallback is used")
+            return None, value, None
+        return target, "black", ctx
+
+    def _pattern_uses_bbox(self, target: Element) -> bool:
+        links = patterns.chain(target, self.ids.get, _local)
+        units = next((p.get("patternUnits") for p in links if p.get("patternUnits") is not None), None)
+        content = next((p.get("patternContentUnits") for p in links if p.get("patternContentUnits")
+                        is not None), None)
+        vb = next((p.get("viewBox") for p in links if p.get("viewBox") is not None), None)
+        return (units or "objectBoundingBox").strip() != "userSpaceOnUse" or (
+            vb is None and (content or "").strip() == "objectBoundingBox")
+
+    @staticmethod
+    def _fallback(value: str) -> str:
+        """The fallback of ``url(#x) fallback`` (an objectBoundingBox paint on a shape without
+        area uses it, as resvg and Chromium do), else none."""
+        m = re.match(r"url\([^)]*\)\s*(.*)$", value.strip())
+        fb = m.group(1).strip() if m else ""
+        return fb if fb and parse_color(fb) is not None else "none"
+
+    def _pattern_paint(self, target: Element, geom: list[Subpath], ctm: np.ndarray, rule: FillRule,
+                       stroke: Stroke | None, opacity: float, vp: tuple[float, float],
+                       fill_geom: list[Subpath] | None = None, pctx: Any = None) -> None:
+        """Draw pattern ``target`` over the fill region of ``geom`` (or its stroke outline):
+        a copy of the content per tile, clipped to the tile and the region. ``pctx`` is the
+        context element (context-fill / context-stroke) whose space and box the tiles use."""
+        bbox = cubic_bbox(fill_geom if fill_geom is not None else geom)
+        space = ctm
+        if pctx is not None and pctx[3] is not None:
+            space, bbox = pctx[2], pctx[3]
+        t = patterns.resolve(
+            target, lookup=self.ids.get, local=_local, bbox=bbox, viewport=vp,
+            has_children=lambda p: any(self._is_svg(k) for k in p), parse_viewbox=_parse_viewbox,
+            viewport_transform=_viewport_transform)
+        if t is None or not geom:
+            return
+        root = [(tf.apply(ctm, p), c) for p, c in geom]
+        if stroke is None:
+            region = clipping.to_skia(root, rule == "evenodd")
+        else:
+            region = clipping.stroke_outline(root, float(stroke.width), stroke.linecap, stroke.linejoin,
+                                             stroke.miterlimit)
+        outer = self.clip
+        if outer is not None:
+            region = clipping.intersect(outer, region)
+        b = region.bounds
+        if not b or b[2] <= b[0] or b[3] <= b[1]:
+            return
+        to_root = space @ t.to_user
+        origins = patterns.tiles(t, to_root, tuple(float(v) for v in b))  # type: ignore[arg-type]
+        if origins is None:
+            self.warn("pattern-tiles", "a pattern needs too many tiles: not drawn")
+            return
+        pcomp = self._ancestral_style(t.content_el)
+        self.active_patterns.add(id(target))
+        saved_context = self.context
+        self.context = {"fill": None, "stroke": None}
+        try:
+            for tx, ty in origins:
+                tile_m = to_root @ tf.translate(tx, ty)
+                clip = region
+                if t.clip_tiles:
+                    cell = rect_subpath(0.0, 0.0, t.rect[2], t.rect[3], 0.0, 0.0)[0]
+                    rect = [(tf.apply(tile_m, cell), True)]
+                    clip = clipping.intersect(region, clipping.to_skia(rect, False))
+                self.clip = clip
+                self.children(t.content_el, pcomp, tile_m @ t.content, opacity, self.css_path(t.content_el),
+                              t.content_vp, (id(target),))
+        finally:
+            self.clip = outer
+            self.context = saved_context
+            self.active_patterns.discard(id(target))
+
+    def image(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
+              vp: tuple[float, float]) -> None:
+        """``<image>``: SVG content is drawn as nested vector content; raster content goes to
+        ``scene.images`` (no renderer draws it yet)."""
+        if comp["visibility"] in ("hidden", "collapse"):
+            return
+        href = _href(el)
+        if not href or not href.strip():
+            return
+        try:
+            src = images.read(href, base=self.base, resources=self.resources)
+        except images.ImageSourceError as exc:
+            self.warn("image-source", f"<image> skipped: {exc}")
+            return
+        x = self.length(el.get("x"), vp[0], comp) or 0.0
+        y = self.length(el.get("y"), vp[1], comp) or 0.0
+        w = self.length(el.get("width"), vp[0], comp)
+        h = self.length(el.get("height"), vp[1], comp)
+        par = el.get("preserveAspectRatio")
+        if src.is_svg:
+            key = str(src.path) if src.path is not None else ""
+            if self.depth >= 4 or (key and key in self.images_open):
+                self.warn("image-recursive",
+                          "<image> of an SVG that includes itself (or nested too deep) skipped")
+                return
+            try:
+                root = _parse_xml(_read_source(src.data))
+                sub = _Loader(root, self.resources, src.path.parent if src.path is not None else self.base,
+                              self.depth + 1, self.images_open + ((key,) if key else ()))
+                vb, scomp = sub.setup()
+            except SvgParseError as exc:
+                self.warn("image-svg", f"<image> of a bad SVG skipped: {exc}")
+                return
+            iw, ih = sub.canvas.width, sub.canvas.height
+        else:
+            try:
+                pixels = images.decode_raster(src.data)
+            except images.ImageSourceError as exc:
+                self.warn("image-source", f"<image> skipped: {exc}")
+                return
+            ih, iw = float(pixels.shape[0]), float(pixels.shape[1])
+        if w is None and h is None:
+            w, h = iw, ih
+        elif w is None:
+            w = h * iw / ih  # type: ignore[operator]
+        elif h is None:
+            h = w * ih / iw
+        assert w is not None and h is not None
+        if w <= 0 or h <= 0:
+            return
+        at = ctm @ tf.translate(x, y)
+        if src.is_svg:
+            sub.warn = self.warn  # type: ignore[method-assign]
+            sub.clip = self.clip
+            # the UA sheet: image { overflow: hidden } -- clip to the image's viewport
+            saved = self.clip
+            self._clip_to_viewport(el, at, w, h)
+            sub.clip, self.clip = self.clip, saved
+            if scomp["display"] == "none":
+                return
+            m = at @ _viewport_transform(sub.canvas.view_box, w, h, par)
+            start = len(self.paths)
+            sub.walk(m @ sub.local_transform(root, scomp, (vb[2], vb[3])), op, vb, scomp)
+            self.paths.extend(sub.paths)
+            for layer in sub.images:
+                layer.index += start
+            self.images.extend(sub.images)
+            return
+        m = at @ _viewport_transform((0.0, 0.0, iw, ih), w, h, par)
+        self.images.append(ImageLayer(pixels, tf.to_abcdef(m), op, len(self.paths), el.get("id"),
+                                      comp.get("image-rendering", "auto"), (x, y, w, h)))
+        self.warn("image-raster", "raster <image> loaded into scene.images but not drawn: the renderer has "
+                  "no raster layer yet")
+
+    def _clip_to_viewport(self, el: Element, ctm: np.ndarray, w: float, h: float) -> None:
+        """Intersect the current clip with the viewport rectangle (0, 0, w, h) under ``ctm``,
+        unless ``overflow`` (attribute or style; default hidden for viewports) is visible/auto."""
+        overflow = el.get("overflow") or ""
+        for name, value, _imp in parse_declarations(el.get("style", "")):
+            if name == "overflow":
+                overflow = value
+        if overflow.strip() == "inherit":
+            parent = self.parent.get(id(el))
+            overflow = self._ancestral_style(parent)["overflow"] if parent is not None else "visible"
+        if overflow.strip() in ("visible", "auto"):
+            return
+        if not clipping.available():
+            self.warn("viewport-clip", "clipping to <symbol>/<marker> viewports needs skia-pathops")
+            return
+        rect = [(tf.apply(ctm, rect_subpath(0.0, 0.0, w, h, 0.0, 0.0)[0]), True)]
+        region = clipping.to_skia(rect, False)
+        self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
+
+    def _ancestral_style(self, el: Element) -> dict[str, str]:
+        """The computed style of ``el`` with its document ancestors (markers inherit from where
+        they are defined, not from the shape that references them)."""
+        chain = [el]
+        while id(chain[-1]) in self.parent:
+            chain.append(self.parent[id(chain[-1])])
+        comp: dict[str, str] | None = None
+        for e in reversed(chain):
+            comp = self.style(e, self.css_path(e), comp)
+        assert comp is not None
+        return comp
+
+    def _paint_items(self, subpaths: list[Subpath], dashed: list[Subpath] | None, ctm: np.ndarray,
+                     fill: RGBA | None, fill_paint: Any, rule: FillRule, stroke: Stroke | None,
+                     stroke_first: bool, pid: str | None, attrs: dict[str, str]) -> None:
+        """Emit an element's fill and stroke (one path, or two where one cannot hold them)."""
         if self.clip is not None:
             try:
                 self._emit_clipped(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid,
@@ -654,24 +1260,33 @@ class _Loader:
         text = comp["stroke-dasharray"].strip()
         if text in ("none", ""):
             return None
-        vals = [parse_length(t, diag) for t in re.split(r"[\s,]+", text) if t]
+        vals = [self.length(t, diag, comp) for t in re.split(r"[\s,]+", text) if t]
         if not vals or any(v is None or v < 0 for v in vals) or sum(v or 0.0 for v in vals) <= 0.0:
             return None  # invalid or all-zero lists draw solid (SVG)
-        offset = parse_length(comp["stroke-dashoffset"], diag) or 0.0
+        offset = self.length(comp["stroke-dashoffset"], diag, comp) or 0.0
         out = dash_subpaths(subpaths, [float(v or 0.0) for v in vals], offset)
         if out is None:
             self.warn("dash-count", "stroke-dasharray makes too many dashes: drawn solid")
         return out
 
 
-def load_svg(src: str | os.PathLike[str] | bytes) -> Scene:
+def load_svg(src: str | os.PathLike[str] | bytes, *,
+             resources: str | os.PathLike[str] | None = None) -> Scene:
     """Load an SVG (a path, SVG text starting with '<', or bytes) into a Scene.
 
     Unsupported features are skipped with one :class:`SvgUnsupportedWarning` per kind, also
-    listed in ``scene.warnings``. Malformed or unsafe input raises SvgParseError.
+    listed in ``scene.warnings``. Malformed or unsafe input raises SvgParseError. ``<image>``
+    files are read only inside the folder ``resources`` (relative hrefs resolved against the
+    SVG file's folder); without it only ``data:`` URIs are used.
     """
     if isinstance(src, FsPath):
         src = os.fspath(src)
+    base = None
+    if isinstance(src, str) and not src.lstrip("\ufeff \t\r\n").startswith("<"):
+        base = FsPath(os.path.abspath(src)).parent
     root = _parse_xml(_read_source(src))
+    res = FsPath(resources) if resources is not None else None
+    if res is not None and not res.is_dir():
+        raise SvgParseError(f"resources folder {os.fspath(res)!r} does not exist")
     with np.errstate(all="ignore"):  # absurd numbers end in a finiteness check, not a numpy warning
-        return _Loader(root).run()
+        return _Loader(root, res, base).run()

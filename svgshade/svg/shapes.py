@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..errors import SvgParseError
-from .style import parse_length
+from .style import LengthContext, parse_length
 
 Subpath = tuple[np.ndarray, bool]
 
@@ -327,18 +327,27 @@ def _auto_radii(attrs: dict[str, str], ln: Callable[[str, float], float], vp_w: 
 
 
 def element_subpaths(
-    tag: str, attrs: dict[str, str], vp_w: float, vp_h: float, font_size: float = 16.0
+    tag: str, attrs: dict[str, str], vp_w: float, vp_h: float, font_size: float = 16.0,
+    ctx: LengthContext | None = None, on_bad: Callable[[str], None] | None = None,
 ) -> list[Subpath]:
-    """The geometry of one shape element in its own user space ([] when it renders nothing)."""
+    """The geometry of one shape element in its own user space ([] when it renders nothing).
+
+    A length that does not parse raises SvgParseError, or with ``on_bad`` is reported to it and
+    read as unspecified (SVG 2: an invalid attribute value is as if not given).
+    """
     diag = math.sqrt((vp_w * vp_w + vp_h * vp_h) / 2.0)
 
     def ln(name: str, ref: float, default: float = 0.0) -> float:
         v = attrs.get(name)
         if v is None or v.strip() in ("", "auto"):
             return default
-        out = parse_length(v, ref, font_size)
+        out = parse_length(v, ref, font_size, ctx)
         if out is None:
-            raise SvgParseError(f"bad length {name}={v.strip()[:30]!r} on <{tag}>")
+            msg = f"bad length {name}={v.strip()[:30]!r} on <{tag}>"
+            if on_bad is None:
+                raise SvgParseError(msg)
+            on_bad(msg)
+            return default
         return out
 
     if tag == "path":
@@ -494,4 +503,66 @@ def dash_subpaths(subpaths: list[Subpath], dashes: list[float], offset: float) -
                     return None
             s = e
             i += 1
+    return out
+
+
+def _tangent(seg: np.ndarray, at_end: bool) -> np.ndarray | None:
+    """Direction of a cubic at its start (or end), from the first distinct control point."""
+    pts = seg[::-1] if at_end else seg
+    for k in (1, 2, 3):
+        d = pts[k] - pts[0]
+        if abs(d[0]) + abs(d[1]) > 1e-12:
+            return -d if at_end else d
+    return None
+
+
+def _angle(d: np.ndarray | None) -> float | None:
+    return None if d is None else math.degrees(math.atan2(float(d[1]), float(d[0])))
+
+
+def _bisect(a_in: float | None, a_out: float | None) -> float:
+    if a_in is None:
+        return a_out or 0.0
+    if a_out is None:
+        return a_in
+    diff = (a_out - a_in + 180.0) % 360.0 - 180.0
+    return a_in + diff / 2.0
+
+
+def marker_vertices(subpaths: list[Subpath]) -> list[tuple[float, float, float]]:
+    """The vertices markers sit on, in path order, as (x, y, auto angle in degrees).
+
+    Every segment end is a vertex; a closed subpath ends on its start again. The ``auto``
+    angle bisects the incoming and outgoing directions; at a closed subpath's start and end
+    the closing segment is the incoming one (SVG 1.1 11.6.2). Zero-length segments take the
+    direction of their neighbours.
+    """
+    out: list[tuple[float, float, float]] = []
+    for pts, closed in subpaths:
+        n = pts.shape[0] // 3
+        if n == 0:
+            continue
+        ring = np.concatenate([pts, pts[:1]], axis=0) if closed else pts
+        segs = [ring[3 * j:3 * j + 4] for j in range(n)]
+        ins = [_angle(_tangent(s, True)) for s in segs]
+        outs = [_angle(_tangent(s, False)) for s in segs]
+        # carry directions over zero-length segments
+        for arr in (ins, outs):
+            last = next((a for a in arr if a is not None), None)
+            for j in range(n):
+                if arr[j] is None:
+                    arr[j] = last
+                else:
+                    last = arr[j]
+        if closed:
+            start = _bisect(ins[-1], outs[0])
+            out.append((float(ring[0, 0]), float(ring[0, 1]), start))
+            for j in range(1, n):
+                out.append((float(ring[3 * j, 0]), float(ring[3 * j, 1]), _bisect(ins[j - 1], outs[j])))
+            out.append((float(ring[0, 0]), float(ring[0, 1]), start))
+        else:
+            out.append((float(ring[0, 0]), float(ring[0, 1]), outs[0] or 0.0))
+            for j in range(1, n):
+                out.append((float(ring[3 * j, 0]), float(ring[3 * j, 1]), _bisect(ins[j - 1], outs[j])))
+            out.append((float(ring[3 * n, 0]), float(ring[3 * n, 1]), ins[-1] or 0.0))
     return out
