@@ -15,7 +15,7 @@ import torch
 
 FillRule = Literal["nonzero", "evenodd"]
 LineCap = Literal["butt", "round", "square"]
-LineJoin = Literal["miter", "round", "bevel"]
+LineJoin = Literal["miter", "miter-clip", "round", "bevel", "arcs"]  # arcs: drawn as miter
 
 
 @dataclass

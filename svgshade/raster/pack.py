@@ -15,6 +15,7 @@ import torch
 
 from ..errors import RenderError
 from ..scene import Gradient, Scene
+from . import stroke_expand
 
 KIND_STROKE = 2
 CAPS = {"butt": 0, "round": 1, "square": 2}
@@ -158,7 +159,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
     widths = torch.zeros(n_items, dtype=dtype, device=dev)
     if stroke_w:
         widths = widths.index_put((torch.tensor(stroke_pos, device=dev),), torch.stack(stroke_w).to(dev))
-    return {
+    packed = {
         "cubics": cubics,
         "seg_item": torch.from_numpy(np.repeat(np.arange(n_items, dtype=np.int32), counts)),
         "seg_flags": torch.from_numpy(seg_flags),
@@ -169,6 +170,10 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         "paints": torch.tensor(np.array(paints), dtype=torch.float32).reshape(len(paints), 96),
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
+    # --- exact strokes hook (svgshade/raster/stroke_expand.py): stroke items become fill outlines
+    if stroke_expand.enabled():
+        packed = stroke_expand.expand_packed(packed, scene, s)
+    return packed
 
 
 def cubic_rows(path, close_open: bool, base: int = 0) -> tuple[list[list[int]], list[tuple[int, int, bool]]]:

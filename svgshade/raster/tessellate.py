@@ -10,6 +10,7 @@ import numpy as np
 
 TOL = 0.05  # px, maximum chord error
 MAX_LINES = 64
+STRAIGHT = 4  # seg_flags bit: a straight cubic (handles on the chord), one line
 MIN_SPLIT_CHORD = 2.0  # px: cubics at least this long get two lines or more (handles get gradients)
 
 
@@ -47,6 +48,7 @@ def tessellate(cubics: np.ndarray, seg_flags: np.ndarray, width: int, height: in
     flags = np.asarray(seg_flags, dtype=np.int32).reshape(-1)
     s_count = c.shape[0]
     seg_count = segment_counts(c)
+    seg_count[(flags & STRAIGHT) != 0] = 1  # exact-stroke outline lines (stroke_expand.py): one line
     line_offset = np.zeros(s_count, dtype=np.int32)
     if s_count:
         line_offset[1:] = np.cumsum(seg_count[:-1], dtype=np.int64).astype(np.int32)

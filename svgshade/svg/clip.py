@@ -91,6 +91,6 @@ def stroke_outline(subpaths: list[Subpath], width: float, cap: str, join: str, m
             "square": pathops.LineCap.SQUARE_CAP}
     joins = {"miter": pathops.LineJoin.MITER_JOIN, "round": pathops.LineJoin.ROUND_JOIN,
              "bevel": pathops.LineJoin.BEVEL_JOIN}
-    p.stroke(float(width), caps[cap], joins[join], float(miterlimit))
+    p.stroke(float(width), caps[cap], joins.get(join, pathops.LineJoin.MITER_JOIN), float(miterlimit))
     p.convertConicsToQuads()
     return p

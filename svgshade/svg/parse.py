@@ -548,7 +548,8 @@ class _Loader:
                     color=torch.tensor(stroke_c, dtype=torch.float32),
                     width=torch.tensor(float(width), dtype=torch.float32),
                     linecap=cap if cap in ("butt", "round", "square") else "butt",  # type: ignore[arg-type]
-                    linejoin={"round": "round", "bevel": "bevel"}.get(join, "miter"),  # type: ignore[arg-type]
+                    linejoin={"round": "round", "bevel": "bevel", "miter-clip": "miter-clip",  # type: ignore[arg-type]
+                              "arcs": "arcs"}.get(join, "miter"),
                     miterlimit=max(1.0, ml),
                     paint=stroke_paint,
                 )

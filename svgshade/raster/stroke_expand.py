@@ -1,0 +1,557 @@
+"""Stroke expansion: every stroke becomes a nonzero *fill* outline before coverage.
+
+Why: a distance ramp (the old stroke items) has no miter or bevel geometry and is not exact
+area; an outline filled with the fill stage's exact area coverage is both, and torch's autograd
+through the expansion gives the gradients w.r.t. control points and stroke width.
+
+How (the line-soup construction of Levien & Uguray, "GPU-friendly Stroke Expansion", 2024, written
+here on a flattened centerline): each subpath is flattened to a polyline (Wang's bound with
+``TOL`` plus an angle bound so that offset vertices stay within ``TOL`` of the true offset).
+Every vertex emits a short list of offset points on each side: on the *outer* side the join
+(miter point, bevel, miter-clip, or a round arc; interior vertices of one curve get the miter
+point or, for sharp turns, an arc: the swept curve is round there); on the *inner* side the
+intersection of the two offset lines where that is provably safe, otherwise the pivot
+``A → p → B`` through the centerline point. Open subpaths get caps (butt, round, square). The
+points of a subpath form one closed contour (open) or two (closed: left forward, right backward).
+
+Why the winding is right: such a contour equals (as a sum of edge cycles) the union of one
+rectangle per centerline segment and one outer wedge per vertex, all positively oriented, plus,
+at inner-intersection vertices, a small triangle covered by both neighbouring rectangles
+(guaranteed by the length condition ``len ≥ σ_v + σ_neighbour``, σ = h·|sin φ|). So the nonzero
+winding is ≥ 1 exactly on the stroke's area. The contours need not be simple or disjoint.
+
+Dashes (``stroke-dasharray`` / ``stroke-dashoffset``) cut the flattened polyline by arc length
+into open pieces (zero-length dashes become dots with round / square caps, oriented along the
+path), each piece then stroked as above; on a closed subpath a dash that runs through the start
+joins the last piece (no caps there), as Skia and resvg do.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+TOL = 0.05  # px, as tessellate.TOL: centerline chord error and offset error bound
+MAX_FLAT = 256  # most lines per cubic
+MAX_ARC = 512  # most lines per round join / cap arc
+EPS_LEN = 1e-6  # px: shorter centerline edges are dropped (zero-length segments have no direction)
+STRAIGHT = 4  # seg_flags bit: a straight cubic, tessellated into one line
+KIND_STROKE = 2
+JOINS = {"miter": 0, "miter-clip": 1, "round": 2, "bevel": 3, "arcs": 0}  # arcs: drawn as miter
+CAPS = {"butt": 0, "round": 1, "square": 2}
+MAX_DASHES = 100_000
+
+# outer / inner emission kinds
+_MITER, _BEVEL, _CLIP, _ARC, _PIVOT = 0, 1, 2, 3, 4
+
+
+def enabled() -> bool:
+    """Exact strokes unless ``SVGSHADE_STROKES=ramp`` asks for the old distance-ramp items."""
+    return os.environ.get("SVGSHADE_STROKES", "exact").strip().lower() != "ramp"
+
+
+@dataclass
+class Polylines:
+    """Flattened, deduplicated centerlines: vertices of every polyline, concatenated."""
+
+    P: torch.Tensor  # [V, 2] pixel space, differentiable
+    start: np.ndarray  # [N] first vertex of each polyline
+    count: np.ndarray  # [N] vertices
+    closed: np.ndarray  # [N] bool
+    vjoin: np.ndarray  # [V] bool: a segment boundary (the stroke's join applies), else smooth
+    poly_src: np.ndarray  # [N] index of the stroke (caller's numbering)
+    dot_dir: torch.Tensor  # [N, 2] cap direction of one-vertex polylines (dots)
+    tin: torch.Tensor | None = None  # [V, 2] curve tangent arriving at a segment boundary / end
+    tin_ok: np.ndarray | None = None  # [V] bool
+    tout: torch.Tensor | None = None  # [V, 2] curve tangent leaving a segment boundary / start
+    tout_ok: np.ndarray | None = None
+
+
+def _arc_step(h: np.ndarray) -> np.ndarray:
+    """Largest angle per arc chord with sagitta h(1 − cos(Δ/2)) ≤ TOL."""
+    return 2.0 * np.arccos(np.clip(1.0 - TOL / np.maximum(h, 1e-30), -1.0, 1.0))
+
+
+def _miter_step(h: np.ndarray) -> np.ndarray:
+    """Largest turn whose miter point lies within TOL of the round offset: h(1/cos(φ/2) − 1) ≤ TOL."""
+    return 2.0 * np.arccos(1.0 / (1.0 + TOL / np.maximum(h, 1e-30)))
+
+
+def flatten_counts(c: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Lines per cubic [S]: Wang's bound (chord error ≤ TOL) and the control polygon's total turn
+    over the miter step of the half width h (so interior offset vertices stay within TOL)."""
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        dd1 = np.linalg.norm(c[:, 0] - 2.0 * c[:, 1] + c[:, 2], axis=1)
+        dd2 = np.linalg.norm(c[:, 1] - 2.0 * c[:, 2] + c[:, 3], axis=1)
+        n = np.ceil(np.sqrt(0.75 * np.maximum(dd1, dd2) / TOL))
+        legs = np.diff(c, axis=1)  # [S, 3, 2]
+        ang = np.arctan2(legs[..., 1], legs[..., 0])
+        ok = np.linalg.norm(legs, axis=2) > 1e-12
+        turn = np.zeros(c.shape[0])
+        for a, b in ((0, 1), (1, 2), (0, 2)):
+            if (a, b) == (0, 2):  # skip a zero middle leg: turn from leg 0 to leg 2 directly
+                m = ok[:, 0] & ~ok[:, 1] & ok[:, 2]
+            else:
+                m = ok[:, a] & ok[:, b]
+            dphi = np.abs((ang[:, b] - ang[:, a] + np.pi) % (2 * np.pi) - np.pi)
+            turn += np.where(m, dphi, 0.0)
+        n = np.maximum(n, np.ceil(turn / _miter_step(h)))
+    n = np.where(np.isfinite(n), n, 1.0)
+    return np.clip(n, 1, MAX_FLAT).astype(np.int64)
+
+
+def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_src: np.ndarray) -> Polylines:
+    """Cubics [S, 4, 2] and subpath spans (first cubic, count, closed, stroke index) → polylines.
+
+    Vertices are B(i/n) of each cubic, the subpath's end point for open ones; runs of vertices
+    closer than EPS_LEN collapse to their first (a zero-length segment has no direction)."""
+    dt, dev = cubics.dtype, cubics.device
+    cnp = cubics.detach().cpu().numpy().astype(np.float64)
+    seg_src = np.zeros(cubics.shape[0], np.int64)
+    for first, cnt, _c, src in spans:
+        seg_src[first:first + cnt] = src
+    n = flatten_counts(cnp, h_of_src[seg_src]) if len(cnp) else np.zeros(0, np.int64)
+    # raw vertices: per cubic i = 0..n-1, plus the final end point of open subpaths
+    rows_seg, rows_t, rows_join, rows_poly, rows_prev = [], [], [], [], []
+    poly_closed, poly_src = [], []
+    for pid, (first, cnt, closed, src) in enumerate(spans):
+        ns = n[first:first + cnt]
+        seg = np.repeat(np.arange(first, first + cnt), ns)
+        i = np.arange(int(ns.sum())) - np.repeat(np.cumsum(ns) - ns, ns)
+        t = i / np.repeat(ns, ns)
+        join = i == 0
+        prev = np.where(join, np.where(seg > first, seg - 1, first + cnt - 1 if closed else -1), -1)
+        if not closed:
+            seg = np.append(seg, first + cnt - 1)
+            t = np.append(t, 1.0)
+            join = np.append(join, False)
+            prev = np.append(prev, first + cnt - 1)
+        rows_prev.append(prev)
+        rows_seg.append(seg)
+        rows_t.append(t)
+        rows_join.append(join)
+        rows_poly.append(np.full(len(seg), pid))
+        poly_closed.append(closed)
+        poly_src.append(src)
+    if not rows_seg:
+        return Polylines(torch.zeros((0, 2), dtype=dt, device=dev), np.zeros(0, np.int64),
+                         np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0, np.int64),
+                         torch.zeros((0, 2), dtype=dt, device=dev))
+    seg = np.concatenate(rows_seg)
+    t = np.concatenate(rows_t)
+    prev_seg = np.concatenate(rows_prev)
+    vjoin = np.concatenate(rows_join)
+    vpoly = np.concatenate(rows_poly)
+    closed = np.array(poly_closed, bool)
+    # forward values for the dedupe decision
+    tt = torch.from_numpy(t).to(dtype=dt, device=dev)
+    s = 1 - tt
+    w = torch.stack([s * s * s, 3 * s * s * tt, 3 * s * tt * tt, tt * tt * tt], -1)
+    P = torch.einsum("vk,vkd->vd", w, cubics[torch.from_numpy(seg).to(dev)])
+    Pn = P.detach().cpu().numpy().astype(np.float64)
+    keep = np.ones(len(seg), bool)
+    same_poly = np.r_[False, vpoly[1:] == vpoly[:-1]]
+    gap = np.r_[np.inf, np.linalg.norm(np.diff(Pn, axis=0), axis=1)]
+    keep &= ~(same_poly & ~(gap > EPS_LEN))
+    # closed: drop trailing vertices equal to the first vertex
+    group = np.cumsum(keep) - 1  # kept vertex each raw vertex collapses into
+    vjoin_k = np.zeros(int(keep.sum()), bool)
+    np.logical_or.at(vjoin_k, group, vjoin)
+    # curve tangents: arriving (end tangent of the previous cubic) at the first raw vertex of a
+    # run, leaving (start tangent of the next cubic) at the last raw vertex of the run
+    t_end, ok_end = _tangents(cnp, end=True)
+    t_start, ok_start = _tangents(cnp, end=False)
+    run_first = np.nonzero(keep)[0]
+    run_last = np.r_[run_first[1:] - 1, len(keep) - 1]
+    is_start = vjoin | (t == 0.0) & (seg >= 0)
+    lv_prev = prev_seg[run_first]
+    tin_ok = (lv_prev >= 0) & ok_end[np.maximum(lv_prev, 0)]
+    so = seg[run_last]
+    tout_ok = (t[run_last] == 0.0) & is_start[run_last] & ok_start[so]
+    tin = torch.zeros((len(run_first), 2), dtype=dt, device=dev)
+    tout = torch.zeros_like(tin)
+    if tin_ok.any():
+        m = np.nonzero(tin_ok)[0]
+        tin = tin.index_put((torch.from_numpy(m).to(dev),),
+                            _tangent_vec(cubics, lv_prev[m], t_end[lv_prev[m]], True))
+    if tout_ok.any():
+        m = np.nonzero(tout_ok)[0]
+        tout = tout.index_put((torch.from_numpy(m).to(dev),),
+                              _tangent_vec(cubics, so[m], t_start[so[m]], False))
+    Pk, vpoly_k = P[torch.from_numpy(np.nonzero(keep)[0]).to(dev)], vpoly[keep]
+    Pkn = Pn[keep]
+    count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
+    start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    drop_last = np.zeros(len(Pkn), bool)
+    for pid in np.nonzero(closed & (count > 1))[0]:
+        a, b = start[pid], start[pid] + count[pid]
+        k = b - 1
+        while k > a and not (np.linalg.norm(Pkn[k] - Pkn[a]) > EPS_LEN):
+            drop_last[k] = True
+            vjoin_k[a] |= vjoin_k[k]
+            k -= 1
+    for pid in np.nonzero(closed & (count > 1))[0]:  # the closing join arrives from the last cubic
+        a, b = start[pid], start[pid] + count[pid]
+        dropped = np.nonzero(drop_last[a:b])[0]
+        if len(dropped):
+            k = a + dropped[0]
+            if tin_ok[k]:
+                tin = tin.index_put((torch.tensor([a], device=dev),), tin[k:k + 1])
+                tin_ok[a] = True
+    if drop_last.any():
+        sel = ~drop_last
+        st_ = torch.from_numpy(np.nonzero(sel)[0]).to(dev)
+        Pk, vpoly_k, vjoin_k = Pk[st_], vpoly_k[sel], vjoin_k[sel]
+        tin, tout, tin_ok, tout_ok = tin[st_], tout[st_], tin_ok[sel], tout_ok[sel]
+        count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
+        start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    dot_dir = torch.zeros((len(spans), 2), dtype=dt, device=dev)
+    dot_dir[:, 0] = 1  # SVG: a zero-length subpath's square cap is aligned with the x axis
+    return Polylines(Pk, start, count, closed, vjoin_k, np.array(poly_src, np.int64), dot_dir,
+                     tin, tin_ok, tout, tout_ok)
+
+
+def _tangents(c: np.ndarray, end: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Which control-point difference gives a cubic's start (end) tangent: 0, 1, 2 for
+    P1−P0, P2−P0, P3−P0 (P3−P2, P3−P1, P3−P0); ok False for a point-like cubic."""
+    if end:
+        cands = [c[:, 3] - c[:, 2], c[:, 3] - c[:, 1], c[:, 3] - c[:, 0]]
+    else:
+        cands = [c[:, 1] - c[:, 0], c[:, 2] - c[:, 0], c[:, 3] - c[:, 0]]
+    which = np.full(c.shape[0], -1)
+    for k in (2, 1, 0):
+        nz = np.linalg.norm(cands[k], axis=1) > EPS_LEN
+        which = np.where(nz, k, which)
+    return np.maximum(which, 0), which >= 0
+
+
+def _tangent_vec(cubics: torch.Tensor, seg: np.ndarray, which: np.ndarray, end: bool) -> torch.Tensor:
+    """Unit tangents (differentiable) of cubics ``seg`` from the difference ``which``."""
+    c = cubics[torch.from_numpy(seg).to(cubics.device)]
+    w = torch.from_numpy(which).to(cubics.device)
+    if end:
+        v = c[:, 3] - c.gather(1, (2 - w)[:, None, None].expand(-1, 1, 2)).squeeze(1)
+    else:
+        v = c.gather(1, (1 + w)[:, None, None].expand(-1, 1, 2)).squeeze(1) - c[:, 0]
+    return v / torch.linalg.vector_norm(v, dim=1, keepdim=True)
+
+
+def _rot90(v: torch.Tensor) -> torch.Tensor:
+    return torch.stack([-v[..., 1], v[..., 0]], -1)
+
+
+def _seg_arrays(pl: Polylines) -> dict[str, np.ndarray]:
+    """Per vertex: polyline, local index, neighbours (−1 at open ends)."""
+    V = len(pl.vjoin)
+    vp = np.repeat(np.arange(len(pl.count)), pl.count)
+    lv = np.arange(V) - pl.start[vp]
+    cnt = pl.count[vp]
+    cl = pl.closed[vp]
+    nx = np.where(lv + 1 < cnt, np.arange(V) + 1, np.where(cl, pl.start[vp], -1))
+    pr = np.where(lv > 0, np.arange(V) - 1, np.where(cl, pl.start[vp] + cnt - 1, -1))
+    return {"vp": vp, "lv": lv, "cnt": cnt, "closed": cl, "nx": nx, "pr": pr}
+
+
+def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml: np.ndarray
+           ) -> tuple[torch.Tensor, np.ndarray]:
+    """Outline lines [M, 4] (x0 y0 x1 y1, pixel space) and each line's stroke index (poly_src).
+
+    ``h`` [N] half widths per polyline (torch, differentiable); ``join``, ``cap`` codes and
+    miter limits ``ml`` per polyline. Lines of zero length are dropped."""
+    P = pl.P
+    dt, dev = P.dtype, P.device
+    a = _seg_arrays(pl)
+    vp, lv, cnt, nx, pr = a["vp"], a["lv"], a["cnt"], a["nx"], a["pr"]
+    V = len(vp)
+    hn = h.detach().cpu().numpy().astype(np.float64)
+    pts: list[torch.Tensor] = []
+    keys: list[np.ndarray] = []
+
+    def key(contour: np.ndarray, part: int | np.ndarray, vkey: np.ndarray, jkey: np.ndarray) -> np.ndarray:
+        return (np.asarray(contour, np.int64) << 42) + (np.asarray(part, np.int64) << 40) + \
+            (np.asarray(vkey, np.int64) << 10) + np.asarray(jkey, np.int64)
+
+    def put(p: torch.Tensor, k: np.ndarray) -> None:
+        if len(k):
+            pts.append(p)
+            keys.append(k)
+
+    def ti(x: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.asarray(x, np.int64)).to(dev)
+
+    # edge directions
+    has_out = nx >= 0
+    vo = np.nonzero(has_out)[0]
+    d_out = torch.zeros((V, 2), dtype=dt, device=dev)
+    len_out = np.zeros(V)
+    if len(vo):
+        e = P[ti(nx[vo])] - P[ti(vo)]
+        ln = torch.linalg.vector_norm(e, dim=1)
+        d_out = d_out.index_put((ti(vo),), e / ln[:, None])
+        len_out[vo] = ln.detach().cpu().numpy()
+    d_chord_in = d_out[ti(np.maximum(pr, 0))] if V else d_out
+    d_in = d_chord_in
+    if pl.tin is not None and pl.tin_ok.any():
+        d_in = torch.where(torch.from_numpy(pl.tin_ok).to(dev)[:, None], pl.tin, d_chord_in)
+    if pl.tout is not None and pl.tout_ok.any():
+        d_out = torch.where(torch.from_numpy(pl.tout_ok & has_out).to(dev)[:, None], pl.tout, d_out)
+    hv_t = h[ti(vp)] if V else h.new_zeros(0)
+    hv = hn[vp] if V else np.zeros(0)
+    multi = cnt > 1
+    interior = multi & (pr >= 0) & (nx >= 0)
+    start_v = multi & (pr < 0)
+    end_v = multi & (nx < 0)
+    contour_l = 2 * vp
+    contour_r = np.where(a["closed"], 2 * vp + 1, 2 * vp)
+    part_r = np.where(a["closed"], 0, 2)
+    vkey_r = cnt - 1 - lv
+
+    # ---- interior vertices: joins
+    iv = np.nonzero(interior)[0]
+    if len(iv):
+        da, db = d_in[ti(iv)], d_out[ti(iv)]
+        cos = (da * db).sum(1)
+        sin = da[:, 0] * db[:, 1] - da[:, 1] * db[:, 0]
+        phi = torch.atan2(sin, cos)
+        phn = phi.detach().cpu().numpy().astype(np.float64)
+        ap = np.abs(phn)
+        h_i = hv[iv]
+        s_out = np.where(phn > 0, -1.0, 1.0)
+        na, nb = _rot90(da), _rot90(db)
+        # outer kind
+        cos_half = np.cos(ap / 2)
+        ratio = 1.0 / np.maximum(cos_half, 1e-300)
+        jn = join[vp[iv]]
+        mlim = ml[vp[iv]]
+        k_arc = np.clip(np.ceil(ap / _arc_step(h_i)), 1, MAX_ARC).astype(np.int64)
+        smooth = ~pl.vjoin[iv]
+        outer = np.where(jn == 2, _ARC, np.where(jn == 3, _BEVEL, np.where(
+            ratio <= mlim, _MITER, np.where(jn == 1, _CLIP, _BEVEL))))
+        outer = np.where(smooth, np.where((ap < _miter_step(h_i)) & (ap < np.pi / 2), _MITER, _ARC), outer)
+        k_arc = np.where(outer == _BEVEL, 1, k_arc)
+        outer = np.where(outer == _BEVEL, _ARC, outer)
+        # inner kind: intersection point where safe, else pivot
+        sig = np.where(ap <= np.pi / 2, h_i * np.abs(np.sin(phn)), 0.0)
+        sig_all = np.zeros(V)
+        sig_all[iv] = sig
+        len_a = len_out[pr[iv]]
+        len_b = len_out[iv]
+        sig_prev = sig_all[pr[pr[iv]]] * (pr[pr[iv]] >= 0)
+        sig_next = sig_all[nx[nx[iv]]] * (nx[nx[iv]] >= 0)
+        safe = (ap <= np.pi / 2) & (len_a >= sig + sig_prev) & (len_b >= sig + sig_next)
+        inner = np.where(safe, _MITER, _PIVOT)
+        Pv = P[ti(iv)]
+        hvi = hv_t[ti(iv)][:, None]
+
+        for side_sign in (1.0, -1.0):  # +1: left (+n) side, −1: right side
+            is_outer = s_out == side_sign
+            kind = np.where(is_outer, outer, inner)
+            s_t = torch.tensor(side_sign, dtype=dt, device=dev)
+            if side_sign > 0:
+                cont, part, vk = contour_l[iv], np.zeros(len(iv), np.int64), lv[iv]
+            else:
+                cont, part, vk = contour_r[iv], part_r[iv], vkey_r[iv]
+
+            def jk(j: np.ndarray, side_sign: float = side_sign) -> np.ndarray:
+                return j if side_sign > 0 else 1023 - j
+
+            m = np.nonzero(kind == _MITER)[0]
+            if len(m):
+                mt = ti(m)
+                off = (na[mt] + nb[mt]) / (1 + cos[mt])[:, None]
+                z = np.zeros(len(m), np.int64)
+                put(Pv[mt] + hvi[mt] * s_t * off, key(cont[m], part[m], vk[m], jk(z)))
+            m = np.nonzero(kind == _PIVOT)[0]
+            if len(m):
+                mt = ti(m)
+                trio = torch.stack([s_t * na[mt], torch.zeros_like(na[mt]), s_t * nb[mt]], 1)  # [m, 3, 2]
+                p3 = Pv[mt][:, None] + hvi[mt][:, None] * trio
+                j = np.tile(np.arange(3), len(m))
+                put(p3.reshape(-1, 2), key(np.repeat(cont[m], 3), np.repeat(part[m], 3), np.repeat(vk[m], 3),
+                                           jk(j)))
+            m = np.nonzero(kind == _CLIP)[0]
+            if len(m):
+                mt = ti(m)
+                c = cos[mt]
+                ch = torch.sqrt(torch.clamp((1 + c) / 2, min=1e-24))
+                sh = torch.sqrt(torch.clamp((1 - c) / 2, min=1e-24))
+                mlt = torch.from_numpy(mlim[m]).to(dtype=dt, device=dev)
+                t = ((mlt - ch) / sh)[:, None]
+                c1 = s_t * na[mt] + t * da[mt]
+                c2 = s_t * nb[mt] - t * db[mt]
+                p2 = Pv[mt][:, None] + hvi[mt][:, None] * torch.stack([c1, c2], 1)
+                j = np.tile(np.arange(2), len(m))
+                put(p2.reshape(-1, 2), key(np.repeat(cont[m], 2), np.repeat(part[m], 2), np.repeat(vk[m], 2),
+                                           jk(j)))
+            m = np.nonzero(kind == _ARC)[0]
+            if len(m):
+                k = k_arc[m]
+                rep = np.repeat(np.arange(len(m)), k + 1)
+                j = np.arange(int((k + 1).sum())) - np.repeat(np.cumsum(k + 1) - (k + 1), k + 1)
+                rt = ti(m[rep])
+                frac = torch.from_numpy(j / k[rep]).to(dtype=dt, device=dev)
+                th = phi[rt] * frac
+                nn = na[rt]
+                u = nn * torch.cos(th)[:, None] + _rot90(nn) * torch.sin(th)[:, None]
+                put(Pv[rt] + hvi[rt] * s_t * u,
+                    key(cont[m[rep]], part[m[rep]], vk[m[rep]], jk(j)))
+
+    # ---- open ends: offset end points and caps
+    def cap_points(v: np.ndarray, d: torch.Tensor, at_end: bool) -> None:
+        """Cap between the two offset end points at vertex v (end: left → right, start: right → left)."""
+        if not len(v):
+            return
+        c = cap[vp[v]]
+        n = _rot90(d)
+        Pv, hh = P[ti(v)], hv_t[ti(v)][:, None]
+        sgn = 1.0 if at_end else -1.0
+        part = 1 if at_end else 3
+        cont = contour_l[v]
+        sq = np.nonzero(c == 2)[0]
+        if len(sq):
+            st = ti(sq)
+            two = torch.stack([sgn * n[st] + sgn * d[st], -sgn * n[st] + sgn * d[st]], 1)
+            pp = Pv[st][:, None] + hh[st][:, None] * two
+            put(pp.reshape(-1, 2), key(np.repeat(cont[sq], 2), part, np.zeros(2 * len(sq), np.int64),
+                                       np.tile(np.arange(2), len(sq))))
+        rd = np.nonzero(c == 1)[0]
+        if len(rd):
+            k = np.clip(np.ceil(np.pi / _arc_step(hv[v[rd]])), 2, MAX_ARC).astype(np.int64)
+            rep = np.repeat(np.arange(len(rd)), k - 1)
+            j = 1 + np.arange(int((k - 1).sum())) - np.repeat(np.cumsum(k - 1) - (k - 1), k - 1)
+            th = torch.from_numpy(np.pi * j / k[rep]).to(dtype=dt, device=dev)
+            rt = ti(rd[rep])
+            u = sgn * (n[rt] * torch.cos(th)[:, None] + d[rt] * torch.sin(th)[:, None])
+            put(Pv[rt] + hh[rt] * u, key(cont[rd[rep]], part, np.zeros(len(rep), np.int64), j))
+
+    sv = np.nonzero(start_v)[0]
+    if len(sv):
+        d = d_out[ti(sv)]
+        n = _rot90(d)
+        Pv, hh = P[ti(sv)], hv_t[ti(sv)][:, None]
+        put(Pv + hh * n, key(contour_l[sv], 0, lv[sv], np.zeros(len(sv), np.int64)))
+        put(Pv - hh * n, key(contour_l[sv], 2, vkey_r[sv], np.zeros(len(sv), np.int64)))
+        cap_points(sv, d, at_end=False)
+    ev = np.nonzero(end_v)[0]
+    if len(ev):
+        d = d_in[ti(ev)]
+        n = _rot90(d)
+        Pv, hh = P[ti(ev)], hv_t[ti(ev)][:, None]
+        put(Pv + hh * n, key(contour_l[ev], 0, lv[ev], np.zeros(len(ev), np.int64)))
+        put(Pv - hh * n, key(contour_l[ev], 2, vkey_r[ev], np.zeros(len(ev), np.int64)))
+        cap_points(ev, d, at_end=True)
+    # ---- dots: one-vertex polylines with round or square caps
+    dv = np.nonzero((cnt == 1) & (cap[vp] != 0))[0] if V else np.zeros(0, np.int64)
+    if len(dv):
+        d = pl.dot_dir[ti(vp[dv])]
+        n = _rot90(d)
+        Pv, hh = P[ti(dv)], hv_t[ti(dv)][:, None]
+        put(Pv + hh * n, key(contour_l[dv], 0, np.zeros(len(dv), np.int64), np.zeros(len(dv), np.int64)))
+        put(Pv - hh * n, key(contour_l[dv], 2, np.zeros(len(dv), np.int64), np.zeros(len(dv), np.int64)))
+        cap_points(dv, d, at_end=True)
+        cap_points(dv, d, at_end=False)
+
+    if not pts:
+        return torch.zeros((0, 4), dtype=dt, device=dev), np.zeros(0, np.int64)
+    allp = torch.cat(pts, 0)
+    allk = np.concatenate(keys)
+    order = np.argsort(allk, kind="stable")
+    sk = allk[order]
+    cont = sk >> 42
+    first = np.r_[True, cont[1:] != cont[:-1]]
+    cstart = np.maximum.accumulate(np.where(first, np.arange(len(sk)), 0))
+    last = np.r_[cont[1:] != cont[:-1], True]
+    nxt = np.where(last, cstart, np.arange(len(sk)) + 1)
+    p0 = allp[ti(order)]
+    p1 = p0[ti(nxt)]
+    lines = torch.cat([p0, p1], 1)
+    ln = lines.detach().cpu().numpy()
+    nz = (ln[:, 0] != ln[:, 2]) | (ln[:, 1] != ln[:, 3])
+    line_poly = (cont >> 1)[nz]  # contour = 2·polyline (+1 for a closed one's right side)
+    return lines[ti(np.nonzero(nz)[0])], pl.poly_src[line_poly]
+
+
+def straight_cubics(lines: torch.Tensor) -> torch.Tensor:
+    """Lines [M, 4] → exact straight cubics [M, 8] (handles at 1/3 and 2/3)."""
+    p0, p1 = lines[:, 0:2], lines[:, 2:4]
+    return torch.cat([p0, p0 + (p1 - p0) / 3, p0 + (p1 - p0) * (2.0 / 3.0), p1], 1)
+
+
+def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[str, torch.Tensor]:
+    """Replace every stroke item of pack's buffers by a nonzero fill item of its outline.
+
+    Items keep their index, colour, paint and path; a stroke item's segments become its outline
+    lines as straight cubics flagged STRAIGHT, its width 0 (the width's gradient flows through
+    the outline points)."""
+    items = packed["items"].numpy()
+    kinds = items[:, 0]
+    sk = np.nonzero(kinds == KIND_STROKE)[0]
+    if not len(sk):
+        return packed
+    seg_item = packed["seg_item"].numpy().astype(np.int64)
+    cubics = packed["cubics"]
+    n_items = items.shape[0]
+    seg_count = np.bincount(seg_item, minlength=n_items)
+    seg_off = np.r_[0, np.cumsum(seg_count)[:-1]]
+    spans: list[tuple[int, int, bool, int]] = []
+    src_h: list[float] = []
+    join, cap, ml = [], [], []
+    for si, k in enumerate(sk):
+        path = scene.paths[int(packed["item_path"][k])]
+        st = path.stroke
+        at = int(seg_off[k])
+        for nseg, closed in zip(path.segments, path.closed, strict=True):
+            if nseg > 0:
+                spans.append((at, nseg, bool(closed), si))
+            at += nseg
+        src_h.append(float(packed["item_width"][k].detach()) / 2)
+        join.append(JOINS.get(st.linejoin, 0))
+        cap.append(CAPS.get(st.linecap, 0))
+        ml.append(max(float(st.miterlimit), 1.0))
+    h_src = np.array(src_h)
+    cub = cubics.reshape(-1, 4, 2)
+    pl = flatten(cub, spans, h_src)
+    h = packed["item_width"][torch.from_numpy(sk)] / 2
+    lines, line_src = expand(pl, h[torch.from_numpy(pl.poly_src)], np.array(join)[pl.poly_src],
+                             np.array(cap)[pl.poly_src], np.array(ml)[pl.poly_src])
+    order = np.argsort(line_src, kind="stable")
+    lines = lines[torch.from_numpy(order)]
+    line_src = line_src[order]
+    out_count = seg_count.copy()
+    out_count[sk] = np.bincount(line_src, minlength=len(sk))
+    # new cubics: fills keep their rows, strokes get their outline, all in item order
+    is_fill_seg = kinds[seg_item] != KIND_STROKE
+    fill_rows = np.nonzero(is_fill_seg)[0]
+    stroke_cub = straight_cubics(lines)
+    both = torch.cat([cubics[torch.from_numpy(fill_rows)], stroke_cub], 0)
+    new_item = np.repeat(np.arange(n_items), out_count)
+    src_index = np.empty(len(new_item), np.int64)
+    is_stroke_new = kinds[new_item] == KIND_STROKE
+    src_index[~is_stroke_new] = np.arange(len(fill_rows))
+    src_index[is_stroke_new] = len(fill_rows) + np.arange(len(line_src))
+    new_cubics = both[torch.from_numpy(src_index)]
+    flags = np.zeros(len(new_item), np.int32)
+    flags[is_stroke_new] = STRAIGHT
+    new_items = items.copy()
+    new_items[sk, 0] = 0
+    new_items[sk, 2] = 0
+    width = packed["item_width"] * torch.from_numpy(kinds != KIND_STROKE).to(packed["item_width"].dtype)
+    out = dict(packed)
+    out.update({
+        "cubics": new_cubics,
+        "seg_item": torch.from_numpy(new_item.astype(np.int32)),
+        "seg_flags": torch.from_numpy(flags),
+        "items": torch.from_numpy(new_items),
+        "item_width": width,
+    })
+    return out
+
+
+def outline_area(lines: np.ndarray) -> float:
+    """Signed shoelace area of a line soup (Σ over lines of the trapezoid term)."""
+    ln = np.asarray(lines, np.float64)
+    return float(0.5 * np.sum(ln[:, 0] * ln[:, 3] - ln[:, 2] * ln[:, 1]))
+
