@@ -50,6 +50,8 @@ class Stroke:
     linejoin: LineJoin = "miter"
     miterlimit: float = 4.0
     paint: Gradient | None = None
+    dasharray: tuple[float, ...] | None = None  # user units, validated (no negatives, sum > 0)
+    dashoffset: float = 0.0  # user units
 
 
 @dataclass

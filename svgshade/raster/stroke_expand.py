@@ -239,6 +239,176 @@ def _tangent_vec(cubics: torch.Tensor, seg: np.ndarray, which: np.ndarray, end: 
     return v / torch.linalg.vector_norm(v, dim=1, keepdim=True)
 
 
+def dash_intervals(total: float, pattern: list[float], offset: float) -> list[tuple[float, float]] | None:
+    """On-intervals [a, b] of ``stroke-dasharray`` over arc length [0, total] (an odd list is
+    repeated; the offset shifts the pattern's start). None when there would be over MAX_DASHES."""
+    if len(pattern) % 2:
+        pattern = pattern * 2
+    period = float(sum(pattern))
+    if not period > 0 or not np.isfinite(period):
+        return [(0.0, total)]
+    if total / period * len(pattern) > MAX_DASHES:
+        return None
+    pos = -(offset % period)
+    out = []
+    i = 0
+    while pos <= total:
+        ln = pattern[i % len(pattern)]
+        if i % 2 == 0 and (pos < total and pos + ln > 0.0 if ln > 0 else pos >= 0.0):
+            out.append((max(pos, 0.0), min(pos + ln, total)))
+        pos += ln
+        i += 1
+    return out
+
+
+def _piece(S: np.ndarray, ring: np.ndarray, a: float, b: float, base: int
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """One dash [a, b] of a ring: (kind, vertex, other vertex, (arc length, ring edge)) rows:
+    kind 1 is a point on the edge (vertex → other vertex) at that arc length, 0 a vertex."""
+    ea = int(np.clip(np.searchsorted(S, a, side="right") - 1, 0, len(ring) - 2))
+    eb = int(np.clip(np.searchsorted(S, b, side="left") - 1, 0, len(ring) - 2))
+    inner = np.arange(ea + 1, eb + 1)  # ring positions strictly inside (a, b)
+    inner = inner[(S[inner] > a) & (S[inner] < b)]
+    z = np.zeros(len(inner), np.int64)
+    kind = np.r_[1, z, 1]
+    v = np.r_[ring[ea], ring[inner], ring[eb]]
+    w = np.r_[ring[ea + 1], ring[inner], ring[eb + 1]]
+    return kind, v, w, (np.r_[a, np.zeros(len(inner)), b], np.r_[base + ea, z, base + eb])
+
+
+def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]) -> Polylines:
+    """Cut each polyline with a pattern (px, by polyline) into open dash polylines.
+
+    Arc length is the polyline's (within TOL of the curve's); dash ends are interpolated on the
+    edges, so they move with the control points (differentiable). A zero-length dash becomes a
+    one-vertex polyline whose dot_dir is its edge's direction (round / square caps draw it). On a
+    closed polyline a dash through the start is one piece with the join there."""
+    if all(p is None for p in patterns):
+        return pl
+    P, dev, dt = pl.P, pl.P.device, pl.P.dtype
+    # per new polyline: list of "vertex sources": (kind, a, b) kind 0 = original vertex a;
+    # kind 1 = point at fraction along edge (vertex a → vertex b) at arc length value
+    src_kind: list[np.ndarray] = []
+    src_v: list[np.ndarray] = []
+    src_w: list[np.ndarray] = []  # other end vertex for interpolated points
+    src_s: list[np.ndarray] = []  # (interpolated points) arc length, and its edge in ``rings``
+    src_e: list[np.ndarray] = []
+    rings: list[np.ndarray] = []
+    new_count, new_closed, new_src, new_dot_edge = [], [], [], []
+    Pn = P.detach().cpu().numpy().astype(np.float64)
+    for pid in range(len(pl.count)):
+        a0, V, closed = int(pl.start[pid]), int(pl.count[pid]), bool(pl.closed[pid])
+        pat = patterns[pid]
+        verts = np.arange(a0, a0 + V)
+        if pat is None or V < 2:
+            if pat is not None and V < 2:
+                continue  # a dashed dot: nothing to dash
+            src_kind.append(np.zeros(V, np.int64))
+            src_v.append(verts)
+            src_w.append(verts)
+            src_s.append(np.zeros(V))
+            src_e.append(np.zeros(V, np.int64))
+            new_count.append(V)
+            new_closed.append(closed)
+            new_src.append(pid)
+            new_dot_edge.append(-1)
+            continue
+        ring = np.r_[verts, a0] if closed else verts  # vertex sequence along the path
+        ring_base = sum(len(r) for r in rings)
+        rings.append(ring)
+        seg_len = np.linalg.norm(np.diff(Pn[ring], axis=0), axis=1)
+        S = np.r_[0.0, np.cumsum(seg_len)]
+        total = float(S[-1])
+        iv = dash_intervals(total, list(pat), offsets[pid])
+        if iv is None:
+            iv = [(0.0, total)]
+        if closed and len(iv) == 1 and iv[0][0] <= 0.0 and iv[0][1] >= total:
+            src_kind.append(np.zeros(V, np.int64))
+            src_v.append(verts)
+            src_w.append(verts)
+            src_s.append(np.zeros(V))
+            src_e.append(np.zeros(V, np.int64))
+            new_count.append(V)
+            new_closed.append(True)
+            new_src.append(pid)
+            new_dot_edge.append(-1)
+            continue
+        merge = closed and len(iv) > 1 and iv[0][0] <= 0.0 and iv[-1][1] >= total
+
+        pieces = []
+        for k, (a, b) in enumerate(iv):
+            if merge and k == 0:
+                continue
+            kind, v, w, sv = _piece(S, ring, a, b, ring_base)
+            if merge and k == len(iv) - 1:
+                a2, b2 = iv[0]
+                k2, v2, w2, s2 = _piece(S, ring, a2, b2, ring_base)
+                # the ring's end is vertex 0 again: one piece through it (a join there)
+                kind = np.r_[kind[:-1], 0, k2[1:]]
+                v = np.r_[v[:-1], a0, v2[1:]]
+                w = np.r_[w[:-1], a0, w2[1:]]
+                sv = (np.r_[sv[0][:-1], 0.0, s2[0][1:]], np.r_[sv[1][:-1], 0, s2[1][1:]])
+            pieces.append((kind, v, w, sv, b - a))
+        for kind, v, w, sv, length in pieces:
+            if length <= 0.0:  # a dot at the start point, along its edge
+                kind, v, w, sv = kind[:1], v[:1], w[:1], (sv[0][:1], sv[1][:1])
+                new_dot_edge.append(len(new_src))
+            else:
+                new_dot_edge.append(-1)
+            src_kind.append(kind)
+            src_v.append(v)
+            src_w.append(w)
+            src_s.append(sv[0])
+            src_e.append(sv[1])
+            new_count.append(len(v))
+            new_closed.append(False)
+            new_src.append(pid)
+    if not new_count:
+        empty = np.zeros(0, np.int64)
+        return Polylines(P[:0], empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty, P[:0],
+                         P[:0], np.zeros(0, bool), P[:0], np.zeros(0, bool))
+    kind = np.concatenate(src_kind)
+    v = np.concatenate(src_v)
+    w = np.concatenate(src_w)
+    sv = np.concatenate(src_s)
+    se = np.concatenate(src_e)
+    vt, wt = torch.from_numpy(v).to(dev), torch.from_numpy(w).to(dev)
+    e = P[wt] - P[vt]
+    ln = torch.linalg.vector_norm(e, dim=1)
+    safe = torch.where(ln > 0, ln, torch.ones_like(ln))
+    # arc length at the start of each ring edge, in torch (a dash end moves when the path's
+    # length before it changes)
+    S_at = torch.zeros(len(se), dtype=dt, device=dev)
+    if rings:
+        R = np.concatenate(rings)
+        rid = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+        Rt = torch.from_numpy(R).to(dev)
+        el = torch.linalg.vector_norm(P[Rt[1:]] - P[Rt[:-1]], dim=1)
+        el = el * torch.from_numpy(rid[1:] == rid[:-1]).to(dtype=dt, device=dev)
+        cum = torch.cat([el.new_zeros(1), torch.cumsum(el, 0)])
+        base = np.r_[0, np.cumsum([len(r) for r in rings])[:-1]]
+        cum = cum - cum[torch.from_numpy(base[rid]).to(dev)]
+        S_at = cum[torch.from_numpy(se).to(dev)]
+    frac = (torch.from_numpy(sv).to(dtype=dt, device=dev) - S_at) / safe
+    interp = torch.from_numpy(kind == 1).to(dev)
+    newP = torch.where(interp[:, None], P[vt] + frac[:, None] * e, P[vt])
+    count = np.array(new_count, np.int64)
+    start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    orig = kind == 0
+    vjoin = np.where(orig, pl.vjoin[v], False)
+    tin_ok = np.where(orig, pl.tin_ok[v], False)
+    tout_ok = np.where(orig, pl.tout_ok[v], False)
+    poly_src = pl.poly_src[np.array(new_src, np.int64)]
+    dot_dir = pl.dot_dir[torch.from_numpy(np.array(new_src, np.int64)).to(dev)]
+    for pid, first in enumerate(start):
+        if new_dot_edge[pid] >= 0:  # a zero-length dash: the direction of its edge
+            k = int(first)
+            d = e[k] / safe[k]
+            dot_dir = dot_dir.index_put((torch.tensor([pid], device=dev),), d[None])
+    return Polylines(newP, start, count, np.array(new_closed, bool), vjoin, poly_src, dot_dir,
+                     pl.tin[vt], tin_ok, pl.tout[vt], tout_ok)
+
+
 def _rot90(v: torch.Tensor) -> torch.Tensor:
     return torch.stack([-v[..., 1], v[..., 0]], -1)
 
@@ -514,6 +684,15 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
     h_src = np.array(src_h)
     cub = cubics.reshape(-1, 4, 2)
     pl = flatten(cub, spans, h_src)
+    patterns, offsets = [], []
+    for k in sk:
+        st = scene.paths[int(packed["item_path"][k])].stroke
+        pat = getattr(st, "dasharray", None)
+        ok = pat is not None and len(pat) > 0 and all(v >= 0 for v in pat) and sum(pat) > 0
+        patterns.append([float(v) * scale for v in pat] if ok else None)
+        offsets.append(float(getattr(st, "dashoffset", 0.0)) * scale)
+    if any(p is not None for p in patterns):
+        pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src])
     h = packed["item_width"][torch.from_numpy(sk)] / 2
     lines, line_src = expand(pl, h[torch.from_numpy(pl.poly_src)], np.array(join)[pl.poly_src],
                              np.array(cap)[pl.poly_src], np.array(ml)[pl.poly_src])

@@ -553,7 +553,14 @@ class _Loader:
                     miterlimit=max(1.0, ml),
                     paint=stroke_paint,
                 )
-                dashed = self._dashes(comp, subpaths, diag)
+                if self.clip is None:  # the renderer's stroker dashes (svgshade/raster/stroke_expand.py)
+                    pattern = self._dash_values(comp, diag)
+                    if pattern is not None:
+                        k = tf.scale_factor(ctm)
+                        stroke.dasharray = tuple(v * k for v in pattern[0])
+                        stroke.dashoffset = pattern[1] * k
+                else:
+                    dashed = self._dashes(comp, subpaths, diag)
                 if tag in ("path", "line", "polyline", "polygon") and any(
                     comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end")
                 ):
@@ -650,8 +657,8 @@ class _Loader:
             attrs=attrs,
         ))
 
-    def _dashes(self, comp: dict[str, str], subpaths: list[Subpath], diag: float) -> list[Subpath] | None:
-        """The dash pieces for ``stroke-dasharray``, or None for a solid stroke."""
+    def _dash_values(self, comp: dict[str, str], diag: float) -> tuple[list[float], float] | None:
+        """``stroke-dasharray`` lengths and ``stroke-dashoffset``, or None for a solid stroke."""
         text = comp["stroke-dasharray"].strip()
         if text in ("none", ""):
             return None
@@ -659,7 +666,14 @@ class _Loader:
         if not vals or any(v is None or v < 0 for v in vals) or sum(v or 0.0 for v in vals) <= 0.0:
             return None  # invalid or all-zero lists draw solid (SVG)
         offset = parse_length(comp["stroke-dashoffset"], diag) or 0.0
-        out = dash_subpaths(subpaths, [float(v or 0.0) for v in vals], offset)
+        return [float(v or 0.0) for v in vals], float(offset)
+
+    def _dashes(self, comp: dict[str, str], subpaths: list[Subpath], diag: float) -> list[Subpath] | None:
+        """The dash pieces for ``stroke-dasharray``, or None for a solid stroke."""
+        pattern = self._dash_values(comp, diag)
+        if pattern is None:
+            return None
+        out = dash_subpaths(subpaths, pattern[0], pattern[1])
         if out is None:
             self.warn("dash-count", "stroke-dasharray makes too many dashes: drawn solid")
         return out

@@ -139,6 +139,10 @@ class _Writer:
                 a.append(f'stroke-linejoin="{st.linejoin}"')
             if st.miterlimit != 4.0:
                 a.append(f'stroke-miterlimit="{_fmt(st.miterlimit, 6)}"')
+            if st.dasharray:
+                a.append('stroke-dasharray="' + " ".join(_fmt(v, 6) for v in st.dasharray) + '"')
+                if st.dashoffset:
+                    a.append(f'stroke-dashoffset="{_fmt(st.dashoffset, 6)}"')
         return "<path " + " ".join(a) + "/>"
 
     def run(self) -> str:
