@@ -5,6 +5,7 @@ layout(local_size_x = 64) in;
 
 layout(std430, binding = 0) readonly buffer Cubics { float cubics[]; };   // [S, 8]
 layout(std430, binding = 1) writeonly buffer SegCount { int seg_count[]; };  // [S]
+layout(std430, binding = 2) readonly buffer SegFlags { int seg_flags[]; };  // [S]; bit 2: straight
 
 uniform int n_segs;
 
@@ -16,5 +17,6 @@ void main() {
     vec2 p1 = vec2(cubics[b + 2u], cubics[b + 3u]);
     vec2 p2 = vec2(cubics[b + 4u], cubics[b + 5u]);
     vec2 p3 = vec2(cubics[b + 6u], cubics[b + 7u]);
-    seg_count[s] = cubic_line_count(p0, p1, p2, p3);
+    // bit 2 (STRAIGHT, svgshade/raster/stroke_expand.py): an outline line of an expanded stroke
+    seg_count[s] = (seg_flags[s] & 4) != 0 ? 1 : cubic_line_count(p0, p1, p2, p3);
 }

@@ -18,7 +18,7 @@ from _raster_scenes import circle_points, fill_path, poly_points, random_scene, 
 
 import svgshade
 from svgshade.errors import RenderError
-from svgshade.raster import binning, fine, gl, pack, tessellate
+from svgshade.raster import binning, fine, gl, pack, stroke_expand, tessellate
 from svgshade.raster.fine import coverage
 from svgshade.scene import Path as SPath
 from svgshade.scene import Scene
@@ -37,7 +37,12 @@ EMOJI = ["1f408.svg", "1f3c3.svg", "1f401.svg"]
 def inputs(sc: Scene, w: int, h: int) -> dict[str, np.ndarray]:
     """pack() as float32 / int32 numpy arrays."""
     out = {}
-    for k, v in pack(sc, w, h).items():
+    # The stage tests keep testing the distance-ramp stroke items the stages still implement
+    # (SVGSHADE_STROKES=ramp); exact strokes reach the stages as fill items
+    # (tests/test_raster_stroke_expand.py).
+    with stroke_expand.ramp_strokes():
+        packed = pack(sc, w, h)
+    for k, v in packed.items():
         v = v.detach().cpu()
         out[k] = v.numpy().astype(np.float32) if v.dtype.is_floating_point else v.numpy().astype(np.int32)
     return out

@@ -9,7 +9,7 @@ from _raster_scenes import fill_path, poly_points, scene
 
 import svgshade
 from svgshade.errors import RenderError
-from svgshade.raster import pack, viewbox_transform
+from svgshade.raster import pack, stroke_expand, viewbox_transform
 from svgshade.scene import Canvas, Gradient, GradientStop, Path, Scene, Stroke
 
 
@@ -53,7 +53,8 @@ def test_pack_items_fill_first_closes_open_fills_and_flags_caps():
     pts = torch.tensor([[1, 1], [2, 5], [6, 5], [8, 1], [9, 0], [10, 0], [12, 3]], dtype=torch.float64)
     st = Stroke(color=torch.tensor([0, 0, 0, 1.0]), width=torch.tensor(2.0), linecap="square")
     p = Path(points=pts, segments=[2], closed=[False], fill=torch.tensor([1, 0, 0, 1.0]), stroke=st)
-    pk = pack(Scene(Canvas(20, 20, (0, 0, 20, 20)), [p]), 40, 40)  # scale 2
+    with stroke_expand.ramp_strokes():  # the distance-ramp items (exact strokes: test_raster_stroke_expand)
+        pk = pack(Scene(Canvas(20, 20, (0, 0, 20, 20)), [p]), 40, 40)  # scale 2
     np.testing.assert_array_equal(pk["items"].numpy(), [[0, -1, 0, 0], [2, -1, 2, 0]])
     assert pk["item_width"].tolist() == [0.0, 4.0]
     cub = pk["cubics"].detach().numpy().reshape(-1, 4, 2)

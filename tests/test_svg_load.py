@@ -370,16 +370,20 @@ def test_clean_file_has_no_warnings() -> None:
     assert math.isclose(float(s.paths[0].points[:, 0].max()), 3.0, abs_tol=1e-6)
 
 
-def test_dashed_stroke_with_fill_becomes_two_paths() -> None:
+def test_dash_pattern_goes_to_the_stroke() -> None:
+    # Dashes are cut by the renderer's stroker (svgshade/raster/stroke_expand.py, exact strokes),
+    # so the element stays one path with the pattern on its Stroke, scaled to root user units.
     s = load('<rect id="r" width="20" height="10" fill="red" stroke="blue" stroke-dasharray="4 2"/>'
              '<path id="solid" d="M0 0H10" stroke="#000" stroke-dasharray="-1 2"/>'
-             '<path id="zero" d="M0 0H10" stroke="#000" stroke-dasharray="0 0"/>')
-    assert [p.id for p in s.paths] == ["r", "r-stroke", "solid", "zero"]
-    fill, dashes, solid, zero = s.paths
-    assert fill.stroke is None and fill.segments == [4] and fill.closed == [True]
-    assert dashes.fill is None and dashes.stroke is not None and not any(dashes.closed)
-    assert len(dashes.segments) == 10  # perimeter 60 / period 6
-    assert solid.segments == [1] and zero.segments == [1]  # invalid / all-zero lists draw solid
+             '<path id="zero" d="M0 0H10" stroke="#000" stroke-dasharray="0 0"/>'
+             '<g transform="scale(2)"><path id="odd" d="M0 0H10" stroke="#000" stroke-dasharray="1 2 3"'
+             ' stroke-dashoffset="1"/></g>')
+    assert [p.id for p in s.paths] == ["r", "solid", "zero", "odd"]
+    rect, solid, zero, odd = s.paths
+    assert rect.fill is not None and rect.segments == [4] and rect.closed == [True]
+    assert rect.stroke is not None and rect.stroke.dasharray == (4.0, 2.0) and rect.stroke.dashoffset == 0.0
+    assert solid.stroke.dasharray is None and zero.stroke.dasharray is None  # invalid / all-zero: solid
+    assert odd.stroke.dasharray == (2.0, 4.0, 6.0) and odd.stroke.dashoffset == 2.0
 
 
 def test_paint_order_stroke_first() -> None:

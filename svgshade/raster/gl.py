@@ -557,6 +557,7 @@ class GLRasterizer:
         if S:
             b["cubics"].bind_to_storage_buffer(0)
             b["seg_count"].bind_to_storage_buffer(1)
+            b["seg_flags"].bind_to_storage_buffer(2)  # exact strokes: STRAIGHT outline lines, one each
             dispatch(program("tessellate_count"), groups_1d(S, self.LOCAL), {"n_segs": S})
             seg_count = read(b["seg_count"], np.int32, S)
         else:

@@ -28,7 +28,9 @@ joins the last piece (no caps there), as Skia and resvg do.
 
 from __future__ import annotations
 
+import contextlib
 import os
+from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,14 +45,33 @@ KIND_STROKE = 2
 JOINS = {"miter": 0, "miter-clip": 1, "round": 2, "bevel": 3, "arcs": 0}  # arcs: drawn as miter
 CAPS = {"butt": 0, "round": 1, "square": 2}
 MAX_DASHES = 100_000
+X_MAX_TURN = np.deg2rad(170.0)  # sharper inner turns always take the pivot (the X point runs away)
 
 # outer / inner emission kinds
 _MITER, _BEVEL, _CLIP, _ARC, _PIVOT = 0, 1, 2, 3, 4
 
 
+_force_ramp = 0
+
+
 def enabled() -> bool:
-    """Exact strokes unless ``SVGSHADE_STROKES=ramp`` asks for the old distance-ramp items."""
+    """Exact strokes unless ``SVGSHADE_STROKES=ramp`` (or :func:`ramp_strokes`) asks for the old
+    distance-ramp stroke items (kept: the stages still implement them; they draw round joins,
+    no dashes, and are faster for very many thin strokes)."""
+    if _force_ramp:
+        return False
     return os.environ.get("SVGSHADE_STROKES", "exact").strip().lower() != "ramp"
+
+
+@contextlib.contextmanager
+def ramp_strokes() -> Iterator[None]:
+    """Within the block pack() emits distance-ramp stroke items (the stage tests use it)."""
+    global _force_ramp
+    _force_ramp += 1
+    try:
+        yield
+    finally:
+        _force_ramp -= 1
 
 
 @dataclass
@@ -270,9 +291,10 @@ def _piece(S: np.ndarray, ring: np.ndarray, a: float, b: float, base: int
     inner = np.arange(ea + 1, eb + 1)  # ring positions strictly inside (a, b)
     inner = inner[(S[inner] > a) & (S[inner] < b)]
     z = np.zeros(len(inner), np.int64)
-    kind = np.r_[1, z, 1]
-    v = np.r_[ring[ea], ring[inner], ring[eb]]
-    w = np.r_[ring[ea + 1], ring[inner], ring[eb + 1]]
+    at_end = b >= S[-1]  # clamped to the path's end: the end vertex itself (moves with the path)
+    kind = np.r_[1, z, 0 if at_end else 1]
+    v = np.r_[ring[ea], ring[inner], ring[-1] if at_end else ring[eb]]
+    w = np.r_[ring[ea + 1], ring[inner], ring[-1] if at_end else ring[eb + 1]]
     return kind, v, w, (np.r_[a, np.zeros(len(inner)), b], np.r_[base + ea, z, base + eb])
 
 
@@ -504,14 +526,16 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
         k_arc = np.where(outer == _BEVEL, 1, k_arc)
         outer = np.where(outer == _BEVEL, _ARC, outer)
         # inner kind: intersection point where safe, else pivot
-        sig = np.where(ap <= np.pi / 2, h_i * np.abs(np.sin(phn)), 0.0)
+        x_ok = ap <= X_MAX_TURN
+        reach = np.maximum(np.abs(np.sin(phn)), np.tan(np.minimum(ap, X_MAX_TURN) / 2))
+        sig = np.where(x_ok, h_i * reach, 0.0)
         sig_all = np.zeros(V)
         sig_all[iv] = sig
         len_a = len_out[pr[iv]]
         len_b = len_out[iv]
         sig_prev = sig_all[pr[pr[iv]]] * (pr[pr[iv]] >= 0)
         sig_next = sig_all[nx[nx[iv]]] * (nx[nx[iv]] >= 0)
-        safe = (ap <= np.pi / 2) & (len_a >= sig + sig_prev) & (len_b >= sig + sig_next)
+        safe = x_ok & (len_a >= sig + sig_prev) & (len_b >= sig + sig_next)
         inner = np.where(safe, _MITER, _PIVOT)
         Pv = P[ti(iv)]
         hvi = hv_t[ti(iv)][:, None]
