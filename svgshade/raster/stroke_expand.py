@@ -17,8 +17,11 @@ points of a subpath form one closed contour (open) or two (closed: left forward,
 Why the winding is right: such a contour equals (as a sum of edge cycles) the union of one
 rectangle per centerline segment and one outer wedge per vertex, all positively oriented, plus,
 at inner-intersection vertices, a small triangle covered by both neighbouring rectangles
-(guaranteed by the length condition ``len ≥ σ_v + σ_neighbour``, σ = h·|sin φ|). So the nonzero
-winding is ≥ 1 exactly on the stroke's area. The contours need not be simple or disjoint.
+(guaranteed by the length condition ``len ≥ σ_v + σ_neighbour``, σ = h·max(|sin φ|, tan(|φ|/2)),
+turns up to 170°). So the nonzero winding is ≥ 1 exactly on the stroke's area. The contours need
+not be simple or disjoint; where a region of winding 2 meets the outline inside one pixel (a pivot
+at a sharp inner turn, a stroke crossing itself) the accumulated coverage of that pixel is
+overestimated, as for any self-overlapping fill (docs/strokes.md).
 
 Dashes (``stroke-dasharray`` / ``stroke-dashoffset``) cut the flattened polyline by arc length
 into open pieces (zero-length dashes become dots with round / square caps, oriented along the
@@ -130,43 +133,34 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
     Vertices are B(i/n) of each cubic, the subpath's end point for open ones; runs of vertices
     closer than EPS_LEN collapse to their first (a zero-length segment has no direction)."""
     dt, dev = cubics.dtype, cubics.device
+    if not spans:
+        z = torch.zeros((0, 2), dtype=dt, device=dev)
+        e = np.zeros(0, np.int64)
+        return Polylines(z, e, e, np.zeros(0, bool), np.zeros(0, bool), e, z, z, np.zeros(0, bool), z,
+                         np.zeros(0, bool))
+    sp = np.array(spans, np.int64).reshape(-1, 4)
+    sp_first, sp_cnt, sp_closed, sp_src = sp[:, 0], sp[:, 1], sp[:, 2].astype(bool), sp[:, 3]
+    n_sp = len(sp)
+    cub_span = np.repeat(np.arange(n_sp), sp_cnt)
+    lc = np.arange(len(cub_span)) - np.repeat(np.cumsum(sp_cnt) - sp_cnt, sp_cnt)  # cubic within span
+    cub_idx = sp_first[cub_span] + lc
     cnp = cubics.detach().cpu().numpy().astype(np.float64)
-    seg_src = np.zeros(cubics.shape[0], np.int64)
-    for first, cnt, _c, src in spans:
-        seg_src[first:first + cnt] = src
-    n = flatten_counts(cnp, h_of_src[seg_src]) if len(cnp) else np.zeros(0, np.int64)
-    # raw vertices: per cubic i = 0..n-1, plus the final end point of open subpaths
-    rows_seg, rows_t, rows_join, rows_poly, rows_prev = [], [], [], [], []
-    poly_closed, poly_src = [], []
-    for pid, (first, cnt, closed, src) in enumerate(spans):
-        ns = n[first:first + cnt]
-        seg = np.repeat(np.arange(first, first + cnt), ns)
-        i = np.arange(int(ns.sum())) - np.repeat(np.cumsum(ns) - ns, ns)
-        t = i / np.repeat(ns, ns)
-        join = i == 0
-        prev = np.where(join, np.where(seg > first, seg - 1, first + cnt - 1 if closed else -1), -1)
-        if not closed:
-            seg = np.append(seg, first + cnt - 1)
-            t = np.append(t, 1.0)
-            join = np.append(join, False)
-            prev = np.append(prev, first + cnt - 1)
-        rows_prev.append(prev)
-        rows_seg.append(seg)
-        rows_t.append(t)
-        rows_join.append(join)
-        rows_poly.append(np.full(len(seg), pid))
-        poly_closed.append(closed)
-        poly_src.append(src)
-    if not rows_seg:
-        return Polylines(torch.zeros((0, 2), dtype=dt, device=dev), np.zeros(0, np.int64),
-                         np.zeros(0, np.int64), np.zeros(0, bool), np.zeros(0, bool), np.zeros(0, np.int64),
-                         torch.zeros((0, 2), dtype=dt, device=dev))
-    seg = np.concatenate(rows_seg)
-    t = np.concatenate(rows_t)
-    prev_seg = np.concatenate(rows_prev)
-    vjoin = np.concatenate(rows_join)
-    vpoly = np.concatenate(rows_poly)
-    closed = np.array(poly_closed, bool)
+    n = flatten_counts(cnp[cub_idx], h_of_src[sp_src[cub_span]])
+    wrap = np.where(sp_closed[cub_span], cub_idx + sp_cnt[cub_span] - 1, -1)
+    prev_cub = np.where(lc > 0, cub_idx - 1, wrap)
+    # raw vertices: per cubic i = 0..n-1 (B(i/n)), plus the end point of open subpaths, in order
+    r = np.repeat(np.arange(len(cub_idx)), n)
+    i = np.arange(len(r)) - np.repeat(np.cumsum(n) - n, n)
+    op = np.nonzero(~sp_closed)[0]
+    seg = np.r_[cub_idx[r], sp_first[op] + sp_cnt[op] - 1]
+    t = np.r_[i / n[r], np.ones(len(op))]
+    vjoin = np.r_[i == 0, np.zeros(len(op), bool)]
+    prev_seg = np.r_[np.where(i == 0, prev_cub[r], -1), sp_first[op] + sp_cnt[op] - 1]
+    vpoly = np.r_[cub_span[r], op]
+    order = np.lexsort((np.r_[np.arange(len(r)), np.full(len(op), len(r))], vpoly))
+    seg, t, vjoin, prev_seg, vpoly = seg[order], t[order], vjoin[order], prev_seg[order], vpoly[order]
+    closed = sp_closed
+    poly_src = sp_src
     # forward values for the dedupe decision
     tt = torch.from_numpy(t).to(dtype=dt, device=dev)
     s = 1 - tt
@@ -206,22 +200,20 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
     Pkn = Pn[keep]
     count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
     start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    # closed: the last vertex may repeat the first (a zero-length closing segment); after the
+    # consecutive dedupe at most one does. The closing join then arrives from the cubic before it.
     drop_last = np.zeros(len(Pkn), bool)
-    for pid in np.nonzero(closed & (count > 1))[0]:
-        a, b = start[pid], start[pid] + count[pid]
-        k = b - 1
-        while k > a and not (np.linalg.norm(Pkn[k] - Pkn[a]) > EPS_LEN):
-            drop_last[k] = True
-            vjoin_k[a] |= vjoin_k[k]
-            k -= 1
-    for pid in np.nonzero(closed & (count > 1))[0]:  # the closing join arrives from the last cubic
-        a, b = start[pid], start[pid] + count[pid]
-        dropped = np.nonzero(drop_last[a:b])[0]
-        if len(dropped):
-            k = a + dropped[0]
-            if tin_ok[k]:
-                tin = tin.index_put((torch.tensor([a], device=dev),), tin[k:k + 1])
-                tin_ok[a] = True
+    cand = np.nonzero(closed & (count > 1))[0]
+    if len(cand):
+        a_, k_ = start[cand], start[cand] + count[cand] - 1
+        same = ~(np.linalg.norm(Pkn[k_] - Pkn[a_], axis=1) > EPS_LEN)
+        a_, k_ = a_[same], k_[same]
+        drop_last[k_] = True
+        vjoin_k[a_] |= vjoin_k[k_]
+        m = tin_ok[k_]
+        if m.any():
+            tin = tin.index_put((torch.from_numpy(a_[m]).to(dev),), tin[torch.from_numpy(k_[m]).to(dev)])
+            tin_ok[a_[m]] = True
     if drop_last.any():
         sel = ~drop_last
         st_ = torch.from_numpy(np.nonzero(sel)[0]).to(dev)
@@ -231,7 +223,7 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
         start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
     dot_dir = torch.zeros((len(spans), 2), dtype=dt, device=dev)
     dot_dir[:, 0] = 1  # SVG: a zero-length subpath's square cap is aligned with the x axis
-    return Polylines(Pk, start, count, closed, vjoin_k, np.array(poly_src, np.int64), dot_dir,
+    return Polylines(Pk, start, count, closed, vjoin_k, poly_src.astype(np.int64), dot_dir,
                      tin, tin_ok, tout, tout_ok)
 
 
@@ -691,30 +683,29 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
     seg_count = np.bincount(seg_item, minlength=n_items)
     seg_off = np.r_[0, np.cumsum(seg_count)[:-1]]
     spans: list[tuple[int, int, bool, int]] = []
-    src_h: list[float] = []
     join, cap, ml = [], [], []
-    for si, k in enumerate(sk):
-        path = scene.paths[int(packed["item_path"][k])]
+    item_path = packed["item_path"].numpy()
+    width_np = packed["item_width"].detach().cpu().numpy().astype(np.float64)
+    patterns: list[list[float] | None] = []
+    offsets: list[float] = []
+    for si, k in enumerate(sk.tolist()):
+        path = scene.paths[int(item_path[k])]
         st = path.stroke
         at = int(seg_off[k])
         for nseg, closed in zip(path.segments, path.closed, strict=True):
             if nseg > 0:
                 spans.append((at, nseg, bool(closed), si))
             at += nseg
-        src_h.append(float(packed["item_width"][k].detach()) / 2)
         join.append(JOINS.get(st.linejoin, 0))
         cap.append(CAPS.get(st.linecap, 0))
         ml.append(max(float(st.miterlimit), 1.0))
-    h_src = np.array(src_h)
-    cub = cubics.reshape(-1, 4, 2)
-    pl = flatten(cub, spans, h_src)
-    patterns, offsets = [], []
-    for k in sk:
-        st = scene.paths[int(packed["item_path"][k])].stroke
-        pat = getattr(st, "dasharray", None)
+        pat = st.dasharray
         ok = pat is not None and len(pat) > 0 and all(v >= 0 for v in pat) and sum(pat) > 0
         patterns.append([float(v) * scale for v in pat] if ok else None)
-        offsets.append(float(getattr(st, "dashoffset", 0.0)) * scale)
+        offsets.append(float(st.dashoffset) * scale)
+    h_src = width_np[sk] / 2
+    cub = cubics.reshape(-1, 4, 2)
+    pl = flatten(cub, spans, h_src)
     if any(p is not None for p in patterns):
         pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src])
     h = packed["item_width"][torch.from_numpy(sk)] / 2
