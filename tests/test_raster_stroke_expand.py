@@ -302,7 +302,7 @@ def test_shader_matches_reference_on_strokes() -> None:
         p.points = p.points.float()
         p.stroke.width, p.stroke.color = p.stroke.width.float(), p.stroke.color.float()
     img = svgshade.render(sc, 100, 100, backend="shader").detach().double().numpy()
-    assert np.abs(img - ref).max() < 2e-3
+    assert np.abs(img - ref).max() < 2e-4  # measured 3.5e-5: float32 expansion against float64
     w = sc.paths[0].points.clone().requires_grad_()
     sc.paths[0].points = w
     svgshade.render(sc, 100, 100, backend="shader").sum().backward()
