@@ -313,7 +313,8 @@ def test_shader_matches_reference_on_strokes() -> None:
 SUITE = ("painting/stroke-linejoin", "painting/stroke-miterlimit", "painting/stroke-linecap",
          "painting/stroke-width", "painting/stroke-opacity", "painting/stroke-dasharray/n-0",
          "painting/stroke-dasharray/0-n-with-square-caps", "painting/stroke-dasharray/multiple-subpaths",
-         "painting/stroke/line-as-curve-2", "painting/stroke/zero-length-path-with-round-caps")
+         "painting/stroke/line-as-curve-1", "painting/stroke/linear-gradient",
+         "painting/stroke/radial-gradient", "painting/stroke-dasharray/negative-sum")
 
 
 def _suite_files(root: FsPath) -> list[FsPath]:

@@ -229,14 +229,16 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
 
 def _tangents(c: np.ndarray, end: bool) -> tuple[np.ndarray, np.ndarray]:
     """Which control-point difference gives a cubic's start (end) tangent: 0, 1, 2 for
-    P1−P0, P2−P0, P3−P0 (P3−P2, P3−P1, P3−P0); ok False for a point-like cubic."""
+    P1−P0, P2−P0, P3−P0 (P3−P2, P3−P1, P3−P0), the first one longer than TOL (a handle shorter
+    than that turns the curve within TOL of its end: renderers draw the cap and join along the
+    curve beyond it, e.g. resvg's stroke/line-as-curve-1); ok False for a point-like cubic."""
     if end:
         cands = [c[:, 3] - c[:, 2], c[:, 3] - c[:, 1], c[:, 3] - c[:, 0]]
     else:
         cands = [c[:, 1] - c[:, 0], c[:, 2] - c[:, 0], c[:, 3] - c[:, 0]]
     which = np.full(c.shape[0], -1)
     for k in (2, 1, 0):
-        nz = np.linalg.norm(cands[k], axis=1) > EPS_LEN
+        nz = np.linalg.norm(cands[k], axis=1) > (TOL if k < 2 else EPS_LEN)
         which = np.where(nz, k, which)
     return np.maximum(which, 0), which >= 0
 
