@@ -16,7 +16,7 @@ import torch
 from _raster_scenes import fill_path, poly_points, random_scene, rect_path, scene
 
 from svgshade.errors import RenderError
-from svgshade.raster import contract, gl, gl_core, pack
+from svgshade.raster import contract, gl, gl_core, pack, stroke_expand
 from svgshade.raster.binning import binning
 from svgshade.raster.fine import tile_map
 from svgshade.raster.stages import STAGES
@@ -38,10 +38,11 @@ def _inputs(sc, w: int, h: int) -> dict[str, np.ndarray]:
     return out
 
 
-@pytest.fixture(scope="module")
-def case() -> dict:
+@pytest.fixture(scope="module", params=["ramp", "exact"])
+def case(request) -> dict:
     """Fills (nonzero, evenodd, off the left edge so backdrops matter), strokes with caps, and
-    one gradient paint, on a canvas that is not a multiple of the tile size."""
+    one gradient paint, on a canvas that is not a multiple of the tile size. Strokes both ways:
+    as the stages' distance-ramp stroke items, and expanded to outlines (STRAIGHT lines)."""
     sc = random_scene(2, 8, 72, strokes=True, dtype=torch.float32)
     sc.paths.append(rect_path(-10.0, 20.0, 50.0, 30.0, (0.2, 0.7, 0.3, 0.8)))
     sc.paths.append(fill_path(poly_points([(5, 5), (60, 12), (20, 60), (50, 50)], dtype=torch.float32),
@@ -56,11 +57,15 @@ def case() -> dict:
         sc.paths.append(Path(points=pts, segments=[1], closed=[False], fill=None, stroke=Stroke(
             color=torch.tensor([0.2, 0.4, 0.9, 0.8]), width=torch.tensor(2.0 + 2 * k), linecap=cap)))
     w, h = 72, 61
-    d = _inputs(scene(sc.paths, w, h), w, h)
+    if request.param == "ramp":
+        with stroke_expand.ramp_strokes():
+            d = _inputs(scene(sc.paths, w, h), w, h)
+    else:
+        d = _inputs(scene(sc.paths, w, h), w, h)
     t = tessellate(d["cubics"], d["seg_flags"], w, h)
     b = binning(t["lines"], t["line_seg"], t["line_flags"], d["seg_item"], d["items"], d["item_width"], w, h)
     g = np.random.default_rng(7).normal(size=(h, w, 4)).astype(np.float32)
-    return {"d": d, "t": t, "b": b, "w": w, "h": h, "g": g}
+    return {"d": d, "t": t, "b": b, "w": w, "h": h, "g": g, "mode": request.param}
 
 
 def _bin_args(c):
@@ -88,7 +93,7 @@ def _rel(a, b) -> float:
 def check_tessellate_count(glr, c, twin):
     d = c["d"]
     got = glr.tessellate(d["cubics"], d["seg_flags"], c["w"], c["h"])
-    np.testing.assert_array_equal(got["seg_count"], twin(d["cubics"]))
+    np.testing.assert_array_equal(got["seg_count"], twin(d["cubics"], d["seg_flags"]))
 
 
 def check_tessellate_emit(glr, c, twin):
@@ -99,7 +104,10 @@ def check_tessellate_emit(glr, c, twin):
         np.testing.assert_array_equal(got[k], ref[k], err_msg=k)
     np.testing.assert_allclose(got["line_t"], ref["line_t"], atol=1e-6)
     assert np.all(np.abs(got["lines"] - ref["lines"]) <= 1e-5 * np.maximum(1.0, np.abs(ref["lines"])))
-    assert (ref["line_flags"] & contract.LINE_END_CAP).any()  # caps were exercised
+    if c["mode"] == "ramp":
+        assert (ref["line_flags"] & contract.LINE_END_CAP).any()  # caps were exercised
+    else:
+        assert (d["seg_flags"] & contract.SEG_STRAIGHT).any()  # expanded outlines were exercised
 
 
 def check_binning_count(glr, c, twin):
@@ -147,6 +155,9 @@ def _check_grads(glr, c, monkeypatch, atomics: str):
     monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", atomics)
     got, ref = glr.backward(*_fine_args(c), c["g"]), backward(*_fine_args(c), c["g"])
     for k in ("grad_lines", "grad_color", "grad_width"):
+        if k == "grad_width" and c["mode"] == "exact":  # no stroke items: widths reach autograd
+            assert not np.any(got[k]) and not np.any(ref[k])  # through the expanded outlines
+            continue
         assert np.linalg.norm(ref[k]) > 1e-2, k
         assert _rel(got[k], ref[k]) < 1e-3, (k, _rel(got[k], ref[k]))
 

@@ -1,0 +1,752 @@
+"""Stroke expansion: every stroke becomes a nonzero *fill* outline before coverage.
+
+Why: a distance ramp (the old stroke items) has no miter or bevel geometry and is not exact
+area; an outline filled with the fill stage's exact area coverage is both, and torch's autograd
+through the expansion gives the gradients w.r.t. control points and stroke width.
+
+How (the line-soup construction of Levien & Uguray, "GPU-friendly Stroke Expansion", 2024, written
+here on a flattened centerline): each subpath is flattened to a polyline (Wang's bound with
+``TOL`` plus an angle bound so that offset vertices stay within ``TOL`` of the true offset).
+Every vertex emits a short list of offset points on each side: on the *outer* side the join
+(miter point, bevel, miter-clip, or a round arc; interior vertices of one curve get the miter
+point or, for sharp turns, an arc: the swept curve is round there); on the *inner* side the
+intersection of the two offset lines where that is provably safe, otherwise the pivot
+``A → p → B`` through the centerline point. Open subpaths get caps (butt, round, square). The
+points of a subpath form one closed contour (open) or two (closed: left forward, right backward).
+
+Why the winding is right: such a contour equals (as a sum of edge cycles) the union of one
+rectangle per centerline segment and one outer wedge per vertex, all positively oriented, plus,
+at inner-intersection vertices, a small triangle covered by both neighbouring rectangles
+(guaranteed by the length condition ``len ≥ σ_v + σ_neighbour``, σ = h·max(|sin φ|, tan(|φ|/2)),
+turns up to 170°). So the nonzero winding is ≥ 1 exactly on the stroke's area. The contours need
+not be simple or disjoint; where a region of winding 2 meets the outline inside one pixel (a pivot
+at a sharp inner turn, a stroke crossing itself) the accumulated coverage of that pixel is
+overestimated, as for any self-overlapping fill (docs/strokes.md).
+
+Dashes (``stroke-dasharray`` / ``stroke-dashoffset``) cut the flattened polyline by arc length
+into open pieces (zero-length dashes become dots with round / square caps, oriented along the
+path), each piece then stroked as above; on a closed subpath a dash that runs through the start
+joins the last piece (no caps there), as Skia and resvg do.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .contract import CAPS, JOINS, KIND_STROKE, SEG_STRAIGHT, TESS_TOL
+
+TOL = TESS_TOL  # px: centerline chord error and offset error bound, as the tessellation's
+MAX_FLAT = 256  # most lines per cubic
+MAX_ARC = 512  # most lines per round join / cap arc
+EPS_LEN = 1e-6  # px: shorter centerline edges are dropped (zero-length segments have no direction)
+STRAIGHT = SEG_STRAIGHT  # seg_flags bit: a straight cubic, tessellated into one line
+MAX_DASHES = 100_000
+X_MAX_TURN = np.deg2rad(170.0)  # sharper inner turns always take the pivot (the X point runs away)
+
+# outer / inner emission kinds
+_MITER, _BEVEL, _CLIP, _ARC, _PIVOT = 0, 1, 2, 3, 4
+
+
+_force_ramp = 0
+
+
+def enabled() -> bool:
+    """Exact strokes unless ``SVGSHADE_STROKES=ramp`` (or :func:`ramp_strokes`) asks for the old
+    distance-ramp stroke items (kept: the stages still implement them; they draw round joins,
+    no dashes, and are faster for very many thin strokes)."""
+    if _force_ramp:
+        return False
+    return os.environ.get("SVGSHADE_STROKES", "exact").strip().lower() != "ramp"
+
+
+@contextlib.contextmanager
+def ramp_strokes() -> Iterator[None]:
+    """Within the block pack() emits distance-ramp stroke items (the stage tests use it)."""
+    global _force_ramp
+    _force_ramp += 1
+    try:
+        yield
+    finally:
+        _force_ramp -= 1
+
+
+@dataclass
+class Polylines:
+    """Flattened, deduplicated centerlines: vertices of every polyline, concatenated."""
+
+    P: torch.Tensor  # [V, 2] pixel space, differentiable
+    start: np.ndarray  # [N] first vertex of each polyline
+    count: np.ndarray  # [N] vertices
+    closed: np.ndarray  # [N] bool
+    vjoin: np.ndarray  # [V] bool: a segment boundary (the stroke's join applies), else smooth
+    poly_src: np.ndarray  # [N] index of the stroke (caller's numbering)
+    dot_dir: torch.Tensor  # [N, 2] cap direction of one-vertex polylines (dots)
+    tin: torch.Tensor | None = None  # [V, 2] curve tangent arriving at a segment boundary / end
+    tin_ok: np.ndarray | None = None  # [V] bool
+    tout: torch.Tensor | None = None  # [V, 2] curve tangent leaving a segment boundary / start
+    tout_ok: np.ndarray | None = None
+
+
+def _arc_step(h: np.ndarray) -> np.ndarray:
+    """Largest angle per arc chord with sagitta h(1 − cos(Δ/2)) ≤ TOL."""
+    return 2.0 * np.arccos(np.clip(1.0 - TOL / np.maximum(h, 1e-30), -1.0, 1.0))
+
+
+def _miter_step(h: np.ndarray) -> np.ndarray:
+    """Largest turn whose miter point lies within TOL of the round offset: h(1/cos(φ/2) − 1) ≤ TOL."""
+    return 2.0 * np.arccos(1.0 / (1.0 + TOL / np.maximum(h, 1e-30)))
+
+
+def flatten_counts(c: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Lines per cubic [S]: Wang's bound (chord error ≤ TOL) and the control polygon's total turn
+    over the miter step of the half width h (so interior offset vertices stay within TOL)."""
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
+        dd1 = np.linalg.norm(c[:, 0] - 2.0 * c[:, 1] + c[:, 2], axis=1)
+        dd2 = np.linalg.norm(c[:, 1] - 2.0 * c[:, 2] + c[:, 3], axis=1)
+        n = np.ceil(np.sqrt(0.75 * np.maximum(dd1, dd2) / TOL))
+        legs = np.diff(c, axis=1)  # [S, 3, 2]
+        ang = np.arctan2(legs[..., 1], legs[..., 0])
+        ok = np.linalg.norm(legs, axis=2) > 1e-12
+        turn = np.zeros(c.shape[0])
+        for a, b in ((0, 1), (1, 2), (0, 2)):
+            if (a, b) == (0, 2):  # skip a zero middle leg: turn from leg 0 to leg 2 directly
+                m = ok[:, 0] & ~ok[:, 1] & ok[:, 2]
+            else:
+                m = ok[:, a] & ok[:, b]
+            dphi = np.abs((ang[:, b] - ang[:, a] + np.pi) % (2 * np.pi) - np.pi)
+            turn += np.where(m, dphi, 0.0)
+        n = np.maximum(n, np.ceil(turn / _miter_step(h)))
+    n = np.where(np.isfinite(n), n, 1.0)
+    return np.clip(n, 1, MAX_FLAT).astype(np.int64)
+
+
+def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_src: np.ndarray) -> Polylines:
+    """Cubics [S, 4, 2] and subpath spans (first cubic, count, closed, stroke index) → polylines.
+
+    Vertices are B(i/n) of each cubic, the subpath's end point for open ones; runs of vertices
+    closer than EPS_LEN collapse to their first (a zero-length segment has no direction)."""
+    dt, dev = cubics.dtype, cubics.device
+    if not spans:
+        z = torch.zeros((0, 2), dtype=dt, device=dev)
+        e = np.zeros(0, np.int64)
+        return Polylines(z, e, e, np.zeros(0, bool), np.zeros(0, bool), e, z, z, np.zeros(0, bool), z,
+                         np.zeros(0, bool))
+    sp = np.array(spans, np.int64).reshape(-1, 4)
+    sp_first, sp_cnt, sp_closed, sp_src = sp[:, 0], sp[:, 1], sp[:, 2].astype(bool), sp[:, 3]
+    n_sp = len(sp)
+    cub_span = np.repeat(np.arange(n_sp), sp_cnt)
+    lc = np.arange(len(cub_span)) - np.repeat(np.cumsum(sp_cnt) - sp_cnt, sp_cnt)  # cubic within span
+    cub_idx = sp_first[cub_span] + lc
+    cnp = cubics.detach().cpu().numpy().astype(np.float64)
+    n = flatten_counts(cnp[cub_idx], h_of_src[sp_src[cub_span]])
+    wrap = np.where(sp_closed[cub_span], cub_idx + sp_cnt[cub_span] - 1, -1)
+    prev_cub = np.where(lc > 0, cub_idx - 1, wrap)
+    # raw vertices: per cubic i = 0..n-1 (B(i/n)), plus the end point of open subpaths, in order
+    r = np.repeat(np.arange(len(cub_idx)), n)
+    i = np.arange(len(r)) - np.repeat(np.cumsum(n) - n, n)
+    op = np.nonzero(~sp_closed)[0]
+    seg = np.r_[cub_idx[r], sp_first[op] + sp_cnt[op] - 1]
+    t = np.r_[i / n[r], np.ones(len(op))]
+    vjoin = np.r_[i == 0, np.zeros(len(op), bool)]
+    prev_seg = np.r_[np.where(i == 0, prev_cub[r], -1), sp_first[op] + sp_cnt[op] - 1]
+    vpoly = np.r_[cub_span[r], op]
+    order = np.lexsort((np.r_[np.arange(len(r)), np.full(len(op), len(r))], vpoly))
+    seg, t, vjoin, prev_seg, vpoly = seg[order], t[order], vjoin[order], prev_seg[order], vpoly[order]
+    closed = sp_closed
+    poly_src = sp_src
+    # forward values for the dedupe decision
+    tt = torch.from_numpy(t).to(dtype=dt, device=dev)
+    s = 1 - tt
+    w = torch.stack([s * s * s, 3 * s * s * tt, 3 * s * tt * tt, tt * tt * tt], -1)
+    P = torch.einsum("vk,vkd->vd", w, cubics[torch.from_numpy(seg).to(dev)])
+    Pn = P.detach().cpu().numpy().astype(np.float64)
+    keep = np.ones(len(seg), bool)
+    same_poly = np.r_[False, vpoly[1:] == vpoly[:-1]]
+    gap = np.r_[np.inf, np.linalg.norm(np.diff(Pn, axis=0), axis=1)]
+    keep &= ~(same_poly & ~(gap > EPS_LEN))
+    # closed: drop trailing vertices equal to the first vertex
+    group = np.cumsum(keep) - 1  # kept vertex each raw vertex collapses into
+    vjoin_k = np.zeros(int(keep.sum()), bool)
+    np.logical_or.at(vjoin_k, group, vjoin)
+    # curve tangents: arriving (end tangent of the previous cubic) at the first raw vertex of a
+    # run, leaving (start tangent of the next cubic) at the last raw vertex of the run
+    t_end, ok_end = _tangents(cnp, end=True)
+    t_start, ok_start = _tangents(cnp, end=False)
+    run_first = np.nonzero(keep)[0]
+    run_last = np.r_[run_first[1:] - 1, len(keep) - 1]
+    is_start = vjoin | (t == 0.0) & (seg >= 0)
+    lv_prev = prev_seg[run_first]
+    tin_ok = (lv_prev >= 0) & ok_end[np.maximum(lv_prev, 0)]
+    so = seg[run_last]
+    tout_ok = (t[run_last] == 0.0) & is_start[run_last] & ok_start[so]
+    tin = torch.zeros((len(run_first), 2), dtype=dt, device=dev)
+    tout = torch.zeros_like(tin)
+    if tin_ok.any():
+        m = np.nonzero(tin_ok)[0]
+        tin = tin.index_put((torch.from_numpy(m).to(dev),),
+                            _tangent_vec(cubics, lv_prev[m], t_end[lv_prev[m]], True))
+    if tout_ok.any():
+        m = np.nonzero(tout_ok)[0]
+        tout = tout.index_put((torch.from_numpy(m).to(dev),),
+                              _tangent_vec(cubics, so[m], t_start[so[m]], False))
+    Pk, vpoly_k = P[torch.from_numpy(np.nonzero(keep)[0]).to(dev)], vpoly[keep]
+    Pkn = Pn[keep]
+    count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
+    start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    # closed: the last vertex may repeat the first (a zero-length closing segment); after the
+    # consecutive dedupe at most one does. The closing join then arrives from the cubic before it.
+    drop_last = np.zeros(len(Pkn), bool)
+    cand = np.nonzero(closed & (count > 1))[0]
+    if len(cand):
+        a_, k_ = start[cand], start[cand] + count[cand] - 1
+        same = ~(np.linalg.norm(Pkn[k_] - Pkn[a_], axis=1) > EPS_LEN)
+        a_, k_ = a_[same], k_[same]
+        drop_last[k_] = True
+        vjoin_k[a_] |= vjoin_k[k_]
+        m = tin_ok[k_]
+        if m.any():
+            tin = tin.index_put((torch.from_numpy(a_[m]).to(dev),), tin[torch.from_numpy(k_[m]).to(dev)])
+            tin_ok[a_[m]] = True
+    if drop_last.any():
+        sel = ~drop_last
+        st_ = torch.from_numpy(np.nonzero(sel)[0]).to(dev)
+        Pk, vpoly_k, vjoin_k = Pk[st_], vpoly_k[sel], vjoin_k[sel]
+        tin, tout, tin_ok, tout_ok = tin[st_], tout[st_], tin_ok[sel], tout_ok[sel]
+        count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
+        start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    dot_dir = torch.zeros((len(spans), 2), dtype=dt, device=dev)
+    dot_dir[:, 0] = 1  # SVG: a zero-length subpath's square cap is aligned with the x axis
+    return Polylines(Pk, start, count, closed, vjoin_k, poly_src.astype(np.int64), dot_dir,
+                     tin, tin_ok, tout, tout_ok)
+
+
+def _tangents(c: np.ndarray, end: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Which control-point difference gives a cubic's start (end) tangent: 0, 1, 2 for
+    P1−P0, P2−P0, P3−P0 (P3−P2, P3−P1, P3−P0), the first one longer than TOL (a handle shorter
+    than that turns the curve within TOL of its end: renderers draw the cap and join along the
+    curve beyond it, e.g. resvg's stroke/line-as-curve-1); ok False for a point-like cubic."""
+    if end:
+        cands = [c[:, 3] - c[:, 2], c[:, 3] - c[:, 1], c[:, 3] - c[:, 0]]
+    else:
+        cands = [c[:, 1] - c[:, 0], c[:, 2] - c[:, 0], c[:, 3] - c[:, 0]]
+    which = np.full(c.shape[0], -1)
+    for k in (2, 1, 0):
+        nz = np.linalg.norm(cands[k], axis=1) > (TOL if k < 2 else EPS_LEN)
+        which = np.where(nz, k, which)
+    return np.maximum(which, 0), which >= 0
+
+
+def _tangent_vec(cubics: torch.Tensor, seg: np.ndarray, which: np.ndarray, end: bool) -> torch.Tensor:
+    """Unit tangents (differentiable) of cubics ``seg`` from the difference ``which``."""
+    c = cubics[torch.from_numpy(seg).to(cubics.device)]
+    w = torch.from_numpy(which).to(cubics.device)
+    if end:
+        v = c[:, 3] - c.gather(1, (2 - w)[:, None, None].expand(-1, 1, 2)).squeeze(1)
+    else:
+        v = c.gather(1, (1 + w)[:, None, None].expand(-1, 1, 2)).squeeze(1) - c[:, 0]
+    return v / torch.linalg.vector_norm(v, dim=1, keepdim=True)
+
+
+def dash_intervals(total: float, pattern: list[float], offset: float) -> list[tuple[float, float]] | None:
+    """On-intervals [a, b] of ``stroke-dasharray`` over arc length [0, total] (an odd list is
+    repeated; the offset shifts the pattern's start). None when there would be over MAX_DASHES."""
+    if len(pattern) % 2:
+        pattern = pattern * 2
+    period = float(sum(pattern))
+    if not period > 0 or not np.isfinite(period):
+        return [(0.0, total)]
+    if total / period * len(pattern) > MAX_DASHES:
+        return None
+    pos = -(offset % period)
+    out = []
+    i = 0
+    while pos <= total:
+        ln = pattern[i % len(pattern)]
+        if i % 2 == 0 and (pos < total and pos + ln > 0.0 if ln > 0 else pos >= 0.0):
+            out.append((max(pos, 0.0), min(pos + ln, total)))
+        pos += ln
+        i += 1
+    return out
+
+
+def _piece(S: np.ndarray, ring: np.ndarray, a: float, b: float, base: int
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
+    """One dash [a, b] of a ring: (kind, vertex, other vertex, (arc length, ring edge)) rows:
+    kind 1 is a point on the edge (vertex → other vertex) at that arc length, 0 a vertex."""
+    ea = int(np.clip(np.searchsorted(S, a, side="right") - 1, 0, len(ring) - 2))
+    eb = int(np.clip(np.searchsorted(S, b, side="left") - 1, 0, len(ring) - 2))
+    inner = np.arange(ea + 1, eb + 1)  # ring positions strictly inside (a, b)
+    inner = inner[(S[inner] > a) & (S[inner] < b)]
+    z = np.zeros(len(inner), np.int64)
+    at_end = b >= S[-1]  # clamped to the path's end: the end vertex itself (moves with the path)
+    kind = np.r_[1, z, 0 if at_end else 1]
+    v = np.r_[ring[ea], ring[inner], ring[-1] if at_end else ring[eb]]
+    w = np.r_[ring[ea + 1], ring[inner], ring[-1] if at_end else ring[eb + 1]]
+    return kind, v, w, (np.r_[a, np.zeros(len(inner)), b], np.r_[base + ea, z, base + eb])
+
+
+def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]) -> Polylines:
+    """Cut each polyline with a pattern (px, by polyline) into open dash polylines.
+
+    Arc length is the polyline's (within TOL of the curve's); dash ends are interpolated on the
+    edges, so they move with the control points (differentiable). A zero-length dash becomes a
+    one-vertex polyline whose dot_dir is its edge's direction (round / square caps draw it). On a
+    closed polyline a dash through the start is one piece with the join there."""
+    if all(p is None for p in patterns):
+        return pl
+    P, dev, dt = pl.P, pl.P.device, pl.P.dtype
+    # per new polyline: list of "vertex sources": (kind, a, b) kind 0 = original vertex a;
+    # kind 1 = point at fraction along edge (vertex a → vertex b) at arc length value
+    src_kind: list[np.ndarray] = []
+    src_v: list[np.ndarray] = []
+    src_w: list[np.ndarray] = []  # other end vertex for interpolated points
+    src_s: list[np.ndarray] = []  # (interpolated points) arc length, and its edge in ``rings``
+    src_e: list[np.ndarray] = []
+    rings: list[np.ndarray] = []
+    new_count, new_closed, new_src, new_dot_edge = [], [], [], []
+    Pn = P.detach().cpu().numpy().astype(np.float64)
+    for pid in range(len(pl.count)):
+        a0, V, closed = int(pl.start[pid]), int(pl.count[pid]), bool(pl.closed[pid])
+        pat = patterns[pid]
+        verts = np.arange(a0, a0 + V)
+        if pat is None or V < 2:
+            if pat is not None and V < 2:
+                continue  # a dashed dot: nothing to dash
+            src_kind.append(np.zeros(V, np.int64))
+            src_v.append(verts)
+            src_w.append(verts)
+            src_s.append(np.zeros(V))
+            src_e.append(np.zeros(V, np.int64))
+            new_count.append(V)
+            new_closed.append(closed)
+            new_src.append(pid)
+            new_dot_edge.append(-1)
+            continue
+        ring = np.r_[verts, a0] if closed else verts  # vertex sequence along the path
+        ring_base = sum(len(r) for r in rings)
+        rings.append(ring)
+        seg_len = np.linalg.norm(np.diff(Pn[ring], axis=0), axis=1)
+        S = np.r_[0.0, np.cumsum(seg_len)]
+        total = float(S[-1])
+        iv = dash_intervals(total, list(pat), offsets[pid])
+        if iv is None:
+            iv = [(0.0, total)]
+        if closed and len(iv) == 1 and iv[0][0] <= 0.0 and iv[0][1] >= total:
+            src_kind.append(np.zeros(V, np.int64))
+            src_v.append(verts)
+            src_w.append(verts)
+            src_s.append(np.zeros(V))
+            src_e.append(np.zeros(V, np.int64))
+            new_count.append(V)
+            new_closed.append(True)
+            new_src.append(pid)
+            new_dot_edge.append(-1)
+            continue
+        merge = closed and len(iv) > 1 and iv[0][0] <= 0.0 and iv[-1][1] >= total
+
+        pieces = []
+        for k, (a, b) in enumerate(iv):
+            if merge and k == 0:
+                continue
+            kind, v, w, sv = _piece(S, ring, a, b, ring_base)
+            if merge and k == len(iv) - 1:
+                a2, b2 = iv[0]
+                k2, v2, w2, s2 = _piece(S, ring, a2, b2, ring_base)
+                # the ring's end is vertex 0 again: one piece through it (a join there)
+                kind = np.r_[kind[:-1], 0, k2[1:]]
+                v = np.r_[v[:-1], a0, v2[1:]]
+                w = np.r_[w[:-1], a0, w2[1:]]
+                sv = (np.r_[sv[0][:-1], 0.0, s2[0][1:]], np.r_[sv[1][:-1], 0, s2[1][1:]])
+            pieces.append((kind, v, w, sv, b - a))
+        for kind, v, w, sv, length in pieces:
+            if length <= 0.0:  # a dot at the start point, along its edge
+                kind, v, w, sv = kind[:1], v[:1], w[:1], (sv[0][:1], sv[1][:1])
+                new_dot_edge.append(len(new_src))
+            else:
+                new_dot_edge.append(-1)
+            src_kind.append(kind)
+            src_v.append(v)
+            src_w.append(w)
+            src_s.append(sv[0])
+            src_e.append(sv[1])
+            new_count.append(len(v))
+            new_closed.append(False)
+            new_src.append(pid)
+    if not new_count:
+        empty = np.zeros(0, np.int64)
+        return Polylines(P[:0], empty, empty, np.zeros(0, bool), np.zeros(0, bool), empty, P[:0],
+                         P[:0], np.zeros(0, bool), P[:0], np.zeros(0, bool))
+    kind = np.concatenate(src_kind)
+    v = np.concatenate(src_v)
+    w = np.concatenate(src_w)
+    sv = np.concatenate(src_s)
+    se = np.concatenate(src_e)
+    vt, wt = torch.from_numpy(v).to(dev), torch.from_numpy(w).to(dev)
+    e = P[wt] - P[vt]
+    ln = torch.linalg.vector_norm(e, dim=1)
+    safe = torch.where(ln > 0, ln, torch.ones_like(ln))
+    # arc length at the start of each ring edge, in torch (a dash end moves when the path's
+    # length before it changes)
+    S_at = torch.zeros(len(se), dtype=dt, device=dev)
+    if rings:
+        R = np.concatenate(rings)
+        rid = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+        Rt = torch.from_numpy(R).to(dev)
+        el = torch.linalg.vector_norm(P[Rt[1:]] - P[Rt[:-1]], dim=1)
+        el = el * torch.from_numpy(rid[1:] == rid[:-1]).to(dtype=dt, device=dev)
+        cum = torch.cat([el.new_zeros(1), torch.cumsum(el, 0)])
+        base = np.r_[0, np.cumsum([len(r) for r in rings])[:-1]]
+        cum = cum - cum[torch.from_numpy(base[rid]).to(dev)]
+        S_at = cum[torch.from_numpy(se).to(dev)]
+    frac = (torch.from_numpy(sv).to(dtype=dt, device=dev) - S_at) / safe
+    interp = torch.from_numpy(kind == 1).to(dev)
+    newP = torch.where(interp[:, None], P[vt] + frac[:, None] * e, P[vt])
+    count = np.array(new_count, np.int64)
+    start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
+    orig = kind == 0
+    vjoin = np.where(orig, pl.vjoin[v], False)
+    tin_ok = np.where(orig, pl.tin_ok[v], False)
+    tout_ok = np.where(orig, pl.tout_ok[v], False)
+    poly_src = pl.poly_src[np.array(new_src, np.int64)]
+    dot_dir = pl.dot_dir[torch.from_numpy(np.array(new_src, np.int64)).to(dev)]
+    for pid, first in enumerate(start):
+        if new_dot_edge[pid] >= 0:  # a zero-length dash: the direction of its edge
+            k = int(first)
+            d = e[k] / safe[k]
+            dot_dir = dot_dir.index_put((torch.tensor([pid], device=dev),), d[None])
+    return Polylines(newP, start, count, np.array(new_closed, bool), vjoin, poly_src, dot_dir,
+                     pl.tin[vt], tin_ok, pl.tout[vt], tout_ok)
+
+
+def _rot90(v: torch.Tensor) -> torch.Tensor:
+    return torch.stack([-v[..., 1], v[..., 0]], -1)
+
+
+def _seg_arrays(pl: Polylines) -> dict[str, np.ndarray]:
+    """Per vertex: polyline, local index, neighbours (−1 at open ends)."""
+    V = len(pl.vjoin)
+    vp = np.repeat(np.arange(len(pl.count)), pl.count)
+    lv = np.arange(V) - pl.start[vp]
+    cnt = pl.count[vp]
+    cl = pl.closed[vp]
+    nx = np.where(lv + 1 < cnt, np.arange(V) + 1, np.where(cl, pl.start[vp], -1))
+    pr = np.where(lv > 0, np.arange(V) - 1, np.where(cl, pl.start[vp] + cnt - 1, -1))
+    return {"vp": vp, "lv": lv, "cnt": cnt, "closed": cl, "nx": nx, "pr": pr}
+
+
+def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml: np.ndarray
+           ) -> tuple[torch.Tensor, np.ndarray]:
+    """Outline lines [M, 4] (x0 y0 x1 y1, pixel space) and each line's stroke index (poly_src).
+
+    ``h`` [N] half widths per polyline (torch, differentiable); ``join``, ``cap`` codes and
+    miter limits ``ml`` per polyline. Lines of zero length are dropped."""
+    P = pl.P
+    dt, dev = P.dtype, P.device
+    a = _seg_arrays(pl)
+    vp, lv, cnt, nx, pr = a["vp"], a["lv"], a["cnt"], a["nx"], a["pr"]
+    V = len(vp)
+    hn = h.detach().cpu().numpy().astype(np.float64)
+    pts: list[torch.Tensor] = []
+    keys: list[np.ndarray] = []
+
+    def key(contour: np.ndarray, part: int | np.ndarray, vkey: np.ndarray, jkey: np.ndarray) -> np.ndarray:
+        return (np.asarray(contour, np.int64) << 42) + (np.asarray(part, np.int64) << 40) + \
+            (np.asarray(vkey, np.int64) << 10) + np.asarray(jkey, np.int64)
+
+    def put(p: torch.Tensor, k: np.ndarray) -> None:
+        if len(k):
+            pts.append(p)
+            keys.append(k)
+
+    def ti(x: np.ndarray) -> torch.Tensor:
+        return torch.from_numpy(np.asarray(x, np.int64)).to(dev)
+
+    # edge directions
+    has_out = nx >= 0
+    vo = np.nonzero(has_out)[0]
+    d_out = torch.zeros((V, 2), dtype=dt, device=dev)
+    len_out = np.zeros(V)
+    if len(vo):
+        e = P[ti(nx[vo])] - P[ti(vo)]
+        ln = torch.linalg.vector_norm(e, dim=1)
+        d_out = d_out.index_put((ti(vo),), e / ln[:, None])
+        len_out[vo] = ln.detach().cpu().numpy()
+    d_chord_in = d_out[ti(np.maximum(pr, 0))] if V else d_out
+    d_in = d_chord_in
+    if pl.tin is not None and pl.tin_ok.any():
+        d_in = torch.where(torch.from_numpy(pl.tin_ok).to(dev)[:, None], pl.tin, d_chord_in)
+    if pl.tout is not None and pl.tout_ok.any():
+        d_out = torch.where(torch.from_numpy(pl.tout_ok & has_out).to(dev)[:, None], pl.tout, d_out)
+    hv_t = h[ti(vp)] if V else h.new_zeros(0)
+    hv = hn[vp] if V else np.zeros(0)
+    multi = cnt > 1
+    interior = multi & (pr >= 0) & (nx >= 0)
+    start_v = multi & (pr < 0)
+    end_v = multi & (nx < 0)
+    contour_l = 2 * vp
+    contour_r = np.where(a["closed"], 2 * vp + 1, 2 * vp)
+    part_r = np.where(a["closed"], 0, 2)
+    vkey_r = cnt - 1 - lv
+
+    # ---- interior vertices: joins
+    iv = np.nonzero(interior)[0]
+    if len(iv):
+        da, db = d_in[ti(iv)], d_out[ti(iv)]
+        cos = (da * db).sum(1)
+        sin = da[:, 0] * db[:, 1] - da[:, 1] * db[:, 0]
+        phi = torch.atan2(sin, cos)
+        phn = phi.detach().cpu().numpy().astype(np.float64)
+        ap = np.abs(phn)
+        h_i = hv[iv]
+        s_out = np.where(phn > 0, -1.0, 1.0)
+        na, nb = _rot90(da), _rot90(db)
+        # outer kind
+        cos_half = np.cos(ap / 2)
+        ratio = 1.0 / np.maximum(cos_half, 1e-300)
+        jn = join[vp[iv]]
+        mlim = ml[vp[iv]]
+        k_arc = np.clip(np.ceil(ap / _arc_step(h_i)), 1, MAX_ARC).astype(np.int64)
+        smooth = ~pl.vjoin[iv]
+        outer = np.where(jn == 2, _ARC, np.where(jn == 3, _BEVEL, np.where(
+            ratio <= mlim, _MITER, np.where(jn == 1, _CLIP, _BEVEL))))
+        outer = np.where(smooth, np.where((ap < _miter_step(h_i)) & (ap < np.pi / 2), _MITER, _ARC), outer)
+        k_arc = np.where(outer == _BEVEL, 1, k_arc)
+        outer = np.where(outer == _BEVEL, _ARC, outer)
+        # inner kind: intersection point where safe, else pivot
+        x_ok = ap <= X_MAX_TURN
+        reach = np.maximum(np.abs(np.sin(phn)), np.tan(np.minimum(ap, X_MAX_TURN) / 2))
+        sig = np.where(x_ok, h_i * reach, 0.0)
+        sig_all = np.zeros(V)
+        sig_all[iv] = sig
+        len_a = len_out[pr[iv]]
+        len_b = len_out[iv]
+        sig_prev = sig_all[pr[pr[iv]]] * (pr[pr[iv]] >= 0)
+        sig_next = sig_all[nx[nx[iv]]] * (nx[nx[iv]] >= 0)
+        safe = x_ok & (len_a >= sig + sig_prev) & (len_b >= sig + sig_next)
+        inner = np.where(safe, _MITER, _PIVOT)
+        Pv = P[ti(iv)]
+        hvi = hv_t[ti(iv)][:, None]
+
+        for side_sign in (1.0, -1.0):  # +1: left (+n) side, −1: right side
+            is_outer = s_out == side_sign
+            kind = np.where(is_outer, outer, inner)
+            s_t = torch.tensor(side_sign, dtype=dt, device=dev)
+            if side_sign > 0:
+                cont, part, vk = contour_l[iv], np.zeros(len(iv), np.int64), lv[iv]
+            else:
+                cont, part, vk = contour_r[iv], part_r[iv], vkey_r[iv]
+
+            def jk(j: np.ndarray, side_sign: float = side_sign) -> np.ndarray:
+                return j if side_sign > 0 else 1023 - j
+
+            m = np.nonzero(kind == _MITER)[0]
+            if len(m):
+                mt = ti(m)
+                off = (na[mt] + nb[mt]) / (1 + cos[mt])[:, None]
+                z = np.zeros(len(m), np.int64)
+                put(Pv[mt] + hvi[mt] * s_t * off, key(cont[m], part[m], vk[m], jk(z)))
+            m = np.nonzero(kind == _PIVOT)[0]
+            if len(m):
+                mt = ti(m)
+                trio = torch.stack([s_t * na[mt], torch.zeros_like(na[mt]), s_t * nb[mt]], 1)  # [m, 3, 2]
+                p3 = Pv[mt][:, None] + hvi[mt][:, None] * trio
+                j = np.tile(np.arange(3), len(m))
+                put(p3.reshape(-1, 2), key(np.repeat(cont[m], 3), np.repeat(part[m], 3), np.repeat(vk[m], 3),
+                                           jk(j)))
+            m = np.nonzero(kind == _CLIP)[0]
+            if len(m):
+                mt = ti(m)
+                c = cos[mt]
+                ch = torch.sqrt(torch.clamp((1 + c) / 2, min=1e-24))
+                sh = torch.sqrt(torch.clamp((1 - c) / 2, min=1e-24))
+                mlt = torch.from_numpy(mlim[m]).to(dtype=dt, device=dev)
+                t = ((mlt - ch) / sh)[:, None]
+                c1 = s_t * na[mt] + t * da[mt]
+                c2 = s_t * nb[mt] - t * db[mt]
+                p2 = Pv[mt][:, None] + hvi[mt][:, None] * torch.stack([c1, c2], 1)
+                j = np.tile(np.arange(2), len(m))
+                put(p2.reshape(-1, 2), key(np.repeat(cont[m], 2), np.repeat(part[m], 2), np.repeat(vk[m], 2),
+                                           jk(j)))
+            m = np.nonzero(kind == _ARC)[0]
+            if len(m):
+                k = k_arc[m]
+                rep = np.repeat(np.arange(len(m)), k + 1)
+                j = np.arange(int((k + 1).sum())) - np.repeat(np.cumsum(k + 1) - (k + 1), k + 1)
+                rt = ti(m[rep])
+                frac = torch.from_numpy(j / k[rep]).to(dtype=dt, device=dev)
+                th = phi[rt] * frac
+                nn = na[rt]
+                u = nn * torch.cos(th)[:, None] + _rot90(nn) * torch.sin(th)[:, None]
+                put(Pv[rt] + hvi[rt] * s_t * u,
+                    key(cont[m[rep]], part[m[rep]], vk[m[rep]], jk(j)))
+
+    # ---- open ends: offset end points and caps
+    def cap_points(v: np.ndarray, d: torch.Tensor, at_end: bool) -> None:
+        """Cap between the two offset end points at vertex v (end: left → right, start: right → left)."""
+        if not len(v):
+            return
+        c = cap[vp[v]]
+        n = _rot90(d)
+        Pv, hh = P[ti(v)], hv_t[ti(v)][:, None]
+        sgn = 1.0 if at_end else -1.0
+        part = 1 if at_end else 3
+        cont = contour_l[v]
+        sq = np.nonzero(c == 2)[0]
+        if len(sq):
+            st = ti(sq)
+            two = torch.stack([sgn * n[st] + sgn * d[st], -sgn * n[st] + sgn * d[st]], 1)
+            pp = Pv[st][:, None] + hh[st][:, None] * two
+            put(pp.reshape(-1, 2), key(np.repeat(cont[sq], 2), part, np.zeros(2 * len(sq), np.int64),
+                                       np.tile(np.arange(2), len(sq))))
+        rd = np.nonzero(c == 1)[0]
+        if len(rd):
+            k = np.clip(np.ceil(np.pi / _arc_step(hv[v[rd]])), 2, MAX_ARC).astype(np.int64)
+            rep = np.repeat(np.arange(len(rd)), k - 1)
+            j = 1 + np.arange(int((k - 1).sum())) - np.repeat(np.cumsum(k - 1) - (k - 1), k - 1)
+            th = torch.from_numpy(np.pi * j / k[rep]).to(dtype=dt, device=dev)
+            rt = ti(rd[rep])
+            u = sgn * (n[rt] * torch.cos(th)[:, None] + d[rt] * torch.sin(th)[:, None])
+            put(Pv[rt] + hh[rt] * u, key(cont[rd[rep]], part, np.zeros(len(rep), np.int64), j))
+
+    sv = np.nonzero(start_v)[0]
+    if len(sv):
+        d = d_out[ti(sv)]
+        n = _rot90(d)
+        Pv, hh = P[ti(sv)], hv_t[ti(sv)][:, None]
+        put(Pv + hh * n, key(contour_l[sv], 0, lv[sv], np.zeros(len(sv), np.int64)))
+        put(Pv - hh * n, key(contour_l[sv], 2, vkey_r[sv], np.zeros(len(sv), np.int64)))
+        cap_points(sv, d, at_end=False)
+    ev = np.nonzero(end_v)[0]
+    if len(ev):
+        d = d_in[ti(ev)]
+        n = _rot90(d)
+        Pv, hh = P[ti(ev)], hv_t[ti(ev)][:, None]
+        put(Pv + hh * n, key(contour_l[ev], 0, lv[ev], np.zeros(len(ev), np.int64)))
+        put(Pv - hh * n, key(contour_l[ev], 2, vkey_r[ev], np.zeros(len(ev), np.int64)))
+        cap_points(ev, d, at_end=True)
+    # ---- dots: one-vertex polylines with round or square caps
+    dv = np.nonzero((cnt == 1) & (cap[vp] != 0))[0] if V else np.zeros(0, np.int64)
+    if len(dv):
+        d = pl.dot_dir[ti(vp[dv])]
+        n = _rot90(d)
+        Pv, hh = P[ti(dv)], hv_t[ti(dv)][:, None]
+        put(Pv + hh * n, key(contour_l[dv], 0, np.zeros(len(dv), np.int64), np.zeros(len(dv), np.int64)))
+        put(Pv - hh * n, key(contour_l[dv], 2, np.zeros(len(dv), np.int64), np.zeros(len(dv), np.int64)))
+        cap_points(dv, d, at_end=True)
+        cap_points(dv, d, at_end=False)
+
+    if not pts:
+        return torch.zeros((0, 4), dtype=dt, device=dev), np.zeros(0, np.int64)
+    allp = torch.cat(pts, 0)
+    allk = np.concatenate(keys)
+    order = np.argsort(allk, kind="stable")
+    sk = allk[order]
+    cont = sk >> 42
+    first = np.r_[True, cont[1:] != cont[:-1]]
+    cstart = np.maximum.accumulate(np.where(first, np.arange(len(sk)), 0))
+    last = np.r_[cont[1:] != cont[:-1], True]
+    nxt = np.where(last, cstart, np.arange(len(sk)) + 1)
+    p0 = allp[ti(order)]
+    p1 = p0[ti(nxt)]
+    lines = torch.cat([p0, p1], 1)
+    ln = lines.detach().cpu().numpy()
+    nz = (ln[:, 0] != ln[:, 2]) | (ln[:, 1] != ln[:, 3])
+    line_poly = (cont >> 1)[nz]  # contour = 2·polyline (+1 for a closed one's right side)
+    return lines[ti(np.nonzero(nz)[0])], pl.poly_src[line_poly]
+
+
+def straight_cubics(lines: torch.Tensor) -> torch.Tensor:
+    """Lines [M, 4] → exact straight cubics [M, 8] (handles at 1/3 and 2/3)."""
+    p0, p1 = lines[:, 0:2], lines[:, 2:4]
+    return torch.cat([p0, p0 + (p1 - p0) / 3, p0 + (p1 - p0) * (2.0 / 3.0), p1], 1)
+
+
+def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[str, torch.Tensor]:
+    """Replace every stroke item of pack's buffers by a nonzero fill item of its outline.
+
+    Items keep their index, colour, paint and path; a stroke item's segments become its outline
+    lines as straight cubics flagged STRAIGHT, its width 0 (the width's gradient flows through
+    the outline points)."""
+    items = packed["items"].numpy()
+    kinds = items[:, 0]
+    sk = np.nonzero(kinds == KIND_STROKE)[0]
+    if not len(sk):
+        return packed
+    seg_item = packed["seg_item"].numpy().astype(np.int64)
+    cubics = packed["cubics"]
+    n_items = items.shape[0]
+    seg_count = np.bincount(seg_item, minlength=n_items)
+    seg_off = np.r_[0, np.cumsum(seg_count)[:-1]]
+    spans: list[tuple[int, int, bool, int]] = []
+    join, cap, ml = [], [], []
+    item_path = packed["item_path"].numpy()
+    width_np = packed["item_width"].detach().cpu().numpy().astype(np.float64)
+    patterns: list[list[float] | None] = []
+    offsets: list[float] = []
+    for si, k in enumerate(sk.tolist()):
+        path = scene.paths[int(item_path[k])]
+        st = path.stroke
+        at = int(seg_off[k])
+        for nseg, closed in zip(path.segments, path.closed, strict=True):
+            if nseg > 0:
+                spans.append((at, nseg, bool(closed), si))
+            at += nseg
+        join.append(JOINS.get(st.linejoin, 0))
+        cap.append(CAPS.get(st.linecap, 0))
+        ml.append(max(float(st.miterlimit), 1.0))
+        pat = st.dasharray
+        ok = pat is not None and len(pat) > 0 and all(v >= 0 for v in pat) and sum(pat) > 0
+        patterns.append([float(v) * scale for v in pat] if ok else None)
+        offsets.append(float(st.dashoffset) * scale)
+    h_src = width_np[sk] / 2
+    cub = cubics.reshape(-1, 4, 2)
+    pl = flatten(cub, spans, h_src)
+    if any(p is not None for p in patterns):
+        pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src])
+    h = packed["item_width"][torch.from_numpy(sk)] / 2
+    lines, line_src = expand(pl, h[torch.from_numpy(pl.poly_src)], np.array(join)[pl.poly_src],
+                             np.array(cap)[pl.poly_src], np.array(ml)[pl.poly_src])
+    order = np.argsort(line_src, kind="stable")
+    lines = lines[torch.from_numpy(order)]
+    line_src = line_src[order]
+    out_count = seg_count.copy()
+    out_count[sk] = np.bincount(line_src, minlength=len(sk))
+    # new cubics: fills keep their rows, strokes get their outline, all in item order
+    is_fill_seg = kinds[seg_item] != KIND_STROKE
+    fill_rows = np.nonzero(is_fill_seg)[0]
+    stroke_cub = straight_cubics(lines)
+    both = torch.cat([cubics[torch.from_numpy(fill_rows)], stroke_cub], 0)
+    new_item = np.repeat(np.arange(n_items), out_count)
+    src_index = np.empty(len(new_item), np.int64)
+    is_stroke_new = kinds[new_item] == KIND_STROKE
+    src_index[~is_stroke_new] = np.arange(len(fill_rows))
+    src_index[is_stroke_new] = len(fill_rows) + np.arange(len(line_src))
+    new_cubics = both[torch.from_numpy(src_index)]
+    flags = np.zeros(len(new_item), np.int32)
+    flags[is_stroke_new] = STRAIGHT
+    new_items = items.copy()
+    new_items[sk, 0] = 0
+    new_items[sk, 2] = 0
+    width = packed["item_width"] * torch.from_numpy(kinds != KIND_STROKE).to(packed["item_width"].dtype)
+    out = dict(packed)
+    out.update({
+        "cubics": new_cubics,
+        "seg_item": torch.from_numpy(new_item.astype(np.int32)),
+        "seg_flags": torch.from_numpy(flags),
+        "items": torch.from_numpy(new_items),
+        "item_width": width,
+    })
+    return out
+
+
+def outline_area(lines: np.ndarray) -> float:
+    """Signed shoelace area of a line soup (Σ over lines of the trapezoid term)."""
+    ln = np.asarray(lines, np.float64)
+    return float(0.5 * np.sum(ln[:, 0] * ln[:, 3] - ln[:, 2] * ln[:, 1]))
+
