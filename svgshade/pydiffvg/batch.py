@@ -1,0 +1,64 @@
+"""Batched rendering in the drop-in: several serialized scenes of one size → [B, H, W, 4].
+
+Each entry of ``scene_args_list`` is a ``RenderFunction.serialize_scene`` list; the result is
+diffvg's colour convention per scene, stacked, and differentiable. The colour passes of all
+scenes go through one ``svgshade.raster.batch.premultiplied_batch`` (side by side on one canvas
+when every scene stays inside its own).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import torch
+
+from ..errors import InputError
+from ..raster import batch as _batch
+from ..raster.pack import pack
+from ..raster.render import _check_size, _one_torch_thread
+from . import device as _device
+from . import render_pytorch as _rp
+from .convert import to_scene
+
+
+def render_batch(width: int, height: int, scene_args_list: Sequence[list[Any]],
+                 background_images: torch.Tensor | None = None) -> torch.Tensor:
+    w, h = _check_size(width, height)
+    if not scene_args_list:
+        raise InputError("render_batch needs at least one serialized scene")
+    scenes = [_rp.deserialize(list(a)) for a in scene_args_list]
+    convs, packs = [], []
+    with _one_torch_thread():
+        for sc in scenes:
+            cw, ch = sc["canvas"]
+            conv = to_scene(w, h, float(cw), float(ch), sc["shapes"], sc["groups"])
+            if conv.paints:
+                raise InputError("render_batch: gradient paints are not batched; render those scenes "
+                                 "with RenderFunction.apply")
+            convs.append(conv)
+            packs.append(pack(conv.scene, w, h))
+        need = [_rp._needs_coverage(p, c) for p, c in zip(packs, convs, strict=True)]
+        premult = _batch.premultiplied_batch(packs, w, h, _rp.backend)
+        outs = []
+        if background_images is None and any(need):
+            covered = []
+            for p in packs:
+                q = dict(p)
+                q["items"] = p["items"].clone()
+                q["items"][:, 1] = -1
+                q["item_color"] = torch.ones_like(p["item_color"]).detach()
+                covered.append(q)
+            cov = _batch.premultiplied_batch(covered, w, h, _rp.backend)[..., 3:4]
+        for b in range(len(packs)):
+            pm = premult[b]
+            if background_images is not None:
+                outs.append(_rp._over_background(pm, background_images[b], w, h))
+            elif need[b]:
+                a = pm[..., 3:4]
+                safe = torch.where(a > 1e-6, a, torch.ones_like(a))
+                rgb = torch.where(a > 1e-6, pm[..., :3] / safe * cov[b], torch.zeros_like(pm[..., :3]))
+                outs.append(torch.cat([rgb, a], -1))
+            else:
+                outs.append(pm)
+        return torch.stack(outs).to(_device.get_device())

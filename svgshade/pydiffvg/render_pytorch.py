@@ -1,0 +1,350 @@
+"""``RenderFunction``: pydiffvg's ``serialize_scene`` and ``apply`` on svgshade's rasterizer.
+
+``serialize_scene`` returns diffvg's flat argument list (same order, same entries: canvas size,
+counts, output type, prefiltering flag, eval positions, per shape its type and tensors, per group
+its ids, paints, fill rule and ``shape_to_canvas``, then the filter), so scripts that build or pass
+it along work unchanged. ``apply`` rebuilds the shapes from it and renders.
+
+Colour convention (diffvg's): [H, W, 4] on ``pydiffvg.get_device()``; diffvg averages per-sample
+*straight* RGBA, so where opaque paint partly covers a pixel its RGB is the colour times the covered
+fraction and its alpha the fraction; where the paint is translucent (alpha a) RGB stays the colour
+times the covered fraction while alpha is a times it. svgshade integrates exact areas: with P the
+premultiplied image, A its alpha and C the covered fraction (the same geometry rendered opaque),
+the output is RGB = P_rgb / A · C, alpha = A, the exact-area limit of diffvg's box filter. Over a
+``background_image`` each diffvg sample starts from the background, so the output is the
+premultiplied composite (unpremultiplied where the background is not opaque).
+
+Gradients: the rasterizer differentiates control points, flat colours and stroke widths; circle,
+ellipse, rect, path and ``shape_to_canvas`` parameters reach them through torch ops. Gradient paints
+(stops, offsets, begin/end, center/radius) render in the shader forward only, so their gradients
+come from a torch evaluation of the paint weighted by the item's visible coverage (one extra
+forward pass per three gradient items): exact for opaque stops; the effect of a stop's alpha on
+the layers under the item is not differentiated.
+"""
+
+from __future__ import annotations
+
+import time
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+import torch
+
+from ..errors import InputError
+from ..raster import batch as _batch
+from ..raster.pack import pack
+from ..raster.render import _check_size, _one_torch_thread
+from . import color as _color
+from . import device as _device
+from . import shape as _shape
+from .convert import Converted, PaintRef, to_scene
+from .pixel_filter import FilterType, PixelFilter
+
+print_timing = False
+backend = "shader"  # "reference" runs the numpy twin of the shaders (slow; for tests)
+
+
+def set_print_timing(val: bool) -> None:
+    global print_timing
+    print_timing = bool(val)
+
+
+class OutputType(IntEnum):
+    color = 1
+    sdf = 2
+
+
+class ShapeType(IntEnum):
+    circle = 0
+    ellipse = 1
+    path = 2
+    rect = 3
+
+
+class ColorType(IntEnum):
+    constant = 0
+    linear_gradient = 1
+    radial_gradient = 2
+
+
+def _serialize_paint(args: list[Any], paint: Any) -> None:
+    if paint is None:
+        args.append(None)
+    elif isinstance(paint, torch.Tensor):
+        args += [ColorType.constant, paint.cpu()]
+    elif isinstance(paint, _color.LinearGradient):
+        args += [ColorType.linear_gradient, paint.begin.cpu(), paint.end.cpu(), paint.offsets.cpu(),
+                 paint.stop_colors.cpu()]
+    elif isinstance(paint, _color.RadialGradient):
+        args += [ColorType.radial_gradient, paint.center.cpu(), paint.radius.cpu(), paint.offsets.cpu(),
+                 paint.stop_colors.cpu()]
+    else:
+        raise InputError(f"svgshade.pydiffvg cannot paint with {type(paint).__name__}")
+
+
+class RenderFunction:
+    """pydiffvg's renderer. Not a ``torch.autograd.Function`` itself: ``apply`` composes
+    differentiable torch ops around svgshade's own autograd Function."""
+
+    @staticmethod
+    def serialize_scene(canvas_width: int, canvas_height: int, shapes: list[Any], shape_groups: list[Any],
+                        filter: PixelFilter | None = None,  # noqa: A002
+                        output_type: OutputType = OutputType.color, use_prefiltering: bool = False,
+                        eval_positions: torch.Tensor | None = None) -> list[Any]:
+        filt = filter if filter is not None else PixelFilter(FilterType.box, torch.tensor(0.5))
+        ev = torch.tensor([]) if eval_positions is None else eval_positions
+        args: list[Any] = [canvas_width, canvas_height, len(shapes), len(shape_groups), output_type,
+                           use_prefiltering, ev.to(_device.get_device())]
+        for sh in shapes:
+            thick = False
+            if isinstance(sh, _shape.Circle):
+                args += [ShapeType.circle, sh.radius.cpu(), sh.center.cpu()]
+            elif isinstance(sh, _shape.Ellipse):
+                args += [ShapeType.ellipse, sh.radius.cpu(), sh.center.cpu()]
+            elif isinstance(sh, _shape.Path):
+                w = sh.stroke_width
+                thick = isinstance(w, torch.Tensor) and w.ndim > 0 and w.shape[0] > 1
+                args += [ShapeType.path, sh.num_control_points.to(torch.int32).cpu(), sh.points.cpu(),
+                         w.cpu() if thick else None, bool(sh.is_closed), bool(sh.use_distance_approx)]
+            elif isinstance(sh, _shape.Polygon):
+                n = sh.points.shape[0]
+                ncp = torch.zeros(n if sh.is_closed else n - 1, dtype=torch.int32)
+                args += [ShapeType.path, ncp, sh.points.cpu(), None, bool(sh.is_closed), False]
+            elif isinstance(sh, _shape.Rect):
+                args += [ShapeType.rect, sh.p_min.cpu(), sh.p_max.cpu()]
+            else:
+                raise InputError(f"svgshade.pydiffvg cannot draw a shape of type {type(sh).__name__}")
+            args.append(torch.tensor(0.0) if thick else torch.as_tensor(sh.stroke_width).cpu())
+        for grp in shape_groups:
+            args.append(torch.as_tensor(grp.shape_ids).to(torch.int32).cpu())
+            _serialize_paint(args, grp.fill_color)
+            _serialize_paint(args, grp.stroke_color)
+            args.append(bool(grp.use_even_odd_rule))
+            stc = grp.shape_to_canvas if grp.shape_to_canvas is not None else torch.eye(3)
+            args.append(stc.contiguous().cpu())
+        args += [filt.type, torch.as_tensor(filt.radius).cpu()]
+        return args
+
+    @staticmethod
+    def apply(width: int, height: int, num_samples_x: int, num_samples_y: int, seed: int,
+              background_image: torch.Tensor | None, *args: Any, output_type: OutputType | None = None
+              ) -> torch.Tensor:
+        """[H, W, 4] image (or [H, W, 1] / [N, 1] signed distances), differentiable."""
+        scene = deserialize(list(args))
+        ot = scene["output_type"] if output_type is None else output_type
+        return render(scene, width, height, background_image, OutputType(int(ot)))
+
+    @staticmethod
+    def render_grad(*_: Any, **__: Any) -> torch.Tensor:
+        raise InputError("svgshade.pydiffvg does not implement RenderFunction.render_grad "
+                         "(diffvg's screen-space translation gradient image)")
+
+
+def _take_paint(args: list[Any], at: int) -> tuple[Any, int]:
+    kind = args[at]
+    at += 1
+    if kind is None:
+        return None, at
+    if int(kind) == ColorType.constant:
+        return args[at], at + 1
+    a, b, offs, cols = args[at: at + 4]
+    if int(kind) == ColorType.linear_gradient:
+        return _color.LinearGradient(a, b, offs, cols), at + 4
+    if int(kind) == ColorType.radial_gradient:
+        return _color.RadialGradient(a, b, offs, cols), at + 4
+    raise InputError(f"unknown colour type {kind!r} in the serialized scene")
+
+
+def deserialize(args: list[Any]) -> dict[str, Any]:
+    """The shapes and groups back from ``serialize_scene``'s list."""
+    try:
+        cw, ch, n_shapes, n_groups, ot, prefilter, ev = args[:7]
+        at = 7
+        shapes: list[Any] = []
+        for _ in range(int(n_shapes)):
+            kind = int(args[at])
+            at += 1
+            if kind == ShapeType.circle:
+                sh: Any = _shape.Circle(args[at], args[at + 1])
+                at += 2
+            elif kind == ShapeType.ellipse:
+                sh = _shape.Ellipse(args[at], args[at + 1])
+                at += 2
+            elif kind == ShapeType.path:
+                ncp, pts, thick, closed, approx = args[at: at + 5]
+                at += 5
+                sh = _shape.Path(ncp, pts, bool(closed), use_distance_approx=bool(approx))
+                if thick is not None:
+                    sh.stroke_width = thick
+            elif kind == ShapeType.rect:
+                sh = _shape.Rect(args[at], args[at + 1])
+                at += 2
+            else:
+                raise InputError(f"unknown shape type {kind!r} in the serialized scene")
+            w = args[at]
+            at += 1
+            if not (kind == ShapeType.path and isinstance(sh.stroke_width, torch.Tensor)
+                    and sh.stroke_width.ndim > 0 and sh.stroke_width.shape[0] > 1):
+                sh.stroke_width = w
+            shapes.append(sh)
+        groups: list[Any] = []
+        for _ in range(int(n_groups)):
+            ids = args[at]
+            fill, at = _take_paint(args, at + 1)
+            stroke, at = _take_paint(args, at)
+            even_odd, stc = args[at], args[at + 1]
+            at += 2
+            groups.append(_shape.ShapeGroup(ids, fill, bool(even_odd), stroke, stc))
+        filt_type, filt_radius = args[at], args[at + 1]
+    except (IndexError, TypeError, ValueError) as exc:
+        raise InputError(f"malformed serialized scene (use RenderFunction.serialize_scene): {exc}") from exc
+    return {"canvas": (cw, ch), "shapes": shapes, "groups": groups, "output_type": ot,
+            "use_prefiltering": prefilter, "eval_positions": ev, "filter": (filt_type, filt_radius)}
+
+
+def _paint_field(ref: PaintRef, w: int, h: int) -> torch.Tensor:
+    """Straight RGBA [H, W, 4] of a gradient at pixel centres, in torch (diffvg's pad spread)."""
+    dt = ref.stop_colors.dtype if ref.stop_colors.is_floating_point() else torch.float32
+    a, b = ref.a.cpu().to(dt), ref.b.cpu().to(dt)
+    ys = torch.arange(h, dtype=dt)[:, None] + 0.5
+    xs = torch.arange(w, dtype=dt)[None, :] + 0.5
+    if ref.kind == "linear":
+        d = b - a
+        den = (d * d).sum().clamp_min(1e-12)
+        t = ((xs - a[0]) * d[0] + (ys - a[1]) * d[1]) / den
+    else:
+        r = b.abs().clamp_min(1e-12)
+        t = torch.sqrt(((xs - a[0]) / r[0]) ** 2 + ((ys - a[1]) / r[1]) ** 2 + 1e-12)
+    offs = ref.offsets.cpu().to(dt).reshape(-1)
+    cols = ref.stop_colors.cpu().to(dt).reshape(-1, 4)
+    out = cols[0].expand(h, w, 4)
+    for i in range(offs.shape[0] - 1):
+        lo, hi = offs[i], offs[i + 1]
+        u = ((t - lo) / (hi - lo).clamp_min(1e-12)).clamp(0, 1)[..., None]
+        seg = cols[i] * (1 - u) + cols[i + 1] * u
+        out = torch.where((t >= lo)[..., None], seg, out)
+    return out
+
+
+def _coverage_pass(packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w: int, h: int) -> torch.Tensor:
+    """Alpha of the same geometry with every item opaque: the covered fraction C per pixel."""
+    st_c = dict(st)
+    st_c["items"] = st["items"].copy()
+    st_c["items"][:, 1] = -1
+    ones = torch.ones_like(packed["item_color"]).detach()
+    return _batch.raster(packed["cubics"], ones, packed["item_width"], st_c, w, h, backend)[..., 3:4]
+
+
+def _visible_passes(conv: Converted, packed: dict[str, torch.Tensor], st: dict[str, np.ndarray],
+                    w: int, h: int) -> list[torch.Tensor]:
+    """Per gradient paint, a_k·cov_k·Π(1 − above) per pixel (detached), three paints per pass."""
+    kinds = st["items"][:, 0]
+    item_path = packed["item_path"].numpy()
+    targets = []
+    for ref in conv.paints:
+        hit = np.nonzero((item_path == ref.path_index) & ((kinds == 2) == ref.stroke))[0]
+        targets.append(int(hit[0]) if len(hit) else -1)
+    out: list[torch.Tensor] = [torch.zeros(h, w)] * len(targets)
+    base_col = packed["item_color"].detach().clone()
+    base_col[:, :3] = 0
+    rec0 = st["paints"].copy()
+    for r in rec0:
+        n = max(int(r[2]), 1)
+        for i in range(n):
+            r[32 + 4 * i: 35 + 4 * i] = 0
+    for start in range(0, len(targets), 3):
+        chunk = [(j, targets[j]) for j in range(start, min(start + 3, len(targets))) if targets[j] >= 0]
+        if not chunk:
+            continue
+        rec = rec0.copy()
+        col = base_col.clone()
+        for ch, (_, item) in enumerate(chunk):
+            p = int(st["items"][item, 1])
+            if p >= 0:
+                rec[p] = rec0[p]
+                n = max(int(rec[p][2]), 1)
+                for i in range(n):
+                    rec[p][32 + 4 * i: 35 + 4 * i] = 0
+                    rec[p][32 + 4 * i + ch] = 1
+        st_v = dict(st)
+        st_v["paints"] = rec.astype(np.float32)
+        with torch.no_grad():
+            img = _batch.raster(packed["cubics"].detach(), col, packed["item_width"].detach(), st_v, w, h, backend)
+        for ch, (j, _) in enumerate(chunk):
+            out[j] = img[..., ch]
+    return out
+
+
+def render(scene: dict[str, Any], width: int, height: int, background: torch.Tensor | None,
+           output_type: OutputType) -> torch.Tensor:
+    w, h = _check_size(width, height)
+    dev = _device.get_device()
+    cw, ch = scene["canvas"]
+    t0 = time.time()
+    if output_type == OutputType.sdf:
+        from .sdf import render_sdf
+
+        out = render_sdf(scene, w, h)
+        return out.to(dev)
+    with _one_torch_thread():
+        dtype = torch.float32
+        conv = to_scene(w, h, float(cw), float(ch), scene["shapes"], scene["groups"], dtype)
+        packed = pack(conv.scene, w, h)
+        st = _batch.static_buffers(packed, backend)
+        t1 = time.time()
+        premult = _batch.raster(packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend)
+        if conv.paints:
+            for ref, vis in zip(conv.paints, _visible_passes(conv, packed, st, w, h), strict=True):
+                field = _paint_field(ref, w, h)
+                a = field[..., 3:4].detach()
+                cov = torch.where(a > 1e-6, vis[..., None] / a.clamp_min(1e-6), torch.zeros_like(a))
+                prem = torch.cat([field[..., :3] * field[..., 3:4], field[..., 3:4]], -1)
+                premult = premult + cov * (prem - prem.detach())
+        if background is not None:
+            out = _over_background(premult, background, w, h)
+        else:
+            out = _diffvg_convention(premult, packed, st, conv, w, h)
+        if print_timing:
+            print(f"Scene construction, time: {t1 - t0:.5f} s")
+            print(f"Forward pass, time: {time.time() - t1:.5f} s")
+        return out.to(dev)
+
+
+def _needs_coverage(packed: dict[str, torch.Tensor], conv: Converted) -> bool:
+    col = packed["item_color"]
+    if col.requires_grad:
+        return True
+    if bool((col[:, 3].detach() < 1).any()):
+        return True
+    return any(bool((ref.stop_colors[..., 3] < 1).any()) or ref.stop_colors.requires_grad for ref in conv.paints)
+
+
+def _diffvg_convention(premult: torch.Tensor, packed: dict[str, torch.Tensor], st: dict[str, np.ndarray],
+                       conv: Converted, w: int, h: int) -> torch.Tensor:
+    a = premult[..., 3:4]
+    if not _needs_coverage(packed, conv):
+        return premult  # opaque everywhere: straight per-sample colour averages to the premultiplied image
+    cov = _coverage_pass(packed, st, w, h)
+    safe = torch.where(a > 1e-6, a, torch.ones_like(a))
+    rgb = torch.where(a > 1e-6, premult[..., :3] / safe * cov, torch.zeros_like(premult[..., :3]))
+    return torch.cat([rgb, a], -1)
+
+
+def _over_background(premult: torch.Tensor, background: torch.Tensor, w: int, h: int) -> torch.Tensor:
+    bg = background.cpu()
+    if bg.ndim != 3 or bg.shape[0] != h or bg.shape[1] != w:
+        raise InputError(f"background_image must have shape [{h}, {w}, 4], got {tuple(bg.shape)}")
+    if bg.shape[2] == 3:
+        raise InputError("background_image must have 4 channels, not 3 (add an alpha channel of ones), "
+                         "as diffvg requires")
+    if bg.shape[2] != 4:
+        raise InputError(f"background_image must have 4 channels, got {bg.shape[2]}")
+    bg = bg.to(premult.dtype)
+    a = premult[..., 3:4]
+    ba = bg[..., 3:4]
+    rgb = premult[..., :3] + (1 - a) * bg[..., :3] * ba
+    alpha = a + (1 - a) * ba
+    safe = torch.where(alpha > 1e-6, alpha, torch.ones_like(alpha))
+    rgb = torch.where(alpha > 1e-6, rgb / safe, torch.zeros_like(rgb))
+    return torch.cat([rgb, alpha], -1)
