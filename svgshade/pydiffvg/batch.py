@@ -15,11 +15,10 @@ import torch
 
 from ..errors import InputError
 from ..raster import batch as _batch
-from ..raster.pack import pack
 from ..raster.render import _check_size, _one_torch_thread
 from . import device as _device
 from . import render_pytorch as _rp
-from .convert import to_scene
+from .convert import to_packed
 
 
 def render_batch(width: int, height: int, scene_args_list: Sequence[list[Any]],
@@ -28,17 +27,16 @@ def render_batch(width: int, height: int, scene_args_list: Sequence[list[Any]],
     if not scene_args_list:
         raise InputError("render_batch needs at least one serialized scene")
     scenes = [_rp.deserialize(list(a)) for a in scene_args_list]
-    convs, packs = [], []
+    packs = []
     with _one_torch_thread():
         for sc in scenes:
             cw, ch = sc["canvas"]
-            conv = to_scene(w, h, float(cw), float(ch), sc["shapes"], sc["groups"])
-            if conv.paints:
+            packed, refs = to_packed(w, h, float(cw), float(ch), sc["shapes"], sc["groups"])
+            if refs:
                 raise InputError("render_batch: gradient paints are not batched; render those scenes "
                                  "with RenderFunction.apply")
-            convs.append(conv)
-            packs.append(pack(conv.scene, w, h))
-        need = [_rp._needs_coverage(p, c) for p, c in zip(packs, convs, strict=True)]
+            packs.append(packed)
+        need = [_rp._needs_coverage(p, []) for p in packs]
         premult = _batch.premultiplied_batch(packs, w, h, _rp.backend)
         outs = []
         if background_images is None and any(need):

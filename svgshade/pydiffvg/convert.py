@@ -11,15 +11,15 @@ are separate strokes, so a translucent variable-width stroke shows its overlaps 
 
 from __future__ import annotations
 
-import copy
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
 import torch
 
 from ..errors import InputError
-from ..scene import Canvas, Gradient, GradientStop, Path, Scene, Stroke
+from ..scene import Gradient, GradientStop
 from . import color as _color
 from . import shape as _shape
 
@@ -41,15 +41,8 @@ class PaintRef:
     b: torch.Tensor  # end or radius, pixel space [2]
     offsets: torch.Tensor  # [N]
     stop_colors: torch.Tensor  # [N, 4]
-    path_index: int = 0
+    path_index: int = 0  # the item it paints
     stroke: bool = False
-
-
-@dataclass
-class Converted:
-    scene: Scene
-    paints: list[PaintRef] = field(default_factory=list)
-    shape_sdf: list[tuple[Any, ...]] = field(default_factory=list)  # for OutputType.sdf
 
 
 def _scalar(t: Any, name: str) -> torch.Tensor:
@@ -204,7 +197,7 @@ def _paint(value: Any, scale: torch.Tensor, what: str) -> tuple[torch.Tensor | N
     if isinstance(value, torch.Tensor):
         if value.numel() != 4:
             raise InputError(f"{what} must be an RGBA tensor of 4 values, got shape {tuple(value.shape)}")
-        return value.reshape(4), None, None
+        return (value if value.shape == (4,) else value.reshape(4)), None, None
     if isinstance(value, (_color.LinearGradient, _color.RadialGradient)):
         g, ref = _gradient(value, scale, what)
         return None, g, ref
@@ -220,82 +213,273 @@ def _thickness(sh: Any) -> torch.Tensor | None:
     return None
 
 
-def to_scene(width: int, height: int, canvas_width: float, canvas_height: float, shapes: list[Any],
-             groups: list[Any], dtype: torch.dtype = torch.float32) -> Converted:
-    """The svgshade Scene (pixel space, W×H canvas) of a pydiffvg scene, with its gradient paints."""
+_INT_CACHE: dict[int, tuple[torch.Tensor, int, tuple[int, ...]]] = {}
+_EYE_CACHE: dict[int, tuple[torch.Tensor, int, bool]] = {}
+_NP_WEIGHTS: dict[tuple[tuple[int, ...], int, bool], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+
+def _ints(t: Any) -> tuple[int, ...]:
+    """A small integer tensor's values, cached per (tensor, version): a script re-serializes the same
+    ``num_control_points`` / ``shape_ids`` every iteration, and each read would cost torch calls.
+    The cache holds the tensor itself, so its id cannot be reused while the entry lives."""
+    if not isinstance(t, torch.Tensor):
+        return tuple(int(v) for v in np.asarray(t).reshape(-1))
+    hit = _INT_CACHE.get(id(t))
+    if hit is not None and hit[0] is t and hit[1] == t._version:
+        return hit[2]
+    vals = tuple(int(v) for v in t.detach().cpu().reshape(-1).tolist())
+    if len(_INT_CACHE) > 65536:
+        _INT_CACHE.clear()
+    _INT_CACHE[id(t)] = (t, t._version, vals)
+    return vals
+
+
+def _is_eye(t: torch.Tensor) -> bool:
+    if t.requires_grad:
+        return False
+    hit = _EYE_CACHE.get(id(t))
+    if hit is not None and hit[0] is t and hit[1] == t._version:
+        return hit[2]
+    val = bool(t.numel() == 9 and torch.equal(t.detach().cpu().to(torch.float64).reshape(3, 3),
+                                              torch.eye(3, dtype=torch.float64)))
+    if len(_EYE_CACHE) > 65536:
+        _EYE_CACHE.clear()
+    _EYE_CACHE[id(t)] = (t, t._version, val)
+    return val
+
+
+def _weights_np(ncp: tuple[int, ...], n: int, closed: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    key = (ncp, n, closed)
+    hit = _NP_WEIGHTS.get(key)
+    if hit is None:
+        ia, ib, wb = path_weights(list(ncp), n, closed)
+        hit = (ia.numpy(), ib.numpy(), wb.numpy())
+        if len(_NP_WEIGHTS) > 4096:
+            _NP_WEIGHTS.clear()
+        _NP_WEIGHTS[key] = hit
+    return hit
+
+
+def to_packed(width: int, height: int, canvas_width: float, canvas_height: float, shapes: list[Any],
+              groups: list[Any], dtype: torch.dtype = torch.float32) -> tuple[dict[str, torch.Tensor], list[PaintRef]]:
+    """The rasterizer's input buffers (``svgshade.raster.pack``'s layout) of a pydiffvg scene, built
+    with a fixed number of torch ops whatever the shape count (one gather for all elevations, one
+    for all segments), so autograd's graph stays small for thousands of strokes."""
+    from ..raster.pack import CAPS, KIND_STROKE, paint_record
+
     sx, sy = width / float(canvas_width), height / float(canvas_height)
     scale_m = torch.tensor([[sx, 0, 0], [0, sy, 0], [0, 0, 1]], dtype=dtype)
-    scale_v = torch.tensor([sx, sy], dtype=dtype)
-    paths: list[Path] = []
-    paints: list[PaintRef] = []
-    sdf: list[tuple[Any, ...]] = []
-    for gi, grp in enumerate(groups):
-        ids = [int(i) for i in torch.as_tensor(grp.shape_ids).reshape(-1).tolist()]
+    # 1. every used shape's raw points and the weights that elevate them to cubics
+    raw: list[torch.Tensor] = []
+    ia_l: list[np.ndarray] = []
+    ib_l: list[np.ndarray] = []
+    w_l: list[np.ndarray] = []
+    shape_info: dict[int, tuple[int, int, int, bool]] = {}  # id → (cubic row offset, rows, segments, closed)
+    group_ids = [_ints(grp.shape_ids) for grp in groups]
+    n_raw = n_cub = 0
+    for gi, ids in enumerate(group_ids):
         for i in ids:
             if not 0 <= i < len(shapes):
                 raise InputError(f"ShapeGroup {gi} names shape {i}, but there are {len(shapes)} shapes")
-        m = grp.shape_to_canvas
-        m = scale_m if m is None else scale_m @ m.to(dtype).reshape(3, 3)
-        lin = m[:2, :2]
-        wscale = torch.sqrt(torch.abs(lin[0, 0] * lin[1, 1] - lin[0, 1] * lin[1, 0]))
-        fill, fill_g, fill_ref = _paint(grp.fill_color, scale_v, f"ShapeGroup {gi} fill_color")
-        stroke, stroke_g, stroke_ref = _paint(grp.stroke_color, scale_v, f"ShapeGroup {gi} stroke_color")
-        rule = "evenodd" if grp.use_even_odd_rule else "nonzero"
-        per_shape = []
-        for i in ids:
-            cub, n, closed = shape_cubics(shapes[i])
-            per_shape.append((shapes[i], _affine(m, cub.to(dtype)), n, closed))
-            sdf.append((gi, shapes[i], m, closed))
-        has_fill = fill is not None or fill_g is not None
-        has_stroke = stroke is not None or stroke_g is not None
-        simple_stroke = has_stroke and len(per_shape) == 1 and _thickness(per_shape[0][0]) is None
-        if has_fill or simple_stroke:
-            pts = torch.cat([p for _, p, _, _ in per_shape])
-            st = None
-            if simple_stroke:
-                sw = _scalar(per_shape[0][0].stroke_width, "stroke_width").to(dtype)
-                st = Stroke(stroke if stroke is not None else torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=dtype),
-                            2 * sw * wscale, "round", "round", 4.0, stroke_g)
-            paths.append(Path(pts, [n for *_, n, _ in per_shape], [c for *_, c in per_shape],
-                              fill=fill, fill_rule=rule, fill_paint=fill_g, stroke=st, id=f"group{gi}"))
-            if fill_ref is not None:
-                fill_ref.path_index = len(paths) - 1
-                paints.append(fill_ref)
-            if simple_stroke and stroke_ref is not None:
-                stroke_ref.path_index, stroke_ref.stroke = len(paths) - 1, True
-                paints.append(stroke_ref)
-        if has_stroke and not simple_stroke:
-            scol = stroke if stroke is not None else torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=dtype)
-            for sh, pts, n, closed in per_shape:
-                thick = _thickness(sh)
-                if thick is None:
-                    sw = _scalar(sh.stroke_width, "stroke_width").to(dtype)
-                    _add_stroke(paths, paints, stroke_ref, pts, [n], [closed], scol, 2 * sw * wscale, stroke_g, gi)
-                    continue
-                ncp = [int(v) for v in sh.num_control_points.detach().cpu().reshape(-1).tolist()]
+            if i in shape_info:
+                continue
+            sh = shapes[i]
+            if isinstance(sh, (_shape.Path, _shape.Polygon)):
+                pts = sh.points
+                if pts.ndim != 2 or pts.shape[1] != 2:
+                    raise InputError(f"{type(sh).__name__}.points must have shape [N, 2], got {tuple(pts.shape)}")
+                closed = bool(sh.is_closed)
+                if isinstance(sh, _shape.Path):
+                    ncp = _ints(sh.num_control_points)
+                    if not ncp:
+                        raise InputError("Path has no segments (num_control_points is empty)")
+                else:
+                    segs = pts.shape[0] if closed else pts.shape[0] - 1
+                    if segs < 1:
+                        raise InputError(f"Polygon needs at least 2 points, got {pts.shape[0]}")
+                    ncp = (0,) * segs
+                ia, ib, wb = _weights_np(ncp, int(pts.shape[0]), closed)
+                n_seg = len(ncp)
+            else:
+                pts, n_seg, closed = shape_cubics(sh)
+                ia = ib = np.arange(pts.shape[0])
+                wb = np.zeros(pts.shape[0])
+            raw.append(pts if pts.dtype == dtype else pts.to(dtype))
+            ia_l.append(ia + n_raw)
+            ib_l.append(ib + n_raw)
+            w_l.append(wb)
+            shape_info[i] = (n_cub, ia.shape[0], n_seg, closed)
+            n_raw += pts.shape[0]
+            n_cub += ia.shape[0]
+    if raw:
+        allp = torch.cat(raw) if len(raw) > 1 else raw[0]
+        wv_np = np.concatenate(w_l)
+        ia_np, ib_np = np.concatenate(ia_l), np.concatenate(ib_l)
+        if not wv_np.any() and ia_np.shape[0] == n_raw and (ia_np == np.arange(n_raw)).all():
+            cub = allp
+        else:
+            wv = torch.from_numpy(wv_np).to(dtype)[:, None]
+            cub = allp[torch.from_numpy(ia_np)] * (1 - wv) + allp[torch.from_numpy(ib_np)] * wv
+    else:
+        cub = torch.zeros((0, 2), dtype=dtype)
+    # 2. per group instance: its rows, transformed by scale · shape_to_canvas
+    mats: list[torch.Tensor] = []
+    all_identity = True
+    wscales: list[torch.Tensor | float] = []
+    for grp in groups:
+        stc = grp.shape_to_canvas
+        if stc is None or _is_eye(stc):
+            m = scale_m
+            wscales.append(math.sqrt(abs(sx * sy)))
+        else:
+            all_identity = False
+            m = scale_m @ stc.to(dtype).reshape(3, 3).cpu()
+            lin = m[:2, :2]
+            wscales.append(torch.sqrt(torch.abs(lin[0, 0] * lin[1, 1] - lin[0, 1] * lin[1, 0])))
+        mats.append(m)
+    seq: list[tuple[int, int]] = [(gi, i) for gi, ids in enumerate(group_ids) for i in ids]
+    inst_base: list[int] = []
+    rows_np: list[np.ndarray] = []
+    at = 0
+    for _, i in seq:
+        off, rows, _, _ = shape_info[i]
+        rows_np.append(np.arange(off, off + rows))
+        inst_base.append(at)
+        at += rows
+    rows_all = np.concatenate(rows_np) if rows_np else np.zeros(0, np.int64)
+    if rows_all.shape[0] == cub.shape[0] and (rows_all == np.arange(cub.shape[0])).all():
+        pts = cub
+    else:
+        pts = cub[torch.from_numpy(rows_all)]
+    if all_identity:
+        pts = pts * torch.tensor([sx, sy], dtype=dtype)
+    else:
+        gidx = torch.from_numpy(np.concatenate([np.full(shape_info[i][1], gi) for gi, i in seq]))
+        mm = torch.stack(mats)[gidx]  # [K, 3, 3]
+        hom = torch.einsum("kij,kj->ki", mm, torch.cat([pts, torch.ones_like(pts[:, :1])], 1))
+        pts = hom[:, :2] / hom[:, 2:3]
+    # 3. items and their segments, pack's layout
+    seg_rows: list[list[int]] = []
+    seg_item: list[int] = []
+    seg_flags: list[int] = []
+    items: list[tuple[int, int, int, int]] = []
+    colors: list[torch.Tensor] = []
+    stroke_pos: list[int] = []
+    stroke_raw: list[torch.Tensor] = []
+    stroke_scale: list[torch.Tensor | float] = []
+    paint_recs: list[Any] = []
+    refs: list[PaintRef] = []
+    extra: list[torch.Tensor] = []  # variable-width stroke pieces, appended after pts
+    n_extra = pts.shape[0]
+    black = torch.tensor([0.0, 0.0, 0.0, 1.0], dtype=dtype)
+    scale_v = torch.tensor([sx, sy], dtype=dtype)
+    k = 0
+    for gi, grp in enumerate(groups):
+        insts = []
+        while k < len(seq) and seq[k][0] == gi:
+            insts.append((seq[k][1], inst_base[k]))
+            k += 1
+        fill, fill_g, fill_ref = _paint(grp.fill_color, scale_v, "fill_color")
+        stroke, stroke_g, stroke_ref = _paint(grp.stroke_color, scale_v, "stroke_color")
+        if (fill is not None or fill_g is not None) and insts:
+            item = len(items)
+            pi = -1
+            if fill_g is not None:
+                pi = len(paint_recs)
+                paint_recs.append(paint_record(fill_g, 1.0, 0.0, 0.0))
+                assert fill_ref is not None
+                fill_ref.path_index = item
+                refs.append(fill_ref)
+            items.append((1 if grp.use_even_odd_rule else 0, pi, 0, gi))
+            colors.append(black if fill is None else fill)
+            for i, b in insts:
+                _, rows, n, closed = shape_info[i]
+                for j in range(n):
+                    seg_rows.append([b + 3 * j, b + 3 * j + 1, b + 3 * j + 2, b + (3 * j + 3) % rows])
+                    seg_item.append(item)
+                    seg_flags.append(0)
+                if not closed:
+                    seg_rows.append([b + 3 * n, -1, -1, b])
+                    seg_item.append(item)
+                    seg_flags.append(0)
+        if stroke is None and stroke_g is None:
+            continue
+        for i, b in insts:
+            sh = shapes[i]
+            _, rows, n, closed = shape_info[i]
+            thick = _thickness(sh)
+            pieces: list[tuple[list[list[int]], torch.Tensor, bool]] = []
+            if thick is None:
+                seg = [[b + 3 * j, b + 3 * j + 1, b + 3 * j + 2, b + (3 * j + 3) % rows] for j in range(n)]
+                sw = sh.stroke_width
+                pieces.append((seg, sw if isinstance(sw, torch.Tensor) and sw.ndim == 0
+                               else _scalar(sw, "stroke_width"), not closed))
+            else:
                 if thick.shape[0] != sh.points.shape[0]:
                     raise InputError(f"per-point stroke_width has {thick.shape[0]} values for "
                                      f"{sh.points.shape[0]} points")
+                ncp = [int(v) for v in sh.num_control_points.detach().cpu().reshape(-1).tolist()]
                 wc = _elevate(thick.to(dtype), ncp, closed)
-                segs = _segments_of(pts, n, closed)  # [S, 4, 2]
-                wsegs = _segments_of(wc[:, None], n, closed)[..., 0]  # [S, 4]
-                for k in range(THICKNESS_PIECES):
-                    t0, t1 = k / THICKNESS_PIECES, (k + 1) / THICKNESS_PIECES
+                my = pts[b: b + rows]
+                segs = _segments_of(my, n, closed)
+                wsegs = _segments_of(wc[:, None], n, closed)[..., 0]
+                for q in range(THICKNESS_PIECES):
+                    t0, t1 = q / THICKNESS_PIECES, (q + 1) / THICKNESS_PIECES
                     piece = torch.einsum("ij,sjd->sid", _split_matrix(t0, t1).to(dtype), segs)
                     wmid = wsegs @ _bern((t0 + t1) / 2).to(dtype)
-                    for s in range(piece.shape[0]):
-                        _add_stroke(paths, paints, stroke_ref, piece[s], [1], [False], scol,
-                                    2 * wmid[s] * wscale, stroke_g, gi)
-    scene = Scene(Canvas(float(width), float(height), (0.0, 0.0, float(width), float(height))), paths)
-    return Converted(scene, paints, sdf)
-
-
-def _add_stroke(paths: list[Path], paints: list[PaintRef], ref: PaintRef | None, pts: torch.Tensor,
-                segs: list[int], closed: list[bool], color: torch.Tensor, width: torch.Tensor,
-                gradient: Gradient | None, gi: int) -> None:
-    # a copy per stroke: each gets its own paint record, so the coverage passes can tell them apart
-    g = copy.copy(gradient) if gradient is not None else None
-    paths.append(Path(pts, segs, closed, fill=None,
-                      stroke=Stroke(color, width.reshape(()), "round", "round", 4.0, g), id=f"group{gi}"))
-    if ref is not None:
-        paints.append(PaintRef(ref.kind, ref.a, ref.b, ref.offsets, ref.stop_colors, len(paths) - 1, True))
+                    extra.append(piece.reshape(-1, 2))
+                    for s_ in range(piece.shape[0]):
+                        r0 = n_extra + 4 * s_
+                        pieces.append(([[r0, r0 + 1, r0 + 2, r0 + 3]], wmid[s_] / 1.0, True))
+                    n_extra += 4 * piece.shape[0]
+            for seg, sw, is_open in pieces:
+                item = len(items)
+                pi = -1
+                if stroke_g is not None:
+                    pi = len(paint_recs)
+                    paint_recs.append(paint_record(stroke_g, 1.0, 0.0, 0.0))
+                    assert stroke_ref is not None
+                    refs.append(PaintRef(stroke_ref.kind, stroke_ref.a, stroke_ref.b, stroke_ref.offsets,
+                                         stroke_ref.stop_colors, item, True))
+                items.append((KIND_STROKE, pi, CAPS["round"], gi))
+                colors.append(black if stroke is None else stroke)
+                stroke_pos.append(item)
+                stroke_raw.append(sw if sw.dtype == dtype else sw.to(dtype))
+                stroke_scale.append(wscales[gi])
+                for j, r in enumerate(seg):
+                    seg_rows.append(r)
+                    seg_item.append(item)
+                    seg_flags.append((1 if is_open and j == 0 else 0) | (2 if is_open and j == len(seg) - 1 else 0))
+    if extra:
+        pts = torch.cat([pts, *extra])
+    n_items = len(items)
+    if seg_rows:
+        idx = torch.tensor(seg_rows, dtype=torch.long)
+        g = pts[idx.clamp(min=0)]
+        straight = (idx[:, 1] < 0)[:, None]
+        p0, p3 = g[:, 0], g[:, 3]
+        p1 = torch.where(straight, p0 + (p3 - p0) / 3, g[:, 1])
+        p2 = torch.where(straight, p0 + (p3 - p0) * (2.0 / 3.0), g[:, 2])
+        cubics = torch.stack([p0, p1, p2, p3], 1).reshape(-1, 8)
+    else:
+        cubics = torch.zeros((0, 8), dtype=dtype)
+    widths = torch.zeros(n_items, dtype=dtype)
+    if stroke_pos:
+        if all(isinstance(v, float) for v in stroke_scale):
+            sc = torch.tensor(stroke_scale, dtype=dtype)
+        else:
+            sc = torch.stack([torch.as_tensor(v, dtype=dtype).reshape(()) for v in stroke_scale])
+        widths = widths.index_put((torch.tensor(stroke_pos),), 2 * torch.stack(stroke_raw) * sc)
+    packed = {
+        "cubics": cubics,
+        "seg_item": torch.tensor(seg_item, dtype=torch.int32),
+        "seg_flags": torch.tensor(seg_flags, dtype=torch.int32),
+        "items": torch.tensor(items, dtype=torch.int32).reshape(n_items, 4),
+        "item_color": (torch.stack([c if c.shape == (4,) and c.dtype == dtype else c.reshape(4).to(dtype)
+                                    for c in colors]).clamp(0, 1) if colors
+                       else torch.zeros((0, 4), dtype=dtype)),
+        "item_width": widths,
+        "paints": torch.tensor(np.array(paint_recs), dtype=torch.float32).reshape(len(paint_recs), 96),
+        "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
+    }
+    return packed, refs

@@ -33,12 +33,11 @@ import torch
 
 from ..errors import InputError
 from ..raster import batch as _batch
-from ..raster.pack import pack
 from ..raster.render import _check_size, _one_torch_thread
 from . import color as _color
 from . import device as _device
 from . import shape as _shape
-from .convert import Converted, PaintRef, to_scene
+from .convert import PaintRef, to_packed
 from .pixel_filter import FilterType, PixelFilter
 
 print_timing = False
@@ -236,15 +235,10 @@ def _coverage_pass(packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w
     return _batch.raster(packed["cubics"], ones, packed["item_width"], st_c, w, h, backend)[..., 3:4]
 
 
-def _visible_passes(conv: Converted, packed: dict[str, torch.Tensor], st: dict[str, np.ndarray],
+def _visible_passes(refs: list[PaintRef], packed: dict[str, torch.Tensor], st: dict[str, np.ndarray],
                     w: int, h: int) -> list[torch.Tensor]:
     """Per gradient paint, a_k·cov_k·Π(1 − above) per pixel (detached), three paints per pass."""
-    kinds = st["items"][:, 0]
-    item_path = packed["item_path"].numpy()
-    targets = []
-    for ref in conv.paints:
-        hit = np.nonzero((item_path == ref.path_index) & ((kinds == 2) == ref.stroke))[0]
-        targets.append(int(hit[0]) if len(hit) else -1)
+    targets = [ref.path_index for ref in refs]
     out: list[torch.Tensor] = [torch.zeros(h, w)] * len(targets)
     base_col = packed["item_color"].detach().clone()
     base_col[:, :3] = 0
@@ -289,13 +283,12 @@ def render(scene: dict[str, Any], width: int, height: int, background: torch.Ten
         return out.to(dev)
     with _one_torch_thread():
         dtype = torch.float32
-        conv = to_scene(w, h, float(cw), float(ch), scene["shapes"], scene["groups"], dtype)
-        packed = pack(conv.scene, w, h)
+        packed, refs = to_packed(w, h, float(cw), float(ch), scene["shapes"], scene["groups"], dtype)
         st = _batch.static_buffers(packed, backend)
         t1 = time.time()
         premult = _batch.raster(packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend)
-        if conv.paints:
-            for ref, vis in zip(conv.paints, _visible_passes(conv, packed, st, w, h), strict=True):
+        if refs:
+            for ref, vis in zip(refs, _visible_passes(refs, packed, st, w, h), strict=True):
                 field = _paint_field(ref, w, h)
                 a = field[..., 3:4].detach()
                 cov = torch.where(a > 1e-6, vis[..., None] / a.clamp_min(1e-6), torch.zeros_like(a))
@@ -304,26 +297,26 @@ def render(scene: dict[str, Any], width: int, height: int, background: torch.Ten
         if background is not None:
             out = _over_background(premult, background, w, h)
         else:
-            out = _diffvg_convention(premult, packed, st, conv, w, h)
+            out = _diffvg_convention(premult, packed, st, refs, w, h)
         if print_timing:
             print(f"Scene construction, time: {t1 - t0:.5f} s")
             print(f"Forward pass, time: {time.time() - t1:.5f} s")
         return out.to(dev)
 
 
-def _needs_coverage(packed: dict[str, torch.Tensor], conv: Converted) -> bool:
+def _needs_coverage(packed: dict[str, torch.Tensor], refs: list[PaintRef]) -> bool:
     col = packed["item_color"]
     if col.requires_grad:
         return True
     if bool((col[:, 3].detach() < 1).any()):
         return True
-    return any(bool((ref.stop_colors[..., 3] < 1).any()) or ref.stop_colors.requires_grad for ref in conv.paints)
+    return any(bool((ref.stop_colors[..., 3] < 1).any()) or ref.stop_colors.requires_grad for ref in refs)
 
 
 def _diffvg_convention(premult: torch.Tensor, packed: dict[str, torch.Tensor], st: dict[str, np.ndarray],
-                       conv: Converted, w: int, h: int) -> torch.Tensor:
+                       refs: list[PaintRef], w: int, h: int) -> torch.Tensor:
     a = premult[..., 3:4]
-    if not _needs_coverage(packed, conv):
+    if not _needs_coverage(packed, refs):
         return premult  # opaque everywhere: straight per-sample colour averages to the premultiplied image
     cov = _coverage_pass(packed, st, w, h)
     safe = torch.where(a > 1e-6, a, torch.ones_like(a))
