@@ -13,6 +13,7 @@ _LAZY = {
     "load_svg": ("svgshade.svg", "load_svg"),
     "save_svg": ("svgshade.svg", "save_svg"),
     "render": ("svgshade.raster.render", "render"),
+    "render_batch": ("svgshade.raster.batch", "render_batch"),
     "render_ids": ("svgshade.raster.render", "render_ids"),
 }
 
@@ -29,5 +30,6 @@ def __getattr__(name: str) -> Any:
 
 __all__ = [
     "Canvas", "Gradient", "GradientStop", "InputError", "ModelNotFoundError", "Path", "RenderError",
-    "Scene", "Stroke", "SvgParseError", "SvgshadeError", "load_svg", "render", "render_ids", "save_svg",
+    "Scene", "Stroke", "SvgParseError", "SvgshadeError", "load_svg", "render", "render_batch", "render_ids",
+    "save_svg",
 ]

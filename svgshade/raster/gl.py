@@ -123,7 +123,9 @@ def context() -> Any:
             except ImportError as exc:  # pragma: no cover - moderngl is a hard dependency
                 raise RenderError(_MISSING_GL.format(err=f"moderngl not importable: {exc}")) from None
             try:
-                _ctx = moderngl.create_standalone_context(backend="egl", require=430)
+                from .egl_device import context_kwargs  # SVGSHADE_EGL_DEVICE picks among several
+
+                _ctx = moderngl.create_standalone_context(backend="egl", require=430, **context_kwargs())
                 _ctx_thread = threading.get_ident()
             except Exception as exc:  # moderngl raises its own Error or plain Exceptions
                 msg = " ".join(str(exc).split()) or type(exc).__name__
