@@ -38,7 +38,9 @@ def test_opaque_circle_area_and_colour_convention():
     edge = (a > 0.1) & (a < 0.9)
     assert edge.sum() > 20
     ratio = img[..., :3] / a.clamp_min(1e-6)
-    np.testing.assert_allclose(ratio[edge[..., 0]].numpy(), np.tile([0.2, 0.6, 0.3], (int(edge.sum()), 1)), atol=2e-3)
+    np.testing.assert_allclose(
+        ratio[edge[..., 0]].numpy(), np.tile([0.2, 0.6, 0.3], (int(edge.sum()), 1)), atol=2e-3
+    )
 
 
 def test_translucent_convention_rgb_is_colour_times_coverage():
@@ -67,6 +69,7 @@ def _fd_check(make, params, eps=0.05, rtol=0.06):
     def loss():
         shapes, groups = make()
         return ((_render(shapes, groups) - target) ** 2).sum()
+
     for p in params:
         p.grad = None
     loss().backward()
@@ -91,16 +94,34 @@ def _premult(scene):
 
 def _cubic_ellipse(c, r):
     k = 4.0 * (math.sqrt(2.0) - 1.0) / 3.0
-    unit = torch.tensor([[1, 0], [1, k], [k, 1], [0, 1], [-k, 1], [-1, k], [-1, 0], [-1, -k], [-k, -1], [0, -1],
-                         [k, -1], [1, -k]], dtype=torch.float32)
+    unit = torch.tensor(
+        [
+            [1, 0],
+            [1, k],
+            [k, 1],
+            [0, 1],
+            [-k, 1],
+            [-1, k],
+            [-1, 0],
+            [-1, -k],
+            [-k, -1],
+            [0, -1],
+            [k, -1],
+            [1, -k],
+        ],
+        dtype=torch.float32,
+    )
     return c + r * unit
 
 
 def test_circle_radius_gradient_matches_finite_differences():
     r = torch.tensor(17.3, requires_grad=True)
     c = torch.tensor([30.2, 33.7])
-    _fd_check(lambda: ([pd.Circle(r, c)], [pd.ShapeGroup(torch.tensor([0]), torch.tensor([0.9, 0.2, 0.1, 1.0]))]),
-              [r], eps=0.02)
+    _fd_check(
+        lambda: ([pd.Circle(r, c)], [pd.ShapeGroup(torch.tensor([0]), torch.tensor([0.9, 0.2, 0.1, 1.0]))]),
+        [r],
+        eps=0.02,
+    )
 
 
 def test_shape_parameter_gradients_equal_the_rasterizers_on_their_cubics():
@@ -111,15 +132,24 @@ def test_shape_parameter_gradients_equal_the_rasterizers_on_their_cubics():
     col2 = torch.tensor([0.1, 0.9, 0.2, 1.0])  # opaque: then diffvg's convention is the premultiplied image
 
     def leaves():
-        return (torch.tensor(11.3, requires_grad=True), torch.tensor([20.2, 23.7], requires_grad=True),
-                torch.tensor([9.2, 6.4], requires_grad=True), torch.tensor([40.1, 40.3], requires_grad=True),
-                torch.tensor([30.3, 6.6], requires_grad=True), torch.tensor([58.2, 30.4], requires_grad=True),
-                torch.tensor([1.5, -2.25], requires_grad=True))
+        return (
+            torch.tensor(11.3, requires_grad=True),
+            torch.tensor([20.2, 23.7], requires_grad=True),
+            torch.tensor([9.2, 6.4], requires_grad=True),
+            torch.tensor([40.1, 40.3], requires_grad=True),
+            torch.tensor([30.3, 6.6], requires_grad=True),
+            torch.tensor([58.2, 30.4], requires_grad=True),
+            torch.tensor([1.5, -2.25], requires_grad=True),
+        )
+
     r, c, er, ec, lo, hi, t = leaves()
     m = torch.cat([torch.cat([torch.eye(2), t[:, None]], 1), torch.tensor([[0.0, 0.0, 1.0]])], 0)
     shapes = [pd.Circle(r, c), pd.Ellipse(er, ec), pd.Rect(lo, hi)]
-    groups = [pd.ShapeGroup(torch.tensor([0]), col, shape_to_canvas=m),
-              pd.ShapeGroup(torch.tensor([1]), col * 0.5 + 0.5), pd.ShapeGroup(torch.tensor([2]), col2)]
+    groups = [
+        pd.ShapeGroup(torch.tensor([0]), col, shape_to_canvas=m),
+        pd.ShapeGroup(torch.tensor([1]), col * 0.5 + 0.5),
+        pd.ShapeGroup(torch.tensor([2]), col2),
+    ]
     ((_render(shapes, groups) - target) ** 2).sum().backward()
     got = [p.grad.clone() for p in (r, c, er, ec, lo, hi, t)]
     r2, c2, er2, ec2, lo2, hi2, t2 = leaves()
@@ -130,10 +160,15 @@ def test_shape_parameter_gradients_equal_the_rasterizers_on_their_cubics():
         for a, b in zip(pts, pts[1:] + pts[:1], strict=True):
             out += [a, a + (b - a) / 3, a + (b - a) * 2 / 3]
         return torch.stack(out)
-    sc = Scene(Canvas(W, W, (0, 0, W, W)), [
-        Path(_cubic_ellipse(c2 + t2, r2), [4], [True], fill=col, fill_rule="evenodd"),
-        Path(_cubic_ellipse(ec2, er2), [4], [True], fill=col * 0.5 + 0.5, fill_rule="evenodd"),
-        Path(rect(lo2, hi2), [4], [True], fill=col2, fill_rule="evenodd")])
+
+    sc = Scene(
+        Canvas(W, W, (0, 0, W, W)),
+        [
+            Path(_cubic_ellipse(c2 + t2, r2), [4], [True], fill=col, fill_rule="evenodd"),
+            Path(_cubic_ellipse(ec2, er2), [4], [True], fill=col * 0.5 + 0.5, fill_rule="evenodd"),
+            Path(rect(lo2, hi2), [4], [True], fill=col2, fill_rule="evenodd"),
+        ],
+    )
     ((_premult(sc) - target) ** 2).sum().backward()
     for g, p in zip(got, (r2, c2, er2, ec2, lo2, hi2, t2), strict=True):
         np.testing.assert_allclose(g.numpy(), p.grad.numpy(), rtol=1e-3, atol=1e-3)
@@ -142,16 +177,19 @@ def test_shape_parameter_gradients_equal_the_rasterizers_on_their_cubics():
 
 def test_shape_to_canvas_moves_the_shape():
     m = torch.tensor([[1.0, 0.0, 3.5], [0.0, 1.0, -2.25], [0.0, 0.0, 1.0]])
-    moved = _render([pd.Circle(torch.tensor(15.0), torch.tensor([30.0, 34.0]))],
-                    [pd.ShapeGroup(torch.tensor([0]), torch.tensor([0.9, 0.2, 0.1, 1.0]), shape_to_canvas=m)])
+    moved = _render(
+        [pd.Circle(torch.tensor(15.0), torch.tensor([30.0, 34.0]))],
+        [pd.ShapeGroup(torch.tensor([0]), torch.tensor([0.9, 0.2, 0.1, 1.0]), shape_to_canvas=m)],
+    )
     ref_shapes, ref_groups = _circle(15.0, (33.5, 31.75), (0.9, 0.2, 0.1, 1.0))
     np.testing.assert_allclose(moved.numpy(), _render(ref_shapes, ref_groups).numpy(), atol=2e-3)
 
 
 def test_path_segment_kinds_match_exact_cubics():
     # a closed path with a line, a quadratic and a cubic segment; the same shape as cubics in a Scene
-    p = torch.tensor([[10.0, 10.0], [50.0, 12.0], [60.0, 40.0], [40.0, 55.0], [30.0, 60.0], [20.0, 55.0],
-                      [12.0, 30.0]])
+    p = torch.tensor(
+        [[10.0, 10.0], [50.0, 12.0], [60.0, 40.0], [40.0, 55.0], [30.0, 60.0], [20.0, 55.0], [12.0, 30.0]]
+    )
     # segments: line 0→1, quadratic (1, 2)→3, cubic (3, 4, 5)→6, line 6→0
     ncp = torch.tensor([0, 1, 2, 0])
     path = pd.Path(ncp, p, is_closed=True)
@@ -159,16 +197,32 @@ def test_path_segment_kinds_match_exact_cubics():
 
     def line(a, b):
         return [a, a + (b - a) / 3, a + (b - a) * 2 / 3]
+
     q0, q, q1 = p[1], p[2], p[3]
-    cub = torch.stack([*line(p[0], p[1]), q0, q0 + 2 / 3 * (q - q0), q1 + 2 / 3 * (q - q1),
-                       p[3], p[4], p[5], *line(p[6], p[0])])
-    sc = Scene(Canvas(W, W, (0, 0, W, W)), [Path(cub, [4], [True], fill=torch.tensor([0.3, 0.4, 0.5, 1.0]),
-                                                fill_rule="evenodd")])
+    cub = torch.stack(
+        [
+            *line(p[0], p[1]),
+            q0,
+            q0 + 2 / 3 * (q - q0),
+            q1 + 2 / 3 * (q - q1),
+            p[3],
+            p[4],
+            p[5],
+            *line(p[6], p[0]),
+        ]
+    )
+    sc = Scene(
+        Canvas(W, W, (0, 0, W, W)),
+        [Path(cub, [4], [True], fill=torch.tensor([0.3, 0.4, 0.5, 1.0]), fill_rule="evenodd")],
+    )
     ref = ss_render(sc, W, W)
-    np.testing.assert_allclose(img.numpy(), torch.cat([ref[..., :3] * ref[..., 3:], ref[..., 3:]], -1).numpy(),
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        img.numpy(), torch.cat([ref[..., :3] * ref[..., 3:], ref[..., 3:]], -1).numpy(), atol=1e-4
+    )
     with pytest.raises(InputError, match="needs 8 points"):
-        _render([pd.Path(torch.tensor([0, 1, 2, 1]), p, True)], [pd.ShapeGroup(torch.tensor([0]), torch.ones(4))])
+        _render(
+            [pd.Path(torch.tensor([0, 1, 2, 1]), p, True)], [pd.ShapeGroup(torch.tensor([0]), torch.ones(4))]
+        )
 
 
 def test_open_stroke_is_round_capped_with_width_twice_stroke_width():
@@ -184,11 +238,15 @@ def test_per_point_stroke_width_matches_scalar_and_gets_gradients():
     pts = torch.tensor([[10.0, 40.0], [25.0, 10.0], [40.0, 60.0], [54.0, 30.0]])
     ncp = torch.tensor([2])
     col = torch.tensor([0.2, 0.3, 0.9, 1.0])
-    scalar = _render([pd.Path(ncp, pts, False, stroke_width=torch.tensor(3.0))],
-                     [pd.ShapeGroup(torch.tensor([0]), None, stroke_color=col)])
+    scalar = _render(
+        [pd.Path(ncp, pts, False, stroke_width=torch.tensor(3.0))],
+        [pd.ShapeGroup(torch.tensor([0]), None, stroke_color=col)],
+    )
     thick = torch.full((4,), 3.0, requires_grad=True)
-    per_point = _render([pd.Path(ncp, pts, False, stroke_width=thick)],
-                        [pd.ShapeGroup(torch.tensor([0]), None, stroke_color=col)])
+    per_point = _render(
+        [pd.Path(ncp, pts, False, stroke_width=thick)],
+        [pd.ShapeGroup(torch.tensor([0]), None, stroke_color=col)],
+    )
     # opaque pieces overlap only at their round joins: the same coverage to within the seams' AA
     assert float((scalar - per_point).abs().mean()) < 2e-3
     per_point[..., 3].sum().backward()
@@ -200,12 +258,16 @@ def test_per_point_stroke_width_matches_scalar_and_gets_gradients():
 
 def _linear_scene(begin, end, offsets, stops):
     g = pd.LinearGradient(begin=begin, end=end, offsets=offsets, stop_colors=stops)
-    return [pd.Rect(torch.tensor([-4.0, -4.0]), torch.tensor([W + 4.0, W + 4.0]))], [pd.ShapeGroup(torch.tensor([0]), g)]
+    return [pd.Rect(torch.tensor([-4.0, -4.0]), torch.tensor([W + 4.0, W + 4.0]))], [
+        pd.ShapeGroup(torch.tensor([0]), g)
+    ]
 
 
 def test_linear_gradient_forward_matches_the_paint():
     stops = torch.tensor([[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, 1.0, 1.0]])
-    img = _render(*_linear_scene(torch.tensor([8.0, 0.0]), torch.tensor([56.0, 0.0]), torch.tensor([0.0, 1.0]), stops))
+    img = _render(
+        *_linear_scene(torch.tensor([8.0, 0.0]), torch.tensor([56.0, 0.0]), torch.tensor([0.0, 1.0]), stops)
+    )
     xs = torch.arange(W) + 0.5
     t = ((xs - 8) / 48).clamp(0, 1)
     np.testing.assert_allclose(img[20, :, 0].numpy(), (1 - t).numpy(), atol=2e-3)
@@ -221,15 +283,21 @@ def test_gradient_paint_parameters_match_finite_differences():
     def make():
         g = pd.LinearGradient(begin=begin, end=end, offsets=torch.tensor([0.0, 1.0]), stop_colors=stops)
         return [pd.Circle(torch.tensor(20.0), c)], [pd.ShapeGroup(torch.tensor([0]), g)]
+
     _fd_check(make, [begin, end], eps=0.05)
     _fd_check(make, [stops], eps=0.02)
 
 
 def test_radial_gradient_is_elliptical():
-    g = pd.RadialGradient(center=torch.tensor([32.0, 32.0]), radius=torch.tensor([24.0, 12.0]),
-                          offsets=torch.tensor([0.0, 1.0]),
-                          stop_colors=torch.tensor([[1.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0]]))
-    img = _render([pd.Rect(torch.tensor([0.0, 0.0]), torch.tensor([64.0, 64.0]))], [pd.ShapeGroup(torch.tensor([0]), g)])
+    g = pd.RadialGradient(
+        center=torch.tensor([32.0, 32.0]),
+        radius=torch.tensor([24.0, 12.0]),
+        offsets=torch.tensor([0.0, 1.0]),
+        stop_colors=torch.tensor([[1.0, 1.0, 1.0, 1.0], [0.0, 0.0, 0.0, 1.0]]),
+    )
+    img = _render(
+        [pd.Rect(torch.tensor([0.0, 0.0]), torch.tensor([64.0, 64.0]))], [pd.ShapeGroup(torch.tensor([0]), g)]
+    )
     # t = 0.5 at (32 ± 12, 32) and (32, 32 ± 6)
     assert abs(float(img[31, 43, 0]) - (1 - 11.5 / 24 - 0.0)) < 0.03
     assert abs(float(img[37, 31, 0]) - (1 - math.hypot(0.5 / 24, 5.5 / 12))) < 0.03
@@ -252,10 +320,18 @@ def test_background_image_composite_and_gradient():
 
 def test_sdf_matches_analytic_distances():
     r = torch.tensor(14.0, requires_grad=True)
-    shapes = [pd.Circle(r, torch.tensor([20.0, 22.0])),
-              pd.Path(torch.tensor([0, 0, 0, 0]), torch.tensor([[36.0, 8.0], [58.0, 8.0], [58.0, 40.0], [36.0, 40.0]]),
-                      True)]
-    groups = [pd.ShapeGroup(torch.tensor([0]), torch.ones(4)), pd.ShapeGroup(torch.tensor([1]), torch.ones(4))]
+    shapes = [
+        pd.Circle(r, torch.tensor([20.0, 22.0])),
+        pd.Path(
+            torch.tensor([0, 0, 0, 0]),
+            torch.tensor([[36.0, 8.0], [58.0, 8.0], [58.0, 40.0], [36.0, 40.0]]),
+            True,
+        ),
+    ]
+    groups = [
+        pd.ShapeGroup(torch.tensor([0]), torch.ones(4)),
+        pd.ShapeGroup(torch.tensor([1]), torch.ones(4)),
+    ]
     args = pd.RenderFunction.serialize_scene(W, W, shapes, groups, output_type=pd.OutputType.sdf)
     d = pd.RenderFunction.apply(W, W, 2, 2, 0, None, *args)
     assert d.shape == (W, W, 1)
@@ -265,7 +341,7 @@ def test_sdf_matches_analytic_distances():
     qy = (ys - 24).abs() - 16
     dr = torch.sqrt(qx.clamp_min(0) ** 2 + qy.clamp_min(0) ** 2) + torch.maximum(qx, qy).clamp_max(0)
     np.testing.assert_allclose(d[..., 0].detach().numpy(), torch.minimum(dc, dr).numpy(), atol=0.02)
-    near = (dc < dr)
+    near = dc < dr
     d[..., 0][near].sum().backward()
     assert abs(float(r.grad) + float(near.sum())) < 1e-3  # d(|p − c| − r)/dr = −1 per pixel
 
@@ -284,10 +360,13 @@ def test_serialize_scene_has_diffvgs_layout():
 def test_errors_name_what_cannot_be_drawn():
     class Star:
         stroke_width = torch.tensor(1.0)
+
     with pytest.raises(InputError, match="Star"):
         pd.RenderFunction.serialize_scene(W, W, [Star()], [])
     with pytest.raises(InputError, match="ShapeGroup 0 names shape 3"):
-        _render([pd.Circle(torch.tensor(3.0), torch.zeros(2))], [pd.ShapeGroup(torch.tensor([3]), torch.ones(4))])
+        _render(
+            [pd.Circle(torch.tensor(3.0), torch.zeros(2))], [pd.ShapeGroup(torch.tensor([3]), torch.ones(4))]
+        )
     with pytest.raises(InputError, match="render_grad"):
         pd.RenderFunction.render_grad()
 
@@ -322,11 +401,19 @@ def test_imwrite_imread_gamma_round_trip(tmp_path):
 
 
 def test_save_svg_and_svg_to_scene_round_trip(tmp_path):
-    shapes = [pd.Circle(torch.tensor(12.0), torch.tensor([20.0, 20.0])),
-              pd.Path(torch.tensor([2, 0]), torch.tensor([[30.0, 30.0], [60.0, 30.0], [60.0, 60.0], [40.0, 60.0],
-                                                           [30.0, 50.0]]), False, stroke_width=torch.tensor(2.0))]
-    groups = [pd.ShapeGroup(torch.tensor([0]), torch.tensor([0.9, 0.1, 0.1, 1.0])),
-              pd.ShapeGroup(torch.tensor([1]), None, stroke_color=torch.tensor([0.1, 0.2, 0.8, 1.0]))]
+    shapes = [
+        pd.Circle(torch.tensor(12.0), torch.tensor([20.0, 20.0])),
+        pd.Path(
+            torch.tensor([2, 0]),
+            torch.tensor([[30.0, 30.0], [60.0, 30.0], [60.0, 60.0], [40.0, 60.0], [30.0, 50.0]]),
+            False,
+            stroke_width=torch.tensor(2.0),
+        ),
+    ]
+    groups = [
+        pd.ShapeGroup(torch.tensor([0]), torch.tensor([0.9, 0.1, 0.1, 1.0])),
+        pd.ShapeGroup(torch.tensor([1]), None, stroke_color=torch.tensor([0.1, 0.2, 0.8, 1.0])),
+    ]
     f = tmp_path / "out.svg"
     pd.save_svg(f, W, W, shapes, groups)
     w, h, shapes2, groups2 = pd.svg_to_scene(f)
@@ -346,11 +433,23 @@ def test_from_svg_path_uses_svgshades_parser():
 
 def test_stroke_matches_svgshade_scene_stroke():
     pts = torch.tensor([[10.0, 40.0], [25.0, 10.0], [40.0, 60.0], [54.0, 30.0]])
-    img = _render([pd.Path(torch.tensor([2]), pts, False, stroke_width=torch.tensor(2.5))],
-                  [pd.ShapeGroup(torch.tensor([0]), None, stroke_color=torch.tensor([0.2, 0.3, 0.9, 1.0]))])
-    sc = Scene(Canvas(W, W, (0, 0, W, W)), [Path(pts, [1], [False], fill=None,
-                                                stroke=Stroke(torch.tensor([0.2, 0.3, 0.9, 1.0]), torch.tensor(5.0),
-                                                              "round", "round"))])
+    img = _render(
+        [pd.Path(torch.tensor([2]), pts, False, stroke_width=torch.tensor(2.5))],
+        [pd.ShapeGroup(torch.tensor([0]), None, stroke_color=torch.tensor([0.2, 0.3, 0.9, 1.0]))],
+    )
+    sc = Scene(
+        Canvas(W, W, (0, 0, W, W)),
+        [
+            Path(
+                pts,
+                [1],
+                [False],
+                fill=None,
+                stroke=Stroke(torch.tensor([0.2, 0.3, 0.9, 1.0]), torch.tensor(5.0), "round", "round"),
+            )
+        ],
+    )
     ref = ss_render(sc, W, W)
-    np.testing.assert_allclose(img.numpy(), torch.cat([ref[..., :3] * ref[..., 3:], ref[..., 3:]], -1).numpy(),
-                               atol=1e-4)
+    np.testing.assert_allclose(
+        img.numpy(), torch.cat([ref[..., :3] * ref[..., 3:], ref[..., 3:]], -1).numpy(), atol=1e-4
+    )

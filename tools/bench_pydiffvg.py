@@ -71,8 +71,13 @@ def painterly_scene(n: int, size: int) -> tuple[list[Any], list[Any]]:
             p0 = p3
         t = torch.tensor(pts) * size
         shapes.append(pydiffvg.Path(torch.zeros(segs, dtype=torch.int32) + 2, t, False, torch.tensor(1.0)))
-        groups.append(pydiffvg.ShapeGroup(torch.tensor([len(shapes) - 1]), None,
-                                          stroke_color=torch.tensor([random.random() for _ in range(4)])))
+        groups.append(
+            pydiffvg.ShapeGroup(
+                torch.tensor([len(shapes) - 1]),
+                None,
+                stroke_color=torch.tensor([random.random() for _ in range(4)]),
+            )
+        )
     return shapes, groups
 
 
@@ -83,7 +88,9 @@ def closed_scene(n: int, size: int, seed: int) -> tuple[list[Any], list[Any]]:
         k = int(rng.integers(4, 9))
         pts = torch.tensor(rng.uniform(0, size, (3 * k, 2)), dtype=torch.float32, requires_grad=True)
         shapes.append(pydiffvg.Path(torch.full((k,), 2, dtype=torch.int32), pts, True))
-        fill = torch.tensor([*rng.uniform(0, 1, 3), rng.uniform(0.5, 1.0)], dtype=torch.float32, requires_grad=True)
+        fill = torch.tensor(
+            [*rng.uniform(0, 1, 3), rng.uniform(0.5, 1.0)], dtype=torch.float32, requires_grad=True
+        )
         groups.append(pydiffvg.ShapeGroup(torch.tensor([i]), fill, use_even_odd_rule=False))
     return shapes, groups
 
@@ -94,7 +101,9 @@ def baseline_scene(n: int, size: int, seed: int) -> Scene:
     for _ in range(n):
         k = int(rng.integers(4, 9))
         pts = torch.tensor(rng.uniform(0, size, (3 * k, 2)), dtype=torch.float32, requires_grad=True)
-        fill = torch.tensor([*rng.uniform(0, 1, 3), rng.uniform(0.5, 1.0)], dtype=torch.float32, requires_grad=True)
+        fill = torch.tensor(
+            [*rng.uniform(0, 1, 3), rng.uniform(0.5, 1.0)], dtype=torch.float32, requires_grad=True
+        )
         paths.append(SPath(points=pts, segments=[k], closed=[True], fill=fill))
     return Scene(Canvas(size, size, (0, 0, size, size)), paths)
 
@@ -134,6 +143,7 @@ def painterly_step(n: int, size: int) -> Any:
                 w.clamp_(1.0, 3.0)
             for c in cols:
                 c.clamp_(0.0, 1.0)
+
     return step
 
 
@@ -147,6 +157,7 @@ def closed_fns(n: int, size: int) -> tuple[Any, Any]:
 
     def fwd_bwd() -> None:
         ((fwd() - target) ** 2).mean().backward()
+
     return (lambda: fwd()), fwd_bwd
 
 
@@ -156,6 +167,7 @@ def baseline_ms(repeats: int) -> float:
 
     def fb() -> None:
         ((svgshade.render(sc, 256, 256) - target) ** 2).mean().backward()
+
     return _median_ms(fb, repeats)
 
 
@@ -184,7 +196,7 @@ def memory_child() -> None:
 
 def _rss_now_mb() -> float:
     with open("/proc/self/statm") as fh:
-        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2 ** 20
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 def run_clients() -> list[dict[str, Any]]:
@@ -200,13 +212,28 @@ def run_clients() -> list[dict[str, Any]]:
             shutil.copy(APPS / f"{name}.py", tmp)
             env = dict(os.environ, PYTHONPATH=str(REPO), OMP_NUM_THREADS="1")
             t = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "svgshade.pydiffvg", f"{name}.py"], cwd=tmp, env=env,
-                                  capture_output=True, text=True)
+            proc = subprocess.run(
+                [sys.executable, "-m", "svgshade.pydiffvg", f"{name}.py"],
+                cwd=tmp,
+                env=env,
+                capture_output=True,
+                text=True,
+            )
             secs = time.perf_counter() - t
         losses = [float(m) for m in re.findall(r"^loss: (\S+)$", proc.stdout, re.M)]
-        rows.append({"script": name, "rc": proc.returncode, "first": losses[0] if losses else None,
-                     "last": losses[-1] if losses else None, "seconds": secs, "iterations": len(losses),
-                     "diffvg_first": ref[name][0], "diffvg_last": ref[name][1], "diffvg_seconds": ref[name][2]})
+        rows.append(
+            {
+                "script": name,
+                "rc": proc.returncode,
+                "first": losses[0] if losses else None,
+                "last": losses[-1] if losses else None,
+                "seconds": secs,
+                "iterations": len(losses),
+                "diffvg_first": ref[name][0],
+                "diffvg_last": ref[name][1],
+                "diffvg_seconds": ref[name][2],
+            }
+        )
     return rows
 
 
@@ -229,17 +256,30 @@ def main() -> int:
     cases = [("painterly", 512, 256)] + ([] if a.quick else [("painterly", 2048, 512)])
     for kind, n, size in cases:
         ms = _median_ms(painterly_step(n, size), a.repeats)
-        rows.append({"case": f"{kind} {n}@{size}", "fwd_ms": None, "iter_ms": ms,
-                     "diffvg_iter_ms": ref.get((kind, n, size), (None, None))[1]})
+        rows.append(
+            {
+                "case": f"{kind} {n}@{size}",
+                "fwd_ms": None,
+                "iter_ms": ms,
+                "diffvg_iter_ms": ref.get((kind, n, size), (None, None))[1],
+            }
+        )
     for n in (16, 64):
         f, fb = closed_fns(n, 256)
-        rows.append({"case": f"closed {n}@256", "fwd_ms": _median_ms(f, a.repeats),
-                     "iter_ms": _median_ms(fb, a.repeats),
-                     "diffvg_fwd_ms": ref.get(("closed", n, 256), (None, None))[0],
-                     "diffvg_iter_ms": ref.get(("closed", n, 256), (None, None))[1]})
+        rows.append(
+            {
+                "case": f"closed {n}@256",
+                "fwd_ms": _median_ms(f, a.repeats),
+                "iter_ms": _median_ms(fb, a.repeats),
+                "diffvg_fwd_ms": ref.get(("closed", n, 256), (None, None))[0],
+                "diffvg_iter_ms": ref.get(("closed", n, 256), (None, None))[1],
+            }
+        )
     base1 = baseline_ms(a.repeats)
-    print(f"load average {os.getloadavg()}; torch threads 1; baseline svgshade.render closed 64@256 "
-          f"fwd+bwd: {base0:.1f} ms before, {base1:.1f} ms after")
+    print(
+        f"load average {os.getloadavg()}; torch threads 1; baseline svgshade.render closed 64@256 "
+        f"fwd+bwd: {base0:.1f} ms before, {base1:.1f} ms after"
+    )
     print(f"{'case':<20}{'fwd ms':>10}{'iter ms':>10}{'diffvg iter':>13}{'speed-up':>10}")
     for r in rows:
         d = r.get("diffvg_iter_ms")
@@ -248,17 +288,27 @@ def main() -> int:
         print(f"{r['case']:<20}{fwd:>10}{r['iter_ms']:>10.1f}{(d or 0):>13.0f}{su:>10}")
     out: dict[str, Any] = {"baseline_ms": [base0, base1], "cases": rows, "load": os.getloadavg()}
     if a.memory:
-        proc = subprocess.run([sys.executable, __file__, "--memory-child"], capture_output=True, text=True,
-                              env=dict(os.environ, OMP_NUM_THREADS="1"))
-        mem = json.loads(proc.stdout.strip().splitlines()[-1]) if proc.returncode == 0 else {"error": proc.stderr[-500:]}
+        proc = subprocess.run(
+            [sys.executable, __file__, "--memory-child"],
+            capture_output=True,
+            text=True,
+            env=dict(os.environ, OMP_NUM_THREADS="1"),
+        )
+        mem = (
+            json.loads(proc.stdout.strip().splitlines()[-1])
+            if proc.returncode == 0
+            else {"error": proc.stderr[-500:]}
+        )
         print(f"memory, painterly 2048@512 (3 iterations after a warm-up): {mem}")
         out["memory"] = mem
     if a.clients:
         crow = run_clients()
         print(f"{'client':<20}{'first':>10}{'last':>10}{'s':>8} | {'diffvg first':>12}{'last':>10}{'s':>8}")
         for r in crow:
-            print(f"{r['script']:<20}{r['first'] or 0:>10.1f}{r['last'] or 0:>10.3f}{r['seconds']:>8.1f} | "
-                  f"{r['diffvg_first']:>12.1f}{r['diffvg_last']:>10.3f}{r['diffvg_seconds']:>8.1f}")
+            print(
+                f"{r['script']:<20}{r['first'] or 0:>10.1f}{r['last'] or 0:>10.3f}{r['seconds']:>8.1f} | "
+                f"{r['diffvg_first']:>12.1f}{r['diffvg_last']:>10.3f}{r['diffvg_seconds']:>8.1f}"
+            )
         out["clients"] = crow
     if a.json:
         Path(a.json).write_text(json.dumps(out, indent=1))

@@ -17,10 +17,31 @@ from .save_svg import save_svg
 from .shape import Circle, Ellipse, Path, Polygon, Rect, ShapeGroup, from_svg_path
 
 __all__ = [
-    "Circle", "ColorType", "Ellipse", "FilterType", "LinearGradient", "OutputType", "Path", "PixelFilter",
-    "Polygon", "RadialGradient", "Rect", "RenderFunction", "ShapeGroup", "ShapeType", "from_svg_path",
-    "get_device", "get_use_gpu", "imread", "imwrite", "render_batch", "save_svg", "set_device",
-    "set_print_timing", "set_use_gpu", "svg_to_scene",
+    "Circle",
+    "ColorType",
+    "Ellipse",
+    "FilterType",
+    "LinearGradient",
+    "OutputType",
+    "Path",
+    "PixelFilter",
+    "Polygon",
+    "RadialGradient",
+    "Rect",
+    "RenderFunction",
+    "ShapeGroup",
+    "ShapeType",
+    "from_svg_path",
+    "get_device",
+    "get_use_gpu",
+    "imread",
+    "imwrite",
+    "render_batch",
+    "save_svg",
+    "set_device",
+    "set_print_timing",
+    "set_use_gpu",
+    "svg_to_scene",
 ]
 
 

@@ -16,8 +16,11 @@ import sys
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
-        print("usage: python -m svgshade.pydiffvg SCRIPT [ARGS...]\n"
-              "runs SCRIPT with `import pydiffvg` bound to svgshade.pydiffvg", file=sys.stderr)
+        print(
+            "usage: python -m svgshade.pydiffvg SCRIPT [ARGS...]\n"
+            "runs SCRIPT with `import pydiffvg` bound to svgshade.pydiffvg",
+            file=sys.stderr,
+        )
         return 0 if argv else 2
     script = argv[0]
     if not os.path.isfile(script):

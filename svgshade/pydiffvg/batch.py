@@ -21,8 +21,12 @@ from . import render_pytorch as _rp
 from .convert import to_packed
 
 
-def render_batch(width: int, height: int, scene_args_list: Sequence[list[Any]],
-                 background_images: torch.Tensor | None = None) -> torch.Tensor:
+def render_batch(
+    width: int,
+    height: int,
+    scene_args_list: Sequence[list[Any]],
+    background_images: torch.Tensor | None = None,
+) -> torch.Tensor:
     w, h = _check_size(width, height)
     if not scene_args_list:
         raise InputError("render_batch needs at least one serialized scene")
@@ -33,8 +37,10 @@ def render_batch(width: int, height: int, scene_args_list: Sequence[list[Any]],
             cw, ch = sc["canvas"]
             packed, refs = to_packed(w, h, float(cw), float(ch), sc["shapes"], sc["groups"])
             if refs:
-                raise InputError("render_batch: gradient paints are not batched; render those scenes "
-                                 "with RenderFunction.apply")
+                raise InputError(
+                    "render_batch: gradient paints are not batched; render those scenes "
+                    "with RenderFunction.apply"
+                )
             packs.append(packed)
         need = [_rp._needs_coverage(p, []) for p in packs]
         premult = _batch.premultiplied_batch(packs, w, h, _rp.backend)

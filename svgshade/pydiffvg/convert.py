@@ -26,10 +26,23 @@ from . import shape as _shape
 THICKNESS_PIECES = 4
 _K = 4.0 * (math.sqrt(2.0) - 1.0) / 3.0
 # unit circle as 4 cubic quarter arcs, closed (12 points), starting at (1, 0), counter-clockwise in y-down
-_UNIT_CIRCLE = torch.tensor([
-    [1, 0], [1, _K], [_K, 1], [0, 1], [-_K, 1], [-1, _K],
-    [-1, 0], [-1, -_K], [-_K, -1], [0, -1], [_K, -1], [1, -_K],
-], dtype=torch.float64)
+_UNIT_CIRCLE = torch.tensor(
+    [
+        [1, 0],
+        [1, _K],
+        [_K, 1],
+        [0, 1],
+        [-_K, 1],
+        [-1, _K],
+        [-1, 0],
+        [-1, -_K],
+        [-_K, -1],
+        [0, -1],
+        [_K, -1],
+        [1, -_K],
+    ],
+    dtype=torch.float64,
+)
 
 
 @dataclass
@@ -53,13 +66,16 @@ def _scalar(t: Any, name: str) -> torch.Tensor:
     return t.reshape(())
 
 
-def path_weights(ncp: list[int], n_points: int, closed: bool) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+def path_weights(
+    ncp: list[int], n_points: int, closed: bool
+) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
     """Indices (ia, ib) and weight of ib, so that cubic point i = P[ia]·(1−w) + P[ib]·w."""
     need = sum(k + 1 for k in ncp) + (0 if closed else 1)
     if need != n_points:
         raise InputError(
             f"Path with num_control_points {ncp} ({'closed' if closed else 'open'}) needs {need} points, "
-            f"got {n_points}")
+            f"got {n_points}"
+        )
     ia: list[int] = []
     ib: list[int] = []
     wb: list[float] = []
@@ -146,13 +162,15 @@ def _affine(m: torch.Tensor, pts: torch.Tensor) -> torch.Tensor:
 
 def _split_matrix(t0: float, t1: float) -> torch.Tensor:
     """4x4 weights giving the control points of a cubic's piece [t0, t1] from its own."""
+
     def bern(t: float) -> list[float]:
         s = 1 - t
-        return [s ** 3, 3 * s * s * t, 3 * s * t * t, t ** 3]
+        return [s**3, 3 * s * s * t, 3 * s * t * t, t**3]
 
     def dbern(t: float) -> list[float]:
         s = 1 - t
         return [-3 * s * s, 3 * s * s - 6 * s * t, 6 * s * t - 3 * t * t, 3 * t * t]
+
     p0, p3 = bern(t0), bern(t1)
     d0, d3 = dbern(t0), dbern(t1)
     dt = t1 - t0
@@ -163,7 +181,7 @@ def _split_matrix(t0: float, t1: float) -> torch.Tensor:
 
 def _bern(t: float) -> torch.Tensor:
     s = 1 - t
-    return torch.tensor([s ** 3, 3 * s * s * t, 3 * s * t * t, t ** 3], dtype=torch.float64)
+    return torch.tensor([s**3, 3 * s * s * t, 3 * s * t * t, t**3], dtype=torch.float64)
 
 
 def _segments_of(cub: torch.Tensor, n_seg: int, closed: bool) -> torch.Tensor:
@@ -176,8 +194,10 @@ def _gradient(paint: Any, scale: torch.Tensor, what: str) -> tuple[Gradient, Pai
     cols = paint.stop_colors.reshape(-1, 4)
     if offs.shape[0] != cols.shape[0]:
         raise InputError(f"{what}: {offs.shape[0]} offsets but {cols.shape[0]} stop colours")
-    stops = [GradientStop(float(o), tuple(float(v) for v in c.clamp(0, 1)))
-             for o, c in zip(offs.detach().cpu(), cols.detach().cpu(), strict=True)]
+    stops = [
+        GradientStop(float(o), tuple(float(v) for v in c.clamp(0, 1)))
+        for o, c in zip(offs.detach().cpu(), cols.detach().cpu(), strict=True)
+    ]
     if isinstance(paint, _color.LinearGradient):
         a = paint.begin.reshape(2) * scale
         b = paint.end.reshape(2) * scale
@@ -191,7 +211,9 @@ def _gradient(paint: Any, scale: torch.Tensor, what: str) -> tuple[Gradient, Pai
     return g, PaintRef("radial", a, b, offs, cols)
 
 
-def _paint(value: Any, scale: torch.Tensor, what: str) -> tuple[torch.Tensor | None, Gradient | None, PaintRef | None]:
+def _paint(
+    value: Any, scale: torch.Tensor, what: str
+) -> tuple[torch.Tensor | None, Gradient | None, PaintRef | None]:
     if value is None:
         return None, None, None
     if isinstance(value, torch.Tensor):
@@ -240,8 +262,10 @@ def _is_eye(t: torch.Tensor) -> bool:
     hit = _EYE_CACHE.get(id(t))
     if hit is not None and hit[0] is t and hit[1] == t._version:
         return hit[2]
-    val = bool(t.numel() == 9 and torch.equal(t.detach().cpu().to(torch.float64).reshape(3, 3),
-                                              torch.eye(3, dtype=torch.float64)))
+    val = bool(
+        t.numel() == 9
+        and torch.equal(t.detach().cpu().to(torch.float64).reshape(3, 3), torch.eye(3, dtype=torch.float64))
+    )
     if len(_EYE_CACHE) > 65536:
         _EYE_CACHE.clear()
     _EYE_CACHE[id(t)] = (t, t._version, val)
@@ -260,8 +284,15 @@ def _weights_np(ncp: tuple[int, ...], n: int, closed: bool) -> tuple[np.ndarray,
     return hit
 
 
-def to_packed(width: int, height: int, canvas_width: float, canvas_height: float, shapes: list[Any],
-              groups: list[Any], dtype: torch.dtype = torch.float32) -> tuple[dict[str, torch.Tensor], list[PaintRef]]:
+def to_packed(
+    width: int,
+    height: int,
+    canvas_width: float,
+    canvas_height: float,
+    shapes: list[Any],
+    groups: list[Any],
+    dtype: torch.dtype = torch.float32,
+) -> tuple[dict[str, torch.Tensor], list[PaintRef]]:
     """The rasterizer's input buffers (``svgshade.raster.pack``'s layout) of a pydiffvg scene, built
     with a fixed number of torch ops whatever the shape count (one gather for all elevations, one
     for all segments), so autograd's graph stays small for thousands of strokes."""
@@ -287,7 +318,9 @@ def to_packed(width: int, height: int, canvas_width: float, canvas_height: float
             if isinstance(sh, (_shape.Path, _shape.Polygon)):
                 pts = sh.points
                 if pts.ndim != 2 or pts.shape[1] != 2:
-                    raise InputError(f"{type(sh).__name__}.points must have shape [N, 2], got {tuple(pts.shape)}")
+                    raise InputError(
+                        f"{type(sh).__name__}.points must have shape [N, 2], got {tuple(pts.shape)}"
+                    )
                 closed = bool(sh.is_closed)
                 if isinstance(sh, _shape.Path):
                     ncp = _ints(sh.num_control_points)
@@ -412,15 +445,21 @@ def to_packed(width: int, height: int, canvas_width: float, canvas_height: float
             if thick is None:
                 seg = [[b + 3 * j, b + 3 * j + 1, b + 3 * j + 2, b + (3 * j + 3) % rows] for j in range(n)]
                 sw = sh.stroke_width
-                pieces.append((seg, sw if isinstance(sw, torch.Tensor) and sw.ndim == 0
-                               else _scalar(sw, "stroke_width"), not closed))
+                pieces.append(
+                    (
+                        seg,
+                        sw if isinstance(sw, torch.Tensor) and sw.ndim == 0 else _scalar(sw, "stroke_width"),
+                        not closed,
+                    )
+                )
             else:
                 if thick.shape[0] != sh.points.shape[0]:
-                    raise InputError(f"per-point stroke_width has {thick.shape[0]} values for "
-                                     f"{sh.points.shape[0]} points")
+                    raise InputError(
+                        f"per-point stroke_width has {thick.shape[0]} values for {sh.points.shape[0]} points"
+                    )
                 ncp = [int(v) for v in sh.num_control_points.detach().cpu().reshape(-1).tolist()]
                 wc = _elevate(thick.to(dtype), ncp, closed)
-                my = pts[b: b + rows]
+                my = pts[b : b + rows]
                 segs = _segments_of(my, n, closed)
                 wsegs = _segments_of(wc[:, None], n, closed)[..., 0]
                 for q in range(THICKNESS_PIECES):
@@ -439,8 +478,17 @@ def to_packed(width: int, height: int, canvas_width: float, canvas_height: float
                     pi = len(paint_recs)
                     paint_recs.append(paint_record(stroke_g, 1.0, 0.0, 0.0))
                     assert stroke_ref is not None
-                    refs.append(PaintRef(stroke_ref.kind, stroke_ref.a, stroke_ref.b, stroke_ref.offsets,
-                                         stroke_ref.stop_colors, item, True))
+                    refs.append(
+                        PaintRef(
+                            stroke_ref.kind,
+                            stroke_ref.a,
+                            stroke_ref.b,
+                            stroke_ref.offsets,
+                            stroke_ref.stop_colors,
+                            item,
+                            True,
+                        )
+                    )
                 items.append((KIND_STROKE, pi, CAPS["round"], gi))
                 colors.append(black if stroke is None else stroke)
                 stroke_pos.append(item)
@@ -449,7 +497,9 @@ def to_packed(width: int, height: int, canvas_width: float, canvas_height: float
                 for j, r in enumerate(seg):
                     seg_rows.append(r)
                     seg_item.append(item)
-                    seg_flags.append((1 if is_open and j == 0 else 0) | (2 if is_open and j == len(seg) - 1 else 0))
+                    seg_flags.append(
+                        (1 if is_open and j == 0 else 0) | (2 if is_open and j == len(seg) - 1 else 0)
+                    )
     if extra:
         pts = torch.cat([pts, *extra])
     n_items = len(items)
@@ -475,9 +525,13 @@ def to_packed(width: int, height: int, canvas_width: float, canvas_height: float
         "seg_item": torch.tensor(seg_item, dtype=torch.int32),
         "seg_flags": torch.tensor(seg_flags, dtype=torch.int32),
         "items": torch.tensor(items, dtype=torch.int32).reshape(n_items, 4),
-        "item_color": (torch.stack([c if c.shape == (4,) and c.dtype == dtype else c.reshape(4).to(dtype)
-                                    for c in colors]).clamp(0, 1) if colors
-                       else torch.zeros((0, 4), dtype=dtype)),
+        "item_color": (
+            torch.stack(
+                [c if c.shape == (4,) and c.dtype == dtype else c.reshape(4).to(dtype) for c in colors]
+            ).clamp(0, 1)
+            if colors
+            else torch.zeros((0, 4), dtype=dtype)
+        ),
         "item_width": widths,
         "paints": torch.tensor(np.array(paint_recs), dtype=torch.float32).reshape(len(paint_recs), 96),
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),

@@ -11,8 +11,12 @@ import torch
 from ..errors import InputError
 
 
-def imwrite(img: torch.Tensor | np.ndarray, filename: str | os.PathLike[str], gamma: float = 2.2,
-            normalize: bool = False) -> None:
+def imwrite(
+    img: torch.Tensor | np.ndarray,
+    filename: str | os.PathLike[str],
+    gamma: float = 2.2,
+    normalize: bool = False,
+) -> None:
     """Write [H, W], [H, W, 1], [H, W, 3] or [H, W, 4] floats in [0, 1]; RGB gets ``x ** (1/gamma)``.
 
     One-channel images are written as grey (diffvg's own imwrite fails on them)."""

@@ -31,7 +31,9 @@ def _gradient(g: Gradient, s: float, tx: float, ty: float) -> Any:
     cols = torch.tensor([list(st.color) for st in stops] or [[0.0, 0.0, 0.0, 0.0]])
     if g.kind == "linear":
         x1, y1, x2, y2 = (float(v) for v in g.coords[:4])
-        return _color.LinearGradient(torch.tensor(to_canvas(x1, y1)), torch.tensor(to_canvas(x2, y2)), offs, cols)
+        return _color.LinearGradient(
+            torch.tensor(to_canvas(x1, y1)), torch.tensor(to_canvas(x2, y2)), offs, cols
+        )
     cx, cy, r = (float(v) for v in g.coords[:3])
     rx = r * s * math.hypot(a, b)
     ry = r * s * math.hypot(c, d)
@@ -55,8 +57,14 @@ def svg_to_scene(filename: str | os.PathLike[str]) -> tuple[int, int, list[Any],
             count = 3 * n + (0 if closed else 1)
             sw = p.stroke.width.detach().reshape(()) / 2 if p.stroke is not None else torch.tensor(0.5)
             ids.append(len(shapes))
-            shapes.append(_shape.Path(torch.full((n,), 2, dtype=torch.int32), pts[off: off + count].clone(),
-                                      bool(closed), stroke_width=sw.clone()))
+            shapes.append(
+                _shape.Path(
+                    torch.full((n,), 2, dtype=torch.int32),
+                    pts[off : off + count].clone(),
+                    bool(closed),
+                    stroke_width=sw.clone(),
+                )
+            )
         if not ids:
             continue
         fill: Any = None
@@ -66,8 +74,14 @@ def svg_to_scene(filename: str | os.PathLike[str]) -> tuple[int, int, list[Any],
             fill = p.fill.detach().clone()
         stroke: Any = None
         if p.stroke is not None:
-            stroke = (_gradient(p.stroke.paint, s, tx, ty) if p.stroke.paint is not None
-                      else p.stroke.color.detach().clone())
-        groups.append(_shape.ShapeGroup(torch.tensor(ids), fill, p.fill_rule == "evenodd", stroke,
-                                        m.clone(), id=p.id or ""))
+            stroke = (
+                _gradient(p.stroke.paint, s, tx, ty)
+                if p.stroke.paint is not None
+                else p.stroke.color.detach().clone()
+            )
+        groups.append(
+            _shape.ShapeGroup(
+                torch.tensor(ids), fill, p.fill_rule == "evenodd", stroke, m.clone(), id=p.id or ""
+            )
+        )
     return w, h, shapes, groups

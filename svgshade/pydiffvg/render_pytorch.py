@@ -73,11 +73,21 @@ def _serialize_paint(args: list[Any], paint: Any) -> None:
     elif isinstance(paint, torch.Tensor):
         args += [ColorType.constant, paint.cpu()]
     elif isinstance(paint, _color.LinearGradient):
-        args += [ColorType.linear_gradient, paint.begin.cpu(), paint.end.cpu(), paint.offsets.cpu(),
-                 paint.stop_colors.cpu()]
+        args += [
+            ColorType.linear_gradient,
+            paint.begin.cpu(),
+            paint.end.cpu(),
+            paint.offsets.cpu(),
+            paint.stop_colors.cpu(),
+        ]
     elif isinstance(paint, _color.RadialGradient):
-        args += [ColorType.radial_gradient, paint.center.cpu(), paint.radius.cpu(), paint.offsets.cpu(),
-                 paint.stop_colors.cpu()]
+        args += [
+            ColorType.radial_gradient,
+            paint.center.cpu(),
+            paint.radius.cpu(),
+            paint.offsets.cpu(),
+            paint.stop_colors.cpu(),
+        ]
     else:
         raise InputError(f"svgshade.pydiffvg cannot paint with {type(paint).__name__}")
 
@@ -87,14 +97,27 @@ class RenderFunction:
     differentiable torch ops around svgshade's own autograd Function."""
 
     @staticmethod
-    def serialize_scene(canvas_width: int, canvas_height: int, shapes: list[Any], shape_groups: list[Any],
-                        filter: PixelFilter | None = None,  # noqa: A002
-                        output_type: OutputType = OutputType.color, use_prefiltering: bool = False,
-                        eval_positions: torch.Tensor | None = None) -> list[Any]:
+    def serialize_scene(
+        canvas_width: int,
+        canvas_height: int,
+        shapes: list[Any],
+        shape_groups: list[Any],
+        filter: PixelFilter | None = None,  # noqa: A002
+        output_type: OutputType = OutputType.color,
+        use_prefiltering: bool = False,
+        eval_positions: torch.Tensor | None = None,
+    ) -> list[Any]:
         filt = filter if filter is not None else PixelFilter(FilterType.box, torch.tensor(0.5))
         ev = torch.tensor([]) if eval_positions is None else eval_positions
-        args: list[Any] = [canvas_width, canvas_height, len(shapes), len(shape_groups), output_type,
-                           use_prefiltering, ev.to(_device.get_device())]
+        args: list[Any] = [
+            canvas_width,
+            canvas_height,
+            len(shapes),
+            len(shape_groups),
+            output_type,
+            use_prefiltering,
+            ev.to(_device.get_device()),
+        ]
         for sh in shapes:
             thick = False
             if isinstance(sh, _shape.Circle):
@@ -104,8 +127,14 @@ class RenderFunction:
             elif isinstance(sh, _shape.Path):
                 w = sh.stroke_width
                 thick = isinstance(w, torch.Tensor) and w.ndim > 0 and w.shape[0] > 1
-                args += [ShapeType.path, sh.num_control_points.to(torch.int32).cpu(), sh.points.cpu(),
-                         w.cpu() if thick else None, bool(sh.is_closed), bool(sh.use_distance_approx)]
+                args += [
+                    ShapeType.path,
+                    sh.num_control_points.to(torch.int32).cpu(),
+                    sh.points.cpu(),
+                    w.cpu() if thick else None,
+                    bool(sh.is_closed),
+                    bool(sh.use_distance_approx),
+                ]
             elif isinstance(sh, _shape.Polygon):
                 n = sh.points.shape[0]
                 ncp = torch.zeros(n if sh.is_closed else n - 1, dtype=torch.int32)
@@ -126,9 +155,16 @@ class RenderFunction:
         return args
 
     @staticmethod
-    def apply(width: int, height: int, num_samples_x: int, num_samples_y: int, seed: int,
-              background_image: torch.Tensor | None, *args: Any, output_type: OutputType | None = None
-              ) -> torch.Tensor:
+    def apply(
+        width: int,
+        height: int,
+        num_samples_x: int,
+        num_samples_y: int,
+        seed: int,
+        background_image: torch.Tensor | None,
+        *args: Any,
+        output_type: OutputType | None = None,
+    ) -> torch.Tensor:
         """[H, W, 4] image (or [H, W, 1] / [N, 1] signed distances), differentiable."""
         scene = deserialize(list(args))
         ot = scene["output_type"] if output_type is None else output_type
@@ -136,8 +172,10 @@ class RenderFunction:
 
     @staticmethod
     def render_grad(*_: Any, **__: Any) -> torch.Tensor:
-        raise InputError("svgshade.pydiffvg does not implement RenderFunction.render_grad "
-                         "(diffvg's screen-space translation gradient image)")
+        raise InputError(
+            "svgshade.pydiffvg does not implement RenderFunction.render_grad "
+            "(diffvg's screen-space translation gradient image)"
+        )
 
 
 def _take_paint(args: list[Any], at: int) -> tuple[Any, int]:
@@ -147,7 +185,7 @@ def _take_paint(args: list[Any], at: int) -> tuple[Any, int]:
         return None, at
     if int(kind) == ColorType.constant:
         return args[at], at + 1
-    a, b, offs, cols = args[at: at + 4]
+    a, b, offs, cols = args[at : at + 4]
     if int(kind) == ColorType.linear_gradient:
         return _color.LinearGradient(a, b, offs, cols), at + 4
     if int(kind) == ColorType.radial_gradient:
@@ -171,7 +209,7 @@ def deserialize(args: list[Any]) -> dict[str, Any]:
                 sh = _shape.Ellipse(args[at], args[at + 1])
                 at += 2
             elif kind == ShapeType.path:
-                ncp, pts, thick, closed, approx = args[at: at + 5]
+                ncp, pts, thick, closed, approx = args[at : at + 5]
                 at += 5
                 sh = _shape.Path(ncp, pts, bool(closed), use_distance_approx=bool(approx))
                 if thick is not None:
@@ -183,8 +221,12 @@ def deserialize(args: list[Any]) -> dict[str, Any]:
                 raise InputError(f"unknown shape type {kind!r} in the serialized scene")
             w = args[at]
             at += 1
-            if not (kind == ShapeType.path and isinstance(sh.stroke_width, torch.Tensor)
-                    and sh.stroke_width.ndim > 0 and sh.stroke_width.shape[0] > 1):
+            if not (
+                kind == ShapeType.path
+                and isinstance(sh.stroke_width, torch.Tensor)
+                and sh.stroke_width.ndim > 0
+                and sh.stroke_width.shape[0] > 1
+            ):
                 sh.stroke_width = w
             shapes.append(sh)
         groups: list[Any] = []
@@ -198,8 +240,15 @@ def deserialize(args: list[Any]) -> dict[str, Any]:
         filt_type, filt_radius = args[at], args[at + 1]
     except (IndexError, TypeError, ValueError) as exc:
         raise InputError(f"malformed serialized scene (use RenderFunction.serialize_scene): {exc}") from exc
-    return {"canvas": (cw, ch), "shapes": shapes, "groups": groups, "output_type": ot,
-            "use_prefiltering": prefilter, "eval_positions": ev, "filter": (filt_type, filt_radius)}
+    return {
+        "canvas": (cw, ch),
+        "shapes": shapes,
+        "groups": groups,
+        "output_type": ot,
+        "use_prefiltering": prefilter,
+        "eval_positions": ev,
+        "filter": (filt_type, filt_radius),
+    }
 
 
 def _paint_field(ref: PaintRef, w: int, h: int) -> torch.Tensor:
@@ -226,7 +275,9 @@ def _paint_field(ref: PaintRef, w: int, h: int) -> torch.Tensor:
     return out
 
 
-def _coverage_pass(packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w: int, h: int) -> torch.Tensor:
+def _coverage_pass(
+    packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w: int, h: int
+) -> torch.Tensor:
     """Alpha of the same geometry with every item opaque: the covered fraction C per pixel."""
     st_c = dict(st)
     st_c["items"] = st["items"].copy()
@@ -235,8 +286,9 @@ def _coverage_pass(packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w
     return _batch.raster(packed["cubics"], ones, packed["item_width"], st_c, w, h, backend)[..., 3:4]
 
 
-def _visible_passes(refs: list[PaintRef], packed: dict[str, torch.Tensor], st: dict[str, np.ndarray],
-                    w: int, h: int) -> list[torch.Tensor]:
+def _visible_passes(
+    refs: list[PaintRef], packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w: int, h: int
+) -> list[torch.Tensor]:
     """Per gradient paint, a_k·cov_k·Π(1 − above) per pixel (detached), three paints per pass."""
     targets = [ref.path_index for ref in refs]
     out: list[torch.Tensor] = [torch.zeros(h, w)] * len(targets)
@@ -246,7 +298,7 @@ def _visible_passes(refs: list[PaintRef], packed: dict[str, torch.Tensor], st: d
     for r in rec0:
         n = max(int(r[2]), 1)
         for i in range(n):
-            r[32 + 4 * i: 35 + 4 * i] = 0
+            r[32 + 4 * i : 35 + 4 * i] = 0
     for start in range(0, len(targets), 3):
         chunk = [(j, targets[j]) for j in range(start, min(start + 3, len(targets))) if targets[j] >= 0]
         if not chunk:
@@ -259,19 +311,22 @@ def _visible_passes(refs: list[PaintRef], packed: dict[str, torch.Tensor], st: d
                 rec[p] = rec0[p]
                 n = max(int(rec[p][2]), 1)
                 for i in range(n):
-                    rec[p][32 + 4 * i: 35 + 4 * i] = 0
+                    rec[p][32 + 4 * i : 35 + 4 * i] = 0
                     rec[p][32 + 4 * i + ch] = 1
         st_v = dict(st)
         st_v["paints"] = rec.astype(np.float32)
         with torch.no_grad():
-            img = _batch.raster(packed["cubics"].detach(), col, packed["item_width"].detach(), st_v, w, h, backend)
+            img = _batch.raster(
+                packed["cubics"].detach(), col, packed["item_width"].detach(), st_v, w, h, backend
+            )
         for ch, (j, _) in enumerate(chunk):
             out[j] = img[..., ch]
     return out
 
 
-def render(scene: dict[str, Any], width: int, height: int, background: torch.Tensor | None,
-           output_type: OutputType) -> torch.Tensor:
+def render(
+    scene: dict[str, Any], width: int, height: int, background: torch.Tensor | None, output_type: OutputType
+) -> torch.Tensor:
     w, h = _check_size(width, height)
     dev = _device.get_device()
     cw, ch = scene["canvas"]
@@ -286,7 +341,9 @@ def render(scene: dict[str, Any], width: int, height: int, background: torch.Ten
         packed, refs = to_packed(w, h, float(cw), float(ch), scene["shapes"], scene["groups"], dtype)
         st = _batch.static_buffers(packed, backend)
         t1 = time.time()
-        premult = _batch.raster(packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend)
+        premult = _batch.raster(
+            packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend
+        )
         if refs:
             for ref, vis in zip(refs, _visible_passes(refs, packed, st, w, h), strict=True):
                 field = _paint_field(ref, w, h)
@@ -313,8 +370,14 @@ def _needs_coverage(packed: dict[str, torch.Tensor], refs: list[PaintRef]) -> bo
     return any(bool((ref.stop_colors[..., 3] < 1).any()) or ref.stop_colors.requires_grad for ref in refs)
 
 
-def _diffvg_convention(premult: torch.Tensor, packed: dict[str, torch.Tensor], st: dict[str, np.ndarray],
-                       refs: list[PaintRef], w: int, h: int) -> torch.Tensor:
+def _diffvg_convention(
+    premult: torch.Tensor,
+    packed: dict[str, torch.Tensor],
+    st: dict[str, np.ndarray],
+    refs: list[PaintRef],
+    w: int,
+    h: int,
+) -> torch.Tensor:
     a = premult[..., 3:4]
     if not _needs_coverage(packed, refs):
         return premult  # opaque everywhere: straight per-sample colour averages to the premultiplied image
@@ -329,8 +392,9 @@ def _over_background(premult: torch.Tensor, background: torch.Tensor, w: int, h:
     if bg.ndim != 3 or bg.shape[0] != h or bg.shape[1] != w:
         raise InputError(f"background_image must have shape [{h}, {w}, 4], got {tuple(bg.shape)}")
     if bg.shape[2] == 3:
-        raise InputError("background_image must have 4 channels, not 3 (add an alpha channel of ones), "
-                         "as diffvg requires")
+        raise InputError(
+            "background_image must have 4 channels, not 3 (add an alpha channel of ones), as diffvg requires"
+        )
     if bg.shape[2] != 4:
         raise InputError(f"background_image must have 4 channels, got {bg.shape[2]}")
     bg = bg.to(premult.dtype)

@@ -67,14 +67,22 @@ def _path_d(sh: _shape.Path) -> str:
 def _shape_element(parent: ET.Element, sh: Any) -> ET.Element:
     if isinstance(sh, _shape.Circle):
         c = sh.center.detach().cpu().reshape(2)
-        return ET.SubElement(parent, "circle", r=_num(sh.radius.detach().reshape(())), cx=_num(c[0]), cy=_num(c[1]))
+        return ET.SubElement(
+            parent, "circle", r=_num(sh.radius.detach().reshape(())), cx=_num(c[0]), cy=_num(c[1])
+        )
     if isinstance(sh, _shape.Ellipse):
         c, r = sh.center.detach().cpu().reshape(2), sh.radius.detach().cpu().reshape(2)
         return ET.SubElement(parent, "ellipse", rx=_num(r[0]), ry=_num(r[1]), cx=_num(c[0]), cy=_num(c[1]))
     if isinstance(sh, _shape.Rect):
         lo, hi = sh.p_min.detach().cpu().reshape(2), sh.p_max.detach().cpu().reshape(2)
-        return ET.SubElement(parent, "rect", x=_num(lo[0]), y=_num(lo[1]), width=_num(hi[0] - lo[0]),
-                             height=_num(hi[1] - lo[1]))
+        return ET.SubElement(
+            parent,
+            "rect",
+            x=_num(lo[0]),
+            y=_num(lo[1]),
+            width=_num(hi[0] - lo[0]),
+            height=_num(hi[1] - lo[1]),
+        )
     if isinstance(sh, _shape.Polygon):
         pts = " ".join(f"{_num(x)} {_num(y)}" for x, y in sh.points.detach().cpu().tolist())
         return ET.SubElement(parent, "polygon" if sh.is_closed else "polyline", points=pts)
@@ -83,12 +91,24 @@ def _shape_element(parent: ET.Element, sh: Any) -> ET.Element:
     raise InputError(f"save_svg cannot write a shape of type {type(sh).__name__}")
 
 
-def save_svg(filename: str | os.PathLike[str], width: int, height: int, shapes: list[Any],
-             shape_groups: list[Any], use_gamma: bool = False) -> None:
+def save_svg(
+    filename: str | os.PathLike[str],
+    width: int,
+    height: int,
+    shapes: list[Any],
+    shape_groups: list[Any],
+    use_gamma: bool = False,
+) -> None:
     """One ``<g>`` per group (its ``shape_to_canvas`` as a transform) holding its shapes; strokes are
     round-capped and joined with width ``2 * stroke_width``, as diffvg draws them."""
-    root = ET.Element("svg", version="1.1", xmlns="http://www.w3.org/2000/svg", width=str(width),
-                      height=str(height), viewBox=f"0 0 {width} {height}")
+    root = ET.Element(
+        "svg",
+        version="1.1",
+        xmlns="http://www.w3.org/2000/svg",
+        width=str(width),
+        height=str(height),
+        viewBox=f"0 0 {width} {height}",
+    )
     defs = ET.SubElement(root, "defs")
     top = ET.SubElement(root, "g")
     if use_gamma:
@@ -99,10 +119,18 @@ def save_svg(filename: str | os.PathLike[str], width: int, height: int, shapes: 
         top.set("style", "filter:url(#gamma)")
     for i, grp in enumerate(shape_groups):
         g = ET.SubElement(top, "g")
-        m = grp.shape_to_canvas.detach().cpu().reshape(3, 3) if grp.shape_to_canvas is not None else torch.eye(3)
+        m = (
+            grp.shape_to_canvas.detach().cpu().reshape(3, 3)
+            if grp.shape_to_canvas is not None
+            else torch.eye(3)
+        )
         if not torch.equal(m, torch.eye(3)):
-            g.set("transform", "matrix({} {} {} {} {} {})".format(
-                *(_num(v) for v in (m[0, 0], m[1, 0], m[0, 1], m[1, 1], m[0, 2], m[1, 2]))))
+            g.set(
+                "transform",
+                "matrix({} {} {} {} {} {})".format(
+                    *(_num(v) for v in (m[0, 0], m[1, 0], m[0, 1], m[1, 1], m[0, 2], m[1, 2]))
+                ),
+            )
         for sh_id in torch.as_tensor(grp.shape_ids).reshape(-1).tolist():
             el = _shape_element(g, shapes[int(sh_id)])
             fill, stroke = grp.fill_color, grp.stroke_color
@@ -118,7 +146,11 @@ def save_svg(filename: str | os.PathLike[str], width: int, height: int, shapes: 
                 el.set("fill-rule", "evenodd" if grp.use_even_odd_rule else "nonzero")
             if stroke is not None:
                 sw = shapes[int(sh_id)].stroke_width
-                sw = sw.detach().reshape(-1).mean() if isinstance(sw, torch.Tensor) else torch.tensor(float(sw))
+                sw = (
+                    sw.detach().reshape(-1).mean()
+                    if isinstance(sw, torch.Tensor)
+                    else torch.tensor(float(sw))
+                )
                 el.set("stroke-width", _num(2 * sw))
                 if isinstance(stroke, torch.Tensor):
                     el.set("stroke", _rgb(stroke))

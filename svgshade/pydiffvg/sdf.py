@@ -35,7 +35,7 @@ def _polyline(sh: Any, m: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, boo
         segs = cub[torch.tensor([[3 * j, 3 * j + 1, 3 * j + 2, 3 * j + 3] for j in range(n)])]
     t = torch.linspace(0, 1, FLATTEN + 1, dtype=cub.dtype)
     s = 1 - t
-    bern = torch.stack([s ** 3, 3 * s * s * t, 3 * s * t * t, t ** 3], 1)  # [F+1, 4]
+    bern = torch.stack([s**3, 3 * s * s * t, 3 * s * t * t, t**3], 1)  # [F+1, 4]
     pts = torch.einsum("fk,skd->sfd", bern, segs)  # [S, F+1, 2]
     a = pts[:, :-1].reshape(-1, 2)
     b = pts[:, 1:].reshape(-1, 2)
@@ -57,7 +57,9 @@ def _winding(p: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     py = p[:, 1:2]
     up = (a[None, :, 1] <= py) & (b[None, :, 1] > py)
     down = (a[None, :, 1] > py) & (b[None, :, 1] <= py)
-    cross = (b[None, :, 0] - a[None, :, 0]) * (py - a[None, :, 1]) - (p[:, 0:1] - a[None, :, 0]) * (b[None, :, 1] - a[None, :, 1])
+    cross = (b[None, :, 0] - a[None, :, 0]) * (py - a[None, :, 1]) - (p[:, 0:1] - a[None, :, 0]) * (
+        b[None, :, 1] - a[None, :, 1]
+    )
     return (up & (cross > 0)).sum(1) - (down & (cross < 0)).sum(1)
 
 
@@ -72,7 +74,9 @@ def _group_distance(p: torch.Tensor, grp: Any, shapes: list[Any]) -> torch.Tenso
     for i in ids:
         sh = shapes[i]
         if ident and isinstance(sh, _shape.Circle):
-            d = torch.linalg.vector_norm(p - sh.center.reshape(1, 2).to(p.dtype), dim=1) - sh.radius.reshape(()).to(p.dtype)
+            d = torch.linalg.vector_norm(p - sh.center.reshape(1, 2).to(p.dtype), dim=1) - sh.radius.reshape(
+                ()
+            ).to(p.dtype)
             inside = d < 0
             d = d.abs()
         elif ident and isinstance(sh, _shape.Rect):
@@ -97,7 +101,9 @@ def _group_distance(p: torch.Tensor, grp: Any, shapes: list[Any]) -> torch.Tenso
         if not filled:
             sw = sh.stroke_width
             if isinstance(sw, torch.Tensor) and sw.ndim > 0 and sw.numel() > 1:
-                raise InputError("OutputType.sdf of a per-point stroke_width is not supported by svgshade.pydiffvg")
+                raise InputError(
+                    "OutputType.sdf of a per-point stroke_width is not supported by svgshade.pydiffvg"
+                )
             d = d - torch.as_tensor(sw, dtype=p.dtype).reshape(())
         dist = d if dist is None else torch.minimum(dist, d)
     assert dist is not None
@@ -116,15 +122,18 @@ def render_sdf(scene: dict[str, Any], w: int, h: int) -> torch.Tensor:
         p = ev.reshape(-1, 2).cpu().to(torch.float32)
         shape_out: tuple[int, ...] = (p.shape[0], 1)
     else:
-        ys, xs = torch.meshgrid(torch.arange(h, dtype=torch.float32) + 0.5,
-                                torch.arange(w, dtype=torch.float32) + 0.5, indexing="ij")
+        ys, xs = torch.meshgrid(
+            torch.arange(h, dtype=torch.float32) + 0.5,
+            torch.arange(w, dtype=torch.float32) + 0.5,
+            indexing="ij",
+        )
         p = torch.stack([xs.reshape(-1) * (cw / w), ys.reshape(-1) * (ch / h)], 1)
         shape_out = (h, w, 1)
     if not scene["groups"]:
         return torch.full(shape_out, float("inf"))
     parts = []
     for start in range(0, p.shape[0], CHUNK):
-        q = p[start: start + CHUNK]
+        q = p[start : start + CHUNK]
         d = None
         for grp in scene["groups"]:
             g = _group_distance(q, grp, scene["shapes"])

@@ -15,8 +15,13 @@ from ..errors import InputError
 
 
 class Circle:
-    def __init__(self, radius: torch.Tensor, center: torch.Tensor, stroke_width: torch.Tensor | None = None,
-                 id: str = "") -> None:  # noqa: A002
+    def __init__(
+        self,
+        radius: torch.Tensor,
+        center: torch.Tensor,
+        stroke_width: torch.Tensor | None = None,
+        id: str = "",
+    ) -> None:  # noqa: A002
         self.radius = radius
         self.center = center
         self.stroke_width = torch.tensor(1.0) if stroke_width is None else stroke_width
@@ -24,8 +29,13 @@ class Circle:
 
 
 class Ellipse:
-    def __init__(self, radius: torch.Tensor, center: torch.Tensor, stroke_width: torch.Tensor | None = None,
-                 id: str = "") -> None:  # noqa: A002
+    def __init__(
+        self,
+        radius: torch.Tensor,
+        center: torch.Tensor,
+        stroke_width: torch.Tensor | None = None,
+        id: str = "",
+    ) -> None:  # noqa: A002
         self.radius = radius
         self.center = center
         self.stroke_width = torch.tensor(1.0) if stroke_width is None else stroke_width
@@ -33,9 +43,15 @@ class Ellipse:
 
 
 class Path:
-    def __init__(self, num_control_points: torch.Tensor, points: torch.Tensor, is_closed: bool,
-                 stroke_width: torch.Tensor | None = None, id: str = "",  # noqa: A002
-                 use_distance_approx: bool = False) -> None:
+    def __init__(
+        self,
+        num_control_points: torch.Tensor,
+        points: torch.Tensor,
+        is_closed: bool,
+        stroke_width: torch.Tensor | None = None,
+        id: str = "",  # noqa: A002
+        use_distance_approx: bool = False,
+    ) -> None:
         self.num_control_points = num_control_points
         self.points = points
         self.is_closed = is_closed
@@ -45,8 +61,9 @@ class Path:
 
 
 class Polygon:
-    def __init__(self, points: torch.Tensor, is_closed: bool, stroke_width: torch.Tensor | None = None,
-                 id: str = "") -> None:  # noqa: A002
+    def __init__(
+        self, points: torch.Tensor, is_closed: bool, stroke_width: torch.Tensor | None = None, id: str = ""
+    ) -> None:  # noqa: A002
         self.points = points
         self.is_closed = is_closed
         self.stroke_width = torch.tensor(1.0) if stroke_width is None else stroke_width
@@ -54,8 +71,9 @@ class Polygon:
 
 
 class Rect:
-    def __init__(self, p_min: torch.Tensor, p_max: torch.Tensor, stroke_width: torch.Tensor | None = None,
-                 id: str = "") -> None:  # noqa: A002
+    def __init__(
+        self, p_min: torch.Tensor, p_max: torch.Tensor, stroke_width: torch.Tensor | None = None, id: str = ""
+    ) -> None:  # noqa: A002
         self.p_min = p_min
         self.p_max = p_max
         self.stroke_width = torch.tensor(1.0) if stroke_width is None else stroke_width
@@ -68,9 +86,15 @@ class ShapeGroup:
     ``use_even_odd_rule`` defaults to True, as in diffvg. ``shape_to_canvas`` is a 3x3 affine.
     """
 
-    def __init__(self, shape_ids: torch.Tensor, fill_color, use_even_odd_rule: bool = True,
-                 stroke_color=None, shape_to_canvas: torch.Tensor | None = None,
-                 id: str = "") -> None:  # noqa: A002
+    def __init__(
+        self,
+        shape_ids: torch.Tensor,
+        fill_color,
+        use_even_odd_rule: bool = True,
+        stroke_color=None,
+        shape_to_canvas: torch.Tensor | None = None,
+        id: str = "",
+    ) -> None:  # noqa: A002
         self.shape_ids = shape_ids
         self.fill_color = fill_color
         self.use_even_odd_rule = use_even_odd_rule
@@ -79,8 +103,9 @@ class ShapeGroup:
         self.id = id
 
 
-def from_svg_path(path_str: str, shape_to_canvas: torch.Tensor | None = None,
-                  force_close: bool = False) -> list[Path]:
+def from_svg_path(
+    path_str: str, shape_to_canvas: torch.Tensor | None = None, force_close: bool = False
+) -> list[Path]:
     """Paths (one per subpath, all segments cubic) of an SVG ``d`` string, through svgshade's
     strict parser; ``shape_to_canvas`` is applied to the points, as diffvg does."""
     from ..errors import SvgParseError

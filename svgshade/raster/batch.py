@@ -13,6 +13,7 @@ one after another on the same context; the result is the same either way.
 from __future__ import annotations
 
 from collections.abc import Sequence
+
 import numpy as np
 import torch
 
@@ -20,7 +21,14 @@ from ..errors import RenderError
 from ..scene import Scene
 from .pack import pack
 from .render import (
-    ColorLike, _check_size, _np_dtype, _one_torch_thread, _Raster, _scene_device, _static, _unpremultiply,
+    ColorLike,
+    _check_size,
+    _np_dtype,
+    _one_torch_thread,
+    _Raster,
+    _scene_device,
+    _static,
+    _unpremultiply,
     parse_background,
 )
 
@@ -32,8 +40,15 @@ def static_buffers(packed: dict[str, torch.Tensor], backend: str) -> dict[str, n
     return _static(packed, _np_dtype(backend, packed["cubics"].dtype))
 
 
-def raster(cubics: torch.Tensor, item_color: torch.Tensor, item_width: torch.Tensor,
-           st: dict[str, np.ndarray], w: int, h: int, backend: str = "shader") -> torch.Tensor:
+def raster(
+    cubics: torch.Tensor,
+    item_color: torch.Tensor,
+    item_width: torch.Tensor,
+    st: dict[str, np.ndarray],
+    w: int,
+    h: int,
+    backend: str = "shader",
+) -> torch.Tensor:
     """Premultiplied [H, W, 4] (CPU) of packed buffers; differentiable in cubics, colours, widths."""
     if st["items"].shape[0] == 0:
         return torch.zeros((h, w, 4), dtype=cubics.dtype)
@@ -63,14 +78,21 @@ def _fits(packed: dict[str, torch.Tensor], w: int, h: int) -> bool:
     return bool((lo >= 0).all() and hi[:, 0].le(w).all() and hi[:, 1].le(h).all())
 
 
-def premultiplied_batch(packs: Sequence[dict[str, torch.Tensor]], w: int, h: int,
-                        backend: str = "shader") -> torch.Tensor:
+def premultiplied_batch(
+    packs: Sequence[dict[str, torch.Tensor]], w: int, h: int, backend: str = "shader"
+) -> torch.Tensor:
     """[B, H, W, 4] premultiplied (CPU) of packed scenes of one size, side by side in one pass when safe."""
     if not packs:
         return torch.zeros((0, h, w, 4))
     if len(packs) == 1 or not all(_fits(p, w, h) for p in packs):
-        return torch.stack([raster(p["cubics"], p["item_color"], p["item_width"],
-                                   static_buffers(p, backend), w, h, backend) for p in packs])
+        return torch.stack(
+            [
+                raster(
+                    p["cubics"], p["item_color"], p["item_width"], static_buffers(p, backend), w, h, backend
+                )
+                for p in packs
+            ]
+        )
     stride = -(-(w + TILE_GAP) // TILE_GAP) * TILE_GAP  # each scene starts on a tile boundary
     cubics, colors, widths, seg_item, seg_flags, items, paints = [], [], [], [], [], [], []
     n_items = n_paints = 0
@@ -93,18 +115,30 @@ def premultiplied_batch(packs: Sequence[dict[str, torch.Tensor]], w: int, h: int
         n_items += it.shape[0]
         n_paints += rec.shape[0]
     merged = {
-        "cubics": torch.cat(cubics), "item_color": torch.cat(colors), "item_width": torch.cat(widths),
-        "seg_item": torch.cat(seg_item), "seg_flags": torch.cat(seg_flags), "items": torch.cat(items),
+        "cubics": torch.cat(cubics),
+        "item_color": torch.cat(colors),
+        "item_width": torch.cat(widths),
+        "seg_item": torch.cat(seg_item),
+        "seg_flags": torch.cat(seg_flags),
+        "items": torch.cat(items),
         "paints": torch.cat(paints).reshape(-1, 96),
     }
     big_w = stride * (len(packs) - 1) + w
-    img = raster(merged["cubics"], merged["item_color"], merged["item_width"],
-                 static_buffers(merged, backend), big_w, h, backend)
-    return torch.stack([img[:, stride * b: stride * b + w] for b in range(len(packs))])
+    img = raster(
+        merged["cubics"],
+        merged["item_color"],
+        merged["item_width"],
+        static_buffers(merged, backend),
+        big_w,
+        h,
+        backend,
+    )
+    return torch.stack([img[:, stride * b : stride * b + w] for b in range(len(packs))])
 
 
-def render_batch(scenes: Sequence[Scene], width: int, height: int, *, background: ColorLike = None,
-                 backend: str = "shader") -> torch.Tensor:
+def render_batch(
+    scenes: Sequence[Scene], width: int, height: int, *, background: ColorLike = None, backend: str = "shader"
+) -> torch.Tensor:
     """``svgshade.render`` of several scenes of one size: [B, H, W, 4], differentiable, one pass
     when every scene stays inside its canvas (see the module docstring)."""
     w, h = _check_size(width, height)
@@ -126,4 +160,3 @@ def render_batch(scenes: Sequence[Scene], width: int, height: int, *, background
         if float(bg[3]) >= 1.0:
             return torch.cat([out_rgb.clamp(0, 1), torch.ones_like(out_a)], dim=-1)
         return _unpremultiply(torch.cat([out_rgb, out_a], dim=-1))
-

@@ -66,8 +66,9 @@ def devices() -> list[EglDevice]:
     s_addr = get_proc(b"eglQueryDeviceStringEXT")
     if not q_addr or not s_addr:
         return []
-    query = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p),
-                             ctypes.POINTER(ctypes.c_int))(q_addr)
+    query = ctypes.CFUNCTYPE(
+        ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_int)
+    )(q_addr)
     string = ctypes.CFUNCTYPE(ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int)(s_addr)
     n = ctypes.c_int(0)
     if not query(0, None, ctypes.byref(n)) or n.value <= 0:
@@ -77,9 +78,11 @@ def devices() -> list[EglDevice]:
         return []
     out = []
     for i in range(n.value):
+
         def s(key: int, dev: Any = arr[i]) -> str:
             v = string(dev, key)
             return v.decode("utf-8", "replace") if v else ""
+
         ext = tuple(s(_EGL_EXTENSIONS).split())
         drm = s(_EGL_DRM_RENDER_NODE_FILE_EXT) if "EGL_EXT_device_drm_render_node" in ext else ""
         if not drm and "EGL_EXT_device_drm" in ext:
