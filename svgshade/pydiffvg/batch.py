@@ -46,13 +46,7 @@ def render_batch(
         premult = _batch.premultiplied_batch(packs, w, h, _rp.backend)
         outs = []
         if background_images is None and any(need):
-            covered = []
-            for p in packs:
-                q = dict(p)
-                q["items"] = p["items"].clone()
-                q["items"][:, 1] = -1
-                q["item_color"] = torch.ones_like(p["item_color"]).detach()
-                covered.append(q)
+            covered = [_rp._coverage_pack(p) for p in packs]
             cov = _batch.premultiplied_batch(covered, w, h, _rp.backend)[..., 3:4]
         for b in range(len(packs)):
             pm = premult[b]

@@ -275,15 +275,14 @@ def _paint_field(ref: PaintRef, w: int, h: int) -> torch.Tensor:
     return out
 
 
-def _coverage_pass(
-    packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w: int, h: int
-) -> torch.Tensor:
-    """Alpha of the same geometry with every item opaque: the covered fraction C per pixel."""
-    st_c = dict(st)
-    st_c["items"] = st["items"].copy()
-    st_c["items"][:, 1] = -1
-    ones = torch.ones_like(packed["item_color"]).detach()
-    return _batch.raster(packed["cubics"], ones, packed["item_width"], st_c, w, h, backend)[..., 3:4]
+def _coverage_pack(packed: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """The same geometry with every item opaque white and unpainted: its alpha is the covered
+    fraction C per pixel."""
+    q = dict(packed)
+    q["items"] = packed["items"].clone()
+    q["items"][:, 1] = -1
+    q["item_color"] = torch.ones_like(packed["item_color"]).detach()
+    return q
 
 
 def _visible_passes(
@@ -341,9 +340,15 @@ def render(
         packed, refs = to_packed(w, h, float(cw), float(ch), scene["shapes"], scene["groups"], dtype)
         st = _batch.static_buffers(packed, backend)
         t1 = time.time()
-        premult = _batch.raster(
-            packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend
-        )
+        cov = None
+        if background is None and _needs_coverage(packed, refs):
+            # the colour pass and the coverage pass side by side in one dispatch chain where they fit
+            both = _batch.premultiplied_batch([packed, _coverage_pack(packed)], w, h, backend)
+            premult, cov = both[0], both[1][..., 3:4]
+        else:
+            premult = _batch.raster(
+                packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend
+            )
         if refs:
             for ref, vis in zip(refs, _visible_passes(refs, packed, st, w, h), strict=True):
                 field = _paint_field(ref, w, h)
@@ -354,7 +359,7 @@ def render(
         if background is not None:
             out = _over_background(premult, background, w, h)
         else:
-            out = _diffvg_convention(premult, packed, st, refs, w, h)
+            out = _diffvg_convention(premult, cov)
         if print_timing:
             print(f"Scene construction, time: {t1 - t0:.5f} s")
             print(f"Forward pass, time: {time.time() - t1:.5f} s")
@@ -370,18 +375,10 @@ def _needs_coverage(packed: dict[str, torch.Tensor], refs: list[PaintRef]) -> bo
     return any(bool((ref.stop_colors[..., 3] < 1).any()) or ref.stop_colors.requires_grad for ref in refs)
 
 
-def _diffvg_convention(
-    premult: torch.Tensor,
-    packed: dict[str, torch.Tensor],
-    st: dict[str, np.ndarray],
-    refs: list[PaintRef],
-    w: int,
-    h: int,
-) -> torch.Tensor:
-    a = premult[..., 3:4]
-    if not _needs_coverage(packed, refs):
+def _diffvg_convention(premult: torch.Tensor, cov: torch.Tensor | None) -> torch.Tensor:
+    if cov is None:
         return premult  # opaque everywhere: straight per-sample colour averages to the premultiplied image
-    cov = _coverage_pass(packed, st, w, h)
+    a = premult[..., 3:4]
     safe = torch.where(a > 1e-6, a, torch.ones_like(a))
     rgb = torch.where(a > 1e-6, premult[..., :3] / safe * cov, torch.zeros_like(premult[..., :3]))
     return torch.cat([rgb, a], -1)
