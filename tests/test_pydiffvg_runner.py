@@ -57,11 +57,11 @@ def test_runner_binds_pydiffvg_and_passes_argv(tmp_path):
     assert bad.returncode == 2 and "no such script" in bad.stderr and "Traceback" not in bad.stderr
 
 
-def _scene(seed: int, size: int, inside: bool) -> Scene:
+def _scene(seed: int, size: int, spill: float) -> Scene:
     g = torch.Generator().manual_seed(seed)
     paths = []
     for _ in range(5):
-        lo, hi = (8, size - 8) if inside else (-20, size + 20)
+        lo, hi = -spill, size + spill
         pts = (torch.rand(12, 2, generator=g) * (hi - lo) + lo).requires_grad_(True)
         fill = torch.rand(4, generator=g).clamp(0.3, 1).requires_grad_(True)
         paths.append(SPath(pts, [4], [True], fill=fill))
@@ -69,13 +69,17 @@ def _scene(seed: int, size: int, inside: bool) -> Scene:
 
 
 @pytest.mark.usefixtures("glr", "one_thread")
-@pytest.mark.parametrize("inside", [True, False])
-def test_render_batch_equals_single_renders_with_gradients(inside):
-    scenes = [_scene(s, 48, inside) for s in range(3)]
-    packs = [raster_batch.pack(s, 48, 48) for s in scenes]
-    assert all(raster_batch._fits(p, 48, 48) for p in packs) == inside  # side by side, or one by one
+@pytest.mark.parametrize(("spill", "passes"), [(-8, 1), (20, 3)])
+def test_render_batch_equals_single_renders_with_gradients(monkeypatch, spill, passes):
+    """Inside their canvases: one pass, side by side; spilling out: one by one."""
+    scenes = [_scene(s, 48, spill) for s in range(3)]
+    calls = []
+    real = raster_batch.raster
+    monkeypatch.setattr(raster_batch, "raster", lambda *a, **k: calls.append(1) or real(*a, **k))
     target = torch.rand(3, 48, 48, 4, generator=torch.Generator().manual_seed(9))
     out = svgshade.render_batch(scenes, 48, 48)
+    assert len(calls) == passes
+    monkeypatch.undo()
     assert out.shape == (3, 48, 48, 4)
     ((out - target) ** 2).sum().backward()
     batched = [[p.points.grad.clone() for p in s.paths] for s in scenes]

@@ -6,8 +6,8 @@ colour convention is computed from it) and renders of one packed geometry with o
 divide. Batches go through one GL dispatch chain when they can: the scenes are laid side by side
 on one canvas, each in its own column of tiles, when every scene's geometry (its control points'
 hull plus the stroke half-width and a pixel of antialiasing) stays inside its own canvas, so no
-scene can bleed into a neighbour. Otherwise (geometry leaves its canvas) the scenes are rendered
-one after another on the same context; the result is the same either way.
+scene can bleed into a neighbour. Otherwise the scenes are rendered one after another on the same
+context; the result is the same either way.
 """
 
 from __future__ import annotations
@@ -66,15 +66,14 @@ def premultiplied(scene: Scene, width: int, height: int, backend: str = "shader"
 
 
 def _fits(packed: dict[str, torch.Tensor], w: int, h: int) -> bool:
-    """Every segment's control hull, grown by its item's stroke half-width + 1 px, lies in the canvas."""
+    """Every segment's grown control hull lies inside the canvas."""
     cub = packed["cubics"].detach()
     if cub.shape[0] == 0:
         return True
-    xy = cub.reshape(-1, 4, 2)
-    seg_item = packed["seg_item"].long()
-    grow = packed["item_width"].detach().cpu()[seg_item] / 2 + 1.0
-    lo = xy.amin(1).cpu() - grow[:, None]
-    hi = xy.amax(1).cpu() + grow[:, None]
+    xy = cub.reshape(-1, 4, 2).cpu()
+    grow = packed["item_width"].detach().cpu()[packed["seg_item"].long()] / 2 + 1.0
+    lo = xy.amin(1) - grow[:, None]
+    hi = xy.amax(1) + grow[:, None]
     return bool((lo >= 0).all() and hi[:, 0].le(w).all() and hi[:, 1].le(h).all())
 
 
@@ -84,6 +83,10 @@ def premultiplied_batch(
     """[B, H, W, 4] premultiplied (CPU) of packed scenes of one size, side by side in one pass when safe."""
     if not packs:
         return torch.zeros((0, h, w, 4))
+    # Only scenes inside their canvases go side by side. (A gap as wide as the sideways spill was
+    # tried: a scene spilling past the right edge and the top differed from its single render in
+    # row 0, an edge case of the rasterizer's clipping not pinned down yet.)
+    gap = 0.0
     if len(packs) == 1 or not all(_fits(p, w, h) for p in packs):
         return torch.stack(
             [
@@ -93,7 +96,8 @@ def premultiplied_batch(
                 for p in packs
             ]
         )
-    stride = -(-(w + TILE_GAP) // TILE_GAP) * TILE_GAP  # each scene starts on a tile boundary
+    # each scene starts on a tile boundary, at least one empty tile column after the previous one
+    stride = -(-(w + int(gap + 1) + TILE_GAP) // TILE_GAP) * TILE_GAP
     cubics, colors, widths, seg_item, seg_flags, items, paints = [], [], [], [], [], [], []
     n_items = n_paints = 0
     for b, p in enumerate(packs):
