@@ -92,6 +92,15 @@ def _serialize_paint(args: list[Any], paint: Any) -> None:
         raise InputError(f"svgshade.pydiffvg cannot paint with {type(paint).__name__}")
 
 
+def _int32(t: Any) -> torch.Tensor:
+    """diffvg's int32 CPU copy; an int64 CPU tensor is passed as it is, so that the packer's
+    per-tensor cache of its values hits on every iteration instead of seeing a new copy."""
+    t = torch.as_tensor(t)
+    if t.device.type == "cpu" and t.dtype in (torch.int32, torch.int64):
+        return t
+    return t.to(torch.int32).cpu()
+
+
 class RenderFunction:
     """pydiffvg's renderer. Not a ``torch.autograd.Function`` itself: ``apply`` composes
     differentiable torch ops around svgshade's own autograd Function."""
@@ -129,7 +138,7 @@ class RenderFunction:
                 thick = isinstance(w, torch.Tensor) and w.ndim > 0 and w.shape[0] > 1
                 args += [
                     ShapeType.path,
-                    sh.num_control_points.to(torch.int32).cpu(),
+                    _int32(sh.num_control_points),
                     sh.points.cpu(),
                     w.cpu() if thick else None,
                     bool(sh.is_closed),
@@ -145,7 +154,7 @@ class RenderFunction:
                 raise InputError(f"svgshade.pydiffvg cannot draw a shape of type {type(sh).__name__}")
             args.append(torch.tensor(0.0) if thick else torch.as_tensor(sh.stroke_width).cpu())
         for grp in shape_groups:
-            args.append(torch.as_tensor(grp.shape_ids).to(torch.int32).cpu())
+            args.append(_int32(grp.shape_ids))
             _serialize_paint(args, grp.fill_color)
             _serialize_paint(args, grp.stroke_color)
             args.append(bool(grp.use_even_odd_rule))
@@ -202,32 +211,29 @@ def deserialize(args: list[Any]) -> dict[str, Any]:
         for _ in range(int(n_shapes)):
             kind = int(args[at])
             at += 1
-            if kind == ShapeType.circle:
-                sh: Any = _shape.Circle(args[at], args[at + 1])
-                at += 2
-            elif kind == ShapeType.ellipse:
-                sh = _shape.Ellipse(args[at], args[at + 1])
-                at += 2
+            # the width follows the shape's own entries: read it first, so the constructors make
+            # no default tensors (thousands of strokes are re-read every iteration)
+            if kind in (ShapeType.circle, ShapeType.ellipse, ShapeType.rect):
+                a, b, w = args[at : at + 3]
+                at += 3
+                cls = {
+                    ShapeType.circle: _shape.Circle,
+                    ShapeType.ellipse: _shape.Ellipse,
+                    ShapeType.rect: _shape.Rect,
+                }[kind]
+                sh: Any = cls(a, b, stroke_width=w)
             elif kind == ShapeType.path:
-                ncp, pts, thick, closed, approx = args[at : at + 5]
-                at += 5
-                sh = _shape.Path(ncp, pts, bool(closed), use_distance_approx=bool(approx))
-                if thick is not None:
-                    sh.stroke_width = thick
-            elif kind == ShapeType.rect:
-                sh = _shape.Rect(args[at], args[at + 1])
-                at += 2
+                ncp, pts, thick, closed, approx, w = args[at : at + 6]
+                at += 6
+                sh = _shape.Path(
+                    ncp,
+                    pts,
+                    bool(closed),
+                    stroke_width=thick if thick is not None else w,
+                    use_distance_approx=bool(approx),
+                )
             else:
                 raise InputError(f"unknown shape type {kind!r} in the serialized scene")
-            w = args[at]
-            at += 1
-            if not (
-                kind == ShapeType.path
-                and isinstance(sh.stroke_width, torch.Tensor)
-                and sh.stroke_width.ndim > 0
-                and sh.stroke_width.shape[0] > 1
-            ):
-                sh.stroke_width = w
             shapes.append(sh)
         groups: list[Any] = []
         for _ in range(int(n_groups)):
