@@ -453,3 +453,46 @@ def test_stroke_matches_svgshade_scene_stroke():
     np.testing.assert_allclose(
         img.numpy(), torch.cat([ref[..., :3] * ref[..., 3:], ref[..., 3:]], -1).numpy(), atol=1e-4
     )
+
+
+def test_two_overlapping_gradient_paints_get_their_own_gradients():
+    """Two painted items share one visibility pass (one colour channel each): the lower one's stop
+    gradients are weighted by what the upper one leaves visible."""
+    s1 = torch.tensor([[0.9, 0.1, 0.2, 1.0], [0.1, 0.7, 0.4, 1.0]], requires_grad=True)
+    s2 = torch.tensor([[0.2, 0.8, 0.3, 0.7], [0.6, 0.2, 0.9, 0.7]], requires_grad=True)
+
+    def make():
+        g1 = pd.LinearGradient(
+            torch.tensor([5.0, 5.0]), torch.tensor([60.0, 50.0]), torch.tensor([0.0, 1.0]), s1
+        )
+        g2 = pd.RadialGradient(
+            torch.tensor([40.0, 36.0]), torch.tensor([20.0, 14.0]), torch.tensor([0.0, 1.0]), s2
+        )
+        shapes = [
+            pd.Circle(torch.tensor(22.0), torch.tensor([28.0, 30.0])),
+            pd.Rect(torch.tensor([30.0, 20.0]), torch.tensor([60.0, 56.0])),
+        ]
+        return shapes, [pd.ShapeGroup(torch.tensor([0]), g1), pd.ShapeGroup(torch.tensor([1]), g2)]
+
+    target = torch.rand(W, W, 4, generator=torch.Generator().manual_seed(4))
+
+    def loss():
+        return ((_render(*make()) - target) ** 2).sum()
+
+    loss().backward()
+    for p in (s1, s2):
+        for k in range(8):
+            if k % 4 == 3:
+                continue  # stop alphas: their effect on the layer below is not differentiated
+            with torch.no_grad():
+                p.view(-1)[k] += 0.02
+                lp = float(loss())
+                p.view(-1)[k] -= 0.04
+                lm = float(loss())
+                p.view(-1)[k] += 0.02
+            fd = (lp - lm) / 0.04
+            assert abs(float(p.grad.view(-1)[k]) - fd) <= 0.03 * max(abs(fd), 5.0), (
+                k,
+                float(p.grad.view(-1)[k]),
+                fd,
+            )
