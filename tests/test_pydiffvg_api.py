@@ -496,3 +496,19 @@ def test_two_overlapping_gradient_paints_get_their_own_gradients():
                 float(p.grad.view(-1)[k]),
                 fd,
             )
+
+
+def test_svg_to_scene_renders_as_svgshade_does(shared_data):
+    import svgshade
+
+    f = shared_data / "twemoji" / "1f600.svg"
+    if not f.is_file():
+        pytest.skip("twemoji/1f600.svg is not present")
+    w, h, shapes, groups = pd.svg_to_scene(f)
+    assert (w, h) == (36, 36) and len(groups) == 5
+    args = pd.RenderFunction.serialize_scene(w, h, shapes, groups)
+    img = pd.RenderFunction.apply(96, 96, 2, 2, 0, None, *args)  # canvas 36 → 96 px: scaled as diffvg does
+    ref = svgshade.render(svgshade.load_svg(f), 96, 96)
+    np.testing.assert_allclose(
+        img.numpy(), torch.cat([ref[..., :3] * ref[..., 3:], ref[..., 3:]], -1).numpy(), atol=1e-5
+    )
