@@ -125,17 +125,17 @@ def test_egl_device_choice():
     assert egl_device.choose(devs[:1], "auto") == 0  # software only: it is the one
 
 
-def test_egl_devices_lists_this_machines_devices():
+def test_egl_devices_lists_this_machines_devices_and_the_context_uses_the_choice():
     devs = egl_device.devices()
     if not devs:
         pytest.skip("EGL lists no devices here (no EGL_EXT_device_enumeration)")
     assert [d.index for d in devs] == list(range(len(devs)))
-    kw = egl_device.context_kwargs()
-    assert kw["device_index"] in range(len(devs))
-    import moderngl
-
-    ctx = moderngl.create_standalone_context(backend="egl", require=430, **kw)
-    try:
-        assert ctx.version_code >= 430
-    finally:
-        ctx.release()
+    assert egl_device.context_kwargs()["device_index"] in range(len(devs))
+    # in a subprocess: a second context made here would steal this process's current GL context
+    code = "from svgshade.raster import gl; print(gl.context().info['GL_RENDERER'])"
+    env = dict(os.environ, PYTHONPATH=str(REPO), SVGSHADE_EGL_DEVICE=str(len(devs) - 1))
+    ok = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert ok.returncode == 0 and ok.stdout.strip(), ok.stderr
+    env["SVGSHADE_EGL_DEVICE"] = "no-such-gpu"
+    bad = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert bad.returncode != 0 and "matches no EGL device" in bad.stderr and "0: " in bad.stderr
