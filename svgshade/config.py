@@ -5,12 +5,13 @@ handed to every stage that takes them; each stage config holds only its own knob
 ``align`` (:class:`~svgshade.align.align.AlignOptions`, set through :func:`set_align_option`),
 ``optimize`` (:class:`~svgshade.optimize.optimizer.OptimizeConfig`; its copies of the shared
 settings are overwritten by the top level's), ``reclaim``
-(:class:`~svgshade.optimize.reclaim.ReclaimConfig`) and ``concept`` (prompt mode).
+(:class:`~svgshade.optimize.reclaim.ReclaimConfig`), ``repair``
+(:class:`~svgshade.optimize.repair.RepairConfig`, off by default) and ``concept`` (prompt mode).
 
 :meth:`CustomizeConfig.from_options` builds one from flat ``NAME=VALUE`` options, the names of
 ``svgshade customize``'s long options (``iterations``, ``checkpoint-every``, ``lambda``, ...) or a
 stage field qualified by its stage (``align.min_fit``, ``optimize.lr_points``,
-``reclaim.min_iou``, ``concept.steps``); values may be typed or strings (a CSV manifest's
+``reclaim.min_iou``, ``repair.at``, ``concept.steps``); values may be typed or strings (a CSV manifest's
 cells). A name or value it does not know is an :class:`InputError` in one line, before any work.
 """
 
@@ -30,6 +31,7 @@ from .backends import check_backend
 from .errors import InputError
 from .optimize.optimizer import OptimizeConfig
 from .optimize.reclaim import ReclaimConfig
+from .optimize.repair import RepairConfig
 
 FEATURES = ("weightfree", "dino")
 # OptimizeConfig / AlignOptions fields that the top level sets (one value for every stage)
@@ -73,6 +75,7 @@ class CustomizeConfig:
     align: AlignOptions = field(default_factory=AlignOptions)
     optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
     reclaim: ReclaimConfig = field(default_factory=ReclaimConfig)
+    repair: RepairConfig = field(default_factory=RepairConfig)  # issue 18: residual repair, opt-in
     concept: ConceptConfig = field(default_factory=ConceptConfig)
 
     def validate(self) -> None:
@@ -102,7 +105,7 @@ class CustomizeConfig:
         own = {k: v for k, v in dataclasses.asdict(self.optimize).items() if k not in SHARED_OPTIMIZE}
         return {"features": self.features, "size": self.size, "backend": self.backend, "align": self.align,
                 "initial": initial, "iterations": self.iterations, "loss": loss, "optimize": own,
-                "seed": self.seed, "reclaim": self.reclaim}
+                "seed": self.seed, "reclaim": self.reclaim, "repair": self.repair}
 
     @classmethod
     def from_options(cls, options: Mapping[str, Any], base: CustomizeConfig | None = None) -> CustomizeConfig:
@@ -129,6 +132,7 @@ _ALIASES = {
     "no_resume": ("resume", "bool", True),
     "quiet": ("progress", "bool", True),
     "reclaim": ("reclaim.enabled", "bool", False),
+    "repair": ("repair.enabled", "bool", False),
     "procrustes": ("optimize.procrustes_reduction", "procrustes", False),
     "sd_model": ("concept.sd_model", "path", False),
     "concept": ("concept.concept", "path", False),
@@ -140,7 +144,7 @@ _ALIASES = {
 _STAGE_KINDS = {("reclaim", "iterations"): "int", ("reclaim", "size"): "int", ("concept", "sd_model"): "path",
                 ("concept", "concept"): "path", ("concept", "negative_prompt"): "str",
                 ("concept", "device"): "str"}
-STAGES = ("align", "optimize", "reclaim", "concept")
+STAGES = ("align", "optimize", "reclaim", "repair", "concept")
 OPTION_NAMES = tuple(sorted(set(_TOP) | set(_ALIASES) | {"lambda"}))
 
 

@@ -1,8 +1,8 @@
 """``customize``: alignment then optimization, every artefact in a work folder (:mod:`.workdir`).
 
 ``customize`` reads as its steps: check the inputs and the config, load what the loss needs,
-the initial Scene (aligned, or taken back from the work folder), the reclaim step, the
-optimization, the metrics, the report and the files. Its settings are one
+the initial Scene (aligned, or taken back from the work folder), the reclaim step, the repair
+step (opt-in), the optimization, the metrics, the report and the files. Its settings are one
 :class:`~svgshade.config.CustomizeConfig`.
 """
 
@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -98,7 +99,11 @@ def customize(exemplar: Scene, target: np.ndarray, config: CustomizeConfig | Non
     contact sheet. With ``config.reclaim.enabled``, exemplar paths the alignment left out are
     taken back where a free optimization of the exemplar lands them on a traced region
     (:mod:`svgshade.optimize.reclaim`); it costs one more optimization and runs only when the
-    initial Scene has both traced paths and left-out ones.
+    initial Scene has both traced paths and left-out ones. With ``config.repair.enabled`` (off by
+    default), regions the render still gets wrong after ``config.repair.at`` of the iterations,
+    that no path explains, become traced paths and the optimization restarts from the repaired
+    Scene; where nothing is added it goes on from where the probe stood
+    (:mod:`svgshade.optimize.repair`, docs/repair.md).
     """
     config = config if config is not None else CustomizeConfig()
     t_all = time.perf_counter()
@@ -126,10 +131,27 @@ def customize(exemplar: Scene, target: np.ndarray, config: CustomizeConfig | Non
         timings["reclaim"] = time.perf_counter() - t0
         if work is not None:  # a resumed run takes these back instead of a second free run
             work.save_aligned(init_scene, align_report, key, reclaimed=reclaimed)
-    snapshots = work.snapshots if (work is not None and config.snapshot_every) else None
-    opt = optimize(init_scene, target, config=cfg, clip=clip,
-                   checkpoint=work.checkpoint if work is not None else None, resume=resume,
-                   snapshots=snapshots, render_fn=render_fn)
+    repaired: list[dict[str, Any]] = []
+    checkpoint = work.checkpoint if work is not None else None
+    from_probe = False
+    with tempfile.TemporaryDirectory(prefix="svgshade-probe-") as probe_dir:
+        if saved is not None and "repaired" in saved:
+            init_scene, repaired = saved["scene"], saved["repaired"]  # the repaired Scene (initial= too)
+        elif config.repair.enabled:
+            t0 = time.perf_counter()
+            ck = checkpoint or FsPath(probe_dir) / "probe.pt"
+            init_scene, repaired, resumable = _repair(init_scene, target, cfg, clip, render_fn, config, ck)
+            if resumable:  # nothing added: the optimization goes on from the probe's state
+                checkpoint, resume, from_probe = ck, True, True
+            timings["repair"] = time.perf_counter() - t0
+            if work is not None:  # a resumed run takes the repaired Scene back
+                work.save_aligned(init_scene, align_report, key, reclaimed=reclaimed, repaired=repaired)
+        snapshots = work.snapshots if (work is not None and config.snapshot_every) else None
+        opt = optimize(init_scene, target, config=cfg, clip=clip, checkpoint=checkpoint, resume=resume,
+                       snapshots=snapshots, render_fn=render_fn)
+    if from_probe and opt.resumed_from is not None:  # the probe's iterations ran in this call too
+        opt.timings["iterations_run"] += opt.resumed_from
+        opt.resumed_from = None
     timings["optimize"] = opt.timings
 
     t0 = time.perf_counter()
@@ -142,6 +164,7 @@ def customize(exemplar: Scene, target: np.ndarray, config: CustomizeConfig | Non
                   "result": len(opt.scene.paths)},
         "alignment": align_report,
         "reclaimed": reclaimed,
+        "repaired": repaired,
         "metrics": metric_values,
         "resumed_from": opt.resumed_from,
         "loss": {"first": opt.history[0] if opt.history else None,
@@ -234,6 +257,16 @@ def _reclaim(exemplar: Scene, init_scene: Scene, target: np.ndarray, cfg: Optimi
     merged, found = rc.reclaim(init_scene, free, exemplar, width=w, height=h, min_iou=rc_cfg.min_iou,
                                max_delta_e=rc_cfg.max_delta_e)
     return merged, [dataclasses.asdict(r) for r in found]
+
+
+def _repair(init_scene: Scene, target: np.ndarray, cfg: OptimizeConfig, clip: Any, render_fn: RenderFn | None,
+            config: CustomizeConfig, checkpoint: FsPath) -> tuple[Scene, list[dict[str, Any]], bool]:
+    """(the initial Scene with the repair's paths, what was added, whether ``checkpoint`` holds
+    the probe's state to resume from) (:func:`svgshade.optimize.repair.repair_run`)."""
+    from .optimize.repair import repair_run
+
+    return repair_run(init_scene, target, cfg, render_fn=render_fn, clip=clip, options=config.repair,
+                      checkpoint=checkpoint)
 
 
 def _metrics(exemplar: Scene, result: Scene, target: np.ndarray, config: CustomizeConfig,

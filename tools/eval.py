@@ -29,6 +29,7 @@ from __future__ import annotations
 import argparse
 import copy
 import csv
+import importlib.util
 import io
 import json
 import re
@@ -123,10 +124,18 @@ def align_options(args: argparse.Namespace) -> Any:
     return opts
 
 
+def _split():  # noqa: ANN202 - a module (issue 18's honest split)
+    spec = importlib.util.spec_from_file_location("split", REPO / "tools" / "split.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    return mod
+
+
 def customize_config(args: argparse.Namespace, optimize: dict[str, Any]) -> CustomizeConfig:
-    """customize's config for one method: the run's settings, reclaim, the optimizer overrides."""
+    """customize's config for one method: the run's settings, reclaim, repair, the optimizer overrides."""
     options: dict[str, Any] = dict(iterations=args.iterations, size=args.size, backend=args.backend,
-                                   quiet=True, metrics=False, checkpoint_every=0, reclaim=args.reclaim)
+                                   quiet=True, metrics=False, checkpoint_every=0, reclaim=args.reclaim,
+                                   repair=args.repair)
     options.update({f"reclaim.{k}": v for k, v in args.reclaim_option})
     options.update({f"optimize.{k}": v for k, v in optimize.items()})
     return CustomizeConfig.from_options(options)
@@ -277,6 +286,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--per-source", type=int, default=0, metavar="N",
                     help="the first N pairs of each source (twemoji, openmoji, fluent-emoji-flat)")
     ap.add_argument("--pairs", default="", help="regex on 'exemplar -> target' to select pairs")
+    ap.add_argument("--split", default="all", choices=("all", "built", "held"),  # issue 18: tools/split.py
+                    help="the pairs of one part of the honest split (tools/split.py)")
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--iterations", type=int, default=200)
     ap.add_argument("--save-svg", action="store_true",
@@ -287,6 +298,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reclaim-option", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                     help="reclaim option (min_iou, max_delta_e, iterations, size); repeatable")
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
+    ap.add_argument("--repair", action="store_true",  # issue 18: svgshade/optimize/repair.py
+                    help="customize with the residual repair (off by default; docs/repair.md)")
     ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
                     help="Procrustes over windows: mean (released code, default) or sum (paper)")
     ap.add_argument("--lambda", dest="lam", default=None, metavar="START,END",
@@ -312,6 +325,7 @@ def main(argv: list[str] | None = None) -> int:
         rows = list(csv.DictReader(f, delimiter="\t"))
     for i, r in enumerate(rows):  # the degradation seed: a pair's target is the same in any subset
         r["_seed"] = str(i)
+    rows = _split().select(rows, args.split)  # issue 18: before any other filter
     if args.pairs:
         rows = [r for r in rows if re.search(args.pairs, f'{r["exemplar_file"]} -> {r["target_file"]}')]
     if args.per_source:
@@ -345,8 +359,9 @@ def main(argv: list[str] | None = None) -> int:
         # Partial results survive an interrupted run.
         atomic_write_bytes(args.out / "per_pair.json", json.dumps(results, indent=1).encode())
     table = summarize(results, methods)
-    title = (f"{len(rows)} pairs of pairs.tsv, degraded targets, {args.iterations} iterations at "
-             f"{args.size}², backend {args.backend}, optimizer overrides {optimize_options(args)}")
+    title = (f"{len(rows)} pairs of pairs.tsv (split {args.split}), degraded targets, "
+             f"{args.iterations} iterations at {args.size}², backend {args.backend}, "
+             f"repair {args.repair}, optimizer overrides {optimize_options(args)}")
     md = markdown(table, title)
     print(md)
     print(recall_unions(results, methods))

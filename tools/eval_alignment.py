@@ -33,6 +33,7 @@ shape, see listing_ties).
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import os
 import sys
@@ -281,12 +282,21 @@ def bench(data: FsPath, backend: str, size: int, repeats: int = 3) -> int:
     return 0
 
 
+def _split():  # noqa: ANN202 - a module (issue 18's honest split)
+    spec = importlib.util.spec_from_file_location("split", REPO / "tools" / "split.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)  # type: ignore[union-attr]
+    return mod
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
     ap.add_argument("--features", default="weightfree,color,shape,as-is")
     ap.add_argument("--variants", default="clean,degraded")
     ap.add_argument("--limit", type=int, default=0)
+    ap.add_argument("--split", default="all", choices=("all", "built", "held"),  # issue 18: tools/split.py
+                    help="the pairs of one part of the honest split (tools/split.py)")
     ap.add_argument("--every", type=int, default=1, help="use every k-th pair (quick sweeps)")
     ap.add_argument("--size", type=int, default=224)
     ap.add_argument("--backend", default="auto")
@@ -308,6 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     mp = load_match_paths(data)
     rows = read_pairs(data, ("pairs.tsv", "pairs_generated.tsv"))  # each with its degradation seed
     gt, levels = read_matches(data)
+    rows = _split().select(rows, args.split)  # issue 18: per table, before --every/--limit
     rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]

@@ -25,6 +25,7 @@ _OPTIONS = {
     "loss": "loss", "clip_model": "clip_model", "backend": "backend", "lam": "lambda",
     "procrustes": "procrustes", "seed": "seed", "checkpoint_every": "checkpoint_every",
     "no_resume": "no_resume", "snapshots": "snapshots", "gif": "gif", "quiet": "quiet", "reclaim": "reclaim",
+    "repair": "repair",
     "prompt": "prompt", "sd_model": "sd_model", "samples": "samples", "steps": "steps", "concept": "concept",
     "negative_prompt": "negative_prompt", "device": "device",
 }
@@ -69,6 +70,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--reclaim", action="store_true",
                    help="take back exemplar paths the alignment left out where a free optimization of the "
                         "exemplar lands them on a traced region (one more optimization)")
+    p.add_argument("--repair", action="store_true",  # issue 18 (svgshade/optimize/repair.py, docs/repair.md)
+                   help="residual repair: regions the render still gets wrong after 30%% of the iterations, "
+                        "that no path explains, are traced into new paths (off by default)")
     p.add_argument("--option", "-O", action="append", default=[], type=_key_value, metavar="NAME=VALUE",
                    help="any CustomizeConfig option, e.g. optimize.lr_points=2 or align.min_fit=0.5; "
                         "repeatable")
@@ -153,6 +157,9 @@ def _summary(report: dict[str, Any], output: FsPath, work: FsPath) -> None:
     print(f"wrote {output} ({n['result']} paths from {n['exemplar']} exemplar paths)")
     if report.get("reclaimed"):
         print("reclaimed: " + ", ".join(f"{r['path_id']} (for {r['replaced']})" for r in report["reclaimed"]))
+    if report.get("repaired"):  # issue 18
+        print("repaired: " + ", ".join(f"{r['path_id']} ({r['fill']}, {r['area_px']} px)"
+                                       for r in report["repaired"]))
     if metrics:
         print("metrics: " + ", ".join(f"{k} {_fmt(v)}" for k, v in metrics.items()))
     print(f"time: align {t.get('align', 0):.1f}s, optimize {opt_t.get('total', 0):.1f}s "
