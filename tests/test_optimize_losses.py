@@ -8,12 +8,12 @@ import pytest
 import torch
 
 from svgshade.errors import InputError
+from svgshade.images import image_to_tensor
 from svgshade.optimize.losses import (
     ClipConvLoss,
     PyramidLoss,
     build_image_loss,
     gaussian_pyramid,
-    image_to_tensor,
     parse_loss_spec,
     random_crop_grid,
     random_perspective_grid,

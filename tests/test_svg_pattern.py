@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 import pytest
-from test_svg_structure import SUITE, _suite_tool
+from _suite import assert_suite_test_passes
 
 import svgshade
 from svgshade.svg import SvgUnsupportedWarning
@@ -69,11 +69,7 @@ SUITE_TESTS = [
 
 @pytest.mark.parametrize("name", SUITE_TESTS)
 def test_against_resvg_reference(name: str) -> None:
-    svg = SUITE / "tests" / f"{name}.svg"
-    if not svg.is_file():
-        pytest.skip("../shared/data/resvg-suite is not present")
-    res = _suite_tool().run_one(svg, "reference", None, name)
-    assert res["status"] == "pass", res
+    assert_suite_test_passes(name)
 
 
 def test_bounding_box_paints_on_a_line_use_their_fallback() -> None:

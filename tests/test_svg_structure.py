@@ -7,13 +7,12 @@ of tools/resvg_suite.py where ../shared/data/resvg-suite is present.
 
 from __future__ import annotations
 
-import importlib.util
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _suite import assert_suite_test_passes
 
 import svgshade
 from svgshade.errors import SvgParseError
@@ -21,8 +20,6 @@ from svgshade.svg import SvgUnsupportedWarning
 from svgshade.svg.style import LengthContext, parse_length
 
 NS = 'xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink"'
-REPO = Path(__file__).resolve().parents[1]
-SUITE = (REPO / ".." / "shared" / "data" / "resvg-suite").resolve()
 
 
 def load(body: str, head: str = 'viewBox="0 0 200 200"') -> svgshade.Scene:
@@ -277,18 +274,7 @@ SUITE_TESTS = [
 ]
 
 
-def _suite_tool():  # type: ignore[no-untyped-def]
-    spec = importlib.util.spec_from_file_location("resvg_suite", REPO / "tools" / "resvg_suite.py")
-    assert spec and spec.loader
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
 
 @pytest.mark.parametrize("name", SUITE_TESTS)
 def test_against_resvg_reference(name: str) -> None:
-    svg = SUITE / "tests" / f"{name}.svg"
-    if not svg.is_file():
-        pytest.skip("../shared/data/resvg-suite is not present")
-    res = _suite_tool().run_one(svg, "reference", None, name)
-    assert res["status"] == "pass", res
+    assert_suite_test_passes(name)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 
@@ -299,22 +298,3 @@ def build_image_loss(
             raise InputError("the clip loss needs a CLIP model: pass --clip-model PATH")
         terms["clip"] = (weights["clip"], ClipConvLoss(clip, generator=torch.Generator().manual_seed(seed)))
     return CombinedLoss(terms)
-
-
-def image_to_tensor(
-    image: np.ndarray | torch.Tensor, background: Sequence[float] = (1.0, 1.0, 1.0),
-    *, premultiplied: bool = False,
-) -> torch.Tensor:
-    """[H, W, 3|4] (straight or premultiplied RGBA) → [1, 3, H, W] RGB over ``background``."""
-    t = torch.as_tensor(image) if isinstance(image, np.ndarray) else image
-    if t.dtype == torch.uint8:
-        t = t.float() / 255.0
-    t = t.float()
-    if t.ndim != 3 or t.shape[-1] not in (3, 4):
-        raise InputError(f"image must be [H, W, 3] or [H, W, 4], got {tuple(t.shape)}")
-    if t.shape[-1] == 4:
-        bg = torch.tensor(list(background)[:3], dtype=t.dtype)
-        a = t[..., 3:4]
-        rgb = t[..., :3] if premultiplied else t[..., :3] * a
-        t = rgb + (1 - a) * bg
-    return t.permute(2, 0, 1).unsqueeze(0)
