@@ -18,6 +18,7 @@ _COMMAND_MODULES = (
     "svgshade.pipeline_cli",
     "svgshade.metrics_cli",
     "svgshade.concept.cli",
+    "svgshade.batch.cli",
 )
 
 
