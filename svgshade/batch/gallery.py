@@ -19,7 +19,8 @@ STYLE = """
 body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}
 table{border-collapse:collapse}td,th{border-bottom:1px solid #ddd;padding:.4em .6em;vertical-align:middle}
 th{text-align:left;background:#f4f4f4}img{width:128px;height:128px;object-fit:contain;background:#fff;
-border:1px solid #eee}.failed,.invalid{color:#b00}.ok,.skipped{color:#070}td.m{font-variant-numeric:tabular-nums}
+border:1px solid #eee}.failed,.invalid{color:#b00}.ok,.skipped{color:#070}
+td.m{font-variant-numeric:tabular-nums}
 """
 
 
@@ -68,7 +69,8 @@ def write_gallery(outdir: Path, records: list[dict[str, Any]]) -> Path:
         contact = outdir / rid / "contact.png" if rid else None
         link = (f'<br><a href="{html.escape(rid)}/contact.png">contact sheet</a>'
                 if contact is not None and contact.is_file() and res is not None else "")
-        status = html.escape(r["status"]) + (f"<br>{html.escape(str(r['reason']))}" if r.get("reason") else "")
+        reason = f"<br>{html.escape(str(r['reason']))}" if r.get("reason") else ""
+        status = html.escape(r["status"]) + reason
         prompt = f"<br><i>{html.escape(str(r['prompt']))}</i>" if r.get("prompt") else ""
         rows.append(
             f'<tr id="job-{html.escape(rid)}"><td>{r["line"]}</td><td>{html.escape(rid)}{prompt}</td>'

@@ -113,7 +113,8 @@ def parse_options(options: dict[str, Any], out_dir: str | os.PathLike[str]) -> a
     """The Namespace ``svgshade customize`` would get for this row, checked as customize checks it."""
     argv, extra = to_argv(options)
     out = Path(out_dir)
-    args = customize_parser().parse_args(argv + ["-o", str(out / "result.svg"), "--work", str(out), "--quiet"])
+    fixed = ["-o", str(out / "result.svg"), "--work", str(out), "--quiet"]
+    args = customize_parser().parse_args(argv + fixed)
     args.batch = extra
     check(args)
     return args
@@ -214,7 +215,13 @@ class WorkerState:
         import tempfile
         from dataclasses import asdict, replace
 
-        from ..concept.finetune import FinetuneConfig, finetune, pick_device, read_concept_meta, render_exemplar
+        from ..concept.finetune import (
+            FinetuneConfig,
+            finetune,
+            pick_device,
+            read_concept_meta,
+            render_exemplar,
+        )
         from ..concept.models import model_identity
 
         cfg = replace(FinetuneConfig(), seed=args.seed, progress=False)

@@ -1,0 +1,123 @@
+"""The batch manifest: rows checked by customize's own parser before anything runs."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+import svgshade
+from svgshade.batch import job as jobmod
+from svgshade.batch.manifest import read_manifest
+from svgshade.cli import main
+from svgshade.errors import InputError
+
+EXEMPLAR = Path(svgshade.__file__).parent / "data" / "exemplar.svg"
+
+
+@pytest.fixture
+def folder(tmp_path: Path) -> Path:
+    (tmp_path / "in").mkdir()
+    (tmp_path / "in" / "ex.svg").write_bytes(EXEMPLAR.read_bytes())
+    (tmp_path / "in" / "t.png").write_bytes(b"\x89PNG not really")  # existence is all rows check
+    return tmp_path
+
+
+def test_csv_rows_checked_with_line_numbers_and_reasons(folder: Path) -> None:
+    m = folder / "jobs.csv"
+    m.write_text(
+        "id,exemplar,target,prompt,iterations,size,features,reclaim,Dino_Model\n"
+        "ok1,in/ex.svg,in/t.png,,5,32,,yes,\n"                      # 2
+        "ok2,in/ex.svg,,a hat,5,32,,,\n"                             # 3: prompt without sd-model
+        "bad-int,in/ex.svg,in/t.png,,five,32,,,\n"                   # 4
+        "bad-choice,in/ex.svg,in/t.png,,5,32,sift,,\n"              # 5
+        "\n"
+        "ok1,in/ex.svg,in/t.png,,5,32,,,\n"                          # 7: id used on line 2
+        "both,in/ex.svg,in/t.png,a hat,5,32,,,\n"                   # 8
+        "nosrc,in/ex.svg,,,5,32,,,\n"                                 # 9
+        "\"quoted\nid\",in/ex.svg,in/t.png,,5,32,,,\n"               # 10-11: a cell over two lines
+        "missing,in/nope.svg,in/t.png,,5,32,,,\n"                    # 12
+        "small,in/ex.svg,in/t.png,,5,8,,,\n"                         # 13: size < 16 (customize's check)
+        "switch,in/ex.svg,in/t.png,,5,32,,maybe,\n"                  # 14
+        "dino,in/ex.svg,in/t.png,,5,32,dino,,\n"                     # 15: dino without dino-model
+        "../up,in/ex.svg,in/t.png,,5,32,,,\n"                        # 16
+        "short,in/ex.svg\n",                                          # 17
+        encoding="utf-8")
+    rows, errors = read_manifest(m)
+    assert [r.id for r in rows] == ["ok1"]
+    assert rows[0].options["exemplar"] == str((folder / "in" / "ex.svg").resolve())
+    assert rows[0].options["target"] == str((folder / "in" / "t.png").resolve())
+    got = {e.line: e.reason for e in errors}
+    assert sorted(got) == [3, 4, 5, 7, 8, 9, 11, 12, 13, 14, 15, 16, 17]
+    assert "sd-model" in got[3]
+    assert "invalid int value: 'five'" in got[4]
+    assert "invalid choice: 'sift'" in got[5]
+    assert "already used on line 2" in got[7]
+    assert "exactly one of target and prompt" in got[8] and "exactly one" in got[9]
+    assert "not a usable folder name" in got[11] and "not a usable folder name" in got[16]
+    assert "nope.svg does not exist" in got[12]
+    assert "size must be between 16 and 4096" in got[13]
+    assert "switch" in got[14]
+    assert "dino-model" in got[15]
+    assert "2 cells for 9 columns" in got[17]
+    # the switch became customize's flag, the key changes with any option
+    args = jobmod.parse_options(rows[0].options, folder / "out")
+    assert args.reclaim is True and args.iterations == 5 and args.size == 32 and args.quiet
+
+
+def test_jsonl_same_rules_unknown_and_reserved_options(folder: Path) -> None:
+    m = folder / "jobs.jsonl"
+    lines = [
+        {"id": "a", "exemplar": "in/ex.svg", "target": "in/t.png", "iterations": 5, "seed": 3},
+        {"id": "b", "exemplar": "in/ex.svg", "target": "in/t.png", "iteratons": 5},
+        {"id": "c", "exemplar": "in/ex.svg", "target": "in/t.png", "output": "x.svg"},
+        {"id": "d", "exemplar": "in/ex.svg", "target": "in/t.png", "finetune_steps": 0},
+    ]
+    text = "\n".join(json.dumps(x) for x in lines) + "\n# a comment\n[1, 2]\n{broken\n"
+    m.write_text(text, encoding="utf-8")
+    rows, errors = read_manifest(m)
+    assert [r.id for r in rows] == ["a"]
+    got = {e.line: e.reason for e in errors}
+    assert "unknown option 'iteratons'" in got[2]
+    assert "set by the batch itself" in got[3]
+    assert "finetune-steps must be >= 1" in got[4]
+    assert got[6] == "not a JSON object" and "not a JSON object" in got[7]
+
+
+def test_job_key_follows_content_and_options(folder: Path) -> None:
+    base = {"exemplar": str(folder / "in" / "ex.svg"), "target": str(folder / "in" / "t.png"),
+            "iterations": 5}
+    k0 = jobmod.job_key(jobmod.parse_options(base, folder / "o"))
+    assert jobmod.job_key(jobmod.parse_options(dict(base), folder / "other")) == k0  # not the folder
+    assert jobmod.job_key(jobmod.parse_options({**base, "iterations": 6}, folder / "o")) != k0
+    (folder / "in" / "t.png").write_bytes(b"\x89PNG changed")
+    assert jobmod.job_key(jobmod.parse_options(base, folder / "o")) != k0
+
+
+def test_cli_refuses_bad_invocations(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["batch", str(folder / "none.csv"), "-o", str(folder / "out")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    (folder / "taken").mkdir()
+    (folder / "taken" / "mine.txt").write_text("x")
+    m = folder / "m.csv"
+    m.write_text("id,exemplar,target\na,in/ex.svg,in/t.png\n")
+    assert main(["batch", str(m), "-o", str(folder / "taken"), "--quiet"]) == 2
+    assert "already holds other files" in capsys.readouterr().err
+    assert (folder / "taken" / "mine.txt").read_text() == "x"
+    with pytest.raises(InputError, match="no rows"):
+        (folder / "empty.csv").write_text("id,exemplar,target\n")
+        read_manifest(folder / "empty.csv")
+
+
+def test_ray_flag_without_ray_says_what_to_install(folder: Path, monkeypatch: pytest.MonkeyPatch,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    import sys
+
+    monkeypatch.setitem(sys.modules, "ray", None)  # what `import ray` meets where it is not installed
+    m = folder / "m.csv"
+    m.write_text("id,exemplar,target\na,in/ex.svg,in/t.png\n")
+    assert main(["batch", str(m), "-o", str(folder / "out"), "--ray", "auto"]) == 2
+    err = capsys.readouterr().err
+    assert 'pip install "svgshade[ray]"' in err and len(err.strip().splitlines()) == 1
+    assert not (folder / "out").exists()  # nothing written
