@@ -52,7 +52,8 @@ def test_batch_equals_customize_and_rerun_does_no_work(tmp_path: Path, glr, one_
     res = run_batch(m, out, workers=0, progress=False)
     s = summary(out)
     assert [s[k]["status"] for k in "abcd"] == ["ok", "ok", "failed", "invalid"]
-    assert "cannot read target image" in s["c"]["reason"] and str(tmp_path / "in" / "bad.png") in s["c"]["reason"]
+    assert "cannot read target image" in s["c"]["reason"]
+    assert str(tmp_path / "in" / "bad.png") in s["c"]["reason"]
     assert s["d"]["line"] == "5" and "invalid int value" in s["d"]["reason"]
     assert not res.ok and res.count("ok") == 2
     for k in "ab":
