@@ -115,6 +115,7 @@ def test_ray_actor_killed_mid_job_is_retried_and_nothing_is_lost(tmp_path: Path,
     rep = json.loads((out / "slow" / "report.json").read_text())
     assert rep["resumed_from"] and 0 < rep["resumed_from"] < 30 and len(rep["loss"]["curve"]) == 30
     assert rep["batch"]["pid"] != killed
+    assert not scratch.exists()  # the node's scratch copy is dropped once the files are in OUTDIR
     for k in s:  # results came back into OUTDIR: the files, and a result that is the job's own
         for f in ("result.svg", "report.json", "contact.png"):
             assert (out / k / f).is_file()

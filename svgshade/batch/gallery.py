@@ -19,7 +19,7 @@ STYLE = """
 body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}
 table{border-collapse:collapse}td,th{border-bottom:1px solid #ddd;padding:.4em .6em;vertical-align:middle}
 th{text-align:left;background:#f4f4f4}img{width:128px;height:128px;object-fit:contain;background:#fff;
-border:1px solid #eee}.failed,.invalid{color:#b00}.ok,.skipped{color:#070}
+border:1px solid #eee}.failed,.invalid{color:#b00;max-width:24em;overflow-wrap:anywhere}.ok,.skipped{color:#070}
 td.m{font-variant-numeric:tabular-nums}
 """
 
@@ -30,6 +30,18 @@ def _copy(src: str, dest: Path) -> bool:
     if not dest.is_file() or dest.stat().st_size != Path(src).stat().st_size:
         atomic_write(dest, lambda tmp: shutil.copyfile(src, tmp))
     return True
+
+
+def _readable(path: Path) -> bool:
+    """Whether a browser can show this raster (a failed row may name an unreadable file)."""
+    from PIL import Image
+
+    try:
+        with Image.open(path) as im:
+            im.verify()
+        return True
+    except Exception:  # noqa: BLE001 - any decoding failure
+        return False
 
 
 def _img(outdir: Path, path: Path | None, alt: str) -> str:
@@ -56,7 +68,7 @@ def write_gallery(outdir: Path, records: list[dict[str, Any]]) -> Path:
                 tg = Path(target) if target else None
             else:
                 suffix = Path(target).suffix.lower() or ".png"
-                if _copy(target, gal / f"{rid}.target{suffix}"):
+                if _readable(Path(target)) and _copy(target, gal / f"{rid}.target{suffix}"):
                     tg = gal / f"{rid}.target{suffix}"
             if r["status"] in ("ok", "skipped"):
                 res = outdir / rid / "result.svg"

@@ -55,6 +55,13 @@ class BatchWorker:
     def pid(self) -> int:
         return os.getpid()
 
+    def forget(self, job_id: str) -> None:
+        """Drop a job's scratch folders once its files are safely in OUTDIR."""
+        import shutil
+
+        for name in (job_id, f"{job_id}.inputs"):
+            shutil.rmtree(self.scratch / name, ignore_errors=True)
+
     def run(self, job: dict[str, Any], inputs: dict[str, tuple[str, bytes]]) -> dict[str, Any]:
         from .job import execute
 
@@ -168,8 +175,12 @@ class RayPool:
                     files = res.pop("files", None)
                     if files:
                         _ship_back(Path(job["out_dir"]), files)
+                    if res["status"] == "ok":
+                        a["actor"].forget.remote(job["id"])
                     done(job, res)
         finally:
+            if actors:  # let the last forget() calls run before the actors go
+                ray.wait([a["actor"].pid.remote() for a in actors], num_returns=len(actors), timeout=10)
             for a in actors:
                 try:
                     ray.kill(a["actor"], no_restart=True)
