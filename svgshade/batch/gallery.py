@@ -19,7 +19,8 @@ STYLE = """
 body{font-family:system-ui,sans-serif;margin:1.5em;color:#222}
 table{border-collapse:collapse}td,th{border-bottom:1px solid #ddd;padding:.4em .6em;vertical-align:middle}
 th{text-align:left;background:#f4f4f4}img{width:128px;height:128px;object-fit:contain;background:#fff;
-border:1px solid #eee}.failed,.invalid{color:#b00;max-width:24em;overflow-wrap:anywhere}.ok,.skipped{color:#070}
+border:1px solid #eee}.failed,.invalid{color:#b00;max-width:24em;overflow-wrap:anywhere}
+.ok,.skipped{color:#070}
 td.m{font-variant-numeric:tabular-nums}
 """
 
