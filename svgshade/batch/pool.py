@@ -104,11 +104,17 @@ class LocalPool:
         self.slots = [self._start(i) for i in range(min(self.workers, len(jobs)))]
         try:
             while pending or any(s.job is not None for s in self.slots):
-                for s in self.slots:
+                for i, s in enumerate(self.slots):
                     if s.job is None and pending:
+                        if not s.proc.is_alive():  # died between jobs: its next job is not to blame
+                            s.conn.close()
+                            s = self.slots[i] = self._start(s.index)
                         s.job, s.since = pending.popleft(), time.time()
                         attempts[s.job["id"]] = attempts.get(s.job["id"], 0) + 1
-                        s.conn.send(s.job)
+                        try:
+                            s.conn.send(s.job)
+                        except OSError:
+                            pass  # it died just now: its sentinel says so below
                         self._report()
                 busy = [s for s in self.slots if s.job is not None]
                 ready = wait([s.conn for s in busy] + [s.proc.sentinel for s in busy])

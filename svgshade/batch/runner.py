@@ -154,6 +154,13 @@ def run_batch(manifest: str | os.PathLike[str], outdir: str | os.PathLike[str], 
     on long-lived Ray actors instead (:mod:`svgshade.batch.ray_runner`). ``retries``: how many
     times a job whose worker died is run again (a job that raises is not retried).
     """
+    if ray_address is not None:
+        try:
+            import ray  # noqa: F401
+        except ImportError as exc:
+            from .cli import RAY_MISSING
+
+            raise InputError(RAY_MISSING) from exc
     rows, errors = read_manifest(manifest)
     out = prepare_outdir(Path(outdir))
     res = BatchResult(out, errors=errors)
