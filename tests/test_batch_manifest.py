@@ -121,3 +121,14 @@ def test_ray_flag_without_ray_says_what_to_install(folder: Path, monkeypatch: py
     err = capsys.readouterr().err
     assert 'pip install "svgshade[ray]"' in err and len(err.strip().splitlines()) == 1
     assert not (folder / "out").exists()  # nothing written
+
+
+def test_failure_reasons_are_one_line() -> None:
+    from svgshade.errors import SvgParseError
+
+    assert jobmod.failure_reason(MemoryError()) == "out of memory"
+    msg = "[enforce fail at alloc_cpu.cpp:117] DefaultCPUAllocator: can't allocate memory: you tried 9 GB"
+    assert jobmod.failure_reason(RuntimeError(msg)) == f"out of memory: {msg}"
+    assert jobmod.failure_reason(SvgParseError("exemplar x.svg is not an SVG file")) == \
+        "exemplar x.svg is not an SVG file"
+    assert jobmod.failure_reason(ValueError("first\nsecond")) == "ValueError: first"
