@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -132,3 +133,19 @@ def test_failure_reasons_are_one_line() -> None:
     assert jobmod.failure_reason(SvgParseError("exemplar x.svg is not an SVG file")) == \
         "exemplar x.svg is not an SVG file"
     assert jobmod.failure_reason(ValueError("first\nsecond")) == "ValueError: first"
+
+
+def test_progress_bar_over_jobs_and_failed_rows_reported(folder: Path,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    from svgshade.batch import run_batch
+
+    m = folder / "m.csv"  # t.png is not an image: both jobs fail fast, before any rendering
+    m.write_text("id,exemplar,target\na,in/ex.svg,in/t.png\nb,in/ex.svg,in/t.png\nc,in/ex.svg,in/no.png\n")
+    res = run_batch(m, folder / "out", workers=0, progress=True, gallery=False,
+                    log=lambda line: print(line, file=sys.stderr))
+    err = capsys.readouterr().err
+    assert "bad row: line 4 (c)" in err and err.index("bad row") < err.index("batch:")
+    assert "2/2" in err and "failed=2" in err and "job" in err  # tqdm: jobs done/total, rate, ETA
+    assert "a (line 2) failed: cannot read target image" in err
+    assert [r["status"] for r in res.records] == ["failed", "failed", "invalid"]
+    assert (folder / "out" / "summary.csv").read_text().count("\n") == 4

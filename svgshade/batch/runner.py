@@ -152,7 +152,8 @@ def run_batch(manifest: str | os.PathLike[str], outdir: str | os.PathLike[str], 
 
     ``workers`` 0 runs the jobs in this process, one after the other. ``ray_address`` runs them
     on long-lived Ray actors instead (:mod:`svgshade.batch.ray_runner`). ``retries``: how many
-    times a job whose worker died is run again (a job that raises is not retried).
+    times a job whose worker died is run again (a job that raises is not retried). ``log`` gets one
+    line per bad row, before anything runs.
     """
     if ray_address is not None:
         try:
@@ -162,6 +163,9 @@ def run_batch(manifest: str | os.PathLike[str], outdir: str | os.PathLike[str], 
 
             raise InputError(RAY_MISSING) from exc
     rows, errors = read_manifest(manifest)
+    for e in errors:  # before anything runs
+        if log is not None:
+            log(f"bad row: {e}")
     out = prepare_outdir(Path(outdir))
     res = BatchResult(out, errors=errors)
     records: dict[str, dict[str, Any]] = {}
