@@ -1,4 +1,5 @@
-"""The batch manifest: rows checked by customize's own parser before anything runs."""
+"""The batch manifest: rows checked by CustomizeConfig.from_options and customize's pre-checks
+before anything runs."""
 
 from __future__ import annotations
 
@@ -52,19 +53,21 @@ def test_csv_rows_checked_with_line_numbers_and_reasons(folder: Path) -> None:
     got = {e.line: e.reason for e in errors}
     assert sorted(got) == [3, 4, 5, 7, 8, 9, 11, 12, 13, 14, 15, 16, 17]
     assert "sd-model" in got[3]
-    assert "invalid int value: 'five'" in got[4]
-    assert "invalid choice: 'sift'" in got[5]
+    assert got[4] == "option 'iterations' takes an integer, got 'five'"
+    assert got[5] == "option 'features' takes weightfree or dino, got 'sift'"
     assert "already used on line 2" in got[7]
     assert "exactly one of target and prompt" in got[8] and "exactly one" in got[9]
     assert "not a usable folder name" in got[11] and "not a usable folder name" in got[16]
     assert "nope.svg does not exist" in got[12]
     assert "size must be between 16 and 4096" in got[13]
-    assert "switch" in got[14]
+    assert got[14] == "option 'reclaim' takes true or false, got 'maybe'"
     assert "dino-model" in got[15]
     assert "2 cells for 9 columns" in got[17]
-    # the switch became customize's flag, the key changes with any option
-    args = jobmod.parse_options(rows[0].options, folder / "out")
-    assert args.reclaim is True and args.iterations == 5 and args.size == 32 and args.quiet
+    # the row became customize's config: the switch set the reclaim stage, the batch owns the
+    # work folder and the progress bars
+    cfg = jobmod.parse_options(rows[0].options, folder / "out").config
+    assert cfg.reclaim.enabled is True and cfg.iterations == 5 and cfg.size == 32
+    assert cfg.work == folder / "out" and cfg.progress is False
 
 
 def test_jsonl_same_rules_unknown_and_reserved_options(folder: Path) -> None:
@@ -74,16 +77,28 @@ def test_jsonl_same_rules_unknown_and_reserved_options(folder: Path) -> None:
         {"id": "b", "exemplar": "in/ex.svg", "target": "in/t.png", "iteratons": 5},
         {"id": "c", "exemplar": "in/ex.svg", "target": "in/t.png", "output": "x.svg"},
         {"id": "d", "exemplar": "in/ex.svg", "target": "in/t.png", "finetune_steps": 0},
+        {"id": "e", "exemplar": "in/ex.svg", "target": "in/t.png", "optimize.lr_points": 2.5,
+         "align.min_fit": 0.5, "lambda": "0.1,0.3"},
+        {"id": "f", "exemplar": "in/ex.svg", "target": "in/t.png", "optimize.iterations": 3},
+        {"id": "g", "exemplar": "in/ex.svg", "target": "in/t.png", "lambda": "0.1"},
     ]
     text = "\n".join(json.dumps(x) for x in lines) + "\n# a comment\n[1, 2]\n{broken\n"
     m.write_text(text, encoding="utf-8")
     rows, errors = read_manifest(m)
-    assert [r.id for r in rows] == ["a"]
+    assert [r.id for r in rows] == ["a", "e"]
     got = {e.line: e.reason for e in errors}
-    assert "unknown option 'iteratons'" in got[2]
+    assert got[2].startswith("unknown customize option 'iteratons': use ")
     assert "set by the batch itself" in got[3]
     assert "finetune-steps must be >= 1" in got[4]
-    assert got[6] == "not a JSON object" and "not a JSON object" in got[7]
+    assert "takes iterations from the run's 'iterations' option" in got[6]
+    assert got[7] == "option 'lambda' takes START,END, got '0.1'"
+    assert got[9] == "not a JSON object" and "not a JSON object" in got[10]
+    assert all("\n" not in r for r in got.values())
+    # stage fields reach their stage; the key follows them
+    e = jobmod.parse_options(rows[1].options).config
+    assert e.optimize.lr_points == 2.5 and e.align.register.min_fit == 0.5
+    assert (e.optimize.lambda_start, e.optimize.lambda_end) == (0.1, 0.3)
+    assert rows[0].key != rows[1].key
 
 
 def test_job_key_follows_content_and_options(folder: Path) -> None:
@@ -92,8 +107,28 @@ def test_job_key_follows_content_and_options(folder: Path) -> None:
     k0 = jobmod.job_key(jobmod.parse_options(base, folder / "o"))
     assert jobmod.job_key(jobmod.parse_options(dict(base), folder / "other")) == k0  # not the folder
     assert jobmod.job_key(jobmod.parse_options({**base, "iterations": 6}, folder / "o")) != k0
+    assert jobmod.job_key(jobmod.parse_options({**base, "reclaim.min_iou": 0.9}, folder / "o")) != k0
     (folder / "in" / "t.png").write_bytes(b"\x89PNG changed")
     assert jobmod.job_key(jobmod.parse_options(base, folder / "o")) != k0
+
+
+def test_path_options_cover_every_path_field() -> None:
+    """A path column resolves against the manifest's folder: every Path field of the config must
+    be one (``work`` aside: the batch sets it)."""
+    import dataclasses
+    import typing
+
+    from svgshade.config import ConceptConfig, CustomizeConfig
+
+    def path_fields(cls: type) -> set[str]:
+        hints = typing.get_type_hints(cls)
+        return {f.name for f in dataclasses.fields(cls) if Path in typing.get_args(hints[f.name])}
+
+    top = {n.replace("_", "-") for n in path_fields(CustomizeConfig)} - {"work"}
+    stage = {"concept." + n.replace("_", "-") for n in path_fields(ConceptConfig)}
+    assert top | stage <= set(jobmod.PATH_OPTIONS)
+    cfg = CustomizeConfig.from_options({n: "/x" for n in jobmod.PATH_OPTIONS if n not in ("exemplar", "target")})
+    assert cfg.concept.sd_model == Path("/x") and cfg.concept.concept == Path("/x") and cfg.dino_model == Path("/x")
 
 
 def test_cli_refuses_bad_invocations(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -3,7 +3,7 @@
 ``manifest`` reads and checks the rows, ``job`` turns one row into one customize call (the only
 place that knows the customize options), ``pool`` and ``ray_runner`` run the jobs on long-lived
 workers, ``runner`` schedules, skips finished jobs and writes the summary, ``gallery`` the
-index.html, ``cli`` the subcommand.
+index.html. The subcommand is :mod:`svgshade.cli.batch`.
 """
 
 from __future__ import annotations

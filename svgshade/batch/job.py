@@ -1,16 +1,17 @@
-"""One manifest row -> one customize call: the only module that knows customize's options.
+"""One manifest row -> one customize call: the only module that knows how a row becomes a config.
 
-A row's options are checked by the ``customize`` subcommand's own argparse parser (so a batch
-accepts exactly what ``svgshade customize`` accepts, with the same types and choices), then by the
-same pre-checks ``svgshade customize`` makes before any work. :func:`run_job` is the translation to
-:func:`svgshade.pipeline.customize`; when the pipeline's options become a typed configuration,
-this file is the one to change.
+A row's columns are the batch's own (``id``, ``exemplar``, ``target``, ``prompt``), two
+fine-tuning knobs ``customize`` does not expose (``finetune-steps``, ``finetune-size``), and
+any :class:`~svgshade.config.CustomizeConfig` flat option (``iterations``, ``checkpoint-every``,
+``lambda``, or a stage field such as ``align.min_fit``), checked by
+:meth:`CustomizeConfig.from_options` and the pre-checks ``svgshade customize`` makes, so a batch
+accepts what ``customize`` accepts. :func:`run_job` hands the config to
+:func:`svgshade.pipeline.customize`.
 """
 
 from __future__ import annotations
 
-import argparse
-import functools
+import dataclasses
 import hashlib
 import json
 import os
@@ -20,66 +21,50 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from ..config import CustomizeConfig
 from ..errors import InputError, SvgshadeError
 
-# customize options the batch sets itself: a row may not name them.
-RESERVED = ("output", "work", "quiet", "help")
+# columns the batch reads itself (``prompt`` is also handed to the config)
+COLUMNS = ("id", "exemplar", "target", "prompt")
+# config options the batch sets itself: a row may not name them.
+RESERVED = ("output", "work", "quiet", "progress", "option", "help")
 # Options of the concept fine-tuning that ``customize`` does not expose (it always uses the
 # FinetuneConfig defaults); a row may name them to fine-tune shorter or smaller.
 BATCH_OPTIONS: dict[str, type] = {"finetune-steps": int, "finetune-size": int}
-TRUE = ("1", "true", "yes", "on")
-FALSE = ("0", "false", "no", "off", "")
+# columns whose values are paths (resolved against the manifest's folder); tests check that
+# every path field of CustomizeConfig and ConceptConfig is here
+PATH_OPTIONS = ("exemplar", "target", "dino-model", "clip-model", "sd-model", "concept",
+                "concept.sd-model", "concept.concept")
+# config fields naming model folders: the job key holds their identity, not their path
+MODEL_FIELDS = (("dino_model",), ("clip_model",), ("concept", "sd_model"), ("concept", "concept"))
 
 
-class _RowParserError(InputError):
-    pass
+@dataclass
+class Job:
+    """A checked row: its inputs, its customize configuration and the batch-only options."""
 
-
-def _raise(message: str) -> None:
-    raise _RowParserError(message)
-
-
-@functools.lru_cache(maxsize=1)
-def customize_parser() -> argparse.ArgumentParser:
-    """The ``customize`` subcommand's parser, its errors turned into :class:`InputError`."""
-    from .. import pipeline_cli
-
-    top = argparse.ArgumentParser(prog="svgshade", add_help=False)
-    sub = top.add_subparsers(dest="command")
-    pipeline_cli.register(sub)
-    parser: argparse.ArgumentParser = sub.choices["customize"]
-    parser.error = _raise  # type: ignore[method-assign]
-    return parser
-
-
-@functools.lru_cache(maxsize=1)
-def option_table() -> dict[str, argparse.Action]:
-    """Long option name without dashes (``dino-model``) -> its argparse action."""
-    table = {}
-    for action in customize_parser()._actions:
-        for s in action.option_strings:
-            if s.startswith("--"):
-                table[s[2:]] = action
-    return table
+    exemplar: Path
+    target: Path | None
+    config: CustomizeConfig
+    extra: dict[str, int] = field(default_factory=dict)
 
 
 def path_options() -> tuple[str, ...]:
-    """Options whose values are paths (resolved against the manifest's folder)."""
-    return ("exemplar",) + tuple(n for n, a in option_table().items() if a.type is Path)
+    return PATH_OPTIONS
 
 
 def normalize_name(name: str) -> str:
     return name.strip().lower().replace("_", "-")
 
 
-def to_argv(options: dict[str, Any]) -> tuple[list[str], dict[str, Any]]:
-    """customize's argv for ``options`` (exemplar included), and the batch-only options."""
-    table = option_table()
-    argv: list[str] = []
-    extra: dict[str, Any] = {}
+def split_options(options: dict[str, Any]) -> tuple[dict[str, Any], dict[str, int]]:
+    """(the config's flat options, the batch-only options) of a row; InputError for a column
+    the batch sets itself."""
+    flat: dict[str, Any] = {}
+    extra: dict[str, int] = {}
     for raw, value in options.items():
         name = normalize_name(raw)
-        if name in ("exemplar", "id"):
+        if name in ("id", "exemplar", "target"):
             continue
         if name in BATCH_OPTIONS:
             try:
@@ -89,77 +74,60 @@ def to_argv(options: dict[str, Any]) -> tuple[list[str], dict[str, Any]]:
             continue
         if name in RESERVED:
             raise InputError(f"option {raw!r} is set by the batch itself (OUTDIR/<id>/)")
-        action = table.get(name)
-        if action is None:
-            raise InputError(f"unknown option {raw!r} (not a `svgshade customize` option)")
-        flag = f"--{name}"
-        if action.nargs == 0:  # store_true
-            text = str(value).strip().lower()
-            if text in TRUE:
-                argv.append(flag)
-            elif text not in FALSE:
-                raise InputError(f"{raw} is a switch: true or false, got {value!r}")
-            continue
-        if value is None or (isinstance(value, str) and value == ""):
-            continue
-        argv += [flag, str(value)]
+        flat[name] = value
+    return flat, extra
+
+
+def parse_options(options: dict[str, Any], out_dir: str | os.PathLike[str] | None = None) -> Job:
+    """The checked job of one row (``options``: column -> value, paths absolute); its config's
+    work folder is ``out_dir``. InputError in one line for anything ``customize`` would refuse."""
+    flat, extra = split_options(options)
     exemplar = options.get("exemplar")
     if exemplar in (None, ""):
         raise InputError("no exemplar")
-    return [str(exemplar), *argv], extra
+    target = options.get("target")
+    config = CustomizeConfig.from_options(flat)
+    config.work = Path(out_dir) if out_dir is not None else None
+    config.progress = False
+    config.validate()
+    job = Job(Path(str(exemplar)), Path(str(target)) if target not in (None, "") else None, config, extra)
+    check(job)
+    return job
 
 
-def parse_options(options: dict[str, Any], out_dir: str | os.PathLike[str]) -> argparse.Namespace:
-    """The Namespace ``svgshade customize`` would get for this row, checked as customize checks it."""
-    argv, extra = to_argv(options)
-    out = Path(out_dir)
-    fixed = ["-o", str(out / "result.svg"), "--work", str(out), "--quiet"]
-    args = customize_parser().parse_args(argv + fixed)
-    args.batch = extra
-    check(args)
-    return args
-
-
-def check(args: argparse.Namespace) -> None:
+def check(job: Job) -> None:
     """The checks ``svgshade customize`` makes before any work, and that the inputs exist."""
     from ..optimize.losses import parse_loss_spec
 
-    if args.iterations < 0:
-        raise InputError("iterations must be >= 0")
-    if args.size < 16 or args.size > 4096:
+    cfg = job.config
+    if cfg.size < 16 or cfg.size > 4096:
         raise InputError("size must be between 16 and 4096")
-    if args.features == "dino" and args.dino_model is None:
+    if cfg.features == "dino" and cfg.dino_model is None:
         raise InputError("features dino needs dino-model DIR")
-    if "clip" in parse_loss_spec(args.loss) and args.clip_model is None:
+    if "clip" in parse_loss_spec(cfg.loss) and cfg.clip_model is None:
         raise InputError("loss clip needs clip-model PATH")
-    if args.prompt is not None and args.sd_model is None and args.concept is None:
+    if cfg.prompt is not None and cfg.concept.sd_model is None and cfg.concept.concept is None:
         raise InputError("prompt needs sd-model DIR (or concept DIR)")
-    if args.prompt is not None and not args.prompt.strip():
+    if cfg.prompt is not None and not cfg.prompt.strip():
         raise InputError("the prompt is empty")
-    lambda_ramp(args)
     for name in ("finetune-steps", "finetune-size"):
-        if name in args.batch and args.batch[name] < 1:
+        if name in job.extra and job.extra[name] < 1:
             raise InputError(f"{name} must be >= 1")
-    if "finetune-size" in args.batch and args.batch["finetune-size"] % 8:
+    if "finetune-size" in job.extra and job.extra["finetune-size"] % 8:
         raise InputError("finetune-size must be a multiple of 8")
-    for label, p in (("exemplar", args.exemplar), ("target", args.target)):
-        if p is not None and not Path(p).is_file():
+    for label, p in (("exemplar", job.exemplar), ("target", job.target)):
+        if p is not None and not p.is_file():
             raise InputError(f"{label} {p} does not exist")
-    for name in ("dino_model", "clip_model", "sd_model", "concept"):
-        p = getattr(args, name)
+    for fields in MODEL_FIELDS:
+        p = _get(cfg, fields)
         if p is not None and not Path(p).exists():
-            raise InputError(f"{name.replace('_', '-')} {p} does not exist")
+            raise InputError(f"{fields[-1].replace('_', '-')} {p} does not exist")
 
 
-def lambda_ramp(args: argparse.Namespace) -> dict[str, Any]:
-    opt: dict[str, Any] = {"procrustes_reduction": args.procrustes}
-    if args.lam:
-        try:
-            a, b = (float(v) for v in args.lam.split(","))
-        except ValueError as exc:
-            raise InputError(f"lambda takes START,END, got {args.lam!r}") from exc
-        opt.update(lambda_start=a, lambda_end=b)
-    return opt
+def _get(obj: Any, fields: tuple[str, ...]) -> Any:
+    for f in fields:
+        obj = getattr(obj, f)
+    return obj
 
 
 def file_sha(path: str | os.PathLike[str]) -> str:
@@ -170,18 +138,22 @@ def file_sha(path: str | os.PathLike[str]) -> str:
     return h.hexdigest()
 
 
-def job_key(args: argparse.Namespace) -> str:
-    """A digest of everything the job's result depends on: inputs by content, options by value."""
+def job_key(job: Job) -> str:
+    """A digest of everything the job's result depends on: inputs by content, the config by
+    value (its work folder and progress switch aside), model folders by identity."""
     from .. import __version__
     from ..concept.pipeline import _path_identity
+    from ..config import copy_config
+    from ..workdir import jsonable
 
-    skip = {"output", "work", "quiet", "func", "exemplar", "target", "batch"}
-    opts = {k: v for k, v in vars(args).items() if k not in skip}
-    for name in ("dino_model", "clip_model", "sd_model", "concept"):
-        opts[name] = _path_identity(opts.get(name))
-    data = {"version": __version__, "options": opts, "batch": args.batch,
-            "exemplar": file_sha(args.exemplar),
-            "target": file_sha(args.target) if args.target is not None else None}
+    cfg = copy_config(job.config)
+    cfg.work, cfg.progress = None, False
+    for fields in MODEL_FIELDS:
+        holder = _get(cfg, fields[:-1])
+        setattr(holder, fields[-1], _path_identity(getattr(holder, fields[-1])))
+    data = {"version": __version__, "config": jsonable(dataclasses.asdict(cfg)), "batch": job.extra,
+            "exemplar": file_sha(job.exemplar),
+            "target": file_sha(job.target) if job.target is not None else None}
     return hashlib.sha256(json.dumps(data, sort_keys=True, default=str).encode()).hexdigest()[:24]
 
 
@@ -206,7 +178,7 @@ class WorkerState:
             self.clips[key] = load_clip(path)
         return self.clips[key]
 
-    def concept(self, args: argparse.Namespace, exemplar: Any) -> tuple[Path, bool]:
+    def concept(self, job: Job, exemplar: Any) -> tuple[Path, bool]:
         """The concept for this row's exemplar, fine-tuned once per exemplar content and
         fine-tuning options (a file lock keeps two workers of one machine from training it twice).
         Returns (folder, reused)."""
@@ -224,16 +196,17 @@ class WorkerState:
         )
         from ..concept.models import model_identity
 
-        cfg = replace(FinetuneConfig(), seed=args.seed, progress=False)
-        if "finetune-steps" in args.batch:
-            cfg = replace(cfg, steps=args.batch["finetune-steps"])
-        if "finetune-size" in args.batch:
-            cfg = replace(cfg, image_size=args.batch["finetune-size"])
+        cc = job.config.concept
+        cfg = replace(FinetuneConfig(), seed=job.config.seed, progress=False)
+        if "finetune-steps" in job.extra:
+            cfg = replace(cfg, steps=job.extra["finetune-steps"])
+        if "finetune-size" in job.extra:
+            cfg = replace(cfg, image_size=job.extra["finetune-size"])
         cfg.validate()
-        device = pick_device(args.device)
+        device = pick_device(cc.device)
         cfg_d = {k: v for k, v in asdict(cfg).items() if k != "progress"}
         key = hashlib.sha256(json.dumps(
-            [file_sha(args.exemplar), model_identity(args.sd_model), cfg_d, device],
+            [file_sha(job.exemplar), model_identity(cc.sd_model), cfg_d, device],
             sort_keys=True, default=str).encode()).hexdigest()[:20]
         folder = self.concept_root / key
         self.concept_root.mkdir(parents=True, exist_ok=True)
@@ -246,7 +219,7 @@ class WorkerState:
                 shutil.rmtree(folder, ignore_errors=True)
             tmp = Path(tempfile.mkdtemp(dir=self.concept_root, prefix=f".{key}."))
             try:
-                finetune(render_exemplar(exemplar, cfg.image_size), args.sd_model, tmp, cfg, device=device)
+                finetune(render_exemplar(exemplar, cfg.image_size), cc.sd_model, tmp, cfg, device=device)
                 os.replace(tmp, folder)
             finally:
                 shutil.rmtree(tmp, ignore_errors=True)
@@ -261,40 +234,27 @@ def run_job(options: dict[str, Any], out_dir: str | os.PathLike[str], state: Wor
     The folder ends with customize's files (result.svg, report.json, contact.png, checkpoint.pt,
     ...); report.json gains a ``batch`` section with the job key that a rerun compares.
     """
-    import numpy as np
-
-    from ..optimize.optimizer import save_png
-    from ..pipeline import check_work_folder, customize, prepare_work_folder, write_json
-    from ..pipeline_cli import load_exemplar, load_target_image
+    from ..cli._common import load_exemplar
+    from ..images import load_image
+    from ..pipeline import customize, target_from_prompt
+    from ..workdir import check_work_folder, prepare_work_folder, write_json
 
     t0 = time.perf_counter()
-    args = parse_options(options, out_dir)
-    key = key or job_key(args)
+    job = parse_options(options, out_dir)
+    key = key or job_key(job)
+    config = job.config
     check_work_folder(out_dir)
-    exemplar = load_exemplar(args.exemplar)
+    exemplar = load_exemplar(job.exemplar)
+    target = load_image(job.target) if job.target is not None else None
     work = prepare_work_folder(out_dir)
     concept: dict[str, Any] = {}
-    if args.prompt is not None:
-        from ..concept.pipeline import prompt_to_image
-
-        concept_dir = args.concept
-        if concept_dir is None:
-            concept_dir, reused = state.concept(args, exemplar)
-            concept = {"folder": str(concept_dir), "reused": reused}
-        target = prompt_to_image(
-            exemplar, args.prompt, sd_model=args.sd_model, clip_model=args.clip_model, samples=args.samples,
-            steps=args.steps, concept=concept_dir, work=work / "concept", seed=args.seed,
-            negative_prompt=args.negative_prompt, device=args.device, progress=False)
-        save_png(work / "target.png", np.asarray(target, dtype=np.float32))
-    else:
-        target = load_target_image(args.target)
-    res = customize(
-        exemplar, target, work=work, iterations=args.iterations, size=args.size, features=args.features,
-        dino_model=args.dino_model, loss=args.loss, clip=state.clip(args.clip_model), backend=args.backend,
-        seed=args.seed, checkpoint_every=args.checkpoint_every, resume=not args.no_resume,
-        snapshot_every=args.snapshots, gif=args.gif, progress=False, prompt=args.prompt,
-        optimize_options=lambda_ramp(args), reclaim=args.reclaim,
-    )
+    if config.prompt is not None:
+        if config.concept.concept is None:
+            folder, reused = state.concept(job, exemplar)
+            config.concept.concept = folder
+            concept = {"folder": str(folder), "reused": reused}
+        target = target_from_prompt(exemplar, config, work)
+    res = customize(exemplar, target, config, clip=state.clip(config.clip_model))
     state.jobs += 1
     seconds = time.perf_counter() - t0
     report = res.report

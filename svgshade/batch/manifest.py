@@ -1,7 +1,8 @@
 """The batch manifest: CSV or JSON Lines, one job a row, every row checked before anything runs.
 
 Columns: ``id``, ``exemplar``, ``target`` or ``prompt``, and any ``svgshade customize`` long
-option without its dashes (``iterations``, ``size``, ``dino-model`` or ``dino_model``, ...).
+option without its dashes (``iterations``, ``size``, ``dino-model`` or ``dino_model``, ...) or
+stage field (``align.min_fit``): :class:`~svgshade.config.CustomizeConfig`'s flat options.
 An empty CSV cell or a JSON ``null`` means "not given". Relative paths resolve against the
 manifest's folder. A bad row becomes a :class:`RowError` (line number and one-line reason); the
 other rows still run.
@@ -124,8 +125,7 @@ def read_manifest(path: str | Path) -> tuple[list[Row], list[RowError]]:
             rid, options, mode = check_row(rec, root)
             if rid in seen:
                 raise InputError(f"id {rid!r} is already used on line {seen[rid]}")
-            args = jobmod.parse_options(options, Path("/nonexistent-outdir") / rid)
-            key = jobmod.job_key(args)
+            key = jobmod.job_key(jobmod.parse_options(options))
         except InputError as exc:
             errors.append(RowError(line, rid, str(exc)))
             continue

@@ -24,9 +24,10 @@ from pathlib import Path
 from typing import Any
 
 from ..errors import InputError
-from ..fileio import atomic_write
+from ..fileio import atomic_write_bytes, atomic_write_text
 
 INPUTS = ("exemplar", "target")
+RAY_MISSING = 'Ray is not installed: pip install "svgshade[ray]" (or pip install ray)'
 
 
 def batch_token(outdir: str | os.PathLike[str]) -> str:
@@ -70,10 +71,10 @@ class BatchWorker:
         in_dir.mkdir(exist_ok=True)
         tries = in_dir / "attempts"  # survives a killed actor: Ray's retries are counted here
         attempts = (int(tries.read_text()) if tries.is_file() else 0) + 1
-        tries.write_text(str(attempts))
+        atomic_write_text(tries, str(attempts))
         for name, (base, data) in inputs.items():
             dest = in_dir / f"{name}-{base}"
-            atomic_write(dest, lambda tmp, data=data: Path(tmp).write_bytes(data))
+            atomic_write_bytes(dest, data)
             options[name] = str(dest)
         out = self.scratch / job["id"]
         res = execute(options, out, self.state, job["key"])
@@ -93,7 +94,7 @@ def _ship_back(out_dir: Path, files: dict[str, bytes]) -> None:
     for name in order:
         if "/" in name or name.startswith(".") and name != ".svgshade-work":
             continue
-        atomic_write(out_dir / name, lambda tmp, data=files[name]: Path(tmp).write_bytes(data))
+        atomic_write_bytes(out_dir / name, files[name])
 
 
 class RayPool:
@@ -104,8 +105,6 @@ class RayPool:
         try:
             import ray
         except ImportError as exc:
-            from .cli import RAY_MISSING
-
             raise InputError(RAY_MISSING) from exc
         self.ray = ray
         self.address = address

@@ -159,7 +159,7 @@ def run_batch(manifest: str | os.PathLike[str], outdir: str | os.PathLike[str], 
         try:
             import ray  # noqa: F401
         except ImportError as exc:
-            from .cli import RAY_MISSING
+            from .ray_runner import RAY_MISSING
 
             raise InputError(RAY_MISSING) from exc
     rows, errors = read_manifest(manifest)

@@ -13,10 +13,10 @@ import argparse
 import sys
 
 from ..errors import SvgshadeError
-from . import customize, finetune, metrics, render, sample
+from . import batch, customize, finetune, metrics, render, sample
 from ._common import require
 
-COMMANDS = (render, customize, metrics, finetune, sample)
+COMMANDS = (render, customize, metrics, finetune, sample, batch)
 
 
 def build_parser() -> argparse.ArgumentParser:
