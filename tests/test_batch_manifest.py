@@ -127,8 +127,10 @@ def test_path_options_cover_every_path_field() -> None:
     top = {n.replace("_", "-") for n in path_fields(CustomizeConfig)} - {"work"}
     stage = {"concept." + n.replace("_", "-") for n in path_fields(ConceptConfig)}
     assert top | stage <= set(jobmod.PATH_OPTIONS)
-    cfg = CustomizeConfig.from_options({n: "/x" for n in jobmod.PATH_OPTIONS if n not in ("exemplar", "target")})
-    assert cfg.concept.sd_model == Path("/x") and cfg.concept.concept == Path("/x") and cfg.dino_model == Path("/x")
+    flat = {n: "/x" for n in jobmod.PATH_OPTIONS if n not in ("exemplar", "target")}
+    cfg = CustomizeConfig.from_options(flat)
+    got = (cfg.dino_model, cfg.clip_model, cfg.concept.sd_model, cfg.concept.concept)
+    assert got == (Path("/x"),) * 4
 
 
 def test_cli_refuses_bad_invocations(folder: Path, capsys: pytest.CaptureFixture[str]) -> None:
