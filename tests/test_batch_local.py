@@ -54,7 +54,7 @@ def test_batch_equals_customize_and_rerun_does_no_work(tmp_path: Path, glr, one_
     assert [s[k]["status"] for k in "abcd"] == ["ok", "ok", "failed", "invalid"]
     assert "cannot read target image" in s["c"]["reason"]
     assert str(tmp_path / "in" / "bad.png") in s["c"]["reason"]
-    assert s["d"]["line"] == "5" and "invalid int value" in s["d"]["reason"]
+    assert s["d"]["line"] == "5" and s["d"]["reason"] == "option 'iterations' takes an integer, got 'x'"
     assert not res.ok and res.count("ok") == 2
     for k in "ab":
         for f in ("result.svg", "report.json", "contact.png"):
