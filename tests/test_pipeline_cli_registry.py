@@ -11,7 +11,7 @@ import pytest
 from svgshade import cli
 from svgshade.cli import finetune, main
 
-NAMES = ("render", "customize", "metrics", "finetune", "sample")
+NAMES = ("render", "customize", "metrics", "finetune", "sample", "batch")
 
 
 def test_every_subcommand_is_in_help(capsys) -> None:
