@@ -9,9 +9,10 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-import torch
+if TYPE_CHECKING:  # torch is imported where a tensor is made: a render-only load stays torch-free
+    import torch
 
 FillRule = Literal["nonzero", "evenodd"]
 LineCap = Literal["butt", "round", "square"]
@@ -107,6 +108,8 @@ class Path:
             if not c and close_open:
                 rows.append([off + 3 * n, -1, -1, off])
             spans.append((first, len(rows) - first, not c))
+        import torch
+
         idx = torch.tensor(rows, dtype=torch.long).reshape(-1, 4)
         return idx, spans
 

@@ -9,9 +9,9 @@ segments for caps. Gradients become 96-float paint records.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from ..errors import RenderError
 from ..scene import Gradient, Scene
@@ -32,6 +32,9 @@ from .contract import (
     PAINT_STRIDE,
     SPREADS,
 )
+
+if TYPE_CHECKING:  # imported in pack(): the helpers here serve the torch-free forward.py too
+    import torch
 
 
 def viewbox_transform(scene: Scene, width: int, height: int) -> tuple[float, float, float]:
@@ -89,6 +92,8 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
 
 def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
     """Build the input buffers of ``docs/architecture.md`` plus ``item_path`` (scene path index)."""
+    import torch
+
     s, tx, ty = viewbox_transform(scene, width, height)
     dev = torch.device("cpu")
     dtype = torch.float32

@@ -9,8 +9,6 @@ Scene tensors.
 from __future__ import annotations
 
 import contextlib
-import threading
-import types
 from collections.abc import Iterator
 from typing import Any
 
@@ -21,35 +19,11 @@ from torch.autograd.function import once_differentiable
 from ..backends import check_backend
 from ..errors import RenderError
 from ..scene import Scene
-from .backward import backward as _backward
-from .binning import binning as _binning
-from .fine import fine as _fine
+from .forward import check_size as _check_size
+from .forward import get_backend
 from .pack import pack
-from .tessellate import tessellate as _tessellate
 
 ColorLike = str | tuple | list | torch.Tensor | None
-
-_REFERENCE = types.SimpleNamespace(
-    tessellate=_tessellate, binning=_binning, fine=_fine, backward=_backward,
-)
-_shader: Any = None
-_lock = threading.Lock()
-
-
-def get_backend(name: str) -> Any:
-    """The stage functions of a backend; the shader one is created once per process, lazily."""
-    global _shader
-    if name == "reference":
-        return _REFERENCE
-    if name == "shader":
-        with _lock:
-            if _shader is None:
-                from .gl import GLRasterizer
-
-                _shader = GLRasterizer()
-        return _shader
-    check_backend(name, error=RenderError)  # raises: every render backend is handled above
-    raise AssertionError(name)
 
 
 @contextlib.contextmanager
@@ -154,16 +128,6 @@ class _Raster(torch.autograd.Function):
 def _bernstein(t: torch.Tensor) -> torch.Tensor:
     s = 1 - t
     return torch.stack([s ** 3, 3 * s * s * t, 3 * s * t * t, t ** 3], dim=-1)
-
-
-def _check_size(width: int, height: int) -> tuple[int, int]:
-    try:
-        w, h = int(width), int(height)
-    except (TypeError, ValueError) as exc:
-        raise RenderError(f"width and height must be integers, got {width!r} x {height!r}") from exc
-    if w != width or h != height or w <= 0 or h <= 0 or w * h > 16384 * 16384:
-        raise RenderError(f"canvas size must be positive integers (at most 16384²), got {width} x {height}")
-    return w, h
 
 
 def parse_background(background: ColorLike, dtype: torch.dtype, device: torch.device) -> torch.Tensor | None:

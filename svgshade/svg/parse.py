@@ -12,6 +12,7 @@ group whose children do not overlap; where they overlap the result is darker tha
 
 from __future__ import annotations
 
+import contextvars
 import gzip
 import math
 import os
@@ -24,7 +25,6 @@ from xml.etree.ElementTree import Element, ParseError
 import defusedxml
 import defusedxml.ElementTree as SafeET
 import numpy as np
-import torch
 
 from ..errors import SvgParseError
 from ..scene import Canvas, FillRule, ImageLayer, Path, Scene, Stroke
@@ -824,8 +824,8 @@ class _Loader:
                 join = comp["stroke-linejoin"].strip()
                 ml = parse_number(comp["stroke-miterlimit"]) or 4.0
                 stroke = Stroke(
-                    color=torch.tensor(stroke_c, dtype=torch.float32),
-                    width=torch.tensor(float(width), dtype=torch.float32),
+                    color=_f32(stroke_c),
+                    width=_f32(float(width)),
                     linecap=cap if cap in ("butt", "round", "square") else "butt",  # type: ignore[arg-type]
                     linejoin={"round": "round", "bevel": "bevel"}.get(join, "miter"),  # type: ignore[arg-type]
                     miterlimit=max(1.0, ml),
@@ -1244,10 +1244,10 @@ class _Loader:
         if not finite:
             raise SvgParseError("coordinates overflow (beyond float32) after transforms")
         self.paths.append(Path(
-            points=torch.tensor(pts, dtype=torch.float32),
+            points=_f32(pts),
             segments=[(p.shape[0] - (0 if c else 1)) // 3 for p, c in subpaths],
             closed=[c for _, c in subpaths],
-            fill=None if fill is None else torch.tensor(fill, dtype=torch.float32),
+            fill=None if fill is None else _f32(fill),
             fill_rule=rule,
             fill_paint=fill_paint if fill is not None else None,
             stroke=stroke,
@@ -1270,14 +1270,28 @@ class _Loader:
         return out
 
 
+_NUMPY_ARRAYS: contextvars.ContextVar[bool] = contextvars.ContextVar("svgshade_numpy_arrays", default=False)
+
+
+def _f32(values: Any) -> Any:
+    """A float32 torch tensor (the differentiable Scene), or a numpy array for a render-only load
+    (``load_svg(..., tensors=False)``), so that ``svgshade render`` never imports torch."""
+    if _NUMPY_ARRAYS.get():
+        return np.asarray(values, dtype=np.float32)
+    import torch
+
+    return torch.tensor(values, dtype=torch.float32)
+
+
 def load_svg(src: str | os.PathLike[str] | bytes, *,
-             resources: str | os.PathLike[str] | None = None) -> Scene:
+             resources: str | os.PathLike[str] | None = None, tensors: bool = True) -> Scene:
     """Load an SVG (a path, SVG text starting with '<', or bytes) into a Scene.
 
     Unsupported features are skipped with one :class:`SvgUnsupportedWarning` per kind, also
     listed in ``scene.warnings``. Malformed or unsafe input raises SvgParseError. ``<image>``
     files are read only inside the folder ``resources`` (relative hrefs resolved against the
-    SVG file's folder); without it only ``data:`` URIs are used.
+    SVG file's folder); without it only ``data:`` URIs are used. ``tensors=False`` gives a
+    render-only Scene of numpy float32 arrays (for ``svgshade.raster.forward``; no torch import).
     """
     if isinstance(src, FsPath):
         src = os.fspath(src)
@@ -1288,5 +1302,9 @@ def load_svg(src: str | os.PathLike[str] | bytes, *,
     res = FsPath(resources) if resources is not None else None
     if res is not None and not res.is_dir():
         raise SvgParseError(f"resources folder {os.fspath(res)!r} does not exist")
-    with np.errstate(all="ignore"):  # absurd numbers end in a finiteness check, not a numpy warning
-        return _Loader(root, res, base).run()
+    token = _NUMPY_ARRAYS.set(not tensors)
+    try:
+        with np.errstate(all="ignore"):  # absurd numbers end in a finiteness check, not a numpy warning
+            return _Loader(root, res, base).run()
+    finally:
+        _NUMPY_ARRAYS.reset(token)

@@ -10,9 +10,11 @@ from __future__ import annotations
 
 import math
 import os
+from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
 
-import torch
+if TYPE_CHECKING:
+    import torch
 
 from ..errors import InputError
 from ..fileio import atomic_write_text
@@ -59,6 +61,8 @@ class _Writer:
         return _fmt(float(v), self.dec)
 
     def path_d(self, p: Path) -> str:
+        import torch
+
         pts = p.points.detach().to(torch.float64).cpu().tolist()
         out: list[str] = []
         for off, nseg, closed in zip(p.subpath_offsets(), p.segments, p.closed, strict=True):
@@ -76,6 +80,8 @@ class _Writer:
 
     def paint_attrs(self, prop: str, color: torch.Tensor, paint: Gradient | None) -> list[str]:
         """``fill``/``stroke`` and its opacity: a gradient reference or the solid colour."""
+        import torch
+
         c = color.detach().to(torch.float64).cpu().tolist()
         out = [f'{prop}="url(#{self.gradient(paint)})"' if paint is not None else f'{prop}="{_color(c)}"']
         al = _alpha(c[3])
