@@ -4,7 +4,7 @@ A subpath is ``(points [K, 2] float64, closed)`` in the layout of :class:`svgsha
 an open subpath of n cubics has 3n + 1 points, a closed one 3n (the last segment ends on the
 first point). Lines and quadratics become exact cubics (degree elevation); elliptical arcs are
 split into pieces of at most 90° and each piece becomes the standard cubic (radial error below
-2.7e-4 of the radius), using svgpathtools for the endpoint-to-centre conversion.
+2.7e-4 of the radius), after the endpoint-to-centre conversion of `arc_center`.
 """
 
 from __future__ import annotations
@@ -69,26 +69,22 @@ class _Builder:
         if rx == 0.0 or ry == 0.0:
             self.line(p)
             return
-        # svgpathtools does the endpoint → centre conversion (and scales radii that are too
-        # small); the pieces use the standard 4/3·tan(θ/4) handles (radial error ≤ 2.7e-4·r).
-        from svgpathtools import Arc  # lazy: importing svgpathtools pulls in scipy (2 s)
-
-        arc = Arc(complex(*p0), complex(rx, ry), rot, large, sweep, complex(*p))
-        n = max(1, math.ceil(abs(arc.delta) / 90.0 - 1e-9))
-        d = math.radians(arc.delta) / n
+        # Endpoint → centre conversion (SVG 1.1 implementation notes F.6.5, radii scaled up as
+        # F.6.6); the pieces use the standard 4/3·tan(θ/4) handles (radial error ≤ 2.7e-4·r).
+        c, arx, ary, theta, delta = arc_center(p0, p, rx, ry, rot, large, sweep)
+        n = max(1, math.ceil(abs(delta) / 90.0 - 1e-9))
+        d = math.radians(delta) / n
         k = 4.0 / 3.0 * math.tan(d / 4.0)
-        arx, ary = arc.radius.real, arc.radius.imag
-        cphi, sphi = math.cos(math.radians(arc.rotation)), math.sin(math.radians(arc.rotation))
-        c = arc.center
+        cphi, sphi = math.cos(math.radians(rot)), math.sin(math.radians(rot))
 
         def at(theta: float) -> tuple[tuple[float, float], tuple[float, float]]:
             ct, st = math.cos(theta), math.sin(theta)
             x, y = arx * ct, ary * st
             dx, dy = -arx * st, ary * ct
-            return ((c.real + cphi * x - sphi * y, c.imag + sphi * x + cphi * y),
+            return ((c[0] + cphi * x - sphi * y, c[1] + sphi * x + cphi * y),
                     (cphi * dx - sphi * dy, sphi * dx + cphi * dy))
 
-        t0 = math.radians(arc.theta)
+        t0 = math.radians(theta)
         a, da = at(t0)
         a = p0
         for i in range(n):
@@ -97,7 +93,7 @@ class _Builder:
                 b = p
             self.cubic((a[0] + k * da[0], a[1] + k * da[1]), (b[0] - k * db[0], b[1] - k * db[1]), b)
             a, da = b, db
-        self.cur = p  # exact end point (as_cubic_curves snaps its last piece to it)
+        self.cur = p  # exact end point
 
     def close(self) -> None:
         if len(self._pts) > 1:
@@ -115,6 +111,39 @@ class _Builder:
                 pts = pts[:-1]
             self.subpaths.append((pts, closed))
         self._pts = []
+
+
+def arc_center(p0: tuple[float, float], p1: tuple[float, float], rx: float, ry: float, rot: float,
+               large: bool, sweep: bool) -> tuple[tuple[float, float], float, float, float, float]:
+    """An SVG arc's centre, radii (scaled up when too small), start angle and sweep in degrees.
+
+    Hand-written (the spec's 20 lines) rather than svgpathtools' ``Arc``: importing svgpathtools
+    imports scipy, which alone costs more than a whole ``svgshade render`` of a small file.
+    """
+    phi = math.radians(rot)
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    hx, hy = (p0[0] - p1[0]) / 2.0, (p0[1] - p1[1]) / 2.0
+    x1, y1 = cphi * hx + sphi * hy, -sphi * hx + cphi * hy
+    lam = (x1 * x1) / (rx * rx) + (y1 * y1) / (ry * ry)
+    if lam > 1:
+        rx, ry = rx * math.sqrt(lam), ry * math.sqrt(lam)
+    tmp = rx * rx * y1 * y1 + ry * ry * x1 * x1
+    radicand = (rx * rx * ry * ry - tmp) / tmp if tmp > 0 else 0.0
+    coef = 0.0 if abs(radicand) <= 1e-8 else math.sqrt(max(radicand, 0.0))
+    if large == sweep:
+        coef = -coef
+    cx1, cy1 = coef * rx * y1 / ry, -coef * ry * x1 / rx
+    centre = (cphi * cx1 - sphi * cy1 + (p0[0] + p1[0]) / 2.0,
+              sphi * cx1 + cphi * cy1 + (p0[1] + p1[1]) / 2.0)
+    ux, uy = (x1 - cx1) / rx, (y1 - cy1) / ry
+    vx, vy = (-x1 - cx1) / rx, (-y1 - cy1) / ry
+    theta = math.degrees(math.atan2(uy, ux))
+    delta = math.degrees(math.atan2(ux * vy - uy * vx, ux * vx + uy * vy))
+    if not sweep and delta > 0:
+        delta -= 360.0
+    elif sweep and delta < 0:
+        delta += 360.0
+    return centre, rx, ry, theta, delta
 
 
 _TOK_RE = re.compile(r"([A-Za-z])|([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)|[\s,]+|(.)")
