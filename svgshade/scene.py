@@ -16,7 +16,7 @@ if TYPE_CHECKING:  # torch is imported where a tensor is made: a render-only loa
 
 FillRule = Literal["nonzero", "evenodd"]
 LineCap = Literal["butt", "round", "square"]
-LineJoin = Literal["miter", "round", "bevel"]
+LineJoin = Literal["miter", "miter-clip", "round", "bevel", "arcs"]  # arcs: drawn as miter
 
 
 @dataclass
@@ -51,6 +51,8 @@ class Stroke:
     linejoin: LineJoin = "miter"
     miterlimit: float = 4.0
     paint: Gradient | None = None
+    dasharray: tuple[float, ...] | None = None  # user units, validated (no negatives, sum > 0)
+    dashoffset: float = 0.0  # user units
 
 
 @dataclass

@@ -36,9 +36,21 @@ CAP_ROUND = 1
 CAP_SQUARE = 2
 CAPS = {"butt": CAP_BUTT, "round": CAP_ROUND, "square": CAP_SQUARE}
 
+# Stroke joins (stroke_expand.py); ``arcs`` is drawn as a miter.
+JOIN_MITER = 0
+JOIN_MITER_CLIP = 1
+JOIN_ROUND = 2
+JOIN_BEVEL = 3
+JOINS = {"miter": JOIN_MITER, "miter-clip": JOIN_MITER_CLIP, "round": JOIN_ROUND, "bevel": JOIN_BEVEL,
+         "arcs": JOIN_MITER}
+
 # Line flags: the line starts / ends a capped (open) subpath; other ends are round joins.
 LINE_START_CAP = 1
 LINE_END_CAP = 2
+
+# Segment flags (seg_flags) bit: a straight outline line of an expanded stroke (stroke_expand.py),
+# tessellated as exactly one line.
+SEG_STRAIGHT = 4
 
 # Paint records (paints[g, :]): type, spread, stop count, 3 unused, the pixel → gradient affine
 # (a b c d e f), the gradient's coordinates, then stop offsets and stop RGBA colours.
@@ -73,7 +85,7 @@ LOCAL_1D = 64
 GLSL_NAMES = (
     "TILE", "TESS_TOL", "TESS_MAX", "TESS_MIN_SPLIT_CHORD",
     "KIND_NONZERO", "KIND_EVENODD", "KIND_STROKE",
-    "CAP_BUTT", "CAP_ROUND", "CAP_SQUARE", "LINE_START_CAP", "LINE_END_CAP",
+    "CAP_BUTT", "CAP_ROUND", "CAP_SQUARE", "LINE_START_CAP", "LINE_END_CAP", "SEG_STRAIGHT",
     "PAINT_STRIDE", "PAINT_STOP_OFFSETS", "PAINT_STOP_COLORS",
     "EPS_SMALL", "ALPHA_EPS", "SNAP_LIMIT", "LOCAL_1D",
 )

@@ -40,7 +40,7 @@ class Stage:
 
 
 STAGES: tuple[Stage, ...] = (
-    Stage("tessellate_count", tessellate_count, ("cubics", "seg_count"), "cubic"),
+    Stage("tessellate_count", tessellate_count, ("cubics", "seg_count", "seg_flags"), "cubic"),
     Stage("tessellate_emit", tessellate_emit,
           ("cubics", "seg_count", "line_offset", "seg_flags", "lines", "line_seg", "line_t", "line_flags"),
           "cubic"),

@@ -9,11 +9,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from .contract import LINE_END_CAP, LINE_START_CAP, TESS_MAX, TESS_MIN_SPLIT_CHORD, TESS_TOL
+from .contract import LINE_END_CAP, LINE_START_CAP, SEG_STRAIGHT, TESS_MAX, TESS_MIN_SPLIT_CHORD, TESS_TOL
 
 TOL = TESS_TOL  # px, maximum chord error
 MAX_LINES = TESS_MAX
 MIN_SPLIT_CHORD = TESS_MIN_SPLIT_CHORD  # px: cubics this long get two lines or more
+STRAIGHT = SEG_STRAIGHT  # seg_flags bit: an exact-stroke outline line, one line each
 
 
 def float_dtype(a: np.ndarray) -> type:
@@ -21,10 +22,10 @@ def float_dtype(a: np.ndarray) -> type:
     return np.float64 if np.asarray(a).dtype == np.float64 else np.float32
 
 
-def tessellate_count(cubics: np.ndarray) -> np.ndarray:
+def tessellate_count(cubics: np.ndarray, seg_flags: np.ndarray) -> np.ndarray:
     """Lines per cubic: ``clamp(ceil(sqrt(0.75·M/TOL)), 1, 64)``, at least 2 when the chord
     |P3 − P0| ≥ 2 px (with one line, B(0) and B(1) give the handles no gradient at all); 1 where
-    M is NaN."""
+    M is NaN, and 1 for a STRAIGHT outline line of an expanded stroke (it is already flat)."""
     c = np.asarray(cubics, dtype=np.float64).reshape(-1, 4, 2)
     with np.errstate(invalid="ignore", over="ignore"):
         dd1 = np.linalg.norm(c[:, 0] - 2.0 * c[:, 1] + c[:, 2], axis=1)
@@ -34,6 +35,7 @@ def tessellate_count(cubics: np.ndarray) -> np.ndarray:
         chord = np.linalg.norm(c[:, 3] - c[:, 0], axis=1)
         n = np.where(chord >= MIN_SPLIT_CHORD, np.maximum(n, 2.0), n)
     n = np.where(np.isnan(m), 1.0, n)
+    n = np.where((np.asarray(seg_flags, dtype=np.int32).reshape(-1) & STRAIGHT) != 0, 1.0, n)
     return np.clip(n, 1, MAX_LINES).astype(np.int32)
 
 
@@ -46,7 +48,7 @@ def bernstein(t: np.ndarray) -> np.ndarray:
 def tessellate(cubics: np.ndarray, seg_flags: np.ndarray, width: int, height: int) -> dict[str, np.ndarray]:
     """Cubics [S, 8] (pixel space) → lines [L, 4] with their segment, parameters and cap flags."""
     c = np.asarray(cubics, dtype=float_dtype(cubics)).reshape(-1, 8)
-    seg_count = tessellate_count(c)
+    seg_count = tessellate_count(c, seg_flags)
     line_offset = np.zeros(c.shape[0], dtype=np.int32)
     if c.shape[0]:
         line_offset[1:] = np.cumsum(seg_count[:-1], dtype=np.int64).astype(np.int32)
