@@ -191,7 +191,7 @@ def test_forward_render_never_imports_torch(tmp_path):
     import sys
 
     src = tmp_path / "a.svg"
-    src.write_text(_svg("red"))
+    src.write_text(SVG)  # fills only: exact strokes (stroke_expand) are torch code, see docs
     out = tmp_path / "a.png"
     code = ("import sys; from svgshade.cli import main; "
             f"rc = main(['render', {str(src)!r}, '-o', {str(out)!r}, '--width', '24', "

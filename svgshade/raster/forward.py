@@ -157,6 +157,52 @@ def pack_arrays(scene: Scene, width: int, height: int) -> dict[str, np.ndarray]:
     }
 
 
+def _has_strokes(scene: Scene) -> bool:
+    return any(p.stroke is not None and float(_arr(p.stroke.width)) > 0 for p in scene.paths)
+
+
+def _pack_for_forward(scene: Scene, w: int, h: int) -> dict[str, np.ndarray]:
+    """``pack_arrays`` for fills; a scene with strokes goes through ``pack.pack`` itself.
+
+    Why: exact strokes (``stroke_expand.expand_packed``) are written in torch ops and have no
+    numpy twin yet, so a stroked scene imports torch (~2 s) while fills-only scenes stay
+    torch-free. The values are pack's either way, so the pixels still equal ``render``'s.
+    """
+    if not _has_strokes(scene):
+        return pack_arrays(scene, w, h)
+    from . import stroke_expand
+
+    if not stroke_expand.enabled():
+        return pack_arrays(scene, w, h)
+    import torch
+
+    from .pack import pack
+
+    tscene = _as_torch(scene, torch)
+    with torch.no_grad():
+        packed = pack(tscene, w, h)
+    return {k: v.detach().cpu().numpy() for k, v in packed.items()}
+
+
+def _as_torch(scene: Scene, torch: Any) -> Scene:
+    """A shallow copy of a numpy-backed Scene with torch tensors (the values unchanged)."""
+    import copy
+
+    def t(x: Any) -> Any:
+        return x if x is None or isinstance(x, torch.Tensor) else torch.from_numpy(np.asarray(x))
+
+    out = copy.copy(scene)
+    out.paths = []
+    for p in scene.paths:
+        q = copy.copy(p)
+        q.points, q.fill = t(p.points), t(p.fill)
+        if p.stroke is not None:
+            q.stroke = copy.copy(p.stroke)
+            q.stroke.color, q.stroke.width = t(p.stroke.color), t(p.stroke.width)
+        out.paths.append(q)
+    return out
+
+
 def check_size(width: int, height: int) -> tuple[int, int]:
     """The canvas size as ints; RenderError unless both are positive integers (at most 16384²)."""
     try:
@@ -213,7 +259,7 @@ def render_array(scene: Scene, width: int, height: int, *, background: Any = Non
     w, h = check_size(width, height)
     check_backend(backend, error=RenderError)
     bg = background_rgba(background)
-    packed = pack_arrays(scene, w, h)
+    packed = _pack_for_forward(scene, w, h)
     if packed["items"].shape[0] == 0:
         premult = np.zeros((h, w, 4), np.float32)
     else:

@@ -15,7 +15,6 @@ import numpy as np
 
 from ..errors import RenderError
 from ..scene import Gradient, Scene
-from . import stroke_expand
 from .contract import (
     CAPS,
     KIND_EVENODD,
@@ -189,6 +188,8 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
     # --- exact strokes hook (svgshade/raster/stroke_expand.py): stroke items become fill outlines
+    from . import stroke_expand  # here: it imports torch, which forward.py's fills must not
+
     if stroke_expand.enabled():
         packed = stroke_expand.expand_packed(packed, scene, s)
     return packed
