@@ -9,13 +9,12 @@ segments for caps. Gradients become 96-float paint records.
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
-import torch
 
 from ..errors import RenderError
 from ..scene import Gradient, Scene
-from . import stroke_expand
 from .contract import (
     CAPS,
     KIND_EVENODD,
@@ -33,6 +32,9 @@ from .contract import (
     PAINT_STRIDE,
     SPREADS,
 )
+
+if TYPE_CHECKING:  # imported in pack(): the helpers here serve the torch-free forward.py too
+    import torch
 
 
 def viewbox_transform(scene: Scene, width: int, height: int) -> tuple[float, float, float]:
@@ -90,6 +92,8 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
 
 def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
     """Build the input buffers of ``docs/architecture.md`` plus ``item_path`` (scene path index)."""
+    import torch
+
     s, tx, ty = viewbox_transform(scene, width, height)
     dev = torch.device("cpu")
     dtype = torch.float32
@@ -184,6 +188,8 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
     # --- exact strokes hook (svgshade/raster/stroke_expand.py): stroke items become fill outlines
+    from . import stroke_expand  # here: it imports torch, which forward.py's fills must not
+
     if stroke_expand.enabled():
         packed = stroke_expand.expand_packed(packed, scene, s)
     return packed
