@@ -56,6 +56,60 @@ def average_color(stops: list[GradientStop]) -> RGBA:
     return (float(acc[0]), float(acc[1]), float(acc[2]), float(acc[3]))
 
 
+def _stops(
+    chain: list[Any], local: Callable[[Any], str], stop_color: Callable[[Any], RGBA]
+) -> list[GradientStop]:
+    """The stops of the first element in the href chain that has any, offsets clamped monotone."""
+    stops_el: list[Any] = []
+    for g in chain:
+        kids = [k for k in g if local(k) == "stop"]
+        if kids:
+            stops_el = kids
+            break
+    stops: list[GradientStop] = []
+    last = 0.0
+    for s in stops_el:
+        off = parse_number(s.get("offset", "0"), percent_ok=True)
+        off = 0.0 if off is None else min(max(off, 0.0), 1.0)
+        off = max(off, last)
+        last = off
+        stops.append(GradientStop(off, stop_color(s)))
+    return stops
+
+
+def _gradient_matrix(
+    attr: Callable[[str], str | None],
+    ctm: np.ndarray,
+    bbox: tuple[float, float, float, float] | None,
+    obb: bool,
+    viewport: tuple[float, float],
+) -> np.ndarray | None:
+    """Gradient space to root user space (bbox map, gradientTransform about its origin); None: no paint."""
+    m = ctm.copy()
+    bmap = tf.identity()
+    if obb:
+        if bbox is None:
+            return None
+        x0, y0, x1, y1 = bbox
+        if x1 - x0 <= 0.0 or y1 - y0 <= 0.0:
+            return None  # objectBoundingBox of a zero-width or zero-height shape: no paint
+        bmap = tf.from_abcdef(x1 - x0, 0.0, 0.0, y1 - y0, x0, y0)
+        m = m @ bmap
+    try:
+        g = tf.parse_transform(attr("gradientTransform"))
+    except tf.TransformSyntaxError:
+        g = tf.identity()  # an invalid attribute is as if not given (SVG 2)
+    if abs(float(np.linalg.det(g[:2, :2]))) < 1e-12:
+        g = tf.identity()  # a singular gradientTransform is ignored, as resvg and Chromium do
+    origin = attr("transform-origin")
+    if origin is not None and not np.allclose(g, np.eye(3)):
+        o = tf.parse_origin(origin, viewport, lambda v, ref: parse_length(v, ref))
+        if o is not None:  # the origin is a point of user space, the gradient's is m's space
+            about = np.linalg.inv(bmap) @ tf.translate(*o) @ bmap
+            g = about @ g @ np.linalg.inv(about)
+    return m @ g
+
+
 def resolve(
     el: Any,
     *,
@@ -83,20 +137,7 @@ def resolve(
                     return v
         return None
 
-    stops_el: list[Any] = []
-    for g in chain:
-        kids = [k for k in g if local(k) == "stop"]
-        if kids:
-            stops_el = kids
-            break
-    stops: list[GradientStop] = []
-    last = 0.0
-    for s in stops_el:
-        off = parse_number(s.get("offset", "0"), percent_ok=True)
-        off = 0.0 if off is None else min(max(off, 0.0), 1.0)
-        off = max(off, last)
-        last = off
-        stops.append(GradientStop(off, stop_color(s)))
+    stops = _stops(chain, local, stop_color)
     if not stops:
         return None
     if len(stops) == 1:
@@ -133,29 +174,9 @@ def resolve(
     if degenerate:
         return ("solid", stops[-1].color)
 
-    m = ctm.copy()
-    bmap = tf.identity()
-    if obb:
-        if bbox is None:
-            return None
-        x0, y0, x1, y1 = bbox
-        if x1 - x0 <= 0.0 or y1 - y0 <= 0.0:
-            return None  # objectBoundingBox of a zero-width or zero-height shape: no paint
-        bmap = tf.from_abcdef(x1 - x0, 0.0, 0.0, y1 - y0, x0, y0)
-        m = m @ bmap
-    try:
-        g = tf.parse_transform(attr("gradientTransform"))
-    except tf.TransformSyntaxError:
-        g = tf.identity()  # an invalid attribute is as if not given (SVG 2)
-    if abs(float(np.linalg.det(g[:2, :2]))) < 1e-12:
-        g = tf.identity()  # a singular gradientTransform is ignored, as resvg and Chromium do
-    origin = attr("transform-origin")
-    if origin is not None and not np.allclose(g, np.eye(3)):
-        o = tf.parse_origin(origin, viewport, lambda v, ref: parse_length(v, ref))
-        if o is not None:  # the origin is a point of user space, the gradient's is m's space
-            about = np.linalg.inv(bmap) @ tf.translate(*o) @ bmap
-            g = about @ g @ np.linalg.inv(about)
-    m = m @ g
+    m = _gradient_matrix(attr, ctm, bbox, obb, viewport)
+    if m is None:
+        return None
     if not (np.isfinite(m).all() and np.abs(m).max() < 3e38 and all(abs(c) < 3e38 for c in coords)):
         raise SvgParseError("gradient coordinates overflow after transforms")
     spread = (attr("spreadMethod") or "pad").strip()
