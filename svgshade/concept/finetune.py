@@ -301,6 +301,47 @@ def load_concept(pipe: Any, concept_dir: str | Path) -> str:
     return token
 
 
+def _trainable(unet: Any, vae: Any, text_encoder: Any, token_id: int, device: str, dtype: Any,
+               cfg: FinetuneConfig) -> tuple[list[Any], Any, Any, Any]:
+    """Freeze and place the models, install the K/V processors; the trained params and V*'s row mask."""
+    import torch
+
+    for m in (unet, vae, text_encoder):
+        m.requires_grad_(False)
+    for m in (vae, unet):
+        m.to(device) if dtype == torch.float32 else m.to(device, dtype=dtype)
+    text_encoder.to(device)  # fp32: the V* row trains
+    kv_params = install_custom_diffusion(unet)
+    emb = text_encoder.get_input_embeddings().weight
+    emb.requires_grad_(True)
+    frozen_emb = emb.detach().clone()
+    keep = torch.ones(emb.shape[0], dtype=torch.bool, device=emb.device)
+    keep[token_id] = False
+    if cfg.gradient_checkpointing:
+        unet.enable_gradient_checkpointing()
+        (getattr(text_encoder, "activation_checkpointing_enable", None)
+         or text_encoder.gradient_checkpointing_enable)()
+    unet.train()
+    text_encoder.train()
+    return kv_params, emb, frozen_emb, keep
+
+
+def _concept_meta(base_model: Any, cfg: FinetuneConfig, losses: list[float], prompt: str,
+                  device: str) -> dict[str, Any]:
+    """The concept.json record: base model, config, losses and the weight file layout."""
+    meta = {
+        "base_model": base_model,
+        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()
+                   if k != "progress"},
+        "losses": losses,
+        "init_token": cfg.init_token,
+        "train_prompt": prompt,
+        "device": device,
+        "format": {"attn_procs": ATTN_WEIGHTS, "textual_inversion": EMBED_WEIGHTS},
+    }
+    return meta
+
+
 def finetune(exemplar: Any, sd_model: str | Path | None, out_dir: str | Path,
              config: FinetuneConfig | None = None, *, device: str | None = None) -> FinetuneResult:
     """Teach the model the exemplar's look as V*; save the concept delta under ``out_dir``.
@@ -330,23 +371,7 @@ def finetune(exemplar: Any, sd_model: str | Path | None, out_dir: str | Path,
 
     token_id = add_token(tokenizer, text_encoder, cfg.token, cfg.init_token)
     dtype = half_dtype(device)
-    for m in (unet, vae, text_encoder):
-        m.requires_grad_(False)
-    for m in (vae, unet):
-        m.to(device) if dtype == torch.float32 else m.to(device, dtype=dtype)
-    text_encoder.to(device)  # fp32: the V* row trains
-    kv_params = install_custom_diffusion(unet)
-    emb = text_encoder.get_input_embeddings().weight
-    emb.requires_grad_(True)
-    frozen_emb = emb.detach().clone()
-    keep = torch.ones(emb.shape[0], dtype=torch.bool, device=emb.device)
-    keep[token_id] = False
-    if cfg.gradient_checkpointing:
-        unet.enable_gradient_checkpointing()
-        (getattr(text_encoder, "activation_checkpointing_enable", None)
-         or text_encoder.gradient_checkpointing_enable)()
-    unet.train()
-    text_encoder.train()
+    kv_params, emb, frozen_emb, keep = _trainable(unet, vae, text_encoder, token_id, device, dtype, cfg)
 
     opt = torch.optim.AdamW([{"params": kv_params}, {"params": [emb]}], lr=cfg.lr,
                             betas=(0.9, 0.999), weight_decay=1e-2, eps=1e-8)
@@ -393,16 +418,7 @@ def finetune(exemplar: Any, sd_model: str | Path | None, out_dir: str | Path,
         bar.set_postfix(loss=f"{np.mean(losses[-10:]):.4f}")
     bar.close()
 
-    meta = {
-        "base_model": model_identity(sd_model),
-        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(cfg).items()
-                   if k != "progress"},
-        "losses": losses,
-        "init_token": cfg.init_token,
-        "train_prompt": prompt,
-        "device": device,
-        "format": {"attn_procs": ATTN_WEIGHTS, "textual_inversion": EMBED_WEIGHTS},
-    }
+    meta = _concept_meta(model_identity(sd_model), cfg, losses, prompt, device)
     save_concept(out_dir, unet, text_encoder, cfg.token, token_id, meta)
     unet.eval()
     text_encoder.eval()
