@@ -138,6 +138,66 @@ def cpu_estimate_s(finetune_steps: int, samples: int, steps: int) -> float:
     return finetune_steps * CPU_TRAIN_STEP_S + samples * (steps * CPU_SAMPLE_STEP_S + CPU_VAE_DECODE_S)
 
 
+def _concept_stage(man: _Manifest, work_dir: Path, exemplar: Any, concept: str | os.PathLike | None,
+                   sd_model: str | os.PathLike | None, ft_cfg: FinetuneConfig, base: Any,
+                   dev: str) -> tuple[Path, str]:
+    """Stage 1a: the given concept, or the one trained (or resumed) in ``work_dir``; its folder and key."""
+    if concept is not None:
+        concept_dir = Path(concept)
+        read_concept_meta(concept_dir)
+        concept_key = _sha("given", [_file_sha(f) for f in sorted(concept_dir.iterdir()) if f.is_file()])
+        man.record("concept", concept_key, [], concept_dir=str(concept_dir.resolve()), reused=True)
+    else:
+        concept_dir = work_dir / "concept"
+        train_rgb = render_exemplar(exemplar, ft_cfg.image_size)
+        _save_png(work_dir / "exemplar_train.png", train_rgb)
+        cfg_d = {k: v for k, v in asdict(ft_cfg).items() if k != "progress"}
+        concept_key = _sha("train", train_rgb.tobytes(), train_rgb.shape, base, cfg_d)
+        rec = man.valid("concept", concept_key, work_dir)
+        ok = rec is not None
+        if ok:
+            try:
+                read_concept_meta(concept_dir)
+            except Exception:  # noqa: BLE001 - damaged concept: retrain
+                ok = False
+        if not ok:
+            res = finetune(train_rgb, sd_model, concept_dir, ft_cfg, device=dev)
+            res.models = None  # free the training copy before sampling loads the pipeline
+            man.record("concept", concept_key, ["concept/concept.json", "concept/" + _attn_name(),
+                                                "exemplar_train.png"],
+                       final_loss=float(np.mean(res.losses[-10:])), seconds=res.seconds)
+    return concept_dir, concept_key
+
+
+def _rank_stage(man: _Manifest, work_dir: Path, images: list[np.ndarray], files: list[str], prompt: str,
+                clip_model: str | os.PathLike | None, s_cfg: SampleConfig, samples_key: str,
+                dev: str) -> str:
+    """Stage 1c: rank the samples by CLIP (or keep sample 0), write scores.json and chosen.png; its key."""
+    rank_key = _sha("rank", samples_key, _path_identity(clip_model))
+    rec = man.valid("rank", rank_key, work_dir)
+    if rec is None:
+        if clip_model is None:
+            if s_cfg.samples > 1:
+                warnings.warn("no CLIP model given (--clip-model): keeping sample 0 without ranking",
+                              RuntimeWarning, stacklevel=3)
+            scores: list[float | None] = [None] * len(images)
+            order = list(range(len(images)))
+            text = prompt.strip()
+        else:
+            from ..models.clip import load_clip
+            from .rank import rank_samples
+
+            ranking = rank_samples(images, prompt, load_clip(clip_model, device=dev))
+            scores, order, text = list(ranking.scores), ranking.order, ranking.text
+        atomic_write_json(work_dir / "samples" / "scores.json", {
+            "text": text, "clip_model": None if clip_model is None else str(clip_model),
+            "scores": {f: s for f, s in zip(files, scores, strict=True)}, "order": [files[i] for i in order]})
+        _save_png(work_dir / "chosen.png", images[order[0]])
+        man.record("rank", rank_key, ["samples/scores.json", "chosen.png"], chosen=files[order[0]],
+                   score=scores[order[0]])
+    return rank_key
+
+
 def prompt_to_image(exemplar: Any, prompt: str, *, sd_model: str | os.PathLike | None = None,
                     clip_model: str | os.PathLike | None = None, samples: int = 8, steps: int = 50,
                     concept: str | os.PathLike | None = None, work: str | os.PathLike | None = None,
@@ -177,30 +237,7 @@ def prompt_to_image(exemplar: Any, prompt: str, *, sd_model: str | os.PathLike |
             RuntimeWarning, stacklevel=2)
 
     # -- concept -----------------------------------------------------------------------------
-    if concept is not None:
-        concept_dir = Path(concept)
-        read_concept_meta(concept_dir)
-        concept_key = _sha("given", [_file_sha(f) for f in sorted(concept_dir.iterdir()) if f.is_file()])
-        man.record("concept", concept_key, [], concept_dir=str(concept_dir.resolve()), reused=True)
-    else:
-        concept_dir = work_dir / "concept"
-        train_rgb = render_exemplar(exemplar, ft_cfg.image_size)
-        _save_png(work_dir / "exemplar_train.png", train_rgb)
-        cfg_d = {k: v for k, v in asdict(ft_cfg).items() if k != "progress"}
-        concept_key = _sha("train", train_rgb.tobytes(), train_rgb.shape, base, cfg_d)
-        rec = man.valid("concept", concept_key, work_dir)
-        ok = rec is not None
-        if ok:
-            try:
-                read_concept_meta(concept_dir)
-            except Exception:  # noqa: BLE001 - damaged concept: retrain
-                ok = False
-        if not ok:
-            res = finetune(train_rgb, sd_model, concept_dir, ft_cfg, device=dev)
-            res.models = None  # free the training copy before sampling loads the pipeline
-            man.record("concept", concept_key, ["concept/concept.json", "concept/" + _attn_name(),
-                                                "exemplar_train.png"],
-                       final_loss=float(np.mean(res.losses[-10:])), seconds=res.seconds)
+    concept_dir, concept_key = _concept_stage(man, work_dir, exemplar, concept, sd_model, ft_cfg, base, dev)
 
     # -- samples -----------------------------------------------------------------------------
     s_d = {k: v for k, v in asdict(s_cfg).items() if k != "progress"}
@@ -218,28 +255,7 @@ def prompt_to_image(exemplar: Any, prompt: str, *, sd_model: str | os.PathLike |
     images = [_load_png(work_dir / f) for f in files]
 
     # -- rank --------------------------------------------------------------------------------
-    rank_key = _sha("rank", samples_key, _path_identity(clip_model))
-    rec = man.valid("rank", rank_key, work_dir)
-    if rec is None:
-        if clip_model is None:
-            if s_cfg.samples > 1:
-                warnings.warn("no CLIP model given (--clip-model): keeping sample 0 without ranking",
-                              RuntimeWarning, stacklevel=2)
-            scores: list[float | None] = [None] * len(images)
-            order = list(range(len(images)))
-            text = prompt.strip()
-        else:
-            from ..models.clip import load_clip
-            from .rank import rank_samples
-
-            ranking = rank_samples(images, prompt, load_clip(clip_model, device=dev))
-            scores, order, text = list(ranking.scores), ranking.order, ranking.text
-        atomic_write_json(work_dir / "samples" / "scores.json", {
-            "text": text, "clip_model": None if clip_model is None else str(clip_model),
-            "scores": {f: s for f, s in zip(files, scores, strict=True)}, "order": [files[i] for i in order]})
-        _save_png(work_dir / "chosen.png", images[order[0]])
-        man.record("rank", rank_key, ["samples/scores.json", "chosen.png"], chosen=files[order[0]],
-                   score=scores[order[0]])
+    rank_key = _rank_stage(man, work_dir, images, files, prompt, clip_model, s_cfg, samples_key, dev)
     chosen = _load_png(work_dir / "chosen.png")
 
     # -- background ----------------------------------------------------------------------------
