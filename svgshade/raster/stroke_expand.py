@@ -291,6 +291,54 @@ def _piece(S: np.ndarray, ring: np.ndarray, a: float, b: float, base: int
     return kind, v, w, (np.r_[a, np.zeros(len(inner)), b], np.r_[base + ea, z, base + eb])
 
 
+def _dash_pieces(S: np.ndarray, ring: np.ndarray, iv: list[tuple[float, float]], merge: bool, a0: int,
+                 ring_base: int) -> list[tuple]:
+    """The dashes of one ring as _piece rows plus length; with ``merge`` the last and first are one."""
+    pieces = []
+    for k, (a, b) in enumerate(iv):
+        if merge and k == 0:
+            continue
+        kind, v, w, sv = _piece(S, ring, a, b, ring_base)
+        if merge and k == len(iv) - 1:
+            a2, b2 = iv[0]
+            k2, v2, w2, s2 = _piece(S, ring, a2, b2, ring_base)
+            # the ring's end is vertex 0 again: one piece through it (a join there)
+            kind = np.r_[kind[:-1], 0, k2[1:]]
+            v = np.r_[v[:-1], a0, v2[1:]]
+            w = np.r_[w[:-1], a0, w2[1:]]
+            sv = (np.r_[sv[0][:-1], 0.0, s2[0][1:]], np.r_[sv[1][:-1], 0, s2[1][1:]])
+        pieces.append((kind, v, w, sv, b - a))
+    return pieces
+
+
+def _ring_arc_at(P: torch.Tensor, rings: list[np.ndarray], se: np.ndarray) -> torch.Tensor:
+    """Arc length at the start of each ring edge ``se``, in torch (dash ends follow the path's length)."""
+    dt, dev = P.dtype, P.device
+    S_at = torch.zeros(len(se), dtype=dt, device=dev)
+    if rings:
+        R = np.concatenate(rings)
+        rid = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+        Rt = torch.from_numpy(R).to(dev)
+        el = torch.linalg.vector_norm(P[Rt[1:]] - P[Rt[:-1]], dim=1)
+        el = el * torch.from_numpy(rid[1:] == rid[:-1]).to(dtype=dt, device=dev)
+        cum = torch.cat([el.new_zeros(1), torch.cumsum(el, 0)])
+        base = np.r_[0, np.cumsum([len(r) for r in rings])[:-1]]
+        cum = cum - cum[torch.from_numpy(base[rid]).to(dev)]
+        S_at = cum[torch.from_numpy(se).to(dev)]
+    return S_at
+
+
+def _dot_dirs(dot_dir: torch.Tensor, start: np.ndarray, new_dot_edge: list[int], e: torch.Tensor,
+              safe: torch.Tensor, dev: torch.device) -> torch.Tensor:
+    """A zero-length dash takes its edge's direction as dot_dir (round / square caps draw it)."""
+    for pid, first in enumerate(start):
+        if new_dot_edge[pid] >= 0:  # a zero-length dash: the direction of its edge
+            k = int(first)
+            d = e[k] / safe[k]
+            dot_dir = dot_dir.index_put((torch.tensor([pid], device=dev),), d[None])
+    return dot_dir
+
+
 def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]) -> Polylines:
     """Cut each polyline with a pattern (px, by polyline) into open dash polylines.
 
@@ -350,20 +398,7 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
             continue
         merge = closed and len(iv) > 1 and iv[0][0] <= 0.0 and iv[-1][1] >= total
 
-        pieces = []
-        for k, (a, b) in enumerate(iv):
-            if merge and k == 0:
-                continue
-            kind, v, w, sv = _piece(S, ring, a, b, ring_base)
-            if merge and k == len(iv) - 1:
-                a2, b2 = iv[0]
-                k2, v2, w2, s2 = _piece(S, ring, a2, b2, ring_base)
-                # the ring's end is vertex 0 again: one piece through it (a join there)
-                kind = np.r_[kind[:-1], 0, k2[1:]]
-                v = np.r_[v[:-1], a0, v2[1:]]
-                w = np.r_[w[:-1], a0, w2[1:]]
-                sv = (np.r_[sv[0][:-1], 0.0, s2[0][1:]], np.r_[sv[1][:-1], 0, s2[1][1:]])
-            pieces.append((kind, v, w, sv, b - a))
+        pieces = _dash_pieces(S, ring, iv, merge, a0, ring_base)
         for kind, v, w, sv, length in pieces:
             if length <= 0.0:  # a dot at the start point, along its edge
                 kind, v, w, sv = kind[:1], v[:1], w[:1], (sv[0][:1], sv[1][:1])
@@ -393,17 +428,7 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
     safe = torch.where(ln > 0, ln, torch.ones_like(ln))
     # arc length at the start of each ring edge, in torch (a dash end moves when the path's
     # length before it changes)
-    S_at = torch.zeros(len(se), dtype=dt, device=dev)
-    if rings:
-        R = np.concatenate(rings)
-        rid = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
-        Rt = torch.from_numpy(R).to(dev)
-        el = torch.linalg.vector_norm(P[Rt[1:]] - P[Rt[:-1]], dim=1)
-        el = el * torch.from_numpy(rid[1:] == rid[:-1]).to(dtype=dt, device=dev)
-        cum = torch.cat([el.new_zeros(1), torch.cumsum(el, 0)])
-        base = np.r_[0, np.cumsum([len(r) for r in rings])[:-1]]
-        cum = cum - cum[torch.from_numpy(base[rid]).to(dev)]
-        S_at = cum[torch.from_numpy(se).to(dev)]
+    S_at = _ring_arc_at(P, rings, se)
     frac = (torch.from_numpy(sv).to(dtype=dt, device=dev) - S_at) / safe
     interp = torch.from_numpy(kind == 1).to(dev)
     newP = torch.where(interp[:, None], P[vt] + frac[:, None] * e, P[vt])
@@ -415,11 +440,7 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
     tout_ok = np.where(orig, pl.tout_ok[v], False)
     poly_src = pl.poly_src[np.array(new_src, np.int64)]
     dot_dir = pl.dot_dir[torch.from_numpy(np.array(new_src, np.int64)).to(dev)]
-    for pid, first in enumerate(start):
-        if new_dot_edge[pid] >= 0:  # a zero-length dash: the direction of its edge
-            k = int(first)
-            d = e[k] / safe[k]
-            dot_dir = dot_dir.index_put((torch.tensor([pid], device=dev),), d[None])
+    dot_dir = _dot_dirs(dot_dir, start, new_dot_edge, e, safe, dev)
     return Polylines(newP, start, count, np.array(new_closed, bool), vjoin, poly_src, dot_dir,
                      pl.tin[vt], tin_ok, pl.tout[vt], tout_ok)
 
@@ -440,6 +461,9 @@ def _seg_arrays(pl: Polylines) -> dict[str, np.ndarray]:
     return {"vp": vp, "lv": lv, "cnt": cnt, "closed": cl, "nx": nx, "pr": pr}
 
 
+# One function on purpose: joins, ends, dots and the contour closing all share the same ~20
+# per-vertex arrays (directions, half widths, contour / part / vertex keys) and the put/key
+# accumulators; split, each phase would take a dozen of them through its signature.
 def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml: np.ndarray
            ) -> tuple[torch.Tensor, np.ndarray]:
     """Outline lines [M, 4] (x0 y0 x1 y1, pixel space) and each line's stroke index (poly_src).
