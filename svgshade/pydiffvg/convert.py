@@ -284,23 +284,9 @@ def _weights_np(ncp: tuple[int, ...], n: int, closed: bool) -> tuple[np.ndarray,
     return hit
 
 
-def to_packed(
-    width: int,
-    height: int,
-    canvas_width: float,
-    canvas_height: float,
-    shapes: list[Any],
-    groups: list[Any],
-    dtype: torch.dtype = torch.float32,
-) -> tuple[dict[str, torch.Tensor], list[PaintRef]]:
-    """The rasterizer's input buffers (``svgshade.raster.pack``'s layout) of a pydiffvg scene, built
-    with a fixed number of torch ops whatever the shape count (one gather for all elevations, one
-    for all segments), so autograd's graph stays small for thousands of strokes."""
-    from ..raster.pack import CAPS, KIND_STROKE, paint_record
-
-    sx, sy = width / float(canvas_width), height / float(canvas_height)
-    scale_m = torch.tensor([[sx, 0, 0], [0, sy, 0], [0, 0, 1]], dtype=dtype)
-    # 1. every used shape's raw points and the weights that elevate them to cubics
+def _elevated_points(shapes: list[Any], groups: list[Any], dtype: torch.dtype
+                     ) -> tuple[torch.Tensor, dict[int, tuple[int, int, int, bool]], list[Any]]:
+    """Stage 1 of to_packed: every used shape's points elevated to cubic rows by one gather."""
     raw: list[torch.Tensor] = []
     ia_l: list[np.ndarray] = []
     ib_l: list[np.ndarray] = []
@@ -355,7 +341,20 @@ def to_packed(
             cub = allp[torch.from_numpy(ia_np)] * (1 - wv) + allp[torch.from_numpy(ib_np)] * wv
     else:
         cub = torch.zeros((0, 2), dtype=dtype)
-    # 2. per group instance: its rows, transformed by scale · shape_to_canvas
+    return cub, shape_info, group_ids
+
+
+def _instance_points(
+    groups: list[Any],
+    group_ids: list[Any],
+    shape_info: dict[int, tuple[int, int, int, bool]],
+    cub: torch.Tensor,
+    sx: float,
+    sy: float,
+    scale_m: torch.Tensor,
+    dtype: torch.dtype,
+) -> tuple[torch.Tensor, list[tuple[int, int]], list[int], list[torch.Tensor | float]]:
+    """Stage 2 of to_packed: each group instance's rows in canvas pixels, and its width scale."""
     mats: list[torch.Tensor] = []
     all_identity = True
     wscales: list[torch.Tensor | float] = []
@@ -391,6 +390,33 @@ def to_packed(
         mm = torch.stack(mats)[gidx]  # [K, 3, 3]
         hom = torch.einsum("kij,kj->ki", mm, torch.cat([pts, torch.ones_like(pts[:, :1])], 1))
         pts = hom[:, :2] / hom[:, 2:3]
+    return pts, seq, inst_base, wscales
+
+
+# Stage 3 (items and segments) stays inline on purpose: it fills twelve parallel lists (segments,
+# items, colours, stroke widths and scales, paint records, refs, variable-width pieces) in one pass
+# over the groups; split, each helper would take and return most of them.
+def to_packed(
+    width: int,
+    height: int,
+    canvas_width: float,
+    canvas_height: float,
+    shapes: list[Any],
+    groups: list[Any],
+    dtype: torch.dtype = torch.float32,
+) -> tuple[dict[str, torch.Tensor], list[PaintRef]]:
+    """The rasterizer's input buffers (``svgshade.raster.pack``'s layout) of a pydiffvg scene, built
+    with a fixed number of torch ops whatever the shape count (one gather for all elevations, one
+    for all segments), so autograd's graph stays small for thousands of strokes."""
+    from ..raster.pack import CAPS, KIND_STROKE, paint_record
+
+    sx, sy = width / float(canvas_width), height / float(canvas_height)
+    scale_m = torch.tensor([[sx, 0, 0], [0, sy, 0], [0, 0, 1]], dtype=dtype)
+    # 1. every used shape's raw points, elevated to cubics
+    cub, shape_info, group_ids = _elevated_points(shapes, groups, dtype)
+    # 2. per group instance: its rows, transformed by scale · shape_to_canvas
+    pts, seq, inst_base, wscales = _instance_points(groups, group_ids, shape_info, cub, sx, sy, scale_m,
+                                                    dtype)
     # 3. items and their segments, pack's layout
     seg_rows: list[list[int]] = []
     seg_item: list[int] = []
