@@ -807,39 +807,7 @@ class _Loader:
                 stroke_pat, stroke_v = None, self._fallback(comp["stroke"])
         fill, fill_paint = self._paint(fill_v, comp, opacity("fill-opacity"), bbox, ctm, vp)
         stroke_c, stroke_paint = self._paint(stroke_v, comp, opacity("stroke-opacity"), bbox, ctm, vp)
-        stroke: Stroke | None = None
-        dashed: list[Subpath] | None = None
-        if stroke_c is not None:
-            diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
-            sw = self.length(comp["stroke-width"], diag, comp)
-            sw = 1.0 if sw is None else sw
-            width = sw * tf.scale_factor(ctm)
-            if not math.isfinite(width) or width > 3e38:
-                raise SvgParseError("stroke width overflows after transforms")
-            if width > 0.0:
-                if not tf.is_similarity(ctm):
-                    self.warn("stroke-transform", "stroke under a non-uniform transform is drawn with "
-                              "width scaled by sqrt(|det|) (approximation)")
-                cap = comp["stroke-linecap"].strip()
-                join = comp["stroke-linejoin"].strip()
-                ml = parse_number(comp["stroke-miterlimit"]) or 4.0
-                stroke = Stroke(
-                    color=torch.tensor(stroke_c, dtype=torch.float32),
-                    width=torch.tensor(float(width), dtype=torch.float32),
-                    linecap=cap if cap in ("butt", "round", "square") else "butt",  # type: ignore[arg-type]
-                    linejoin={"round": "round", "bevel": "bevel", "miter-clip": "miter-clip",  # type: ignore[arg-type]
-                              "arcs": "arcs"}.get(join, "miter"),
-                    miterlimit=max(1.0, ml),
-                    paint=stroke_paint,
-                )
-                if self.clip is None:  # the renderer's stroker dashes (svgshade/raster/stroke_expand.py)
-                    pattern = self._dash_values(comp, diag)
-                    if pattern is not None:
-                        k = tf.scale_factor(ctm)
-                        stroke.dasharray = tuple(v * k for v in pattern[0])
-                        stroke.dashoffset = pattern[1] * k
-                else:
-                    dashed = self._dashes(comp, subpaths, diag)
+        stroke, dashed = self._shape_stroke(comp, subpaths, ctm, vp, stroke_c, stroke_paint)
         has_markers = any(  # SVG 2: every shape takes markers
             comp[k].strip() not in ("none", "") for k in ("marker-start", "marker-mid", "marker-end"))
         if fill is None and stroke is None and not has_markers:
@@ -902,6 +870,46 @@ class _Loader:
             self._paint_items(subpaths, dashed, ctm, fill, fill_paint, rule, stroke, stroke_first, pid, attrs)
         if at >= 1:
             markers()
+
+    def _shape_stroke(self, comp: dict[str, str], subpaths: list[Subpath], ctm: np.ndarray,
+                      vp: tuple[float, float], stroke_c: Any, stroke_paint: Any,
+                      ) -> tuple[Stroke | None, list[Subpath] | None]:
+        """A shape's Stroke (width, caps, joins, dashes) and, under a clip, its pre-dashed geometry."""
+        stroke: Stroke | None = None
+        dashed: list[Subpath] | None = None
+        if stroke_c is None:
+            return stroke, dashed
+        diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
+        sw = self.length(comp["stroke-width"], diag, comp)
+        sw = 1.0 if sw is None else sw
+        width = sw * tf.scale_factor(ctm)
+        if not math.isfinite(width) or width > 3e38:
+            raise SvgParseError("stroke width overflows after transforms")
+        if width > 0.0:
+            if not tf.is_similarity(ctm):
+                self.warn("stroke-transform", "stroke under a non-uniform transform is drawn with "
+                          "width scaled by sqrt(|det|) (approximation)")
+            cap = comp["stroke-linecap"].strip()
+            join = comp["stroke-linejoin"].strip()
+            ml = parse_number(comp["stroke-miterlimit"]) or 4.0
+            stroke = Stroke(
+                color=torch.tensor(stroke_c, dtype=torch.float32),
+                width=torch.tensor(float(width), dtype=torch.float32),
+                linecap=cap if cap in ("butt", "round", "square") else "butt",  # type: ignore[arg-type]
+                linejoin={"round": "round", "bevel": "bevel", "miter-clip": "miter-clip",  # type: ignore[arg-type]
+                          "arcs": "arcs"}.get(join, "miter"),
+                miterlimit=max(1.0, ml),
+                paint=stroke_paint,
+            )
+            if self.clip is None:  # the renderer's stroker dashes (svgshade/raster/stroke_expand.py)
+                pattern = self._dash_values(comp, diag)
+                if pattern is not None:
+                    k = tf.scale_factor(ctm)
+                    stroke.dasharray = tuple(v * k for v in pattern[0])
+                    stroke.dashoffset = pattern[1] * k
+            else:
+                dashed = self._dashes(comp, subpaths, diag)
+        return stroke, dashed
 
     def _markers(self, comp: dict[str, str], subpaths: list[Subpath], ctm: np.ndarray, op: float,
                  vp: tuple[float, float], bbox: Any) -> None:
