@@ -120,8 +120,8 @@ class _Builder:
 _TOK_RE = re.compile(r"([A-Za-z])|([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)|[\s,]+|(.)")
 
 
-def parse_path_data(d: str) -> list[Subpath]:
-    """Strictly parse an SVG ``d`` attribute; any error raises SvgParseError (one line)."""
+def _tokenize(d: str) -> list[str]:
+    """Split ``d`` into command letters and number strings; a stray character raises at once."""
     toks: list[str] = []
     for m in _TOK_RE.finditer(d):
         if m.group(3) is not None:
@@ -132,6 +132,76 @@ def parse_path_data(d: str) -> list[Subpath]:
         tok = m.group(1) or m.group(2)
         if tok:
             toks.append(tok)
+    return toks
+
+
+def _segment(
+    b: _Builder,
+    up: str,
+    rel: bool,
+    number: Callable[[], float],
+    flag: Callable[[], bool],
+    prev_ctrl: tuple[float, float] | None,
+    prev_kind: str,
+) -> tuple[tuple[float, float] | None, str]:
+    """Read one drawing command's arguments into ``b``; returns the new (prev_ctrl, prev_kind) for S/T."""
+    x0, y0 = b.cur
+    ox, oy = (x0, y0) if rel else (0.0, 0.0)
+    if up == "M":
+        p = (number() + ox, number() + oy)
+        b.move(p)
+        prev_kind = "M"
+    elif up == "L":
+        b._ensure()
+        b.line((number() + ox, number() + oy))
+        prev_kind = "L"
+    elif up == "H":
+        b._ensure()
+        b.line((number() + ox, y0))
+        prev_kind = "L"
+    elif up == "V":
+        b._ensure()
+        b.line((x0, number() + oy))
+        prev_kind = "L"
+    elif up == "C":
+        c1 = (number() + ox, number() + oy)
+        c2 = (number() + ox, number() + oy)
+        p = (number() + ox, number() + oy)
+        b.cubic(c1, c2, p)
+        prev_ctrl, prev_kind = c2, "C"
+    elif up == "S":
+        c1 = (x0, y0)
+        if prev_kind == "C" and prev_ctrl:
+            c1 = (2 * x0 - prev_ctrl[0], 2 * y0 - prev_ctrl[1])
+        c2 = (number() + ox, number() + oy)
+        p = (number() + ox, number() + oy)
+        b.cubic(c1, c2, p)
+        prev_ctrl, prev_kind = c2, "C"
+    elif up == "Q":
+        q = (number() + ox, number() + oy)
+        p = (number() + ox, number() + oy)
+        b.quad(q, p)
+        prev_ctrl, prev_kind = q, "Q"
+    elif up == "T":
+        q = (x0, y0)
+        if prev_kind == "Q" and prev_ctrl:
+            q = (2 * x0 - prev_ctrl[0], 2 * y0 - prev_ctrl[1])
+        p = (number() + ox, number() + oy)
+        b.quad(q, p)
+        prev_ctrl, prev_kind = q, "Q"
+    elif up == "A":
+        rx, ry, rot = number(), number(), number()
+        large, sweep = flag(), flag()
+        p = (number() + ox, number() + oy)
+        b._ensure()
+        b.arc(rx, ry, rot, large, sweep, p)
+        prev_kind = "A"
+    return prev_ctrl, prev_kind
+
+
+def parse_path_data(d: str) -> list[Subpath]:
+    """Strictly parse an SVG ``d`` attribute; any error raises SvgParseError (one line)."""
+    toks = _tokenize(d)
     n = len(toks)
     pos = 0
 
@@ -183,62 +253,13 @@ def parse_path_data(d: str) -> list[Subpath]:
         first = False
         up = cmd.upper()
         rel = cmd.islower()
-        x0, y0 = b.cur
-        ox, oy = (x0, y0) if rel else (0.0, 0.0)
         if up == "Z":
             b.close()
             prev_kind = "Z"
             continue
+        prev_ctrl, prev_kind = _segment(b, up, rel, number, flag, prev_ctrl, prev_kind)
         if up == "M":
-            p = (number() + ox, number() + oy)
-            b.move(p)
             cmd = "l" if rel else "L"  # further pairs are implicit linetos
-            prev_kind = "M"
-        elif up == "L":
-            b._ensure()
-            b.line((number() + ox, number() + oy))
-            prev_kind = "L"
-        elif up == "H":
-            b._ensure()
-            b.line((number() + ox, y0))
-            prev_kind = "L"
-        elif up == "V":
-            b._ensure()
-            b.line((x0, number() + oy))
-            prev_kind = "L"
-        elif up == "C":
-            c1 = (number() + ox, number() + oy)
-            c2 = (number() + ox, number() + oy)
-            p = (number() + ox, number() + oy)
-            b.cubic(c1, c2, p)
-            prev_ctrl, prev_kind = c2, "C"
-        elif up == "S":
-            c1 = (x0, y0)
-            if prev_kind == "C" and prev_ctrl:
-                c1 = (2 * x0 - prev_ctrl[0], 2 * y0 - prev_ctrl[1])
-            c2 = (number() + ox, number() + oy)
-            p = (number() + ox, number() + oy)
-            b.cubic(c1, c2, p)
-            prev_ctrl, prev_kind = c2, "C"
-        elif up == "Q":
-            q = (number() + ox, number() + oy)
-            p = (number() + ox, number() + oy)
-            b.quad(q, p)
-            prev_ctrl, prev_kind = q, "Q"
-        elif up == "T":
-            q = (x0, y0)
-            if prev_kind == "Q" and prev_ctrl:
-                q = (2 * x0 - prev_ctrl[0], 2 * y0 - prev_ctrl[1])
-            p = (number() + ox, number() + oy)
-            b.quad(q, p)
-            prev_ctrl, prev_kind = q, "Q"
-        elif up == "A":
-            rx, ry, rot = number(), number(), number()
-            large, sweep = flag(), flag()
-            p = (number() + ox, number() + oy)
-            b._ensure()
-            b.arc(rx, ry, rot, large, sweep, p)
-            prev_kind = "A"
     b.flush(False)
     return b.subpaths
 
