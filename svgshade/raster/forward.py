@@ -219,6 +219,12 @@ def background_rgba(background: Any) -> np.ndarray | None:
     ``render.parse_background`` reads it)."""
     if background is None:
         return None
+    return np.clip(np.array(background_values(background), np.float32), np.float32(0), np.float32(1))
+
+
+def background_values(background: Any) -> list[float]:
+    """The four RGBA components of a background (not clamped), checked: the one reading of a
+    background colour for the numpy forward and the torch render."""
     if isinstance(background, str):
         from PIL import ImageColor
 
@@ -237,7 +243,7 @@ def background_rgba(background: Any) -> np.ndarray | None:
         vals.append(1.0)
     if len(vals) != 4 or not all(np.isfinite(vals)):
         raise RenderError(f"background must have 3 or 4 finite components, got {background!r}")
-    return np.clip(np.array(vals, np.float32), np.float32(0), np.float32(1))
+    return vals
 
 
 def _unpremultiply(img: np.ndarray) -> np.ndarray:

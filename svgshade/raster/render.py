@@ -19,8 +19,8 @@ from torch.autograd.function import once_differentiable
 from ..backends import check_backend
 from ..errors import RenderError
 from ..scene import Scene
+from .forward import background_values, get_backend
 from .forward import check_size as _check_size
-from .forward import get_backend
 from .pack import pack
 
 ColorLike = str | tuple | list | torch.Tensor | None
@@ -134,26 +134,14 @@ def parse_background(background: ColorLike, dtype: torch.dtype, device: torch.de
     """A colour name / hex / CSS string, an RGB(A) tuple in [0, 1] or a tensor → RGBA tensor."""
     if background is None:
         return None
-    if isinstance(background, str):
-        from PIL import ImageColor
-
-        try:
-            rgba = ImageColor.getcolor(background.strip(), "RGBA")
-        except ValueError as exc:
-            raise RenderError(f"unknown background colour {background!r}") from exc
-        vals = [v / 255.0 for v in rgba]
-    elif isinstance(background, torch.Tensor):
+    if isinstance(background, torch.Tensor):
         vals = [float(v) for v in background.detach().flatten().cpu()]
+        if len(vals) == 3:
+            vals.append(1.0)
+        if len(vals) != 4 or not all(np.isfinite(vals)):
+            raise RenderError(f"background must have 3 or 4 finite components, got {background!r}")
     else:
-        try:
-            vals = [float(v) for v in background]
-        except (TypeError, ValueError) as exc:
-            raise RenderError(
-                f"background must be a colour string or an RGB(A) tuple, got {background!r}") from exc
-    if len(vals) == 3:
-        vals.append(1.0)
-    if len(vals) != 4 or not all(np.isfinite(vals)):
-        raise RenderError(f"background must have 3 or 4 finite components, got {background!r}")
+        vals = background_values(background)
     if isinstance(background, torch.Tensor) and background.numel() in (3, 4):
         t = background.to(device=device, dtype=dtype).flatten()
         return torch.cat([t, torch.ones(1, dtype=dtype, device=device)]) if t.numel() == 3 else t
