@@ -85,6 +85,18 @@ class CustomizeConfig:
             raise InputError(f"features must be one of {', '.join(FEATURES)}, got {self.features!r}")
         if self.iterations < 0:
             raise InputError(f"iterations must be >= 0, got {self.iterations}")
+        if self.size < 16 or self.size > 4096:
+            raise InputError(f"size must be between 16 and 4096, got {self.size}")
+        if self.features == "dino" and self.dino_model is None:
+            raise InputError("features dino needs dino-model DIR")
+        from .optimize.losses import parse_loss_spec
+
+        if "clip" in parse_loss_spec(self.loss) and self.clip_model is None:
+            raise InputError("loss clip needs clip-model PATH")
+        if self.prompt is not None and self.concept.sd_model is None and self.concept.concept is None:
+            raise InputError("prompt needs sd-model DIR (or concept DIR)")
+        if self.prompt is not None and not self.prompt.strip():
+            raise InputError("the prompt is empty")
 
     def align_options(self) -> AlignOptions:
         """The alignment's options with the run's size and backend."""

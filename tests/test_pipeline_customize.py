@@ -100,7 +100,7 @@ def _snapshot(folder: Path) -> dict[str, bytes]:
 @pytest.mark.parametrize("case", [
     "missing-exemplar", "missing-target", "unreadable-target", "exemplar-not-svg", "output-is-exemplar",
     "output-is-target", "work-has-files", "clip-without-model", "dino-without-model", "unknown-option",
-    "bad-option-value",
+    "bad-option-value", "size-out-of-range", "prompt-without-model", "empty-prompt",
 ])
 def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path: Path, case: str, capsys) -> None:
     target, _ = _target_png(tmp_path, 32)
@@ -135,6 +135,12 @@ def test_cli_bad_input_exits_2_and_writes_nothing(tmp_path: Path, case: str, cap
         args += ["-O", "optimize.lr_pionts=2"]
     elif case == "bad-option-value":
         args += ["--option", "align.min_fit=high"]
+    elif case == "size-out-of-range":
+        args[args.index("--size") + 1] = "8"
+    elif case in ("prompt-without-model", "empty-prompt"):
+        args[1:3] = ["--prompt", "reading a book" if case == "prompt-without-model" else "  "]
+        if case == "empty-prompt":
+            args += ["--sd-model", str(tmp_path)]
     before = _snapshot(tmp_path)
     assert cli(["customize", *args]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -97,19 +97,8 @@ def parse_options(options: dict[str, Any], out_dir: str | os.PathLike[str] | Non
 
 def check(job: Job) -> None:
     """The checks ``svgshade customize`` makes before any work, and that the inputs exist."""
-    from ..optimize.losses import parse_loss_spec
-
     cfg = job.config
-    if cfg.size < 16 or cfg.size > 4096:
-        raise InputError("size must be between 16 and 4096")
-    if cfg.features == "dino" and cfg.dino_model is None:
-        raise InputError("features dino needs dino-model DIR")
-    if "clip" in parse_loss_spec(cfg.loss) and cfg.clip_model is None:
-        raise InputError("loss clip needs clip-model PATH")
-    if cfg.prompt is not None and cfg.concept.sd_model is None and cfg.concept.concept is None:
-        raise InputError("prompt needs sd-model DIR (or concept DIR)")
-    if cfg.prompt is not None and not cfg.prompt.strip():
-        raise InputError("the prompt is empty")
+    cfg.validate()
     for name in ("finetune-steps", "finetune-size"):
         if name in job.extra and job.extra[name] < 1:
             raise InputError(f"{name} must be >= 1")

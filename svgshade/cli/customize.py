@@ -100,21 +100,6 @@ def check_paths(exemplar: FsPath, target: FsPath | None, output: FsPath, work: F
         raise InputError(f"output folder {output.resolve().parent} does not exist")
 
 
-def _check_args(args: argparse.Namespace) -> None:
-    if args.iterations < 0:
-        raise InputError("--iterations must be >= 0")
-    if args.size < 16 or args.size > 4096:
-        raise InputError("--size must be between 16 and 4096")
-    if args.features == "dino" and args.dino_model is None:
-        raise InputError("--features dino needs --dino-model DIR")
-    from ..optimize.losses import parse_loss_spec
-
-    if "clip" in parse_loss_spec(args.loss) and args.clip_model is None:
-        raise InputError("--loss clip needs --clip-model PATH")
-    if args.prompt is not None and args.sd_model is None and args.concept is None:
-        raise InputError("--prompt needs --sd-model DIR (or --concept DIR)")
-
-
 def run(args: argparse.Namespace) -> int:
     from ..config import CustomizeConfig
     from ..images import load_image
@@ -122,13 +107,14 @@ def run(args: argparse.Namespace) -> int:
     from ..svg import save_svg
     from ..workdir import check_work_folder, prepare_work_folder
 
-    _check_args(args)
     options: dict[str, Any] = {name: getattr(args, dest) for dest, name in _OPTIONS.items()}
     options.update(args.option)
     output: FsPath = args.output
     work: FsPath = args.work or output.with_name(output.stem + "_work")
     options["work"] = work
     config = CustomizeConfig.from_options(options)
+    if args.prompt is not None and not args.prompt.strip():
+        raise InputError("--prompt is empty")
     config.validate()
     check_paths(args.exemplar, args.target, output, work)
     check_work_folder(work)
