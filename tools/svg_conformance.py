@@ -2,16 +2,24 @@
 
 Usage: python tools/svg_conformance.py [--data ../shared/data] [--size 128] [--step 1]
        [--backends flattened,shader,reference] [--list]
+       python tools/svg_conformance.py --peer librsvg [--files DIR ...] [--exclude DIR] [--size 256]
 Prints, per folder and backend, the file count, median / p95 / max mean-absolute difference
 (premultiplied RGBA, in 1/255) and how many files exceed 1/255, with the resvg harness, folders
 and refusals of ``svgshade.evaluation.resvg`` (the ones the conformance tests use; refused files
 excluded and counted separately); ``--list`` then lists every file over 1/255 per backend with
 the warnings load_svg gave for it (what explains most of them).
+
+``--peer librsvg`` is issue 15's comparison instead: per file, the mean difference to resvg (RGB
+over white, in 1/255, 256 px wide) of svgshade's render and of librsvg's (``rsvg-convert``); a
+file is "as close as librsvg" when svgshade's difference is at most librsvg's or at most 1/255.
+``--files`` takes any folders (e.g. Debian's /usr/share/openclipart/svg/people, the files *not*
+in shared/), and ``--exclude DIR`` drops every file whose bytes also lie under DIR.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import sys
 import warnings
 from pathlib import Path
@@ -32,7 +40,13 @@ def main() -> int:
     ap.add_argument("--step", type=int, default=1, help="every n-th file of each folder")
     ap.add_argument("--backends", default="flattened,shader,reference")
     ap.add_argument("--list", action="store_true", help="list each file over 1/255 with its warnings")
+    ap.add_argument("--peer", choices=("librsvg",), help="compare with librsvg instead (issue 15)")
+    ap.add_argument("--files", type=Path, nargs="+",
+                    help="--peer: folders to read (default: DATA/openclipart)")
+    ap.add_argument("--exclude", type=Path, help="--peer: skip files whose bytes also lie under this folder")
     args = ap.parse_args()
+    if args.peer:
+        return peer_main(args)
 
     backends = args.backends.split(",")
     print("| folder | backend | files | refused | median | p95 | max | > 1/255 |")
@@ -69,6 +83,60 @@ def main() -> int:
         print(f"\nfiles over 1/255: {len(over)}")
         for d, rel, b, warns in sorted(over, reverse=True):
             print(f"{d:7.2f}  {b:9s}  {rel}" + (f"  [{'; '.join(warns)}]" if warns else ""))
+    return 0
+
+
+def _over_white(img: np.ndarray) -> np.ndarray:
+    return img[..., :3] * img[..., 3:4] + (1.0 - img[..., 3:4])
+
+
+def _digests(folder: Path | None) -> set[str]:
+    if folder is None:
+        return set()
+    return {hashlib.sha256(f.read_bytes()).hexdigest() for f in folder.rglob("*.svg")}
+
+
+def peer_main(args: argparse.Namespace) -> int:
+    """svgshade and librsvg, each against resvg, file by file."""
+    from svgshade.evaluation.librsvg import librsvg_at
+    from svgshade.raster.forward import render_array
+
+    size = 256 if args.size == 128 else args.size
+    skip = _digests(args.exclude)
+    folders = args.files or [args.data / "openclipart"]
+    files = [f for d in folders for f in sorted(d.rglob("*.svg"))][:: args.step]
+    rows: list[tuple[str, float, float, list[str]]] = []
+    failed: list[str] = []
+    for f in tqdm(files, desc="files"):
+        data = f.read_bytes()
+        if hashlib.sha256(data).hexdigest() in skip:
+            continue
+        text = data.decode("utf-8", errors="replace")
+        try:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", SvgUnsupportedWarning)
+                scene = svgshade.load_svg(text)
+            w = size
+            h = max(1, round(size * scene.canvas.height / scene.canvas.width))
+            ref = _over_white(resvg_at(text, scene, w, h))
+            rsvg = _over_white(librsvg_at(text, scene, w, h))
+        except (svgshade.SvgshadeError, ValueError, OSError) as exc:
+            failed.append(f"{f}: {exc}")
+            continue
+        ours = _over_white(render_array(scene, w, h).astype(np.float64))
+        rows.append((str(f), float(np.abs(ours - ref).mean() * 255), float(np.abs(rsvg - ref).mean() * 255),
+                     list(scene.warnings)))
+    ok = [r for r in rows if r[1] <= r[2] or r[1] <= 1.0]
+    print(f"{len(ok)} of {len(rows)} files ({100 * len(ok) / max(1, len(rows)):.1f} %) as close to resvg as "
+          f"librsvg or within 1/255; median svgshade {np.median([r[1] for r in rows]):.3f}, "
+          f"librsvg {np.median([r[2] for r in rows]):.3f} (1/255); {len(failed)} not compared")
+    if args.list:
+        for path, ours_d, peer_d, warns in sorted(rows, key=lambda r: r[2] - r[1]):
+            if not (ours_d <= peer_d or ours_d <= 1.0):
+                note = f"  [{'; '.join(warns)}]" if warns else ""
+                print(f"{ours_d:7.2f} vs librsvg {peer_d:7.2f}  {path}{note}")
+        for line in failed:
+            print("not compared: " + line)
     return 0
 
 

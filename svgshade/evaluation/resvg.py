@@ -46,6 +46,16 @@ def resvg_at(text: str, scene: svgshade.Scene, width: int, height: int) -> np.nd
     the same viewBox onto the same pixels as ``svgshade.render``, without its own size rounding."""
     from PIL import Image
 
+    png = _resvg().svg_to_bytes(svg_string=sized_svg(text, scene, width, height), dpi=96.0)
+    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"), dtype=np.float64) / 255.0
+    if img.shape[:2] != (height, width):
+        raise ValueError(f"resvg drew {img.shape[1]}x{img.shape[0]} px, not {width}x{height}")
+    return img
+
+
+def sized_svg(text: str, scene: svgshade.Scene, width: int, height: int) -> str:
+    """``text`` with its root viewport set to width × height px (any renderer then maps the same
+    viewBox onto the same pixels)."""
     m = re.search(r"<svg\b[^>]*>", text)
     if not m:
         raise ValueError("no <svg> start tag")
@@ -55,11 +65,7 @@ def resvg_at(text: str, scene: svgshade.Scene, width: int, height: int) -> np.nd
         vb = " ".join(repr(float(v)) for v in scene.canvas.view_box)
         extra += f' viewBox="{vb}"'
     tag = tag[:4] + extra + tag[4:]
-    png = _resvg().svg_to_bytes(svg_string=text[: m.start()] + tag + text[m.end():], dpi=96.0)
-    img = np.asarray(Image.open(io.BytesIO(png)).convert("RGBA"), dtype=np.float64) / 255.0
-    if img.shape[:2] != (height, width):
-        raise ValueError(f"resvg drew {img.shape[1]}x{img.shape[0]} px, not {width}x{height}")
-    return img
+    return text[: m.start()] + tag + text[m.end():]
 
 
 def premultiplied(img: np.ndarray) -> np.ndarray:
