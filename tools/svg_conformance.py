@@ -107,6 +107,7 @@ def peer_main(args: argparse.Namespace) -> int:
     files = [f for d in folders for f in sorted(d.rglob("*.svg"))][:: args.step]
     rows: list[tuple[str, float, float, list[str]]] = []
     failed: list[str] = []
+    crashed: list[str] = []
     for f in tqdm(files, desc="files"):
         data = f.read_bytes()
         if hashlib.sha256(data).hexdigest() in skip:
@@ -123,13 +124,17 @@ def peer_main(args: argparse.Namespace) -> int:
         except (svgshade.SvgshadeError, ValueError, OSError) as exc:
             failed.append(f"{f}: {exc}")
             continue
+        except Exception as exc:  # a crash is reported loudly, and the other files still run
+            crashed.append(f"{f}: {type(exc).__name__}: {exc}")
+            continue
         ours = _over_white(render_array(scene, w, h).astype(np.float64))
         rows.append((str(f), float(np.abs(ours - ref).mean() * 255), float(np.abs(rsvg - ref).mean() * 255),
                      list(scene.warnings)))
     ok = [r for r in rows if r[1] <= r[2] or r[1] <= 1.0]
     print(f"{len(ok)} of {len(rows)} files ({100 * len(ok) / max(1, len(rows)):.1f} %) as close to resvg as "
           f"librsvg or within 1/255; median svgshade {np.median([r[1] for r in rows]):.3f}, "
-          f"librsvg {np.median([r[2] for r in rows]):.3f} (1/255); {len(failed)} not compared")
+          f"librsvg {np.median([r[2] for r in rows]):.3f} (1/255); "
+          f"{len(failed)} not compared, {len(crashed)} crashed")
     if args.list:
         for path, ours_d, peer_d, warns in sorted(rows, key=lambda r: r[2] - r[1]):
             if not (ours_d <= peer_d or ours_d <= 1.0):
@@ -137,7 +142,9 @@ def peer_main(args: argparse.Namespace) -> int:
                 print(f"{ours_d:7.2f} vs librsvg {peer_d:7.2f}  {path}{note}")
         for line in failed:
             print("not compared: " + line)
-    return 0
+    for line in crashed:
+        print("CRASH: " + line)
+    return 1 if crashed else 0
 
 
 if __name__ == "__main__":

@@ -60,14 +60,31 @@ def from_skia(path: Any) -> tuple[list[Subpath], bool]:
         elif verb == "curveTo":
             b.cubic(pts[0], pts[1], pts[2])
         elif verb == "qCurveTo":
-            for off, on in pathops.decompose_quadratic_segment(tuple(pts)):
-                b.quad(off, on)
+            _quads(b, tuple(pts))
         elif verb in ("closePath", "endPath"):
             b.close()
     b.flush(False)
     subs = [(p, c) for p, c in b.subpaths if c and p.shape[0] >= 3]
     evenodd = path.fillType in (pathops.FillType.EVEN_ODD, pathops.FillType.INVERSE_EVEN_ODD)
     return subs, evenodd
+
+
+def _quads(b: _Builder, pts: tuple) -> None:
+    """A pen-protocol qCurveTo: off-curve points with implied on-curve midpoints. A last point of
+    None is a closed contour of off-curve points only (no on-curve point at all), which starts
+    at the midpoint of its last and first points."""
+    if pts[-1] is not None:
+        for off, on in pathops.decompose_quadratic_segment(pts):
+            b.quad(off, on)
+        return
+    offs = pts[:-1]
+    if not offs:
+        return
+    mid = [((offs[i][0] + offs[(i + 1) % len(offs)][0]) / 2, (offs[i][1] + offs[(i + 1) % len(offs)][1]) / 2)
+           for i in range(len(offs))]
+    b.move(mid[-1])
+    for off, on in zip(offs, mid, strict=True):
+        b.quad(off, on)
 
 
 def union(paths: list[Any]) -> Any:
