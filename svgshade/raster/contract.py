@@ -81,13 +81,22 @@ SNAP_LIMIT = 2.0 ** 20
 # Dispatch: workgroup size of the one-invocation-per-element passes (cubics, lines, path-tiles).
 LOCAL_1D = 64
 
+# llvmpipe (Mesa's gallivm) leaves any loop nest of an invocation after 65535 back-edges in
+# total, silently. backdrop.comp sorts a tile's list only up to SORT_MAX references (a shell
+# sort of that many stays far under the cap); gl.py refuses a frame whose densest tile could
+# pass the cap in the fine or backward stage (TILE_LOOP_FACTOR back-edges per reference at most:
+# the reference, then one per pixel of its span in the row) instead of drawing it wrong.
+LLVMPIPE_LOOP_LIMIT = 65535
+SORT_MAX = 2048
+TILE_LOOP_FACTOR = 1 + 16
+
 #: The names emitted as ``#define NAME VALUE`` into every shader, in this order.
 GLSL_NAMES = (
     "TILE", "TESS_TOL", "TESS_MAX", "TESS_MIN_SPLIT_CHORD",
     "KIND_NONZERO", "KIND_EVENODD", "KIND_STROKE",
     "CAP_BUTT", "CAP_ROUND", "CAP_SQUARE", "LINE_START_CAP", "LINE_END_CAP", "SEG_STRAIGHT",
     "PAINT_STRIDE", "PAINT_STOP_OFFSETS", "PAINT_STOP_COLORS",
-    "EPS_SMALL", "ALPHA_EPS", "SNAP_LIMIT", "LOCAL_1D",
+    "EPS_SMALL", "ALPHA_EPS", "SNAP_LIMIT", "LOCAL_1D", "SORT_MAX",
 )
 
 

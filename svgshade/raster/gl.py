@@ -28,7 +28,14 @@ import numpy as np
 
 from svgshade.errors import RenderError
 from svgshade.raster import gl_backward
-from svgshade.raster.contract import KIND_STROKE, LOCAL_1D, PAINT_STRIDE, TILE
+from svgshade.raster.contract import (
+    KIND_STROKE,
+    LLVMPIPE_LOOP_LIMIT,
+    LOCAL_1D,
+    PAINT_STRIDE,
+    TILE,
+    TILE_LOOP_FACTOR,
+)
 from svgshade.raster.gl_core import (
     MAX_GROUPS,
     BufferPool,
@@ -85,6 +92,33 @@ def _check_size(width: int, height: int) -> tuple[int, int]:
 
 _INT_MAX = np.iinfo(np.int32).max
 _INT_MIN = np.iinfo(np.int32).min
+
+
+def _is_llvmpipe() -> bool:
+    return "llvmpipe" in str(context().info.get("GL_RENDERER", "")).lower()
+
+
+def check_loop_budget(tile_item_start: np.ndarray, tile_items: np.ndarray, tile_start: np.ndarray) -> None:
+    """RenderError where a canvas tile is too dense for llvmpipe's loop cap.
+
+    Why: llvmpipe leaves a loop nest after LLVMPIPE_LOOP_LIMIT back-edges without a word, so a
+    tile whose fine / backward loop (items, their references, each reference's pixels) could
+    pass it would be drawn wrong. The bound counts TILE_LOOP_FACTOR back-edges per reference and
+    per item; real GPUs have no such cap and are never refused.
+    """
+    if tile_items.shape[0] == 0:
+        return
+    refs = np.diff(tile_start.astype(np.int64))[tile_items[:, 1]]
+    cost = np.concatenate([[0], np.cumsum(TILE_LOOP_FACTOR * (refs + 1))])
+    per_tile = cost[tile_item_start[1:]] - cost[tile_item_start[:-1]]
+    if int(per_tile.max()) > LLVMPIPE_LOOP_LIMIT and _is_llvmpipe():
+        tile = int(per_tile.argmax())
+        n_refs = int(refs[tile_item_start[tile]:tile_item_start[tile + 1]].sum())
+        raise RenderError(
+            f"canvas tile {tile} holds {n_refs} line references: too dense for llvmpipe's loop limit "
+            f"({LLVMPIPE_LOOP_LIMIT} iterations per "
+            "invocation), which would draw it wrong; render larger, simplify the scene, use a GPU, or "
+            "backend='reference'")
 
 
 class GLRasterizer:
@@ -185,19 +219,23 @@ class GLRasterizer:
         pool.put("tile_start", tile_start)
         pool.get("tile_refs", 4 * R)
         pool.get("tile_backdrop", 4 * TILE * PT)
+        pool.get("tile_own", 8 * TILE * PT)
         if L and PT and R:
             pool.zeros("tile_count", 4 * PT)  # reused as the fill cursor
             bind(stage("binning_fill").bindings, {**b, "tile_cursor": b["tile_count"]})
             dispatch(program("binning_fill"), groups_1d(L, self.LOCAL), uni)
         if PT:
             bind(stage("backdrop").bindings, b)
-            dispatch(program("backdrop"), groups_1d(I * fr.ty, self.LOCAL), uni)
+            dispatch(program("backdrop", {"PASS": 0}), groups_1d(PT, self.LOCAL),
+                     {**uni, "n_path_tiles": PT})
+            dispatch(program("backdrop", {"PASS": 1}), groups_1d(I * fr.ty, self.LOCAL), uni)
 
     def _fine_gpu(self, fr: GLFrame, mode: int) -> np.ndarray:
         b, pool = fr.buffers, fr.pool
         W, H = fr.width, fr.height
         start, pairs = tile_item_lists(fr.host["item_bbox"], fr.host["item_tile_offset"], fr.n_path_tiles,
                                        fr.tx, fr.ty)
+        check_loop_budget(start, pairs, fr.host["tile_start"])
         pool.put("tile_item_start", start)
         pool.put("tile_items", pairs)
         out = "image" if mode == 0 else "ids"

@@ -52,7 +52,7 @@ STAGES: tuple[Stage, ...] = (
            "tile_cursor", "tile_start", "tile_refs"), "line"),
     Stage("backdrop", backdrop,
           ("lines", "items", "item_width", "item_bbox", "item_tile_offset", "tile_start", "tile_refs",
-           "tile_backdrop"), "(item, tile row band)"),
+           "tile_backdrop", "tile_own"), "PASS 0 path-tile, PASS 1 (item, tile row band)"),
     Stage("fine", fine,
           ("lines", "line_flags", "items", "item_color", "item_width", "tile_item_start", "tile_items",
            "tile_start", "tile_refs", "tile_backdrop", "paints", "image|ids"), "pixel row of a tile"),
