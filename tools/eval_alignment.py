@@ -17,7 +17,8 @@ Descriptors: weightfree, color, shape and "as-is" (the exemplar unchanged, no al
 The degradation and the tables' reading (shape indices of pairs_matches.tsv mapped to Scene
 paths) are ``svgshade.evaluation``'s, shared with tools/eval.py and the tests.
 
-    python tools/eval_alignment.py [--data DIR] [--features weightfree,color,shape,as-is]
+    python tools/eval_alignment.py [--data DIR] [--split all|built|held]
+        [--features weightfree,color,shape,as-is]
         [--variants clean,degraded] [--backend auto|shader|reference|polygon] [--every K]
         [--limit N] [--option key=value] [--json out.json]
 
@@ -282,6 +283,14 @@ def bench(data: FsPath, backend: str, size: int, repeats: int = 3) -> int:
     return 0
 
 
+def write_json(out: FsPath, results: list[dict]) -> None:
+    """The per-pair rows so far, replaced atomically (a reader never sees half a file)."""
+    fd, tmp = tempfile.mkstemp(dir=out.parent or ".", suffix=".json")
+    with os.fdopen(fd, "w") as f:
+        json.dump(results, f, indent=1)
+    os.replace(tmp, out)
+
+
 def _split():  # noqa: ANN202 - a module (issue 18's honest split)
     spec = importlib.util.spec_from_file_location("split", REPO / "tools" / "split.py")
     mod = importlib.util.module_from_spec(spec)
@@ -334,6 +343,8 @@ def main(argv: list[str] | None = None) -> int:
                                      args.backend, args.temperature, args.threshold, extra, levels)
         except svgshade.SvgshadeError as exc:
             print(f"skip {row['exemplar_file']} -> {row['target_file']}: {exc}", file=sys.stderr)
+        if args.json:  # after every pair: a run cut short is still a usable, reproducible result
+            write_json(FsPath(args.json), results)
     for variant in variants:
         for feat in feats:
             sel = [r for r in results if r["variant"] == variant and r["features"] == feat]
@@ -346,11 +357,7 @@ def main(argv: list[str] | None = None) -> int:
             print(wrong_reuses(shared))
             print(missed_by_level([r for r in shared if r["table"] == "pairs.tsv"], "pairs.tsv"))
     if args.json:
-        out = FsPath(args.json)
-        fd, tmp = tempfile.mkstemp(dir=out.parent or ".", suffix=".json")
-        with os.fdopen(fd, "w") as f:
-            json.dump(results, f, indent=1)
-        os.replace(tmp, out)
+        write_json(FsPath(args.json), results)
     return 0
 
 
