@@ -53,6 +53,8 @@ def _weigh(frame: Frame, draft: Draft, p: int, m_px: np.ndarray | None, method: 
         agree_mv = frame.agree_at(visible, m_px=m_px)
         if agree_in >= opt.keep_agree and agree_in >= agree_mv:
             m_px, method = np.eye(3), "kept:" + method  # moving fits the image no better
+        elif method == "render" and frame.opt.register.render_accepts:
+            pass  # its rendered score (occluders left out) already says the image shows it there
         elif agree_mv < opt.accept_agree and not (
                 agree_mv >= opt.occluded_floor
                 and agree_mv >= opt.accept_agree * (1.0 - occluded_share(

@@ -46,6 +46,14 @@ class RegisterOptions:
     min_fit: float = 0.6  # a descriptor match whose moved segment fits its region worse is dropped
     refine: int = 2  # a fitting move is polished by a local search from this many best candidates
     refine_rescue: float = 0.85  # ... and one that does not fit is taken when polished it fits this well
+    render_register: bool = False  # choose each matched path's move by its renders (render_register.py)
+    render_min: float = 0.6  # ... a best rendered score under this: the path is left unmatched
+    render_margin: float = 0.03  # ... a confident point-set move within this of the best stays
+    render_confident: float = 0.5  # ... confident: its descriptor probability at least this
+    render_agree: float = 0.85  # ... and a confident move whose render scores this is not searched
+    render_delta_e: float = 25.0  # ... an image pixel shows the path's colour within this Delta E
+    render_affine: bool = True  # ... refine the similarity as an affine move as well
+    render_accepts: bool = True  # ... its score replaces the accept phase's agreement test
 
 
 @dataclass

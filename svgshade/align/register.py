@@ -187,7 +187,29 @@ def register_matches(frame: Frame, draft: Draft) -> dict[int, Move]:
                                         refine_min=opt.min_fit, rescue=opt.refine_rescue)
         if p in draft.placed:
             method = f"{'recolored' if p in draft.recolored else 'in-place'}:{method}"
+        elif opt.render_register and region.any():
+            m_px, method, fit = _by_rendering(frame, draft, p, region, m_px, method, fit)
         elif fit < opt.min_fit:
             m_px, draft.why[p] = None, f"fit {fit:.2f} < min_fit"
         moves[p] = Move(m_px, method, fit)
     return moves
+
+
+def _by_rendering(frame: Frame, draft: Draft, p: int, region: np.ndarray, m_px: np.ndarray, method: str,
+                  fit: float) -> tuple[np.ndarray | None, str, float]:
+    """Registration by rendering (``render_register``): the point-set move stays where the
+    descriptor match is confident, it fits, and its render scores within ``render_margin`` of
+    the best rendered move; else the rendered move, or none (unmatched) under ``render_min``."""
+    from .render_register import register_by_rendering  # noqa: PLC0415 - only when asked for
+
+    opt = frame.opt.register
+    prob = float(draft.prob[p, draft.regions[p]].max())
+    confident = prob >= opt.render_confident and fit >= opt.min_fit
+    j_best, m_best, j_point = register_by_rendering(frame, p, region, m_px,
+                                                    skip_at=opt.render_agree if confident else None)
+    if confident and j_point >= j_best - opt.render_margin:
+        return m_px, f"{method}|render {j_point:.2f}", fit
+    if j_best >= opt.render_min:
+        return m_best, "render", j_best
+    draft.why[p] = f"render score {j_best:.2f} < render_min"
+    return None, "render", j_best

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -33,6 +34,9 @@ import torch
 
 from ..geometry import path_mask, transform_path_points
 from ..scene import Canvas, Path, Scene
+
+if TYPE_CHECKING:
+    from .frame import Frame
 
 
 @dataclass
@@ -165,9 +169,9 @@ class SearchOptions:
     scales: tuple[float, ...] = (0.6, 0.72, 0.85, 1.0, 1.18, 1.4, 1.65)
     seeds: int = 2  # best coarse placements refined (from the sharp and from the blurred scores)
     keep_seeds: int = 4  # ... of which this many go on past the first step size
-    coarse_side: int = 48  # the coarse grid's templates are at most this many px across
-    fine_side: int = 128  # ... and the refined candidates
-    rounds: int = 4  # pattern-search step sizes of the similarity stage (halved each time)
+    coarse_side: int = 32  # the coarse grid's templates are at most this many px across
+    fine_side: int = 64  # ... and the refined candidates
+    rounds: int = 3  # pattern-search step sizes of the similarity stage (halved each time)
     step: tuple[float, float, float] = (2.0, 0.1, 0.08)  # shift px (coarse px), angle rad, log scale
     affine_step: float = 0.04  # shear / anisotropic scale step of the affine stage
 
@@ -297,8 +301,8 @@ def refine(path: Path, a: np.ndarray, ev: Evidence, seeds: list[np.ndarray], bac
                 keep = np.argsort(best)[::-1][:opt.keep_seeds]
                 state, seeds, centres = ([v[i] for i in keep] for v in (state, seeds, centres))
             sigma = new_sigma
-            best = [float(v) for v in scores([_compose(q, centres[i]) @ seeds[i] for i, q in enumerate(state)],
-                                             sigma)]
+            here = [_compose(q, centres[i]) @ seeds[i] for i, q in enumerate(state)]
+            best = [float(v) for v in scores(here, sigma)]
         for _ in range(2):  # each step size twice
             cands, owner = [], []
             for i, q in enumerate(state):
@@ -308,7 +312,8 @@ def refine(path: Path, a: np.ndarray, ev: Evidence, seeds: list[np.ndarray], bac
                         t[k] += sgn * step[k]
                         cands.append(t)
                         owner.append(i)
-            js = scores([_compose(t, centres[i]) @ seeds[i] for t, i in zip(cands, owner, strict=True)], sigma)
+            js = scores([_compose(t, centres[i]) @ seeds[i] for t, i in zip(cands, owner, strict=True)],
+                        sigma)
             moved = False
             for t, i, j in zip(cands, owner, js, strict=True):
                 if j > best[i] + 1e-6:
@@ -345,3 +350,44 @@ def score_moves(path: Path, a: np.ndarray, ev: Evidence, moves: list[np.ndarray]
     x0, y0 = int(np.floor(lo[0])) - 1, int(np.floor(lo[1])) - 1
     w, h = int(np.ceil(hi[0] - lo[0])) + 3, int(np.ceil(hi[1] - lo[1])) + 3
     return window_score(coverages(path, a, moves, x0, y0, w, h, backend), ev, x0, y0)
+
+
+def path_evidence(frame: Frame, p: int, region: np.ndarray, delta_e: float) -> Evidence:
+    """The colour evidence for exemplar path ``p`` of a :class:`~svgshade.align.frame.Frame`: its
+    calibrated colour, the colours of the paths drawn above it near it (its possible occluders;
+    a part drawn over it in the exemplar may have moved too), ``region`` its target."""
+    vis = frame.visible(p)
+    colour = frame.seg_lab[vis].mean(0) if vis.any() else frame.seg_lab[frame.full(p)].mean(0)
+    near = cv2.dilate(frame.full(p).astype(np.uint8), np.ones((9, 9), np.uint8)).astype(bool)
+    occluders = [frame.seg_lab[frame.visible(q)].mean(0) for q in range(p + 1, frame.n_paths)
+                 if frame.vis[q] > 0 and (frame.full(q) & near).any()]
+    return colour_evidence(frame.img_lab, frame.comps.fg, colour, occluders, region, delta_e)
+
+
+def centre_box(path: Path, a: np.ndarray, region: np.ndarray, slack: float = 0.25) -> tuple[float, ...]:
+    """Where the moved path's centre may go: the region's box grown by ``slack`` of the path's
+    size on every side (its centre can sit off a region that an occluder cuts)."""
+    ys, xs = np.nonzero(region)
+    lo, hi = _extent(path, a, np.eye(3))
+    g = slack * float(np.max(hi - lo))
+    return (xs.min() - g, ys.min() - g, xs.max() + 1 + g, ys.max() + 1 + g)
+
+
+def register_by_rendering(frame: Frame, p: int, region: np.ndarray, point_move: np.ndarray | None,
+                          skip_at: float | None = None) -> tuple[float, np.ndarray, float]:
+    """(J of the best rendered move, the move, J of ``point_move``) for path ``p`` onto
+    ``region``, both scored at the working resolution by one batched render; when the point move
+    alone scores ``skip_at`` or more, it is the answer and nothing is searched."""
+    opt = frame.opt.register
+    path = frame.exemplar.paths[p]
+    ev = path_evidence(frame, p, region, opt.render_delta_e)
+    backend = frame.segs.backend
+    extra = [point_move] if point_move is not None else []
+    if extra and skip_at is not None:
+        j = float(score_moves(path, frame.a, ev, extra, backend)[0])
+        if j >= skip_at:  # the point-set move's render already agrees: no search
+            return j, point_move, j
+    _, m = search(path, frame.a, ev, centre_box(path, frame.a, region), backend, extra=extra,
+                  affine=opt.registration == "affine" or opt.render_affine)
+    js = score_moves(path, frame.a, ev, [m] + extra, backend)
+    return float(js[0]), m, float(js[1]) if extra else 0.0
