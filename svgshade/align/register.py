@@ -205,8 +205,11 @@ def _by_rendering(frame: Frame, draft: Draft, p: int, region: np.ndarray, m_px: 
     opt = frame.opt.register
     prob = float(draft.prob[p, draft.regions[p]].max())
     confident = prob >= opt.render_confident and fit >= opt.min_fit
+    # a fitting point-set move whose render agrees is not searched (the common case, and cheap)
     j_best, m_best, j_point = register_by_rendering(frame, p, region, m_px,
-                                                    skip_at=opt.render_agree if confident else None)
+                                                    skip_at=opt.render_agree if fit >= opt.min_fit else None)
+    if j_point >= opt.render_agree and fit >= opt.min_fit and j_best == j_point:
+        return m_px, f"{method}|render {j_point:.2f}", fit
     if confident and j_point >= j_best - opt.render_margin:
         return m_px, f"{method}|render {j_point:.2f}", fit
     if j_best >= opt.render_min:

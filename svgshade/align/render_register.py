@@ -169,8 +169,8 @@ class SearchOptions:
     scales: tuple[float, ...] = (0.6, 0.72, 0.85, 1.0, 1.18, 1.4, 1.65)
     seeds: int = 2  # best coarse placements refined (from the sharp and from the blurred scores)
     keep_seeds: int = 4  # ... of which this many go on past the first step size
-    coarse_side: int = 32  # the coarse grid's templates are at most this many px across
-    fine_side: int = 64  # ... and the refined candidates
+    coarse_side: int = 48  # the coarse grid's templates are at most this many px across
+    fine_side: int = 96  # ... and the refined candidates
     rounds: int = 3  # pattern-search step sizes of the similarity stage (halved each time)
     step: tuple[float, float, float] = (2.0, 0.1, 0.08)  # shift px (coarse px), angle rad, log scale
     affine_step: float = 0.04  # shear / anisotropic scale step of the affine stage
