@@ -15,7 +15,7 @@ from svgshade.align.components import find_components
 from svgshade.align.frame import Draft, Frame
 from svgshade.align.options import AlignOptions
 from svgshade.align.register import register_matches
-from svgshade.align.render_register import register_by_rendering
+from svgshade.align.render_register import path_evidence, register_by_rendering, score_moves
 from svgshade.align.reuse import moved_path
 from svgshade.align.segments import exemplar_segments
 from svgshade.geometry import outline_points, path_mask, pixel_affine
@@ -46,10 +46,13 @@ def _frame(shared_data, part: int, m_true: np.ndarray, occluder: tuple[int, tupl
     moved = copy.copy(ex)
     moved.paths = list(ex.paths)
     moved.paths[part] = moved_path(ex.paths[part], part, np.linalg.inv(a) @ m_true @ a)
-    if occluder is not None:
+    if occluder is not None:  # path j shifted so that its centre lands at d from the part's
         j, d = occluder
+        mine = path_mask(moved.paths[part], w, h, a)
+        theirs = path_mask(ex.paths[j], w, h, a)
+        (y1, x1), (y2, x2) = np.argwhere(mine).mean(0), np.argwhere(theirs).mean(0)
         t = np.eye(3)
-        t[:2, 2] = d
+        t[:2, 2] = (x1 - x2 + d[0], y1 - y2 + d[1])
         moved.paths.append(moved_path(ex.paths[j], j, np.linalg.inv(a) @ t @ a))
     img = svgshade.render(moved, w, h, background=(1.0, 1.0, 1.0), backend=backend).detach().numpy()[..., :3]
     opt = AlignOptions(backend=backend)
@@ -69,10 +72,9 @@ def _region(frame: Frame, moved: svgshade.Scene, part: int) -> tuple[np.ndarray,
 
 
 @pytest.mark.parametrize("part,theta,scale,shift,occluder", [
-    (11, 0.0, 1.0, (10.0, 7.0), None),  # a cheek under the hand and the eye patch: a shift
-    (11, 18.0, 1.0, (-4.0, 3.0), None),  # ... turned
-    (4, 0.0, 0.8, (2.0, -3.0), (5, (10.0, -14.0))),  # the mouth scaled down, a nostril moved over it
-    (4, 25.0, 1.25, (-5.0, 3.0), (13, (0.0, -18.0))),  # the mouth turned and grown, under a hand part
+    (4, 0.0, 1.0, (9.0, -6.0), (6, (-5.0, 0.0))),  # the mouth shifted, a nostril put over it
+    (4, 0.0, 0.8, (2.0, -3.0), (5, (4.0, 0.0))),  # ... scaled down, the other nostril over it
+    (4, 25.0, 1.25, (-5.0, 3.0), (7, (0.0, -6.0))),  # ... turned and grown, a face part over it
 ])
 def test_render_registration_recovers_a_known_similarity_under_occluders(
         shared_data, part: int, theta: float, scale: float, shift: tuple[float, float],
@@ -91,13 +93,15 @@ def test_render_registration_recovers_a_known_similarity_under_occluders(
     hidden = 1.0 - (ids == part).sum() / max(path_mask(moved.paths[part], w, h, a).sum(), 1)
     assert hidden > 0.05  # occluders really cover part of it
     j, m, _ = register_by_rendering(frame, part, region, None)
+    ev = path_evidence(frame, part, region, frame.opt.register.render_delta_e)
+    j_true = float(score_moves(ex.paths[part], a, ev, [m_true], "reference")[0])
     pts = outline_points(ex.paths[part], a, 128)
     p1 = np.c_[pts, np.ones(len(pts))]
     err = np.abs(p1 @ m.T - p1 @ m_true.T)[:, :2].max()
     # the outline lands within 2 px of where it was moved (the frame is 224 px; the search
     # refines large paths at a quarter of that resolution)
     assert err <= 2.0, (err, j)
-    assert j >= 0.8
+    assert j >= j_true - 0.02 and j_true >= 0.75  # it scores as the true move does, and that well
     # recovered, not identity: the move was 4 px or more everywhere on the outline
     assert np.abs(p1 @ m_true.T - p1)[:, :2].max() > 4.0
 

@@ -13,8 +13,10 @@ the image's colour evidence:
 * *bad* pixels: anything else (background, colours of parts below): the path would show there
   and the image says it does not.
 
-The score is an IoU of the coverage with the target (its region's pixels), neutral pixels left
-out of both: ``J = good / (good + bad + target not covered)``. The search is coarse to fine: a
+The score is an IoU of the coverage with the target (its region's pixels of its colour), neutral
+pixels left out: ``J = target covered / (good + bad + target not covered)`` (coverage-weighted
+sums; good pixels outside the region count against it, as bad ones do, but only half: they are
+not in the numerator either way). The search is coarse to fine: a
 grid of rotations and scales about the path's centroid rendered once each, every integer shift
 of each scored at once by correlation (``cv2.matchTemplate``); then a pattern search over a
 similarity and then an affine move from the best few, every round's neighbours rendered in one
@@ -150,7 +152,7 @@ def window_score(cov: np.ndarray, ev: Evidence, x0: int, y0: int) -> np.ndarray:
     good = (cov * g).sum((1, 2))
     bad = (cov * b).sum((1, 2))
     hit = (cov * t).sum((1, 2))
-    return good / np.maximum(good + bad + ev.n_target - hit, 1.0)
+    return hit / np.maximum(good + bad + ev.n_target - hit, 1.0)
 
 
 def _similarity(c: np.ndarray, theta: float, scale: float) -> np.ndarray:
@@ -243,7 +245,7 @@ def _shifts(tmpl: np.ndarray, moves: list[np.ndarray], evf: Evidence, centre_box
         good = cv2.matchTemplate(g, tk, cv2.TM_CCORR)
         bad = cv2.matchTemplate(b, tk, cv2.TM_CCORR)
         hit = cv2.matchTemplate(t, tk, cv2.TM_CCORR)
-        j = good / np.maximum(good + bad + n_target - hit, 1.0)
+        j = hit / np.maximum(good + bad + n_target - hit, 1.0)
         yy, xx = np.unravel_index(int(np.argmax(j)), j.shape)
         out.append((float(j[yy, xx]), d_inv @ _translate(bx0 + xx - tx, by0 + yy - ty) @ m @ d))
     return out
