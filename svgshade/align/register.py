@@ -197,18 +197,22 @@ def register_matches(frame: Frame, draft: Draft) -> dict[int, Move]:
 
 def _by_rendering(frame: Frame, draft: Draft, p: int, region: np.ndarray, m_px: np.ndarray, method: str,
                   fit: float) -> tuple[np.ndarray | None, str, float]:
-    """Registration by rendering (``render_register``): the point-set move stays where the
-    descriptor match is confident, it fits, and its render scores within ``render_margin`` of
-    the best rendered move; else the rendered move, or none (unmatched) under ``render_min``."""
+    """Registration by rendering (``render_register``). A point-set move that fits its region
+    (``min_fit``) stays as it is, unless ``render_replace``: then it stays where the descriptor
+    match is confident and its render scores within ``render_margin`` of the best rendered move
+    (or ``render_agree`` outright). Otherwise the best rendered move is taken, or none
+    (unmatched, with its reason) when it scores under ``render_min``."""
     from .render_register import register_by_rendering  # noqa: PLC0415 - only when asked for
 
     opt = frame.opt.register
+    if fit >= opt.min_fit and not opt.render_replace:
+        return m_px, method, fit
     prob = float(draft.prob[p, draft.regions[p]].max())
     confident = prob >= opt.render_confident and fit >= opt.min_fit
     # a fitting point-set move whose render agrees is not searched (the common case, and cheap)
     j_best, m_best, j_point = register_by_rendering(frame, p, region, m_px,
                                                     skip_at=opt.render_agree if fit >= opt.min_fit else None)
-    if j_point >= opt.render_agree and fit >= opt.min_fit and j_best == j_point:
+    if fit >= opt.min_fit and j_point >= opt.render_agree and j_best == j_point:
         return m_px, f"{method}|render {j_point:.2f}", fit
     if confident and j_point >= j_best - opt.render_margin:
         return m_px, f"{method}|render {j_point:.2f}", fit
