@@ -47,7 +47,7 @@ class RegisterOptions:
     refine: int = 2  # a fitting move is polished by a local search from this many best candidates
     refine_rescue: float = 0.85  # ... and one that does not fit is taken when polished it fits this well
     render_register: bool = False  # choose each matched path's move by its renders (render_register.py)
-    render_min: float = 0.6  # ... a best rendered score under this: the path is left unmatched
+    render_min: float = 0.75  # ... a best rendered score under this: the path is left unmatched
     render_replace: bool = False  # ... also for moves that fit (else only those under min_fit)
     render_margin: float = 0.03  # ... a confident point-set move within this of the best stays
     render_confident: float = 0.5  # ... confident: its descriptor probability at least this

@@ -202,7 +202,7 @@ def _by_rendering(frame: Frame, draft: Draft, p: int, region: np.ndarray, m_px: 
     match is confident and its render scores within ``render_margin`` of the best rendered move
     (or ``render_agree`` outright). Otherwise the best rendered move is taken, or none
     (unmatched, with its reason) when it scores under ``render_min``."""
-    from .render_register import register_by_rendering  # noqa: PLC0415 - only when asked for
+    from .render_register import register_by_rendering, stays  # noqa: PLC0415 - only when asked for
 
     opt = frame.opt.register
     if fit >= opt.min_fit and not opt.render_replace:
@@ -217,6 +217,8 @@ def _by_rendering(frame: Frame, draft: Draft, p: int, region: np.ndarray, m_px: 
     if confident and j_point >= j_best - opt.render_margin:
         return m_px, f"{method}|render {j_point:.2f}", fit
     if j_best >= opt.render_min:
+        if stays(frame, p, region, m_best, opt.render_margin):
+            return np.eye(3), "render:identity", j_best
         return m_best, "render", j_best
     draft.why[p] = f"render score {j_best:.2f} < render_min"
     return None, "render", j_best

@@ -393,3 +393,16 @@ def register_by_rendering(frame: Frame, p: int, region: np.ndarray, point_move: 
                   affine=opt.registration == "affine" or opt.render_affine)
     js = score_moves(path, frame.a, ev, [m] + extra, backend)
     return float(js[0]), m, float(js[1]) if extra else 0.0
+
+
+def stays(frame: Frame, p: int, region: np.ndarray, m: np.ndarray, margin: float) -> bool:
+    """Whether staying put explains the image as well as the move ``m`` does (within ``margin``),
+    both scored with the target widened by the path's own colour where it stands: a match onto
+    a look-alike (the other ear, a duplicate eye) must not take a part the image still shows in
+    place."""
+    opt = frame.opt.register
+    path = frame.exemplar.paths[p]
+    here = cv2.dilate(frame.full(p).astype(np.uint8), np.ones((5, 5), np.uint8)).astype(bool)
+    ev = path_evidence(frame, p, region | here, opt.render_delta_e)
+    j_move, j_stay = score_moves(path, frame.a, ev, [m, np.eye(3)], frame.segs.backend)
+    return bool(j_stay >= j_move - margin)
