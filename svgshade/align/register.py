@@ -207,6 +207,11 @@ def _by_rendering(frame: Frame, draft: Draft, p: int, region: np.ndarray, m_px: 
     opt = frame.opt.register
     if fit >= opt.min_fit and not opt.render_replace:
         return m_px, method, fit
+    if fit < opt.min_fit and frame.agree_at(frame.visible(p), np.eye(3)) >= frame.opt.accept.keep_agree:
+        # the image still shows it where it stands (recoloured a little, say): the keep rules
+        # decide, a look-alike region elsewhere must not take it
+        draft.why[p] = f"fit {fit:.2f} < min_fit"
+        return None, method, fit
     prob = float(draft.prob[p, draft.regions[p]].max())
     confident = prob >= opt.render_confident and fit >= opt.min_fit
     # a fitting point-set move whose render agrees is not searched (the common case, and cheap)
