@@ -107,10 +107,12 @@ def test_render_registration_recovers_a_known_similarity_under_occluders(
 
 
 def test_a_region_that_is_not_the_path_leaves_it_unmatched(shared_data) -> None:
-    """The mouth, handed the region of the big muzzle (another colour, another shape), is left
-    out with its reason; the point-set registration's move is not taken."""
+    """The mouth gone from the image, and handed the region of the big muzzle (another colour,
+    another shape), is left out with its reason; no move is taken."""
     part = 4
-    ex, frame, a, moved = _frame(shared_data, part, np.eye(3), None, "reference")
+    gone = np.eye(3)
+    gone[:2, 2] = (1000.0, 0.0)  # drawn off the canvas
+    ex, frame, a, moved = _frame(shared_data, part, gone, None, "reference")
     muzzle, cs = _region(frame, moved, 10)
     draft = Draft.empty(frame.n_paths, frame.comps.n)
     draft.regions[part] = cs
