@@ -187,7 +187,43 @@ def register_matches(frame: Frame, draft: Draft) -> dict[int, Move]:
                                         refine_min=opt.min_fit, rescue=opt.refine_rescue)
         if p in draft.placed:
             method = f"{'recolored' if p in draft.recolored else 'in-place'}:{method}"
+        elif opt.render_register and region.any():
+            m_px, method, fit = _by_rendering(frame, draft, p, region, m_px, method, fit)
         elif fit < opt.min_fit:
             m_px, draft.why[p] = None, f"fit {fit:.2f} < min_fit"
         moves[p] = Move(m_px, method, fit)
     return moves
+
+
+def _by_rendering(frame: Frame, draft: Draft, p: int, region: np.ndarray, m_px: np.ndarray, method: str,
+                  fit: float) -> tuple[np.ndarray | None, str, float]:
+    """Registration by rendering (``render_register``). A point-set move that fits its region
+    (``min_fit``) stays as it is, unless ``render_replace``: then it stays where the descriptor
+    match is confident and its render scores within ``render_margin`` of the best rendered move
+    (or ``render_agree`` outright). Otherwise the best rendered move is taken, or none
+    (unmatched, with its reason) when it scores under ``render_min``."""
+    from .render_register import register_by_rendering, stays  # noqa: PLC0415 - only when asked for
+
+    opt = frame.opt.register
+    if fit >= opt.min_fit and not opt.render_replace:
+        return m_px, method, fit
+    if fit < opt.min_fit and frame.agree_at(frame.visible(p), np.eye(3)) >= frame.opt.accept.keep_agree:
+        # the image still shows it where it stands (recoloured a little, say): the keep rules
+        # decide, a look-alike region elsewhere must not take it
+        draft.why[p] = f"fit {fit:.2f} < min_fit"
+        return None, method, fit
+    prob = float(draft.prob[p, draft.regions[p]].max())
+    confident = prob >= opt.render_confident and fit >= opt.min_fit
+    # a fitting point-set move whose render agrees is not searched (the common case, and cheap)
+    j_best, m_best, j_point = register_by_rendering(frame, p, region, m_px,
+                                                    skip_at=opt.render_agree if fit >= opt.min_fit else None)
+    if fit >= opt.min_fit and j_point >= opt.render_agree and j_best == j_point:
+        return m_px, f"{method}|render {j_point:.2f}", fit
+    if confident and j_point >= j_best - opt.render_margin:
+        return m_px, f"{method}|render {j_point:.2f}", fit
+    if j_best >= opt.render_min:
+        if stays(frame, p, region, m_best, opt.render_margin):
+            return np.eye(3), "render:identity", j_best
+        return m_best, "render", j_best
+    draft.why[p] = f"render score {j_best:.2f} < render_min"
+    return None, "render", j_best
