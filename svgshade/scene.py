@@ -3,11 +3,16 @@
 A Scene is an ordered list of filled (and optionally stroked) paths made of cubic Bézier
 segments. Control points live in torch tensors so that the rasterizer's autograd reaches them.
 Coordinates are the SVG's user units (the coordinate system of the root ``viewBox``).
+
+``Scene.layers`` marks the groups that must be composited as a unit (group opacity over
+overlapping children, masks, blend modes, isolation) as intervals over ``paths``; a Scene
+without layers is the flat list it always was (``svgshade/raster/composite.py`` draws layers).
 """
 
 from __future__ import annotations
 
 import copy
+import dataclasses
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
@@ -17,6 +22,13 @@ if TYPE_CHECKING:  # torch is imported where a tensor is made: a render-only loa
 FillRule = Literal["nonzero", "evenodd"]
 LineCap = Literal["butt", "round", "square"]
 LineJoin = Literal["miter", "miter-clip", "round", "bevel", "arcs"]  # arcs: drawn as miter
+BlendMode = Literal["normal", "multiply", "screen", "overlay", "darken", "lighten", "color-dodge",
+                    "color-burn", "hard-light", "soft-light", "difference", "exclusion", "hue",
+                    "saturation", "color", "luminosity"]
+BLEND_MODES: tuple[str, ...] = ("normal", "multiply", "screen", "overlay", "darken", "lighten",
+                                "color-dodge", "color-burn", "hard-light", "soft-light", "difference",
+                                "exclusion", "hue", "saturation", "color", "luminosity")
+Affine = tuple[float, float, float, float, float, float]
 
 
 @dataclass
@@ -142,30 +154,153 @@ class ImageLayer:
 
 
 @dataclass
+class Mask:
+    """An SVG ``<mask>`` as drawn: its content (paths, layers, images, like a Scene's, in root
+    user space), how it becomes coverage (``kind``: luminance or alpha) and its region.
+
+    ``region`` is the mask rectangle (x, y, w, h) after maskUnits, in the space that
+    ``transform`` maps to root user space (the referencing element's user space); None: no
+    region clip. ``mask`` is the mask's own mask (SVG lets a ``<mask>`` be masked).
+    """
+
+    paths: list[Path] = field(default_factory=list)
+    layers: list[Layer] = field(default_factory=list)
+    images: list[ImageLayer] = field(default_factory=list)
+    kind: Literal["luminance", "alpha"] = "luminance"
+    region: tuple[float, float, float, float] | None = None
+    transform: Affine = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    mask: Mask | None = None
+    id: str | None = None
+
+
+@dataclass
+class Layer:
+    """A group composited as a unit: ``paths[start:stop]`` and ``images[image_start:image_stop]``
+    are drawn into their own transparent buffer, masked, faded by ``opacity`` and blended onto
+    what lies below with ``blend``.
+
+    Layers nest as intervals and are listed outer before inner (pre-order), so two layers over
+    the same range are told apart by their order. Every layer is an isolated group (SVG: opacity,
+    mask and blend isolate; ``isolate`` marks one made by ``isolation: isolate`` alone).
+    ``opacity`` is a float or a 0-d tensor (then it can be optimized).
+    """
+
+    start: int
+    stop: int
+    image_start: int = 0
+    image_stop: int = 0
+    opacity: Any = 1.0
+    blend: BlendMode = "normal"
+    isolate: bool = False
+    mask: Mask | None = None
+    id: str | None = None
+
+
+def _clone_path(p: Path) -> Path:
+    q = copy.copy(p)
+    q.points = p.points.detach().clone()
+    q.fill = None if p.fill is None else p.fill.detach().clone()
+    q.attrs = dict(p.attrs)
+    if p.stroke is not None:
+        q.stroke = copy.copy(p.stroke)
+        q.stroke.color = p.stroke.color.detach().clone()
+        q.stroke.width = p.stroke.width.detach().clone()
+    return q
+
+
+def _clone_value(v: Any) -> Any:
+    return v.detach().clone() if hasattr(v, "detach") else v
+
+
+def _clone_mask(m: Mask | None) -> Mask | None:
+    if m is None:
+        return None
+    out = copy.copy(m)
+    out.paths = [_clone_path(p) for p in m.paths]
+    out.layers = [_clone_layer(la) for la in m.layers]
+    out.images = list(m.images)
+    out.mask = _clone_mask(m.mask)
+    return out
+
+
+def _clone_layer(la: Layer) -> Layer:
+    out = copy.copy(la)
+    out.opacity = _clone_value(la.opacity)
+    out.mask = _clone_mask(la.mask)
+    return out
+
+
+def _scale_alpha(c: Any, k: Any) -> Any:
+    """``c`` (RGBA) with its alpha times ``k``, as the same kind of array (autograd kept)."""
+    if hasattr(c, "detach"):
+        import torch
+
+        return torch.cat([c[:3], c[3:4] * k])
+    import numpy as np
+
+    return np.concatenate([c[:3], c[3:4] * np.float32(float(k))]).astype(c.dtype)
+
+
+@dataclass
 class Scene:
     canvas: Canvas
     paths: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # unsupported features skipped on load
-    images: list[ImageLayer] = field(default_factory=list)  # raster <image>s (not drawn yet)
+    images: list[ImageLayer] = field(default_factory=list)  # raster <image>s, in paint order
+    layers: list[Layer] = field(default_factory=list)  # groups composited as a unit (pre-order)
 
     def clone(self) -> Scene:
         """A deep copy whose tensors are detached leaf copies (for a fresh optimization)."""
         memo: dict[int, object] = {}
         out = copy.copy(self)
         out.canvas = copy.deepcopy(self.canvas, memo)
-        out.paths = []
-        for p in self.paths:
-            q = copy.copy(p)
-            q.points = p.points.detach().clone()
-            q.fill = None if p.fill is None else p.fill.detach().clone()
-            q.attrs = dict(p.attrs)
-            if p.stroke is not None:
-                q.stroke = copy.copy(p.stroke)
-                q.stroke.color = p.stroke.color.detach().clone()
-                q.stroke.width = p.stroke.width.detach().clone()
-            out.paths.append(q)
+        out.paths = [_clone_path(p) for p in self.paths]
         out.warnings = list(self.warnings)
         out.images = list(self.images)
+        out.layers = [_clone_layer(la) for la in self.layers]
+        return out
+
+    def flatten_layers(self) -> Scene:
+        """This Scene without layers: each layer's opacity folded into the alpha of the paths
+        (and images) in it, masks and blend modes dropped.
+
+        Why: stages that reorder or add paths (alignment, repair) need a flat list; this is the
+        approximation the loader made before layers existed (exact where nothing overlaps).
+        Returns ``self`` when there are no layers; otherwise a shallow copy whose changed paths
+        are new Path objects (tensors shared, autograd kept).
+        """
+        if not self.layers:
+            return self
+        k_path: list[Any] = [1.0] * len(self.paths)
+        k_image: list[Any] = [1.0] * len(self.images)
+        for la in self.layers:
+            op = la.opacity
+            if not hasattr(op, "detach") and float(op) == 1.0:
+                continue
+            for i in range(max(la.start, 0), min(la.stop, len(self.paths))):
+                k_path[i] = k_path[i] * op
+            for i in range(max(la.image_start, 0), min(la.image_stop, len(self.images))):
+                k_image[i] = k_image[i] * op
+        out = copy.copy(self)
+        out.layers = []
+        out.paths = []
+        for p, k in zip(self.paths, k_path, strict=True):
+            if not hasattr(k, "detach") and k == 1.0:
+                out.paths.append(p)
+                continue
+            q = copy.copy(p)
+            if p.fill is not None:
+                q.fill = _scale_alpha(p.fill, k)
+            if p.stroke is not None:
+                q.stroke = copy.copy(p.stroke)
+                q.stroke.color = _scale_alpha(p.stroke.color, k)
+            out.paths.append(q)
+        out.images = []
+        for im, k in zip(self.images, k_image, strict=True):
+            if not hasattr(k, "detach") and k == 1.0:
+                out.images.append(im)
+            else:
+                out.images.append(dataclasses.replace(im, opacity=im.opacity * float(k)))
         return out
 
     def parameters(self, *, points: bool = True, colors: bool = True) -> list[torch.Tensor]:

@@ -23,6 +23,7 @@ from ..errors import RenderError
 from ..scene import Gradient, Scene
 from .backward import backward as _backward
 from .binning import binning as _binning
+from .composite import NumpyOps, composite, needs_compositor
 from .contract import (
     CAPS,
     KIND_EVENODD,
@@ -258,6 +259,26 @@ def _unpremultiply(img: np.ndarray) -> np.ndarray:
     return out
 
 
+def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
+    """The premultiplied float32 image of ``scene``'s paths in one pass of the stages."""
+    packed = _pack_for_forward(scene, w, h)
+    if packed["items"].shape[0] == 0:
+        return np.zeros((h, w, 4), np.float32)
+    be = get_backend(backend)
+    args = (packed["cubics"], packed["seg_flags"], packed["seg_item"], packed["items"],
+            packed["item_color"], packed["item_width"], packed["paints"])
+    if backend == "shader" and hasattr(be, "forward"):
+        premult, _frame = be.forward(*args, w, h)
+        del _frame
+    else:
+        cub, flags, seg_item, items, col, wid, paints = args
+        tess = be.tessellate(cub, flags, w, h)
+        binned = be.binning(tess["lines"], tess["line_seg"], tess["line_flags"], seg_item, items,
+                            wid, w, h)
+        premult = be.fine(binned, tess["lines"], tess["line_flags"], items, col, wid, paints, w, h)
+    return np.ascontiguousarray(premult, dtype=np.float32)
+
+
 def render_array(scene: Scene, width: int, height: int, *, background: Any = None,
                  backend: str = "shader") -> np.ndarray:
     """``svgshade.render`` forward only, as a float32 numpy [H, W, 4] (straight RGBA, or
@@ -265,23 +286,13 @@ def render_array(scene: Scene, width: int, height: int, *, background: Any = Non
     w, h = check_size(width, height)
     check_backend(backend, error=RenderError)
     bg = background_rgba(background)
-    packed = _pack_for_forward(scene, w, h)
-    if packed["items"].shape[0] == 0:
-        premult = np.zeros((h, w, 4), np.float32)
+    if needs_compositor(scene):
+        def draw(paths: list) -> np.ndarray:
+            return _premult(Scene(scene.canvas, paths), w, h, backend)
+
+        premult = composite(scene, w, h, draw, NumpyOps(np.float32))
     else:
-        be = get_backend(backend)
-        args = (packed["cubics"], packed["seg_flags"], packed["seg_item"], packed["items"],
-                packed["item_color"], packed["item_width"], packed["paints"])
-        if backend == "shader" and hasattr(be, "forward"):
-            premult, _frame = be.forward(*args, w, h)
-            del _frame
-        else:
-            cub, flags, seg_item, items, col, wid, paints = args
-            tess = be.tessellate(cub, flags, w, h)
-            binned = be.binning(tess["lines"], tess["line_seg"], tess["line_flags"], seg_item, items,
-                                wid, w, h)
-            premult = be.fine(binned, tess["lines"], tess["line_flags"], items, col, wid, paints, w, h)
-        premult = np.ascontiguousarray(premult, dtype=np.float32)
+        premult = _premult(scene, w, h, backend)
     if bg is None:
         return _unpremultiply(premult)
     a = premult[..., 3:4]

@@ -19,6 +19,7 @@ from torch.autograd.function import once_differentiable
 from ..backends import check_backend
 from ..errors import RenderError
 from ..scene import Scene
+from .composite import TorchOps, composite, needs_compositor
 from .forward import background_values, get_backend
 from .forward import check_size as _check_size
 from .pack import pack
@@ -159,6 +160,9 @@ def _unpremultiply(img: torch.Tensor) -> torch.Tensor:
 def _scene_device(scene: Scene) -> tuple[torch.device, torch.dtype]:
     for p in scene.paths:
         return p.points.device, p.points.dtype
+    for la in scene.layers:  # a scene whose paths all sit in masks
+        if la.mask is not None and la.mask.paths:
+            return la.mask.paths[0].points.device, la.mask.paths[0].points.dtype
     return torch.device("cpu"), torch.float32
 
 
@@ -174,16 +178,13 @@ def _render(scene: Scene, width: int, height: int, background: ColorLike, backen
     w, h = _check_size(width, height)
     check_backend(backend, error=RenderError)
     dev, dt = _scene_device(scene)
-    packed = pack(scene, w, h)
-    if packed["items"].shape[0] == 0:
-        premult = torch.zeros((h, w, 4), dtype=dt, device=dev)
+    if needs_compositor(scene):
+        def draw(paths: list) -> torch.Tensor:
+            return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt)
+
+        premult = composite(scene, w, h, draw, TorchOps(dt, dev))
     else:
-        st = _static(packed, _np_dtype(backend, dt))
-        # The stages run on the CPU: copy there *before* the Function (differentiably), so that
-        # its backward is a CPU node that autograd runs on the calling thread, the one that owns
-        # the GL context (a CUDA input would put it on autograd's CUDA worker thread).
-        cpu = [packed[k].cpu() for k in ("cubics", "item_color", "item_width")]
-        premult = _Raster.apply(*cpu, backend, st, w, h).to(dev)
+        premult = _premult(scene, w, h, backend, dev, dt)
     bg = parse_background(background, premult.dtype, premult.device)
     if bg is None:
         return _unpremultiply(premult)
@@ -193,6 +194,19 @@ def _render(scene: Scene, width: int, height: int, background: ColorLike, backen
     if float(bg[3]) >= 1.0:
         return torch.cat([out_rgb.clamp(0, 1), torch.ones_like(out_a)], dim=-1)
     return _unpremultiply(torch.cat([out_rgb, out_a], dim=-1))
+
+
+def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype) -> torch.Tensor:
+    """The premultiplied image of ``scene``'s paths in one pass of the stages (no layers)."""
+    packed = pack(scene, w, h)
+    if packed["items"].shape[0] == 0:
+        return torch.zeros((h, w, 4), dtype=dt, device=dev)
+    st = _static(packed, _np_dtype(backend, dt))
+    # The stages run on the CPU: copy there *before* the Function (differentiably), so that
+    # its backward is a CPU node that autograd runs on the calling thread, the one that owns
+    # the GL context (a CUDA input would put it on autograd's CUDA worker thread).
+    cpu = [packed[k].cpu() for k in ("cubics", "item_color", "item_width")]
+    return _Raster.apply(*cpu, backend, st, w, h).to(dev)
 
 
 def render_ids(scene: Scene, width: int, height: int, *,

@@ -1,0 +1,412 @@
+"""Layers drawn: group opacity, masks, the 16 blend modes and raster images, composited over
+the premultiplied images of runs of paths.
+
+One job: walk ``scene.layers`` (intervals over ``scene.paths`` and ``scene.images``), ask the
+caller's ``draw(paths)`` for the premultiplied image of each run of paths between layer
+boundaries, and composite. ``render`` (torch, differentiable: gradients reach the runs' points,
+a layer's opacity tensor, a mask's own paths) and ``render_array`` (numpy, no torch import) both
+call :func:`composite`; the arithmetic is written once over a tiny array namespace (``Ops``).
+
+Every layer is an isolated group (SVG: opacity < 1, a mask, a blend mode or ``isolation:
+isolate`` isolate), so a layer's content is drawn into a transparent buffer of its own, and its
+blend mode mixes it with the content its parent layer (or the root) has drawn so far: the
+nearest isolated ancestor's backdrop, as W3C Compositing 1 defines it. Masks follow resvg:
+luminance is ``0.2125 R + 0.7154 G + 0.0721 B`` of the premultiplied (sRGB) mask content, i.e.
+the straight colour's luminance times its alpha; alpha masks use alpha. The mask region and
+the mask's own mask multiply the coverage.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..scene import ImageLayer, Layer, Mask, Path, Scene
+
+LUMA = (0.2125, 0.7154, 0.0721)  # resvg's (tiny-skia's) mask luminance coefficients
+_NONSEP_LUM = (0.3, 0.59, 0.11)  # W3C Compositing 1, Lum() of the non-separable modes
+
+
+class NumpyOps:
+    """The array namespace of the compositing math for numpy (``render_array``)."""
+
+    def __init__(self, dtype: Any = np.float32) -> None:
+        self.dtype = dtype
+
+    where = staticmethod(np.where)
+    minimum = staticmethod(np.minimum)
+    maximum = staticmethod(np.maximum)
+    abs = staticmethod(np.abs)
+    sqrt = staticmethod(np.sqrt)
+
+    @staticmethod
+    def clip(x: Any, lo: float, hi: float) -> Any:
+        return np.clip(x, lo, hi)
+
+    @staticmethod
+    def cat(xs: Sequence[Any]) -> Any:
+        return np.concatenate(list(xs), axis=-1)
+
+    @staticmethod
+    def cmin(x: Any) -> Any:
+        return x.min(axis=-1, keepdims=True)
+
+    @staticmethod
+    def cmax(x: Any) -> Any:
+        return x.max(axis=-1, keepdims=True)
+
+    def zeros(self, h: int, w: int) -> Any:
+        return np.zeros((h, w, 4), self.dtype)
+
+    def asarray(self, a: np.ndarray) -> Any:
+        return np.asarray(a, self.dtype)
+
+    def scalar(self, v: Any) -> Any:
+        if hasattr(v, "detach"):
+            v = v.detach().cpu().numpy()
+        return self.dtype(float(np.asarray(v)))
+
+
+class TorchOps:
+    """The same namespace for torch tensors (``render``): autograd flows through every op."""
+
+    def __init__(self, dtype: Any, device: Any) -> None:
+        import torch
+
+        self.torch, self.dtype, self.device = torch, dtype, device
+
+    def where(self, c: Any, a: Any, b: Any) -> Any:
+        t = self.torch
+        if not isinstance(a, t.Tensor):
+            a = t.tensor(a, dtype=self.dtype, device=self.device)
+        if not isinstance(b, t.Tensor):
+            b = t.tensor(b, dtype=self.dtype, device=self.device)
+        return t.where(c, a, b)
+
+    def minimum(self, a: Any, b: Any) -> Any:
+        t = self.torch
+        return t.minimum(a, b) if isinstance(b, t.Tensor) else t.clamp(a, max=b)
+
+    def maximum(self, a: Any, b: Any) -> Any:
+        t = self.torch
+        return t.maximum(a, b) if isinstance(b, t.Tensor) else t.clamp(a, min=b)
+
+    def abs(self, x: Any) -> Any:
+        return self.torch.abs(x)
+
+    def sqrt(self, x: Any) -> Any:
+        return self.torch.sqrt(x)
+
+    def clip(self, x: Any, lo: float, hi: float) -> Any:
+        return self.torch.clamp(x, lo, hi)
+
+    def cat(self, xs: Sequence[Any]) -> Any:
+        return self.torch.cat(list(xs), dim=-1)
+
+    @staticmethod
+    def cmin(x: Any) -> Any:
+        return x.amin(dim=-1, keepdim=True)
+
+    @staticmethod
+    def cmax(x: Any) -> Any:
+        return x.amax(dim=-1, keepdim=True)
+
+    def zeros(self, h: int, w: int) -> Any:
+        return self.torch.zeros((h, w, 4), dtype=self.dtype, device=self.device)
+
+    def asarray(self, a: np.ndarray) -> Any:
+        return self.torch.as_tensor(np.asarray(a), dtype=self.dtype, device=self.device)
+
+    def scalar(self, v: Any) -> Any:
+        if isinstance(v, self.torch.Tensor):
+            return v.to(dtype=self.dtype, device=self.device).reshape(())
+        return float(v)
+
+
+# -- the compositing math (W3C Compositing and Blending 1), premultiplied [..., 4] -------------
+def over(src: Any, dst: Any) -> Any:
+    """Source-over: ``src + (1 − αs)·dst``."""
+    return src + (1 - src[..., 3:4]) * dst
+
+
+def _straight(o: Any, c: Any, a: Any) -> Any:
+    """c / a where a > 0 (0 elsewhere), with a safe denominator so gradients stay finite."""
+    pos = a > 0
+    return o.clip(o.where(pos, c / o.where(pos, a, 1.0), 0.0), 0.0, 1.0)
+
+
+def _hard_light(o: Any, cb: Any, cs: Any) -> Any:
+    return o.where(cs <= 0.5, cb * 2 * cs, _screen(cb, 2 * cs - 1))
+
+
+def _screen(cb: Any, cs: Any) -> Any:
+    return cb + cs - cb * cs
+
+
+def _safe(o: Any, d: Any) -> Any:
+    return o.where(o.abs(d) > 1e-12, d, 1.0)
+
+
+def separable(o: Any, mode: str, cb: Any, cs: Any) -> Any:
+    """B(Cb, Cs) of a separable blend mode on straight colours in [0, 1]."""
+    if mode == "normal":
+        return cs
+    if mode == "multiply":
+        return cb * cs
+    if mode == "screen":
+        return _screen(cb, cs)
+    if mode == "overlay":
+        return _hard_light(o, cs, cb)
+    if mode == "darken":
+        return o.minimum(cb, cs)
+    if mode == "lighten":
+        return o.maximum(cb, cs)
+    if mode == "color-dodge":
+        return o.where(cb <= 0, 0.0, o.where(cs >= 1, 1.0, o.minimum(cb / _safe(o, 1 - cs), 1.0)))
+    if mode == "color-burn":
+        return o.where(cb >= 1, 1.0, o.where(cs <= 0, 0.0, 1 - o.minimum((1 - cb) / _safe(o, cs), 1.0)))
+    if mode == "hard-light":
+        return _hard_light(o, cb, cs)
+    if mode == "soft-light":
+        d = o.where(cb <= 0.25, ((16 * cb - 12) * cb + 4) * cb, o.sqrt(o.maximum(cb, 0.25)))
+        return o.where(cs <= 0.5, cb - (1 - 2 * cs) * cb * (1 - cb), cb + (2 * cs - 1) * (d - cb))
+    if mode == "difference":
+        return o.abs(cb - cs)
+    if mode == "exclusion":
+        return cb + cs - 2 * cb * cs
+    raise ValueError(f"unknown blend mode {mode!r}")
+
+
+def _lum(c: Any) -> Any:
+    r, g, b = _NONSEP_LUM
+    return r * c[..., 0:1] + g * c[..., 1:2] + b * c[..., 2:3]
+
+
+def _clip_color(o: Any, c: Any) -> Any:
+    lum = _lum(c)
+    n, x = o.cmin(c), o.cmax(c)
+    c = o.where(n < 0, lum + (c - lum) * lum / _safe(o, lum - n), c)
+    return o.where(x > 1, lum + (c - lum) * (1 - lum) / _safe(o, x - lum), c)
+
+
+def _set_lum(o: Any, c: Any, lum: Any) -> Any:
+    return _clip_color(o, c + (lum - _lum(c)))
+
+
+def _sat(o: Any, c: Any) -> Any:
+    return o.cmax(c) - o.cmin(c)
+
+
+def _set_sat(o: Any, c: Any, s: Any) -> Any:
+    mx, mn = o.cmax(c), o.cmin(c)
+    return o.where(mx > mn, (c - mn) * s / _safe(o, mx - mn), 0.0)
+
+
+def nonseparable(o: Any, mode: str, cb: Any, cs: Any) -> Any:
+    """B(Cb, Cs) of hue / saturation / color / luminosity on straight RGB [..., 3]."""
+    if mode == "hue":
+        return _set_lum(o, _set_sat(o, cs, _sat(o, cb)), _lum(cb))
+    if mode == "saturation":
+        return _set_lum(o, _set_sat(o, cb, _sat(o, cs)), _lum(cb))
+    if mode == "color":
+        return _set_lum(o, cs, _lum(cb))
+    if mode == "luminosity":
+        return _set_lum(o, cb, _lum(cs))
+    raise ValueError(f"unknown blend mode {mode!r}")
+
+
+def blend(o: Any, src: Any, dst: Any, mode: str) -> Any:
+    """``src`` composited onto ``dst`` (both premultiplied) with blend ``mode`` and source-over:
+    co = (1 − αb)·cs + (1 − αs)·cb + αs·αb·B(Cb, Cs), αo = αs + αb − αs·αb."""
+    if mode == "normal":
+        return over(src, dst)
+    a_s, a_b = src[..., 3:4], dst[..., 3:4]
+    cs, cb = _straight(o, src[..., :3], a_s), _straight(o, dst[..., :3], a_b)
+    if mode in ("hue", "saturation", "color", "luminosity"):
+        b = nonseparable(o, mode, cb, cs)
+    else:
+        b = separable(o, mode, cb, cs)
+    rgb = (1 - a_b) * src[..., :3] + (1 - a_s) * dst[..., :3] + a_s * a_b * b
+    return o.cat([rgb, a_s + a_b - a_s * a_b])
+
+
+def mask_value(img: Any, kind: str) -> Any:
+    """The coverage [..., 1] a mask's premultiplied content gives (luminance or alpha)."""
+    if kind == "alpha":
+        return img[..., 3:4]
+    r, g, b = LUMA
+    return r * img[..., 0:1] + g * img[..., 1:2] + b * img[..., 2:3]
+
+
+# -- the layer walk ----------------------------------------------------------------------------
+Draw = Callable[[list[Path]], Any]
+DrawImage = Callable[[ImageLayer], Any]
+
+
+@dataclass
+class _Node:
+    layer: Layer | None
+    start: int
+    stop: int
+    image_start: int
+    image_stop: int
+    kids: list[_Node] = field(default_factory=list)
+
+
+def _tree(layers: Sequence[Layer], n_paths: int, n_images: int) -> _Node:
+    """The layer intervals as a tree; layers are listed outer before inner."""
+    root = _Node(None, 0, n_paths, 0, n_images)
+    stack = [root]
+    for la in layers:
+        node = _Node(la, la.start, la.stop, la.image_start, la.image_stop)
+        while len(stack) > 1 and not _inside(node, stack[-1]):
+            stack.pop()
+        if not _inside(node, stack[-1]):
+            raise ValueError(f"layer [{la.start}, {la.stop}) does not nest in its parent")
+        stack[-1].kids.append(node)
+        stack.append(node)
+    return root
+
+
+def _inside(a: _Node, b: _Node) -> bool:
+    return (b.start <= a.start <= a.stop <= b.stop
+            and b.image_start <= a.image_start <= a.image_stop <= b.image_stop)
+
+
+@dataclass
+class _Content:
+    paths: list[Path]
+    images: list[ImageLayer]
+    root: _Node
+
+
+class Compositor:
+    """Draws a Scene's layers with the caller's run renderer. ``draw_image`` may be None (then
+    raster images are skipped, as before there was a raster layer)."""
+
+    def __init__(self, scene: Scene, width: int, height: int, draw: Draw, ops: Any,
+                 draw_image: DrawImage | None = None) -> None:
+        self.scene, self.w, self.h = scene, width, height
+        self.draw, self.o, self.draw_image = draw, ops, draw_image
+
+    def run(self) -> Any:
+        s = self.scene
+        return self._content(_Content(s.paths, s.images, _tree(s.layers, len(s.paths), len(s.images))))
+
+    def _content(self, c: _Content) -> Any:
+        return self._group(c, c.root)
+
+    def _group(self, c: _Content, node: _Node) -> Any:
+        buf = None
+        p, j = node.start, node.image_start
+        for kid in node.kids:
+            buf = self._flat(c, buf, p, kid.start, j, kid.image_start)
+            assert kid.layer is not None
+            buf = self._layer(c, kid, buf)
+            p, j = kid.stop, kid.image_stop
+        buf = self._flat(c, buf, p, node.stop, j, node.image_stop)
+        return self.o.zeros(self.h, self.w) if buf is None else buf
+
+    def _layer(self, c: _Content, node: _Node, below: Any) -> Any:
+        la = node.layer
+        assert la is not None
+        if node.start == node.stop and node.image_start == node.image_stop:
+            return below
+        content = self._group(c, node)
+        if la.mask is not None:
+            content = content * self._mask(la.mask)
+        op = la.opacity
+        if hasattr(op, "detach") or float(op) != 1.0:
+            content = content * self.o.scalar(op)
+        if below is None:
+            below = self.o.zeros(self.h, self.w)
+        return blend(self.o, content, below, la.blend)
+
+    def _mask(self, m: Mask) -> Any:
+        """The [H, W, 1] coverage of a mask: its content's luminance or alpha, times the region
+        and the mask's own mask."""
+        sub = _Content(m.paths, m.images, _tree(m.layers, len(m.paths), len(m.images)))
+        value = mask_value(self._content(sub), m.kind)
+        if m.region is not None:
+            value = value * self._region(m.region, m.transform)
+        if m.mask is not None:
+            value = value * self._mask(m.mask)
+        return value
+
+    def _region(self, rect: tuple[float, float, float, float], affine: tuple[float, ...]) -> Any:
+        """Coverage [H, W, 1] of the rectangle (x, y, w, h) under ``affine``, by the rasterizer."""
+        x, y, w, h = (float(v) for v in rect)
+        if not (w > 0 and h > 0):
+            return self.o.zeros(self.h, self.w)[..., 3:4]
+        a, b, cc, d, e, f = (float(v) for v in affine)
+        corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]], np.float64)
+        pts = corners @ np.array([[a, b], [cc, d]]) + np.array([e, f])
+        cubic = []
+        for i in range(4):
+            p0, p3 = pts[i], pts[(i + 1) % 4]
+            cubic += [p0, p0 + (p3 - p0) / 3, p0 + (p3 - p0) * (2 / 3)]
+        path = Path(points=self.o.asarray(np.array(cubic, np.float32)), segments=[4], closed=[True],
+                    fill=self.o.asarray(np.array([1.0, 1.0, 1.0, 1.0], np.float32)))
+        return self.draw([path])[..., 3:4]
+
+    def _flat(self, c: _Content, buf: Any, p0: int, p1: int, j0: int, j1: int) -> Any:
+        """Paths p0..p1 and the images j0..j1 between them, in paint order, over ``buf``."""
+        for j in range(j0, j1):
+            im = c.images[j]
+            k = min(max(int(im.index), p0), p1)
+            buf = self._run(c, buf, p0, k)
+            p0 = k
+            if self.draw_image is not None:
+                top = self.draw_image(im)
+                buf = top if buf is None else over(top, buf)
+        return self._run(c, buf, p0, p1)
+
+    def _run(self, c: _Content, buf: Any, p0: int, p1: int) -> Any:
+        if p1 <= p0:
+            return buf
+        top = self.draw(c.paths[p0:p1])
+        return top if buf is None else over(top, buf)
+
+
+def needs_compositor(scene: Scene) -> bool:
+    """Whether ``scene`` has something the single-pass render cannot draw (layers, or raster
+    images when a raster layer is available); if not, the renders take today's single pass."""
+    return bool(scene.layers) or (bool(scene.images) and image_drawer() is not None)
+
+
+def image_drawer() -> Callable[..., np.ndarray] | None:
+    """``svgshade.raster.image_layer.draw_image`` where that module exists, else None."""
+    try:
+        from .image_layer import draw_image  # type: ignore[import-not-found, unused-ignore]
+    except ImportError:
+        return None
+    return draw_image  # type: ignore[no-any-return, unused-ignore]
+
+
+def composite(scene: Scene, width: int, height: int, draw: Draw, ops: Any) -> Any:
+    """The premultiplied [H, W, 4] image of ``scene`` with its layers and raster images;
+    ``draw(paths)`` renders a run of paths (a sub-list of a Scene's or a mask's paths)."""
+    from .pack import viewbox_transform
+
+    fn = image_drawer()
+    draw_image: DrawImage | None = None
+    if fn is not None and (scene.images or _mask_images(scene.layers)):
+        view = viewbox_transform(scene, width, height)
+
+        def draw_image(layer: ImageLayer) -> Any:
+            return ops.asarray(fn(layer, width, height, view))
+
+    return Compositor(scene, width, height, draw, ops, draw_image).run()
+
+
+def _mask_images(layers: Sequence[Layer]) -> bool:
+    for la in layers:
+        m = la.mask
+        while m is not None:
+            if m.images or _mask_images(m.layers):
+                return True
+            m = m.mask
+    return False
