@@ -5,9 +5,10 @@ entities, as old Inkscape files have, is allowed); no file or network is ever re
 ``href`` (only ``#id`` references inside the document are followed, anything else is an error);
 ``<use>`` expansion is cycle-checked and capped in size.
 
-Group ``opacity`` is folded into the alpha of every child's fill and stroke. That is exact for a
-group whose children do not overlap; where they overlap the result is darker than SVG's
-"render the group to a layer, then fade the layer" (a documented approximation).
+Group ``opacity`` is folded into the alpha of the one fill or stroke it fades where that is
+exact; a group that draws more (children that may overlap, a fill and its stroke, markers) and
+every ``mask``, ``mix-blend-mode`` and ``isolation: isolate`` becomes a ``scene.layers`` entry
+that the compositor draws as a unit (``_Loader.in_layer``; masks: ``svg/mask.py``).
 """
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ import defusedxml.ElementTree as SafeET
 import numpy as np
 
 from ..errors import SvgParseError
-from ..scene import Canvas, FillRule, ImageLayer, Path, Scene, Stroke
+from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
 from . import gradient as grad
 from . import image as images
+from . import mask as masking
 from . import pattern as patterns
 from . import transform as tf
 from .color import RGBA, parse_color
@@ -224,6 +226,9 @@ class _Loader:
         self.warned: set[str] = set()
         self.messages: list[str] = []
         self.paths: list[Path] = []
+        self.layers: list[Layer | None] = []  # None: a layer being walked (its slot keeps pre-order)
+        self.folding = False  # True while redrawing content proven foldable (opacity into alpha)
+        self.active_masks: set[int] = set()
         self.visits = 0
         self.clip: Any = None  # current clip region (pathops.Path, root user space) or None
         self.root_font_size = 16.0
@@ -338,7 +343,11 @@ class _Loader:
             return Scene(self.canvas, [], self.messages)
         self._background(comp)
         self.walk(self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
-        return Scene(self.canvas, self.paths, self.messages, self.images)
+        return Scene(self.canvas, self.paths, self.messages, self.images, self.done_layers())
+
+    def done_layers(self) -> list[Layer]:
+        assert all(la is not None for la in self.layers)
+        return list(self.layers)  # type: ignore[arg-type]
 
     def walk(self, ctm: np.ndarray, op: float, vb: tuple[float, float, float, float],
              comp: dict[str, str]) -> None:
@@ -348,8 +357,11 @@ class _Loader:
                                        bbox=lambda: self._object_bbox_of_children(comp, vb))
             if region is not None:
                 self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
-        self.children(self.root, comp, ctm, self._opacity(comp, op),
-                      [(_local(self.root), dict(self.root.attrib))], (vb[2], vb[3]), ())
+        own = self._opacity(comp, 1.0)
+        self.in_layer(lambda o: self.children(self.root, comp, ctm, o,
+                                              [(_local(self.root), dict(self.root.attrib))],
+                                              (vb[2], vb[3]), ()),
+                      op, own, "normal", False, None, self.root.get("id"))
 
     def setup(self) -> tuple[tuple[float, float, float, float], dict[str, str]]:
         """The canvas (size, effective viewBox) and the root's computed style."""
@@ -444,12 +456,14 @@ class _Loader:
         comp = self.style(el, path, parent)
         if comp["display"] == "none":
             return
-        for prop in ("mask", "filter"):
-            if comp[prop].strip() not in ("none", ""):
-                self.warn(prop, f"{prop} is not supported: drawn without it")
-        if comp["mix-blend-mode"].strip() not in ("normal", ""):
-            self.warn("mix-blend-mode", "mix-blend-mode is not supported: drawn with normal blending")
-        op = self._opacity(comp, op)
+        if comp["filter"].strip() not in ("none", ""):
+            self.warn("filter", "filter is not supported: drawn without it")
+        own = self._opacity(comp, 1.0)
+        blend = comp["mix-blend-mode"].strip()
+        if blend not in BLEND_MODES:
+            self.warn("mix-blend-mode", f"mix-blend-mode {blend[:20]!r} is not a blend mode: drawn normal")
+            blend = "normal"
+        isolate = comp["isolation"].strip() == "isolate"
         ctm = ctm @ self.local_transform(el, comp, vp)
         outer_clip = self.clip
         if comp["clip-path"].strip() not in ("none", ""):
@@ -458,9 +472,64 @@ class _Loader:
             if region is not None:
                 self.clip = region if outer_clip is None else clipping.intersect(outer_clip, region)
         try:
-            self._dispatch(el, tag, comp, ctm, op, path, vp, uses, use_el)
+            mask = None
+            if comp["mask"].strip() not in ("none", ""):
+                mask = masking.resolve(self, comp["mask"], ctm, vp,
+                                       lambda: self._object_bbox(el, comp, tf.identity(), vp, 0))
+                if mask is masking.INVISIBLE:
+                    return
+            if own == 1.0 and blend == "normal" and not isolate and mask is None:
+                self._dispatch(el, tag, comp, ctm, self._opacity(comp, op), path, vp, uses, use_el)
+            else:
+                self.in_layer(lambda o: self._dispatch(el, tag, comp, ctm, o, path, vp, uses, use_el),
+                              op, own, blend, isolate, mask, el.get("id"))
         finally:
             self.clip = outer_clip
+
+    def in_layer(self, draw: Any, op: float, own: float, blend: str, isolate: bool, mask: Any,
+                 lid: str | None) -> None:
+        """Run ``draw(opacity)`` (it emits paths) as a Layer where folding is not exact.
+
+        Opacity alone over a single fill or stroke (or one image) folds into its alpha exactly:
+        then the content is drawn again with the opacity passed down, as the loader always did
+        (bit for bit), in ``folding`` mode so that nested groups fold without a trial of their
+        own. ``op`` (an ancestor's folded opacity) multiplies the layer's.
+        """
+        only_opacity = blend == "normal" and not isolate and mask is None
+        if only_opacity and (own == 1.0 or self.folding):
+            draw(op * own if own != 1.0 else op)
+            return
+        p0, i0, slot, visits = len(self.paths), len(self.images), len(self.layers), self.visits
+        self.layers.append(None)
+        draw(1.0)
+        p1, i1 = len(self.paths), len(self.images)
+        if p1 == p0 and i1 == i0:
+            del self.layers[slot:]
+            return
+        if only_opacity and p1 - p0 + i1 - i0 == 1 and len(self.layers) == slot + 1:
+            one = self.paths[p0] if p1 > p0 else None
+            if one is None or one.fill is None or one.stroke is None:
+                del self.paths[p0:], self.images[i0:], self.layers[slot:]
+                self.visits, saved = visits, self.folding
+                self.folding = True
+                try:
+                    draw(op * own)
+                finally:
+                    self.folding = saved
+                return
+        self.layers[slot] = Layer(p0, p1, i0, i1, op * own, blend, isolate,  # type: ignore[arg-type]
+                                  mask, lid)
+
+    def walk_apart(self, draw: Any) -> tuple[list[Path], list[Layer], list[ImageLayer]]:
+        """What ``draw()`` emits, collected apart from the scene's lists (a mask's content):
+        no clip, no folding mode from outside."""
+        saved = (self.paths, self.images, self.layers, self.clip, self.folding)
+        self.paths, self.images, self.layers, self.clip, self.folding = [], [], [], None, False
+        try:
+            draw()
+            return self.paths, self.done_layers(), self.images
+        finally:
+            self.paths, self.images, self.layers, self.clip, self.folding = saved
 
     def _dispatch(self, el: Element, tag: str, comp: dict[str, str], ctm: np.ndarray, op: float,
                   path: list[tuple[str, dict[str, str]]], vp: tuple[float, float],
@@ -1143,12 +1212,17 @@ class _Loader:
             if scomp["display"] == "none":
                 return
             m = at @ _viewport_transform(sub.canvas.view_box, w, h, par)
-            start = len(self.paths)
+            start, istart = len(self.paths), len(self.images)
+            sub.folding = self.folding
             sub.walk(m @ sub.local_transform(root, scomp, (vb[2], vb[3])), op, vb, scomp)
             self.paths.extend(sub.paths)
             for layer in sub.images:
                 layer.index += start
             self.images.extend(sub.images)
+            for la in sub.done_layers():
+                la.start, la.stop = la.start + start, la.stop + start
+                la.image_start, la.image_stop = la.image_start + istart, la.image_stop + istart
+                self.layers.append(la)
             return
         m = at @ _viewport_transform((0.0, 0.0, iw, ih), w, h, par)
         self.images.append(ImageLayer(pixels, tf.to_abcdef(m), op, len(self.paths), el.get("id"),

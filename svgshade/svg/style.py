@@ -23,7 +23,7 @@ INHERITED = {
 }
 NOT_INHERITED = {
     "opacity", "display", "clip-path", "mask", "filter", "stop-color", "stop-opacity",
-    "overflow", "mix-blend-mode", "isolation",
+    "overflow", "mix-blend-mode", "isolation", "mask-type",
 }
 # Read from the cascade but not computed for every element (the loader reads them from the
 # specified values where they apply): the CSS ``transform`` property, ``transform-origin`` and
@@ -41,7 +41,7 @@ INITIAL: dict[str, str] = {
     "font-size": "16",
     "opacity": "1", "display": "inline", "clip-path": "none", "mask": "none", "filter": "none",
     "stop-color": "black", "stop-opacity": "1", "overflow": "visible", "mix-blend-mode": "normal",
-    "isolation": "auto",
+    "isolation": "auto", "mask-type": "luminance",
 }
 
 _UNITS = {"": 1.0, "px": 1.0, "pt": 96.0 / 72.0, "pc": 16.0, "mm": 96.0 / 25.4, "cm": 96.0 / 2.54,
