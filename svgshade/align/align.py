@@ -54,6 +54,7 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     """
     if not isinstance(exemplar, Scene):
         raise InputError(f"exemplar must be a Scene, got {type(exemplar).__name__}")
+    exemplar = exemplar.flatten_layers()  # alignment reorders and adds paths: a flat list
     opt = (options if options is not None else AlignOptions()).with_flat(**overrides)
     opt.validate()
     t_start = time.perf_counter()

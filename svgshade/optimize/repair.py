@@ -195,8 +195,8 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
                 continue  # a path of its colour borders it: it has to move or grow, not be added
         cands.append((float(d[region].sum()), region, core, colour))
     cands.sort(key=lambda c: -c[0])
-    out = copy.copy(base)
-    out.paths = list(base.paths)
+    out = copy.copy(base.flatten_layers())  # paths are inserted: layer ranges would shift
+    out.paths = list(out.paths)
     used = {p.id for p in base.paths if p.id}
     inv = np.linalg.inv(a)
     entries: list[dict[str, Any]] = []

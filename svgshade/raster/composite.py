@@ -247,21 +247,21 @@ DrawImage = Callable[[ImageLayer], Any]
 
 
 @dataclass
-class _Node:
+class LayerNode:
     layer: Layer | None
     start: int
     stop: int
     image_start: int
     image_stop: int
-    kids: list[_Node] = field(default_factory=list)
+    kids: list[LayerNode] = field(default_factory=list)
 
 
-def _tree(layers: Sequence[Layer], n_paths: int, n_images: int) -> _Node:
+def layer_tree(layers: Sequence[Layer], n_paths: int, n_images: int) -> LayerNode:
     """The layer intervals as a tree; layers are listed outer before inner."""
-    root = _Node(None, 0, n_paths, 0, n_images)
+    root = LayerNode(None, 0, n_paths, 0, n_images)
     stack = [root]
     for la in layers:
-        node = _Node(la, la.start, la.stop, la.image_start, la.image_stop)
+        node = LayerNode(la, la.start, la.stop, la.image_start, la.image_stop)
         while len(stack) > 1 and not _inside(node, stack[-1]):
             stack.pop()
         if not _inside(node, stack[-1]):
@@ -271,7 +271,7 @@ def _tree(layers: Sequence[Layer], n_paths: int, n_images: int) -> _Node:
     return root
 
 
-def _inside(a: _Node, b: _Node) -> bool:
+def _inside(a: LayerNode, b: LayerNode) -> bool:
     return (b.start <= a.start <= a.stop <= b.stop
             and b.image_start <= a.image_start <= a.image_stop <= b.image_stop)
 
@@ -280,7 +280,7 @@ def _inside(a: _Node, b: _Node) -> bool:
 class _Content:
     paths: list[Path]
     images: list[ImageLayer]
-    root: _Node
+    root: LayerNode
 
 
 class Compositor:
@@ -294,12 +294,12 @@ class Compositor:
 
     def run(self) -> Any:
         s = self.scene
-        return self._content(_Content(s.paths, s.images, _tree(s.layers, len(s.paths), len(s.images))))
+        return self._content(_Content(s.paths, s.images, layer_tree(s.layers, len(s.paths), len(s.images))))
 
     def _content(self, c: _Content) -> Any:
         return self._group(c, c.root)
 
-    def _group(self, c: _Content, node: _Node) -> Any:
+    def _group(self, c: _Content, node: LayerNode) -> Any:
         buf = None
         p, j = node.start, node.image_start
         for kid in node.kids:
@@ -310,7 +310,7 @@ class Compositor:
         buf = self._flat(c, buf, p, node.stop, j, node.image_stop)
         return self.o.zeros(self.h, self.w) if buf is None else buf
 
-    def _layer(self, c: _Content, node: _Node, below: Any) -> Any:
+    def _layer(self, c: _Content, node: LayerNode, below: Any) -> Any:
         la = node.layer
         assert la is not None
         if node.start == node.stop and node.image_start == node.image_stop:
@@ -328,7 +328,7 @@ class Compositor:
     def _mask(self, m: Mask) -> Any:
         """The [H, W, 1] coverage of a mask: its content's luminance or alpha, times the region
         and the mask's own mask."""
-        sub = _Content(m.paths, m.images, _tree(m.layers, len(m.paths), len(m.images)))
+        sub = _Content(m.paths, m.images, layer_tree(m.layers, len(m.paths), len(m.images)))
         value = mask_value(self._content(sub), m.kind)
         if m.region is not None:
             value = value * self._region(m.region, m.transform)

@@ -1,8 +1,10 @@
 """``save_svg``: a Scene back to a clean, flat SVG (one ``<path>`` per Path, in layer order).
 
-Everything is baked: no transforms, no groups, no style sheets; gradients go into ``<defs>`` in
-user space. Numbers are rounded to about 1e-6 of the canvas size (so that ``load_svg`` gives the
-points back within 1e-5 of the canvas) and trailing zeros are dropped. Colours are ``#rrggbb``
+Everything is baked: no transforms, no style sheets; gradients go into ``<defs>`` in user
+space. The only groups are the Scene's layers: ``<g opacity style="mix-blend-mode; isolation"
+mask>`` around their paths, masks as ``<mask>`` in root user space. Numbers are rounded to
+about 1e-6 of the canvas size (so that ``load_svg`` gives the points back within 1e-5 of the
+canvas) and trailing zeros are dropped. Colours are ``#rrggbb``
 when they are exact 8-bit values and ``rgb(%)`` with enough digits otherwise.
 """
 
@@ -18,7 +20,8 @@ if TYPE_CHECKING:
 
 from ..errors import InputError
 from ..fileio import atomic_write_text
-from ..scene import Gradient, Path, Scene
+from ..raster.composite import LayerNode, layer_tree
+from ..scene import Gradient, Layer, Mask, Path, Scene
 
 _KEEP_PREFIXES = ("data-", "aria-")
 _KEEP = ("class", "role")
@@ -151,9 +154,94 @@ class _Writer:
                     a.append(f'stroke-dashoffset="{_fmt(st.dashoffset, 6)}"')
         return "<path " + " ".join(a) + "/>"
 
+    def fresh_id(self, want: str | None, stem: str) -> str:
+        gid = want if want and want not in self.used_ids else None
+        k = 0
+        while gid is None or gid in self.used_ids:
+            gid = f"svgshade-{stem}-{k}"
+            k += 1
+        self.used_ids.add(gid)
+        return gid
+
+    def body(self, paths: list[Path], layers: list[Layer]) -> list[str]:
+        """Paths in paint order, each layer a ``<g>`` around its range (nested as the tree)."""
+        return self.group(paths, layer_tree(layers, len(paths), 0))
+
+    def group(self, paths: list[Path], node: LayerNode) -> list[str]:
+        out: list[str] = []
+        at = node.start
+        for kid in node.kids:
+            out += [self.path(p) for p in paths[at:kid.start]]
+            inner = self.group(paths, kid)
+            if inner:
+                assert kid.layer is not None
+                out.append("<g" + self.layer_attrs(kid.layer) + ">")
+                out += inner
+                out.append("</g>")
+            at = kid.stop
+        out += [self.path(p) for p in paths[at:node.stop]]
+        return out
+
+    def layer_attrs(self, la: Layer) -> str:
+        a: list[str] = []
+        if la.id and la.id not in self.used_ids:  # a layer of one element shares its path's id
+            self.used_ids.add(la.id)
+            a.append(f"id={quoteattr(la.id)}")
+        op = float(la.opacity.detach().cpu()) if hasattr(la.opacity, "detach") else float(la.opacity)
+        al = _alpha(op)
+        if al is not None:
+            a.append(f'opacity="{al}"')
+        style = []
+        if la.blend != "normal":
+            style.append(f"mix-blend-mode:{la.blend}")
+        if la.isolate:
+            style.append("isolation:isolate")
+        if style:
+            a.append(f'style="{"; ".join(style)}"')
+        if la.mask is not None:
+            a.append(f'mask="url(#{self.mask(la.mask)})"')
+        return "".join(" " + x for x in a)
+
+    def mask(self, m: Mask) -> str:
+        """A ``<mask>`` in root user space (userSpaceOnUse units) into ``<defs>``; its id."""
+        mid = self.fresh_id(m.id, "mask")
+        attrs = [f"id={quoteattr(mid)}", 'maskUnits="userSpaceOnUse"']
+        content = self.body(m.paths, m.layers)
+        if m.region is not None:
+            x, y, w, h = m.region
+            a, b, c, d, e, f = m.transform
+            if b == 0.0 and c == 0.0:  # axis-aligned: the region is a rectangle in root space
+                xs = sorted((a * x + e, a * (x + w) + e))
+                ys = sorted((d * y + f, d * (y + h) + f))
+                attrs += [f'x="{self.n(xs[0])}"', f'y="{self.n(ys[0])}"', f'width="{self.n(xs[1] - xs[0])}"',
+                          f'height="{self.n(ys[1] - ys[0])}"']
+            else:  # a rotated or skewed region: a clip-path on the content does the same
+                cid = self.fresh_id(None, "mask-region")
+                t = "matrix(" + " ".join(_fmt(v, 9) for v in m.transform) + ")"
+                rect = (f'<rect transform="{t}" x="{self.n(x)}" y="{self.n(y)}" width="{self.n(w)}" '
+                        f'height="{self.n(h)}"/>')
+                self.defs.append(f'<clipPath id="{cid}">{rect}</clipPath>')
+                content = [f'<g clip-path="url(#{cid})">', *content, "</g>"]
+                attrs += self.whole_canvas()
+        else:
+            attrs += self.whole_canvas()
+        if m.kind == "alpha":
+            attrs.append('style="mask-type:alpha"')
+        if m.mask is not None:
+            attrs.append(f'mask="url(#{self.mask(m.mask)})"')
+        self.defs.append("<mask " + " ".join(attrs) + ">" + "".join(content) + "</mask>")
+        return mid
+
+    def whole_canvas(self) -> list[str]:
+        """A region that covers everything the canvas shows (the mask region is then no clip)."""
+        vx, vy, vw, vh = (float(v) for v in self.scene.canvas.view_box)
+        big = 10.0 * max(abs(vw), abs(vh))
+        return [f'x="{self.n(vx - big)}"', f'y="{self.n(vy - big)}"', f'width="{self.n(vw + 2 * big)}"',
+                f'height="{self.n(vh + 2 * big)}"']
+
     def run(self) -> str:
         c = self.scene.canvas
-        body = [self.path(p) for p in self.scene.paths]
+        body = self.body(self.scene.paths, self.scene.layers)
         vb = " ".join(_fmt(float(v), 9) for v in c.view_box)
         head = (f'<svg xmlns="http://www.w3.org/2000/svg" width="{_fmt(c.width, 6)}" '
                 f'height="{_fmt(c.height, 6)}" viewBox="{vb}">')
