@@ -65,18 +65,28 @@ def test_inheritance_current_color_and_inherit() -> None:
         "</g>"
     )
     p0, p1, p2 = s.paths
-    assert rgba(p0) == [1, 0, 0, 0.5]
-    assert p0.stroke is not None and [float(v) for v in p0.stroke.color] == [0, 0, 1, 0.5]
-    assert rgba(p1) == [0, 1, 0, 0.5]
+    assert [(la.start, la.stop, la.opacity) for la in s.layers] == [(0, 3, 0.5)]  # opacity: a layer
+    assert rgba(p0) == [1, 0, 0, 1]
+    assert p0.stroke is not None and [float(v) for v in p0.stroke.color] == [0, 0, 1, 1]
+    assert rgba(p1) == [0, 1, 0, 1]
     assert p2.fill is None and p2.stroke is not None  # fill="inherit" took the group's "none"
 
 
 def test_opacity_folding() -> None:
+    # one fill: group opacities fold into its alpha exactly (no layer)
+    s = load('<g opacity="0.5"><g opacity="50%"><rect width="1" height="1" fill="rgba(0,0,255,0.5)" '
+             'fill-opacity="0.5" opacity="0.8"/></g></g>')
+    (p,) = s.paths
+    assert s.layers == []
+    assert rgba(p)[3] == pytest.approx(0.5 * 0.5 * 0.8 * 0.5 * 0.5)
+    # a fill and its stroke overlap: the opacities make one layer over both
     s = load('<g opacity="0.5"><g opacity="50%"><rect width="1" height="1" fill="rgba(0,0,255,0.5)" '
              'fill-opacity="0.5" opacity="0.8" stroke="red" stroke-opacity="0.25"/></g></g>')
     (p,) = s.paths
-    assert rgba(p)[3] == pytest.approx(0.5 * 0.5 * 0.8 * 0.5 * 0.5)
-    assert p.stroke is not None and float(p.stroke.color[3]) == pytest.approx(0.5 * 0.5 * 0.8 * 0.25)
+    assert [(la.start, la.stop) for la in s.layers] == [(0, 1)]
+    assert s.layers[0].opacity == pytest.approx(0.5 * 0.5 * 0.8)
+    assert rgba(p)[3] == pytest.approx(0.5 * 0.5)
+    assert p.stroke is not None and float(p.stroke.color[3]) == pytest.approx(0.25)
 
 
 def test_display_visibility_and_no_paint() -> None:
@@ -333,9 +343,10 @@ def test_one_warning_per_unsupported_kind() -> None:
         warnings.simplefilter("always")
         s = svgshade.load_svg(text)
     msgs = [str(w.message) for w in rec if issubclass(w.category, SvgUnsupportedWarning)]
-    assert len(msgs) == 4, msgs  # mask, filter, text, image
+    assert len(msgs) == 3, msgs  # filter, text, image (masks are drawn)
     assert msgs == s.warnings
-    # never silently dropped: masked/filtered shapes are still drawn; c2 is clipped by an empty
+    assert [(la.start, la.stop, la.mask.paths) for la in s.layers] == [(0, 1, []), (1, 2, [])]
+    # never silently dropped: filtered shapes are still drawn; c2 is clipped by an empty
     # clipPath, which (as SVG says) hides it entirely; a pattern without children is a valid
     # paint server that paints nothing (its fallback is for a missing reference only)
     assert [p.id for p in s.paths] == ["a", "b", "c1"]

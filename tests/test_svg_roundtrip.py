@@ -28,8 +28,7 @@ FOLDERS = ["corpus/twemoji", "corpus/openmoji", "corpus/fluent-emoji-flat", "cor
 
 # Files whose flattened drawing differs from the original because of a refused feature.
 REFUSED: dict[str, str] = {
-    "dicebear/bottts_alice_base.svg": "mask (masks are not supported)",
-    "dicebear/bottts_alice_top-glowingBulb02.svg": "mask and filter (not supported)",
+    "dicebear/bottts_alice_top-glowingBulb02.svg": "filter (not supported)",
 }
 _REASON_WARNING = {"mask": "mask", "filter": "filter"}
 
@@ -53,6 +52,7 @@ def assert_same_scene(a: svgshade.Scene, b: svgshade.Scene, what: str = "") -> N
     assert b.canvas.height == pytest.approx(a.canvas.height, rel=1e-6), what
     assert np.allclose(b.canvas.view_box, a.canvas.view_box, rtol=0, atol=1e-7 * scale), what
     assert len(a.paths) == len(b.paths), what
+    assert_same_layers(a.layers, b.layers, what)
     if not a.paths:
         return
     def meta(p: svgshade.Path) -> tuple:
@@ -90,6 +90,19 @@ def assert_same_scene(a: svgshade.Scene, b: svgshade.Scene, what: str = "") -> N
             assert np.allclose(g.transform, h.transform, rtol=1e-6, atol=1e-6 * scale), what
             assert np.allclose([st.offset for st in g.stops], [st.offset for st in h.stops], atol=1e-6), what
             assert np.allclose([st.color for st in g.stops], [st.color for st in h.stops], atol=1e-6), what
+
+
+def assert_same_layers(a: list, b: list, what: str) -> None:
+    """Same layer ranges, opacity, blend, isolation; masks of the same kind and content size."""
+    assert len(a) == len(b), what
+    for la, lb in zip(a, b, strict=True):
+        assert (la.start, la.stop, la.blend, la.isolate) == (lb.start, lb.stop, lb.blend, lb.isolate), what
+        assert float(la.opacity) == pytest.approx(float(lb.opacity), abs=1e-6), what
+        ma, mb = la.mask, lb.mask
+        while ma is not None or mb is not None:
+            assert ma is not None and mb is not None, what
+            assert (ma.kind, len(ma.paths), len(ma.layers)) == (mb.kind, len(mb.paths), len(mb.layers)), what
+            ma, mb = ma.mask, mb.mask
 
 
 def _resvg(**kw: object) -> np.ndarray:
@@ -172,3 +185,32 @@ def test_scene_comparison_can_fail() -> None:
     recoloured.paths[0].stroke.color[0] = 0.01
     with pytest.raises(AssertionError):
         assert_same_scene(s, recoloured)
+
+
+def test_layers_round_trip() -> None:
+    """Group opacity, a mask with a masked mask, a blend mode and isolation survive save → load,
+    and draw the same."""
+    text = ('<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 40 40">'
+            '<mask id="inner" maskUnits="userSpaceOnUse" x="0" y="0" width="40" height="20">'
+            '<rect width="40" height="40" fill="white"/></mask>'
+            '<mask id="m" mask="url(#inner)" style="mask-type:alpha"><circle cx="20" cy="20" r="15" '
+            'fill-opacity="0.7"/></mask>'
+            '<rect width="40" height="40" fill="#88c"/>'
+            '<g opacity="0.6" mask="url(#m)"><rect x="5" y="5" width="20" height="20" fill="red"/>'
+            '<rect x="15" y="15" width="20" height="20" fill="blue" style="mix-blend-mode:screen"/></g>'
+            '<g style="isolation:isolate"><rect x="0" y="30" width="40" height="10" fill="green"/>'
+            '<rect x="30" y="0" width="10" height="40" fill="#f80" style="mix-blend-mode:multiply"/></g>'
+            '</svg>')
+    s = _load(text)
+    assert [(la.start, la.stop, la.blend, la.isolate, la.mask is not None) for la in s.layers] == [
+        (1, 3, "normal", False, True), (2, 3, "screen", False, False), (3, 5, "normal", True, False),
+        (4, 5, "multiply", False, False)]
+    out = scene_to_svg_string(s)
+    s2 = _load(out)
+    assert_same_scene(s, s2, "layers")
+    assert scene_to_svg_string(s2) == out
+    a = svgshade.render(s, 40, 40, backend="reference").numpy()
+    b = svgshade.render(s2, 40, 40, backend="reference").numpy()
+    assert np.abs(a - b).max() < 1e-5
+    d = float(np.abs(_resvg(svg_string=text) - _resvg(svg_string=out)).mean() * 255.0)
+    assert d < 0.5, d  # resvg draws the written layers like the original

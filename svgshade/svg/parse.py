@@ -517,6 +517,12 @@ class _Loader:
                 finally:
                     self.folding = saved
                 return
+        inner = self.layers[slot + 1] if len(self.layers) > slot + 1 else None
+        if (only_opacity and inner is not None and inner.blend == "normal"
+                and (inner.start, inner.stop, inner.image_start, inner.image_stop) == (p0, p1, i0, i1)):
+            inner.opacity = inner.opacity * (op * own)  # an isolated group of one normal layer: one layer
+            del self.layers[slot]
+            return
         self.layers[slot] = Layer(p0, p1, i0, i1, op * own, blend, isolate,  # type: ignore[arg-type]
                                   mask, lid)
 
