@@ -310,3 +310,17 @@ def test_shader_matches_reference_through_layers():
     for gs, gr in zip(out["shader"][1], out["reference"][1], strict=True):
         err = np.linalg.norm(gs - gr) / np.linalg.norm(gr)
         assert err < 1e-3, err
+
+
+def test_render_batch_and_premultiplied_draw_layers():
+    from svgshade.raster.batch import premultiplied, render_batch
+
+    a, b = _two_rects(torch.float32)
+    sc = scene([a, b], S, S)
+    sc.layers = [Layer(0, 2, opacity=0.5)]
+    plain = scene([rect_path(2, 2, 9, 9, (0.0, 1.0, 0.0))], S, S)
+    want = svgshade.render(sc, S, S, backend="reference")
+    got = render_batch([plain, sc], S, S, backend="reference")
+    assert torch.allclose(got[1], want, atol=1e-6)
+    assert torch.allclose(got[0], svgshade.render(plain, S, S, backend="reference"), atol=1e-6)
+    assert np.abs(premultiplied(sc, S, S, "reference").numpy() - _premult(sc)).max() < 1e-6

@@ -19,6 +19,7 @@ import torch
 
 from ..errors import RenderError
 from ..scene import Scene
+from .composite import needs_compositor
 from .pack import pack
 from .render import (
     ColorLike,
@@ -30,6 +31,7 @@ from .render import (
     _static,
     _unpremultiply,
     parse_background,
+    scene_premult,
 )
 
 TILE_GAP = 16  # pixels between side-by-side scenes: one binning tile, so tiles never straddle two scenes
@@ -60,6 +62,8 @@ def premultiplied(scene: Scene, width: int, height: int, backend: str = "shader"
     w, h = _check_size(width, height)
     dev, dt = _scene_device(scene)
     with _one_torch_thread():
+        if needs_compositor(scene):  # layers: composited from runs (raster/composite.py)
+            return scene_premult(scene, w, h, backend, dev, dt)
         packed = pack(scene, w, h)
         st = static_buffers(packed, backend)
         return raster(packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend).to(dev)
@@ -151,9 +155,11 @@ def render_batch(
     if len(scenes) == 0:
         raise RenderError("render_batch needs at least one scene")
     with _one_torch_thread():
-        packs = [pack(s, w, h) for s in scenes]
-        premult = premultiplied_batch(packs, w, h, backend)
         dev, dt = _scene_device(scenes[0])
+        if any(needs_compositor(s) for s in scenes):  # layers: one scene at a time
+            premult = torch.stack([scene_premult(s, w, h, backend, dev, dt).cpu() for s in scenes])
+        else:
+            premult = premultiplied_batch([pack(s, w, h) for s in scenes], w, h, backend)
         premult = premult.to(device=dev, dtype=dt)
         bg = parse_background(background, premult.dtype, premult.device)
         if bg is None:

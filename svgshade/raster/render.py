@@ -178,13 +178,7 @@ def _render(scene: Scene, width: int, height: int, background: ColorLike, backen
     w, h = _check_size(width, height)
     check_backend(backend, error=RenderError)
     dev, dt = _scene_device(scene)
-    if needs_compositor(scene):
-        def draw(paths: list) -> torch.Tensor:
-            return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt)
-
-        premult = composite(scene, w, h, draw, TorchOps(dt, dev))
-    else:
-        premult = _premult(scene, w, h, backend, dev, dt)
+    premult = scene_premult(scene, w, h, backend, dev, dt)
     bg = parse_background(background, premult.dtype, premult.device)
     if bg is None:
         return _unpremultiply(premult)
@@ -194,6 +188,18 @@ def _render(scene: Scene, width: int, height: int, background: ColorLike, backen
     if float(bg[3]) >= 1.0:
         return torch.cat([out_rgb.clamp(0, 1), torch.ones_like(out_a)], dim=-1)
     return _unpremultiply(torch.cat([out_rgb, out_a], dim=-1))
+
+
+def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype
+                  ) -> torch.Tensor:
+    """The premultiplied image of a whole scene: one pass, or the compositor for its layers."""
+    if not needs_compositor(scene):
+        return _premult(scene, w, h, backend, dev, dt)
+
+    def draw(paths: list) -> torch.Tensor:
+        return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt)
+
+    return composite(scene, w, h, draw, TorchOps(dt, dev))
 
 
 def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype) -> torch.Tensor:
