@@ -43,7 +43,7 @@ def _gradient(g: Gradient, s: float, tx: float, ty: float) -> Any:
 def svg_to_scene(filename: str | os.PathLike[str]) -> tuple[int, int, list[Any], list[Any]]:
     from ..svg import load_svg
 
-    scene = load_svg(os.fspath(filename))
+    scene = load_svg(os.fspath(filename)).flatten_layers()  # diffvg shape groups have no layers
     w = int(round(scene.canvas.width))
     h = int(round(scene.canvas.height))
     s, tx, ty = viewbox_transform(scene, w, h)
