@@ -227,7 +227,6 @@ class _Loader:
         self.messages: list[str] = []
         self.paths: list[Path] = []
         self.layers: list[Layer | None] = []  # None: a layer being walked (its slot keeps pre-order)
-        self.folding = False  # True while redrawing content proven foldable (opacity into alpha)
         self.active_masks: set[int] = set()
         self.visits = 0
         self.clip: Any = None  # current clip region (pathops.Path, root user space) or None
@@ -488,54 +487,72 @@ class _Loader:
 
     def in_layer(self, draw: Any, op: float, own: float, blend: str, isolate: bool, mask: Any,
                  lid: str | None) -> None:
-        """Run ``draw(opacity)`` (it emits paths) as a Layer where folding is not exact.
+        """Run ``draw(opacity)`` (it emits paths) inside a Layer where folding is not exact.
 
-        Opacity alone over a single fill or stroke (or one image) folds into its alpha exactly:
-        then the content is drawn again with the opacity passed down, as the loader always did
-        (bit for bit), in ``folding`` mode so that nested groups fold without a trial of their
-        own. ``op`` (an ancestor's folded opacity) multiplies the layer's.
+        One walk, as the loader always made: ``op`` (the ancestors' opacity, still folded) times
+        ``own`` is passed down, so a group whose content is one fill or one stroke (or one
+        image) comes out folded exactly as before, bit for bit. Content that is more than that
+        becomes a layer: ``own`` is divided back out of its alphas (so the ancestors' factor
+        stays folded until they decide) and goes to ``Layer.opacity``. Masks, blend modes and
+        isolation always make a layer (with ``own`` as its opacity, content drawn with ``op``).
         """
         only_opacity = blend == "normal" and not isolate and mask is None
-        if only_opacity and (own == 1.0 or self.folding):
-            draw(op * own if own != 1.0 else op)
+        if only_opacity and own == 1.0:
+            draw(op)
             return
-        p0, i0, slot, visits = len(self.paths), len(self.images), len(self.layers), self.visits
-        self.layers.append(None)
-        draw(1.0)
+        p0, i0, slot = len(self.paths), len(self.images), len(self.layers)
+        self.layers.append(None)  # the slot keeps the list outer-before-inner
+        draw(op * own if only_opacity else op)
         p1, i1 = len(self.paths), len(self.images)
+        nested = len(self.layers) > slot + 1
         if p1 == p0 and i1 == i0:
             del self.layers[slot:]
             return
-        if only_opacity and p1 - p0 + i1 - i0 == 1 and len(self.layers) == slot + 1:
+        if only_opacity:
             one = self.paths[p0] if p1 > p0 else None
-            if one is None or one.fill is None or one.stroke is None:
-                del self.paths[p0:], self.images[i0:], self.layers[slot:]
-                self.visits, saved = visits, self.folding
-                self.folding = True
-                try:
-                    draw(op * own)
-                finally:
-                    self.folding = saved
+            single = p1 - p0 + i1 - i0 == 1 and not nested and (one is None or one.fill is None
+                                                                or one.stroke is None)
+            if single or own < 1e-6:  # folded exactly (or invisible either way)
+                del self.layers[slot]
                 return
-        inner = self.layers[slot + 1] if len(self.layers) > slot + 1 else None
-        if (only_opacity and inner is not None and inner.blend == "normal"
-                and (inner.start, inner.stop, inner.image_start, inner.image_stop) == (p0, p1, i0, i1)):
-            inner.opacity = inner.opacity * (op * own)  # an isolated group of one normal layer: one layer
-            del self.layers[slot]
-            return
-        self.layers[slot] = Layer(p0, p1, i0, i1, op * own, blend, isolate,  # type: ignore[arg-type]
-                                  mask, lid)
+            self._unfold(p0, p1, i0, i1, own)
+            inner = self.layers[slot + 1] if nested else None
+            if (inner is not None and inner.blend == "normal"
+                    and (inner.start, inner.stop, inner.image_start, inner.image_stop) == (p0, p1, i0, i1)):
+                inner.opacity = inner.opacity * own  # an isolated group of one normal layer: one layer
+                del self.layers[slot]
+                return
+        self.layers[slot] = Layer(p0, p1, i0, i1, own, blend, isolate, mask, lid)  # type: ignore[arg-type]
+
+    def _unfold(self, p0: int, p1: int, i0: int, i1: int, k: float) -> None:
+        """Divide the opacity ``k`` out of the alphas of paths[p0:p1] and images[i0:i1]."""
+        seen: set[int] = set()
+
+        def div(c: Any) -> Any:
+            a = np.array(c.tolist() if hasattr(c, "tolist") else c, np.float64)
+            a[3] = a[3] / k
+            return _f32(a)
+
+        for p in self.paths[p0:p1]:
+            if p.fill is not None:  # a new tensor: a fill shared by two paths is divided for each
+                p.fill = div(p.fill)
+            st = p.stroke  # changed in place: once per Stroke object
+            if st is not None and id(st) not in seen:
+                st.color = div(st.color)
+                seen.add(id(st))
+        for im in self.images[i0:i1]:
+            im.opacity = im.opacity / k
 
     def walk_apart(self, draw: Any) -> tuple[list[Path], list[Layer], list[ImageLayer]]:
-        """What ``draw()`` emits, collected apart from the scene's lists (a mask's content):
-        no clip, no folding mode from outside."""
-        saved = (self.paths, self.images, self.layers, self.clip, self.folding)
-        self.paths, self.images, self.layers, self.clip, self.folding = [], [], [], None, False
+        """What ``draw()`` emits, collected apart from the scene's lists (a mask's content),
+        without the element's clip."""
+        saved = (self.paths, self.images, self.layers, self.clip)
+        self.paths, self.images, self.layers, self.clip = [], [], [], None
         try:
             draw()
             return self.paths, self.done_layers(), self.images
         finally:
-            self.paths, self.images, self.layers, self.clip, self.folding = saved
+            self.paths, self.images, self.layers, self.clip = saved
 
     def _dispatch(self, el: Element, tag: str, comp: dict[str, str], ctm: np.ndarray, op: float,
                   path: list[tuple[str, dict[str, str]]], vp: tuple[float, float],
@@ -770,7 +787,7 @@ class _Loader:
             tcomp = self.style(target, tpath, comp)
             if tcomp["display"] == "none":
                 return
-            op = self._opacity(tcomp, op)
+            own = self._opacity(tcomp, 1.0)
             w = self.length(el.get("width", "100%"), vp[0], comp)
             h = self.length(el.get("height", "100%"), vp[1], comp)
             vb = _parse_viewbox(target.get("viewBox"))
@@ -783,7 +800,8 @@ class _Loader:
                 if vb is not None:
                     ctm = ctm @ _viewport_transform(vb, w, h, target.get("preserveAspectRatio"))
                     vp = (vb[2], vb[3])
-                self.children(target, tcomp, ctm, op, tpath, vp, uses)
+                self.in_layer(lambda o: self.children(target, tcomp, ctm, o, tpath, vp, uses), op, own,
+                              "normal", False, None, target.get("id"))
             finally:
                 self.clip = outer_clip
             return
@@ -1219,7 +1237,6 @@ class _Loader:
                 return
             m = at @ _viewport_transform(sub.canvas.view_box, w, h, par)
             start, istart = len(self.paths), len(self.images)
-            sub.folding = self.folding
             sub.walk(m @ sub.local_transform(root, scomp, (vb[2], vb[3])), op, vb, scomp)
             self.paths.extend(sub.paths)
             for layer in sub.images:
