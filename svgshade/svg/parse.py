@@ -5,9 +5,10 @@ entities, as old Inkscape files have, is allowed); no file or network is ever re
 ``href`` (only ``#id`` references inside the document are followed, anything else is an error);
 ``<use>`` expansion is cycle-checked and capped in size.
 
-Group ``opacity`` is folded into the alpha of every child's fill and stroke. That is exact for a
-group whose children do not overlap; where they overlap the result is darker than SVG's
-"render the group to a layer, then fade the layer" (a documented approximation).
+Group ``opacity`` is folded into the alpha of the one fill or stroke it fades where that is
+exact; a group that draws more (children that may overlap, a fill and its stroke, markers) and
+every ``mask``, ``mix-blend-mode`` and ``isolation: isolate`` becomes a ``scene.layers`` entry
+that the compositor draws as a unit (``_Loader.in_layer``; masks: ``svg/mask.py``).
 """
 
 from __future__ import annotations
@@ -27,11 +28,12 @@ import defusedxml.ElementTree as SafeET
 import numpy as np
 
 from ..errors import SvgParseError
-from ..scene import Canvas, FillRule, ImageLayer, Path, Scene, Stroke
+from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
 from . import gradient as grad
 from . import image as images
+from . import mask as masking
 from . import pattern as patterns
 from . import transform as tf
 from .color import RGBA, parse_color
@@ -224,6 +226,8 @@ class _Loader:
         self.warned: set[str] = set()
         self.messages: list[str] = []
         self.paths: list[Path] = []
+        self.layers: list[Layer | None] = []  # None: a layer being walked (its slot keeps pre-order)
+        self.active_masks: set[int] = set()
         self.visits = 0
         self.clip: Any = None  # current clip region (pathops.Path, root user space) or None
         self.root_font_size = 16.0
@@ -338,7 +342,11 @@ class _Loader:
             return Scene(self.canvas, [], self.messages)
         self._background(comp)
         self.walk(self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
-        return Scene(self.canvas, self.paths, self.messages, self.images)
+        return Scene(self.canvas, self.paths, self.messages, self.images, self.done_layers())
+
+    def done_layers(self) -> list[Layer]:
+        assert all(la is not None for la in self.layers)
+        return list(self.layers)  # type: ignore[arg-type]
 
     def walk(self, ctm: np.ndarray, op: float, vb: tuple[float, float, float, float],
              comp: dict[str, str]) -> None:
@@ -348,8 +356,11 @@ class _Loader:
                                        bbox=lambda: self._object_bbox_of_children(comp, vb))
             if region is not None:
                 self.clip = region if self.clip is None else clipping.intersect(self.clip, region)
-        self.children(self.root, comp, ctm, self._opacity(comp, op),
-                      [(_local(self.root), dict(self.root.attrib))], (vb[2], vb[3]), ())
+        own = self._opacity(comp, 1.0)
+        self.in_layer(lambda o: self.children(self.root, comp, ctm, o,
+                                              [(_local(self.root), dict(self.root.attrib))],
+                                              (vb[2], vb[3]), ()),
+                      op, own, "normal", False, None, self.root.get("id"))
 
     def setup(self) -> tuple[tuple[float, float, float, float], dict[str, str]]:
         """The canvas (size, effective viewBox) and the root's computed style."""
@@ -444,12 +455,14 @@ class _Loader:
         comp = self.style(el, path, parent)
         if comp["display"] == "none":
             return
-        for prop in ("mask", "filter"):
-            if comp[prop].strip() not in ("none", ""):
-                self.warn(prop, f"{prop} is not supported: drawn without it")
-        if comp["mix-blend-mode"].strip() not in ("normal", ""):
-            self.warn("mix-blend-mode", "mix-blend-mode is not supported: drawn with normal blending")
-        op = self._opacity(comp, op)
+        if comp["filter"].strip() not in ("none", ""):
+            self.warn("filter", "filter is not supported: drawn without it")
+        own = self._opacity(comp, 1.0)
+        blend = comp["mix-blend-mode"].strip()
+        if blend not in BLEND_MODES:
+            self.warn("mix-blend-mode", f"mix-blend-mode {blend[:20]!r} is not a blend mode: drawn normal")
+            blend = "normal"
+        isolate = comp["isolation"].strip() == "isolate"
         ctm = ctm @ self.local_transform(el, comp, vp)
         outer_clip = self.clip
         if comp["clip-path"].strip() not in ("none", ""):
@@ -458,9 +471,88 @@ class _Loader:
             if region is not None:
                 self.clip = region if outer_clip is None else clipping.intersect(outer_clip, region)
         try:
-            self._dispatch(el, tag, comp, ctm, op, path, vp, uses, use_el)
+            mask = None
+            if comp["mask"].strip() not in ("none", ""):
+                mask = masking.resolve(self, comp["mask"], ctm, vp,
+                                       lambda: self._object_bbox(el, comp, tf.identity(), vp, 0))
+                if mask is masking.INVISIBLE:
+                    return
+            if own == 1.0 and blend == "normal" and not isolate and mask is None:
+                self._dispatch(el, tag, comp, ctm, self._opacity(comp, op), path, vp, uses, use_el)
+            else:
+                self.in_layer(lambda o: self._dispatch(el, tag, comp, ctm, o, path, vp, uses, use_el),
+                              op, own, blend, isolate, mask, el.get("id"))
         finally:
             self.clip = outer_clip
+
+    def in_layer(self, draw: Any, op: float, own: float, blend: str, isolate: bool, mask: Any,
+                 lid: str | None) -> None:
+        """Run ``draw(opacity)`` (it emits paths) inside a Layer where folding is not exact.
+
+        One walk, as the loader always made: ``op`` (the ancestors' opacity, still folded) times
+        ``own`` is passed down, so a group whose content is one fill or one stroke (or one
+        image) comes out folded exactly as before, bit for bit. Content that is more than that
+        becomes a layer: ``own`` is divided back out of its alphas (so the ancestors' factor
+        stays folded until they decide) and goes to ``Layer.opacity``. Masks, blend modes and
+        isolation always make a layer (with ``own`` as its opacity, content drawn with ``op``).
+        """
+        only_opacity = blend == "normal" and not isolate and mask is None
+        if only_opacity and own == 1.0:
+            draw(op)
+            return
+        p0, i0, slot = len(self.paths), len(self.images), len(self.layers)
+        self.layers.append(None)  # the slot keeps the list outer-before-inner
+        draw(op * own if only_opacity else op)
+        p1, i1 = len(self.paths), len(self.images)
+        nested = len(self.layers) > slot + 1
+        if p1 == p0 and i1 == i0:
+            del self.layers[slot:]
+            return
+        if only_opacity:
+            one = self.paths[p0] if p1 > p0 else None
+            single = p1 - p0 + i1 - i0 == 1 and not nested and (one is None or one.fill is None
+                                                                or one.stroke is None)
+            if single or own < 1e-6:  # folded exactly (or invisible either way)
+                del self.layers[slot]
+                return
+            self._unfold(p0, p1, i0, i1, own)
+            inner = self.layers[slot + 1] if nested else None
+            if (inner is not None and inner.blend == "normal"
+                    and (inner.start, inner.stop, inner.image_start, inner.image_stop) == (p0, p1, i0, i1)):
+                inner.opacity = inner.opacity * own  # an isolated group of one normal layer: one layer
+                del self.layers[slot]
+                return
+        self.layers[slot] = Layer(p0, p1, i0, i1, own, blend, isolate, mask, lid)  # type: ignore[arg-type]
+
+    def _unfold(self, p0: int, p1: int, i0: int, i1: int, k: float) -> None:
+        """Divide the opacity ``k`` out of the alphas of paths[p0:p1] and images[i0:i1]."""
+        seen: set[int] = set()
+
+        def div(c: Any) -> Any:
+            a = np.array(c.tolist() if hasattr(c, "tolist") else c, np.float64)
+            a[3] = a[3] / k
+            return _f32(a)
+
+        for p in self.paths[p0:p1]:
+            if p.fill is not None:  # a new tensor: a fill shared by two paths is divided for each
+                p.fill = div(p.fill)
+            st = p.stroke  # changed in place: once per Stroke object
+            if st is not None and id(st) not in seen:
+                st.color = div(st.color)
+                seen.add(id(st))
+        for im in self.images[i0:i1]:
+            im.opacity = im.opacity / k
+
+    def walk_apart(self, draw: Any) -> tuple[list[Path], list[Layer], list[ImageLayer]]:
+        """What ``draw()`` emits, collected apart from the scene's lists (a mask's content),
+        without the element's clip."""
+        saved = (self.paths, self.images, self.layers, self.clip)
+        self.paths, self.images, self.layers, self.clip = [], [], [], None
+        try:
+            draw()
+            return self.paths, self.done_layers(), self.images
+        finally:
+            self.paths, self.images, self.layers, self.clip = saved
 
     def _dispatch(self, el: Element, tag: str, comp: dict[str, str], ctm: np.ndarray, op: float,
                   path: list[tuple[str, dict[str, str]]], vp: tuple[float, float],
@@ -695,7 +787,7 @@ class _Loader:
             tcomp = self.style(target, tpath, comp)
             if tcomp["display"] == "none":
                 return
-            op = self._opacity(tcomp, op)
+            own = self._opacity(tcomp, 1.0)
             w = self.length(el.get("width", "100%"), vp[0], comp)
             h = self.length(el.get("height", "100%"), vp[1], comp)
             vb = _parse_viewbox(target.get("viewBox"))
@@ -708,7 +800,8 @@ class _Loader:
                 if vb is not None:
                     ctm = ctm @ _viewport_transform(vb, w, h, target.get("preserveAspectRatio"))
                     vp = (vb[2], vb[3])
-                self.children(target, tcomp, ctm, op, tpath, vp, uses)
+                self.in_layer(lambda o: self.children(target, tcomp, ctm, o, tpath, vp, uses), op, own,
+                              "normal", False, None, target.get("id"))
             finally:
                 self.clip = outer_clip
             return
@@ -1143,12 +1236,16 @@ class _Loader:
             if scomp["display"] == "none":
                 return
             m = at @ _viewport_transform(sub.canvas.view_box, w, h, par)
-            start = len(self.paths)
+            start, istart = len(self.paths), len(self.images)
             sub.walk(m @ sub.local_transform(root, scomp, (vb[2], vb[3])), op, vb, scomp)
             self.paths.extend(sub.paths)
             for layer in sub.images:
                 layer.index += start
             self.images.extend(sub.images)
+            for la in sub.done_layers():
+                la.start, la.stop = la.start + start, la.stop + start
+                la.image_start, la.image_stop = la.image_start + istart, la.image_stop + istart
+                self.layers.append(la)
             return
         m = at @ _viewport_transform((0.0, 0.0, iw, ih), w, h, par)
         self.images.append(ImageLayer(pixels, tf.to_abcdef(m), op, len(self.paths), el.get("id"),
