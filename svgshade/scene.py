@@ -125,7 +125,7 @@ class Canvas:
 
 @dataclass
 class ImageLayer:
-    """A raster ``<image>``, loaded but drawn only by a renderer with a raster layer.
+    """A raster ``<image>`` (drawn by svgshade/raster/image_layer.py).
 
     ``transform`` (a, b, c, d, e, f) maps image pixel coordinates (0..W, 0..H) to root user
     space; ``index`` is its place in the paint order: it is drawn after ``paths[:index]``.
@@ -138,7 +138,7 @@ class ImageLayer:
     index: int = 0
     id: str | None = None
     rendering: str = "auto"  # image-rendering: auto / optimizeQuality / optimizeSpeed / pixelated ...
-    clip: tuple[float, float, float, float] | None = None  # the viewport rect (x, y, w, h) before transform
+    clip: tuple[float, float, float, float] | None = None  # the viewport rect (x, y, w, h) in image pixels
 
 
 @dataclass
@@ -146,7 +146,7 @@ class Scene:
     canvas: Canvas
     paths: list[Path] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # unsupported features skipped on load
-    images: list[ImageLayer] = field(default_factory=list)  # raster <image>s (not drawn yet)
+    images: list[ImageLayer] = field(default_factory=list)  # raster <image>s
 
     def clone(self) -> Scene:
         """A deep copy whose tensors are detached leaf copies (for a fresh optimization)."""

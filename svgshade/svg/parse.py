@@ -1085,7 +1085,7 @@ class _Loader:
     def image(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
               vp: tuple[float, float]) -> None:
         """``<image>``: SVG content is drawn as nested vector content; raster content goes to
-        ``scene.images`` (no renderer draws it yet)."""
+        ``scene.images`` (drawn by svgshade/raster/image_layer.py)."""
         if comp["visibility"] in ("hidden", "collapse"):
             return
         href = _href(el)
@@ -1150,11 +1150,10 @@ class _Loader:
                 layer.index += start
             self.images.extend(sub.images)
             return
-        m = at @ _viewport_transform((0.0, 0.0, iw, ih), w, h, par)
-        self.images.append(ImageLayer(pixels, tf.to_abcdef(m), op, len(self.paths), el.get("id"),
-                                      comp.get("image-rendering", "auto"), (x, y, w, h)))
-        self.warn("image-raster", "raster <image> loaded into scene.images but not drawn: the renderer has "
-                  "no raster layer yet")
+        v = _viewport_transform((0.0, 0.0, iw, ih), w, h, par)
+        vp_px = (-v[0, 2] / v[0, 0], -v[1, 2] / v[1, 1], w / v[0, 0], h / v[1, 1])  # viewport, image px
+        self.images.append(ImageLayer(pixels, tf.to_abcdef(at @ v), op, len(self.paths), el.get("id"),
+                                      comp.get("image-rendering", "auto"), vp_px))
 
     def _clip_to_viewport(self, el: Element, ctm: np.ndarray, w: float, h: float) -> None:
         """Intersect the current clip with the viewport rectangle (0, 0, w, h) under ``ctm``,
