@@ -1,5 +1,6 @@
 """``<image>``: data: URIs and files only inside ``load_svg(..., resources=DIR)``; SVG images are
-drawn as nested vector content, raster images are loaded into ``scene.images`` (not drawn yet).
+drawn as nested vector content, raster images are loaded into ``scene.images`` (drawn by
+svgshade/raster/image_layer.py: tests/test_raster_image_layer.py).
 """
 
 from __future__ import annotations
@@ -86,7 +87,32 @@ def test_raster_image_goes_to_scene_images() -> None:
     assert img.pixels.shape == (2, 4, 4) and img.pixels[0, 0].tolist() == [255, 0, 0, 255]
     assert img.index == 1  # drawn between the two rects
     assert img.transform == pytest.approx((10, 0, 0, 10, 10, 20))  # 4 × 2 px to 40 × 20 (height auto)
-    assert any("not drawn" in m for m in msgs)
+    assert img.clip == pytest.approx((0, 0, 4, 2)) and img.rendering == "auto"
+    assert not msgs  # drawn: nothing to warn about
+
+
+@pytest.mark.parametrize("par,transform,clip", [
+    # 4 × 2 px into 40 × 40: meet scales by 10 and centres; slice scales by 20 and clips
+    ("xMidYMid meet", (10, 0, 0, 10, 0, 10), (0, -1, 4, 4)),
+    ("xMidYMid slice", (20, 0, 0, 20, -20, 0), (1, 0, 2, 2)),
+    ("xMaxYMax slice", (20, 0, 0, 20, -40, 0), (2, 0, 2, 2)),
+    ("none", (10, 0, 0, 20, 0, 0), (0, 0, 4, 2)),
+])
+def test_raster_preserve_aspect_ratio_and_viewport_clip_in_image_pixels(
+        par: str, transform: tuple[float, ...], clip: tuple[float, ...]) -> None:
+    uri = "data:image/png;base64," + base64.b64encode(png(4, 2)).decode()
+    s, _ = load(f'<image width="40" height="40" preserveAspectRatio="{par}" href="{uri}"/>')
+    (img,) = s.images
+    assert img.transform == pytest.approx(transform)
+    assert img.clip == pytest.approx(clip)
+
+
+def test_image_rendering_is_inherited() -> None:
+    uri = "data:image/png;base64," + base64.b64encode(png(2, 2)).decode()
+    s, _ = load(f'<g style="image-rendering: pixelated"><image width="4" height="4" href="{uri}"/>'
+                f'<image width="4" height="4" image-rendering="optimizeQuality" href="{uri}"/></g>'
+                f'<image width="4" height="4" href="{uri}"/>')
+    assert [im.rendering for im in s.images] == ["pixelated", "optimizeQuality", "auto"]
 
 
 def test_undecodable_or_huge_raster_is_skipped() -> None:
