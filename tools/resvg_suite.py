@@ -5,7 +5,8 @@ Usage: python tools/resvg_suite.py DIR [CATEGORY...] [--out OUTDIR] [--json FILE
 
 DIR is a copy of resvg's suite laid out as ``DIR/tests/<category>/<feature>/<name>.svg`` with
 resvg's reference ``<name>.png`` beside each file (``../shared/data/resvg-suite``). Each test is
-loaded with ``load_svg(..., resources=DIR)`` (its images live in ``DIR/resources``) and
+loaded with ``load_svg(..., resources=DIR)`` (its hrefs reach ``DIR/resources`` and, for the
+recursion tests, ``DIR/tests``; nothing outside DIR is read) and
 rendered at the reference PNG's size; both images are composited over white and the test
 passes when at most 0.1 % of its pixels differ by more than 32/255 in some channel. A refusal
 (``SvgshadeError``) fails; any other exception, a dead worker or a test over ``--timeout``

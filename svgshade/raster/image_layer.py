@@ -73,32 +73,38 @@ def _mitchell(f: np.ndarray) -> list[np.ndarray]:
     return [far(g), near(g), near(f), far(f)]
 
 
+def taps(u: np.ndarray, size: int, kind: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per axis: the texel indices (edge repeated) and weights a filter reads at coordinates ``u``."""
+    if kind == "nearest":
+        return [np.clip(np.floor(u), 0, size - 1).astype(np.intp)], [np.ones_like(u)]
+    base = np.floor(u + 0.5)
+    f = u + 0.5 - base
+    if kind == "bilinear":
+        first, weights = -1, [1.0 - f, f]
+    else:
+        first, weights = -2, _mitchell(f)
+    idx = [np.clip(base + first + i, 0, size - 1).astype(np.intp) for i in range(len(weights))]
+    return idx, weights
+
+
+def _valid(acc: np.ndarray, kind: str) -> np.ndarray:
+    """Bicubic overshoots: clamp back to a valid premultiplied colour (tiny-skia's clamp_0, clamp_a)."""
+    if kind == "bicubic":
+        np.maximum(acc, 0.0, out=acc)
+        np.minimum(acc[..., 3], 1.0, out=acc[..., 3])
+        np.minimum(acc[..., :3], acc[..., 3:4], out=acc[..., :3])
+    return acc
+
+
 def sample(tex: np.ndarray, u: np.ndarray, v: np.ndarray, kind: str) -> np.ndarray:
     """Premultiplied colours [N, 4] of ``tex`` (premultiplied [h, w, 4]) at image-pixel points."""
     h, w = tex.shape[:2]
-    if kind == "nearest":
-        iu = np.clip(np.floor(u), 0, w - 1).astype(np.intp)
-        iv = np.clip(np.floor(v), 0, h - 1).astype(np.intp)
-        return tex[iv, iu].astype(np.float32)
-    n = 2 if kind == "bilinear" else 4
-    bu, bv = np.floor(u + 0.5), np.floor(v + 0.5)
-    fu, fv = u + 0.5 - bu, v + 0.5 - bv
-    wu = [1.0 - fu, fu] if n == 2 else _mitchell(fu)
-    wv = [1.0 - fv, fv] if n == 2 else _mitchell(fv)
-    first = -1 if n == 2 else -2  # texel index of the first tap relative to floor(x + 0.5)
-    cols = [np.clip(bu + first + i, 0, w - 1).astype(np.intp) for i in range(n)]
-    acc = np.zeros((u.shape[0], 4), np.float64)
-    for j in range(n):
-        row = np.clip(bv + first + j, 0, h - 1).astype(np.intp)
-        line = np.zeros_like(acc)
-        for i in range(n):
-            line += wu[i][:, None] * tex[row, cols[i]]
-        acc += wv[j][:, None] * line
-    if n == 4:  # bicubic overshoots: back to a valid premultiplied colour
-        acc = np.maximum(acc, 0.0)
-        acc[:, 3] = np.minimum(acc[:, 3], 1.0)
-        acc[:, :3] = np.minimum(acc[:, :3], acc[:, 3:4])
-    return acc.astype(np.float32)
+    cols, wu = taps(u, w, kind)
+    rows, wv = taps(v, h, kind)
+    idx = np.stack([r * w + c for r in rows for c in cols])  # [taps, N] into the flat texels
+    wts = np.stack([wr * wc for wr in wv for wc in wu]).astype(np.float32)
+    acc = np.einsum("kn,knc->nc", wts, np.take(tex.reshape(-1, 4), idx, axis=0))
+    return _valid(acc, kind)
 
 
 def _rect(layer: ImageLayer) -> tuple[float, float, float, float] | None:
@@ -120,6 +126,85 @@ def device_transform(layer: ImageLayer, view: tuple[float, float, float]) -> tup
     return s * a, s * b, s * c, s * d, s * e + tx, s * f + ty
 
 
+_OFFSETS = (np.arange(_SUPERSAMPLE) + 0.5) / _SUPERSAMPLE - _TIE
+
+
+def _axis_coverage(px: np.ndarray, scale: float, shift: float, lo: float, hi: float) -> np.ndarray:
+    """Share of the 4 sub-sample columns (or rows) of device pixels ``px`` whose image
+    coordinate (px + offset - shift) / scale lies in [lo, hi)."""
+    u = (px[:, None] + _OFFSETS[None, :] - shift) / scale
+    return ((u >= lo) & (u < hi)).mean(axis=1)
+
+
+def _draw_axis_aligned(out: np.ndarray, tex: np.ndarray, m: tuple[float, ...], kind: str,
+                       rect: tuple[float, float, float, float], box: tuple[int, int, int, int],
+                       opacity: float) -> None:
+    """No rotation or skew: filter and coverage are separable (rows, then columns)."""
+    a, _, _, d, e, f = m
+    x0, y0, x1, y1 = rect
+    px0, px1, py0, py1 = box
+    xs = np.arange(px0, px1, dtype=np.float64)
+    ys = np.arange(py0, py1, dtype=np.float64)
+    cov_x = _axis_coverage(xs, a, e, x0, x1)
+    cov_y = _axis_coverage(ys, d, f, y0, y1)
+    cols, wu = taps((xs + 0.5 - e) / a, tex.shape[1], kind)
+    rows, wv = taps((ys + 0.5 - f) / d, tex.shape[0], kind)
+    wu32 = [w_.astype(np.float32)[None, :, None] for w_ in wu]
+    step = max(1, _CHUNK_PIXELS // max(1, px1 - px0))
+    for r0 in range(0, py1 - py0, step):
+        r1 = min(py1 - py0, r0 + step)
+        need, inv = np.unique(np.stack([r[r0:r1] for r in rows]), return_inverse=True)
+        inv = inv.reshape(len(rows), r1 - r0)
+        sub = np.take(tex, need, axis=0)  # the texel rows this band of device rows reads
+        line = np.zeros((need.shape[0], px1 - px0, 4), np.float32)
+        for col, wc in zip(cols, wu32, strict=True):
+            line += wc * np.take(sub, col, axis=1)
+        acc = np.zeros((r1 - r0, px1 - px0, 4), np.float32)
+        for k, wr in enumerate(wv):
+            acc += wr[r0:r1].astype(np.float32)[:, None, None] * np.take(line, inv[k], axis=0)
+        _valid(acc, kind)
+        cov = (cov_y[r0:r1, None] * cov_x[None, :] * opacity).astype(np.float32)
+        out[py0 + r0:py0 + r1, px0:px1] = acc * cov[..., None]
+
+
+def _draw_general(out: np.ndarray, tex: np.ndarray, m: tuple[float, ...], kind: str,
+                  rect: tuple[float, float, float, float], box: tuple[int, int, int, int],
+                  opacity: float) -> None:
+    """Any affine map: per device pixel, sub-sampled coverage only where the edge passes."""
+    a, b, c, d, e, f = m
+    det = a * d - b * c
+    ia, ib, ic, id_ = d / det, -b / det, -c / det, a / det  # device → image pixels
+    ie, if_ = -(ia * e + ic * f), -(ib * e + id_ * f)
+    x0, y0, x1, y1 = rect
+    px0, px1, py0, py1 = box
+    ru, rv = 0.5 * (abs(ia) + abs(ic)), 0.5 * (abs(ib) + abs(id_))  # half a pixel, in image px
+    xs = np.arange(px0, px1, dtype=np.float64)
+    step = max(1, _CHUNK_PIXELS // max(1, px1 - px0))
+    for r0 in range(py0, py1, step):
+        r1 = min(py1, r0 + step)
+        gy, gx = np.meshgrid(np.arange(r0, r1, dtype=np.float64), xs, indexing="ij")
+        gx, gy = gx.ravel(), gy.ravel()
+        u = ia * (gx + 0.5) + ic * (gy + 0.5) + ie
+        v = ib * (gx + 0.5) + id_ * (gy + 0.5) + if_
+        cov = ((u - x0 > ru) & (x1 - u > ru) & (v - y0 > rv) & (y1 - v > rv)).astype(np.float64)
+        near = ((u > x0 - ru) & (u < x1 + ru) & (v > y0 - rv) & (v < y1 + rv)) & (cov == 0)
+        if near.any():
+            ex, ey = gx[near], gy[near]
+            hits = np.zeros(ex.shape, np.float64)
+            for oy in _OFFSETS:
+                for ox in _OFFSETS:
+                    su = ia * (ex + ox) + ic * (ey + oy) + ie
+                    sv = ib * (ex + ox) + id_ * (ey + oy) + if_
+                    hits += (su >= x0) & (su < x1) & (sv >= y0) & (sv < y1)
+            cov[near] = hits / _SUPERSAMPLE**2
+        hit = cov > 0
+        if not hit.any():
+            continue
+        block = np.zeros((gx.shape[0], 4), np.float32)
+        block[hit] = sample(tex, u[hit], v[hit], kind) * (cov[hit] * opacity).astype(np.float32)[:, None]
+        out[r0:r1, px0:px1] = block.reshape(r1 - r0, px1 - px0, 4)
+
+
 def draw_image(layer: ImageLayer, width: int, height: int,
                view: tuple[float, float, float]) -> np.ndarray:
     """The image alone on a transparent canvas: float32 [H, W, 4] premultiplied RGBA, with
@@ -129,44 +214,18 @@ def draw_image(layer: ImageLayer, width: int, height: int,
     m = device_transform(layer, view)
     a, b, c, d, e, f = m
     det = a * d - b * c
-    if rect is None or layer.opacity <= 0 or not math.isfinite(det) or abs(det) < 1e-12:
+    if rect is None or not layer.opacity > 0 or not math.isfinite(det) or abs(det) < 1e-12:
         return out
     x0, y0, x1, y1 = rect
     corners = [(a * x + c * y + e, b * x + d * y + f) for x in (x0, x1) for y in (y0, y1)]
     if not all(math.isfinite(p) for q in corners for p in q):
         return out
-    px0 = max(0, math.floor(min(p[0] for p in corners)))
-    px1 = min(width, math.ceil(max(p[0] for p in corners)))
-    py0 = max(0, math.floor(min(p[1] for p in corners)))
-    py1 = min(height, math.ceil(max(p[1] for p in corners)))
-    if px1 <= px0 or py1 <= py0:
+    box = (max(0, math.floor(min(p[0] for p in corners))), min(width, math.ceil(max(p[0] for p in corners))),
+           max(0, math.floor(min(p[1] for p in corners))), min(height, math.ceil(max(p[1] for p in corners))))
+    if box[1] <= box[0] or box[3] <= box[2]:
         return out
-    # device → image pixels
-    ia, ib, ic, id_ = d / det, -b / det, -c / det, a / det
-    ie, if_ = -(ia * e + ic * f), -(ib * e + id_ * f)
     tex = premultiplied_texels(np.asarray(layer.pixels, np.uint8))
     kind = filter_for(layer.rendering, m)
-    xs = np.arange(px0, px1, dtype=np.float64)
-    rows = max(1, _CHUNK_PIXELS // max(1, px1 - px0))
-    offsets = (np.arange(_SUPERSAMPLE) + 0.5) / _SUPERSAMPLE
-    for r0 in range(py0, py1, rows):
-        r1 = min(py1, r0 + rows)
-        gy, gx = np.meshgrid(np.arange(r0, r1, dtype=np.float64), xs, indexing="ij")
-        gx, gy = gx.ravel(), gy.ravel()
-        cov = np.zeros(gx.shape, np.float64)
-        for oy in offsets:
-            for ox in offsets:
-                sx, sy = gx + (ox - _TIE), gy + (oy - _TIE)
-                u = ia * sx + ic * sy + ie
-                v = ib * sx + id_ * sy + if_
-                cov += (u >= x0) & (u < x1) & (v >= y0) & (v < y1)
-        hit = cov > 0
-        if not hit.any():
-            continue
-        cx, cy = gx[hit] + 0.5, gy[hit] + 0.5
-        col = sample(tex, ia * cx + ic * cy + ie, ib * cx + id_ * cy + if_, kind)
-        scale = (cov[hit] / _SUPERSAMPLE**2 * float(layer.opacity)).astype(np.float32)
-        block = np.zeros((gx.shape[0], 4), np.float32)
-        block[hit] = col * scale[:, None]
-        out[r0:r1, px0:px1] = block.reshape(r1 - r0, px1 - px0, 4)
+    draw = _draw_axis_aligned if b == 0 and c == 0 else _draw_general
+    draw(out, tex, m, kind, rect, box, float(layer.opacity))
     return out
