@@ -172,6 +172,33 @@ def test_rotation_matches_opencv_warp_affine(rendering: str, flag: str, tol: flo
     assert outside.sum() > 500
 
 
+@pytest.mark.parametrize("rendering", ["auto", "smooth", "pixelated"])
+def test_flips_and_quarter_turns_move_pixels_exactly(rendering: str) -> None:
+    img = np.random.default_rng(7).integers(0, 256, (6, 9, 4)).astype(np.uint8)
+    w, h = 40, 40
+    base = draw_image(layer(img, (3.5, 0, 0, 2.5, 3.25, 5.5), rendering=rendering), w, h, IDENTITY_VIEW)
+    # x' = w - x: the mirror image of the canvas
+    flip = draw_image(layer(img, (-3.5, 0, 0, 2.5, w - 3.25, 5.5), rendering=rendering), w, h, IDENTITY_VIEW)
+    np.testing.assert_allclose(flip, base[:, ::-1], atol=2e-6)
+    # (x, y) → (y, w - x) = a quarter turn of the canvas (the general, non-separable path)
+    turn = draw_image(layer(img, (0, -3.5, 2.5, 0, 5.5, w - 3.25), rendering=rendering), w, h, IDENTITY_VIEW)
+    np.testing.assert_allclose(turn, np.rot90(base), atol=2e-6)
+    assert base[..., 3].sum() > 100
+
+
+def test_general_path_equals_the_separable_one() -> None:
+    from svgshade.raster import image_layer as il
+
+    img = np.random.default_rng(8).integers(0, 256, (5, 7, 4)).astype(np.uint8)
+    m = (2.3, 0.0, 0.0, 3.7, 1.6, 0.9)
+    tex = premultiplied_texels(img)
+    for kind in ("nearest", "bilinear", "bicubic"):
+        a, b = np.zeros((24, 20, 4), np.float32), np.zeros((24, 20, 4), np.float32)
+        il._draw_axis_aligned(a, tex, m, kind, (0.0, 0.0, 7.0, 5.0), (1, 19, 0, 20), 0.7)
+        il._draw_general(b, tex, m, kind, (0.0, 0.0, 7.0, 5.0), (1, 19, 0, 20), 0.7)
+        np.testing.assert_allclose(a, b, atol=2e-6)
+
+
 def test_degenerate_transforms_draw_nothing() -> None:
     img = smooth_image(4, 4)
     nan = float("nan")
