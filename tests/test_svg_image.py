@@ -11,6 +11,7 @@ import os
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import svgshade
@@ -125,3 +126,21 @@ def test_undecodable_or_huge_raster_is_skipped() -> None:
     uri = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
     s, msgs = load(f'<image width="10" height="10" href="{uri}"/>')
     assert s.images == [] and any("refused" in m for m in msgs)
+
+
+def test_raster_image_under_a_clip_path_is_clipped() -> None:
+    from svgshade.svg import clip as clipping
+
+    if not clipping.available():
+        pytest.skip("clip paths need skia-pathops")
+    uri = "data:image/png;base64," + base64.b64encode(png(4, 4)).decode()
+    clip = ('<clipPath id="c"><circle cx="90" cy="110" r="60"/>'
+            '<rect x="20" y="20" width="50" height="30"/></clipPath>')
+    s_img, _ = load(f'{clip}<g clip-path="url(#c)"><image width="200" height="200" href="{uri}"/></g>')
+    s_rect, _ = load(f'{clip}<g clip-path="url(#c)"><rect width="200" height="200" fill="#f00"/></g>')
+    (la,) = s_img.layers
+    assert la.mask is not None and la.mask.kind == "alpha" and (la.image_start, la.image_stop) == (0, 1)
+    img = svgshade.render(s_img, 100, 100, backend="reference").numpy()
+    ref = svgshade.render(s_rect, 100, 100, backend="reference").numpy()  # the clip as geometry
+    assert np.abs(img[..., 3] - ref[..., 3]).max() < 2 / 255
+    assert img[..., 3].sum() == pytest.approx(ref[..., 3].sum(), rel=1e-3) and 1000 < ref[..., 3].sum() < 5000

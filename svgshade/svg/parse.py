@@ -28,7 +28,7 @@ import defusedxml.ElementTree as SafeET
 import numpy as np
 
 from ..errors import SvgParseError
-from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Path, Scene, Stroke
+from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Mask, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
 from . import gradient as grad
@@ -1226,7 +1226,16 @@ class _Loader:
             return
         v = _viewport_transform((0.0, 0.0, iw, ih), w, h, par)
         vp_px = (-v[0, 2] / v[0, 0], -v[1, 2] / v[1, 1], w / v[0, 0], h / v[1, 1])  # viewport, image px
-        self.images.append(ImageLayer(pixels, tf.to_abcdef(at @ v), op, len(self.paths), el.get("id"),
+        n, k = len(self.paths), len(self.images)
+        if self.clip is not None:  # under a clip-path: seen through the clip region, an alpha mask
+            subs, evenodd = clipping.from_skia(self.clip)
+            if not subs:
+                return
+            rule: FillRule = "evenodd" if evenodd else "nonzero"
+            region, _, _ = self.walk_apart(lambda: self._emit(subs, tf.identity(), (1.0, 1.0, 1.0, 1.0),
+                                                              None, rule, None, None, {}))
+            self.layers.append(Layer(n, n, k, k + 1, mask=Mask(paths=region, kind="alpha")))
+        self.images.append(ImageLayer(pixels, tf.to_abcdef(at @ v), op, n, el.get("id"),
                                       comp.get("image-rendering", "auto"), vp_px))
 
     def _clip_to_viewport(self, el: Element, ctm: np.ndarray, w: float, h: float) -> None:
