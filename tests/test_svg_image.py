@@ -144,3 +144,18 @@ def test_raster_image_under_a_clip_path_is_clipped() -> None:
     ref = svgshade.render(s_rect, 100, 100, backend="reference").numpy()  # the clip as geometry
     assert np.abs(img[..., 3] - ref[..., 3]).max() < 2 / 255
     assert img[..., 3].sum() == pytest.approx(ref[..., 3].sum(), rel=1e-3) and 1000 < ref[..., 3].sum() < 5000
+
+
+def test_16_bit_grey_png_keeps_its_high_byte() -> None:
+    from PIL import Image
+
+    from svgshade.svg.image import decode_raster
+
+    grey = (np.arange(16).reshape(4, 4) * 4000).astype(np.uint16)
+    buf = io.BytesIO()
+    Image.fromarray(grey).save(buf, "PNG", transparency=8000)
+    px = decode_raster(buf.getvalue())
+    assert px.shape == (4, 4, 4) and px.dtype == np.uint8
+    np.testing.assert_array_equal(px[..., 0], grey >> 8)
+    np.testing.assert_array_equal(px[..., 1], px[..., 2])
+    assert px[0, 2, 3] == 0 and (px[..., 3] == 255).sum() == 15

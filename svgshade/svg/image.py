@@ -95,8 +95,21 @@ def decode_raster(data: bytes) -> np.ndarray:
                 raise ImageSourceError(f"raster image of {w} x {h} pixels refused")
             if im.format not in ("PNG", "JPEG", "GIF", "WEBP"):
                 raise ImageSourceError(f"unsupported raster format {im.format}")
+            if im.mode.startswith("I"):  # 16-bit grey: Pillow's convert clips it, keep the high byte
+                return _grey16(im)
             return np.asarray(im.convert("RGBA"), dtype=np.uint8).copy()
     except ImageSourceError:
         raise
     except Exception as exc:  # noqa: BLE001 - Pillow raises many kinds for bad data
         raise ImageSourceError(f"undecodable raster image ({type(exc).__name__})") from None
+
+
+def _grey16(im: object) -> np.ndarray:
+    """A 16-bit grey PNG (Pillow mode I;16 or I) as RGBA: the high byte, as 8-bit decoders strip
+    it, and the tRNS grey value transparent."""
+    g = np.clip(np.asarray(im).astype(np.int64), 0, 65535)
+    out = np.empty(g.shape + (4,), np.uint8)
+    out[..., :3] = (g >> 8).astype(np.uint8)[..., None]
+    key = getattr(im, "info", {}).get("transparency")
+    out[..., 3] = np.where(g == key, 0, 255) if isinstance(key, int) else 255
+    return out
