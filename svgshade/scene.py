@@ -137,7 +137,7 @@ class Canvas:
 
 @dataclass
 class ImageLayer:
-    """A raster ``<image>``, loaded but drawn only by a renderer with a raster layer.
+    """A raster ``<image>`` (drawn by svgshade/raster/image_layer.py).
 
     ``transform`` (a, b, c, d, e, f) maps image pixel coordinates (0..W, 0..H) to root user
     space; ``index`` is its place in the paint order: it is drawn after ``paths[:index]``.
@@ -150,7 +150,7 @@ class ImageLayer:
     index: int = 0
     id: str | None = None
     rendering: str = "auto"  # image-rendering: auto / optimizeQuality / optimizeSpeed / pixelated ...
-    clip: tuple[float, float, float, float] | None = None  # the viewport rect (x, y, w, h) before transform
+    clip: tuple[float, float, float, float] | None = None  # the viewport rect (x, y, w, h) in image pixels
 
 
 @dataclass

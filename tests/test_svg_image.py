@@ -1,5 +1,6 @@
 """``<image>``: data: URIs and files only inside ``load_svg(..., resources=DIR)``; SVG images are
-drawn as nested vector content, raster images are loaded into ``scene.images`` (not drawn yet).
+drawn as nested vector content, raster images are loaded into ``scene.images`` (drawn by
+svgshade/raster/image_layer.py: tests/test_raster_image_layer.py).
 """
 
 from __future__ import annotations
@@ -10,6 +11,7 @@ import os
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 import svgshade
@@ -86,7 +88,32 @@ def test_raster_image_goes_to_scene_images() -> None:
     assert img.pixels.shape == (2, 4, 4) and img.pixels[0, 0].tolist() == [255, 0, 0, 255]
     assert img.index == 1  # drawn between the two rects
     assert img.transform == pytest.approx((10, 0, 0, 10, 10, 20))  # 4 × 2 px to 40 × 20 (height auto)
-    assert any("not drawn" in m for m in msgs)
+    assert img.clip == pytest.approx((0, 0, 4, 2)) and img.rendering == "auto"
+    assert not msgs  # drawn: nothing to warn about
+
+
+@pytest.mark.parametrize("par,transform,clip", [
+    # 4 × 2 px into 40 × 40: meet scales by 10 and centres; slice scales by 20 and clips
+    ("xMidYMid meet", (10, 0, 0, 10, 0, 10), (0, -1, 4, 4)),
+    ("xMidYMid slice", (20, 0, 0, 20, -20, 0), (1, 0, 2, 2)),
+    ("xMaxYMax slice", (20, 0, 0, 20, -40, 0), (2, 0, 2, 2)),
+    ("none", (10, 0, 0, 20, 0, 0), (0, 0, 4, 2)),
+])
+def test_raster_preserve_aspect_ratio_and_viewport_clip_in_image_pixels(
+        par: str, transform: tuple[float, ...], clip: tuple[float, ...]) -> None:
+    uri = "data:image/png;base64," + base64.b64encode(png(4, 2)).decode()
+    s, _ = load(f'<image width="40" height="40" preserveAspectRatio="{par}" href="{uri}"/>')
+    (img,) = s.images
+    assert img.transform == pytest.approx(transform)
+    assert img.clip == pytest.approx(clip)
+
+
+def test_image_rendering_is_inherited() -> None:
+    uri = "data:image/png;base64," + base64.b64encode(png(2, 2)).decode()
+    s, _ = load(f'<g style="image-rendering: pixelated"><image width="4" height="4" href="{uri}"/>'
+                f'<image width="4" height="4" image-rendering="optimizeQuality" href="{uri}"/></g>'
+                f'<image width="4" height="4" href="{uri}"/>')
+    assert [im.rendering for im in s.images] == ["pixelated", "optimizeQuality", "auto"]
 
 
 def test_undecodable_or_huge_raster_is_skipped() -> None:
@@ -99,3 +126,36 @@ def test_undecodable_or_huge_raster_is_skipped() -> None:
     uri = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode()
     s, msgs = load(f'<image width="10" height="10" href="{uri}"/>')
     assert s.images == [] and any("refused" in m for m in msgs)
+
+
+def test_raster_image_under_a_clip_path_is_clipped() -> None:
+    from svgshade.svg import clip as clipping
+
+    if not clipping.available():
+        pytest.skip("clip paths need skia-pathops")
+    uri = "data:image/png;base64," + base64.b64encode(png(4, 4)).decode()
+    clip = ('<clipPath id="c"><circle cx="90" cy="110" r="60"/>'
+            '<rect x="20" y="20" width="50" height="30"/></clipPath>')
+    s_img, _ = load(f'{clip}<g clip-path="url(#c)"><image width="200" height="200" href="{uri}"/></g>')
+    s_rect, _ = load(f'{clip}<g clip-path="url(#c)"><rect width="200" height="200" fill="#f00"/></g>')
+    (la,) = s_img.layers
+    assert la.mask is not None and la.mask.kind == "alpha" and (la.image_start, la.image_stop) == (0, 1)
+    img = svgshade.render(s_img, 100, 100, backend="reference").numpy()
+    ref = svgshade.render(s_rect, 100, 100, backend="reference").numpy()  # the clip as geometry
+    assert np.abs(img[..., 3] - ref[..., 3]).max() < 2 / 255
+    assert img[..., 3].sum() == pytest.approx(ref[..., 3].sum(), rel=1e-3) and 1000 < ref[..., 3].sum() < 5000
+
+
+def test_16_bit_grey_png_keeps_its_high_byte() -> None:
+    from PIL import Image
+
+    from svgshade.svg.image import decode_raster
+
+    grey = (np.arange(16).reshape(4, 4) * 4000).astype(np.uint16)
+    buf = io.BytesIO()
+    Image.fromarray(grey).save(buf, "PNG", transparency=8000)
+    px = decode_raster(buf.getvalue())
+    assert px.shape == (4, 4, 4) and px.dtype == np.uint8
+    np.testing.assert_array_equal(px[..., 0], grey >> 8)
+    np.testing.assert_array_equal(px[..., 1], px[..., 2])
+    assert px[0, 2, 3] == 0 and (px[..., 3] == 255).sum() == 15
