@@ -20,7 +20,7 @@ from test_render_gradients import fd_check
 
 import svgshade
 from svgshade.raster import pack, stroke_expand
-from svgshade.raster.stroke_expand import STRAIGHT, dash_intervals, outline_area
+from svgshade.raster.stroke_expand import MEASURE_TOL, STRAIGHT, dash_intervals, measure_knots, outline_area
 from svgshade.scene import Path, Stroke
 
 
@@ -221,6 +221,35 @@ def test_dash_intervals_follow_the_spec() -> None:
     assert dash_intervals(10.0, [0.0, 5.0], 0.0) == [(0.0, 0.0), (5.0, 5.0), (10.0, 10.0)]
 
 
+def test_dash_measure_is_skias_chord_sum() -> None:
+    """Dashes are laid along Skia's contour measure (resvg's and Chromium's): a cubic is halved
+    while a control point is over MEASURE_TOL (L∞) from its chord's thirds, and each leaf counts
+    its chord. On a quarter circle of radius 105 px (resvg's dashed-circle tests at 300 px) that
+    is a chord sum at dyadic t, every leaf within the tolerance, shorter than the arc; a straight
+    cubic measures its length exactly."""
+    from svgshade.svg.shapes import _split
+
+    r = 105.0
+    k = 4.0 * (np.sqrt(2.0) - 1.0) / 3.0
+    c = np.array([[r, 0.0], [r, k * r], [k * r, r], [0.0, r]])
+    kc, t, fp = measure_knots(c[None])
+    assert np.all(kc == 0)
+    assert t[0] == 0.0 and t[-1] == 1.0 and np.all(np.diff(t) > 0)
+    assert np.all((t * 2 ** 10) % 1 == 0)  # dyadic: halvings
+    pts = ((1 - t) ** 3)[:, None] * c[0] + (3 * (1 - t) ** 2 * t)[:, None] * c[1] \
+        + (3 * (1 - t) * t * t)[:, None] * c[2] + (t ** 3)[:, None] * c[3]
+    np.testing.assert_allclose(fp, np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    for t0, t1 in zip(t[:-1], t[1:], strict=True):
+        q = _split(c, t0, t1)
+        third = np.abs(q[1] - (q[0] + (q[3] - q[0]) / 3)).max()
+        two = np.abs(q[2] - (q[0] + (q[3] - q[0]) * 2 / 3)).max()
+        assert max(third, two) <= MEASURE_TOL
+    assert np.pi * r / 2 - fp[-1] > 0.05  # measured 0.089 px short of the arc on a quarter
+    assert len(measure_knots(c[None], MEASURE_TOL * 4)[0]) < len(t)
+    line = np.array([[[0.0, 0.0], [10.0, 5.0], [20.0, 10.0], [30.0, 15.0]]])
+    np.testing.assert_allclose(measure_knots(line)[2][-1], np.hypot(30.0, 15.0))
+
+
 def test_dashed_segment_areas() -> None:
     line = polyline([(10.0, 50.0), (90.0, 50.0)])  # length 80
     d = outline_lines(stroked(line, 4.0, dash=[10, 5]))  # dashes 0-10, 15-25, ... 75-80
@@ -311,10 +340,10 @@ def test_shader_matches_reference_on_strokes() -> None:
 
 # ------------------------------------------------------------------------------ resvg's suite
 SUITE = ("painting/stroke-linejoin", "painting/stroke-miterlimit", "painting/stroke-linecap",
-         "painting/stroke-width", "painting/stroke-opacity", "painting/stroke-dasharray/n-0",
-         "painting/stroke-dasharray/0-n-with-square-caps", "painting/stroke-dasharray/multiple-subpaths",
+         "painting/stroke-width", "painting/stroke-opacity", "painting/stroke-dasharray",
+         "painting/stroke-dashoffset",
          "painting/stroke/line-as-curve-1", "painting/stroke/linear-gradient",
-         "painting/stroke/radial-gradient", "painting/stroke-dasharray/negative-sum")
+         "painting/stroke/radial-gradient")
 
 
 def _suite_files(root: FsPath) -> list[FsPath]:

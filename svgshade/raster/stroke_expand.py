@@ -47,6 +47,7 @@ MAX_ARC = 512  # most lines per round join / cap arc
 EPS_LEN = 1e-6  # px: shorter centerline edges are dropped (zero-length segments have no direction)
 STRAIGHT = SEG_STRAIGHT  # seg_flags bit: a straight cubic, tessellated into one line
 MAX_DASHES = 100_000
+MEASURE_TOL = 0.5  # px: Skia's contour-measure tolerance (CHEAP_DIST_LIMIT / resolution scale)
 X_MAX_TURN = np.deg2rad(170.0)  # sharper inner turns always take the pivot (the X point runs away)
 
 # outer / inner emission kinds
@@ -91,6 +92,10 @@ class Polylines:
     tin_ok: np.ndarray | None = None  # [V] bool
     tout: torch.Tensor | None = None  # [V, 2] curve tangent leaving a segment boundary / start
     tout_ok: np.ndarray | None = None
+    vseg: np.ndarray | None = None  # [V] cubic each vertex lies on (dash measure)
+    vpar: np.ndarray | None = None  # [V] its parameter t on that cubic
+    cub_first: np.ndarray | None = None  # [N] first cubic of each polyline's subpath
+    cub_count: np.ndarray | None = None  # [N] its cubics
 
 
 def _arc_step(h: np.ndarray) -> np.ndarray:
@@ -196,6 +201,7 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
         tout = tout.index_put((torch.from_numpy(m).to(dev),),
                               _tangent_vec(cubics, so[m], t_start[so[m]], False))
     Pk, vpoly_k = P[torch.from_numpy(np.nonzero(keep)[0]).to(dev)], vpoly[keep]
+    vseg_k, vpar_k = seg[keep], t[keep]
     Pkn = Pn[keep]
     count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
     start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
@@ -217,13 +223,14 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
         sel = ~drop_last
         st_ = torch.from_numpy(np.nonzero(sel)[0]).to(dev)
         Pk, vpoly_k, vjoin_k = Pk[st_], vpoly_k[sel], vjoin_k[sel]
+        vseg_k, vpar_k = vseg_k[sel], vpar_k[sel]
         tin, tout, tin_ok, tout_ok = tin[st_], tout[st_], tin_ok[sel], tout_ok[sel]
         count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
         start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
     dot_dir = torch.zeros((len(spans), 2), dtype=dt, device=dev)
     dot_dir[:, 0] = 1  # SVG: a zero-length subpath's square cap is aligned with the x axis
     return Polylines(Pk, start, count, closed, vjoin_k, poly_src.astype(np.int64), dot_dir,
-                     tin, tin_ok, tout, tout_ok)
+                     tin, tin_ok, tout, tout_ok, vseg_k, vpar_k, sp_first, sp_cnt)
 
 
 def _tangents(c: np.ndarray, end: bool) -> tuple[np.ndarray, np.ndarray]:
@@ -275,6 +282,66 @@ def dash_intervals(total: float, pattern: list[float], offset: float) -> list[tu
     return out
 
 
+def _too_curvy(c: np.ndarray, tol: float) -> np.ndarray:
+    """Skia's ``cubic_too_curvy``: an inner control point farther (L∞) than tol from the chord's thirds."""
+    d1 = np.abs(c[:, 1] - (c[:, 0] + (c[:, 3] - c[:, 0]) / 3.0)).max(axis=1)
+    d2 = np.abs(c[:, 2] - (c[:, 0] + (c[:, 3] - c[:, 0]) * (2.0 / 3.0))).max(axis=1)
+    return (d1 > tol) | (d2 > tol)
+
+
+def measure_knots(c: np.ndarray, tol: float = MEASURE_TOL) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Skia's contour measure of cubics [S, 4, 2] (SkContourMeasure, tiny-skia's dash, so resvg's
+    and Chromium's dash placement): halve each cubic while it is too curvy (and its t span over
+    2^-20); a leaf counts its chord. Returns the knots (cubic, t, measured length cumulative over
+    all cubics) sorted by cubic and t, a t = 0 knot first per cubic; within a leaf length is linear
+    in t."""
+    S = c.shape[0]
+    tmax = 1 << 30
+    P, cid = c, np.arange(S)
+    t0, t1 = np.zeros(S, np.int64), np.full(S, tmax, np.int64)
+    leaves = []
+    while len(P):
+        split = (((t1 - t0) >> 10) != 0) & _too_curvy(P, tol)
+        leaf = ~split
+        leaves.append((cid[leaf], t1[leaf], np.linalg.norm(P[leaf, 3] - P[leaf, 0], axis=1)))
+        Q = P[split]
+        ab, bc, cd = (Q[:, 0] + Q[:, 1]) / 2, (Q[:, 1] + Q[:, 2]) / 2, (Q[:, 2] + Q[:, 3]) / 2
+        abc, bcd = (ab + bc) / 2, (bc + cd) / 2
+        mid = (abc + bcd) / 2
+        left = np.stack([Q[:, 0], ab, abc, mid], 1)
+        right = np.stack([mid, bcd, cd, Q[:, 3]], 1)
+        tm = (t0[split] + t1[split]) >> 1
+        P = np.concatenate([left, right])
+        cid = np.r_[cid[split], cid[split]]
+        t0, t1 = np.r_[t0[split], tm], np.r_[tm, t1[split]]
+    lc = np.concatenate([lf[0] for lf in leaves] + [np.arange(S)])
+    lt = np.concatenate([lf[1] for lf in leaves] + [np.zeros(S, np.int64)])
+    ld = np.concatenate([lf[2] for lf in leaves] + [np.zeros(S)])
+    keep = (ld > 0) | (lt == 0)  # Skia skips zero chords: their t range joins the next segment
+    lc, lt, ld = lc[keep], lt[keep], ld[keep]
+    order = np.lexsort((lt, lc))
+    return lc[order], lt[order] / tmax, np.cumsum(ld[order])
+
+
+def _measure_at(cubics: torch.Tensor, knots: tuple[np.ndarray, np.ndarray, np.ndarray],
+                x: np.ndarray) -> torch.Tensor:
+    """Measured length (torch, differentiable in the control points) at ``x`` = cubic + t: the
+    knots' chords re-evaluated on the curve, interpolated linearly in t within a leaf."""
+    kc, kt, _ = knots
+    xp = kc + kt
+    s = 1 - torch.from_numpy(kt).to(cubics)
+    tt = 1 - s
+    w = torch.stack([s * s * s, 3 * s * s * tt, 3 * s * tt * tt, tt * tt * tt], -1)
+    K = torch.einsum("kj,kjd->kd", w, cubics[torch.from_numpy(kc).to(cubics.device)])
+    ch = torch.linalg.vector_norm(K[1:] - K[:-1], dim=1) * torch.from_numpy(kt[1:] > 0).to(cubics)
+    fp = torch.cat([ch.new_zeros(1), torch.cumsum(ch, 0)])
+    j = np.clip(np.searchsorted(xp, x, side="left"), 1, len(xp) - 1)
+    span = xp[j] - xp[j - 1]
+    f = np.clip((x - xp[j - 1]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    jt, ft = torch.from_numpy(j).to(cubics.device), torch.from_numpy(f).to(cubics)
+    return fp[jt - 1] + (fp[jt] - fp[jt - 1]) * ft
+
+
 def _piece(S: np.ndarray, ring: np.ndarray, a: float, b: float, base: int
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """One dash [a, b] of a ring: (kind, vertex, other vertex, (arc length, ring edge)) rows:
@@ -311,21 +378,17 @@ def _dash_pieces(S: np.ndarray, ring: np.ndarray, iv: list[tuple[float, float]],
     return pieces
 
 
-def _ring_arc_at(P: torch.Tensor, rings: list[np.ndarray], se: np.ndarray) -> torch.Tensor:
-    """Arc length at the start of each ring edge ``se``, in torch (dash ends follow the path's length)."""
-    dt, dev = P.dtype, P.device
-    S_at = torch.zeros(len(se), dtype=dt, device=dev)
-    if rings:
-        R = np.concatenate(rings)
-        rid = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
-        Rt = torch.from_numpy(R).to(dev)
-        el = torch.linalg.vector_norm(P[Rt[1:]] - P[Rt[:-1]], dim=1)
-        el = el * torch.from_numpy(rid[1:] == rid[:-1]).to(dtype=dt, device=dev)
-        cum = torch.cat([el.new_zeros(1), torch.cumsum(el, 0)])
-        base = np.r_[0, np.cumsum([len(r) for r in rings])[:-1]]
-        cum = cum - cum[torch.from_numpy(base[rid]).to(dev)]
-        S_at = cum[torch.from_numpy(se).to(dev)]
-    return S_at
+def _ring_lengths(P: torch.Tensor, rings: list[np.ndarray]) -> torch.Tensor:
+    """Arc length at every position of the concatenated ``rings``, from each ring's start, in
+    torch (a dash end moves when the path's length before it changes)."""
+    R = np.concatenate(rings)
+    rid = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    Rt = torch.from_numpy(R).to(P.device)
+    el = torch.linalg.vector_norm(P[Rt[1:]] - P[Rt[:-1]], dim=1)
+    el = el * torch.from_numpy(rid[1:] == rid[:-1]).to(P)
+    cum = torch.cat([el.new_zeros(1), torch.cumsum(el, 0)])
+    base = np.r_[0, np.cumsum([len(r) for r in rings])[:-1]]
+    return cum - cum[torch.from_numpy(base[rid]).to(P.device)]
 
 
 def _dot_dirs(dot_dir: torch.Tensor, start: np.ndarray, new_dot_edge: list[int], e: torch.Tensor,
@@ -339,34 +402,59 @@ def _dot_dirs(dot_dir: torch.Tensor, start: np.ndarray, new_dot_edge: list[int],
     return dot_dir
 
 
-def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]) -> Polylines:
+def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float],
+         cubics: torch.Tensor | None = None) -> Polylines:
     """Cut each polyline with a pattern (px, by polyline) into open dash polylines.
 
-    Arc length is the polyline's (within TOL of the curve's); dash ends are interpolated on the
-    edges, so they move with the control points (differentiable). A zero-length dash becomes a
-    one-vertex polyline whose dot_dir is its edge's direction (round / square caps draw it). On a
-    closed polyline a dash through the start is one piece with the join there."""
+    The pattern is laid along Skia's measured length of the ``cubics`` the polylines were flattened
+    from (:func:`measure_knots`, as resvg and Chromium: a chord sum at 0.5 px, up to ~0.5 % shorter
+    than the arc on a circle, so dashes sit where theirs do), or along the polyline's own arc
+    length when ``cubics`` is None. Dash ends are interpolated on the edges, so they move with the
+    control points (differentiable: the measure's chords are re-evaluated in torch). A zero-length
+    dash becomes a one-vertex polyline whose dot_dir is its edge's direction (round / square caps
+    draw it). On a closed polyline a dash through the start is one piece with the join there."""
     if all(p is None for p in patterns):
         return pl
     P, dev, dt = pl.P, pl.P.device, pl.P.dtype
+    Mv = base_m = end_m = None
+    if cubics is not None and pl.vseg is not None:
+        # Skia's measure at every vertex, each subpath's start and end (torch; numpy copies below)
+        cub_t = torch.as_tensor(cubics).to(P)
+        knots = measure_knots(cub_t.detach().cpu().numpy().astype(np.float64))
+        ends = np.r_[pl.cub_first, pl.cub_first + pl.cub_count].astype(np.float64)
+        Mall = _measure_at(cub_t, knots, np.r_[pl.vseg + pl.vpar, ends])
+        N = len(pl.count)
+        Mv, base_m, end_m = Mall[:len(pl.vseg)], Mall[len(pl.vseg):len(pl.vseg) + N], Mall[len(pl.vseg) + N:]
+        Mv_n, base_n, end_n = (m.detach().cpu().numpy().astype(np.float64) for m in (Mv, base_m, end_m))
     # per new polyline: list of "vertex sources": (kind, a, b) kind 0 = original vertex a;
     # kind 1 = point at fraction along edge (vertex a → vertex b) at arc length value
     src_kind: list[np.ndarray] = []
     src_v: list[np.ndarray] = []
     src_w: list[np.ndarray] = []  # other end vertex for interpolated points
-    src_s: list[np.ndarray] = []  # (interpolated points) arc length, and its edge in ``rings``
+    src_s: list[np.ndarray] = []  # (interpolated points) measured length, and its edge in ``rings``
     src_e: list[np.ndarray] = []
     rings: list[np.ndarray] = []
+    ring_pid: list[int] = []
     new_count, new_closed, new_src, new_dot_edge = [], [], [], []
     Pn = P.detach().cpu().numpy().astype(np.float64)
     for pid in range(len(pl.count)):
         a0, V, closed = int(pl.start[pid]), int(pl.count[pid]), bool(pl.closed[pid])
         pat = patterns[pid]
         verts = np.arange(a0, a0 + V)
-        if pat is None or V < 2:
-            if pat is not None and V < 2:
-                continue  # a dashed dot: nothing to dash
-            src_kind.append(np.zeros(V, np.int64))
+        if pat is not None and V < 2:
+            continue  # a dashed dot: nothing to dash
+        ring = np.r_[verts, a0] if closed else verts  # vertex sequence along the path
+        iv: list[tuple[float, float]] | None = None
+        if pat is not None:
+            if Mv is None:
+                S = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(Pn[ring], axis=0), axis=1))]
+            else:
+                S = np.r_[Mv_n[verts], end_n[pid]] if closed else Mv_n[verts].copy()
+                S -= base_n[pid]
+            total = float(S[-1])
+            iv = dash_intervals(total, list(pat), offsets[pid]) or [(0.0, total)]
+        if iv is None or closed and len(iv) == 1 and iv[0][0] <= 0.0 and iv[0][1] >= total:
+            src_kind.append(np.zeros(V, np.int64))  # the whole polyline, as it is
             src_v.append(verts)
             src_w.append(verts)
             src_s.append(np.zeros(V))
@@ -376,26 +464,9 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
             new_src.append(pid)
             new_dot_edge.append(-1)
             continue
-        ring = np.r_[verts, a0] if closed else verts  # vertex sequence along the path
         ring_base = sum(len(r) for r in rings)
         rings.append(ring)
-        seg_len = np.linalg.norm(np.diff(Pn[ring], axis=0), axis=1)
-        S = np.r_[0.0, np.cumsum(seg_len)]
-        total = float(S[-1])
-        iv = dash_intervals(total, list(pat), offsets[pid])
-        if iv is None:
-            iv = [(0.0, total)]
-        if closed and len(iv) == 1 and iv[0][0] <= 0.0 and iv[0][1] >= total:
-            src_kind.append(np.zeros(V, np.int64))
-            src_v.append(verts)
-            src_w.append(verts)
-            src_s.append(np.zeros(V))
-            src_e.append(np.zeros(V, np.int64))
-            new_count.append(V)
-            new_closed.append(True)
-            new_src.append(pid)
-            new_dot_edge.append(-1)
-            continue
+        ring_pid.append(pid)
         merge = closed and len(iv) > 1 and iv[0][0] <= 0.0 and iv[-1][1] >= total
 
         pieces = _dash_pieces(S, ring, iv, merge, a0, ring_base)
@@ -426,11 +497,21 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
     e = P[wt] - P[vt]
     ln = torch.linalg.vector_norm(e, dim=1)
     safe = torch.where(ln > 0, ln, torch.ones_like(ln))
-    # arc length at the start of each ring edge, in torch (a dash end moves when the path's
-    # length before it changes)
-    S_at = _ring_arc_at(P, rings, se)
-    frac = (torch.from_numpy(sv).to(dtype=dt, device=dev) - S_at) / safe
     interp = torch.from_numpy(kind == 1).to(dev)
+    frac = torch.zeros_like(ln)
+    if rings:  # a dash end's fraction of its edge, by the (torch) length along the ring
+        if Mv is None:
+            Mr = _ring_lengths(P, rings)
+        else:
+            ix = np.concatenate([r if not pl.closed[q] else np.r_[r[:-1], len(Mv) + q]
+                                 for r, q in zip(rings, ring_pid, strict=True)])
+            rid = np.repeat(ring_pid, [len(r) for r in rings])
+            Mr = torch.cat([Mv, end_m])[torch.from_numpy(ix).to(dev)] - base_m[torch.from_numpy(rid).to(dev)]
+        se_t = torch.from_numpy(se).to(dev)
+        se1 = torch.from_numpy(np.minimum(se + 1, len(Mr) - 1)).to(dev)
+        dM = Mr[se1] - Mr[se_t]
+        dM = torch.where(dM > 0, dM, torch.ones_like(dM))
+        frac = (torch.from_numpy(sv).to(dtype=dt, device=dev) - Mr[se_t]) / dM
     newP = torch.where(interp[:, None], P[vt] + frac[:, None] * e, P[vt])
     count = np.array(new_count, np.int64)
     start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
@@ -732,7 +813,7 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
     cub = cubics.reshape(-1, 4, 2)
     pl = flatten(cub, spans, h_src)
     if any(p is not None for p in patterns):
-        pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src])
+        pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src], cub)
     h = packed["item_width"][torch.from_numpy(sk)] / 2
     lines, line_src = expand(pl, h[torch.from_numpy(pl.poly_src)], np.array(join)[pl.poly_src],
                              np.array(cap)[pl.poly_src], np.array(ml)[pl.poly_src])
