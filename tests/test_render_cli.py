@@ -40,7 +40,7 @@ def test_render_with_background_and_height(tmp_path):
     np.testing.assert_allclose(png[12, 10], [255, 128, 128], atol=1)  # 50% red over white
 
 
-BAD = ["<svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 Q"/></svg>']
+BAD = ["<svg", '<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0"></svg>']
 
 
 @pytest.mark.parametrize("text", BAD)
@@ -108,7 +108,7 @@ def test_several_files_and_a_folder_to_an_output_folder(tmp_path, capsys):
 def test_one_bad_file_is_reported_in_one_line_and_skipped(tmp_path, capsys):
     good1, bad, good2 = tmp_path / "g1.svg", tmp_path / "broken.svg", tmp_path / "g2.svg"
     good1.write_text(_svg("red"))
-    bad.write_text('<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0 Q"/></svg>')
+    bad.write_text('<svg xmlns="http://www.w3.org/2000/svg"><path d="M 0 0"></svg>')  # malformed XML
     good2.write_text(_svg("blue"))
     out = tmp_path / "out"
     rc = main(["render", str(good1), str(bad), str(tmp_path / "missing.svg"), str(good2), "-o", str(out),
@@ -117,7 +117,7 @@ def test_one_bad_file_is_reported_in_one_line_and_skipped(tmp_path, capsys):
     cap = capsys.readouterr()
     errors = [ln for ln in cap.err.splitlines() if ln.startswith("svgshade: error:")]
     assert len(errors) == 2 and len(cap.err.strip().splitlines()) == 2
-    assert str(bad) in errors[0] and "path data" in errors[0]
+    assert str(bad) in errors[0] and "malformed XML" in errors[0]
     assert str(tmp_path / "missing.svg") in errors[1] and "not found" in errors[1]
     assert sorted(p.name for p in out.iterdir()) == ["g1.png", "g2.png"]  # nothing half-written
     for src in (good1, good2):

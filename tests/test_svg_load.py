@@ -273,9 +273,6 @@ BAD = {
                             f'"http://example.com/x.dtd"> %remote;]><svg {NS}/>'),
     "use_file_href": f'<svg {NS}><use xlink:href="/etc/passwd#x"/></svg>',
     "gradient_file_href": f'<svg {NS}><linearGradient id="g" href="other.svg#g"/></svg>',
-    "unknown_command": f'<svg {NS}><path d="M0 0 L 1 1 X 2 2"/></svg>',
-    "nan": f'<svg {NS}><path d="M0 0 L NaN 1"/></svg>',
-    "no_command": f'<svg {NS}><path d="10 10 20 20"/></svg>',
     "not_svg": '<html xmlns="http://www.w3.org/1999/xhtml"><body/></html>',
     "bad_viewbox": f'<svg {NS} viewBox="0 0 -1 5"/>',
     "float32_overflow": f'<svg {NS}><rect width="1" height="1" transform="scale(1e200)"/></svg>',
@@ -293,6 +290,40 @@ def test_bad_svgs_raise_one_line(name: str) -> None:
         svgshade.load_svg(BAD[name].encode())
     msg = str(info.value)
     assert msg and "\n" not in msg
+
+
+@pytest.mark.parametrize(("d", "points"), [
+    ("M0 0 L 10 0 L 10 10 X 2 2", [[0, 0], [10, 0], [10, 10]]),  # unknown command
+    ("M0 0 L 10 0 L 10 10 L NaN 1", [[0, 0], [10, 0], [10, 10]]),
+    ("M0 0 L 10 0 L 10 10 L 150#80", [[0, 0], [10, 0], [10, 10]]),  # a stray character
+    ("M0 0 L 10 0 L 10 10 L 5", [[0, 0], [10, 0], [10, 10]]),  # truncated
+    ("M0 0 L 10 0 L 10 10 Z 5 5", [[0, 0], [10, 0], [10, 10]]),  # numbers after Z (closed)
+    ("M0 0 L 10 0 L 10 10 a 5 5 0 1 -1 5 5", [[0, 0], [10, 0], [10, 10]]),  # a bad arc flag
+    ("10 10 20 20", None),  # no command: nothing is drawn
+])
+def test_path_data_in_error_draws_up_to_the_error(d: str, points: list | None) -> None:
+    """SVG 2 (and resvg, browsers): the commands before the error are drawn, with a warning."""
+    src = f'<svg {NS} width="20" height="20"><path d="{d}"/><rect x="1" width="1" height="1"/></svg>'
+    with pytest.warns(SvgUnsupportedWarning, match="path data.*drawn up to the error"):
+        sc = svgshade.load_svg(src.encode())
+    if points is None:
+        assert len(sc.paths) == 1  # the rect after it is still drawn
+        return
+    pts = sc.paths[0].points.detach().numpy()
+    assert np.allclose(pts[::3][: len(points)], points)
+    closed = "Z" in d
+    assert list(sc.paths[0].closed) == [closed]
+    assert len(pts) == (3 * len(points) if closed else 3 * (len(points) - 1) + 1)
+    assert len(sc.paths) == 2
+
+
+def test_points_in_error_draw_up_to_the_error() -> None:
+    """An odd count drops the last number, an invalid token ends the list (SVG 2, resvg)."""
+    for pts in ("0 0 10 0 10 10 7", "0 0 10 0 10 10 x 3"):
+        src = f'<svg {NS} width="20" height="20"><polyline points="{pts}"/></svg>'
+        with pytest.warns(SvgUnsupportedWarning, match="points.*drawn up to the error"):
+            sc = svgshade.load_svg(src.encode())
+        assert np.allclose(sc.paths[0].points.detach().numpy()[::3], [[0, 0], [10, 0], [10, 10]])
 
 
 def test_missing_file(tmp_path) -> None:  # type: ignore[no-untyped-def]

@@ -10,7 +10,7 @@ import pytest
 import svgpathtools as spt
 
 from svgshade.errors import SvgParseError
-from svgshade.svg.shapes import cubic_bbox, element_subpaths, parse_path_data
+from svgshade.svg.shapes import cubic_bbox, element_subpaths, parse_path_data, parse_path_prefix
 
 
 def _segments(pts: np.ndarray, closed: bool) -> list[np.ndarray]:
@@ -94,6 +94,13 @@ def test_line_polyline_polygon() -> None:
         element_subpaths("polygon", {"points": "0 0 1 1 2"}, 100, 100)
     with pytest.raises(SvgParseError):
         element_subpaths("polygon", {"points": "0 0 1 x"}, 100, 100)
+    # with on_error (the loader's): reported, and the points before the error are drawn
+    seen: list[str] = []
+    (odd,) = element_subpaths("polyline", {"points": "0 0 1 1 2 2 3"}, 100, 100, on_error=seen.append)
+    (bad,) = element_subpaths("polyline", {"points": "0 0 1 1 2 2 x 3"}, 100, 100, on_error=seen.append)
+    assert np.allclose(odd[0][::3], [[0, 0], [1, 1], [2, 2]]) and np.allclose(bad[0], odd[0])
+    assert "odd number" in seen[0] and "bad points" in seen[1]
+    assert element_subpaths("polyline", {"points": "0 0 1"}, 100, 100, on_error=seen.append) == []
 
 
 def test_path_subpaths_and_closing() -> None:
@@ -203,9 +210,26 @@ def test_quadratic_is_exact() -> None:
     ],
 )
 def test_bad_path_data(d: str) -> None:
+    """The strict parser (the API's) raises; the prefix parser returns the same message."""
     with pytest.raises(SvgParseError) as info:
         parse_path_data(d)
     assert "\n" not in str(info.value)
+    assert parse_path_prefix(d)[1] == str(info.value)
+
+
+def test_path_prefix_stops_before_the_command_in_error() -> None:
+    """SVG 2: everything up to the last complete command before the error is kept."""
+    sps, err = parse_path_prefix("M 30 40 L 110 160 L 150#80")
+    assert "unexpected '#'" in err
+    (pts, closed), = sps
+    assert not closed and np.allclose(pts[[0, -1]], [[30, 40], [110, 160]]) and len(pts) == 4
+    # the subpath before a bad one survives; a second subpath cut in its moveto leaves nothing
+    sps, err = parse_path_prefix("M 0 0 h 10 v 10 z M 5")
+    assert err and len(sps) == 1 and sps[0][1] and len(sps[0][0]) == 9
+    # an implicit lineto pair cut short: the pairs before it are drawn
+    sps, _ = parse_path_prefix("M 0 0 L 1 1 2 2 3")
+    assert np.allclose(sps[0][0][::3], [[0, 0], [1, 1], [2, 2]])
+    assert parse_path_prefix("M 0 0 L 1 1")[1] is None
 
 
 def test_exact_bbox_of_curve() -> None:

@@ -300,6 +300,10 @@ class _Loader:
     def bad_length(self, msg: str) -> None:
         self.warn("bad-length", f"{msg}: read as unspecified")
 
+    def bad_data(self, msg: str) -> None:
+        """SVG 2: path data (or ``points``) in error is drawn up to the error."""
+        self.warn("bad-path-data", f"{msg}: drawn up to the error")
+
     def local_transform(self, el: Element, comp: dict[str, str], vp: tuple[float, float]) -> np.ndarray:
         """The element's ``transform`` (the CSS property wins over the attribute) about its
         ``transform-origin`` (SVG 2 / CSS Transforms; the reference box is the viewport)."""
@@ -528,7 +532,7 @@ class _Loader:
             return None
         if tag in SHAPES:
             subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
-                                    on_bad=self.bad_length)
+                                    on_bad=self.bad_length, on_error=self.bad_data)
             return cubic_bbox([(tf.apply(m, p), c) for p, c in subs]) if subs else None
         boxes: list[tuple[float, float, float, float]] = []
         if tag == "use":
@@ -615,7 +619,7 @@ class _Loader:
             if comp["visibility"] in ("hidden", "collapse"):
                 return
             subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
-                                    on_bad=self.bad_length)
+                                    on_bad=self.bad_length, on_error=self.bad_data)
             if subs:
                 root = [(tf.apply(m, p), c) for p, c in subs]
                 shape = clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd")
@@ -784,7 +788,7 @@ class _Loader:
         if comp["visibility"] in ("hidden", "collapse"):
             return
         subpaths = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
-                                    on_bad=self.bad_length)
+                                    on_bad=self.bad_length, on_error=self.bad_data)
         if not subpaths:
             return
         paints = comp["fill"] + comp["stroke"]

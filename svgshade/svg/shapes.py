@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from ..errors import SvgParseError
 from .style import LengthContext, parse_length
 
 Subpath = tuple[np.ndarray, bool]
+_T = TypeVar("_T")
 
 KAPPA = 4.0 * (math.sqrt(2.0) - 1.0) / 3.0  # quarter circle handle length
 
@@ -149,19 +151,21 @@ def arc_center(p0: tuple[float, float], p1: tuple[float, float], rx: float, ry: 
 _TOK_RE = re.compile(r"([A-Za-z])|([+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)|[\s,]+|(.)")
 
 
-def _tokenize(d: str) -> list[str]:
-    """Split ``d`` into command letters and number strings; a stray character raises at once."""
+class _PathDataError(Exception):
+    """A path data error at some token: the data before it is still drawn (SVG 2)."""
+
+
+def _tokenize(d: str) -> tuple[list[str], str | None]:
+    """Split ``d`` into command letters and number strings, up to a stray character (then the
+    error's message)."""
     toks: list[str] = []
     for m in _TOK_RE.finditer(d):
         if m.group(3) is not None:
-            snippet = d.strip()[:50].replace("\n", " ")
-            raise SvgParseError(
-                f"bad path data (unexpected {m.group(3)!r} at offset {m.start()}) in d={snippet!r}"
-            )
+            return toks, f"unexpected {m.group(3)!r} at offset {m.start()}"
         tok = m.group(1) or m.group(2)
         if tok:
             toks.append(tok)
-    return toks
+    return toks, None
 
 
 def _segment(
@@ -173,7 +177,8 @@ def _segment(
     prev_ctrl: tuple[float, float] | None,
     prev_kind: str,
 ) -> tuple[tuple[float, float] | None, str]:
-    """Read one drawing command's arguments into ``b``; returns the new (prev_ctrl, prev_kind) for S/T."""
+    """Read one drawing command's arguments into ``b``; returns the new (prev_ctrl, prev_kind) for S/T.
+    All arguments are read before ``b`` changes, so a command in error leaves no trace."""
     x0, y0 = b.cur
     ox, oy = (x0, y0) if rel else (0.0, 0.0)
     if up == "M":
@@ -181,16 +186,19 @@ def _segment(
         b.move(p)
         prev_kind = "M"
     elif up == "L":
+        p = (number() + ox, number() + oy)
         b._ensure()
-        b.line((number() + ox, number() + oy))
+        b.line(p)
         prev_kind = "L"
     elif up == "H":
+        p = (number() + ox, y0)
         b._ensure()
-        b.line((number() + ox, y0))
+        b.line(p)
         prev_kind = "L"
     elif up == "V":
+        p = (x0, number() + oy)
         b._ensure()
-        b.line((x0, number() + oy))
+        b.line(p)
         prev_kind = "L"
     elif up == "C":
         c1 = (number() + ox, number() + oy)
@@ -230,28 +238,35 @@ def _segment(
 
 def parse_path_data(d: str) -> list[Subpath]:
     """Strictly parse an SVG ``d`` attribute; any error raises SvgParseError (one line)."""
-    toks = _tokenize(d)
+    subpaths, err = parse_path_prefix(d)
+    if err is not None:
+        raise SvgParseError(err)
+    return subpaths
+
+
+def parse_path_prefix(d: str) -> tuple[list[Subpath], str | None]:
+    """Parse an SVG ``d`` attribute up to its first error (SVG 2's error handling: render up to
+    the last complete command before it, as resvg and browsers do). Returns the subpaths and the
+    error's one-line message (None when the data is valid)."""
+    toks, tok_err = _tokenize(d)
     n = len(toks)
     pos = 0
-
-    def fail(msg: str) -> SvgParseError:
-        snippet = d.strip()[:50].replace("\n", " ")
-        return SvgParseError(f"bad path data ({msg}) in d={snippet!r}")
+    snippet = d.strip()[:50].replace("\n", " ")
 
     def number() -> float:
         nonlocal pos
         if pos >= n or toks[pos][0].isalpha():
-            raise fail(f"expected a number at token {pos}")
+            raise _PathDataError(tok_err if pos >= n and tok_err else f"expected a number at token {pos}")
         v = float(toks[pos])
         pos += 1
         if not math.isfinite(v):
-            raise fail("non-finite number")
+            raise _PathDataError("non-finite number")
         return v
 
     def flag() -> bool:
         nonlocal pos
         if pos >= n or toks[pos][0] not in "01":
-            raise fail(f"expected an arc flag at token {pos}")
+            raise _PathDataError(tok_err if pos >= n and tok_err else f"expected an arc flag at token {pos}")
         t = toks[pos]
         if len(t) > 1:  # packed flags ("1010" = flag 1, flag 0, number 10)
             toks[pos] = t[1:]
@@ -259,38 +274,40 @@ def parse_path_data(d: str) -> list[Subpath]:
             pos += 1
         return t[0] == "1"
 
-    if n == 0:
-        return []
     b = _Builder()
     cmd: str | None = None
     prev_ctrl: tuple[float, float] | None = None  # last cubic/quad control point for S/T
     prev_kind = ""
     first = True
-    while pos < n:
-        tok = toks[pos]
-        if tok[0].isalpha():
-            if tok.upper() not in _ARGS:
-                raise fail(f"unknown command {tok!r}")
-            cmd = tok
-            pos += 1
-            if first and cmd not in "Mm":
-                raise fail("must start with a moveto")
-        elif cmd is None:
-            raise fail("data starts without a command")
-        elif cmd in "Zz":
-            raise fail("numbers after closepath")
-        first = False
-        up = cmd.upper()
-        rel = cmd.islower()
-        if up == "Z":
-            b.close()
-            prev_kind = "Z"
-            continue
-        prev_ctrl, prev_kind = _segment(b, up, rel, number, flag, prev_ctrl, prev_kind)
-        if up == "M":
-            cmd = "l" if rel else "L"  # further pairs are implicit linetos
+    err = tok_err
+    try:
+        while pos < n:
+            tok = toks[pos]
+            if tok[0].isalpha():
+                if tok.upper() not in _ARGS:
+                    raise _PathDataError(f"unknown command {tok!r}")
+                cmd = tok
+                pos += 1
+                if first and cmd not in "Mm":
+                    raise _PathDataError("must start with a moveto")
+            elif cmd is None:
+                raise _PathDataError("data starts without a command")
+            elif cmd in "Zz":
+                raise _PathDataError("numbers after closepath")
+            first = False
+            up = cmd.upper()
+            rel = cmd.islower()
+            if up == "Z":
+                b.close()
+                prev_kind = "Z"
+                continue
+            prev_ctrl, prev_kind = _segment(b, up, rel, number, flag, prev_ctrl, prev_kind)
+            if up == "M":
+                cmd = "l" if rel else "L"  # further pairs are implicit linetos
+    except _PathDataError as exc:
+        err = str(exc)
     b.flush(False)
-    return b.subpaths
+    return b.subpaths, None if err is None else f"bad path data ({err}) in d={snippet!r}"
 
 
 def ellipse_subpath(cx: float, cy: float, rx: float, ry: float) -> Subpath:
@@ -333,25 +350,29 @@ def rect_subpath(x: float, y: float, w: float, h: float, rx: float, ry: float) -
     return b.subpaths[0]
 
 
-def polyline_subpath(points: str, closed: bool) -> Subpath | None:
-    """``points`` of polyline/polygon; None when fewer than two points."""
-    toks = [t for t in re.split(r"[\s,]+", points.strip()) if t]
+_POINTS_RE = re.compile(r"[\s,]*(?:(" + _NUM_RE.pattern + r")|(\S))")
+
+
+def polyline_prefix(points: str, closed: bool) -> tuple[Subpath | None, str | None]:
+    """``points`` of polyline/polygon up to the first error (an invalid token, or the last of an
+    odd count: SVG 2 draws the pairs before it, as for path data) and the error's message; the
+    subpath is None when fewer than two points remain."""
     vals: list[float] = []
-    for t in toks:
-        if not _NUM_RE.fullmatch(t):
-            # Numbers may be packed without separators ("1-2"): split them the path way.
-            parts = _NUM_RE.findall(t)
-            if "".join(parts) != t:
-                raise SvgParseError(f"bad points list {points.strip()[:50]!r}")
-            vals.extend(float(p) for p in parts)
-        else:
-            vals.append(float(t))
+    err = None
+    for m in _POINTS_RE.finditer(points):
+        if m.group(2) is not None:
+            err = f"bad points list {points.strip()[:50]!r}"
+            break
+        v = float(m.group(1))
+        if not math.isfinite(v):
+            err = "non-finite number in points"
+            break
+        vals.append(v)
     if len(vals) % 2:
-        raise SvgParseError(f"odd number of coordinates in points {points.strip()[:50]!r}")
-    if not all(math.isfinite(v) for v in vals):
-        raise SvgParseError("non-finite number in points")
+        err = err or f"odd number of coordinates in points {points.strip()[:50]!r}"
+        vals.pop()
     if len(vals) < 4:
-        return None
+        return None, err
     b = _Builder()
     b.move((vals[0], vals[1]))
     for i in range(2, len(vals), 2):
@@ -360,7 +381,16 @@ def polyline_subpath(points: str, closed: bool) -> Subpath | None:
         b.close()
     else:
         b.flush(False)
-    return b.subpaths[0] if b.subpaths else None
+    return (b.subpaths[0] if b.subpaths else None), err
+
+
+def polyline_subpath(points: str, closed: bool) -> Subpath | None:
+    """``points`` of polyline/polygon, strictly (an error raises SvgParseError); None when fewer
+    than two points."""
+    sp, err = polyline_prefix(points, closed)
+    if err is not None:
+        raise SvgParseError(err)
+    return sp
 
 
 def _auto_radii(attrs: dict[str, str], ln: Callable[[str, float], float], vp_w: float,
@@ -379,11 +409,14 @@ def _auto_radii(attrs: dict[str, str], ln: Callable[[str, float], float], vp_w: 
 def element_subpaths(
     tag: str, attrs: dict[str, str], vp_w: float, vp_h: float, font_size: float = 16.0,
     ctx: LengthContext | None = None, on_bad: Callable[[str], None] | None = None,
+    on_error: Callable[[str], None] | None = None,
 ) -> list[Subpath]:
     """The geometry of one shape element in its own user space ([] when it renders nothing).
 
     A length that does not parse raises SvgParseError, or with ``on_bad`` is reported to it and
-    read as unspecified (SVG 2: an invalid attribute value is as if not given).
+    read as unspecified (SVG 2: an invalid attribute value is as if not given). An error in
+    path data or ``points`` raises SvgParseError, or with ``on_error`` is reported to it and the
+    geometry before the error is returned (SVG 2's "render up to the error").
     """
     diag = math.sqrt((vp_w * vp_w + vp_h * vp_h) / 2.0)
 
@@ -400,8 +433,15 @@ def element_subpaths(
             return default
         return out
 
+    def checked(geom: _T, err: str | None) -> _T:
+        if err is not None:
+            if on_error is None:
+                raise SvgParseError(err)
+            on_error(err)
+        return geom
+
     if tag == "path":
-        return parse_path_data(attrs.get("d", ""))
+        return checked(*parse_path_prefix(attrs.get("d", "")))
     if tag == "rect":
         w, h = ln("width", vp_w), ln("height", vp_h)
         if w <= 0.0 or h <= 0.0:
@@ -427,7 +467,7 @@ def element_subpaths(
         b.flush(False)
         return b.subpaths
     if tag in ("polyline", "polygon"):
-        sp = polyline_subpath(attrs.get("points", ""), tag == "polygon")
+        sp = checked(*polyline_prefix(attrs.get("points", ""), tag == "polygon"))
         return [] if sp is None else [sp]
     raise ValueError(f"not a shape: {tag}")
 
