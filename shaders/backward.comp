@@ -275,7 +275,7 @@ void bw_flush(int k0, int cnt, int row) {
 #define INIT_ACC(i) ACC[i] = bd;
 #define FILL_PX(i) ACC[i] += (i == q_) ? v_ : 0.0;
 #define FILL_FULL(i) ACC[i] += (float(i) >= ifull) ? D : 0.0;
-#define RULE_PX(i) COV[i] = fill_rule_cov(ACC[i], evenodd);
+#define RULE_PX(i) COV[i] = item_cov(ACC[i], evenodd, aliased);
 
 #define STROKE_COV_ROW \
     { \
@@ -331,7 +331,7 @@ shared vec4 sh_paint[16][16];
 
 #define STORE_FC(i) cov_cache[oc + i] = ACC[i];
 #define STORE_SC(i) cov_cache[oc + i] = COV[i]; cov_cache[u_arg_base + oc + i] = intBitsToFloat(ARG[i]);
-#define LOAD_FC(i) ACC[i] = cov_cache[oc + i]; COV[i] = fill_rule_cov(ACC[i], evenodd);
+#define LOAD_FC(i) ACC[i] = cov_cache[oc + i]; COV[i] = item_cov(ACC[i], evenodd, aliased);
 #define LOAD_SC(i) COV[i] = cov_cache[oc + i]; ARG[i] = floatBitsToInt(cov_cache[u_arg_base + oc + i]);
 #define EMPTY_SC(i) COV[i] = 0.0; ARG[i] = -1;
 #define LIVE_FC(i) live = live || ACC[i] != 0.0;
@@ -395,6 +395,7 @@ void main() {
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
         bool evenodd = item.x == KIND_EVENODD;
+        bool aliased = !stroke && (item.z & ITEM_ALIASED) != 0;
         int cap = item.z, paint = item.y;
         float h = 0.5 * item_width[it];
         vec4 col = item_color[it];
@@ -451,6 +452,7 @@ void main() {
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
         bool evenodd = item.x == KIND_EVENODD;
+        bool aliased = !stroke && (item.z & ITEM_ALIASED) != 0;
         int cap = item.z, paint = item.y;
         float h = 0.5 * item_width[it];
         vec4 col = item_color[it];

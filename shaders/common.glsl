@@ -128,6 +128,13 @@ float fill_rule_cov(float acc, bool evenodd) {
     return a <= 1.0 ? a : 2.0 - a;
 }
 
+// A fill item's coverage: the fill rule's, or for ITEM_ALIASED items (shape-rendering
+// crispEdges / optimizeSpeed) 1 where it reaches ALIAS_CUT, else 0 (contract.py).
+float item_cov(float acc, bool evenodd, bool aliased) {
+    float c = fill_rule_cov(acc, evenodd);
+    return aliased ? (c >= ALIAS_CUT ? 1.0 : 0.0) : c;
+}
+
 // Stroke coverage of one line at pixel centre c; flags bit0/bit1 mark capped ends (else joins).
 // Distance terms are the exact 1-D overlap clamp(min(h + 0.5 - dist, 2h), 0, 1); butt and square
 // caps multiply the whole line by a ramp in the signed distance past that end (continuous).

@@ -34,7 +34,7 @@ layout(local_size_x = TILE) in;
 
 layout(std430, binding = 0) readonly buffer Lines { vec4 lines[]; };           // [L]
 layout(std430, binding = 1) readonly buffer LineFlags { int line_flags[]; };   // [L]
-layout(std430, binding = 2) readonly buffer Items { ivec4 items[]; };          // [I] kind paint cap path
+layout(std430, binding = 2) readonly buffer Items { ivec4 items[]; };          // [I] kind paint cap|flags path
 layout(std430, binding = 3) readonly buffer ItemColor { vec4 item_color[]; };  // [I]
 layout(std430, binding = 4) readonly buffer ItemWidth { float item_width[]; }; // [I]
 layout(std430, binding = 5) readonly buffer TileItemStart { int tile_item_start[]; };  // [TX*TY + 1]
@@ -107,7 +107,8 @@ void main() {
         }
         if (!stroke) {
             bool evenodd = item.x == KIND_EVENODD;
-#define RULE(i) cov[i] = fill_rule_cov(cov[i], evenodd);
+            bool aliased = (item.z & ITEM_ALIASED) != 0;
+#define RULE(i) cov[i] = item_cov(cov[i], evenodd, aliased);
             U16(RULE)
         }
 #if HAS_STROKES

@@ -55,7 +55,11 @@ def case(request) -> dict:
         y = 12.0 + 17 * k
         pts = torch.tensor([[6, y], [20, y - 9], [34, y + 9], [62, y]], dtype=torch.float32)
         sc.paths.append(Path(points=pts, segments=[1], closed=[False], fill=None, stroke=Stroke(
-            color=torch.tensor([0.2, 0.4, 0.9, 0.8]), width=torch.tensor(2.0 + 2 * k), linecap=cap)))
+            color=torch.tensor([0.2, 0.4, 0.9, 0.8]), width=torch.tensor(2.0 + 2 * k), linecap=cap),
+            attrs={"shape-rendering": "crispEdges"} if k == 1 else {}))
+    # shape-rendering="crispEdges": an aliased fill (ITEM_ALIASED), through fine and backward
+    sc.paths.append(fill_path(poly_points([(38.3, 28.6), (70.2, 36.1), (57.7, 58.4)], dtype=torch.float32),
+                              (0.3, 0.8, 0.6, 0.7), attrs={"shape-rendering": "crispEdges"}))
     w, h = 72, 61
     if request.param == "ramp":
         with stroke_expand.ramp_strokes():
@@ -135,6 +139,9 @@ def check_backdrop(glr, c, twin):
 def check_fine(glr, c, twin):
     got, ref = glr.fine(*_fine_args(c)), twin(*_fine_args(c))
     assert ref[..., 3].max() > 0.5 and (c["d"]["items"][:, 1] >= 0).any()  # a paint was drawn
+    items = c["d"]["items"]
+    aliased = (items[:, 0] != contract.KIND_STROKE) & (items[:, 2] & contract.ITEM_ALIASED != 0)
+    assert aliased.sum() == (2 if c["mode"] == "exact" else 1)  # the fill; the outline of a stroke
     np.testing.assert_allclose(got, ref, atol=1e-4)
 
 

@@ -6,7 +6,7 @@ The shader loader (``gl_core``) prepends :func:`glsl_defines` to every shader, s
 below (``TILE``, ``KIND_STROKE``, ...) come from here; Python imports the same names.
 
 Buffer layouts (std430, tightly packed; ``docs/architecture.md`` describes each):
-``items`` i32 [I, ITEM_FIELDS] = (kind, paint or -1, cap, scene path index);
+``items`` i32 [I, ITEM_FIELDS] = (kind, paint or -1, cap (strokes) or flags (fills), scene path index);
 ``lines`` f32 [L, 4] = (x0, y0, x1, y1) in pixels; ``line_flags`` i32 [L], bits LINE_START_CAP /
 LINE_END_CAP mark capped ends (an unmarked end is a join); ``tile_backdrop`` f32 [PT, TILE];
 ``paints`` f32 [G, PAINT_STRIDE], one gradient record per paint laid out as PAINT_* below.
@@ -30,11 +30,29 @@ KIND_EVENODD = 1
 KIND_STROKE = 2
 ITEM_FIELDS = 4
 
-# Cap codes (items[:, 2]) and the SVG names they stand for.
+# Cap codes (items[:, 2] of stroke items) and the SVG names they stand for.
 CAP_BUTT = 0
 CAP_ROUND = 1
 CAP_SQUARE = 2
 CAPS = {"butt": CAP_BUTT, "round": CAP_ROUND, "square": CAP_SQUARE}
+
+# Fill item flags (items[:, 2] of fill items). ITEM_ALIASED: ``shape-rendering`` crispEdges or
+# optimizeSpeed (ALIASED_RENDERING): the fine stage draws the item without anti-aliasing, coverage
+# 1 where the exact area coverage is at least ALIAS_CUT, else 0. For an edge straight across a
+# pixel, area ≥ 1/2 exactly when the pixel centre lies inside or on it, so this is centre
+# sampling as resvg's (tiny-skia's) aliased fill draws it; 1e-4 below 1/2 so that float32
+# rounding of exact ties (a centre on the edge, which resvg fills) does not drop a row. Forward
+# only: the backward takes the anti-aliased coverage's slope (a straight-through gradient).
+ITEM_ALIASED = 8
+ALIAS_CUT = 0.4999
+ALIASED_RENDERING = ("crispEdges", "optimizeSpeed")
+
+
+def aliased(path: object) -> bool:
+    """Whether a scene Path is drawn without anti-aliasing: its ``shape-rendering`` attribute
+    (the loader stores the computed, inherited value in ``Path.attrs``) is one of ALIASED_RENDERING."""
+    attrs = getattr(path, "attrs", None) or {}
+    return str(attrs.get("shape-rendering", "")).strip() in ALIASED_RENDERING
 
 # Stroke joins (stroke_expand.py); ``arcs`` is drawn as a miter.
 JOIN_MITER = 0
@@ -86,6 +104,7 @@ GLSL_NAMES = (
     "TILE", "TESS_TOL", "TESS_MAX", "TESS_MIN_SPLIT_CHORD",
     "KIND_NONZERO", "KIND_EVENODD", "KIND_STROKE",
     "CAP_BUTT", "CAP_ROUND", "CAP_SQUARE", "LINE_START_CAP", "LINE_END_CAP", "SEG_STRAIGHT",
+    "ITEM_ALIASED", "ALIAS_CUT",
     "PAINT_STRIDE", "PAINT_STOP_OFFSETS", "PAINT_STOP_COLORS",
     "EPS_SMALL", "ALPHA_EPS", "SNAP_LIMIT", "LOCAL_1D",
 )

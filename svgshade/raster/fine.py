@@ -11,9 +11,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .contract import (
+    ALIAS_CUT,
     CAP_BUTT,
     CAP_ROUND,
     CAP_SQUARE,
+    ITEM_ALIASED,
     KIND_EVENODD,
     KIND_STROKE,
     LINE_END_CAP,
@@ -336,6 +338,10 @@ def coverage(binned, lines, line_flags, items, item_width, for_backward: bool = 
     acc = acc.reshape(-1, TILE * TILE)
     kind = items[tm.tile_item, 0] if tm.pt_total else np.zeros(0, np.int64)
     cov = fill_cov_from_acc(acc, (kind == KIND_FILL_EVENODD)[:, None])
+    flags = items[tm.tile_item, 2] if tm.pt_total else np.zeros(0, np.int64)
+    aliased = ((flags & ITEM_ALIASED) != 0) & (kind != KIND_STROKE)  # shape-rendering: no AA
+    if aliased.any():
+        cov = np.where(aliased[:, None], (cov >= ALIAS_CUT).astype(cov.dtype), cov)
     # Strokes: max over lines; the arg-max (first in reference order) takes the gradient.
     sc = stroke_candidates(tm, lines, line_flags, items, item_width)
     smax = np.zeros(npx, np.float64)

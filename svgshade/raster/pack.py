@@ -17,6 +17,7 @@ from ..errors import RenderError
 from ..scene import Gradient, Scene
 from .contract import (
     CAPS,
+    ITEM_ALIASED,
     KIND_EVENODD,
     KIND_NONZERO,
     KIND_STROKE,
@@ -31,6 +32,7 @@ from .contract import (
     PAINT_STOP_OFFSETS,
     PAINT_STRIDE,
     SPREADS,
+    aliased,
 )
 
 if TYPE_CHECKING:  # imported in pack(): the helpers here serve the torch-free forward.py too
@@ -125,7 +127,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
             idx, _ = cubic_rows(p, close_open=True, base=base)
             if len(idx):
                 kind = KIND_EVENODD if p.fill_rule == "evenodd" else KIND_NONZERO
-                items.append((kind, paint_index(p.fill_paint), 0, pi))
+                items.append((kind, paint_index(p.fill_paint), ITEM_ALIASED if aliased(p) else 0, pi))
                 if p.fill is not None:
                     col = p.fill if p.fill.dtype == dtype else p.fill.to(dtype)
                     if p.fill_paint is not None:  # the gradient gives rgb; fill alpha is the opacity

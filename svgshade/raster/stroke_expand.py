@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .contract import CAPS, JOINS, KIND_STROKE, SEG_STRAIGHT, TESS_TOL
+from .contract import CAPS, ITEM_ALIASED, JOINS, KIND_STROKE, SEG_STRAIGHT, TESS_TOL, aliased
 
 TOL = TESS_TOL  # px: centerline chord error and offset error bound, as the tessellation's
 MAX_FLAT = 256  # most lines per cubic
@@ -837,7 +837,7 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
     flags[is_stroke_new] = STRAIGHT
     new_items = items.copy()
     new_items[sk, 0] = 0
-    new_items[sk, 2] = 0
+    new_items[sk, 2] = [ITEM_ALIASED if aliased(scene.paths[int(item_path[k])]) else 0 for k in sk]
     width = packed["item_width"] * torch.from_numpy(kinds != KIND_STROKE).to(packed["item_width"].dtype)
     out = dict(packed)
     out.update({

@@ -27,6 +27,7 @@ import defusedxml.ElementTree as SafeET
 import numpy as np
 
 from ..errors import SvgParseError
+from ..raster.contract import ALIASED_RENDERING
 from ..scene import Canvas, FillRule, ImageLayer, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
@@ -96,6 +97,14 @@ def _plain_attrs(el: Element) -> dict[str, str]:
                 k = "xml:" + name
         out[k] = v
     return out
+
+
+def _shape_rendering(attrs: dict[str, str], comp: dict[str, str]) -> None:
+    """The computed (inherited) ``shape-rendering`` goes into the path's attrs, where the
+    renderer reads it (crispEdges / optimizeSpeed draw without anti-aliasing, as resvg)."""
+    sr = comp["shape-rendering"].strip()
+    if sr in ALIASED_RENDERING or attrs.get("shape-rendering", "").strip() in ALIASED_RENDERING:
+        attrs["shape-rendering"] = sr
 
 
 def _href(el: Element) -> str | None:
@@ -817,6 +826,7 @@ class _Loader:
         if fill is None and stroke is None and not has_markers:
             return
         attrs = _plain_attrs(el)
+        _shape_rendering(attrs, comp)
         pid = attrs.get("id")
         if use_el is not None:
             uid = use_el.get("id")

@@ -19,7 +19,7 @@ INHERITED = {
     "fill", "fill-opacity", "fill-rule", "stroke", "stroke-width", "stroke-opacity",
     "stroke-linecap", "stroke-linejoin", "stroke-miterlimit", "stroke-dasharray",
     "stroke-dashoffset", "visibility", "color", "paint-order", "marker-start", "marker-mid",
-    "marker-end", "clip-rule", "font-size",
+    "marker-end", "clip-rule", "font-size", "shape-rendering",
 }
 NOT_INHERITED = {
     "opacity", "display", "clip-path", "mask", "filter", "stop-color", "stop-opacity",
@@ -38,7 +38,7 @@ INITIAL: dict[str, str] = {
     "stroke-linejoin": "miter", "stroke-miterlimit": "4", "stroke-dasharray": "none",
     "stroke-dashoffset": "0", "visibility": "visible", "color": "black", "paint-order": "normal",
     "marker-start": "none", "marker-mid": "none", "marker-end": "none", "clip-rule": "nonzero",
-    "font-size": "16",
+    "font-size": "16", "shape-rendering": "auto",
     "opacity": "1", "display": "inline", "clip-path": "none", "mask": "none", "filter": "none",
     "stop-color": "black", "stop-opacity": "1", "overflow": "visible", "mix-blend-mode": "normal",
     "isolation": "auto",
