@@ -181,16 +181,19 @@ float paint_t(int g, vec2 p) {
         vec2 cc = vec2(paints[b + 10], paints[b + 11]);
         float r = paints[b + 12];
         vec2 f = vec2(paints[b + 13], paints[b + 14]);
-        // Point on the circle centred f + t (c - f) with radius t r: the t >= 0 solving
-        // |q - f - t (c - f)| = t r, in the cancellation-free form C / (B + sqrt(B^2 - A C)).
+        float fr = paints[b + 15], dr = r - fr;
+        // Point on the circle centred f + t (c - f) with radius fr + t (r - fr) (SVG 2's focal
+        // radius fr): the larger t solving |q - f - t (c - f)| = fr + t (r - fr), in the
+        // cancellation-free form C / (B + sqrt(B^2 - A C)); t < 0 inside the focal circle.
         vec2 d = cc - f, w = q - f;
-        float A = dot(d, d) - r * r, B = dot(w, d), C = dot(w, w);
+        float A = dot(d, d) - dr * dr, B = dot(w, d) + fr * dr, C = dot(w, w) - fr * fr;
         float den = B + sqrt(max(B * B - A * C, 0.0));
         t = abs(den) > 1e-12 ? C / den : 0.0;
         if (r <= 0.0) t = 1.0;  // degenerate circle: the last stop
     }
+    // pad: t stays as it is; below the first stop offset the first colour, from the last
+    // offset on the last (so a stop repeated at offset 0 does not paint the pad region)
     if (spread < 0.5) {
-        t = clamp(t, 0.0, 1.0);
     } else if (spread < 1.5) {
         t = mod(t, 2.0);
         t = t <= 1.0 ? t : 2.0 - t;
@@ -206,12 +209,13 @@ vec4 paint_stop_color(int g, int k) {
 }
 
 // Straight RGBA of record g at parameter t: the stops interpolated (alpha not yet times
-// item_color.a). Stop offsets ascend; t below the first / above the last takes its colour.
+// item_color.a). Stop offsets ascend; t below the first / from the last on takes its colour;
+// between, the interval [o_k, o_k+1) that holds t (at a repeated offset the later stop wins).
 vec4 paint_color_t(int g, float t) {
     int b = g * PAINT_STRIDE;
     int n = int(paints[b + 2]);
     if (n <= 0) return vec4(0.0);
-    if (t <= paints[b + PAINT_STOP_OFFSETS]) return paint_stop_color(g, 0);
+    if (t < paints[b + PAINT_STOP_OFFSETS]) return paint_stop_color(g, 0);
     int last = n - 1;
     if (t >= paints[b + PAINT_STOP_OFFSETS + last]) return paint_stop_color(g, last);
     for (int k = 0; k < last; ++k) {

@@ -195,15 +195,20 @@ def test_fine_ids_match_twin(glr, all_scenes):
 
 
 def test_gradient_paints_match_twin(glr):
-    """Linear and radial gradients with pad / reflect / repeat, against the twin's paint_colors."""
+    """Linear and radial gradients with pad / reflect / repeat, SVG 2's focal radius ``fr`` and a
+    stop repeated at offset 0 (the pad region before it takes the first), against the twin."""
     paths = []
     specs = [("linear", (8, 8, 40, 30), "pad"), ("radial", (44, 20, 14, 40, 16), "reflect"),
-             ("linear", (10, 50, 20, 60), "repeat"), ("radial", (20, 44, 10, 20, 44), "pad")]
-    boxes = [(4, 4, 36, 36), (28, 4, 60, 36), (4, 28, 36, 60), (28, 28, 60, 60)]
-    for (kind, coords, spread), (x0, y0, x1, y1) in zip(specs, boxes, strict=True):
+             ("linear", (10, 50, 20, 60), "repeat"), ("radial", (20, 44, 10, 20, 44), "pad"),
+             ("radial", (46, 46, 14, 43, 48, 5), "pad"), ("linear", (12, 20, 30, 24), "pad")]
+    boxes = [(4, 4, 36, 36), (28, 4, 60, 36), (4, 28, 36, 60), (28, 28, 60, 60), (30, 30, 62, 62),
+             (2, 14, 40, 30)]
+    for i, ((kind, coords, spread), (x0, y0, x1, y1)) in enumerate(zip(specs, boxes, strict=True)):
         stops = [svgshade.GradientStop(0.0, (1.0, 0.0, 0.0, 1.0)),
                  svgshade.GradientStop(0.4, (0.0, 1.0, 0.2, 0.6)),
                  svgshade.GradientStop(1.0, (0.1, 0.2, 1.0, 1.0))]
+        if i >= 4:
+            stops.insert(1, svgshade.GradientStop(0.0, (0.9, 0.9, 0.1, 1.0)))
         g = svgshade.Gradient(kind, coords, stops, spread=spread, transform=(1.0, 0.1, -0.1, 1.0, 2.0, 1.0))
         p = fill_path(poly_points([(x0, y0), (x1, y0), (x1, y1), (x0, y1)], dtype=torch.float32),
                       [1, 1, 1, 0.9])
@@ -211,7 +216,7 @@ def test_gradient_paints_match_twin(glr):
         paths.append(p)
     sc = scene(paths, 64, 64)
     d = inputs(sc, 64, 64)
-    assert d["paints"].shape[0] == 4
+    assert d["paints"].shape[0] == 6
     t, b = twin_stages(d, 64, 64)
     args = (b, t["lines"], t["line_flags"], d["items"], d["item_color"], d["item_width"], d["paints"])
     ref = fine(*args, 64, 64)

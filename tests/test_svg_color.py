@@ -84,8 +84,10 @@ def test_named_colours_survive_pillows_cache(monkeypatch) -> None:
     assert color.parse_color("red") == (1.0, 0.0, 0.0, 1.0)
 
 
-def test_icc_color_is_optional_and_legacy_syntax_does_not_mix_units() -> None:
-    assert parse_color("green icc-color(acmecmyk, 0.11, 0.48, 0.83, 0.00)") == parse_color("green")
+def test_icc_color_is_invalid_and_legacy_syntax_does_not_mix_units() -> None:
+    # SVG 2 / CSS have no icc-color: Chromium (headless screenshot) and resvg draw such a fill
+    # with the initial black, a gradient fallback too (fill/valid-FuncIRI-with-a-fallback-ICC-color)
+    assert parse_color("green icc-color(acmecmyk, 0.11, 0.48, 0.83, 0.00)") is None
     assert parse_color("rgba(0, 50%, 0, 0.5)") is None  # CSS Color 4: all numbers or all percentages
     assert parse_color("rgba(0, 127, 0, 50%)") == pytest.approx((0, 127 / 255, 0, 0.5))
     assert parse_color("rgb(0 50% 0 / 0.5)") == pytest.approx((0, 0.5, 0, 0.5))  # modern syntax may mix

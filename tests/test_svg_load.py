@@ -437,3 +437,19 @@ def test_clip_path_without_skia_pathops_warns(monkeypatch: pytest.MonkeyPatch) -
              '<rect id="r" width="10" height="10" clip-path="url(#c)"/>')
     assert [p.id for p in s.paths] == ["r"] and s.paths[0].points.numpy().max() == 10
     assert len(s.warnings) == 1 and s.warnings[0].startswith("clip-path")
+
+
+def test_focal_radius_and_an_invalid_paint_fallback() -> None:
+    """SVG 2's ``fr`` reaches the gradient (objectBoundingBox: a fifth of a 100 px box = 20);
+    a url() whose fallback is not a colour (``icc-color``, gone from SVG 2) makes the whole fill
+    declaration invalid: the initial black, as resvg and Chromium draw it."""
+    src = f"""<svg {NS} width="200" height="100">
+      <radialGradient id="g" fr="0.2"><stop offset="0"/><stop offset="1" stop-color="white"/></radialGradient>
+      <rect width="100" height="100" fill="url(#g)"/>
+      <rect x="100" width="100" height="100" fill="url(#g) green icc-color(acme, 0.1, 0.2, 0.3)"/>
+      <rect x="100" width="10" height="10" fill="url(#g) green"/></svg>"""
+    sc = svgshade.load_svg(src.encode())
+    g = sc.paths[0].fill_paint
+    assert g.kind == "radial" and g.coords == pytest.approx((0.5, 0.5, 0.5, 0.5, 0.5, 0.2))
+    assert sc.paths[1].fill_paint is None and sc.paths[1].fill.tolist() == [0.0, 0.0, 0.0, 1.0]
+    assert sc.paths[2].fill_paint is not None  # a colour fallback is valid

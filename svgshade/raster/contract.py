@@ -71,7 +71,8 @@ LINE_END_CAP = 2
 SEG_STRAIGHT = 4
 
 # Paint records (paints[g, :]): type, spread, stop count, 3 unused, the pixel → gradient affine
-# (a b c d e f), the gradient's coordinates, then stop offsets and stop RGBA colours.
+# (a b c d e f), the gradient's coordinates (linear x1 y1 x2 y2; radial cx cy r fx fy fr), then
+# stop offsets and stop RGBA colours.
 PAINT_STRIDE = 96
 PAINT_LINEAR = 1
 PAINT_RADIAL = 2

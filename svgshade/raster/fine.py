@@ -381,12 +381,13 @@ def paint_colors(rec: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         den = vx * vx + vy * vy
         t = ((gx - x1) * vx + (gy - y1) * vy) / den if den > 0 else np.zeros_like(gx)
     else:
-        cx, cy, r, fx, fy = rec[PAINT_COORDS:PAINT_COORDS + 5]
+        cx, cy, r, fx, fy, fr = rec[PAINT_COORDS:PAINT_COORDS + 6]
+        dr = r - fr  # SVG 2's focal radius fr: circles f + t (c - f), radius fr + t dr
         dfx, dfy = gx - fx, gy - fy
         cdx, cdy = cx - fx, cy - fy
-        qa = cdx * cdx + cdy * cdy - r * r
-        qb = dfx * cdx + dfy * cdy
-        qc = dfx * dfx + dfy * dfy
+        qa = cdx * cdx + cdy * cdy - dr * dr
+        qb = dfx * cdx + dfy * cdy + fr * dr
+        qc = dfx * dfx + dfy * dfy - fr * fr
         if r <= 0:
             t = np.ones_like(gx)
         elif abs(qa) < 1e-12:
@@ -399,13 +400,19 @@ def paint_colors(rec: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
         t = np.where(m > 1, 2 - m, m)
     elif spread == SPREAD_REPEAT:
         t = t - np.floor(t)
+    # pad keeps t: below the first offset the first colour, from the last one the last; between,
+    # the interval [o_k, o_k+1) holding t (a repeated offset: the later stop wins), as the shader
     n = max(int(rec[2]), 1)
     offs = rec[PAINT_STOP_OFFSETS:PAINT_STOP_OFFSETS + n]
     cols = rec[PAINT_STOP_COLORS:PAINT_STOP_COLORS + 4 * n].reshape(n, 4)
-    out = np.empty(t.shape + (4,))
-    for k in range(4):
-        out[..., k] = np.interp(np.clip(t, 0, 1), offs, cols[:, k])
-    return out
+    k = np.searchsorted(offs, t, side="right") - 1
+    k0 = np.clip(k, 0, max(n - 2, 0))
+    k1 = np.minimum(k0 + 1, n - 1)
+    span = offs[k1] - offs[k0]
+    s = np.clip((t - offs[k0]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    out = cols[k0] + s[..., None] * (cols[k1] - cols[k0])
+    out = np.where((k < 0)[..., None], cols[0], out)
+    return np.where((k >= n - 1)[..., None], cols[n - 1], out)
 
 
 def item_region(bbox_row: np.ndarray) -> tuple[slice, slice, int, int]:

@@ -74,10 +74,10 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
         inv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         stops = stops[-1:]
     rec[PAINT_AFFINE:PAINT_AFFINE + 6] = inv
-    coords = list(g.coords)[:5]
+    coords = list(g.coords)[:6]  # radial: cx cy r fx fy and SVG 2's focal radius fr (0 if absent)
     rec[PAINT_COORDS:PAINT_COORDS + len(coords)] = coords
     if g.kind == "radial" and len(coords) >= 5:
-        cx, cy, r, fx, fy = coords
+        cx, cy, r, fx, fy = coords[:5]
         dist = math.hypot(fx - cx, fy - cy)
         if r > 0 and dist > 0.99 * r:  # SVG: a focal point outside the circle moves onto it
             k = 0.99 * r / dist

@@ -82,8 +82,9 @@ def parse_color(value: str, current_color: RGBA | None = None) -> RGBA | None:
     Returns None when ``value`` is not a valid colour (the caller then ignores the declaration).
     """
     s = value.strip()
-    # SVG 1.1's ``<color> icc-color(...)``: the ICC colour is optional, the sRGB one is used.
-    s = re.sub(r"\s+icc-color\([^()]*\)\s*$", "", s, flags=re.IGNORECASE)
+    # SVG 1.1's ``<color> icc-color(...)`` is gone from SVG 2 and CSS: Chromium and resvg read
+    # the whole value as invalid (checked with headless Chromium: such a fill draws black, the
+    # initial value, also as a gradient's fallback: resvg's fill/valid-FuncIRI-with-a-fallback-ICC-color).
     if not s:
         return None
     low = s.lower()

@@ -22,7 +22,7 @@ from .style import parse_length, parse_number
 
 GRADIENT_TAGS = ("linearGradient", "radialGradient")
 _LINEAR = ("x1", "y1", "x2", "y2")
-_RADIAL = ("cx", "cy", "r", "fx", "fy")
+_RADIAL = ("cx", "cy", "r", "fx", "fy", "fr")
 _COMMON = ("gradientUnits", "gradientTransform", "spreadMethod", "transform-origin")
 
 
@@ -169,7 +169,8 @@ def resolve(
         cx, cy, r = coord("cx", "50%", vw), coord("cy", "50%", vh), coord("r", "50%", diag)
         fx = coord("fx", attr("cx") or "50%", vw) if attr("fx") is not None else cx
         fy = coord("fy", attr("cy") or "50%", vh) if attr("fy") is not None else cy
-        coords = (cx, cy, r, fx, fy)
+        fr = max(coord("fr", "0%", diag), 0.0)  # SVG 2's focal radius (negative: an error, 0)
+        coords = (cx, cy, r, fx, fy, fr) if fr > 0.0 else (cx, cy, r, fx, fy)
         degenerate = r <= 0.0
     if degenerate:
         return ("solid", stops[-1].color)

@@ -194,9 +194,15 @@ def _parse_viewbox(v: str | None) -> tuple[float, float, float, float] | None:
 
 
 def _is_paint(v: str) -> bool:
+    """SVG 2's ``<paint>``: none, a colour, context-fill/-stroke, or url() with an optional
+    fallback that is none or a colour (anything else makes the declaration invalid)."""
     s = v.strip()
-    if s in ("none", "context-fill", "context-stroke") or s.startswith("url("):
+    if s in ("none", "context-fill", "context-stroke"):
         return True
+    if s.startswith("url("):
+        m = re.match(r"url\([^)]*\)\s*(.*)$", s, re.DOTALL)
+        rest = m.group(1).strip() if m else ""
+        return m is not None and (rest in ("", "none") or parse_color(rest) is not None)
     return parse_color(s) is not None
 
 

@@ -107,7 +107,7 @@ class _Writer:
             attrs.append('gradientTransform="matrix(' + " ".join(_fmt(v, 9) for v in t) + ')"')
         if g.spread != "pad":
             attrs.append(f'spreadMethod="{g.spread}"')
-        names = ("x1", "y1", "x2", "y2") if g.kind == "linear" else ("cx", "cy", "r", "fx", "fy")
+        names = ("x1", "y1", "x2", "y2") if g.kind == "linear" else ("cx", "cy", "r", "fx", "fy", "fr")
         for name, v in zip(names, g.coords, strict=False):
             attrs.append(f'{name}="{_fmt(float(v), 9)}"')
         stops = []
