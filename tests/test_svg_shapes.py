@@ -94,6 +94,10 @@ def test_line_polyline_polygon() -> None:
         element_subpaths("polygon", {"points": "0 0 1 1 2"}, 100, 100)
     with pytest.raises(SvgParseError):
         element_subpaths("polygon", {"points": "0 0 1 x"}, 100, 100)
+    # a negative radius is an error, read as auto: the other one serves for both
+    (neg,) = element_subpaths("rect", {"width": "40", "height": "40", "rx": "-5", "ry": "8"}, 100, 100)
+    (pos,) = element_subpaths("rect", {"width": "40", "height": "40", "rx": "8", "ry": "8"}, 100, 100)
+    assert np.allclose(neg[0], pos[0])
     # with on_error (the loader's): reported, and the points before the error are drawn
     seen: list[str] = []
     (odd,) = element_subpaths("polyline", {"points": "0 0 1 1 2 2 3"}, 100, 100, on_error=seen.append)

@@ -271,8 +271,34 @@ SUITE_TESTS = [
     "paint-servers/linearGradient/invalid-gradientTransform", "painting/opacity/bBox-impact",
     "masking/clipPath/transform-on-clipPath", "structure/symbol/content-outside-the-viewbox",
     "structure/symbol/with-viewBox-and-custom-use-rect", "structure/svg/background-color",
+    "structure/svg/zero-size", "shapes/rect/negative-rx-attribute-resolving",
+    "shapes/path/invalid-data-in-L", "shapes/path/negative-sweep-flag-value",
+    "shapes/path/no-commawsp-before-arc-flags", "shapes/polyline/ignore-odd-points",
+    "shapes/polyline/stop-processing-on-invalid-data",
 ]
 
+
+
+def test_preserve_aspect_ratio_none_stretches_the_points() -> None:
+    """``none`` maps the viewBox onto the viewport per axis: the stretch is baked into the points
+    and the view_box is the stretched one (the Scene maps it uniformly)."""
+    sc = svgshade.load_svg(f'<svg {NS} width="200" height="100" viewBox="10 0 100 200" '
+                           'preserveAspectRatio="none"><rect x="10" y="20" width="50" height="60"/></svg>')
+    assert sc.canvas.view_box == pytest.approx((20.0, 0.0, 200.0, 100.0))
+    pts = sc.paths[0].points.numpy()
+    assert pts.min(0) == pytest.approx((20.0, 10.0)) and pts.max(0) == pytest.approx((120.0, 40.0))
+    same = svgshade.load_svg(f'<svg {NS} width="200" height="100" viewBox="0 0 100 200"><rect/></svg>')
+    assert same.canvas.view_box != sc.canvas.view_box  # meet (the default) is not stretched
+
+
+def test_zero_size_draws_nothing() -> None:
+    """SVG: a zero width or height disables rendering (resvg's structure/svg/zero-size: an empty
+    image); warned, not refused."""
+    with pytest.warns(SvgUnsupportedWarning, match="empty size"):
+        sc = svgshade.load_svg(f'<svg {NS} width="0" height="0"><rect width="10" height="10"/></svg>')
+    assert sc.paths == [] and sc.canvas.width > 0
+    img = svgshade.render(sc, 20, 20, backend="reference")
+    assert float(img[..., 3].max()) == 0.0
 
 
 @pytest.mark.parametrize("name", SUITE_TESTS)

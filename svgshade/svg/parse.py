@@ -353,10 +353,10 @@ class _Loader:
     # -- the walk --------------------------------------------------------------------------
     def run(self) -> Scene:
         vb, comp = self.setup()
-        if comp["display"] == "none":
+        if comp["display"] == "none" or self.empty:
             return Scene(self.canvas, [], self.messages)
         self._background(comp)
-        self.walk(self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
+        self.walk(self.root_stretch @ self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
         return Scene(self.canvas, self.paths, self.messages, self.images)
 
     def walk(self, ctm: np.ndarray, op: float, vb: tuple[float, float, float, float],
@@ -382,12 +382,23 @@ class _Loader:
             w = vb[2] if vb else 100.0
         if root.get("height", "").strip().endswith("%") or h is None:
             h = vb[3] if vb else 100.0
-        if w <= 0 or h <= 0:
-            raise SvgParseError(f"SVG has an empty size {w} x {h}")
+        self.empty = w <= 0 or h <= 0
+        if self.empty:  # SVG: a zero width or height disables rendering (resvg draws nothing)
+            self.warn("zero-size", f"SVG has an empty size {w} x {h}: nothing is drawn")
+            w, h = (vb[2], vb[3]) if vb else (100.0, 100.0)
         if vb is None:
             vb = (0.0, 0.0, w, h)
         self.viewport_px = (float(w), float(h))
-        view_box = self._effective_viewbox(vb, w, h, root.get("preserveAspectRatio"))
+        par = root.get("preserveAspectRatio")
+        view_box = self._effective_viewbox(vb, w, h, par)
+        self.root_stretch = tf.identity()
+        if (par or "").split()[:1] == ["none"] and view_box == vb and vb[2] > 0 and vb[3] > 0:
+            # ``none`` stretches: the Scene maps its view_box uniformly, so the stretch goes into
+            # the points (as any transform) and the view_box is the stretched one
+            sx, sy = w / vb[2], h / vb[3]
+            if abs(sx - sy) > 1e-12 * max(sx, sy):
+                self.root_stretch = np.diag([sx, sy, 1.0])
+                view_box = (vb[0] * sx, vb[1] * sy, float(w), float(h))
         self.canvas = Canvas(float(w), float(h), view_box)
         comp = self.style(root, self.css_path(root), None)
         self.root_font_size = float(comp["font-size"])

@@ -395,10 +395,11 @@ def polyline_subpath(points: str, closed: bool) -> Subpath | None:
 
 def _auto_radii(attrs: dict[str, str], ln: Callable[[str, float], float], vp_w: float,
                 vp_h: float) -> tuple[float, float]:
-    """rx / ry with SVG 2's ``auto``: a radius given alone serves for both."""
-    has_rx = attrs.get("rx", "auto").strip() != "auto"
-    has_ry = attrs.get("ry", "auto").strip() != "auto"
+    """rx / ry with SVG 2's ``auto``: a radius given alone serves for both; a negative one is an
+    error, read as ``auto`` (resvg's shapes/rect/negative-rx-attribute-resolving)."""
     rx, ry = ln("rx", vp_w), ln("ry", vp_h)
+    has_rx = attrs.get("rx", "auto").strip() != "auto" and rx >= 0.0
+    has_ry = attrs.get("ry", "auto").strip() != "auto" and ry >= 0.0
     if has_rx and not has_ry:
         ry = rx
     elif has_ry and not has_rx:
