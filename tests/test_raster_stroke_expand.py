@@ -375,3 +375,18 @@ def test_resvg_stroke_tests_pass(shared_data: FsPath) -> None:
         if bad > 1e-3:
             failed.append((f.relative_to(root).as_posix(), round(100 * bad, 3)))
     assert not failed, failed
+
+
+def test_stroke_under_a_non_uniform_transform_scales_each_side() -> None:
+    """scale(2, 1) on a stroked square: vertical sides twice as wide as horizontal ones (the
+    stroke is expanded in the map's preimage and mapped forward, contract.STROKE_TRANSFORM_ATTR),
+    so the ring's area is exact: 44·22 − 36·18 = 320 px² (sqrt(|det|) widths would give 339.5)."""
+    src = ('<svg xmlns="http://www.w3.org/2000/svg" width="80" height="40"><g transform="scale(2, 1)">'
+           '<rect x="10" y="10" width="20" height="20" fill="none" stroke="black" stroke-width="2"/>'
+           '</g></svg>')
+    sc = svgshade.load_svg(src)
+    for backend in ("reference", "shader"):
+        img = svgshade.render(sc, 80, 40, backend=backend).detach().double().numpy()
+        assert abs(img[..., 3].sum() - 320.0) < 0.05, backend
+    assert img[20, 19, 3] > 0.99 and img[20, 21, 3] > 0.99 and img[20, 22, 3] < 0.01  # x: 18..22
+    assert img[10, 40, 3] > 0.99 and img[11, 40, 3] < 0.01  # y: 9..11

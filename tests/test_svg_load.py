@@ -103,11 +103,19 @@ def test_fill_rule_and_stroke_properties() -> None:
     assert (st.linecap, st.linejoin, st.miterlimit) == ("round", "bevel", 7.0)
 
 
-def test_stroke_width_under_non_uniform_scale_warns() -> None:
-    with pytest.warns(SvgUnsupportedWarning, match="non-uniform"):
+def test_stroke_under_non_uniform_scale_carries_its_map() -> None:
+    """The width is scaled by sqrt(|det|) and the unit-determinant linear map is kept for the
+    stroker (exact non-uniform widths, tests/test_raster_stroke_expand.py); no warning."""
+    from svgshade.raster.contract import stroke_transform
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
         s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 10 10"><path d="M0 0H1" stroke="red" '
                               'stroke-width="2" transform="scale(2,8)"/></svg>')
     assert float(s.paths[0].stroke.width) == pytest.approx(2 * 4.0)  # sqrt(|det|) = 4
+    assert stroke_transform(s.paths[0]) == pytest.approx((0.5, 0.0, 0.0, 2.0))
+    plain = svgshade.load_svg(f'<svg {NS}><path d="M0 0H1" stroke="red" transform="scale(3)"/></svg>')
+    assert stroke_transform(plain.paths[0]) is None
 
 
 def test_attrs_ids_and_data_kept() -> None:
@@ -143,8 +151,11 @@ def test_preserve_aspect_ratio_becomes_equivalent_viewbox() -> None:
     assert s.canvas.view_box == pytest.approx((0, -25, 100, 100))
     s = load("", 'width="100" height="100" viewBox="0 0 100 50" preserveAspectRatio="xMinYMin slice"')
     assert s.canvas.view_box == pytest.approx((0, 0, 50, 50))
-    s = load("", 'width="100" height="100" viewBox="0 0 100 50" preserveAspectRatio="none"')
-    assert s.canvas.view_box == pytest.approx((0, 0, 100, 50))
+    # none stretches: y × 2 goes into the points, the view_box is the stretched one
+    s = load('<rect width="10" height="10"/>', 'width="100" height="100" viewBox="0 0 100 50" '
+             'preserveAspectRatio="none"')
+    assert s.canvas.view_box == pytest.approx((0, 0, 100, 100))
+    assert s.paths[0].points.numpy().max(0) == pytest.approx((10, 20))
 
 
 def test_transforms_baked_into_points() -> None:

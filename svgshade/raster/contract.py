@@ -48,6 +48,26 @@ ALIAS_CUT = 0.4999
 ALIASED_RENDERING = ("crispEdges", "optimizeSpeed")
 
 
+# A stroke under a non-uniform transform: the loader stores the transform's linear part scaled to
+# |det| = 1 (a b c d, SVG order) in ``Path.attrs`` under this key (never written back to SVG);
+# the stroker expands the stroke in that map's preimage (where the stroke has one width: the
+# scene's sqrt(|det|)-scaled one) and maps the outline forward, so widths follow the transform.
+STROKE_TRANSFORM_ATTR = "svgshade-stroke-transform"
+
+
+def stroke_transform(path: object) -> tuple[float, float, float, float] | None:
+    """The unit-determinant linear map (a, b, c, d) a Path's stroke is drawn under, or None."""
+    attrs = getattr(path, "attrs", None) or {}
+    v = attrs.get(STROKE_TRANSFORM_ATTR)
+    if not v:
+        return None
+    try:
+        a, b, c, d = (float(t) for t in str(v).split())
+    except ValueError:
+        return None
+    return (a, b, c, d) if abs(a * d - b * c) > 1e-12 else None
+
+
 def aliased(path: object) -> bool:
     """Whether a scene Path is drawn without anti-aliasing: its ``shape-rendering`` attribute
     (the loader stores the computed, inherited value in ``Path.attrs``) is one of ALIASED_RENDERING."""

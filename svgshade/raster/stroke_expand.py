@@ -39,7 +39,16 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .contract import CAPS, ITEM_ALIASED, JOINS, KIND_STROKE, SEG_STRAIGHT, TESS_TOL, aliased
+from .contract import (
+    CAPS,
+    ITEM_ALIASED,
+    JOINS,
+    KIND_STROKE,
+    SEG_STRAIGHT,
+    TESS_TOL,
+    aliased,
+    stroke_transform,
+)
 
 TOL = TESS_TOL  # px: centerline chord error and offset error bound, as the tessellation's
 MAX_FLAT = 256  # most lines per cubic
@@ -794,9 +803,13 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
     width_np = packed["item_width"].detach().cpu().numpy().astype(np.float64)
     patterns: list[list[float] | None] = []
     offsets: list[float] = []
+    aniso: list[tuple[int, int, tuple[float, float, float, float]]] = []  # (stroke, item, a b c d)
     for si, k in enumerate(sk.tolist()):
         path = scene.paths[int(item_path[k])]
         st = path.stroke
+        m = stroke_transform(path)
+        if m is not None:
+            aniso.append((si, k, m))
         at = int(seg_off[k])
         for nseg, closed in zip(path.segments, path.closed, strict=True):
             if nseg > 0:
@@ -811,12 +824,24 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
         offsets.append(float(st.dashoffset) * scale)
     h_src = width_np[sk] / 2
     cub = cubics.reshape(-1, 4, 2)
+    fwd: dict[int, torch.Tensor] = {}
+    if aniso:  # non-uniform strokes: expanded in the preimage of their map, one width there
+        cub = cub.clone()
+        for si, k, (a, b, c, d) in aniso:
+            A = torch.tensor([[a, c], [b, d]], dtype=cub.dtype, device=cub.device)
+            rows = slice(int(seg_off[k]), int(seg_off[k] + seg_count[k]))
+            cub[rows] = cub[rows] @ torch.linalg.inv(A).T
+            fwd[si] = A
     pl = flatten(cub, spans, h_src)
     if any(p is not None for p in patterns):
         pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src], cub)
     h = packed["item_width"][torch.from_numpy(sk)] / 2
     lines, line_src = expand(pl, h[torch.from_numpy(pl.poly_src)], np.array(join)[pl.poly_src],
                              np.array(cap)[pl.poly_src], np.array(ml)[pl.poly_src])
+    for si, A in fwd.items():  # the outline back through the map
+        sel = torch.from_numpy(np.nonzero(line_src == si)[0])
+        seg = lines[sel].reshape(-1, 2, 2) @ A.T
+        lines = lines.index_put((sel,), seg.reshape(-1, 4))
     order = np.argsort(line_src, kind="stable")
     lines = lines[torch.from_numpy(order)]
     line_src = line_src[order]

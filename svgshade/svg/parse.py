@@ -27,7 +27,7 @@ import defusedxml.ElementTree as SafeET
 import numpy as np
 
 from ..errors import SvgParseError
-from ..raster.contract import ALIASED_RENDERING
+from ..raster.contract import ALIASED_RENDERING, STROKE_TRANSFORM_ATTR
 from ..scene import Canvas, FillRule, ImageLayer, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
@@ -917,9 +917,9 @@ class _Loader:
         if not math.isfinite(width) or width > 3e38:
             raise SvgParseError("stroke width overflows after transforms")
         if width > 0.0:
-            if not tf.is_similarity(ctm):
-                self.warn("stroke-transform", "stroke under a non-uniform transform is drawn with "
-                          "width scaled by sqrt(|det|) (approximation)")
+            if not tf.is_similarity(ctm) and self.clip is not None:  # else exact: _emit
+                self.warn("stroke-transform", "stroke under a non-uniform transform and a clip is "
+                          "drawn with width scaled by sqrt(|det|) (approximation)")
             cap = comp["stroke-linecap"].strip()
             join = comp["stroke-linejoin"].strip()
             ml = parse_number(comp["stroke-miterlimit"]) or 4.0
@@ -1290,6 +1290,10 @@ class _Loader:
             finite = np.isfinite(pts.astype(np.float32)).all()
         if not finite:
             raise SvgParseError("coordinates overflow (beyond float32) after transforms")
+        if stroke is not None and not tf.is_similarity(ctm):
+            lin = ctm[:2, :2] / tf.scale_factor(ctm)  # the stroker draws widths under it (contract)
+            attrs = {**attrs, STROKE_TRANSFORM_ATTR: " ".join(repr(float(v)) for v in
+                                                            (lin[0, 0], lin[1, 0], lin[0, 1], lin[1, 1]))}
         self.paths.append(Path(
             points=_f32(pts),
             segments=[(p.shape[0] - (0 if c else 1)) // 3 for p, c in subpaths],
