@@ -113,11 +113,19 @@ def test_fill_rule_and_stroke_properties() -> None:
     assert (st.linecap, st.linejoin, st.miterlimit) == ("round", "bevel", 7.0)
 
 
-def test_stroke_width_under_non_uniform_scale_warns() -> None:
-    with pytest.warns(SvgUnsupportedWarning, match="non-uniform"):
+def test_stroke_under_non_uniform_scale_carries_its_map() -> None:
+    """The width is scaled by sqrt(|det|) and the unit-determinant linear map is kept for the
+    stroker (exact non-uniform widths, tests/test_raster_stroke_expand.py); no warning."""
+    from svgshade.raster.contract import stroke_transform
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
         s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 10 10"><path d="M0 0H1" stroke="red" '
                               'stroke-width="2" transform="scale(2,8)"/></svg>')
     assert float(s.paths[0].stroke.width) == pytest.approx(2 * 4.0)  # sqrt(|det|) = 4
+    assert stroke_transform(s.paths[0]) == pytest.approx((0.5, 0.0, 0.0, 2.0))
+    plain = svgshade.load_svg(f'<svg {NS}><path d="M0 0H1" stroke="red" transform="scale(3)"/></svg>')
+    assert stroke_transform(plain.paths[0]) is None
 
 
 def test_attrs_ids_and_data_kept() -> None:
@@ -153,8 +161,11 @@ def test_preserve_aspect_ratio_becomes_equivalent_viewbox() -> None:
     assert s.canvas.view_box == pytest.approx((0, -25, 100, 100))
     s = load("", 'width="100" height="100" viewBox="0 0 100 50" preserveAspectRatio="xMinYMin slice"')
     assert s.canvas.view_box == pytest.approx((0, 0, 50, 50))
-    s = load("", 'width="100" height="100" viewBox="0 0 100 50" preserveAspectRatio="none"')
-    assert s.canvas.view_box == pytest.approx((0, 0, 100, 50))
+    # none stretches: y × 2 goes into the points, the view_box is the stretched one
+    s = load('<rect width="10" height="10"/>', 'width="100" height="100" viewBox="0 0 100 50" '
+             'preserveAspectRatio="none"')
+    assert s.canvas.view_box == pytest.approx((0, 0, 100, 100))
+    assert s.paths[0].points.numpy().max(0) == pytest.approx((10, 20))
 
 
 def test_transforms_baked_into_points() -> None:
@@ -283,9 +294,6 @@ BAD = {
                             f'"http://example.com/x.dtd"> %remote;]><svg {NS}/>'),
     "use_file_href": f'<svg {NS}><use xlink:href="/etc/passwd#x"/></svg>',
     "gradient_file_href": f'<svg {NS}><linearGradient id="g" href="other.svg#g"/></svg>',
-    "unknown_command": f'<svg {NS}><path d="M0 0 L 1 1 X 2 2"/></svg>',
-    "nan": f'<svg {NS}><path d="M0 0 L NaN 1"/></svg>',
-    "no_command": f'<svg {NS}><path d="10 10 20 20"/></svg>',
     "not_svg": '<html xmlns="http://www.w3.org/1999/xhtml"><body/></html>',
     "bad_viewbox": f'<svg {NS} viewBox="0 0 -1 5"/>',
     "float32_overflow": f'<svg {NS}><rect width="1" height="1" transform="scale(1e200)"/></svg>',
@@ -303,6 +311,40 @@ def test_bad_svgs_raise_one_line(name: str) -> None:
         svgshade.load_svg(BAD[name].encode())
     msg = str(info.value)
     assert msg and "\n" not in msg
+
+
+@pytest.mark.parametrize(("d", "points"), [
+    ("M0 0 L 10 0 L 10 10 X 2 2", [[0, 0], [10, 0], [10, 10]]),  # unknown command
+    ("M0 0 L 10 0 L 10 10 L NaN 1", [[0, 0], [10, 0], [10, 10]]),
+    ("M0 0 L 10 0 L 10 10 L 150#80", [[0, 0], [10, 0], [10, 10]]),  # a stray character
+    ("M0 0 L 10 0 L 10 10 L 5", [[0, 0], [10, 0], [10, 10]]),  # truncated
+    ("M0 0 L 10 0 L 10 10 Z 5 5", [[0, 0], [10, 0], [10, 10]]),  # numbers after Z (closed)
+    ("M0 0 L 10 0 L 10 10 a 5 5 0 1 -1 5 5", [[0, 0], [10, 0], [10, 10]]),  # a bad arc flag
+    ("10 10 20 20", None),  # no command: nothing is drawn
+])
+def test_path_data_in_error_draws_up_to_the_error(d: str, points: list | None) -> None:
+    """SVG 2 (and resvg, browsers): the commands before the error are drawn, with a warning."""
+    src = f'<svg {NS} width="20" height="20"><path d="{d}"/><rect x="1" width="1" height="1"/></svg>'
+    with pytest.warns(SvgUnsupportedWarning, match="path data.*drawn up to the error"):
+        sc = svgshade.load_svg(src.encode())
+    if points is None:
+        assert len(sc.paths) == 1  # the rect after it is still drawn
+        return
+    pts = sc.paths[0].points.detach().numpy()
+    assert np.allclose(pts[::3][: len(points)], points)
+    closed = "Z" in d
+    assert list(sc.paths[0].closed) == [closed]
+    assert len(pts) == (3 * len(points) if closed else 3 * (len(points) - 1) + 1)
+    assert len(sc.paths) == 2
+
+
+def test_points_in_error_draw_up_to_the_error() -> None:
+    """An odd count drops the last number, an invalid token ends the list (SVG 2, resvg)."""
+    for pts in ("0 0 10 0 10 10 7", "0 0 10 0 10 10 x 3"):
+        src = f'<svg {NS} width="20" height="20"><polyline points="{pts}"/></svg>'
+        with pytest.warns(SvgUnsupportedWarning, match="points.*drawn up to the error"):
+            sc = svgshade.load_svg(src.encode())
+        assert np.allclose(sc.paths[0].points.detach().numpy()[::3], [[0, 0], [10, 0], [10, 10]])
 
 
 def test_missing_file(tmp_path) -> None:  # type: ignore[no-untyped-def]
@@ -417,3 +459,19 @@ def test_clip_path_without_skia_pathops_warns(monkeypatch: pytest.MonkeyPatch) -
              '<rect id="r" width="10" height="10" clip-path="url(#c)"/>')
     assert [p.id for p in s.paths] == ["r"] and s.paths[0].points.numpy().max() == 10
     assert len(s.warnings) == 1 and s.warnings[0].startswith("clip-path")
+
+
+def test_focal_radius_and_an_invalid_paint_fallback() -> None:
+    """SVG 2's ``fr`` reaches the gradient (objectBoundingBox: a fifth of a 100 px box = 20);
+    a url() whose fallback is not a colour (``icc-color``, gone from SVG 2) makes the whole fill
+    declaration invalid: the initial black, as resvg and Chromium draw it."""
+    src = f"""<svg {NS} width="200" height="100">
+      <radialGradient id="g" fr="0.2"><stop offset="0"/><stop offset="1" stop-color="white"/></radialGradient>
+      <rect width="100" height="100" fill="url(#g)"/>
+      <rect x="100" width="100" height="100" fill="url(#g) green icc-color(acme, 0.1, 0.2, 0.3)"/>
+      <rect x="100" width="10" height="10" fill="url(#g) green"/></svg>"""
+    sc = svgshade.load_svg(src.encode())
+    g = sc.paths[0].fill_paint
+    assert g.kind == "radial" and g.coords == pytest.approx((0.5, 0.5, 0.5, 0.5, 0.5, 0.2))
+    assert sc.paths[1].fill_paint is None and sc.paths[1].fill.tolist() == [0.0, 0.0, 0.0, 1.0]
+    assert sc.paths[2].fill_paint is not None  # a colour fallback is valid

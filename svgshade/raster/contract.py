@@ -6,7 +6,7 @@ The shader loader (``gl_core``) prepends :func:`glsl_defines` to every shader, s
 below (``TILE``, ``KIND_STROKE``, ...) come from here; Python imports the same names.
 
 Buffer layouts (std430, tightly packed; ``docs/architecture.md`` describes each):
-``items`` i32 [I, ITEM_FIELDS] = (kind, paint or -1, cap, scene path index);
+``items`` i32 [I, ITEM_FIELDS] = (kind, paint or -1, cap (strokes) or flags (fills), scene path index);
 ``lines`` f32 [L, 4] = (x0, y0, x1, y1) in pixels; ``line_flags`` i32 [L], bits LINE_START_CAP /
 LINE_END_CAP mark capped ends (an unmarked end is a join); ``tile_backdrop`` f32 [PT, TILE];
 ``paints`` f32 [G, PAINT_STRIDE], one gradient record per paint laid out as PAINT_* below.
@@ -30,11 +30,49 @@ KIND_EVENODD = 1
 KIND_STROKE = 2
 ITEM_FIELDS = 4
 
-# Cap codes (items[:, 2]) and the SVG names they stand for.
+# Cap codes (items[:, 2] of stroke items) and the SVG names they stand for.
 CAP_BUTT = 0
 CAP_ROUND = 1
 CAP_SQUARE = 2
 CAPS = {"butt": CAP_BUTT, "round": CAP_ROUND, "square": CAP_SQUARE}
+
+# Fill item flags (items[:, 2] of fill items). ITEM_ALIASED: ``shape-rendering`` crispEdges or
+# optimizeSpeed (ALIASED_RENDERING): the fine stage draws the item without anti-aliasing, coverage
+# 1 where the exact area coverage is at least ALIAS_CUT, else 0. For an edge straight across a
+# pixel, area ≥ 1/2 exactly when the pixel centre lies inside or on it, so this is centre
+# sampling as resvg's (tiny-skia's) aliased fill draws it; 1e-4 below 1/2 so that float32
+# rounding of exact ties (a centre on the edge, which resvg fills) does not drop a row. Forward
+# only: the backward takes the anti-aliased coverage's slope (a straight-through gradient).
+ITEM_ALIASED = 8
+ALIAS_CUT = 0.4999
+ALIASED_RENDERING = ("crispEdges", "optimizeSpeed")
+
+
+# A stroke under a non-uniform transform: the loader stores the transform's linear part scaled to
+# |det| = 1 (a b c d, SVG order) in ``Path.attrs`` under this key (never written back to SVG);
+# the stroker expands the stroke in that map's preimage (where the stroke has one width: the
+# scene's sqrt(|det|)-scaled one) and maps the outline forward, so widths follow the transform.
+STROKE_TRANSFORM_ATTR = "svgshade-stroke-transform"
+
+
+def stroke_transform(path: object) -> tuple[float, float, float, float] | None:
+    """The unit-determinant linear map (a, b, c, d) a Path's stroke is drawn under, or None."""
+    attrs = getattr(path, "attrs", None) or {}
+    v = attrs.get(STROKE_TRANSFORM_ATTR)
+    if not v:
+        return None
+    try:
+        a, b, c, d = (float(t) for t in str(v).split())
+    except ValueError:
+        return None
+    return (a, b, c, d) if abs(a * d - b * c) > 1e-12 else None
+
+
+def aliased(path: object) -> bool:
+    """Whether a scene Path is drawn without anti-aliasing: its ``shape-rendering`` attribute
+    (the loader stores the computed, inherited value in ``Path.attrs``) is one of ALIASED_RENDERING."""
+    attrs = getattr(path, "attrs", None) or {}
+    return str(attrs.get("shape-rendering", "")).strip() in ALIASED_RENDERING
 
 # Stroke joins (stroke_expand.py); ``arcs`` is drawn as a miter.
 JOIN_MITER = 0
@@ -53,7 +91,8 @@ LINE_END_CAP = 2
 SEG_STRAIGHT = 4
 
 # Paint records (paints[g, :]): type, spread, stop count, 3 unused, the pixel → gradient affine
-# (a b c d e f), the gradient's coordinates, then stop offsets and stop RGBA colours.
+# (a b c d e f), the gradient's coordinates (linear x1 y1 x2 y2; radial cx cy r fx fy fr), then
+# stop offsets and stop RGBA colours.
 PAINT_STRIDE = 96
 PAINT_LINEAR = 1
 PAINT_RADIAL = 2
@@ -95,6 +134,7 @@ GLSL_NAMES = (
     "TILE", "TESS_TOL", "TESS_MAX", "TESS_MIN_SPLIT_CHORD",
     "KIND_NONZERO", "KIND_EVENODD", "KIND_STROKE",
     "CAP_BUTT", "CAP_ROUND", "CAP_SQUARE", "LINE_START_CAP", "LINE_END_CAP", "SEG_STRAIGHT",
+    "ITEM_ALIASED", "ALIAS_CUT",
     "PAINT_STRIDE", "PAINT_STOP_OFFSETS", "PAINT_STOP_COLORS",
     "EPS_SMALL", "ALPHA_EPS", "SNAP_LIMIT", "LOCAL_1D", "SORT_MAX",
 )

@@ -17,6 +17,7 @@ from ..errors import RenderError
 from ..scene import Gradient, Scene
 from .contract import (
     CAPS,
+    ITEM_ALIASED,
     KIND_EVENODD,
     KIND_NONZERO,
     KIND_STROKE,
@@ -31,6 +32,7 @@ from .contract import (
     PAINT_STOP_OFFSETS,
     PAINT_STRIDE,
     SPREADS,
+    aliased,
 )
 
 if TYPE_CHECKING:  # imported in pack(): the helpers here serve the torch-free forward.py too
@@ -72,10 +74,10 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
         inv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         stops = stops[-1:]
     rec[PAINT_AFFINE:PAINT_AFFINE + 6] = inv
-    coords = list(g.coords)[:5]
+    coords = list(g.coords)[:6]  # radial: cx cy r fx fy and SVG 2's focal radius fr (0 if absent)
     rec[PAINT_COORDS:PAINT_COORDS + len(coords)] = coords
     if g.kind == "radial" and len(coords) >= 5:
-        cx, cy, r, fx, fy = coords
+        cx, cy, r, fx, fy = coords[:5]
         dist = math.hypot(fx - cx, fy - cy)
         if r > 0 and dist > 0.99 * r:  # SVG: a focal point outside the circle moves onto it
             k = 0.99 * r / dist
@@ -125,7 +127,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
             idx, _ = cubic_rows(p, close_open=True, base=base)
             if len(idx):
                 kind = KIND_EVENODD if p.fill_rule == "evenodd" else KIND_NONZERO
-                items.append((kind, paint_index(p.fill_paint), 0, pi))
+                items.append((kind, paint_index(p.fill_paint), ITEM_ALIASED if aliased(p) else 0, pi))
                 if p.fill is not None:
                     col = p.fill if p.fill.dtype == dtype else p.fill.to(dtype)
                     if p.fill_paint is not None:  # the gradient gives rgb; fill alpha is the opacity

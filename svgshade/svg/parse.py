@@ -28,6 +28,7 @@ import defusedxml.ElementTree as SafeET
 import numpy as np
 
 from ..errors import SvgParseError
+from ..raster.contract import ALIASED_RENDERING, STROKE_TRANSFORM_ATTR
 from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Mask, Path, Scene, Stroke
 from . import clip as clipping
 from . import entities
@@ -98,6 +99,14 @@ def _plain_attrs(el: Element) -> dict[str, str]:
                 k = "xml:" + name
         out[k] = v
     return out
+
+
+def _shape_rendering(attrs: dict[str, str], comp: dict[str, str]) -> None:
+    """The computed (inherited) ``shape-rendering`` goes into the path's attrs, where the
+    renderer reads it (crispEdges / optimizeSpeed draw without anti-aliasing, as resvg)."""
+    sr = comp["shape-rendering"].strip()
+    if sr in ALIASED_RENDERING or attrs.get("shape-rendering", "").strip() in ALIASED_RENDERING:
+        attrs["shape-rendering"] = sr
 
 
 def _href(el: Element) -> str | None:
@@ -187,9 +196,15 @@ def _parse_viewbox(v: str | None) -> tuple[float, float, float, float] | None:
 
 
 def _is_paint(v: str) -> bool:
+    """SVG 2's ``<paint>``: none, a colour, context-fill/-stroke, or url() with an optional
+    fallback that is none or a colour (anything else makes the declaration invalid)."""
     s = v.strip()
-    if s in ("none", "context-fill", "context-stroke") or s.startswith("url("):
+    if s in ("none", "context-fill", "context-stroke"):
         return True
+    if s.startswith("url("):
+        m = re.match(r"url\([^)]*\)\s*(.*)$", s, re.DOTALL)
+        rest = m.group(1).strip() if m else ""
+        return m is not None and (rest in ("", "none") or parse_color(rest) is not None)
     return parse_color(s) is not None
 
 
@@ -304,6 +319,10 @@ class _Loader:
     def bad_length(self, msg: str) -> None:
         self.warn("bad-length", f"{msg}: read as unspecified")
 
+    def bad_data(self, msg: str) -> None:
+        """SVG 2: path data (or ``points``) in error is drawn up to the error."""
+        self.warn("bad-path-data", f"{msg}: drawn up to the error")
+
     def local_transform(self, el: Element, comp: dict[str, str], vp: tuple[float, float]) -> np.ndarray:
         """The element's ``transform`` (the CSS property wins over the attribute) about its
         ``transform-origin`` (SVG 2 / CSS Transforms; the reference box is the viewport)."""
@@ -338,10 +357,10 @@ class _Loader:
     # -- the walk --------------------------------------------------------------------------
     def run(self) -> Scene:
         vb, comp = self.setup()
-        if comp["display"] == "none":
+        if comp["display"] == "none" or self.empty:
             return Scene(self.canvas, [], self.messages)
         self._background(comp)
-        self.walk(self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
+        self.walk(self.root_stretch @ self.local_transform(self.root, comp, (vb[2], vb[3])), 1.0, vb, comp)
         return Scene(self.canvas, self.paths, self.messages, self.images, self.done_layers())
 
     def done_layers(self) -> list[Layer]:
@@ -374,12 +393,23 @@ class _Loader:
             w = vb[2] if vb else 100.0
         if root.get("height", "").strip().endswith("%") or h is None:
             h = vb[3] if vb else 100.0
-        if w <= 0 or h <= 0:
-            raise SvgParseError(f"SVG has an empty size {w} x {h}")
+        self.empty = w <= 0 or h <= 0
+        if self.empty:  # SVG: a zero width or height disables rendering (resvg draws nothing)
+            self.warn("zero-size", f"SVG has an empty size {w} x {h}: nothing is drawn")
+            w, h = (vb[2], vb[3]) if vb else (100.0, 100.0)
         if vb is None:
             vb = (0.0, 0.0, w, h)
         self.viewport_px = (float(w), float(h))
-        view_box = self._effective_viewbox(vb, w, h, root.get("preserveAspectRatio"))
+        par = root.get("preserveAspectRatio")
+        view_box = self._effective_viewbox(vb, w, h, par)
+        self.root_stretch = tf.identity()
+        if (par or "").split()[:1] == ["none"] and view_box == vb and vb[2] > 0 and vb[3] > 0:
+            # ``none`` stretches: the Scene maps its view_box uniformly, so the stretch goes into
+            # the points (as any transform) and the view_box is the stretched one
+            sx, sy = w / vb[2], h / vb[3]
+            if abs(sx - sy) > 1e-12 * max(sx, sy):
+                self.root_stretch = np.diag([sx, sy, 1.0])
+                view_box = (vb[0] * sx, vb[1] * sy, float(w), float(h))
         self.canvas = Canvas(float(w), float(h), view_box)
         comp = self.style(root, self.css_path(root), None)
         self.root_font_size = float(comp["font-size"])
@@ -620,7 +650,7 @@ class _Loader:
             return None
         if tag in SHAPES:
             subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
-                                    on_bad=self.bad_length)
+                                    on_bad=self.bad_length, on_error=self.bad_data)
             return cubic_bbox([(tf.apply(m, p), c) for p, c in subs]) if subs else None
         boxes: list[tuple[float, float, float, float]] = []
         if tag == "use":
@@ -707,7 +737,7 @@ class _Loader:
             if comp["visibility"] in ("hidden", "collapse"):
                 return
             subs = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
-                                    on_bad=self.bad_length)
+                                    on_bad=self.bad_length, on_error=self.bad_data)
             if subs:
                 root = [(tf.apply(m, p), c) for p, c in subs]
                 shape = clipping.to_skia(root, comp["clip-rule"].strip() == "evenodd")
@@ -877,7 +907,7 @@ class _Loader:
         if comp["visibility"] in ("hidden", "collapse"):
             return
         subpaths = element_subpaths(tag, dict(el.attrib), vp[0], vp[1], ctx=self.ctx(comp),
-                                    on_bad=self.bad_length)
+                                    on_bad=self.bad_length, on_error=self.bad_data)
         if not subpaths:
             return
         paints = comp["fill"] + comp["stroke"]
@@ -906,6 +936,7 @@ class _Loader:
         if fill is None and stroke is None and not has_markers:
             return
         attrs = _plain_attrs(el)
+        _shape_rendering(attrs, comp)
         pid = attrs.get("id")
         if use_el is not None:
             uid = use_el.get("id")
@@ -979,9 +1010,9 @@ class _Loader:
         if not math.isfinite(width) or width > 3e38:
             raise SvgParseError("stroke width overflows after transforms")
         if width > 0.0:
-            if not tf.is_similarity(ctm):
-                self.warn("stroke-transform", "stroke under a non-uniform transform is drawn with "
-                          "width scaled by sqrt(|det|) (approximation)")
+            if not tf.is_similarity(ctm) and self.clip is not None:  # else exact: _emit
+                self.warn("stroke-transform", "stroke under a non-uniform transform and a clip is "
+                          "drawn with width scaled by sqrt(|det|) (approximation)")
             cap = comp["stroke-linecap"].strip()
             join = comp["stroke-linejoin"].strip()
             ml = parse_number(comp["stroke-miterlimit"]) or 4.0
@@ -1364,6 +1395,10 @@ class _Loader:
             finite = np.isfinite(pts.astype(np.float32)).all()
         if not finite:
             raise SvgParseError("coordinates overflow (beyond float32) after transforms")
+        if stroke is not None and not tf.is_similarity(ctm):
+            lin = ctm[:2, :2] / tf.scale_factor(ctm)  # the stroker draws widths under it (contract)
+            attrs = {**attrs, STROKE_TRANSFORM_ATTR: " ".join(repr(float(v)) for v in
+                                                            (lin[0, 0], lin[1, 0], lin[0, 1], lin[1, 1]))}
         self.paths.append(Path(
             points=_f32(pts),
             segments=[(p.shape[0] - (0 if c else 1)) // 3 for p, c in subpaths],
