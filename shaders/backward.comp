@@ -20,7 +20,10 @@
 // (path-tile, row); reduce.comp sums the slots. Backdrop gradients G[path-tile][row] are stored
 // plainly (one writer each); reduce.comp turns them into line gradients.
 //
-// Defines from gl_backward.py: PAINTS_BINDING 5, HAS_STROKES, HAS_PAINTS, optional BW_FLOAT_ATOMICS.
+// Defines from gl_backward.py: PAINTS_BINDING 5, HAS_STROKES, HAS_PAINTS, optional BW_FLOAT_ATOMICS,
+// BW_COV_OUT 1 for fine's mode 2: grad_cov [H, W] is dL/dC of C = 1 - prod(1 - cov), the items drawn
+// opaque white without paints, composited and differentiated beside the image in the same passes
+// (its own z and log-transmittance, ZQ / LQ), adding dL/dC T'_k (1 - C_{k-1}) to dL/dcov_k.
 #ifndef HAS_STROKES
 #define HAS_STROKES 1
 #endif
@@ -57,6 +60,12 @@ layout(std430, binding = 13) buffer OutItemsBuf { float out_items[]; };
 // u_cache_base per slot 256 floats (fills acc, strokes cov, at slot*256 + row*16 + i), then from
 // +u_arg_base (relative) the strokes' arg-max reference (int bits) at the same offsets
 layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
+#ifndef BW_COV_OUT
+#define BW_COV_OUT 0
+#endif
+#if BW_COV_OUT
+layout(std430, binding = 15) readonly buffer GradCovBuf { float grad_cov[]; };  // [H, W]
+#endif
 
 // Contract (twin's snap_shift): line coordinates that are exact multiples of 1/2 px (|v| < 2^20)
 // are moved by +BW_SNAP before the backward evaluates anything, so pixel-aligned geometry gets
@@ -350,6 +359,16 @@ shared vec4 sh_paint[16][16];
         DA[i] = dA_ * CA[i]; } }
 #define SLOPE_PX(i) DA[i] *= bw_rule_slope(ACC[i], evenodd); gsum += DA[i];
 #define COMP_PX(i) { float a_ = CA[i] * COV[i]; R[i] = a_ * vec4(CRGB[i], 1.0) + (1.0 - a_) * R[i]; }
+#if BW_COV_OUT
+#define PASS1Q_PX(i) if (COV[i] >= 1.0 - ALPHA_EPS) { ZQ[i] = n; LQ[i] = 0.0; } else { LQ[i] += log(1.0 - COV[i]); }
+#define GRADQ_PX(i) if (idx >= max(ZQ[i], 0)) { if (idx > ZQ[i]) LQ[i] -= log(1.0 - COV[i]); \
+        DA[i] += GQ[i] * exp(LQ[i]) * (1.0 - RQ[i]); }
+#define COMPQ_PX(i) RQ[i] = COV[i] + (1.0 - COV[i]) * RQ[i];
+#else
+#define PASS1Q_PX(i)
+#define GRADQ_PX(i)
+#define COMPQ_PX(i)
+#endif
 
 // Fill partials of one reference on this row, weighted by dL/dacc: pixels left of the line get
 // nothing, pixels wholly right of it only the dy terms (A = 1, A' = 0).
@@ -379,6 +398,12 @@ void main() {
     int ZI[TILE], ARG[TILE], BL[TILE];
 #define INIT_P1(i) LS[i] = 0.0; ZI[i] = -1; ARG[i] = -1;
     U16(INIT_P1)
+#if BW_COV_OUT
+    float GQ[TILE], LQ[TILE], RQ[TILE];
+    int ZQ[TILE];
+#define INIT_Q(i) GQ[i] = i < nx ? grad_cov[o + i] : 0.0; LQ[i] = 0.0; RQ[i] = 0.0; ZQ[i] = -1;
+    U16(INIT_Q)
+#endif
 #ifndef BW_FLOAT_ATOMICS
     if (row == 0) sh_zmin = 0x7fffffff;
 #endif
@@ -421,6 +446,7 @@ void main() {
             PAINT_ROW
             U16(PAINT_PX)
             U16(PASS1_PX)
+            U16(PASS1Q_PX)
         }
         ++n;
     }
@@ -491,6 +517,7 @@ void main() {
             vec4 csum = vec4(0.0);
             float gsum = 0.0, wsum = 0.0;
             U16(GRAD_PX)
+            U16(GRADQ_PX)
             if (paint >= 0) csum = vec4(0.0);  // gradient paints: no colour gradient
             if (!stroke) {
                 U16(SLOPE_PX)
@@ -579,6 +606,7 @@ void main() {
 #endif
         }
         U16(COMP_PX)
+        U16(COMPQ_PX)
         }
         ++idx;
     }

@@ -13,7 +13,12 @@
 //
 // Switches (gl.py compiles the variants it needs): MODE 0 premultiplied RGBA image [H, W, 4],
 // MODE 1 ids [H, W] (topmost item with cov > 0.5); HAS_STROKES, HAS_PAINTS leave out the
-// stroke and gradient code (which would run, masked, for every item) when the scene has none.
+// stroke and gradient code (which would run, masked, for every item) when the scene has none;
+// COV_OUT (MODE 0 only) also writes cov_image [H, W], the alpha of the same items drawn opaque
+// white without paints (1 - prod(1 - cov)), the coverage diffvg's colour convention needs.
+#ifndef COV_OUT
+#define COV_OUT 0
+#endif
 #ifndef MODE
 #define MODE 0
 #endif
@@ -47,6 +52,9 @@ layout(std430, binding = 11) writeonly buffer Image { vec4 image[]; };         /
 #else
 layout(std430, binding = 11) writeonly buffer Ids { int ids[]; };              // [H, W]
 #endif
+#if COV_OUT
+layout(std430, binding = 12) writeonly buffer CovImage { float cov_image[]; };  // [H, W]
+#endif
 
 uniform int W;
 uniform int ty_base;  // first tile row of this dispatch (big canvases run in bands of rows)
@@ -70,6 +78,11 @@ void main() {
     U16(INIT_ID)
 #endif
     float cov[TILE];
+#if COV_OUT
+    float CQ[TILE];
+#define INIT_CQ(i) CQ[i] = 0.0;
+    U16(INIT_CQ)
+#endif
 
     int tile = ty * TX + tx;
     int j1 = tile_item_start[tile + 1];
@@ -141,6 +154,10 @@ void main() {
             }
         }
 #endif
+#if COV_OUT
+#define COVQ_PX(i) CQ[i] = cov[i] + (1.0 - cov[i]) * CQ[i];
+        U16(COVQ_PX)
+#endif
 #if MODE == 0
         vec4 col = item_color[it];
 #if HAS_PAINTS
@@ -186,7 +203,11 @@ void main() {
     int n = min(TILE, W - tx * TILE);
     int o = (pyi - ty_base * TILE) * W + tx * TILE;  // the output holds this band only
 #if MODE == 0
+#if COV_OUT
+#define OUT_PX(i) if (i < n) { image[o + i] = R[i]; cov_image[o + i] = CQ[i]; }
+#else
 #define OUT_PX(i) if (i < n) image[o + i] = R[i];
+#endif
 #else
 #define OUT_PX(i) if (i < n) ids[o + i] = ID[i];
 #endif

@@ -27,7 +27,9 @@ KIND_FILL_EVENODD = KIND_EVENODD
 
 
 def backward(binned, lines, line_flags, items, item_color, item_width, paints, width, height, grad_image):
-    """dL/d(lines, item_color, item_width) from dL/d(premultiplied image)."""
+    """dL/d(lines, item_color, item_width) from dL/d(premultiplied image) [H, W, 4], or from
+    dL/d(fine's mode 2 output) [H, W, 5]: its fifth channel, the opaque-white coverage alpha
+    C = 1 - prod(1 - cov), adds dL/dC · dC/dcov to every item's coverage gradient."""
     dt = float_dtype(lines)
     # Coordinates that are multiples of 1/2 px (pixel-aligned geometry) sit on kinks (f at u = 0/1,
     # row clamps, cov at acc = 0/1, stroke ramps) where only one-sided derivatives exist and the
@@ -45,16 +47,26 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
     bbox = np.asarray(binned["item_bbox"], np.int64).reshape(-1, 4)
     off = np.asarray(binned["item_tile_offset"], np.int64)
     ty_n, tx_n = -(-height // TILE), -(-width // TILE)
+    gin = np.asarray(grad_image, np.float64)
+    n_ch = 5 if gin.ndim == 3 and gin.shape[-1] == 5 else 4
     g = np.zeros((ty_n * TILE, tx_n * TILE, 4), np.float64)
-    g[:height, :width] = np.asarray(grad_image, np.float64).reshape(height, width, 4)
+    g[:height, :width] = gin.reshape(height, width, n_ch)[..., :4]
+    gq = None
+    if n_ch == 5:
+        gq = np.zeros(g.shape[:2])
+        gq[:height, :width] = gin[..., 4]
+        img_q = np.zeros(g.shape[:2])
+        trans_q = np.ones(g.shape[:2])
 
     # Composite bottom-up, keeping what backward needs per item region.
     img = np.zeros_like(g)
     saved: list[tuple | None] = []
+    below_q: list[np.ndarray | None] = []
     for k in range(n_items):
         ys, xs, nty, ntx = item_region(bbox[k])
         if nty * ntx == 0:
             saved.append(None)
+            below_q.append(None)
             continue
         c = tiles_to_region(cv.cov[off[k]:off[k] + nty * ntx], nty, ntx).astype(np.float64)
         rgba = item_rgba(k, items, item_color, paints, bbox[k], c.shape)
@@ -63,6 +75,9 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         src = np.concatenate([rgba[..., :3] * alpha[..., None], alpha[..., None]], axis=-1)
         img[ys, xs] = src + (1 - alpha[..., None]) * below
         saved.append((c, rgba, alpha, below))
+        if gq is not None:
+            below_q.append(img_q[ys, xs].copy())
+            img_q[ys, xs] = c + (1 - c) * below_q[-1]
 
     # Top-down: transmittance of the items above, colour and coverage gradients.
     trans = np.ones(g.shape[:2])
@@ -80,7 +95,12 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         if items[k, 1] < 0:
             grad_color[k, :3] = np.sum((tk * alpha)[..., None] * gk[..., :3], axis=(0, 1))
             grad_color[k, 3] = np.sum(d_alpha * c)
-        dcov[off[k]:off[k] + nty * ntx] = region_to_tiles(d_alpha * rgba[..., 3], nty, ntx)
+        d_cov = d_alpha * rgba[..., 3]
+        if gq is not None:
+            tq = trans_q[ys, xs]
+            d_cov = d_cov + gq[ys, xs] * tq * (1 - below_q[k])
+            trans_q[ys, xs] = np.where(c >= ALPHA_OPAQUE, 0.0, tq * (1 - c))
+        dcov[off[k]:off[k] + nty * ntx] = region_to_tiles(d_cov, nty, ntx)
         trans[ys, xs] = np.where(alpha >= ALPHA_OPAQUE, 0.0, tk * (1 - alpha))
 
     grad_lines = np.zeros((n_lines, 4), np.float64)

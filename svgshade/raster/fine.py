@@ -430,7 +430,9 @@ def item_rgba(k: int, items, item_color, paints, bbox_row, shape) -> np.ndarray:
 
 
 def fine(binned, lines, line_flags, items, item_color, item_width, paints, width, height, mode=0):
-    """Premultiplied RGBA image [H, W, 4] (mode 0) or topmost item ids [H, W] (mode 1)."""
+    """Premultiplied RGBA image [H, W, 4] (mode 0), topmost item ids [H, W] (mode 1), or the image
+    with a fifth channel [H, W, 5] (mode 2): the alpha of the same items drawn opaque white without
+    paints, 1 - prod(1 - cov), the covered fraction diffvg's colour convention divides by."""
     dt = float_dtype(lines)
     items = np.asarray(items, np.int64).reshape(-1, 4)
     item_color = np.asarray(item_color, np.float64).reshape(-1, 4)
@@ -447,7 +449,7 @@ def fine(binned, lines, line_flags, items, item_color, item_width, paints, width
             c = tiles_to_region(cv.cov[off[k]:off[k] + nty * ntx], nty, ntx)
             ids[ys, xs] = np.where(c > 0.5, k, ids[ys, xs])
         return ids[:height, :width]
-    img = np.zeros((ty_n * TILE, tx_n * TILE, 4), np.float64)
+    img = np.zeros((ty_n * TILE, tx_n * TILE, 5 if mode == 2 else 4), np.float64)
     for k in range(items.shape[0]):
         ys, xs, nty, ntx = item_region(bbox[k])
         if nty * ntx == 0:
@@ -456,5 +458,7 @@ def fine(binned, lines, line_flags, items, item_color, item_width, paints, width
         rgba = item_rgba(k, items, item_color, paints, bbox[k], c.shape)
         alpha = rgba[..., 3] * c
         src = np.concatenate([rgba[..., :3] * alpha[..., None], alpha[..., None]], axis=-1)
-        img[ys, xs] = src + (1 - alpha[..., None]) * img[ys, xs]
+        img[ys, xs, :4] = src + (1 - alpha[..., None]) * img[ys, xs, :4]
+        if mode == 2:
+            img[ys, xs, 4] = c + (1 - c) * img[ys, xs, 4]
     return img[:height, :width].astype(dt)

@@ -83,6 +83,11 @@ def _check_size(width: int, height: int) -> tuple[int, int]:
     return w, h
 
 
+def _check_mode(mode: int) -> None:
+    if mode not in (0, 1, 2):
+        raise RenderError(f"fine mode must be 0 (image), 1 (ids) or 2 (image and coverage), got {mode!r}")
+
+
 _INT_MAX = np.iinfo(np.int32).max
 _INT_MIN = np.iinfo(np.int32).min
 
@@ -200,26 +205,38 @@ class GLRasterizer:
                                        fr.tx, fr.ty)
         pool.put("tile_item_start", start)
         pool.put("tile_items", pairs)
-        out = "image" if mode == 0 else "ids"
-        px_bytes = 16 if mode == 0 else 4
+        out = "ids" if mode == 1 else "image"
+        px_bytes = 4 if mode == 1 else (20 if mode == 2 else 16)
         # Bands of tile rows so that one output buffer stays under the SSBO size limit.
         band = max(1, min(fr.ty, max_ssbo_bytes() // (px_bytes * W * TILE)))
-        pool.get(out, px_bytes * W * min(H, band * TILE))
-        other = "ids" if mode == 0 else "image"  # a recycled pool may hold both
-        bind(stage("fine").bindings, {k: v for k, v in b.items() if k != other})
+        pool.get(out, (4 if mode == 1 else 16) * W * min(H, band * TILE))
+        bindings = stage("fine").bindings
+        if mode == 2:  # mode 2: the image plus cov_image, the opaque-white coverage alpha
+            pool.get("cov_image", 4 * W * min(H, band * TILE))
+        else:
+            bindings = bindings[:-1]
+        other = "image" if mode == 1 else "ids"  # a recycled pool may hold both
+        bind(bindings, {k: v for k, v in b.items() if k != other})
         fr.mode = mode
         kinds = fr.host["items"][:, 0] if fr.n_items else np.zeros(0, np.int32)
         paint = fr.host["items"][:, 1] if fr.n_items else np.zeros(0, np.int32)
-        defines = {"MODE": mode, "HAS_STROKES": int(bool((kinds == KIND_STROKE).any())),
+        defines = {"MODE": 1 if mode == 1 else 0, "HAS_STROKES": int(bool((kinds == KIND_STROKE).any())),
                    "HAS_PAINTS": int(bool((paint >= 0).any()) and fr.n_paints > 0)}
+        if mode == 2:
+            defines["COV_OUT"] = 1
         prog = program("fine", defines)
-        result = np.empty((H, W, 4) if mode == 0 else (H, W), np.float32 if mode == 0 else np.int32)
+        shape_px = {0: (4,), 1: (), 2: (5,)}[mode]
+        result = np.empty((H, W, *shape_px), np.int32 if mode == 1 else np.float32)
         for ty0 in range(0, fr.ty, band):
             nty = min(band, fr.ty - ty0)
             dispatch(prog, (fr.tx, nty, 1), {"W": W, "H": H, "ty_base": ty0})
             y0, y1 = ty0 * TILE, min(H, (ty0 + nty) * TILE)
-            shape = (y1 - y0, W, 4) if mode == 0 else (y1 - y0, W)
-            result[y0:y1] = read(b[out], result.dtype, shape)
+            if mode == 1:
+                result[y0:y1] = read(b[out], result.dtype, (y1 - y0, W))
+            else:
+                result[y0:y1, :, :4] = read(b[out], result.dtype, (y1 - y0, W, 4))
+                if mode == 2:
+                    result[y0:y1, :, 4] = read(b["cov_image"], result.dtype, (y1 - y0, W))
         return result
 
     # ------------------------------------------------------------------ uploads
@@ -339,10 +356,10 @@ class GLRasterizer:
     def fine(self, binned: Mapping[str, np.ndarray], lines: np.ndarray, line_flags: np.ndarray,
              items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray, paints: np.ndarray,
              width: int, height: int, mode: int = 0) -> np.ndarray:
-        """Stage 3 on the GPU: premultiplied image [H, W, 4] (mode 0) or ids [H, W] (mode 1)."""
+        """Stage 3 on the GPU: premultiplied image [H, W, 4] (mode 0), ids [H, W] (mode 1), or the
+        image with the opaque-white coverage alpha as a fifth channel [H, W, 5] (mode 2)."""
         W, H = _check_size(width, height)
-        if mode not in (0, 1):
-            raise RenderError(f"fine mode must be 0 (image) or 1 (ids), got {mode!r}")
+        _check_mode(mode)
         fr = self._frame_for(binned, lines, line_flags, W, H)
         self._put_items(fr, items, item_color, item_width, paints)
         return self._fine_gpu(fr, mode)
@@ -372,13 +389,13 @@ class GLRasterizer:
                 ) -> tuple[np.ndarray, GLFrame]:
         """All forward stages with the buffers kept on the GPU.
 
-        Returns the premultiplied image [H, W, 4] (mode 0) or ids [H, W] (mode 1) and the
+        Returns the premultiplied image [H, W, 4] (mode 0), ids [H, W] (mode 1) or the image
+        and the opaque-white coverage alpha [H, W, 5] (mode 2), and the
         :class:`GLFrame`, whose buffers the backward reads (``gl_backward.backward_frame``).
         Reads back only seg_count [S], item_bbox [I, 4], tile counts [PT] and the output.
         """
         W, H = _check_size(width, height)
-        if mode not in (0, 1):
-            raise RenderError(f"fine mode must be 0 (image) or 1 (ids), got {mode!r}")
+        _check_mode(mode)
         fr = self.new_frame(W, H)
         cubics = _f32(cubics).reshape(-1, 8)
         fr.n_segs = cubics.shape[0]

@@ -66,11 +66,13 @@ def _snap_defines() -> dict[str, Any]:
 
 
 def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool,
-                      use_snap: bool = True) -> Any:
+                      use_snap: bool = True, cov_out: bool = False) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached); without
-    the snap shift when ``use_snap`` is false (no line moves)."""
+    the snap shift when ``use_snap`` is false (no line moves); with the coverage channel's
+    gradient (fine's mode 2) when ``cov_out``."""
     snap = _snap_defines() if use_snap else {}
-    key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""))
+    key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""),
+           int(cov_out))
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
@@ -79,6 +81,8 @@ def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: b
         lines = path.read_text(encoding="utf-8").split("\n")
         defines: dict[str, Any] = {"PAINTS_BINDING": 5, "HAS_STROKES": int(strokes),
                                    "HAS_PAINTS": int(paints), "BW_COV_CACHE": int(cov_cache), **snap}
+        if cov_out:
+            defines["BW_COV_OUT"] = 1
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -107,6 +111,17 @@ def _arr(x: Any, dtype: Any, name: str, shape_tail: tuple[int, ...] = ()) -> np.
     return a
 
 
+def _split_grad(grad_image: Any, height: int, width: int) -> tuple[np.ndarray, np.ndarray | None]:
+    """dL/d(image) [H, W, 4] and, for fine's mode 2 output [H, W, 5], dL/d(coverage) [H, W]."""
+    g = np.asarray(grad_image, dtype=np.float32)
+    if g.shape == (height, width, 5):
+        return np.ascontiguousarray(g[..., :4]), np.ascontiguousarray(g[..., 4])
+    if g.shape != (height, width, 4):
+        raise RenderError(f"backward: grad_image must have shape ({height}, {width}, 4) or "
+                          f"({height}, {width}, 5), got {g.shape}")
+    return np.ascontiguousarray(g), None
+
+
 def _zeros_out(n_lines: int, n_items: int) -> dict[str, np.ndarray]:
     return {"grad_lines": np.zeros((n_lines, 4), np.float32),
             "grad_color": np.zeros((n_items, 4), np.float32),
@@ -128,7 +143,8 @@ def backward(
 ) -> dict[str, np.ndarray]:
     """Gradients of the loss w.r.t. lines [L,4], item colours [I,4] and stroke widths [I].
 
-    ``grad_image`` is dL/d(premultiplied image) [H, W, 4]. Uses the float-atomics fast path when
+    ``grad_image`` is dL/d(premultiplied image) [H, W, 4], or [H, W, 5] with dL/d(coverage) of
+    fine's mode 2 as the fifth channel. Uses the float-atomics fast path when
     :func:`svgshade.raster.gl.has_float_atomics` allows it, else the slot fallback.
     """
     width, height = int(width), int(height)
@@ -142,9 +158,7 @@ def backward(
     color_a = _arr(item_color, np.float32, "item_color", (4,))
     width_a = _arr(item_width, np.float32, "item_width")
     paints_a = np.ascontiguousarray(np.asarray(paints, dtype=np.float32).reshape(-1))
-    grad_a = np.ascontiguousarray(np.asarray(grad_image, dtype=np.float32))
-    if grad_a.shape != (height, width, 4):
-        raise RenderError(f"backward: grad_image must have shape ({height}, {width}, 4), got {grad_a.shape}")
+    grad_a, grad_q = _split_grad(grad_image, height, width)
     if flags_a.shape[0] != n_lines or color_a.shape[0] != n_items or width_a.shape[0] != n_items:
         raise RenderError("backward: line_flags must match lines, item_color and item_width must match items")
     try:
@@ -184,7 +198,7 @@ def backward(
     strokes = bool((items_a[:, 0] == KIND_STROKE).any())
     use_paints = bool((items_a[:, 1] >= 0).any()) and paints_a.size >= PAINT_STRIDE
     return _run(pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height, lambda: tile_refs,
-                tile_start, strokes, use_paints)
+                tile_start, strokes, use_paints, grad_q)
 
 
 def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[str, np.ndarray]:
@@ -195,9 +209,7 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
     build the line-to-slot map).
     """
     width, height = int(frame.width), int(frame.height)
-    grad_a = np.ascontiguousarray(np.asarray(grad_image, dtype=np.float32))
-    if grad_a.shape != (height, width, 4):
-        raise RenderError(f"backward: grad_image must have shape ({height}, {width}, 4), got {grad_a.shape}")
+    grad_a, grad_q = _split_grad(grad_image, height, width)
     n_lines, n_items = int(frame.n_lines), int(frame.n_items)
     n_pt, n_refs = int(frame.n_path_tiles), int(frame.n_refs)
     if n_items == 0 or n_lines == 0 or n_pt == 0:
@@ -218,19 +230,22 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
         bufs["paints"] = frame.pool.get("bw_paints_dummy", PAINT_STRIDE * 4)
     return _run(frame.pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height,
                 lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), frame.host["tile_start"],
-                strokes, use_paints)
+                strokes, use_paints, grad_q)
 
 
 def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines: int, n_items: int,
          n_pt: int, n_refs: int, width: int, height: int, host_refs: Callable[[], np.ndarray],
-         tile_start_host: np.ndarray, strokes: bool, use_paints: bool) -> dict[str, np.ndarray]:
+         tile_start_host: np.ndarray, strokes: bool, use_paints: bool,
+         grad_q: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Dispatch backward_prep.comp, backward.comp and reduce.comp over the named input buffers
-    (``bufs``, keyed by the stage table's names); read the gradients."""
+    (``bufs``, keyed by the stage table's names); read the gradients. ``grad_q``: dL/d(coverage)
+    [H, W] of fine's mode 2, or None."""
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     ext = _float_atomic_extension()
     fast = ext is not None
     bufs = dict(bufs)
     bufs["grad_image"] = pool.put("bw_grad_image", grad_a)
+    bufs["grad_cov"] = pool.put("bw_grad_cov", grad_q) if grad_q is not None else pool.get("bw_dummy15", 16)
     # out_items: colour and width gradients (fast) or slots (fallback), then G from row_base
     if fast:
         bufs["out_lines"] = pool.zeros("bw_out_lines", n_lines * 16)
@@ -254,7 +269,7 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     snap = _prep(pool, bufs, n_lines, n_pt, fix_base, tiles_y)
 
     gl.bind(stage("backward").bindings, bufs)
-    prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap))
+    prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None)
     gl.dispatch(prog, (tiles_x, tiles_y, 1), {
         "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
         "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256,
