@@ -38,6 +38,7 @@ from . import color as _color
 from . import device as _device
 from . import shape as _shape
 from .convert import PaintRef, to_packed
+from .coverage import premultiplied_and_coverage
 from .pixel_filter import FilterType, PixelFilter
 
 print_timing = False
@@ -348,9 +349,10 @@ def render(
         t1 = time.time()
         cov = None
         if background is None and _needs_coverage(packed, refs):
-            # the colour pass and the coverage pass side by side in one dispatch chain where they fit
-            both = _batch.premultiplied_batch([packed, _coverage_pack(packed)], w, h, backend)
-            premult, cov = both[0], both[1][..., 3:4]
+            # the colour composite and the coverage composite from one pass (fine's mode 2)
+            premult, cov = premultiplied_and_coverage(
+                packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend
+            )
         else:
             premult = _batch.raster(
                 packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend
