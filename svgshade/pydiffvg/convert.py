@@ -370,15 +370,11 @@ def _instance_points(
             wscales.append(torch.sqrt(torch.abs(lin[0, 0] * lin[1, 1] - lin[0, 1] * lin[1, 0])))
         mats.append(m)
     seq: list[tuple[int, int]] = [(gi, i) for gi, ids in enumerate(group_ids) for i in ids]
-    inst_base: list[int] = []
-    rows_np: list[np.ndarray] = []
-    at = 0
-    for _, i in seq:
-        off, rows, _, _ = shape_info[i]
-        rows_np.append(np.arange(off, off + rows))
-        inst_base.append(at)
-        at += rows
-    rows_all = np.concatenate(rows_np) if rows_np else np.zeros(0, np.int64)
+    info = np.array([shape_info[i][:2] for _, i in seq], np.int64).reshape(-1, 2)  # (offset, rows)
+    n_rows = info[:, 1]
+    base = np.cumsum(n_rows) - n_rows
+    inst_base: list[int] = base.tolist()
+    rows_all = np.arange(int(n_rows.sum())) + np.repeat(info[:, 0] - base, n_rows)
     if rows_all.shape[0] == cub.shape[0] and (rows_all == np.arange(cub.shape[0])).all():
         pts = cub
     else:
@@ -386,11 +382,39 @@ def _instance_points(
     if all_identity:
         pts = pts * torch.tensor([sx, sy], dtype=dtype)
     else:
-        gidx = torch.from_numpy(np.concatenate([np.full(shape_info[i][1], gi) for gi, i in seq]))
+        gidx = torch.from_numpy(np.repeat(np.array([gi for gi, _ in seq], np.int64), n_rows))
         mm = torch.stack(mats)[gidx]  # [K, 3, 3]
         hom = torch.einsum("kij,kj->ki", mm, torch.cat([pts, torch.ones_like(pts[:, :1])], 1))
         pts = hom[:, :2] / hom[:, 2:3]
     return pts, seq, inst_base, wscales
+
+
+def _segment_rows(runs: list[tuple[int, int, int, int, int, int]]
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Segment rows [S, 4] (int64; -1 marks a straight closing segment), items and flags (int32)
+    of the runs, built in numpy at once rather than per segment (thousands of strokes).
+
+    A run (first row b, rows, segments n, closed, stroke, item) is n consecutive cubics of one
+    shape instance, segment j on rows b + 3j .. b + 3j + 3 (the last wrapping to b when closed);
+    an open fill also gets its straight closing segment, an open stroke its caps (flags 1 and 2).
+    """
+    if not runs:
+        z = np.zeros(0, np.int32)
+        return np.zeros((0, 4), np.int64), z, z
+    r = np.asarray(runs, np.int64)
+    b, rows, n, closed, stroke, item = r.T
+    m = n + ((stroke == 0) & (closed == 0))
+    run_of = np.repeat(np.arange(r.shape[0]), m)
+    j = np.arange(run_of.shape[0]) - np.repeat(np.cumsum(m) - m, m)
+    b, rows, n, closed, stroke = b[run_of], rows[run_of], n[run_of], closed[run_of], stroke[run_of]
+    r0 = b + 3 * j
+    seg = np.stack([r0, r0 + 1, r0 + 2, b + (3 * j + 3) % rows], 1)
+    shut = j == n  # an open fill's closing segment
+    if shut.any():
+        seg[shut] = np.stack([r0[shut], -np.ones_like(b[shut]), -np.ones_like(b[shut]), b[shut]], 1)
+    capped = (stroke == 1) & (closed == 0)
+    flags = (capped & (j == 0)).astype(np.int32) | (2 * (capped & (j == n - 1))).astype(np.int32)
+    return seg, item[run_of].astype(np.int32), flags
 
 
 # Stage 3 (items and segments) stays inline on purpose: it fills twelve parallel lists (segments,
@@ -418,9 +442,7 @@ def to_packed(
     pts, seq, inst_base, wscales = _instance_points(groups, group_ids, shape_info, cub, sx, sy, scale_m,
                                                     dtype)
     # 3. items and their segments, pack's layout
-    seg_rows: list[list[int]] = []
-    seg_item: list[int] = []
-    seg_flags: list[int] = []
+    runs: list[tuple[int, int, int, int, int, int]] = []  # segment runs, see _segment_rows
     items: list[tuple[int, int, int, int]] = []
     colors: list[torch.Tensor] = []
     stroke_pos: list[int] = []
@@ -453,27 +475,19 @@ def to_packed(
             colors.append(black if fill is None else fill)
             for i, b in insts:
                 _, rows, n, closed = shape_info[i]
-                for j in range(n):
-                    seg_rows.append([b + 3 * j, b + 3 * j + 1, b + 3 * j + 2, b + (3 * j + 3) % rows])
-                    seg_item.append(item)
-                    seg_flags.append(0)
-                if not closed:
-                    seg_rows.append([b + 3 * n, -1, -1, b])
-                    seg_item.append(item)
-                    seg_flags.append(0)
+                runs.append((b, rows, n, int(closed), 0, item))
         if stroke is None and stroke_g is None:
             continue
         for i, b in insts:
             sh = shapes[i]
             _, rows, n, closed = shape_info[i]
             thick = _thickness(sh)
-            pieces: list[tuple[list[list[int]], torch.Tensor, bool]] = []
+            pieces: list[tuple[tuple[int, int, int], torch.Tensor, bool]] = []  # (first row, rows, n)
             if thick is None:
-                seg = [[b + 3 * j, b + 3 * j + 1, b + 3 * j + 2, b + (3 * j + 3) % rows] for j in range(n)]
                 sw = sh.stroke_width
                 pieces.append(
                     (
-                        seg,
+                        (b, rows, n),
                         sw if isinstance(sw, torch.Tensor) and sw.ndim == 0 else _scalar(sw, "stroke_width"),
                         not closed,
                     )
@@ -495,7 +509,7 @@ def to_packed(
                     extra.append(piece.reshape(-1, 2))
                     for s_ in range(piece.shape[0]):
                         r0 = n_extra + 4 * s_
-                        pieces.append(([[r0, r0 + 1, r0 + 2, r0 + 3]], wmid[s_] / 1.0, True))
+                        pieces.append(((r0, 4, 1), wmid[s_] / 1.0, True))
                     n_extra += 4 * piece.shape[0]
             for seg, sw, is_open in pieces:
                 item = len(items)
@@ -520,17 +534,13 @@ def to_packed(
                 stroke_pos.append(item)
                 stroke_raw.append(sw if sw.dtype == dtype else sw.to(dtype))
                 stroke_scale.append(wscales[gi])
-                for j, r in enumerate(seg):
-                    seg_rows.append(r)
-                    seg_item.append(item)
-                    seg_flags.append(
-                        (1 if is_open and j == 0 else 0) | (2 if is_open and j == len(seg) - 1 else 0)
-                    )
+                runs.append((seg[0], seg[1], seg[2], 0 if is_open else 1, 1, item))
     if extra:
         pts = torch.cat([pts, *extra])
     n_items = len(items)
-    if seg_rows:
-        idx = torch.tensor(seg_rows, dtype=torch.long)
+    seg_rows, seg_item, seg_flags = _segment_rows(runs)
+    if seg_rows.shape[0]:
+        idx = torch.from_numpy(seg_rows)
         g = pts[idx.clamp(min=0)]
         straight = (idx[:, 1] < 0)[:, None]
         p0, p3 = g[:, 0], g[:, 3]
@@ -548,8 +558,8 @@ def to_packed(
         widths = widths.index_put((torch.tensor(stroke_pos),), 2 * torch.stack(stroke_raw) * sc)
     packed = {
         "cubics": cubics,
-        "seg_item": torch.tensor(seg_item, dtype=torch.int32),
-        "seg_flags": torch.tensor(seg_flags, dtype=torch.int32),
+        "seg_item": torch.from_numpy(seg_item),
+        "seg_flags": torch.from_numpy(seg_flags),
         "items": torch.tensor(items, dtype=torch.int32).reshape(n_items, 4),
         "item_color": (
             torch.stack(
