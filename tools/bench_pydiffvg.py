@@ -11,14 +11,19 @@ Not a test: it prints a table (``--json`` writes it too). Cases, those of
   canvas, RGBA fill with alpha 0.5-1, nonzero), forward and forward + backward of an MSE to a
   random RGBA target, through ``RenderFunction.apply``;
 * ``baseline``: ``svgshade.render`` of the closed 64-path scene at 256², forward + backward, in
-  the same run (the machine's speed drifts: compare ratios measured in one window).
+  the same run (the machine's speed drifts: compare ratios measured in one window). "speed-up"
+  is diffvg's time over this run's; "norm" first scales this run's times to the speed of the
+  window diffvg was timed in (``REF_BASELINE_MS`` over the baseline of this run).
 
 Each time is the median of ``--repeats`` after one warm-up. ``--memory`` measures, in a fresh
 process, the peak resident memory (``ru_maxrss``) of 3 painterly iterations at 2,048 strokes
 512² and the RSS just before them. ``--clients`` also runs the eight example scripts of
 ``diffvg-apps`` through ``python -m svgshade.pydiffvg`` in a scratch folder and prints their
 first / last loss and seconds beside ``reference.tsv``. The machine is shared (2 cores): the load
-average is printed with the table.
+average is printed with the table. Each painterly row also prints the median of its phases
+(serialize; render = ``RenderFunction.apply``; loss = the script's composite and MSE; backward;
+adam = the script's three Adam steps over one tensor per stroke and its clamps), so that the part
+the drop-in does not own (adam) can be told from the part it does.
 
 Usage: ``python tools/bench_pydiffvg.py [--quick] [--repeats 3] [--memory] [--clients] [--json F]``
 """
@@ -52,6 +57,10 @@ from svgshade.scene import Canvas, Scene  # noqa: E402
 from svgshade.scene import Path as SPath  # noqa: E402
 
 APPS = (REPO / ".." / "shared" / "clients" / "diffvg-apps").resolve()
+# svgshade.render's closed 64-path fwd+bwd in the window where reference_speed.tsv's diffvg numbers
+# were taken (issue 16: 13.7 s diffvg, 0.15 s svgshade): the "norm" column scales this run's times
+# by REF_BASELINE_MS / (this run's baseline) before dividing diffvg's by them.
+REF_BASELINE_MS = 150.0
 
 
 def painterly_scene(n: int, size: int) -> tuple[list[Any], list[Any]]:
@@ -118,7 +127,9 @@ def _median_ms(fn: Any, repeats: int) -> float:
     return 1e3 * statistics.median(ts)
 
 
-def painterly_step(n: int, size: int) -> Any:
+def painterly_step(n: int, size: int, phases: dict[str, list[float]] | None = None) -> Any:
+    """One painterly iteration as a function; with ``phases``, each call appends the seconds of
+    its phases (serialize, render, loss, backward, adam: the optimizer steps and the clamps)."""
     shapes, groups = painterly_scene(n, size)
     pts = [s.points.requires_grad_(True) for s in shapes]
     widths = [s.stroke_width.requires_grad_(True) for s in shapes]
@@ -129,13 +140,18 @@ def painterly_step(n: int, size: int) -> Any:
     target = torch.rand(size, size, 3, generator=torch.Generator().manual_seed(0))
 
     def step() -> None:
+        t = [time.perf_counter()]
         for o in (opt_p, opt_w, opt_c):
             o.zero_grad()
         args = pydiffvg.RenderFunction.serialize_scene(size, size, shapes, groups)
+        t.append(time.perf_counter())
         img = pydiffvg.RenderFunction.apply(size, size, 2, 2, 0, None, *args)
+        t.append(time.perf_counter())
         img = img[:, :, 3:4] * img[:, :, :3] + torch.ones(size, size, 3) * (1 - img[:, :, 3:4])
         loss = (img - target).pow(2).mean()
+        t.append(time.perf_counter())
         loss.backward()
+        t.append(time.perf_counter())
         for o in (opt_p, opt_w, opt_c):
             o.step()
         with torch.no_grad():
@@ -143,8 +159,15 @@ def painterly_step(n: int, size: int) -> Any:
                 w.clamp_(1.0, 3.0)
             for c in cols:
                 c.clamp_(0.0, 1.0)
+        t.append(time.perf_counter())
+        if phases is not None:
+            for name, a, b in zip(PHASES, t[:-1], t[1:], strict=True):
+                phases.setdefault(name, []).append(b - a)
 
     return step
+
+
+PHASES = ("serialize", "render", "loss", "backward", "adam")
 
 
 def closed_fns(n: int, size: int) -> tuple[Any, Any]:
@@ -255,13 +278,17 @@ def main() -> int:
     base0 = baseline_ms(a.repeats)
     cases = [("painterly", 512, 256)] + ([] if a.quick else [("painterly", 2048, 512)])
     for kind, n, size in cases:
-        ms = _median_ms(painterly_step(n, size), a.repeats)
+        phases: dict[str, list[float]] = {}
+        step = painterly_step(n, size, phases)
+        ms = _median_ms(step, a.repeats)
         rows.append(
             {
                 "case": f"{kind} {n}@{size}",
                 "fwd_ms": None,
                 "iter_ms": ms,
                 "diffvg_iter_ms": ref.get((kind, n, size), (None, None))[1],
+                # the warm-up's phases left out
+                "phases_ms": {k: 1e3 * statistics.median(v[1:]) for k, v in phases.items()},
             }
         )
     for n in (16, 64):
@@ -280,12 +307,17 @@ def main() -> int:
         f"load average {os.getloadavg()}; torch threads 1; baseline svgshade.render closed 64@256 "
         f"fwd+bwd: {base0:.1f} ms before, {base1:.1f} ms after"
     )
-    print(f"{'case':<20}{'fwd ms':>10}{'iter ms':>10}{'diffvg iter':>13}{'speed-up':>10}")
+    base = (base0 + base1) / 2
+    print(f"{'case':<20}{'fwd ms':>10}{'iter ms':>10}{'diffvg iter':>13}{'speed-up':>10}{'norm':>8}")
     for r in rows:
         d = r.get("diffvg_iter_ms")
         su = f"{d / r['iter_ms']:.1f}x" if d else "-"
+        r["speedup_normalized"] = d / (r["iter_ms"] * REF_BASELINE_MS / base) if d else None
+        su += f"{r['speedup_normalized']:.1f}x".rjust(8) if d else "-".rjust(8)
         fwd = f"{r['fwd_ms']:.1f}" if r["fwd_ms"] is not None else "-"
         print(f"{r['case']:<20}{fwd:>10}{r['iter_ms']:>10.1f}{(d or 0):>13.0f}{su:>10}")
+        if "phases_ms" in r:
+            print("    phases (median ms): " + ", ".join(f"{k} {v:.1f}" for k, v in r["phases_ms"].items()))
     out: dict[str, Any] = {"baseline_ms": [base0, base1], "cases": rows, "load": os.getloadavg()}
     if a.memory:
         proc = subprocess.run(
