@@ -66,6 +66,14 @@ layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
 #if BW_COV_OUT
 layout(std430, binding = 15) readonly buffer GradCovBuf { float grad_cov[]; };  // [H, W]
 #endif
+// BW_Z_IN: pass 1's results per pixel, fine.comp's z_out [H, W] of the forward of this very
+// frame (same items, colours and coverage: gl_backward.py only sets it without the snap shift,
+// without paints and without the coverage cache, so cov_cache is free: z_out is bound there, 4
+// floats per pixel, as a 17th block would pass the 16 storage blocks GL guarantees); the pass is
+// then skipped.
+#ifndef BW_Z_IN
+#define BW_Z_IN 0
+#endif
 
 // Contract (twin's snap_shift): line coordinates that are exact multiples of 1/2 px (|v| < 2^20)
 // are moved by +BW_SNAP before the backward evaluates anything, so pixel-aligned geometry gets
@@ -413,6 +421,20 @@ void main() {
 
     // ---- pass 1: z and the log-transmittance above z, per pixel
     int n = 0;
+#if BW_Z_IN
+#if BW_COV_OUT
+#define LOAD_ZQ(i) ZQ[i] = floatBitsToInt(z_.z); LQ[i] = z_.w;
+#define NO_ZQ(i) ZQ[i] = 0x7fffffff;
+#else
+#define LOAD_ZQ(i)
+#define NO_ZQ(i)
+#endif
+    // off the canvas (G = 0) no item takes a gradient: z past every item, so no log(0) is undone
+#define LOAD_Z(i) if (i < nx) { int zo_ = 4 * (o + i); \
+        vec4 z_ = vec4(cov_cache[zo_], cov_cache[zo_ + 1], cov_cache[zo_ + 2], cov_cache[zo_ + 3]); ZI[i] = floatBitsToInt(z_.x); LS[i] = z_.y; LOAD_ZQ(i) } \
+    else { ZI[i] = 0x7fffffff; NO_ZQ(i) }
+    U16(LOAD_Z)
+#else
     for (int jj = j0; jj < j1; ++jj) {
         ivec2 ip = tile_items[jj];
         int it = ip.x, pt = ip.y;
@@ -450,6 +472,7 @@ void main() {
         }
         ++n;
     }
+#endif
     int zrow = 0x7fffffff;
     U16(ZMIN_PX)
 #ifdef BW_FLOAT_ATOMICS

@@ -16,8 +16,14 @@
 // stroke and gradient code (which would run, masked, for every item) when the scene has none;
 // COV_OUT (MODE 0 only) also writes cov_image [H, W], the alpha of the same items drawn opaque
 // white without paints (1 - prod(1 - cov)), the coverage diffvg's colour convention needs.
+// Z_OUT (MODE 0, no paints) also writes z_out [H, W]: per pixel the backward's pass 1 (the topmost
+// opaque item's index in the tile list and the log-transmittance above it; with COV_OUT the same
+// for the opaque-white composite), so that backward.comp (BW_Z_IN) can skip that pass.
 #ifndef COV_OUT
 #define COV_OUT 0
+#endif
+#ifndef Z_OUT
+#define Z_OUT 0
 #endif
 #ifndef MODE
 #define MODE 0
@@ -55,6 +61,10 @@ layout(std430, binding = 11) writeonly buffer Ids { int ids[]; };              /
 #if COV_OUT
 layout(std430, binding = 12) writeonly buffer CovImage { float cov_image[]; };  // [H, W]
 #endif
+#if Z_OUT
+// (z, log T above z, zq, log T' above zq); z, zq as int bits, -1: no opaque item
+layout(std430, binding = 13) writeonly buffer ZOut { vec4 z_out[]; };          // [H, W]
+#endif
 
 uniform int W;
 uniform int ty_base;  // first tile row of this dispatch (big canvases run in bands of rows)
@@ -86,6 +96,12 @@ void main() {
 
     int tile = ty * TX + tx;
     int j1 = tile_item_start[tile + 1];
+#if Z_OUT
+    int ZZ[TILE], ZQZ[TILE];
+    float ZL[TILE], ZQL[TILE];
+#define INIT_Z(i) ZZ[i] = -1; ZQZ[i] = -1; ZL[i] = 0.0; ZQL[i] = 0.0;
+    U16(INIT_Z)
+#endif
     for (int j = tile_item_start[tile]; j < j1; ++j) {
         ivec2 ip = tile_items[j];
         int it = ip.x, pt = ip.y;
@@ -158,6 +174,19 @@ void main() {
 #define COVQ_PX(i) CQ[i] = cov[i] + (1.0 - cov[i]) * CQ[i];
         U16(COVQ_PX)
 #endif
+#if Z_OUT
+        {  // the backward's pass 1 (PASS1_PX, PASS1Q_PX there), on the same alphas
+            float za = item_color[it].a;
+            int zn = j - tile_item_start[tile];
+#define ZT_PX(i) { float a_ = za * cov[i]; \
+            if (a_ >= 1.0 - ALPHA_EPS) { ZZ[i] = zn; ZL[i] = 0.0; } else { ZL[i] += log(1.0 - a_); } }
+            U16(ZT_PX)
+#if COV_OUT
+#define ZTQ_PX(i) if (cov[i] >= 1.0 - ALPHA_EPS) { ZQZ[i] = zn; ZQL[i] = 0.0; } else { ZQL[i] += log(1.0 - cov[i]); }
+            U16(ZTQ_PX)
+#endif
+        }
+#endif
 #if MODE == 0
         vec4 col = item_color[it];
 #if HAS_PAINTS
@@ -212,4 +241,8 @@ void main() {
 #define OUT_PX(i) if (i < n) ids[o + i] = ID[i];
 #endif
     U16(OUT_PX)
+#if Z_OUT
+#define ZOUT_PX(i) if (i < n) z_out[o + i] = vec4(intBitsToFloat(ZZ[i]), ZL[i], intBitsToFloat(ZQZ[i]), ZQL[i]);
+    U16(ZOUT_PX)
+#endif
 }

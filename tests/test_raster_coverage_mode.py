@@ -161,3 +161,41 @@ def test_opaque_items_fused_equals_two_passes(case):
         for k in ("grad_lines", "grad_width"):
             assert _rel(five[k], img[k] + cov[k]) < 1e-5, (run, k, _rel(five[k], img[k] + cov[k]))
         assert _rel(five["grad_color"], img["grad_color"]) < 1e-6
+
+
+@pytest.mark.skipif(not HAVE_GL, reason="no OpenGL 4.3 context (EGL) here")
+@pytest.mark.parametrize("mode", [0, 2])
+def test_backward_pass1_from_fine_equals_its_own(case, monkeypatch, mode):
+    """The fused forward's fine pass writes the backward's pass 1 (z_out); the backward that reads
+    it gives the gradients of the one that recomputes it, with opaque items and a canvas that
+    ends inside its last tiles (no paints: z_out is only written without them)."""
+    from svgshade.raster import gl_backward
+
+    # off the half-pixel grid (the snap shift would make the backward recompute pass 1)
+    d = dict(case["d"], cubics=case["d"]["cubics"] + np.float32(0.37),
+             item_color=case["d"]["item_color"].copy(), items=case["d"]["items"].copy())
+    d["items"][:, 1] = -1
+    d["item_color"][::3, 3] = 1.0
+    g = case["g"] if mode == 2 else case["g"][..., :4]
+    glr = gl.GLRasterizer()
+    compiled = gl_backward._backward_program
+    used: list[bool] = []
+
+    def spy(*a, **k):
+        used.append(bool(a[6] if len(a) > 6 else k.get("z_in", False)))
+        return compiled(*a, **k)
+
+    monkeypatch.setattr(gl_backward, "_backward_program", spy)
+    out = {}
+    for z in (True, False):
+        monkeypatch.setattr(gl, "Z_FROM_FINE", z)
+        img, frame = glr.forward(d["cubics"], d["seg_flags"], d["seg_item"], d["items"], d["item_color"],
+                                 d["item_width"], d["paints"], case["w"], case["h"], mode=mode)
+        assert frame.z_ready is z
+        out[z] = (img, glr.backward_frame(frame, g))
+    assert used == [True, False]
+    np.testing.assert_array_equal(out[True][0], out[False][0])
+    for k in ("grad_lines", "grad_color", "grad_width"):
+        assert np.linalg.norm(out[False][1][k]) > 1e-2, k
+        assert _rel(out[True][1][k], out[False][1][k]) < 1e-5, (k, _rel(out[True][1][k], out[False][1][k]))
+    assert np.isfinite(out[True][1]["grad_lines"]).all()

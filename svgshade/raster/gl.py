@@ -88,6 +88,10 @@ def _check_mode(mode: int) -> None:
         raise RenderError(f"fine mode must be 0 (image), 1 (ids) or 2 (image and coverage), got {mode!r}")
 
 
+# The fused forward's fine pass also writes the backward's pass 1 (fine.comp Z_OUT, backward.comp
+# BW_Z_IN). Module level so that a test can compare both paths.
+Z_FROM_FINE = True
+
 _INT_MAX = np.iinfo(np.int32).max
 _INT_MIN = np.iinfo(np.int32).min
 
@@ -117,6 +121,8 @@ class GLRasterizer:
             self._to_release.pop().release()
         pool = self._free.pop() if self._free else BufferPool()
         frame = GLFrame(pool, width, height)
+        frame.want_z = False  # fine writes z_out (set by the fused forward)
+        frame.z_ready = False  # z_out holds the backward's pass 1 for the current items
         frame._recycle_fn = self._recycle  # type: ignore[method-assign]
         frame._recycle = weakref.finalize(frame, self._recycle, pool)
         frame._recycle.atexit = False
@@ -210,20 +216,23 @@ class GLRasterizer:
         # Bands of tile rows so that one output buffer stays under the SSBO size limit.
         band = max(1, min(fr.ty, max_ssbo_bytes() // (px_bytes * W * TILE)))
         pool.get(out, (4 if mode == 1 else 16) * W * min(H, band * TILE))
-        bindings = stage("fine").bindings
-        if mode == 2:  # mode 2: the image plus cov_image, the opaque-white coverage alpha
-            pool.get("cov_image", 4 * W * min(H, band * TILE))
-        else:
-            bindings = bindings[:-1]
+        fine_st = stage("fine")
         other = "image" if mode == 1 else "ids"  # a recycled pool may hold both
-        bind(bindings, {k: v for k, v in b.items() if k != other})
+        bind(fine_st.bindings[:fine_st.binding("cov_image")], {k: v for k, v in b.items() if k != other})
         fr.mode = mode
         kinds = fr.host["items"][:, 0] if fr.n_items else np.zeros(0, np.int32)
         paint = fr.host["items"][:, 1] if fr.n_items else np.zeros(0, np.int32)
         defines = {"MODE": 1 if mode == 1 else 0, "HAS_STROKES": int(bool((kinds == KIND_STROKE).any())),
                    "HAS_PAINTS": int(bool((paint >= 0).any()) and fr.n_paints > 0)}
-        if mode == 2:
+        if mode == 2:  # mode 2: the image plus cov_image, the opaque-white coverage alpha
             defines["COV_OUT"] = 1
+            pool.get("cov_image", 4 * W * min(H, band * TILE), fine_st.binding("cov_image"))
+        # The backward's pass 1 from this pass (fused forward only: its backward reuses exactly
+        # these items and colours), when one band holds the canvas and there are no paints.
+        fr.z_ready = bool(fr.want_z and mode != 1 and band >= fr.ty and not defines["HAS_PAINTS"])
+        if fr.z_ready:
+            defines["Z_OUT"] = 1
+            pool.get("z_out", 16 * W * H, fine_st.binding("z_out"))
         prog = program("fine", defines)
         shape_px = {0: (4,), 1: (), 2: (5,)}[mode]
         result = np.empty((H, W, *shape_px), np.int32 if mode == 1 else np.float32)
@@ -242,6 +251,7 @@ class GLRasterizer:
     # ------------------------------------------------------------------ uploads
     @staticmethod
     def _put_items(fr: GLFrame, items: Any, item_color: Any, item_width: Any, paints: Any) -> None:
+        fr.z_ready = False  # new colours: a z_out of an earlier fine no longer holds
         items = _i32(items).reshape(-1, 4)
         fr.n_items = items.shape[0]
         fr.host["items"] = items
@@ -405,4 +415,5 @@ class GLRasterizer:
         self._put_items(fr, items, item_color, item_width, paints)
         self._tessellate_gpu(fr)
         self._binning_gpu(fr)
+        fr.want_z = Z_FROM_FINE
         return self._fine_gpu(fr, mode), fr

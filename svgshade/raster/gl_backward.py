@@ -66,13 +66,13 @@ def _snap_defines() -> dict[str, Any]:
 
 
 def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool,
-                      use_snap: bool = True, cov_out: bool = False) -> Any:
+                      use_snap: bool = True, cov_out: bool = False, z_in: bool = False) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached); without
     the snap shift when ``use_snap`` is false (no line moves); with the coverage channel's
-    gradient (fine's mode 2) when ``cov_out``."""
+    gradient (fine's mode 2) when ``cov_out``; reading pass 1 from fine's z_out when ``z_in``."""
     snap = _snap_defines() if use_snap else {}
     key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""),
-           int(cov_out))
+           int(cov_out), int(z_in))
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
@@ -83,6 +83,8 @@ def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: b
                                    "HAS_PAINTS": int(paints), "BW_COV_CACHE": int(cov_cache), **snap}
         if cov_out:
             defines["BW_COV_OUT"] = 1
+        if z_in:
+            defines["BW_Z_IN"] = 1
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -228,18 +230,20 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
     use_paints = bool((items_h[:, 1] >= 0).any()) and int(frame.n_paints) > 0
     if not use_paints:
         bufs["paints"] = frame.pool.get("bw_paints_dummy", PAINT_STRIDE * 4)
+    # the forward's fine pass left pass 1 in z_out (for these very items; with C's when mode 2)
+    z_ok = bool(getattr(frame, "z_ready", False)) and (grad_q is None or frame.mode == 2)
     return _run(frame.pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height,
                 lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), frame.host["tile_start"],
-                strokes, use_paints, grad_q)
+                strokes, use_paints, grad_q, frame.buffers["z_out"] if z_ok else None)
 
 
 def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines: int, n_items: int,
          n_pt: int, n_refs: int, width: int, height: int, host_refs: Callable[[], np.ndarray],
          tile_start_host: np.ndarray, strokes: bool, use_paints: bool,
-         grad_q: np.ndarray | None = None) -> dict[str, np.ndarray]:
+         grad_q: np.ndarray | None = None, z_buf: Any = None) -> dict[str, np.ndarray]:
     """Dispatch backward_prep.comp, backward.comp and reduce.comp over the named input buffers
     (``bufs``, keyed by the stage table's names); read the gradients. ``grad_q``: dL/d(coverage)
-    [H, W] of fine's mode 2, or None."""
+    [H, W] of fine's mode 2, or None. ``z_buf``: fine's z_out of this frame, or None."""
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     ext = _float_atomic_extension()
     fast = ext is not None
@@ -267,9 +271,12 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     cache_buf.clear(size=n_pt * TILE * 4, offset=fix_base * 4)
     bufs["cov_cache"] = bufs["fix"] = cache_buf
     snap = _prep(pool, bufs, n_lines, n_pt, fix_base, tiles_y)
+    # pass 1 from the forward: only where the backward evaluates exactly the forward's coverage
+    # and alphas (no snap shift, no paints) and the cache does not need pass 1's stores
+    z_in = z_buf is not None and not snap and not use_paints and not cov_cache
 
-    gl.bind(stage("backward").bindings, bufs)
-    prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None)
+    gl.bind(stage("backward").bindings, {**bufs, "cov_cache": z_buf} if z_in else bufs)
+    prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None, z_in)
     gl.dispatch(prog, (tiles_x, tiles_y, 1), {
         "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
         "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256,

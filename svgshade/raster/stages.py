@@ -55,7 +55,7 @@ STAGES: tuple[Stage, ...] = (
            "tile_backdrop"), "(item, tile row band)"),
     Stage("fine", fine,
           ("lines", "line_flags", "items", "item_color", "item_width", "tile_item_start", "tile_items",
-           "tile_start", "tile_refs", "tile_backdrop", "paints", "image|ids", "cov_image"),
+           "tile_start", "tile_refs", "tile_backdrop", "paints", "image|ids", "cov_image", "z_out"),
           "pixel row of a tile"),
     Stage("backward_prep", backward_prep,
           ("lines", "items", "item_bbox", "item_tile_offset", "tile_items", "tile_start", "tile_refs",
