@@ -313,9 +313,9 @@ def main() -> int:
         d = r.get("diffvg_iter_ms")
         su = f"{d / r['iter_ms']:.1f}x" if d else "-"
         r["speedup_normalized"] = d / (r["iter_ms"] * REF_BASELINE_MS / base) if d else None
-        su += f"{r['speedup_normalized']:.1f}x".rjust(8) if d else "-".rjust(8)
+        norm = f"{r['speedup_normalized']:.1f}x" if d else "-"
         fwd = f"{r['fwd_ms']:.1f}" if r["fwd_ms"] is not None else "-"
-        print(f"{r['case']:<20}{fwd:>10}{r['iter_ms']:>10.1f}{(d or 0):>13.0f}{su:>10}")
+        print(f"{r['case']:<20}{fwd:>10}{r['iter_ms']:>10.1f}{(d or 0):>13.0f}{su:>10}{norm:>8}")
         if "phases_ms" in r:
             print("    phases (median ms): " + ", ".join(f"{k} {v:.1f}" for k, v in r["phases_ms"].items()))
     out: dict[str, Any] = {"baseline_ms": [base0, base1], "cases": rows, "load": os.getloadavg()}
