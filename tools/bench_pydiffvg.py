@@ -25,7 +25,11 @@ average is printed with the table. Each painterly row also prints the median of 
 adam = the script's three Adam steps over one tensor per stroke and its clamps), so that the part
 the drop-in does not own (adam) can be told from the part it does.
 
+``--ab-pass1`` only compares, in alternating iterations of painterly 512, the backward that reads
+its first pass from the forward (``svgshade.raster.gl.Z_FROM_FINE``) with the one that recomputes it.
+
 Usage: ``python tools/bench_pydiffvg.py [--quick] [--repeats 3] [--memory] [--clients] [--json F]``
+or ``python tools/bench_pydiffvg.py --ab-pass1 [--repeats 4]``
 """
 
 from __future__ import annotations
@@ -207,6 +211,35 @@ def reference_speed() -> dict[tuple[str, int, int], tuple[float | None, float]]:
     return out
 
 
+def ab_pass1(repeats: int) -> dict[str, dict[str, float]]:
+    """Painterly 512@256 with the backward's pass 1 read from the forward (``gl.Z_FROM_FINE``)
+    and recomputed, alternating per iteration; median ms of the render and backward phases."""
+    from svgshade.raster import gl
+
+    phases: dict[str, list[float]] = {}
+    step = painterly_step(512, 256, phases)
+    out: dict[bool, list[tuple[float, float]]] = {True: [], False: []}
+    try:
+        for z in (True, False):  # warm-up: both shader variants compiled
+            gl.Z_FROM_FINE = z
+            step()
+        for _ in range(repeats):
+            for z in (True, False):
+                gl.Z_FROM_FINE = z
+                phases.clear()
+                step()
+                out[z].append((phases["render"][0], phases["backward"][0]))
+    finally:
+        gl.Z_FROM_FINE = True
+    return {
+        f"z_from_fine={z}": {
+            "render_ms": 1e3 * statistics.median(r for r, _ in v),
+            "backward_ms": 1e3 * statistics.median(b for _, b in v),
+        }
+        for z, v in out.items()
+    }
+
+
 def memory_child() -> None:
     step = painterly_step(2048, 512)
     step()  # warm-up: context, shaders, pools
@@ -267,11 +300,17 @@ def main() -> int:
     ap.add_argument("--memory", action="store_true")
     ap.add_argument("--clients", action="store_true")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--ab-pass1", action="store_true",
+                    help="only: painterly 512 with the backward's pass 1 from the forward vs recomputed")
     ap.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     torch.set_num_threads(1)
     if a.memory_child:
         memory_child()
+        return 0
+    if a.ab_pass1:
+        print(f"load average {os.getloadavg()}; painterly 512@256, {a.repeats} alternations: "
+              f"{ab_pass1(a.repeats)}")
         return 0
     ref = reference_speed()
     rows: list[dict[str, Any]] = []
