@@ -73,3 +73,38 @@ def test_to_packed_segments_of_mixed_shapes():
     # each variable-width piece: one capped cubic
     for k in range(3, 3 + pieces):
         np.testing.assert_array_equal(flags[item == k], [3])
+
+
+def test_render_batch_of_spilling_strokes_matches_apply():
+    """Scenes whose strokes leave the canvas are rendered one by one, each with its coverage from
+    the same pass: output and gradients as ``RenderFunction.apply`` per scene."""
+    from svgshade.errors import RenderError
+    from svgshade.raster import batch, gl
+
+    try:
+        gl.context()
+    except RenderError:
+        import pytest
+
+        pytest.skip("no OpenGL 4.3 context (EGL) here")
+    torch.manual_seed(3)
+    scenes = []
+    for k in range(2):
+        pts = (torch.rand(4, 2) * 60 - 6).requires_grad_(True)  # past the edges of 48 x 48
+        path = pydiffvg.Path(torch.tensor([2]), pts, False, stroke_width=torch.tensor(2.0 + k))
+        grp = pydiffvg.ShapeGroup(torch.tensor([0]), None,
+                                  stroke_color=torch.tensor([0.3, 0.6 * k, 0.9, 0.5 + 0.2 * k]))
+        scenes.append((path, grp))
+    args = [pydiffvg.RenderFunction.serialize_scene(48, 48, [p], [g]) for p, g in scenes]
+    assert not batch._fits(convert.to_packed(48, 48, 48.0, 48.0, [scenes[0][0]], [scenes[0][1]])[0], 48, 48)
+    target = torch.rand(2, 48, 48, 4, generator=torch.Generator().manual_seed(0))
+    out = pydiffvg.render_batch(48, 48, args)
+    ((out - target) ** 2).sum().backward()
+    batched = [p.points.grad.clone() for p, _ in scenes]
+    for b, (p, _) in enumerate(scenes):
+        p.points.grad = None
+        one = pydiffvg.RenderFunction.apply(48, 48, 2, 2, 0, None, *args[b])
+        np.testing.assert_allclose(out[b].detach().numpy(), one.detach().numpy(), atol=1e-6)
+        ((one - target[b]) ** 2).sum().backward()
+        assert batched[b].abs().sum() > 1e-3
+        np.testing.assert_allclose(batched[b].numpy(), p.points.grad.numpy(), rtol=1e-4, atol=1e-4)

@@ -3,7 +3,9 @@
 Each entry of ``scene_args_list`` is a ``RenderFunction.serialize_scene`` list; the result is
 diffvg's colour convention per scene, stacked, and differentiable. The colour passes of all
 scenes go through one ``svgshade.raster.batch.premultiplied_batch`` (side by side on one canvas
-when every scene stays inside its own).
+when every scene stays inside its own), the coverage passes through a second one; where the
+scenes cannot go side by side anyway (one scene, or one spilling out of its canvas) each is
+rendered once with its coverage (``coverage.premultiplied_and_coverage``).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from ..raster.render import _check_size, _one_torch_thread
 from . import device as _device
 from . import render_pytorch as _rp
 from .convert import to_packed
+from .coverage import premultiplied_and_coverage
 
 
 def render_batch(
@@ -43,11 +46,23 @@ def render_batch(
                 )
             packs.append(packed)
         need = [_rp._needs_coverage(p, []) for p in packs]
-        premult = _batch.premultiplied_batch(packs, w, h, _rp.backend)
         outs = []
-        if background_images is None and any(need):
-            covered = [_rp._coverage_pack(p) for p in packs]
-            cov = _batch.premultiplied_batch(covered, w, h, _rp.backend)[..., 3:4]
+        be = _rp.backend
+        with_cov = background_images is None and any(need)
+        if with_cov and (len(packs) == 1 or not all(_batch._fits(p, w, h) for p in packs)):
+            # one after another anyway: each scene's colour and coverage from one pass
+            pairs = [
+                premultiplied_and_coverage(p["cubics"], p["item_color"], p["item_width"],
+                                           _batch.static_buffers(p, be), w, h, be)
+                for p in packs
+            ]
+            premult = torch.stack([pm for pm, _ in pairs])
+            cov = torch.stack([c for _, c in pairs])
+        else:
+            premult = _batch.premultiplied_batch(packs, w, h, be)
+            if with_cov:
+                covered = [_rp._coverage_pack(p) for p in packs]
+                cov = _batch.premultiplied_batch(covered, w, h, be)[..., 3:4]
         for b in range(len(packs)):
             pm = premult[b]
             if background_images is not None:
