@@ -25,11 +25,13 @@ average is printed with the table. Each painterly row also prints the median of 
 adam = the script's three Adam steps over one tensor per stroke and its clamps), so that the part
 the drop-in does not own (adam) can be told from the part it does.
 
-``--ab-pass1`` only compares, in alternating iterations of painterly 512, the backward that reads
-its first pass from the forward (``svgshade.raster.gl.Z_FROM_FINE``) with the one that recomputes it.
+``--stage-times`` only prints the ms each shader takes in a painterly 512 iteration (a
+``finish`` after each dispatch). ``--ab-pass1`` only compares, in alternating iterations of
+painterly 512, the backward that reads its first pass from the forward
+(``svgshade.raster.gl.Z_FROM_FINE``) with the one that recomputes it.
 
 Usage: ``python tools/bench_pydiffvg.py [--quick] [--repeats 3] [--memory] [--clients] [--json F]``
-or ``python tools/bench_pydiffvg.py --ab-pass1 [--repeats 4]``
+or ``python tools/bench_pydiffvg.py --ab-pass1 | --stage-times [--repeats 4]``
 """
 
 from __future__ import annotations
@@ -240,6 +242,43 @@ def ab_pass1(repeats: int) -> dict[str, dict[str, float]]:
     }
 
 
+def stage_times(n: int, size: int, repeats: int) -> dict[str, float]:
+    """Per painterly iteration: ms in each shader (a ``finish`` after every dispatch, so the
+    stages do not overlap) and the whole iteration, means over ``repeats`` after two warm-ups."""
+    from svgshade.raster import gl, gl_backward, gl_core
+
+    names: dict[int, str] = {}
+    spent: dict[str, float] = {}
+    orig = gl_core.dispatch
+
+    def timed(prog: Any, groups: Any, uniforms: Any = None) -> None:
+        if id(prog) not in names:
+            for key, p in [*gl_core._programs.items(), *gl_backward._programs.items()]:
+                names[id(p)] = key[0]
+        t = time.perf_counter()
+        orig(prog, groups, uniforms)
+        gl_core.context().finish()
+        name = names.get(id(prog), "?")
+        spent[name] = spent.get(name, 0.0) + time.perf_counter() - t
+
+    step = painterly_step(n, size)
+    step()
+    step()
+    gl_core.dispatch = gl.dispatch = timed  # type: ignore[assignment]
+    try:
+        spent.clear()
+        t = time.perf_counter()
+        for _ in range(repeats):
+            step()
+        total = time.perf_counter() - t
+    finally:
+        gl_core.dispatch = gl.dispatch = orig  # type: ignore[assignment]
+    out = {k: 1e3 * v / repeats for k, v in sorted(spent.items(), key=lambda kv: -kv[1])}
+    out["all shaders"] = sum(out.values())
+    out["iteration"] = 1e3 * total / repeats
+    return out
+
+
 def memory_child() -> None:
     step = painterly_step(2048, 512)
     step()  # warm-up: context, shaders, pools
@@ -300,6 +339,8 @@ def main() -> int:
     ap.add_argument("--memory", action="store_true")
     ap.add_argument("--clients", action="store_true")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--stage-times", action="store_true",
+                    help="only: ms per shader stage in a painterly 512 iteration")
     ap.add_argument("--ab-pass1", action="store_true",
                     help="only: painterly 512 with the backward's pass 1 from the forward vs recomputed")
     ap.add_argument("--memory-child", action="store_true", help=argparse.SUPPRESS)
@@ -307,6 +348,11 @@ def main() -> int:
     torch.set_num_threads(1)
     if a.memory_child:
         memory_child()
+        return 0
+    if a.stage_times:
+        st = stage_times(512, 256, a.repeats)
+        print(f"load average {os.getloadavg()}; painterly 512@256, ms per iteration: "
+              + ", ".join(f"{k} {v:.1f}" for k, v in st.items()))
         return 0
     if a.ab_pass1:
         print(f"load average {os.getloadavg()}; painterly 512@256, {a.repeats} alternations: "
