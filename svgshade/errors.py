@@ -15,6 +15,10 @@ class RenderError(SvgshadeError):
     """The rasterizer cannot run: no OpenGL 4.3 context, a shader that fails to compile, bad sizes."""
 
 
+class LoopBudgetError(RenderError):
+    """A canvas tile is too dense for llvmpipe's loop cap: the render falls back to the numpy twin."""
+
+
 class ModelNotFoundError(SvgshadeError):
     """Model weights a stage needs are not in the place the user named."""
 

@@ -13,7 +13,7 @@ import torch
 from _raster_scenes import fill_path, poly_points, scene
 
 import svgshade
-from svgshade.errors import RenderError
+from svgshade.errors import LoopBudgetError, RenderError
 from svgshade.raster import gl
 from svgshade.raster.forward import render_array
 
@@ -85,14 +85,32 @@ def test_long_tile_rows_get_every_backdrop() -> None:
     np.testing.assert_allclose(got, ref, atol=2e-4)
 
 
-def test_a_tile_too_dense_for_llvmpipe_is_refused() -> None:
+def test_a_tile_too_dense_for_llvmpipe_falls_back_to_the_twin() -> None:
     if not _is_llvmpipe():
         pytest.skip("only llvmpipe has the loop cap")
     # 1500 triangles inside one 16 x 16 tile: 4500 references, over 65535 / 17.
     pts = _slivers(1500, (1, 14), (1, 15))
-    path = fill_path(pts, (0.9, 0.1, 0.1, 1.0), segments=[3] * 1500, closed=[True] * 1500)
+    path = fill_path(pts.double(), (0.9, 0.1, 0.1, 1.0), segments=[3] * 1500, closed=[True] * 1500)
     sc = scene([path], 16, 16)
-    with pytest.raises(RenderError, match="too dense for llvmpipe's loop limit"):
-        render_array(sc, 16, 16, backend="shader")
-    img = svgshade.render(sc, 16, 16, backend="reference")  # the twin has no such cap
-    assert float(img[..., 3].max()) > 0.99
+    glr = gl.GLRasterizer()
+    from svgshade.raster.forward import _pack_for_forward
+
+    pk = _pack_for_forward(sc, 16, 16)
+    with pytest.raises(LoopBudgetError, match="too dense for llvmpipe's loop limit"):
+        glr.forward(pk["cubics"], pk["seg_flags"], pk["seg_item"], pk["items"], pk["item_color"],
+                    pk["item_width"], pk["paints"], 16, 16)
+    ref = render_array(sc, 16, 16, backend="reference")
+    with pytest.warns(RuntimeWarning, match="drawn by the numpy twin"):
+        got = render_array(sc, 16, 16, backend="shader")
+    np.testing.assert_allclose(got, ref, atol=1e-5)
+    # ... and the differentiable render: forward and gradients are the twin's
+    grads = {}
+    for be in ("shader", "reference"):
+        p = sc.paths[0]
+        p.points = p.points.detach().clone().requires_grad_(True)
+        img = svgshade.render(sc, 16, 16, backend=be)
+        (img[..., 3] * torch.linspace(0, 1, 16)).sum().backward()
+        grads[be] = p.points.grad.clone()
+    assert grads["reference"].abs().max() > 0
+    # the fallback runs the twin in the shader path's float32, the reference run in float64
+    torch.testing.assert_close(grads["shader"], grads["reference"], rtol=1e-3, atol=1e-4)

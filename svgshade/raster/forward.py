@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..backends import check_backend
-from ..errors import RenderError
+from ..errors import LoopBudgetError, RenderError
 from ..scene import Gradient, Scene
 from .backward import backward as _backward
 from .binning import binning as _binning
@@ -259,6 +259,13 @@ def _unpremultiply(img: np.ndarray) -> np.ndarray:
     return out
 
 
+def warn_loop_budget(exc: Exception) -> None:
+    """Why a frame ran on the numpy twin instead of the shaders (once per message)."""
+    import warnings
+
+    warnings.warn(f"{exc}; this frame is drawn by the numpy twin instead", RuntimeWarning, stacklevel=3)
+
+
 def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
     """The premultiplied float32 image of ``scene``'s paths in one pass of the stages."""
     packed = _pack_for_forward(scene, w, h)
@@ -268,8 +275,12 @@ def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
     args = (packed["cubics"], packed["seg_flags"], packed["seg_item"], packed["items"],
             packed["item_color"], packed["item_width"], packed["paints"])
     if backend == "shader" and hasattr(be, "forward"):
-        premult, _frame = be.forward(*args, w, h)
-        del _frame
+        try:
+            premult, _frame = be.forward(*args, w, h)
+            del _frame
+        except LoopBudgetError as exc:
+            warn_loop_budget(exc)
+            return _premult(scene, w, h, "reference")
     else:
         cub, flags, seg_item, items, col, wid, paints = args
         tess = be.tessellate(cub, flags, w, h)

@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from svgshade.errors import RenderError
+from svgshade.errors import LoopBudgetError, RenderError
 from svgshade.raster import gl_backward
 from svgshade.raster.contract import (
     KIND_STROKE,
@@ -123,7 +123,7 @@ def check_loop_budget(tile_item_start: np.ndarray, tile_items: np.ndarray, tile_
     if int(per_tile.max()) > LLVMPIPE_LOOP_LIMIT and _is_llvmpipe():
         tile = int(per_tile.argmax())
         n_refs = int(refs[tile_item_start[tile]:tile_item_start[tile + 1]].sum())
-        raise RenderError(
+        raise LoopBudgetError(
             f"canvas tile {tile} holds {n_refs} line references: too dense for llvmpipe's loop limit "
             f"({LLVMPIPE_LOOP_LIMIT} iterations per "
             "invocation), which would draw it wrong; render larger, simplify the scene, use a GPU, or "

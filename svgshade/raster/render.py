@@ -17,10 +17,10 @@ import torch
 from torch.autograd.function import once_differentiable
 
 from ..backends import check_backend
-from ..errors import RenderError
+from ..errors import LoopBudgetError, RenderError
 from ..scene import Scene
 from .composite import TorchOps, composite, needs_compositor
-from .forward import background_values, get_backend
+from .forward import background_values, get_backend, warn_loop_budget
 from .forward import check_size as _check_size
 from .pack import pack
 
@@ -81,10 +81,16 @@ class _Raster(torch.autograd.Function):
         cub = cubics.detach().cpu().numpy().astype(np_dt)
         col = item_color.detach().cpu().numpy().astype(np_dt)
         wid = item_width.detach().cpu().numpy().astype(np_dt)
+        frame = None
         if backend == "shader" and hasattr(be, "forward"):
             # Fused GPU forward: buffers stay on the GPU in a frame the backward reuses.
-            img, frame = be.forward(cub, st["seg_flags"], st["seg_item"], st["items"], col, wid,
-                                    st["paints"], w, h)
+            try:
+                img, frame = be.forward(cub, st["seg_flags"], st["seg_item"], st["items"], col, wid,
+                                        st["paints"], w, h)
+            except LoopBudgetError as exc:  # too dense for llvmpipe: the twin draws this frame
+                warn_loop_budget(exc)
+                be = get_backend("reference")
+        if frame is not None:
             ctx.saved = (be, np_dt, frame, None, col, wid, st, w, h, cubics.shape[0])
         else:
             tess, binned, img = _forward_stages(be, cub, col, wid, st, w, h)
