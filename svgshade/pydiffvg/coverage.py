@@ -15,8 +15,7 @@ import numpy as np
 import torch
 from torch.autograd.function import once_differentiable
 
-from ..raster.forward import get_backend
-from ..raster.render import _forward_stages, _np_dtype, _one_torch_thread, _Raster
+from ..raster.render import _one_torch_thread, _Raster, forward_frame
 
 
 class _RasterCov(torch.autograd.Function):
@@ -25,18 +24,7 @@ class _RasterCov(torch.autograd.Function):
 
     @staticmethod
     def forward(ctx, cubics, item_color, item_width, backend, st, w, h):  # type: ignore[override]
-        be = get_backend(backend)
-        np_dt = _np_dtype(backend, cubics.dtype)
-        cub = cubics.detach().cpu().numpy().astype(np_dt)
-        col = item_color.detach().cpu().numpy().astype(np_dt)
-        wid = item_width.detach().cpu().numpy().astype(np_dt)
-        if backend == "shader" and hasattr(be, "forward"):
-            img, frame = be.forward(cub, st["seg_flags"], st["seg_item"], st["items"], col, wid,
-                                    st["paints"], w, h, mode=2)
-            ctx.saved = (be, np_dt, frame, None, col, wid, st, w, h, cubics.shape[0])
-        else:
-            tess, binned, img = _forward_stages(be, cub, col, wid, st, w, h, mode=2)
-            ctx.saved = (be, np_dt, tess, binned, col, wid, st, w, h, cubics.shape[0])
+        img = forward_frame(ctx, cubics, item_color, item_width, backend, st, w, h, mode=2)
         return torch.from_numpy(np.ascontiguousarray(img)).to(dtype=cubics.dtype)
 
     @staticmethod

@@ -71,30 +71,37 @@ def _forward_stages(be: Any, cubics: np.ndarray, color: np.ndarray, width_px: np
     return tess, binned, out
 
 
+def forward_frame(ctx: Any, cubics: torch.Tensor, item_color: torch.Tensor, item_width: torch.Tensor,
+                  backend: str, st: dict[str, np.ndarray], w: int, h: int, mode: int = 0) -> np.ndarray:
+    """The forward of the raster Functions (fine ``mode`` 0: [H, W, 4], 2: [H, W, 5]): the fused
+    GPU frame kept for the backward, else the stages of the twin (also for a frame too dense for
+    llvmpipe's loop cap), with what ``_Raster._backward`` reads saved on ``ctx``."""
+    be = get_backend(backend)
+    np_dt = _np_dtype(backend, cubics.dtype)
+    cub = cubics.detach().cpu().numpy().astype(np_dt)
+    col = item_color.detach().cpu().numpy().astype(np_dt)
+    wid = item_width.detach().cpu().numpy().astype(np_dt)
+    if backend == "shader" and hasattr(be, "forward"):
+        # Fused GPU forward: buffers stay on the GPU in a frame the backward reuses.
+        try:
+            img, frame = be.forward(cub, st["seg_flags"], st["seg_item"], st["items"], col, wid,
+                                    st["paints"], w, h, mode=mode)
+            ctx.saved = (be, np_dt, frame, None, col, wid, st, w, h, cubics.shape[0])
+            return img
+        except LoopBudgetError as exc:
+            warn_loop_budget(exc)
+            be = get_backend("reference")
+    tess, binned, img = _forward_stages(be, cub, col, wid, st, w, h, mode=mode)
+    ctx.saved = (be, np_dt, tess, binned, col, wid, st, w, h, cubics.shape[0])
+    return img
+
+
 class _Raster(torch.autograd.Function):
     """Premultiplied image [H, W, 4] of packed buffers, differentiable in cubics, colours, widths."""
 
     @staticmethod
     def forward(ctx, cubics, item_color, item_width, backend, st, w, h):  # type: ignore[override]
-        be = get_backend(backend)
-        np_dt = _np_dtype(backend, cubics.dtype)
-        cub = cubics.detach().cpu().numpy().astype(np_dt)
-        col = item_color.detach().cpu().numpy().astype(np_dt)
-        wid = item_width.detach().cpu().numpy().astype(np_dt)
-        frame = None
-        if backend == "shader" and hasattr(be, "forward"):
-            # Fused GPU forward: buffers stay on the GPU in a frame the backward reuses.
-            try:
-                img, frame = be.forward(cub, st["seg_flags"], st["seg_item"], st["items"], col, wid,
-                                        st["paints"], w, h)
-            except LoopBudgetError as exc:  # too dense for llvmpipe: the twin draws this frame
-                warn_loop_budget(exc)
-                be = get_backend("reference")
-        if frame is not None:
-            ctx.saved = (be, np_dt, frame, None, col, wid, st, w, h, cubics.shape[0])
-        else:
-            tess, binned, img = _forward_stages(be, cub, col, wid, st, w, h)
-            ctx.saved = (be, np_dt, tess, binned, col, wid, st, w, h, cubics.shape[0])
+        img = forward_frame(ctx, cubics, item_color, item_width, backend, st, w, h)
         return torch.from_numpy(np.ascontiguousarray(img)).to(device=cubics.device, dtype=cubics.dtype)
 
     @staticmethod
