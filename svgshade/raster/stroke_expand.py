@@ -728,22 +728,16 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
             u = sgn * (n[rt] * torch.cos(th)[:, None] + d[rt] * torch.sin(th)[:, None])
             put(Pv[rt] + hh[rt] * u, key(cont[rd[rep]], part, np.zeros(len(rep), np.int64), j))
 
-    sv = np.nonzero(start_v)[0]
-    if len(sv):
-        d = d_out[ti(sv)]
-        n = _rot90(d)
-        Pv, hh = P[ti(sv)], hv_t[ti(sv)][:, None]
-        put(Pv + hh * n, key(contour_l[sv], 0, lv[sv], np.zeros(len(sv), np.int64)))
-        put(Pv - hh * n, key(contour_l[sv], 2, vkey_r[sv], np.zeros(len(sv), np.int64)))
-        cap_points(sv, d, at_end=False)
-    ev = np.nonzero(end_v)[0]
-    if len(ev):
-        d = d_in[ti(ev)]
-        n = _rot90(d)
-        Pv, hh = P[ti(ev)], hv_t[ti(ev)][:, None]
-        put(Pv + hh * n, key(contour_l[ev], 0, lv[ev], np.zeros(len(ev), np.int64)))
-        put(Pv - hh * n, key(contour_l[ev], 2, vkey_r[ev], np.zeros(len(ev), np.int64)))
-        cap_points(ev, d, at_end=True)
+    # open ends: the start caps along the outgoing direction, the end caps along the incoming one
+    for ends, dirs, at_end in ((start_v, d_out, False), (end_v, d_in, True)):
+        ev = np.nonzero(ends)[0]
+        if len(ev):
+            d = dirs[ti(ev)]
+            n = _rot90(d)
+            Pv, hh = P[ti(ev)], hv_t[ti(ev)][:, None]
+            put(Pv + hh * n, key(contour_l[ev], 0, lv[ev], np.zeros(len(ev), np.int64)))
+            put(Pv - hh * n, key(contour_l[ev], 2, vkey_r[ev], np.zeros(len(ev), np.int64)))
+            cap_points(ev, d, at_end=at_end)
     # ---- dots: one-vertex polylines with round or square caps
     dv = np.nonzero((cnt == 1) & (cap[vp] != 0))[0] if V else np.zeros(0, np.int64)
     if len(dv):
