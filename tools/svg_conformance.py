@@ -36,7 +36,8 @@ from svgshade.svg import SvgUnsupportedWarning, scene_to_svg_string
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", type=Path, default=Path(__file__).resolve().parents[2] / "shared" / "data")
-    ap.add_argument("--size", type=int, default=128)
+    ap.add_argument("--size", type=int, default=None,
+                    help="px on the long side (default 128; --peer: 256 wide)")
     ap.add_argument("--step", type=int, default=1, help="every n-th file of each folder")
     ap.add_argument("--backends", default="flattened,shader,reference")
     ap.add_argument("--list", action="store_true", help="list each file over 1/255 with its warnings")
@@ -65,7 +66,7 @@ def main() -> int:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", SvgUnsupportedWarning)
                 scene = svgshade.load_svg(text)
-            w, h = pixel_size(scene, args.size)
+            w, h = pixel_size(scene, args.size or 128)
             ref = premultiplied(resvg_at(text, scene, w, h))
             for b in backends:
                 if b == "flattened":
@@ -101,7 +102,7 @@ def peer_main(args: argparse.Namespace) -> int:
     from svgshade.evaluation.librsvg import librsvg_at
     from svgshade.raster.forward import render_array
 
-    size = 256 if args.size == 128 else args.size
+    size = args.size or 256  # the comparison is 256 px wide
     skip = _digests(args.exclude)
     folders = args.files or [args.data / "openclipart"]
     files = [f for d in folders for f in sorted(d.rglob("*.svg"))][:: args.step]
