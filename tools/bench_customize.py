@@ -42,17 +42,19 @@ def render_target(svg: Path, png: Path, size: int) -> None:
     Image.fromarray((np.clip(rgba, 0, 1) * 255 + 0.5).astype(np.uint8), "RGBA").save(png)
 
 
-def run_child(cmd: list[str]) -> tuple[int, float, float, str]:
-    """(exit code, wall seconds, peak RSS in MB, stderr) of one child process."""
+def run_child(cmd: list[str]) -> tuple[int, float, float, float, str]:
+    """(exit code, wall seconds, CPU seconds, peak RSS in MB, stderr) of one child process."""
+    import resource
+
+    r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     out, err = proc.communicate()
     wall = time.perf_counter() - t0
     # communicate() reaped the child; RUSAGE_CHILDREN covers every child so far: run one at a time.
-    import resource
-
-    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024.0
-    return proc.returncode, wall, peak_mb, err + out
+    r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (r1.ru_utime + r1.ru_stime) - (r0.ru_utime + r0.ru_stime)
+    return proc.returncode, wall, cpu, r1.ru_maxrss / 1024.0, err + out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -63,6 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--exemplar", type=Path)
     ap.add_argument("--target-svg", type=Path, help="SVG rendered to the target PNG (not timed)")
     ap.add_argument("--json", type=Path, help="also write the numbers here")
+    ap.add_argument("--option", "-O", action="append", default=[], metavar="NAME=VALUE",
+                    help="passed on to customize (e.g. repair.enabled=false), repeatable")
     args = ap.parse_args(argv)
     if args.exemplar and args.target_svg:
         ex, tg = args.exemplar, args.target_svg
@@ -78,7 +82,9 @@ def main(argv: list[str] | None = None) -> int:
                "-o", str(tmpd / "out.svg"), "--work", str(tmpd / "work"),
                "--iterations", str(args.iterations),
                "--size", str(args.size), "--backend", args.backend, "--loss", "pyramid", "--quiet"]
-        rc, wall, peak, log = run_child(cmd)
+        for opt in args.option:
+            cmd += ["--option", opt]
+        rc, wall, cpu, peak, log = run_child(cmd)
         if rc != 0:
             print(log, file=sys.stderr)
             print(f"customize failed with exit code {rc}", file=sys.stderr)
@@ -89,18 +95,21 @@ def main(argv: list[str] | None = None) -> int:
     n_it = max(o.get("iterations_run", args.iterations), 1)
     print(f"pair: {ex.name} -> {tg.name}; result {report['paths']['result']} paths "
           f"({report['paths']['initial']} after alignment); {args.size}², {args.iterations} iterations, "
-          f"backend {args.backend}, {os.cpu_count()} CPUs")
-    print(f"wall {wall:.1f} s (target <= 20 s), peak RSS {peak:.0f} MB (target < 1536 MB)")
+          f"backend {args.backend}, {os.cpu_count()} CPUs, options {args.option or 'defaults'}, "
+          f"load average {' '.join(f'{v:.2f}' for v in os.getloadavg())}")
+    print(f"wall {wall:.1f} s (target <= 20 s), CPU {cpu:.1f} s, "
+          f"peak RSS {peak:.0f} MB (target < 1536 MB)")
     print(f"  align {t['align']:.2f} s, optimize {o['total']:.2f} s "
           f"(per iteration {1000 * o['total'] / n_it:.1f} ms: render {1000 * o['render'] / n_it:.1f}, "
           f"loss {1000 * o['loss'] / n_it:.1f}, backward {1000 * o['backward'] / n_it:.1f}, "
           f"step {1000 * o['step'] / n_it:.1f}, checkpoints {o['checkpoint']:.2f} s total), "
-          f"metrics {t['metrics']:.2f} s, write {t.get('write', 0):.2f} s, "
+          f"repair {t.get('repair', 0):.2f} s, metrics {t['metrics']:.2f} s, "
+          f"write {t.get('write', 0):.2f} s, "
           f"in-process total {t['total']:.2f} s (the rest of the wall time is start-up and imports)")
     ok = wall <= 20.0 and peak < 1536
     print("PASS" if ok else "MISS")
     if args.json:
-        args.json.write_text(json.dumps({"wall_s": wall, "peak_rss_mb": peak, "timings": t,
+        args.json.write_text(json.dumps({"wall_s": wall, "cpu_s": cpu, "peak_rss_mb": peak, "timings": t,
                                          "paths": report["paths"], "backend": args.backend}, indent=2))
     return 0
 

@@ -69,7 +69,7 @@ def restore_rng(state: dict[str, Any], generators: list[torch.Generator]) -> Non
 
 
 def save_checkpoint(path: FsPath, *, scene: Scene, config: Any, next_iter: int, initial: Scene,
-                    current: Scene, optimizer: torch.optim.Optimizer | None, history: list[dict[str, float]],
+                    current: Scene, optimizer: Any, history: list[dict[str, float]],
                     generators: list[torch.Generator]) -> None:
     payload = {
         "version": CHECKPOINT_VERSION,

@@ -34,6 +34,7 @@ from ..fileio import image_to_uint8, write_gif
 from ..images import prepare_target, to_rgb, working_size
 from ..scene import Scene
 from . import checkpoint as ck
+from .adam import Adam
 from .losses import CombinedLoss, build_image_loss
 from .procrustes import LocalProcrustes
 from .smoothness import CurvatureVariation
@@ -190,7 +191,7 @@ def _reproducible(backend: str) -> contextlib.AbstractContextManager[None]:
 
 
 def _param_groups(current: Scene, initial: Scene, cfg: OptimizeConfig,
-                  extent: float) -> tuple[torch.optim.Adam | None, list[torch.Tensor]]:
+                  extent: float) -> tuple[Adam | None, list[torch.Tensor]]:
     """Adam over the points (one group per distinct size factor) and the plain colours."""
     lr_points = cfg.lr_points * extent / 224.0
     point_params = [p.points.requires_grad_(True) for p in current.paths] if cfg.optimize_points else []
@@ -203,7 +204,7 @@ def _param_groups(current: Scene, initial: Scene, cfg: OptimizeConfig,
             groups.append({"params": ps, "lr": lr_points * f, "base_lr": lr_points * f, "points": True})
     if colour_params:
         groups.append({"params": colour_params, "lr": cfg.lr_colors, "base_lr": cfg.lr_colors})
-    return (torch.optim.Adam(groups) if groups else None), colour_params
+    return (Adam(groups) if groups else None), colour_params
 
 
 @dataclass
@@ -216,7 +217,7 @@ class _Terms:
 
 
 def _step(i: int, cfg: OptimizeConfig, current: Scene, tgt: torch.Tensor, size: tuple[int, int],
-          render: RenderFn, terms: _Terms, opt: torch.optim.Adam | None, colour_params: list[torch.Tensor],
+          render: RenderFn, terms: _Terms, opt: Adam | None, colour_params: list[torch.Tensor],
           timings: dict[str, float]) -> tuple[dict[str, float], torch.Tensor]:
     """One iteration: schedules, render, loss, backward, Adam step; returns (record, image)."""
     n = cfg.iterations
@@ -266,7 +267,7 @@ def _step(i: int, cfg: OptimizeConfig, current: Scene, tgt: torch.Tensor, size: 
     return record, img
 
 
-def _start(state: dict[str, Any] | None, opt: torch.optim.Adam | None, terms: _Terms,
+def _start(state: dict[str, Any] | None, opt: Adam | None, terms: _Terms,
            seed: int) -> tuple[int, list[dict[str, float]]]:
     """(first iteration, history so far): Adam's and every RNG's state from the checkpoint, or
     the seeds of a fresh run."""
