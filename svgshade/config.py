@@ -6,7 +6,7 @@ handed to every stage that takes them; each stage config holds only its own knob
 ``optimize`` (:class:`~svgshade.optimize.optimizer.OptimizeConfig`; its copies of the shared
 settings are overwritten by the top level's), ``reclaim``
 (:class:`~svgshade.optimize.reclaim.ReclaimConfig`), ``repair``
-(:class:`~svgshade.optimize.repair.RepairConfig`, off by default) and ``concept`` (prompt mode).
+(:class:`~svgshade.optimize.repair.RepairConfig`, on by default) and ``concept`` (prompt mode).
 
 :meth:`CustomizeConfig.from_options` builds one from flat ``NAME=VALUE`` options, the names of
 ``svgshade customize``'s long options (``iterations``, ``checkpoint-every``, ``lambda``, ...) or a
@@ -75,7 +75,7 @@ class CustomizeConfig:
     align: AlignOptions = field(default_factory=AlignOptions)
     optimize: OptimizeConfig = field(default_factory=OptimizeConfig)
     reclaim: ReclaimConfig = field(default_factory=ReclaimConfig)
-    repair: RepairConfig = field(default_factory=RepairConfig)  # issue 18: residual repair, opt-in
+    repair: RepairConfig = field(default_factory=RepairConfig)  # issue 18: residual repair, on by default
     concept: ConceptConfig = field(default_factory=ConceptConfig)
 
     def validate(self) -> None:

@@ -140,12 +140,16 @@ def customize(exemplar: Scene, target: np.ndarray, config: CustomizeConfig | Non
         elif config.repair.enabled:
             t0 = time.perf_counter()
             ck = checkpoint or FsPath(probe_dir) / "probe.pt"
-            init_scene, repaired, resumable = _repair(init_scene, target, cfg, clip, render_fn, config, ck)
+
+            def record(scene: Scene, found: list[dict[str, Any]]) -> None:
+                if work is not None:  # a resumed run takes the repaired Scene back (before the probe's state)
+                    work.save_aligned(scene, align_report, key, reclaimed=reclaimed, repaired=found)
+
+            init_scene, repaired, resumable = _repair(init_scene, target, cfg, clip, render_fn, config, ck,
+                                                      record)
             if resumable:  # nothing added: the optimization goes on from the probe's state
                 checkpoint, resume, from_probe = ck, True, True
             timings["repair"] = time.perf_counter() - t0
-            if work is not None:  # a resumed run takes the repaired Scene back
-                work.save_aligned(init_scene, align_report, key, reclaimed=reclaimed, repaired=repaired)
         snapshots = work.snapshots if (work is not None and config.snapshot_every) else None
         opt = optimize(init_scene, target, config=cfg, clip=clip, checkpoint=checkpoint, resume=resume,
                        snapshots=snapshots, render_fn=render_fn)
@@ -260,13 +264,15 @@ def _reclaim(exemplar: Scene, init_scene: Scene, target: np.ndarray, cfg: Optimi
 
 
 def _repair(init_scene: Scene, target: np.ndarray, cfg: OptimizeConfig, clip: Any, render_fn: RenderFn | None,
-            config: CustomizeConfig, checkpoint: FsPath) -> tuple[Scene, list[dict[str, Any]], bool]:
+            config: CustomizeConfig, checkpoint: FsPath,
+            on_result: Callable[[Scene, list[dict[str, Any]]], None] | None = None
+            ) -> tuple[Scene, list[dict[str, Any]], bool]:
     """(the initial Scene with the repair's paths, what was added, whether ``checkpoint`` holds
     the probe's state to resume from) (:func:`svgshade.optimize.repair.repair_run`)."""
     from .optimize.repair import repair_run
 
     return repair_run(init_scene, target, cfg, render_fn=render_fn, clip=clip, options=config.repair,
-                      checkpoint=checkpoint)
+                      checkpoint=checkpoint, on_result=on_result)
 
 
 def _metrics(exemplar: Scene, result: Scene, target: np.ndarray, config: CustomizeConfig,

@@ -1,6 +1,6 @@
 """Residual repair (svgshade/optimize/repair.py): a part the alignment missed comes back as a
 traced path in the right layer slot; a target the scene already matches gets nothing. The repair
-is opt-in (``CustomizeConfig.repair.enabled``, ``svgshade customize --repair``)."""
+is on by default (``CustomizeConfig.repair.enabled``, ``svgshade customize --no-repair`` turns it off)."""
 
 from __future__ import annotations
 
@@ -157,7 +157,7 @@ def test_nothing_to_repair_ends_exactly_where_the_plain_run_ends() -> None:
     img = _degraded(full)
     kw = dict(iterations=12, size=48, backend="reference", progress=False, metrics=False)
     on = customize(full, img, CustomizeConfig(**kw, repair=RepairConfig(enabled=True)), initial=full)
-    off = customize(full, img, CustomizeConfig(**kw), initial=full)  # the default: no repair
+    off = customize(full, img, CustomizeConfig(**kw, repair=RepairConfig(enabled=False)), initial=full)
     assert off.report["repaired"] == [] and "repair" not in off.report["timings"]
     assert on.report["repaired"] == [] and "repair" in on.report["timings"]
     for p, q in zip(on.scene.paths, off.scene.paths, strict=True):
@@ -165,7 +165,8 @@ def test_nothing_to_repair_ends_exactly_where_the_plain_run_ends() -> None:
 
 
 def test_repair_options_by_name_and_unknown_ones_are_input_errors() -> None:
-    assert CustomizeConfig().repair.enabled is False  # opt-in until measured on the full data
+    assert CustomizeConfig().repair.enabled is True  # on by default (docs/repair.md, measured)
+    assert CustomizeConfig.from_options({"repair": False}).repair.enabled is False
     cfg = CustomizeConfig.from_options({"repair": "true", "repair.at": "0.5", "repair.max_paths": "2"})
     assert cfg.repair == RepairConfig(enabled=True, at=0.5, max_paths=2)
     with pytest.raises(InputError, match="unknown repair option 'treshold'"):

@@ -14,6 +14,7 @@ import svgshade
 from svgshade.cli import main as cli
 from svgshade.config import CustomizeConfig
 from svgshade.errors import InputError
+from svgshade.optimize.repair import RepairConfig
 from svgshade.pipeline import customize
 from svgshade.svg import load_svg
 
@@ -51,7 +52,7 @@ def test_customize_writes_work_folder_and_improves_fit(tmp_path: Path) -> None:
         p.attrs["class"] = "keep-me"
     work = tmp_path / "work"
     config = CustomizeConfig(work=work, iterations=20, size=64, backend="reference", progress=False,
-                             checkpoint_every=10)
+                             checkpoint_every=10, repair=RepairConfig(enabled=False))
     res = customize(exemplar, target, config, initial=init)
     names = {p.name for p in work.iterdir()}
     assert {"result.svg", "initial.svg", "contact.png", "report.json", "checkpoint.pt"} <= names

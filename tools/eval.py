@@ -298,8 +298,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reclaim-option", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                     help="reclaim option (min_iou, max_delta_e, iterations, size); repeatable")
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
-    ap.add_argument("--repair", action="store_true",  # issue 18: svgshade/optimize/repair.py
-                    help="customize with the residual repair (off by default; docs/repair.md)")
+    ap.add_argument("--repair", action=argparse.BooleanOptionalAction, default=True,  # issue 18
+                    help="customize with the residual repair (customize's default; --no-repair: without; "
+                         "docs/repair.md)")
     ap.add_argument("--procrustes-reduction", default="mean", choices=("mean", "sum"),
                     help="Procrustes over windows: mean (released code, default) or sum (paper)")
     ap.add_argument("--lambda", dest="lam", default=None, metavar="START,END",

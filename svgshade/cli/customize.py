@@ -70,9 +70,9 @@ def register(subparsers: argparse._SubParsersAction) -> argparse.ArgumentParser:
     p.add_argument("--reclaim", action="store_true",
                    help="take back exemplar paths the alignment left out where a free optimization of the "
                         "exemplar lands them on a traced region (one more optimization)")
-    p.add_argument("--repair", action="store_true",  # issue 18 (svgshade/optimize/repair.py, docs/repair.md)
+    p.add_argument("--repair", action=argparse.BooleanOptionalAction, default=None,  # issue 18
                    help="residual repair: regions the render still gets wrong after 30%% of the iterations, "
-                        "that no path explains, are traced into new paths (off by default)")
+                        "that no path explains, are traced into new paths (on by default; --no-repair: off)")
     p.add_argument("--option", "-O", action="append", default=[], type=_key_value, metavar="NAME=VALUE",
                    help="any CustomizeConfig option, e.g. optimize.lr_points=2 or align.min_fit=0.5; "
                         "repeatable")

@@ -48,10 +48,11 @@ from ..scene import Path, Scene
 
 @dataclass
 class RepairConfig:
-    """``customize``'s repair step (``CustomizeConfig.repair``): off by default until it is measured
-    on the full data (docs/repair.md); ``enabled`` turns it on, the rest are :func:`repair`'s knobs."""
+    """``customize``'s repair step (``CustomizeConfig.repair``): on by default (measured on all 78
+    pairs of pairs.tsv, docs/repair.md); ``enabled=False`` turns it off, the rest are
+    :func:`repair`'s knobs."""
 
-    enabled: bool = False
+    enabled: bool = True
     rounds: int = 1  # repairs per customization (each one costs at most ``at`` of a run)
     at: float = 0.3  # share of the iterations optimized before the residual is read
     noise_k: float = 6.0  # threshold: median + noise_k * 1.4826 MAD of the figure's Delta E
@@ -270,14 +271,17 @@ def _load_current(scene: Scene, state: dict[str, Any]) -> Scene:
 
 def repair_run(init_scene: Scene, target: np.ndarray, cfg: Any, *, render_fn: Callable | None = None,
                clip: Any = None, options: RepairConfig | dict[str, Any] | None = None,
-               checkpoint: str | os.PathLike[str] | None = None
+               checkpoint: str | os.PathLike[str] | None = None,
+               on_result: Callable[[Scene, list[dict[str, Any]]], None] | None = None,
                ) -> tuple[Scene, list[dict[str, Any]], bool]:
     """(initial Scene, repairs, whether ``checkpoint`` now holds the run's state at ``at``).
 
     Optimizes ``init_scene`` with ``cfg`` for ``at`` of its iterations, repairs, and repeats up
     to ``rounds`` times while something is added. When the last probe added nothing its state is
     left in ``checkpoint`` (the optimization then resumes from it and ends exactly where an
-    uninterrupted run ends); otherwise the returned Scene starts a new run.
+    uninterrupted run ends); otherwise the returned Scene starts a new run. ``on_result(scene,
+    repairs)`` runs before ``checkpoint`` is written (a work folder records the repair first, so
+    that a run killed in between never resumes a probe's state for the wrong Scene).
     """
     from .checkpoint import load_checkpoint
     from .optimizer import default_render_fn, optimize
@@ -315,7 +319,11 @@ def repair_run(init_scene: Scene, target: np.ndarray, cfg: Any, *, render_fn: Ca
                 e["round"] = r
             found += added
             if not added:
+                if on_result is not None:
+                    on_result(scene, found)
                 if checkpoint is not None:
                     atomic_write_bytes(FsPath(checkpoint), ck.read_bytes())
                 return scene, found, checkpoint is not None
+    if on_result is not None:
+        on_result(scene, found)
     return scene, found, False
