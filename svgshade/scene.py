@@ -136,21 +136,40 @@ class Canvas:
 
 
 @dataclass
-class ImageLayer:
-    """A raster ``<image>`` (drawn by svgshade/raster/image_layer.py).
+class PatternTile:
+    """One ``<pattern>`` tile as vector content (paths, layers, images, like a Scene's) in tile
+    space: the tile is (0, 0)–``size``, and a tile unit is as long as a root user unit along
+    each axis of the pattern (resvg's tile scale), so that the drawer renders it once into a
+    pixmap at device resolution (``round(size · view scale)`` pixels) and repeats that.
 
-    ``transform`` (a, b, c, d, e, f) maps image pixel coordinates (0..W, 0..H) to root user
-    space; ``index`` is its place in the paint order: it is drawn after ``paths[:index]``.
-    Forward only: no gradients.
+    ``bounds`` (x0, y0, x1, y1, root user space) holds where the painted shape can be: the
+    repeats are drawn only there (the shape's exact coverage is the enclosing layer's mask).
     """
 
-    pixels: Any  # numpy uint8 [H, W, 4], straight RGBA
+    paths: list[Path] = field(default_factory=list)
+    layers: list[Layer] = field(default_factory=list)
+    images: list[ImageLayer] = field(default_factory=list)
+    size: tuple[float, float] = (1.0, 1.0)
+    bounds: tuple[float, float, float, float] | None = None
+
+
+@dataclass
+class ImageLayer:
+    """A raster ``<image>``, or a ``<pattern>`` tile repeated (drawn by svgshade/raster/image_layer.py).
+
+    ``transform`` (a, b, c, d, e, f) maps image pixel coordinates (0..W, 0..H) to root user
+    space (for a ``tile``: tile units, whose pixels are made at draw time); ``index`` is its
+    place in the paint order: it is drawn after ``paths[:index]``. Forward only: no gradients.
+    """
+
+    pixels: Any  # numpy uint8 [H, W, 4], straight RGBA (None for a tile)
     transform: tuple[float, float, float, float, float, float]
     opacity: float = 1.0
     index: int = 0
     id: str | None = None
     rendering: str = "auto"  # image-rendering: auto / optimizeQuality / optimizeSpeed / pixelated ...
     clip: tuple[float, float, float, float] | None = None  # the viewport rect (x, y, w, h) in image pixels
+    tile: PatternTile | None = None  # a pattern tile: rendered at draw time, repeated (SpreadMode::Repeat)
 
 
 @dataclass

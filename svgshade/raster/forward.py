@@ -290,6 +290,16 @@ def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
     return np.ascontiguousarray(premult, dtype=np.float32)
 
 
+def premult_array(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
+    """The premultiplied float32 [h, w, 4] image of a whole scene (layers and images too)."""
+    if needs_compositor(scene):
+        def draw(paths: list) -> np.ndarray:
+            return _premult(Scene(scene.canvas, paths), w, h, backend)
+
+        return np.asarray(composite(scene, w, h, draw, NumpyOps(np.float32), backend))
+    return _premult(scene, w, h, backend)
+
+
 def render_array(scene: Scene, width: int, height: int, *, background: Any = None,
                  backend: str = "shader") -> np.ndarray:
     """``svgshade.render`` forward only, as a float32 numpy [H, W, 4] (straight RGBA, or
@@ -297,13 +307,7 @@ def render_array(scene: Scene, width: int, height: int, *, background: Any = Non
     w, h = check_size(width, height)
     check_backend(backend, error=RenderError)
     bg = background_rgba(background)
-    if needs_compositor(scene):
-        def draw(paths: list) -> np.ndarray:
-            return _premult(Scene(scene.canvas, paths), w, h, backend)
-
-        premult = composite(scene, w, h, draw, NumpyOps(np.float32))
-    else:
-        premult = _premult(scene, w, h, backend)
+    premult = premult_array(scene, w, h, backend)
     if bg is None:
         return _unpremultiply(premult)
     a = premult[..., 3:4]

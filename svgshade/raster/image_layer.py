@@ -17,16 +17,25 @@ with a pattern of its pixels (tiny-skia, ``SpreadMode::Pad``), so that:
 * ``opacity`` scales the result (the image's group layer), and the viewport ``clip`` (the
   ``slice`` case) narrows the rectangle.
 
+A ``<pattern>`` tile (``ImageLayer.tile``) is drawn as resvg draws a pattern paint: its content
+is rendered once into a pixmap sized by the tile under the full transform's scale (tiny-skia's
+``get_scale``, rounded to whole pixels: the period is that many pixels), stored as 8-bit
+premultiplied texels, and sampled with ``SpreadMode::Repeat`` (bicubic, nearest for a pure
+translation) over the painted shape's bounds; the shape's exact coverage is the mask of the
+layer around it (svg/parse.py), so abutting repeats have no seams.
+
 Forward only, numpy only: ``svgshade render`` draws images without importing torch.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
+from collections.abc import Callable
 
 import numpy as np
 
-from ..scene import ImageLayer
+from ..scene import Canvas, ImageLayer, Scene
 
 _NEAREST = {"optimizespeed", "crisp-edges", "crispedges", "pixelated"}
 _BILINEAR = {"smooth"}
@@ -35,6 +44,8 @@ _SUPERSAMPLE = 4  # tiny-skia's anti-aliasing: SUPERSAMPLE_SHIFT = 2
 # top edge is out, one on the right or bottom edge is in; sampling a hair up-left does the same
 _TIE = 1e-6
 _CHUNK_PIXELS = 1 << 16  # device pixels processed at once (bounds the temporaries)
+MAX_TILE_PIXELS = 1 << 24  # a bigger pattern tile is rendered at a lower resolution (warned)
+RenderTile = Callable[[Scene, int, int], np.ndarray]  # (scene, w, h) → premultiplied [h, w, 4]
 
 
 def filter_for(rendering: str, transform: tuple[float, ...]) -> str:
@@ -73,17 +84,24 @@ def _mitchell(f: np.ndarray) -> list[np.ndarray]:
     return [far(g), near(g), near(f), far(f)]
 
 
-def taps(u: np.ndarray, size: int, kind: str) -> tuple[list[np.ndarray], list[np.ndarray]]:
-    """Per axis: the texel indices (edge repeated) and weights a filter reads at coordinates ``u``."""
+def _index(i: np.ndarray, size: int, repeat: bool) -> np.ndarray:
+    """Texel index ``i`` inside the texture: the edge texel repeated (pad), or wrapped (repeat)."""
+    return (np.mod(i, size) if repeat else np.clip(i, 0, size - 1)).astype(np.intp)
+
+
+def taps(u: np.ndarray, size: int, kind: str, repeat: bool = False
+         ) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """Per axis: the texel indices (edge repeated, or wrapped with ``repeat``) and weights a
+    filter reads at coordinates ``u``."""
     if kind == "nearest":
-        return [np.clip(np.floor(u), 0, size - 1).astype(np.intp)], [np.ones_like(u)]
+        return [_index(np.floor(u), size, repeat)], [np.ones_like(u)]
     base = np.floor(u + 0.5)
     f = u + 0.5 - base
     if kind == "bilinear":
         first, weights = -1, [1.0 - f, f]
     else:
         first, weights = -2, _mitchell(f)
-    idx = [np.clip(base + first + i, 0, size - 1).astype(np.intp) for i in range(len(weights))]
+    idx = [_index(base + first + i, size, repeat) for i in range(len(weights))]
     return idx, weights
 
 
@@ -96,11 +114,11 @@ def _valid(acc: np.ndarray, kind: str) -> np.ndarray:
     return acc
 
 
-def sample(tex: np.ndarray, u: np.ndarray, v: np.ndarray, kind: str) -> np.ndarray:
+def sample(tex: np.ndarray, u: np.ndarray, v: np.ndarray, kind: str, repeat: bool = False) -> np.ndarray:
     """Premultiplied colours [N, 4] of ``tex`` (premultiplied [h, w, 4]) at image-pixel points."""
     h, w = tex.shape[:2]
-    cols, wu = taps(u, w, kind)
-    rows, wv = taps(v, h, kind)
+    cols, wu = taps(u, w, kind, repeat)
+    rows, wv = taps(v, h, kind, repeat)
     idx = np.stack([r * w + c for r in rows for c in cols])  # [taps, N] into the flat texels
     wts = np.stack([wr * wc for wr in wv for wc in wu]).astype(np.float32)
     acc = np.einsum("kn,knc->nc", wts, np.take(tex.reshape(-1, 4), idx, axis=0))
@@ -137,18 +155,23 @@ def _axis_coverage(px: np.ndarray, scale: float, shift: float, lo: float, hi: fl
 
 
 def _draw_axis_aligned(out: np.ndarray, tex: np.ndarray, m: tuple[float, ...], kind: str,
-                       rect: tuple[float, float, float, float], box: tuple[int, int, int, int],
+                       rect: tuple[float, float, float, float] | None, box: tuple[int, int, int, int],
                        opacity: float) -> None:
-    """No rotation or skew: filter and coverage are separable (rows, then columns)."""
+    """No rotation or skew: filter and coverage are separable (rows, then columns). Without a
+    ``rect`` the texture repeats and covers the whole box."""
     a, _, _, d, e, f = m
-    x0, y0, x1, y1 = rect
     px0, px1, py0, py1 = box
     xs = np.arange(px0, px1, dtype=np.float64)
     ys = np.arange(py0, py1, dtype=np.float64)
-    cov_x = _axis_coverage(xs, a, e, x0, x1)
-    cov_y = _axis_coverage(ys, d, f, y0, y1)
-    cols, wu = taps((xs + 0.5 - e) / a, tex.shape[1], kind)
-    rows, wv = taps((ys + 0.5 - f) / d, tex.shape[0], kind)
+    repeat = rect is None
+    if rect is None:
+        cov_x, cov_y = np.ones_like(xs), np.ones_like(ys)
+    else:
+        x0, y0, x1, y1 = rect
+        cov_x = _axis_coverage(xs, a, e, x0, x1)
+        cov_y = _axis_coverage(ys, d, f, y0, y1)
+    cols, wu = taps((xs + 0.5 - e) / a, tex.shape[1], kind, repeat)
+    rows, wv = taps((ys + 0.5 - f) / d, tex.shape[0], kind, repeat)
     wu32 = [w_.astype(np.float32)[None, :, None] for w_ in wu]
     step = max(1, _CHUNK_PIXELS // max(1, px1 - px0))
     for r0 in range(0, py1 - py0, step):
@@ -168,14 +191,16 @@ def _draw_axis_aligned(out: np.ndarray, tex: np.ndarray, m: tuple[float, ...], k
 
 
 def _draw_general(out: np.ndarray, tex: np.ndarray, m: tuple[float, ...], kind: str,
-                  rect: tuple[float, float, float, float], box: tuple[int, int, int, int],
+                  rect: tuple[float, float, float, float] | None, box: tuple[int, int, int, int],
                   opacity: float) -> None:
-    """Any affine map: per device pixel, sub-sampled coverage only where the edge passes."""
+    """Any affine map: per device pixel, sub-sampled coverage only where the edge passes.
+    Without a ``rect`` the texture repeats and covers the whole box."""
     a, b, c, d, e, f = m
     det = a * d - b * c
     ia, ib, ic, id_ = d / det, -b / det, -c / det, a / det  # device → image pixels
     ie, if_ = -(ia * e + ic * f), -(ib * e + id_ * f)
-    x0, y0, x1, y1 = rect
+    repeat = rect is None
+    x0, y0, x1, y1 = (-np.inf, -np.inf, np.inf, np.inf) if rect is None else rect
     px0, px1, py0, py1 = box
     ru, rv = 0.5 * (abs(ia) + abs(ic)), 0.5 * (abs(ib) + abs(id_))  # half a pixel, in image px
     xs = np.arange(px0, px1, dtype=np.float64)
@@ -201,14 +226,78 @@ def _draw_general(out: np.ndarray, tex: np.ndarray, m: tuple[float, ...], kind: 
         if not hit.any():
             continue
         block = np.zeros((gx.shape[0], 4), np.float32)
-        block[hit] = sample(tex, u[hit], v[hit], kind) * (cov[hit] * opacity).astype(np.float32)[:, None]
+        block[hit] = sample(tex, u[hit], v[hit], kind, repeat) * (cov[hit] * opacity).astype(np.float32)[:, None]
         out[r0:r1, px0:px1] = block.reshape(r1 - r0, px1 - px0, 4)
 
 
-def draw_image(layer: ImageLayer, width: int, height: int,
-               view: tuple[float, float, float]) -> np.ndarray:
+def quantize(premult: np.ndarray) -> np.ndarray:
+    """A float premultiplied image as the 8-bit premultiplied pixmap resvg renders a tile into
+    (rounded, colour kept at most alpha), back in float32 [0, 1] texels."""
+    q = np.clip(np.rint(np.asarray(premult, np.float64) * 255.0), 0.0, 255.0)
+    q[..., :3] = np.minimum(q[..., :3], q[..., 3:4])
+    return (q / 255.0).astype(np.float32)
+
+
+def tile_pixmap(layer: ImageLayer, scale: float, render: RenderTile) -> tuple[np.ndarray, float] | None:
+    """(texels [h, w, 4], pixels per tile unit) of a pattern tile rendered at view ``scale``;
+    None when the tile rounds to no pixel (resvg then paints nothing)."""
+    tile = layer.tile
+    assert tile is not None
+    s = float(scale)
+    tw, th = (float(v) * s for v in tile.size)
+    if not (math.isfinite(tw) and math.isfinite(th)):
+        return None
+    if tw * th > MAX_TILE_PIXELS:  # resolution lowered to fit (the repeats stay where they are)
+        s *= math.sqrt(MAX_TILE_PIXELS / (tw * th))
+        tw, th = (float(v) * s for v in tile.size)
+        warnings.warn(f"a pattern tile of {tile.size[0] * scale:.0f} x {tile.size[1] * scale:.0f} px is "
+                      "rendered at a lower resolution", RuntimeWarning, stacklevel=3)
+    w, h = int(math.floor(tw + 0.5)), int(math.floor(th + 0.5))  # Rust's f32::round (half away)
+    if w < 1 or h < 1:
+        return None
+    scene = Scene(Canvas(float(w), float(h), (0.0, 0.0, w / s, h / s)), tile.paths, [], tile.images, tile.layers)
+    return quantize(render(scene, w, h)), s
+
+
+def _draw_tile(layer: ImageLayer, width: int, height: int, view: tuple[float, float, float],
+               render: RenderTile) -> np.ndarray:
+    """A pattern tile repeated over its bounds (premultiplied [H, W, 4], opacity applied)."""
+    out = np.zeros((height, width, 4), np.float32)
+    tile = layer.tile
+    assert tile is not None
+    vs, vx, vy = (float(t) for t in view)
+    if tile.bounds is None or not layer.opacity > 0 or not vs > 0:
+        return out
+    made = tile_pixmap(layer, vs, render)
+    if made is None:
+        return out
+    tex, s = made
+    a, b, c, d, e, f = (float(t) for t in layer.transform)
+    k = vs / s  # tile pixels → tile units (1 / s) → root user (transform) → device (view)
+    m = (k * a, k * b, k * c, k * d, vs * e + vx, vs * f + vy)
+    det = m[0] * m[3] - m[1] * m[2]
+    if not math.isfinite(det) or abs(det) < 1e-12:
+        return out
+    x0, y0, x1, y1 = tile.bounds
+    box = (max(0, math.floor(vs * x0 + vx)), min(width, math.ceil(vs * x1 + vx)),
+           max(0, math.floor(vs * y0 + vy)), min(height, math.ceil(vs * y1 + vy)))
+    if box[1] <= box[0] or box[3] <= box[2]:
+        return out
+    kind = filter_for("auto", m)  # tiny-skia: FilterQuality::Bicubic, nearest for a translation
+    draw = _draw_axis_aligned if m[1] == 0 and m[2] == 0 else _draw_general
+    draw(out, tex, m, kind, None, box, float(layer.opacity))
+    return out
+
+
+def draw_image(layer: ImageLayer, width: int, height: int, view: tuple[float, float, float],
+               render_tile: RenderTile | None = None) -> np.ndarray:
     """The image alone on a transparent canvas: float32 [H, W, 4] premultiplied RGBA, with
-    ``layer.opacity`` applied; the caller composites it at the image's paint position."""
+    ``layer.opacity`` applied; the caller composites it at the image's paint position. A
+    pattern tile needs ``render_tile`` (the caller's forward render of its content)."""
+    if layer.tile is not None:
+        if render_tile is None:
+            raise ValueError("a pattern tile layer needs a render_tile function")
+        return _draw_tile(layer, width, height, view, render_tile)
     out = np.zeros((height, width, 4), np.float32)
     rect = _rect(layer)
     m = device_transform(layer, view)

@@ -212,7 +212,7 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
     def draw(paths: list) -> torch.Tensor:
         return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt)
 
-    return composite(scene, w, h, draw, TorchOps(dt, dev))
+    return composite(scene, w, h, draw, TorchOps(dt, dev), backend)
 
 
 def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype) -> torch.Tensor:

@@ -14,6 +14,7 @@ that the compositor draws as a unit (``_Loader.in_layer``; masks: ``svg/mask.py`
 from __future__ import annotations
 
 import contextvars
+import dataclasses
 import gzip
 import math
 import os
@@ -29,7 +30,7 @@ import numpy as np
 
 from ..errors import SvgParseError
 from ..raster.contract import ALIASED_RENDERING, STROKE_TRANSFORM_ATTR
-from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Mask, Path, Scene, Stroke
+from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Mask, Path, PatternTile, Scene, Stroke
 from . import clip as clipping
 from . import entities
 from . import gradient as grad
@@ -961,7 +962,7 @@ class _Loader:
                 elif slot == "fill" and fill is not None:
                     if fill_pat is not None:
                         self._pattern_paint(fill_pat, subpaths, ctm, rule, None, opacity("fill-opacity"),
-                                            vp, None, fill_pctx)
+                                            vp, None, fill_pctx, attrs)
                     else:
                         self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid,
                                           attrs)
@@ -969,7 +970,7 @@ class _Loader:
                     geom = subpaths if dashed is None else dashed
                     if stroke_pat is not None:
                         self._pattern_paint(stroke_pat, geom, ctm, rule, stroke,
-                                            opacity("stroke-opacity"), vp, subpaths, stroke_pctx)
+                                            opacity("stroke-opacity"), vp, subpaths, stroke_pctx, sattrs)
                     else:
                         self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
             return
@@ -1155,10 +1156,13 @@ class _Loader:
 
     def _pattern_paint(self, target: Element, geom: list[Subpath], ctm: np.ndarray, rule: FillRule,
                        stroke: Stroke | None, opacity: float, vp: tuple[float, float],
-                       fill_geom: list[Subpath] | None = None, pctx: Any = None) -> None:
-        """Draw pattern ``target`` over the fill region of ``geom`` (or its stroke outline):
-        a copy of the content per tile, clipped to the tile and the region. ``pctx`` is the
-        context element (context-fill / context-stroke) whose space and box the tiles use."""
+                       fill_geom: list[Subpath] | None = None, pctx: Any = None,
+                       attrs: dict[str, str] | None = None) -> None:
+        """Paint pattern ``target`` over the fill region of ``geom`` (or its stroke) as resvg does:
+        the tile's content walked once into a ``PatternTile``, repeated as an image layer under an
+        alpha mask that is the painted shape itself (exact coverage, the element's clip
+        included). ``pctx`` is the context element (context-fill / context-stroke) whose space
+        and box the pattern uses."""
         bbox = cubic_bbox(fill_geom if fill_geom is not None else geom)
         space = ctm
         if pctx is not None and pctx[3] is not None:
@@ -1169,42 +1173,52 @@ class _Loader:
             viewport_transform=_viewport_transform)
         if t is None or not geom:
             return
-        root = [(tf.apply(ctm, p), c) for p, c in geom]
-        if stroke is None:
-            region = clipping.to_skia(root, rule == "evenodd")
-        else:
-            region = clipping.stroke_outline(root, float(stroke.width), stroke.linecap, stroke.linejoin,
-                                             stroke.miterlimit)
-        outer = self.clip
-        if outer is not None:
-            region = clipping.intersect(outer, region)
-        b = region.bounds
-        if not b or b[2] <= b[0] or b[3] <= b[1]:
-            return
         to_root = space @ t.to_user
-        origins = patterns.tiles(t, to_root, tuple(float(v) for v in b))  # type: ignore[arg-type]
-        if origins is None:
-            self.warn("pattern-tiles", "a pattern needs too many tiles: not drawn")
+        scale = patterns.tile_scale(to_root)
+        if scale is None:
+            return
+        ux, uy = scale
+        white = (1.0, 1.0, 1.0, 1.0)
+        mattrs = dict(attrs or {})
+        if stroke is None:
+            shape = self._collect(lambda: self._paint_items(geom, None, ctm, white, None, rule, None, False,
+                                                            mattrs.get("id"), mattrs))
+        else:
+            wstroke = dataclasses.replace(stroke, color=_f32(white), paint=None)
+            shape = self._collect(lambda: self._paint_items(geom, None, ctm, None, None, rule, wstroke, False,
+                                                            mattrs.get("id"), mattrs))
+        bounds = _paths_bounds(shape)
+        if bounds is None:
             return
         pcomp = self._ancestral_style(t.content_el)
         self.active_patterns.add(id(target))
         saved_context = self.context
         self.context = {"fill": None, "stroke": None}
         try:
-            for tx, ty in origins:
-                tile_m = to_root @ tf.translate(tx, ty)
-                clip = region
-                if t.clip_tiles:
-                    cell = rect_subpath(0.0, 0.0, t.rect[2], t.rect[3], 0.0, 0.0)[0]
-                    rect = [(tf.apply(tile_m, cell), True)]
-                    clip = clipping.intersect(region, clipping.to_skia(rect, False))
-                self.clip = clip
-                self.children(t.content_el, pcomp, tile_m @ t.content, opacity, self.css_path(t.content_el),
-                              t.content_vp, (id(target),))
+            paths, layers, imgs = self.walk_apart(
+                lambda: self.children(t.content_el, pcomp, tf.scale(ux, uy) @ t.content, 1.0,
+                                      self.css_path(t.content_el), t.content_vp, (id(target),)))
         finally:
-            self.clip = outer
             self.context = saved_context
             self.active_patterns.discard(id(target))
+        if not paths and not imgs:
+            return
+        x, y, w, h = t.rect
+        tile = PatternTile(paths, layers, imgs, (w * ux, h * uy), bounds)
+        to_user = to_root @ tf.translate(x, y) @ tf.scale(1.0 / ux, 1.0 / uy)
+        n, k = len(self.paths), len(self.images)
+        self.layers.append(Layer(n, n, k, k + 1, mask=Mask(paths=shape, kind="alpha")))
+        self.images.append(ImageLayer(None, tf.to_abcdef(to_user), opacity, n, mattrs.get("id"), tile=tile))
+
+    def _collect(self, draw: Any) -> list[Path]:
+        """The paths ``draw()`` emits (under the current clip), apart from the scene's lists."""
+        saved = (self.paths, self.images, self.layers)
+        self.paths, self.images, self.layers = [], [], []
+        try:
+            draw()
+            return self.paths
+        finally:
+            self.paths, self.images, self.layers = saved
 
     def image(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
               vp: tuple[float, float]) -> None:
@@ -1431,6 +1445,24 @@ class _Loader:
         if out is None:
             self.warn("dash-count", "stroke-dasharray makes too many dashes: drawn solid")
         return out
+
+
+def _paths_bounds(paths: list[Path]) -> tuple[float, float, float, float] | None:
+    """Root-space bounds (x0, y0, x1, y1) of what ``paths`` can cover: control points, grown
+    by a stroke's reach (half its width times the miter limit, doubled for safety)."""
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for p in paths:
+        pts = np.asarray(p.points.tolist() if hasattr(p.points, "tolist") else p.points, np.float64)
+        if pts.size == 0:
+            continue
+        grow = 0.0
+        if p.stroke is not None:
+            grow = float(p.stroke.width) * max(float(p.stroke.miterlimit), 2.0)
+        lo = np.minimum(lo, pts.min(0) - grow)
+        hi = np.maximum(hi, pts.max(0) + grow)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()) or (hi <= lo).any():
+        return None
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 
 _NUMPY_ARRAYS: contextvars.ContextVar[bool] = contextvars.ContextVar("svgshade_numpy_arrays", default=False)

@@ -1,10 +1,13 @@
 """``<pattern>`` paint servers resolved for one painted element: the tile rectangle, the content
-transform and the tiles that cover the element.
+transform, and the scale at which the tile is rendered.
 
-The Scene has no pattern paint, so the loader draws a pattern forward the way it draws clips:
-every tile that meets the painted region gets a copy of the pattern's content, clipped to the
-tile (``overflow: hidden``, the default) and to the region. This module does the geometry; the
-loader (parse.py) instantiates the content.
+resvg draws a pattern paint as a raster: the tile's content is rendered once into a pixmap
+sized by the tile under the full transform's scale, and that pixmap repeats (tiny-skia's
+``Pattern`` shader, ``SpreadMode::Repeat``). The loader (parse.py) walks the content into a
+``PatternTile`` in tile space (tile units scaled by :func:`tile_scale`, so the drawer only
+multiplies by the view's uniform scale) and paints the shape's exact coverage as the mask of
+a layer around the repeated tile (svgshade/raster/image_layer.py draws it). Content is always
+clipped to its tile, as resvg does (``overflow`` on a pattern is undefined behaviour in SVG 1.1).
 """
 
 from __future__ import annotations
@@ -19,7 +22,6 @@ import numpy as np
 from . import transform as tf
 from .style import parse_length, parse_number
 
-MAX_TILES = 4096  # more tiles than this: the pattern is drawn with its fallback instead
 _ATTRS = ("x", "y", "width", "height", "patternUnits", "patternContentUnits", "patternTransform",
           "viewBox", "preserveAspectRatio", "transform-origin")
 
@@ -31,7 +33,6 @@ class Tiling:
     to_user: np.ndarray  # pattern space → the painted element's user space (patternTransform)
     content: np.ndarray  # content coordinates → pattern space, for the tile at (x, y)
     content_vp: tuple[float, float]  # what percentages in the content refer to
-    clip_tiles: bool  # overflow is hidden (the UA default)
 
 
 def chain(el: Any, lookup: Callable[[str], Any | None], local: Callable[[Any], str]) -> list[Any]:
@@ -114,27 +115,16 @@ def resolve(el: Any, *, lookup: Callable[[str], Any | None], local: Callable[[An
     else:
         content = tf.identity()
         cvp = viewport
-    overflow = (content_el.get("overflow") or "hidden").strip()
-    return Tiling(content_el, (x, y, w, h), pt, content, cvp, overflow not in ("visible", "auto"))
+    return Tiling(content_el, (x, y, w, h), pt, content, cvp)
 
 
-def tiles(t: Tiling, to_root: np.ndarray, bounds: tuple[float, float, float, float]
-          ) -> list[tuple[float, float]] | None:
-    """Origins (pattern space) of the tiles that meet a region with bounds ``bounds`` in root
-    space, ``to_root`` mapping pattern space there; None when there are more than MAX_TILES
-    (or the mapping is singular)."""
-    det = float(np.linalg.det(to_root[:2, :2]))
-    if not math.isfinite(det) or abs(det) < 1e-12:
+def tile_scale(to_root: np.ndarray) -> tuple[float, float] | None:
+    """The per-axis scale of pattern space → root user space as tiny-skia's ``get_scale`` reads
+    it (the norms of the matrix rows, ``sqrt(a² + c²)`` and ``sqrt(b² + d²)``); None when the
+    map is singular or not finite (the pattern then paints nothing)."""
+    lin = to_root[:2, :2]
+    det = float(np.linalg.det(lin))
+    ux, uy = float(math.hypot(lin[0, 0], lin[0, 1])), float(math.hypot(lin[1, 0], lin[1, 1]))
+    if not (math.isfinite(det) and abs(det) > 1e-12 and math.isfinite(ux * uy) and ux > 0 and uy > 0):
         return None
-    inv = np.linalg.inv(to_root)
-    x0, y0, x1, y1 = bounds
-    corners = tf.apply(inv, np.array([[x0, y0], [x1, y0], [x1, y1], [x0, y1]], dtype=np.float64))
-    lo, hi = corners.min(0), corners.max(0)
-    x, y, w, h = t.rect
-    i0, i1 = math.floor((lo[0] - x) / w), math.ceil((hi[0] - x) / w)
-    j0, j1 = math.floor((lo[1] - y) / h), math.ceil((hi[1] - y) / h)
-    if not t.clip_tiles:  # content may spill out of its tile: one more ring of tiles
-        i0, j0, i1, j1 = i0 - 1, j0 - 1, i1 + 1, j1 + 1
-    if (i1 - i0) * (j1 - j0) > MAX_TILES:
-        return None
-    return [(x + i * w, y + j * h) for j in range(j0, j1) for i in range(i0, i1)]
+    return ux, uy
