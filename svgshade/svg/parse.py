@@ -268,6 +268,8 @@ class _Loader:
                 if el.get("type", "text/css").strip() in ("", "text/css"):
                     self.sheet.add("".join(el.itertext()))
             self._check_href(el)
+        pats = [el for el in root.iter() if _local(el) == "pattern"]
+        self.pattern_cuts = patterns.recursive_cuts(pats, self._specified_paint, self.ids.get) if pats else set()
 
     # -- helpers ---------------------------------------------------------------------------
     def warn(self, kind: str, msg: str) -> None:
@@ -308,6 +310,8 @@ class _Loader:
         for k in ("fill", "stroke"):  # an invalid paint is an ignored declaration (CSS)
             if not _is_paint(comp[k]):
                 comp[k] = parent[k] if parent is not None else ("black" if k == "fill" else "none")
+            if (id(el), k) in self.pattern_cuts:  # a recursive pattern reference (svg/pattern.py)
+                comp[k] = "none"
         return comp
 
     def ctx(self, comp: dict[str, str]) -> LengthContext:
@@ -1109,6 +1113,13 @@ class _Loader:
             self.children(marker, mcomp, base @ m_vb, op, self.css_path(marker), mvp, (id(marker),))
         finally:
             self.clip = outer_clip
+
+    def _specified_paint(self, el: Element, prop: str) -> str | None:
+        """The paint ``prop`` that ``el`` itself declares (attribute, CSS, style), if any."""
+        if not isinstance(el.tag, str):
+            return None
+        rules = self.sheet.matching(self.css_path(el)) if self.sheet.rules else []
+        return specified(_local(el), dict(el.attrib), rules).get(prop)
 
     def _pattern_of(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str]:
         target, v, ctx = self._pattern_ctx(value, comp)

@@ -13,6 +13,7 @@ clipped to its tile, as resvg does (``overflow`` on a pattern is undefined behav
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -128,3 +129,59 @@ def tile_scale(to_root: np.ndarray) -> tuple[float, float] | None:
     if not (math.isfinite(det) and abs(det) > 1e-12 and math.isfinite(ux * uy) and ux > 0 and uy > 0):
         return None
     return ux, uy
+
+
+_URL = re.compile(r"\s*url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)")
+CUT_BUDGET = 200_000  # element visits the search below may make (a pathological file stops early)
+
+
+def recursive_cuts(patterns: list[Any], paint_of: Callable[[Any, str], str | None],
+                   lookup: Callable[[str], Any | None]) -> set[tuple[int, str]]:
+    """(id(element), 'fill' | 'stroke') of the pattern content whose paint usvg turns into
+    ``none`` before anything is drawn (its ``fix_recursive_patterns``): inside each pattern
+    (document order), an element painting with that pattern, or painting with a server whose
+    own content paints with that pattern, has that paint cut -- repeated until none is left.
+
+    Why emulate it and not only cut a cycle where it closes: the cut is made once, in the
+    document, so a pattern drawn on its own and the same pattern drawn inside another look
+    alike (resvg's ``recursive-on-child``)."""
+    cuts: set[tuple[int, str]] = set()
+    steps = 0
+
+    def link(el: Any, aid: str) -> str | None:
+        if (id(el), aid) in cuts:
+            return None
+        v = paint_of(el, aid)
+        m = _URL.match(v) if v else None
+        return m.group(1) if m else None
+
+    def find(aid: str) -> Any | None:
+        nonlocal steps
+        for pat in patterns:
+            pid = pat.get("id")
+            if not pid:
+                continue
+            for node in pat.iter():
+                steps += 1
+                if steps > CUT_BUDGET:
+                    return None
+                target = link(node, aid)
+                if target is None:
+                    continue
+                if target == pid:
+                    return node
+                linked = lookup(target)
+                if linked is None:
+                    continue
+                for n2 in linked.iter():
+                    steps += 1
+                    if steps > CUT_BUDGET:
+                        return None
+                    if link(n2, aid) == pid:
+                        return n2
+        return None
+
+    for aid in ("fill", "stroke"):
+        while (node := find(aid)) is not None:
+            cuts.add((id(node), aid))
+    return cuts
