@@ -683,6 +683,44 @@ class _Loader:
         a = np.array(boxes)
         return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
 
+    def _group_bbox(self, el: Element, comp: dict[str, str], vp: tuple[float, float], depth: int
+                    ) -> tuple[float, float, float, float] | None:
+        """The bounding box of ``el`` as usvg keeps it for a group (a ``<use>`` context element's
+        box, what its objectBoundingBox paint servers use): each child's box in the child's own
+        coordinates, its corners mapped by the child's transform, so under rotations it is
+        looser than the geometry's (resvg's ``with-pattern-objectBoundingBox-in-use``)."""
+        tag = _local(el)
+        if depth > 32:
+            return None
+        if tag in SHAPES:
+            return self._object_bbox(el, comp, tf.identity(), vp, depth)
+        if tag == "use":
+            target = self.ids.get((_href(el) or "").strip()[1:])
+            if target is None or self._contains_recursive_use(target, el) or target is el:
+                return None
+            x = self.length(el.get("x"), vp[0], comp) or 0.0
+            y = self.length(el.get("y"), vp[1], comp) or 0.0
+            kids = [(target, tf.translate(x, y))]
+        elif tag in ("g", "a", "switch"):
+            kids = [(k, tf.identity()) for k in el if self._is_svg(k)]
+        else:
+            return None
+        corners = []
+        for kid, km in kids:
+            if _local(kid) in NON_RENDERING or not self._passes_conditions(kid):
+                continue
+            kcomp = self.style(kid, self.css_path(kid), comp)
+            if kcomp["display"] == "none":
+                continue
+            b = self._group_bbox(kid, kcomp, vp, depth + 1)
+            if b is not None:
+                box = np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]], np.float64)
+                corners.append(tf.apply(km @ self.local_transform(kid, kcomp, vp), box))
+        if not corners:
+            return None
+        a = np.concatenate(corners)
+        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 0].max()), float(a[:, 1].max()))
+
     def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0,
                      bbox: Any = None) -> Any:
         """The clip region of ``clip-path: url(#id)`` in root user space, or None (warned)."""
@@ -797,7 +835,7 @@ class _Loader:
         saved = self.context
         box = None
         if "url(" in comp["fill"] + comp["stroke"]:  # a paint server in context needs the use's box
-            box = self._object_bbox(el, comp, tf.identity(), vp, 0)
+            box = self._group_bbox(el, comp, vp, 0)
         self.context = {k: self._context_entry(k, comp, ctm, box) for k in ("fill", "stroke")}
         try:
             self._use(el, target, comp, ctm, op, vp, uses)
