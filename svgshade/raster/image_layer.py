@@ -226,7 +226,8 @@ def _draw_general(out: np.ndarray, tex: np.ndarray, m: tuple[float, ...], kind: 
         if not hit.any():
             continue
         block = np.zeros((gx.shape[0], 4), np.float32)
-        block[hit] = sample(tex, u[hit], v[hit], kind, repeat) * (cov[hit] * opacity).astype(np.float32)[:, None]
+        weight = (cov[hit] * opacity).astype(np.float32)[:, None]
+        block[hit] = sample(tex, u[hit], v[hit], kind, repeat) * weight
         out[r0:r1, px0:px1] = block.reshape(r1 - r0, px1 - px0, 4)
 
 
@@ -255,7 +256,8 @@ def tile_pixmap(layer: ImageLayer, scale: float, render: RenderTile) -> tuple[np
     w, h = int(math.floor(tw + 0.5)), int(math.floor(th + 0.5))  # Rust's f32::round (half away)
     if w < 1 or h < 1:
         return None
-    scene = Scene(Canvas(float(w), float(h), (0.0, 0.0, w / s, h / s)), tile.paths, [], tile.images, tile.layers)
+    canvas = Canvas(float(w), float(h), (0.0, 0.0, w / s, h / s))
+    scene = Scene(canvas, tile.paths, [], tile.images, tile.layers)
     return quantize(render(scene, w, h)), s
 
 

@@ -269,7 +269,8 @@ class _Loader:
                     self.sheet.add("".join(el.itertext()))
             self._check_href(el)
         pats = [el for el in root.iter() if _local(el) == "pattern"]
-        self.pattern_cuts = patterns.recursive_cuts(pats, self._specified_paint, self.ids.get) if pats else set()
+        self.pattern_cuts = (patterns.recursive_cuts(pats, self._specified_paint, self.ids.get)
+                             if pats else set())
 
     # -- helpers ---------------------------------------------------------------------------
     def warn(self, kind: str, msg: str) -> None:

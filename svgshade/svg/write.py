@@ -2,7 +2,10 @@
 
 Everything is baked: no transforms, no style sheets; gradients go into ``<defs>`` in user
 space. The only groups are the Scene's layers: ``<g opacity style="mix-blend-mode; isolation"
-mask>`` around their paths, masks as ``<mask>`` in root user space. Numbers are rounded to
+mask>`` around their paths, masks as ``<mask>`` in root user space. A pattern paint (a tile
+image under the mask of the shape it paints) is written back as that shape with
+``fill="url(#pattern)"`` (or ``stroke``), the tile's content in a ``<pattern>``; a raster image
+as ``<image>`` with a PNG ``data:`` URI. Numbers are rounded to
 about 1e-6 of the canvas size (so that ``load_svg`` gives the points back within 1e-5 of the
 canvas) and trailing zeros are dropped. Colours are ``#rrggbb``
 when they are exact 8-bit values and ``rgb(%)`` with enough digits otherwise.
@@ -21,7 +24,7 @@ if TYPE_CHECKING:
 from ..errors import InputError
 from ..fileio import atomic_write_text
 from ..raster.composite import LayerNode, layer_tree
-from ..scene import Gradient, Layer, Mask, Path, Scene
+from ..scene import Gradient, ImageLayer, Layer, Mask, Path, PatternTile, Scene
 
 _KEEP_PREFIXES = ("data-", "aria-")
 _KEEP = ("class", "role")
@@ -81,10 +84,18 @@ class _Writer:
                 out.append("Z")
         return "".join(out)
 
-    def paint_attrs(self, prop: str, color: torch.Tensor, paint: Gradient | None) -> list[str]:
-        """``fill``/``stroke`` and its opacity: a gradient reference or the solid colour."""
+    def paint_attrs(self, prop: str, color: torch.Tensor, paint: Gradient | None,
+                    pattern: tuple[str, float] | None = None) -> list[str]:
+        """``fill``/``stroke`` and its opacity: a gradient reference or the solid colour (or a
+        ``pattern`` (id, opacity) in place of both)."""
         import torch
 
+        if pattern is not None:
+            out = [f'{prop}="url(#{pattern[0]})"']
+            al = _alpha(pattern[1])
+            if al is not None:
+                out.append(f'{prop}-opacity="{al}"')
+            return out
         c = color.detach().to(torch.float64).cpu().tolist()
         out = [f'{prop}="url(#{self.gradient(paint)})"' if paint is not None else f'{prop}="{_color(c)}"']
         al = _alpha(c[3])
@@ -124,7 +135,7 @@ class _Writer:
         self.defs.append(f"<{tag} " + " ".join(attrs) + ">" + "".join(stops) + f"</{tag}>")
         return gid
 
-    def path(self, p: Path) -> str:
+    def path(self, p: Path, pattern: tuple[str, float] | None = None) -> str:
         a: list[str] = []
         if p.id:
             a.append(f"id={quoteattr(p.id)}")
@@ -135,12 +146,12 @@ class _Writer:
         if p.fill is None:
             a.append('fill="none"')
         else:
-            a += self.paint_attrs("fill", p.fill, p.fill_paint)
+            a += self.paint_attrs("fill", p.fill, p.fill_paint, pattern)
         if p.fill_rule == "evenodd":  # kept even without a fill: the rule is part of the Path
             a.append('fill-rule="evenodd"')
         st = p.stroke
         if st is not None:
-            a += self.paint_attrs("stroke", st.color, st.paint)
+            a += self.paint_attrs("stroke", st.color, st.paint, pattern)
             a.append(f'stroke-width="{self.n(float(st.width.detach().cpu()))}"')
             if st.linecap != "butt":
                 a.append(f'stroke-linecap="{st.linecap}"')
@@ -163,24 +174,104 @@ class _Writer:
         self.used_ids.add(gid)
         return gid
 
-    def body(self, paths: list[Path], layers: list[Layer]) -> list[str]:
-        """Paths in paint order, each layer a ``<g>`` around its range (nested as the tree)."""
-        return self.group(paths, layer_tree(layers, len(paths), 0))
+    def body(self, paths: list[Path], layers: list[Layer], images: list[ImageLayer] | None = None
+             ) -> list[str]:
+        """Paths (and images) in paint order, each layer a ``<g>`` around its range (nested as
+        the tree)."""
+        ims = images or []
+        return self.group(paths, ims, layer_tree(layers, len(paths), len(ims)))
 
-    def group(self, paths: list[Path], node: LayerNode) -> list[str]:
+    def group(self, paths: list[Path], images: list[ImageLayer], node: LayerNode) -> list[str]:
         out: list[str] = []
-        at = node.start
+        at, j = node.start, node.image_start
         for kid in node.kids:
-            out += [self.path(p) for p in paths[at:kid.start]]
-            inner = self.group(paths, kid)
-            if inner:
-                assert kid.layer is not None
-                out.append("<g" + self.layer_attrs(kid.layer) + ">")
-                out += inner
-                out.append("</g>")
-            at = kid.stop
-        out += [self.path(p) for p in paths[at:node.stop]]
+            out += self.flat(paths, images, at, kid.start, j, kid.image_start)
+            assert kid.layer is not None
+            painted = self.pattern_paint(kid, images)
+            if painted is not None:
+                out += painted
+            else:
+                inner = self.group(paths, images, kid)
+                if inner:
+                    out.append("<g" + self.layer_attrs(kid.layer) + ">")
+                    out += inner
+                    out.append("</g>")
+            at, j = kid.stop, kid.image_stop
+        out += self.flat(paths, images, at, node.stop, j, node.image_stop)
         return out
+
+    def flat(self, paths: list[Path], images: list[ImageLayer], p0: int, p1: int, j0: int, j1: int
+             ) -> list[str]:
+        """paths[p0:p1] with images[j0:j1] at their places (as the compositor draws them)."""
+        out: list[str] = []
+        for im in images[j0:j1]:
+            k = min(max(int(im.index), p0), p1)
+            out += [self.path(p) for p in paths[p0:k]]
+            out += self.image(im)
+            p0 = k
+        return out + [self.path(p) for p in paths[p0:p1]]
+
+    def pattern_paint(self, node: LayerNode, images: list[ImageLayer]) -> list[str] | None:
+        """A layer that is one pattern paint (a tile under the alpha mask of the painted shape,
+        as the loader makes it) as the shape itself painted with a ``<pattern>``; else None."""
+        la, m = node.layer, node.layer.mask if node.layer is not None else None
+        if (la is None or m is None or node.kids or node.start != node.stop
+                or node.image_stop - node.image_start != 1 or m.kind != "alpha" or m.region is not None
+                or m.mask is not None or m.layers or m.images or la.blend != "normal" or la.isolate
+                or hasattr(la.opacity, "detach") or float(la.opacity) != 1.0):
+            return None
+        im = images[node.image_start]
+        if im.tile is None:
+            return None
+        ref = (self.pattern(im.tile, im.transform), float(im.opacity))
+        return [self.path(p, ref) for p in m.paths]
+
+    def pattern(self, tile: PatternTile, transform: tuple[float, ...]) -> str:
+        """A ``<pattern>`` of ``tile`` (userSpaceOnUse, its transform as patternTransform) into
+        ``<defs>``; its id."""
+        pid = self.fresh_id(None, "pattern")
+        w, h = (float(v) for v in tile.size)
+        content = self.body(tile.paths, tile.layers, tile.images)
+        t = "matrix(" + " ".join(_fmt(float(v), 9) for v in transform) + ")"
+        self.defs.append(f'<pattern id="{pid}" patternUnits="userSpaceOnUse" width="{_fmt(w, 9)}" '
+                         f'height="{_fmt(h, 9)}" patternTransform="{t}">' + "".join(content) + "</pattern>")
+        return pid
+
+    def image(self, im: ImageLayer) -> list[str]:
+        """An image on its own: a tile as a rectangle over its bounds painted with its pattern,
+        a raster as ``<image>`` (PNG data URI) under its transform and viewport."""
+        al = _alpha(float(im.opacity))
+        op = f' opacity="{al}"' if al is not None else ""
+        if im.tile is not None:
+            if im.tile.bounds is None:
+                return []
+            x0, y0, x1, y1 = im.tile.bounds
+            pid = self.pattern(im.tile, im.transform)
+            return [f'<rect x="{self.n(x0)}" y="{self.n(y0)}" width="{self.n(x1 - x0)}" '
+                    f'height="{self.n(y1 - y0)}" fill="url(#{pid})"{op}/>']
+        import base64
+        import io
+
+        import numpy as np
+        from PIL import Image
+
+        px = np.ascontiguousarray(np.asarray(im.pixels, np.uint8))
+        buf = io.BytesIO()
+        Image.fromarray(px, "RGBA").save(buf, "PNG")
+        uri = "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+        t = "matrix(" + " ".join(_fmt(float(v), 9) for v in im.transform) + ")"
+        h, w = px.shape[:2]
+        attrs = f'transform="{t}" width="{w}" height="{h}" preserveAspectRatio="none"{op}'
+        if im.rendering not in ("auto", ""):
+            attrs += f" image-rendering={quoteattr(im.rendering)}"
+        tag = f"<image {attrs} href={quoteattr(uri)}/>"
+        if im.clip is None:
+            return [tag]
+        cid = self.fresh_id(None, "image-clip")
+        cx, cy, cw, ch = (float(v) for v in im.clip)
+        self.defs.append(f'<clipPath id="{cid}"><rect transform="{t}" x="{self.n(cx)}" y="{self.n(cy)}" '
+                         f'width="{self.n(cw)}" height="{self.n(ch)}"/></clipPath>')
+        return [f'<g clip-path="url(#{cid})">{tag}</g>']
 
     def layer_attrs(self, la: Layer) -> str:
         a: list[str] = []
@@ -206,7 +297,7 @@ class _Writer:
         """A ``<mask>`` in root user space (userSpaceOnUse units) into ``<defs>``; its id."""
         mid = self.fresh_id(m.id, "mask")
         attrs = [f"id={quoteattr(mid)}", 'maskUnits="userSpaceOnUse"']
-        content = self.body(m.paths, m.layers)
+        content = self.body(m.paths, m.layers, m.images)
         if m.region is not None:
             x, y, w, h = m.region
             a, b, c, d, e, f = m.transform
@@ -241,7 +332,7 @@ class _Writer:
 
     def run(self) -> str:
         c = self.scene.canvas
-        body = self.body(self.scene.paths, self.scene.layers)
+        body = self.body(self.scene.paths, self.scene.layers, self.scene.images)
         vb = " ".join(_fmt(float(v), 9) for v in c.view_box)
         head = (f'<svg xmlns="http://www.w3.org/2000/svg" width="{_fmt(c.width, 6)}" '
                 f'height="{_fmt(c.height, 6)}" viewBox="{vb}">')
