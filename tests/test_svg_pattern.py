@@ -1,6 +1,7 @@
-"""Pattern paint, drawn at load time as one clipped copy of the content per tile.
+"""Pattern paint as the loader builds it: one tile of vector content (``PatternTile``) repeated
+under the painted shape's alpha mask (rendering: tests/test_pattern_raster.py).
 
-Known geometry (where the tiles land, how they are clipped), then resvg's suite against its
+Known geometry (the tile, its transform and scale, the mask), then resvg's suite against its
 reference PNGs with the criterion of tools/resvg_suite.py where present.
 """
 
@@ -25,18 +26,24 @@ def load(body: str) -> svgshade.Scene:
         return svgshade.load_svg(f'<svg {NS} viewBox="0 0 200 200">{body}</svg>')
 
 
-def boxes(s: svgshade.Scene) -> list[list[float]]:
+def boxes(paths: list) -> list[list[float]]:
     return sorted(np.concatenate([p.points.numpy().min(0), p.points.numpy().max(0)]).round(3).tolist()
-                  for p in s.paths)
+                  for p in paths)
 
 
-def test_user_space_tiles_clipped_to_the_shape() -> None:
+def test_user_space_tile_repeats_under_the_shape_as_its_mask() -> None:
     s = load('<pattern id="p" patternUnits="userSpaceOnUse" width="20" height="20">'
              '<rect width="10" height="10" fill="green"/></pattern>'
              '<rect x="5" y="0" width="40" height="20" fill="url(#p)"/>')
-    # squares at x = 0, 20, 40 clipped to 5..45: [5, 10], [20, 30], [40, 45]
-    assert boxes(s) == [[5, 0, 10, 10], [20, 0, 30, 10], [40, 0, 45, 10]]
-    assert all(p.fill is not None and p.fill.tolist() == pytest.approx([0, 128 / 255, 0, 1]) for p in s.paths)
+    # no paths of its own: one layer whose alpha mask is the rect, over one repeated tile
+    assert s.paths == [] and len(s.layers) == 1 and len(s.images) == 1
+    la, im = s.layers[0], s.images[0]
+    assert (la.start, la.stop, la.image_start, la.image_stop) == (0, 0, 0, 1)
+    assert la.mask is not None and la.mask.kind == "alpha" and boxes(la.mask.paths) == [[5, 0, 45, 20]]
+    assert im.tile is not None and im.tile.size == pytest.approx((20, 20))
+    assert im.transform == pytest.approx((1, 0, 0, 1, 0, 0))
+    assert boxes(im.tile.paths) == [[0, 0, 10, 10]]
+    assert im.tile.paths[0].fill.tolist() == pytest.approx([0, 128 / 255, 0, 1])
 
 
 def test_object_bounding_box_units_transform_and_href() -> None:
@@ -44,19 +51,35 @@ def test_object_bounding_box_units_transform_and_href() -> None:
              '<rect width="0.25" height="0.5" fill="green"/></pattern>'
              '<pattern id="p" href="#base" patternTransform="translate(5 0)"/>'
              '<rect x="100" y="100" width="40" height="20" fill="url(#p)" fill-opacity="0.5"/>')
-    # tiles 20 × 20 at x = 105 + 20k, content 10 × 10; the first copy (x = 85) is clipped away
-    assert boxes(s) == [[105, 100, 115, 110], [125, 100, 135, 110]]
-    assert all(float(p.fill[3]) == pytest.approx(0.5) for p in s.paths)
+    # tile 20 × 20 at (105, 100) (the box's corner, then patternTransform), content 10 × 10
+    im = s.images[0]
+    assert im.tile is not None and im.tile.size == pytest.approx((20, 20))
+    assert im.transform == pytest.approx((1, 0, 0, 1, 105, 100))
+    assert boxes(im.tile.paths) == [[0, 0, 10, 10]]
+    assert im.opacity == pytest.approx(0.5)
+
+
+def test_tile_scale_follows_the_pattern_transform() -> None:
+    s = load('<pattern id="p" patternUnits="userSpaceOnUse" width="10" height="4" '
+             'patternTransform="scale(3 2)"><rect width="5" height="2" fill="green"/></pattern>'
+             '<rect width="100" height="100" fill="url(#p)"/>')
+    # tile units are root-user-sized along each axis (tiny-skia's get_scale): 30 × 8, content 15 × 4
+    im = s.images[0]
+    assert im.tile is not None and im.tile.size == pytest.approx((30, 8))
+    assert boxes(im.tile.paths) == [[0, 0, 15, 4]]
+    assert im.transform == pytest.approx((1, 0, 0, 1, 0, 0))
 
 
 def test_recursive_pattern_paints_nothing_where_it_recurs() -> None:
     s = load('<pattern id="p" patternUnits="userSpaceOnUse" width="50" height="50">'
              '<rect width="50" height="50" fill="url(#p)" stroke="green"/></pattern>'
              '<rect width="100" height="50" fill="url(#p)"/>')
-    # per tile only the content's stroke (its outline clipped to the tile, as a filled path);
-    # the content's own fill is the pattern being drawn: none
-    assert boxes(s) == [[0, 0, 50, 50], [50, 0, 100, 50]]
-    assert all(p.fill is not None and p.fill.tolist() == pytest.approx([0, 128 / 255, 0, 1]) for p in s.paths)
+    # the content's own fill is the pattern itself: none; its stroke stays
+    tile = s.images[0].tile
+    assert tile is not None and not tile.images
+    assert [p.fill for p in tile.paths] == [None]
+    assert tile.paths[0].stroke is not None
+    assert tile.paths[0].stroke.color.tolist() == pytest.approx([0, 128 / 255, 0, 1])
 
 
 SUITE_TESTS = [
@@ -64,6 +87,9 @@ SUITE_TESTS = [
     "paint-servers/pattern/viewBox-via-xlink-href", "paint-servers/pattern/overflow=visible",
     "paint-servers/pattern/nested-objectBoundingBox", "paint-servers/pattern/display=none-on-child",
     "structure/transform-origin/on-pattern-object-bounding-box",
+    "paint-servers/pattern/patternContentUnits=objectBoundingBox", "paint-servers/pattern/self-recursive",
+    "paint-servers/pattern/recursive-on-child", "paint-servers/pattern/pattern-on-child",
+    "painting/context/with-pattern-objectBoundingBox-in-use",
 ]
 
 
