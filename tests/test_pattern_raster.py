@@ -20,7 +20,6 @@ from svgshade.raster.forward import premult_array
 from svgshade.svg import SvgUnsupportedWarning
 from svgshade.svg.write import scene_to_svg_string
 
-pytest.importorskip("pathops")
 NS = 'xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink"'
 GREEN = 128 / 255
 
@@ -152,6 +151,7 @@ def test_tile_period_is_whole_device_pixels_as_resvg() -> None:
 
 
 def test_tile_under_a_clip_is_clipped_exactly() -> None:
+    pytest.importorskip("pathops")
     pat = ('<pattern id="p" patternUnits="userSpaceOnUse" width="10" height="10">'
            '<rect width="10" height="10" fill="green"/></pattern><clipPath id="c"><circle cx="50" cy="50" '
            'r="33.3"/></clipPath>')

@@ -1167,7 +1167,7 @@ class _Loader:
 
     def _pattern_ctx(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str, Any]:
         """(the <pattern> a paint references, the value to resolve as a plain paint): a pattern
-        paints through its tiles, and the plain paint stands in for it (black, so that fill
+        paints through its tile, and the plain paint stands in for it (black, so that fill
         and stroke are made); a pattern that is being drawn paints nothing where it recurs."""
         v = value.strip()
         ctx = None
@@ -1182,9 +1182,6 @@ class _Loader:
             return None, value, None
         if id(target) in self.active_patterns:
             return None, "none", None
-        if not clipping.available():
-            self.warn("pattern-pathops", "pattern paint needs skia-pathops: its fallback is used")
-            return None, value, None
         return target, "black", ctx
 
     def _pattern_uses_bbox(self, target: Element) -> bool:
