@@ -142,8 +142,10 @@ class PatternTile:
     each axis of the pattern (resvg's tile scale), so that the drawer renders it once into a
     pixmap at device resolution (``round(size · view scale)`` pixels) and repeats that.
 
-    ``bounds`` (x0, y0, x1, y1, root user space) holds where the painted shape can be: the
-    repeats are drawn only there (the shape's exact coverage is the enclosing layer's mask).
+    ``shape`` is the painted shape in root user space (white fills, or a white stroke): the
+    repeats are seen through its exact coverage (an alpha mask), so a pattern paint is one
+    self-contained ``ImageLayer`` that survives ``flatten_layers``; ``bounds`` (x0, y0, x1, y1,
+    root user space) holds where that shape can be, and the repeats are drawn only there.
     """
 
     paths: list[Path] = field(default_factory=list)
@@ -151,6 +153,7 @@ class PatternTile:
     images: list[ImageLayer] = field(default_factory=list)
     size: tuple[float, float] = (1.0, 1.0)
     bounds: tuple[float, float, float, float] | None = None
+    shape: list[Path] = field(default_factory=list)
 
 
 @dataclass

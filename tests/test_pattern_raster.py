@@ -178,6 +178,25 @@ def test_save_svg_writes_the_shape_with_a_pattern_and_renders_the_same() -> None
     np.testing.assert_allclose(a, b, rtol=0, atol=2e-6)
 
 
+def test_flatten_layers_keeps_a_pattern_paint_inside_a_faded_group() -> None:
+    # a pattern paint is one self-contained image (tile + shape): the flat list the pipeline
+    # uses draws it where the layered scene does -- inside the circle, not over its bounding
+    # box -- with the group's opacity folded in
+    body = (CHECKER_TILE.format(x=0, y=0, extra="") + '<g opacity="0.5"><circle cx="35" cy="35" r="25" '
+            'fill="url(#p)"/><circle cx="80" cy="80" r="12" fill="blue"/></g>')
+    scene = load(body)
+    assert scene.layers
+    flat = scene.flatten_layers()
+    assert not flat.layers
+    got = premult_array(flat, 100, 100, "reference").astype(np.float64)
+    yy, xx = np.mgrid[0:100, 0:100] + 0.5
+    r = np.hypot(xx - 35, yy - 35)
+    inside, outside = r < 24, (r > 26) & (np.hypot(xx - 80, yy - 80) > 13)
+    want = checker(100, 100, 10) * 0.5
+    np.testing.assert_allclose(got[inside], want[inside], rtol=0, atol=1e-6)
+    np.testing.assert_allclose(got[outside], 0.0, rtol=0, atol=1e-6)
+
+
 def test_recursive_patterns_are_cut_once_in_the_document() -> None:
     """usvg's fix: patt2's child paints with patt1, whose content paints with patt2, so that
     child's fill becomes none everywhere; patt1's child keeps its fill (resvg's

@@ -31,16 +31,16 @@ def boxes(paths: list) -> list[list[float]]:
                   for p in paths)
 
 
-def test_user_space_tile_repeats_under_the_shape_as_its_mask() -> None:
+def test_user_space_tile_repeats_seen_through_the_shape() -> None:
     s = load('<pattern id="p" patternUnits="userSpaceOnUse" width="20" height="20">'
              '<rect width="10" height="10" fill="green"/></pattern>'
              '<rect x="5" y="0" width="40" height="20" fill="url(#p)"/>')
-    # no paths of its own: one layer whose alpha mask is the rect, over one repeated tile
-    assert s.paths == [] and len(s.layers) == 1 and len(s.images) == 1
-    la, im = s.layers[0], s.images[0]
-    assert (la.start, la.stop, la.image_start, la.image_stop) == (0, 0, 0, 1)
-    assert la.mask is not None and la.mask.kind == "alpha" and boxes(la.mask.paths) == [[5, 0, 45, 20]]
+    # no paths of its own and no layer: one repeated tile seen through the rect (white, exact)
+    assert s.paths == [] and s.layers == [] and len(s.images) == 1
+    im = s.images[0]
     assert im.tile is not None and im.tile.size == pytest.approx((20, 20))
+    assert boxes(im.tile.shape) == [[5, 0, 45, 20]] and im.tile.bounds == pytest.approx((5, 0, 45, 20))
+    assert im.tile.shape[0].fill.tolist() == [1, 1, 1, 1]
     assert im.transform == pytest.approx((1, 0, 0, 1, 0, 0))
     assert boxes(im.tile.paths) == [[0, 0, 10, 10]]
     assert im.tile.paths[0].fill.tolist() == pytest.approx([0, 128 / 255, 0, 1])

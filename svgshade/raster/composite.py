@@ -361,6 +361,8 @@ class Compositor:
             p0 = k
             if self.draw_image is not None:
                 top = self.draw_image(im)
+                if im.tile is not None:  # a pattern paint: seen through its shape's coverage
+                    top = top * self._mask(Mask(paths=im.tile.shape, kind="alpha"))
                 buf = top if buf is None else over(top, buf)
         return self._run(c, buf, p0, p1)
 

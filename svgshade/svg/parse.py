@@ -1206,10 +1206,10 @@ class _Loader:
                        fill_geom: list[Subpath] | None = None, pctx: Any = None,
                        attrs: dict[str, str] | None = None) -> None:
         """Paint pattern ``target`` over the fill region of ``geom`` (or its stroke) as resvg does:
-        the tile's content walked once into a ``PatternTile``, repeated as an image layer under an
-        alpha mask that is the painted shape itself (exact coverage, the element's clip
-        included). ``pctx`` is the context element (context-fill / context-stroke) whose space
-        and box the pattern uses."""
+        the tile's content walked once into a ``PatternTile``, repeated as an image layer seen
+        through the painted shape itself (exact coverage, the element's clip included).
+        ``pctx`` is the context element (context-fill / context-stroke) whose space and box the
+        pattern uses."""
         bbox = cubic_bbox(fill_geom if fill_geom is not None else geom)
         space = ctm
         if pctx is not None and pctx[3] is not None:
@@ -1251,11 +1251,10 @@ class _Loader:
         if not paths and not imgs:
             return
         x, y, w, h = t.rect
-        tile = PatternTile(paths, layers, imgs, (w * ux, h * uy), bounds)
+        tile = PatternTile(paths, layers, imgs, (w * ux, h * uy), bounds, shape)
         to_user = to_root @ tf.translate(x, y) @ tf.scale(1.0 / ux, 1.0 / uy)
-        n, k = len(self.paths), len(self.images)
-        self.layers.append(Layer(n, n, k, k + 1, mask=Mask(paths=shape, kind="alpha")))
-        self.images.append(ImageLayer(None, tf.to_abcdef(to_user), opacity, n, mattrs.get("id"), tile=tile))
+        self.images.append(ImageLayer(None, tf.to_abcdef(to_user), opacity, len(self.paths), mattrs.get("id"),
+                                      tile=tile))
 
     def _collect(self, draw: Any) -> list[Path]:
         """The paths ``draw()`` emits (under the current clip), apart from the scene's lists."""

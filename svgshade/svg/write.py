@@ -3,7 +3,7 @@
 Everything is baked: no transforms, no style sheets; gradients go into ``<defs>`` in user
 space. The only groups are the Scene's layers: ``<g opacity style="mix-blend-mode; isolation"
 mask>`` around their paths, masks as ``<mask>`` in root user space. A pattern paint (a tile
-image under the mask of the shape it paints) is written back as that shape with
+image seen through the shape it paints) is written back as that shape with
 ``fill="url(#pattern)"`` (or ``stroke``), the tile's content in a ``<pattern>``; a raster image
 as ``<image>`` with a PNG ``data:`` URI. Numbers are rounded to
 about 1e-6 of the canvas size (so that ``load_svg`` gives the points back within 1e-5 of the
@@ -186,16 +186,12 @@ class _Writer:
         at, j = node.start, node.image_start
         for kid in node.kids:
             out += self.flat(paths, images, at, kid.start, j, kid.image_start)
-            assert kid.layer is not None
-            painted = self.pattern_paint(kid, images)
-            if painted is not None:
-                out += painted
-            else:
-                inner = self.group(paths, images, kid)
-                if inner:
-                    out.append("<g" + self.layer_attrs(kid.layer) + ">")
-                    out += inner
-                    out.append("</g>")
+            inner = self.group(paths, images, kid)
+            if inner:
+                assert kid.layer is not None
+                out.append("<g" + self.layer_attrs(kid.layer) + ">")
+                out += inner
+                out.append("</g>")
             at, j = kid.stop, kid.image_stop
         out += self.flat(paths, images, at, node.stop, j, node.image_stop)
         return out
@@ -211,21 +207,6 @@ class _Writer:
             p0 = k
         return out + [self.path(p) for p in paths[p0:p1]]
 
-    def pattern_paint(self, node: LayerNode, images: list[ImageLayer]) -> list[str] | None:
-        """A layer that is one pattern paint (a tile under the alpha mask of the painted shape,
-        as the loader makes it) as the shape itself painted with a ``<pattern>``; else None."""
-        la, m = node.layer, node.layer.mask if node.layer is not None else None
-        if (la is None or m is None or node.kids or node.start != node.stop
-                or node.image_stop - node.image_start != 1 or m.kind != "alpha" or m.region is not None
-                or m.mask is not None or m.layers or m.images or la.blend != "normal" or la.isolate
-                or hasattr(la.opacity, "detach") or float(la.opacity) != 1.0):
-            return None
-        im = images[node.image_start]
-        if im.tile is None:
-            return None
-        ref = (self.pattern(im.tile, im.transform), float(im.opacity))
-        return [self.path(p, ref) for p in m.paths]
-
     def pattern(self, tile: PatternTile, transform: tuple[float, ...]) -> str:
         """A ``<pattern>`` of ``tile`` (userSpaceOnUse, its transform as patternTransform) into
         ``<defs>``; its id."""
@@ -238,17 +219,15 @@ class _Writer:
         return pid
 
     def image(self, im: ImageLayer) -> list[str]:
-        """An image on its own: a tile as a rectangle over its bounds painted with its pattern,
-        a raster as ``<image>`` (PNG data URI) under its transform and viewport."""
+        """An image on its own: a pattern paint as its shape painted with a ``<pattern>`` of its
+        tile, a raster as ``<image>`` (PNG data URI) under its transform and viewport."""
+        if im.tile is not None:
+            if not im.tile.shape:
+                return []
+            ref = (self.pattern(im.tile, im.transform), float(im.opacity))
+            return [self.path(p, ref) for p in im.tile.shape]
         al = _alpha(float(im.opacity))
         op = f' opacity="{al}"' if al is not None else ""
-        if im.tile is not None:
-            if im.tile.bounds is None:
-                return []
-            x0, y0, x1, y1 = im.tile.bounds
-            pid = self.pattern(im.tile, im.transform)
-            return [f'<rect x="{self.n(x0)}" y="{self.n(y0)}" width="{self.n(x1 - x0)}" '
-                    f'height="{self.n(y1 - y0)}" fill="url(#{pid})"{op}/>']
         import base64
         import io
 
