@@ -388,21 +388,18 @@ def image_drawer() -> Callable[..., np.ndarray] | None:
     return draw_image  # type: ignore[no-any-return, unused-ignore]
 
 
-def composite(scene: Scene, width: int, height: int, draw: Draw, ops: Any, backend: str = "shader") -> Any:
+def composite(scene: Scene, width: int, height: int, draw: Draw, ops: Any,
+              render_tile: Callable[[Scene, int, int], np.ndarray] | None = None) -> Any:
     """The premultiplied [H, W, 4] image of ``scene`` with its layers and raster images;
-    ``draw(paths)`` renders a run of paths (a sub-list of a Scene's or a mask's paths).
-    Pattern tiles are rendered forward only, by ``backend`` (``forward.premult_array``)."""
+    ``draw(paths)`` renders a run of paths (a sub-list of a Scene's or a mask's paths), and
+    ``render_tile(scene, w, h)`` a pattern tile's content, forward only (numpy premultiplied;
+    needed where the scene has pattern paints)."""
     from .pack import viewbox_transform
 
     fn = image_drawer()
     draw_image: DrawImage | None = None
     if fn is not None and (scene.images or _mask_images(scene.layers)):
         view = viewbox_transform(scene, width, height)
-
-        def render_tile(tile: Scene, w: int, h: int) -> np.ndarray:
-            from .forward import premult_array
-
-            return premult_array(tile, w, h, backend)
 
         def draw_image(layer: ImageLayer) -> Any:
             return ops.asarray(fn(layer, width, height, view, render_tile))

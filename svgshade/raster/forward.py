@@ -296,7 +296,10 @@ def premult_array(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
         def draw(paths: list) -> np.ndarray:
             return _premult(Scene(scene.canvas, paths), w, h, backend)
 
-        return np.asarray(composite(scene, w, h, draw, NumpyOps(np.float32), backend))
+        def tile(sub: Scene, tw: int, th: int) -> np.ndarray:
+            return premult_array(sub, tw, th, backend)
+
+        return np.asarray(composite(scene, w, h, draw, NumpyOps(np.float32), tile))
     return _premult(scene, w, h, backend)
 
 

@@ -20,7 +20,7 @@ from ..backends import check_backend
 from ..errors import LoopBudgetError, RenderError
 from ..scene import Scene
 from .composite import TorchOps, composite, needs_compositor
-from .forward import background_values, get_backend, warn_loop_budget
+from .forward import background_values, get_backend, premult_array, warn_loop_budget
 from .forward import check_size as _check_size
 from .pack import pack
 
@@ -212,7 +212,10 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
     def draw(paths: list) -> torch.Tensor:
         return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt)
 
-    return composite(scene, w, h, draw, TorchOps(dt, dev), backend)
+    def tile(sub: Scene, tw: int, th: int) -> np.ndarray:  # pattern tiles: forward only
+        return premult_array(sub, tw, th, backend)
+
+    return composite(scene, w, h, draw, TorchOps(dt, dev), tile)
 
 
 def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype) -> torch.Tensor:
