@@ -361,6 +361,8 @@ class Compositor:
             p0 = k
             if self.draw_image is not None:
                 top = self.draw_image(im)
+                if im.tile is not None:  # a pattern paint: seen through its shape's coverage
+                    top = top * self._mask(Mask(paths=im.tile.shape, kind="alpha"))
                 buf = top if buf is None else over(top, buf)
         return self._run(c, buf, p0, p1)
 
@@ -386,9 +388,12 @@ def image_drawer() -> Callable[..., np.ndarray] | None:
     return draw_image  # type: ignore[no-any-return, unused-ignore]
 
 
-def composite(scene: Scene, width: int, height: int, draw: Draw, ops: Any) -> Any:
+def composite(scene: Scene, width: int, height: int, draw: Draw, ops: Any,
+              render_tile: Callable[[Scene, int, int], np.ndarray] | None = None) -> Any:
     """The premultiplied [H, W, 4] image of ``scene`` with its layers and raster images;
-    ``draw(paths)`` renders a run of paths (a sub-list of a Scene's or a mask's paths)."""
+    ``draw(paths)`` renders a run of paths (a sub-list of a Scene's or a mask's paths), and
+    ``render_tile(scene, w, h)`` a pattern tile's content, forward only (numpy premultiplied;
+    needed where the scene has pattern paints)."""
     from .pack import viewbox_transform
 
     fn = image_drawer()
@@ -397,7 +402,7 @@ def composite(scene: Scene, width: int, height: int, draw: Draw, ops: Any) -> An
         view = viewbox_transform(scene, width, height)
 
         def draw_image(layer: ImageLayer) -> Any:
-            return ops.asarray(fn(layer, width, height, view))
+            return ops.asarray(fn(layer, width, height, view, render_tile))
 
     return Compositor(scene, width, height, draw, ops, draw_image).run()
 

@@ -14,6 +14,7 @@ that the compositor draws as a unit (``_Loader.in_layer``; masks: ``svg/mask.py`
 from __future__ import annotations
 
 import contextvars
+import dataclasses
 import gzip
 import math
 import os
@@ -29,7 +30,7 @@ import numpy as np
 
 from ..errors import SvgParseError
 from ..raster.contract import ALIASED_RENDERING, STROKE_TRANSFORM_ATTR
-from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Mask, Path, Scene, Stroke
+from ..scene import BLEND_MODES, Canvas, FillRule, ImageLayer, Layer, Mask, Path, PatternTile, Scene, Stroke
 from . import clip as clipping
 from . import entities
 from . import gradient as grad
@@ -267,6 +268,9 @@ class _Loader:
                 if el.get("type", "text/css").strip() in ("", "text/css"):
                     self.sheet.add("".join(el.itertext()))
             self._check_href(el)
+        pats = [el for el in root.iter() if _local(el) == "pattern"]
+        self.pattern_cuts = (patterns.recursive_cuts(pats, self._specified_paint, self.ids.get)
+                             if pats else set())
 
     # -- helpers ---------------------------------------------------------------------------
     def warn(self, kind: str, msg: str) -> None:
@@ -307,6 +311,8 @@ class _Loader:
         for k in ("fill", "stroke"):  # an invalid paint is an ignored declaration (CSS)
             if not _is_paint(comp[k]):
                 comp[k] = parent[k] if parent is not None else ("black" if k == "fill" else "none")
+            if (id(el), k) in self.pattern_cuts:  # a recursive pattern reference (svg/pattern.py)
+                comp[k] = "none"
         return comp
 
     def ctx(self, comp: dict[str, str]) -> LengthContext:
@@ -678,6 +684,44 @@ class _Loader:
         a = np.array(boxes)
         return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
 
+    def _group_bbox(self, el: Element, comp: dict[str, str], vp: tuple[float, float], depth: int
+                    ) -> tuple[float, float, float, float] | None:
+        """The bounding box of ``el`` as usvg keeps it for a group (a ``<use>`` context element's
+        box, what its objectBoundingBox paint servers use): each child's box in the child's own
+        coordinates, its corners mapped by the child's transform, so under rotations it is
+        looser than the geometry's (resvg's ``with-pattern-objectBoundingBox-in-use``)."""
+        tag = _local(el)
+        if depth > 32:
+            return None
+        if tag in SHAPES:
+            return self._object_bbox(el, comp, tf.identity(), vp, depth)
+        if tag == "use":
+            target = self.ids.get((_href(el) or "").strip()[1:])
+            if target is None or self._contains_recursive_use(target, el) or target is el:
+                return None
+            x = self.length(el.get("x"), vp[0], comp) or 0.0
+            y = self.length(el.get("y"), vp[1], comp) or 0.0
+            kids = [(target, tf.translate(x, y))]
+        elif tag in ("g", "a", "switch"):
+            kids = [(k, tf.identity()) for k in el if self._is_svg(k)]
+        else:
+            return None
+        corners = []
+        for kid, km in kids:
+            if _local(kid) in NON_RENDERING or not self._passes_conditions(kid):
+                continue
+            kcomp = self.style(kid, self.css_path(kid), comp)
+            if kcomp["display"] == "none":
+                continue
+            b = self._group_bbox(kid, kcomp, vp, depth + 1)
+            if b is not None:
+                box = np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]], np.float64)
+                corners.append(tf.apply(km @ self.local_transform(kid, kcomp, vp), box))
+        if not corners:
+            return None
+        a = np.concatenate(corners)
+        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 0].max()), float(a[:, 1].max()))
+
     def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0,
                      bbox: Any = None) -> Any:
         """The clip region of ``clip-path: url(#id)`` in root user space, or None (warned)."""
@@ -792,7 +836,7 @@ class _Loader:
         saved = self.context
         box = None
         if "url(" in comp["fill"] + comp["stroke"]:  # a paint server in context needs the use's box
-            box = self._object_bbox(el, comp, tf.identity(), vp, 0)
+            box = self._group_bbox(el, comp, vp, 0)
         self.context = {k: self._context_entry(k, comp, ctm, box) for k in ("fill", "stroke")}
         try:
             self._use(el, target, comp, ctm, op, vp, uses)
@@ -961,7 +1005,7 @@ class _Loader:
                 elif slot == "fill" and fill is not None:
                     if fill_pat is not None:
                         self._pattern_paint(fill_pat, subpaths, ctm, rule, None, opacity("fill-opacity"),
-                                            vp, None, fill_pctx)
+                                            vp, None, fill_pctx, attrs)
                     else:
                         self._paint_items(subpaths, None, ctm, fill, fill_paint, rule, None, False, pid,
                                           attrs)
@@ -969,7 +1013,7 @@ class _Loader:
                     geom = subpaths if dashed is None else dashed
                     if stroke_pat is not None:
                         self._pattern_paint(stroke_pat, geom, ctm, rule, stroke,
-                                            opacity("stroke-opacity"), vp, subpaths, stroke_pctx)
+                                            opacity("stroke-opacity"), vp, subpaths, stroke_pctx, sattrs)
                     else:
                         self._paint_items(subpaths, dashed, ctm, None, None, rule, stroke, False, sid, sattrs)
             return
@@ -1109,6 +1153,13 @@ class _Loader:
         finally:
             self.clip = outer_clip
 
+    def _specified_paint(self, el: Element, prop: str) -> str | None:
+        """The paint ``prop`` that ``el`` itself declares (attribute, CSS, style), if any."""
+        if not isinstance(el.tag, str):
+            return None
+        rules = self.sheet.matching(self.css_path(el)) if self.sheet.rules else []
+        return specified(_local(el), dict(el.attrib), rules).get(prop)
+
     def _pattern_of(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str]:
         target, v, ctx = self._pattern_ctx(value, comp)
         self._last_pattern_ctx = ctx
@@ -1116,7 +1167,7 @@ class _Loader:
 
     def _pattern_ctx(self, value: str, comp: dict[str, str]) -> tuple[Element | None, str, Any]:
         """(the <pattern> a paint references, the value to resolve as a plain paint): a pattern
-        paints through its tiles, and the plain paint stands in for it (black, so that fill
+        paints through its tile, and the plain paint stands in for it (black, so that fill
         and stroke are made); a pattern that is being drawn paints nothing where it recurs."""
         v = value.strip()
         ctx = None
@@ -1131,9 +1182,6 @@ class _Loader:
             return None, value, None
         if id(target) in self.active_patterns:
             return None, "none", None
-        if not clipping.available():
-            self.warn("pattern-pathops", "pattern paint needs skia-pathops: its fallback is used")
-            return None, value, None
         return target, "black", ctx
 
     def _pattern_uses_bbox(self, target: Element) -> bool:
@@ -1155,10 +1203,13 @@ class _Loader:
 
     def _pattern_paint(self, target: Element, geom: list[Subpath], ctm: np.ndarray, rule: FillRule,
                        stroke: Stroke | None, opacity: float, vp: tuple[float, float],
-                       fill_geom: list[Subpath] | None = None, pctx: Any = None) -> None:
-        """Draw pattern ``target`` over the fill region of ``geom`` (or its stroke outline):
-        a copy of the content per tile, clipped to the tile and the region. ``pctx`` is the
-        context element (context-fill / context-stroke) whose space and box the tiles use."""
+                       fill_geom: list[Subpath] | None = None, pctx: Any = None,
+                       attrs: dict[str, str] | None = None) -> None:
+        """Paint pattern ``target`` over the fill region of ``geom`` (or its stroke) as resvg does:
+        the tile's content walked once into a ``PatternTile``, repeated as an image layer seen
+        through the painted shape itself (exact coverage, the element's clip included).
+        ``pctx`` is the context element (context-fill / context-stroke) whose space and box the
+        pattern uses."""
         bbox = cubic_bbox(fill_geom if fill_geom is not None else geom)
         space = ctm
         if pctx is not None and pctx[3] is not None:
@@ -1169,42 +1220,51 @@ class _Loader:
             viewport_transform=_viewport_transform)
         if t is None or not geom:
             return
-        root = [(tf.apply(ctm, p), c) for p, c in geom]
-        if stroke is None:
-            region = clipping.to_skia(root, rule == "evenodd")
-        else:
-            region = clipping.stroke_outline(root, float(stroke.width), stroke.linecap, stroke.linejoin,
-                                             stroke.miterlimit)
-        outer = self.clip
-        if outer is not None:
-            region = clipping.intersect(outer, region)
-        b = region.bounds
-        if not b or b[2] <= b[0] or b[3] <= b[1]:
-            return
         to_root = space @ t.to_user
-        origins = patterns.tiles(t, to_root, tuple(float(v) for v in b))  # type: ignore[arg-type]
-        if origins is None:
-            self.warn("pattern-tiles", "a pattern needs too many tiles: not drawn")
+        scale = patterns.tile_scale(to_root)
+        if scale is None:
+            return
+        ux, uy = scale
+        white = (1.0, 1.0, 1.0, 1.0)
+        mattrs = dict(attrs or {})
+        if stroke is None:
+            shape = self._collect(lambda: self._paint_items(geom, None, ctm, white, None, rule, None, False,
+                                                            mattrs.get("id"), mattrs))
+        else:
+            wstroke = dataclasses.replace(stroke, color=_f32(white), paint=None)
+            shape = self._collect(lambda: self._paint_items(geom, None, ctm, None, None, rule, wstroke, False,
+                                                            mattrs.get("id"), mattrs))
+        bounds = _paths_bounds(shape)
+        if bounds is None:
             return
         pcomp = self._ancestral_style(t.content_el)
         self.active_patterns.add(id(target))
         saved_context = self.context
         self.context = {"fill": None, "stroke": None}
         try:
-            for tx, ty in origins:
-                tile_m = to_root @ tf.translate(tx, ty)
-                clip = region
-                if t.clip_tiles:
-                    cell = rect_subpath(0.0, 0.0, t.rect[2], t.rect[3], 0.0, 0.0)[0]
-                    rect = [(tf.apply(tile_m, cell), True)]
-                    clip = clipping.intersect(region, clipping.to_skia(rect, False))
-                self.clip = clip
-                self.children(t.content_el, pcomp, tile_m @ t.content, opacity, self.css_path(t.content_el),
-                              t.content_vp, (id(target),))
+            paths, layers, imgs = self.walk_apart(
+                lambda: self.children(t.content_el, pcomp, tf.scale(ux, uy) @ t.content, 1.0,
+                                      self.css_path(t.content_el), t.content_vp, (id(target),)))
         finally:
-            self.clip = outer
             self.context = saved_context
             self.active_patterns.discard(id(target))
+        if not paths and not imgs:
+            return
+        x, y, w, h = t.rect
+        tile = PatternTile(paths, layers, imgs, (w * ux, h * uy), bounds, shape)
+        to_user = to_root @ tf.translate(x, y) @ tf.scale(1.0 / ux, 1.0 / uy)
+        self.images.append(ImageLayer(None, tf.to_abcdef(to_user), opacity, len(self.paths), mattrs.get("id"),
+                                      tile=tile))
+
+    def _collect(self, draw: Any) -> list[Path]:
+        """The paths ``draw()`` emits (under the current clip), apart from the scene's lists."""
+        saved = (self.paths, self.images, self.layers)
+        self.paths, self.images, self.layers = [], [], []
+        try:
+            draw()
+            return self.paths
+        finally:
+            self.paths, self.images, self.layers = saved
 
     def image(self, el: Element, comp: dict[str, str], ctm: np.ndarray, op: float,
               vp: tuple[float, float]) -> None:
@@ -1431,6 +1491,24 @@ class _Loader:
         if out is None:
             self.warn("dash-count", "stroke-dasharray makes too many dashes: drawn solid")
         return out
+
+
+def _paths_bounds(paths: list[Path]) -> tuple[float, float, float, float] | None:
+    """Root-space bounds (x0, y0, x1, y1) of what ``paths`` can cover: control points, grown
+    by a stroke's reach (half its width times the miter limit, doubled for safety)."""
+    lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+    for p in paths:
+        pts = np.asarray(p.points.tolist() if hasattr(p.points, "tolist") else p.points, np.float64)
+        if pts.size == 0:
+            continue
+        grow = 0.0
+        if p.stroke is not None:
+            grow = float(p.stroke.width) * max(float(p.stroke.miterlimit), 2.0)
+        lo = np.minimum(lo, pts.min(0) - grow)
+        hi = np.maximum(hi, pts.max(0) + grow)
+    if not (np.isfinite(lo).all() and np.isfinite(hi).all()) or (hi <= lo).any():
+        return None
+    return (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
 
 
 _NUMPY_ARRAYS: contextvars.ContextVar[bool] = contextvars.ContextVar("svgshade_numpy_arrays", default=False)
