@@ -7,7 +7,9 @@ from __future__ import annotations
 import io
 import json
 import os
+import struct
 import tempfile
+import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -68,15 +70,42 @@ def image_to_uint8(rgb: Any) -> np.ndarray:
     return (np.clip(a, 0, 1) * 255 + 0.5).astype(np.uint8)
 
 
+PNG_LEVEL = 6  # zlib level of encode_png: smaller files than Pillow's default at a third of its time
+_PNG_COLOR_TYPE = {1: 0, 2: 4, 3: 2, 4: 6}  # channels -> grey, grey+alpha, RGB, RGBA
+
+
+def _png_chunk(kind: bytes, data: bytes) -> bytes:
+    return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+
+def encode_png(image: np.ndarray, level: int = PNG_LEVEL) -> bytes:
+    """The PNG file of a uint8 [H, W] or [H, W, C] array (C = 1 to 4), 8 bits per channel.
+
+    Why not Pillow: ``Image.save`` tries five row filters per row and imports its image plugins
+    on the first save; for the flat renders of ``svgshade render`` that was 15 ms of a 256 px
+    file's ~50 ms (``tools/bench_render_cli.py``). Here every row takes filter 0 (none), which
+    zlib compresses better than Pillow's choice on flat colour, and the pixels read back the same.
+    """
+    a = np.asarray(image)
+    if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in _PNG_COLOR_TYPE):
+        raise ValueError(f"encode_png takes uint8 [H, W] or [H, W, 1..4], got {a.dtype} {a.shape}")
+    h, w = a.shape[:2]
+    c = 1 if a.ndim == 2 else a.shape[2]
+    if h == 0 or w == 0:
+        raise ValueError(f"encode_png needs a non-empty image, got {a.shape}")
+    rows = np.empty((h, 1 + w * c), np.uint8)
+    rows[:, 0] = 0  # filter type none
+    rows[:, 1:] = a.reshape(h, w * c)
+    header = struct.pack(">IIBBBBB", w, h, 8, _PNG_COLOR_TYPE[c], 0, 0, 0)
+    return (b"\x89PNG\r\n\x1a\n" + _png_chunk(b"IHDR", header)
+            + _png_chunk(b"IDAT", zlib.compress(rows.tobytes(), level)) + _png_chunk(b"IEND", b""))
+
+
 def atomic_write_png(path: str | os.PathLike[str], image: np.ndarray) -> Path:
     """PNG of a uint8 [H, W] or [H, W, C] array, or of a float one in [0, 1] (rounded to uint8)."""
-    from PIL import Image
-
     if image.dtype != np.uint8:
         image = image_to_uint8(image)
-    buf = io.BytesIO()
-    Image.fromarray(image).save(buf, format="PNG")
-    return atomic_write_bytes(path, buf.getvalue())
+    return atomic_write_bytes(path, encode_png(image))
 
 
 def write_gif(frames_dir: str | os.PathLike[str], path: str | os.PathLike[str], duration_ms: int = 80) -> int:

@@ -73,6 +73,10 @@ def output_paths(files: list[Path], out: Path, to_folder: bool) -> list[Path]:
 
 
 def run(args: argparse.Namespace) -> int:
+    if "numpy" not in sys.modules:
+        # numpy's OpenBLAS starts a thread per core at import (~0.1 s of a 0.5 s one-file render
+        # on 2 cores) and its worker spins; a forward render does no BLAS work worth a thread.
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from ..raster.forward import background_rgba, render_array, to_uint8
 
     if args.width <= 0 or (args.height is not None and args.height <= 0):

@@ -248,14 +248,24 @@ def background_values(background: Any) -> list[float]:
 
 
 def _unpremultiply(img: np.ndarray) -> np.ndarray:
-    """``render._unpremultiply`` in place of ``torch.where``: the same divisions, done only where
-    alpha > 0 (a third of the time of dividing everywhere and selecting)."""
-    a = img[..., 3:4]
-    out = np.zeros_like(img)
-    rgb = out[..., :3]
-    np.divide(img[..., :3], a, out=rgb, where=a > 0)
-    np.clip(rgb, 0, 1, out=rgb)
-    out[..., 3:4] = a
+    """``render._unpremultiply`` in place of ``torch.where``: the same float32 divisions.
+
+    One channel at a time over flat pixels: numpy runs an [H, W, 3] view's innermost loop 3
+    elements long, which made this 8x slower than the four long loops here (15 ms of a 256 px
+    frame; ``tools/bench_render_cli.py``). Alpha <= 0 divides by 1 and is then set to 0.
+    """
+    src = img.reshape(-1, 4)
+    a = src[:, 3]
+    off = ~(a > 0)
+    safe = np.where(off, np.float32(1), a)
+    out = np.empty_like(img)
+    dst = out.reshape(-1, 4)
+    for c in range(3):
+        ch = dst[:, c]
+        np.divide(src[:, c], safe, out=ch)
+        ch[off] = 0
+        np.clip(ch, 0, 1, out=ch)
+    dst[:, 3] = a
     return out
 
 

@@ -8,21 +8,28 @@ from __future__ import annotations
 
 import re
 
-from PIL import ImageColor
-
 RGBA = tuple[float, float, float, float]
-
-
 
 def _named_table() -> dict[str, str]:
     """Pillow's CSS Color Module Level 4 named-colour table (the 147 SVG names + rebeccapurple) as
     #hex strings. ``ImageColor.getrgb`` caches the tuples it parses into that same dict, so names
-    anything in the process looked up before this module was imported hold tuples there."""
+    anything in the process looked up before this table is built hold tuples there."""
+    from PIL import ImageColor
+
     return {k: v if isinstance(v, str) else "#" + "".join(f"{int(c):02x}" for c in v[:3])
             for k, v in ImageColor.colormap.items()}
 
 
-_NAMED: dict[str, str] = _named_table()
+# Filled on the first colour name: importing Pillow costs ~20 ms of a 0.5 s ``svgshade render``,
+# and most files (Twemoji) write #hex only.
+_NAMED: dict[str, str] | None = None
+
+
+def _named() -> dict[str, str]:
+    global _NAMED
+    if _NAMED is None:
+        _NAMED = _named_table()
+    return _NAMED
 
 _FUNC_RE = re.compile(r"^(rgba?|hsla?)\(\s*(.*?)\s*\)$", re.IGNORECASE)
 
@@ -94,8 +101,9 @@ def parse_color(value: str, current_color: RGBA | None = None) -> RGBA | None:
         return (0.0, 0.0, 0.0, 0.0)
     if s.startswith("#"):
         return _hex(s)
-    if low in _NAMED:
-        return _hex(_NAMED[low])
+    named = _named()
+    if low in named:
+        return _hex(named[low])
     m = _FUNC_RE.match(s)
     if not m:
         return None
