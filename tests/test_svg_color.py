@@ -91,3 +91,12 @@ def test_icc_color_is_invalid_and_legacy_syntax_does_not_mix_units() -> None:
     assert parse_color("rgba(0, 50%, 0, 0.5)") is None  # CSS Color 4: all numbers or all percentages
     assert parse_color("rgba(0, 127, 0, 50%)") == pytest.approx((0, 127 / 255, 0, 0.5))
     assert parse_color("rgb(0 50% 0 / 0.5)") == pytest.approx((0, 0.5, 0, 0.5))  # modern syntax may mix
+
+
+def test_named_table_equals_pillows() -> None:
+    """svgshade writes the CSS colour names out (importing Pillow for them cost ~20 ms of a
+    one-file ``svgshade render``); they must stay Pillow's table, name for name."""
+    from svgshade.svg import color
+
+    assert color._NAMED == color._named_table()
+    assert len(color._NAMED) == 148 and color._NAMED["rebeccapurple"] == "#663399"

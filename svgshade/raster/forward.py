@@ -21,8 +21,6 @@ import numpy as np
 from ..backends import check_backend
 from ..errors import LoopBudgetError, RenderError
 from ..scene import Gradient, Scene
-from .backward import backward as _backward
-from .binning import binning as _binning
 from .composite import NumpyOps, composite, needs_compositor
 from .contract import (
     CAPS,
@@ -33,21 +31,25 @@ from .contract import (
     LINE_START_CAP,
     PAINT_STRIDE,
 )
-from .fine import fine as _fine
 from .pack import cubic_rows, paint_record, viewbox_transform
-from .tessellate import tessellate as _tessellate
 
-_REFERENCE = types.SimpleNamespace(
-    tessellate=_tessellate, binning=_binning, fine=_fine, backward=_backward,
-)
+_REFERENCE: Any = None  # the numpy twin's stages, imported on first use (the shader path needs none)
 _shader: Any = None
 _lock = threading.Lock()
 
 
 def get_backend(name: str) -> Any:
     """The stage functions of a backend; the shader one is created once per process, lazily."""
-    global _shader
+    global _shader, _REFERENCE
     if name == "reference":
+        if _REFERENCE is None:
+            from .backward import backward
+            from .binning import binning
+            from .fine import fine
+            from .tessellate import tessellate
+
+            _REFERENCE = types.SimpleNamespace(tessellate=tessellate, binning=binning, fine=fine,
+                                               backward=backward)
         return _REFERENCE
     if name == "shader":
         with _lock:

@@ -27,7 +27,6 @@ from typing import Any
 import numpy as np
 
 from svgshade.errors import LoopBudgetError, RenderError
-from svgshade.raster import gl_backward
 from svgshade.raster.contract import (
     KIND_STROKE,
     LLVMPIPE_LOOP_LIMIT,
@@ -417,6 +416,8 @@ class GLRasterizer:
                  paints: np.ndarray, width: int, height: int, grad_image: np.ndarray
                  ) -> dict[str, np.ndarray]:
         """Stage 4 on the GPU (``svgshade.raster.gl_backward``), on the chained frame if possible."""
+        from svgshade.raster import gl_backward  # here, so that a forward-only render never loads it
+
         W, H = _check_size(width, height)
         fr = self._chained(W, H, binned=binned, lines=lines, line_flags=line_flags)
         if fr is None:
@@ -429,6 +430,8 @@ class GLRasterizer:
     def backward_frame(self, frame: GLFrame, grad_image: np.ndarray) -> dict[str, np.ndarray]:
         """The backward stage on a fused forward's frame (``gl_backward.backward_frame``): the
         public entry point of the backward for benchmarks and the render glue."""
+        from svgshade.raster import gl_backward
+
         return gl_backward.backward_frame(self, frame, grad_image)
 
     def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,

@@ -12,24 +12,30 @@ Binding names are the array names of the shader's ``layout(std430, binding = k)`
 
 from __future__ import annotations
 
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
-from .backward import backward, backward_prep, reduce
-from .binning import backdrop, binning_count, binning_fill
-from .fine import fine
-from .tessellate import tessellate_count, tessellate_emit
-
 
 @dataclass(frozen=True)
 class Stage:
-    """One compute shader ``shaders/<name>.comp``: its twin, bindings and dispatch grid."""
+    """One compute shader ``shaders/<name>.comp``: its twin, bindings and dispatch grid.
+
+    The twin is the function ``name`` of ``svgshade.raster.<module>``, imported when first asked
+    for: the hosts read this table for bindings on every render, and a forward render should not
+    import the backward's twin (``tests/test_render_cli.py``).
+    """
 
     name: str
-    twin: Callable[..., Any]
+    module: str  # the numpy twin's module in svgshade.raster
     bindings: tuple[str, ...]
     grid: str  # what one invocation handles
+
+    @property
+    def twin(self) -> Callable[..., Any]:
+        """The numpy function computing this shader's outputs."""
+        return getattr(importlib.import_module(f"svgshade.raster.{self.module}"), self.name)
 
     def binding(self, name: str) -> int:
         """The binding index of buffer ``name`` (one of the ``a|b`` alternatives counts)."""
@@ -40,31 +46,31 @@ class Stage:
 
 
 STAGES: tuple[Stage, ...] = (
-    Stage("tessellate_count", tessellate_count, ("cubics", "seg_count", "seg_flags"), "cubic"),
-    Stage("tessellate_emit", tessellate_emit,
+    Stage("tessellate_count", "tessellate", ("cubics", "seg_count", "seg_flags"), "cubic"),
+    Stage("tessellate_emit", "tessellate",
           ("cubics", "seg_count", "line_offset", "seg_flags", "lines", "line_seg", "line_t", "line_flags"),
           "cubic"),
-    Stage("binning_count", binning_count,
+    Stage("binning_count", "binning",
           ("lines", "line_seg", "seg_item", "items", "item_width", "item_bbox", "item_tile_offset",
            "tile_count"), "line (PASS 0: the first six bindings)"),
-    Stage("binning_fill", binning_fill,
+    Stage("binning_fill", "binning",
           ("lines", "line_seg", "seg_item", "items", "item_width", "item_bbox", "item_tile_offset",
            "tile_cursor", "tile_start", "tile_refs"), "line"),
-    Stage("backdrop", backdrop,
+    Stage("backdrop", "binning",
           ("lines", "items", "item_width", "item_bbox", "item_tile_offset", "tile_start", "tile_refs",
            "tile_backdrop", "tile_own"), "PASS 0 path-tile, PASS 1 (item, tile row band)"),
-    Stage("fine", fine,
+    Stage("fine", "fine",
           ("lines", "line_flags", "items", "item_color", "item_width", "tile_item_start", "tile_items",
            "tile_start", "tile_refs", "tile_backdrop", "paints", "image|ids", "cov_image", "z_out"),
           "pixel row of a tile"),
-    Stage("backward_prep", backward_prep,
+    Stage("backward_prep", "backward",
           ("lines", "items", "item_bbox", "item_tile_offset", "tile_items", "tile_start", "tile_refs",
            "fix", "line_info"), "(item, path-tile)"),
-    Stage("backward", backward,
+    Stage("backward", "backward",
           ("lines", "line_flags", "items", "item_color", "item_width", "paints", "tile_item_start",
            "tile_items", "tile_start", "tile_refs", "tile_backdrop", "grad_image", "out_lines",
            "out_items", "cov_cache", "grad_cov"), "pixel row of a tile"),
-    Stage("reduce", reduce,
+    Stage("reduce", "backward",
           ("lines", "line_info", "items", "item_bbox", "item_tile_offset", "row_grad", "grad_lines",
            "ref_slots", "ref_order", "line_ref_start", "item_slots", "grad_items"), "line, then item"),
 )
