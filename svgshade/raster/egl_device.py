@@ -18,7 +18,6 @@ extension, :func:`devices` is empty and the context is created as before (EGL's 
 from __future__ import annotations
 
 import ctypes
-import ctypes.util
 import os
 from dataclasses import dataclass
 from typing import Any
@@ -44,13 +43,18 @@ class EglDevice:
 
 
 def _lib() -> Any | None:
-    for name in ("libEGL.so.1", ctypes.util.find_library("EGL")):
-        if not name:
-            continue
+    try:
+        return ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        pass
+    from ctypes.util import find_library  # only now: it imports subprocess (~10 ms of a render)
+
+    name = find_library("EGL")
+    if name:
         try:
             return ctypes.CDLL(name)
         except OSError:
-            continue
+            pass
     return None
 
 

@@ -61,6 +61,7 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+import sys
 import threading
 from collections.abc import Iterator, Mapping
 from pathlib import Path
@@ -119,12 +120,30 @@ def context() -> Any:
             try:
                 from .egl_device import context_kwargs  # SVGSHADE_EGL_DEVICE picks among several
 
-                _ctx = moderngl.create_standalone_context(backend="egl", require=430, **context_kwargs())
+                _ctx = _create(moderngl, context_kwargs())
                 _ctx_thread = threading.get_ident()
             except Exception as exc:  # moderngl raises its own Error or plain Exceptions
                 msg = " ".join(str(exc).split()) or type(exc).__name__
                 raise RenderError(_MISSING_GL.format(err=msg)) from None
     return _ctx
+
+
+_SONAMES = {"libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
+
+
+def _create(moderngl: Any, kwargs: dict[str, Any]) -> Any:
+    """The standalone EGL context; on Linux with the libraries named by their sonames first.
+
+    Why: without names glcontext looks both up with ``ctypes.util.find_library``, which runs
+    ``ldconfig -p`` twice (15 to 35 ms of a one-file ``svgshade render``). Where the sonames
+    do not load, the lookup runs as before; glcontext's GLCONTEXT_LINUX_LIB* variables still win.
+    """
+    if sys.platform.startswith("linux"):
+        try:
+            return moderngl.create_standalone_context(backend="egl", require=430, **_SONAMES, **kwargs)
+        except Exception:  # any failure: let glcontext find the libraries itself
+            pass
+    return moderngl.create_standalone_context(backend="egl", require=430, **kwargs)
 
 
 _max_ssbo: int | None = None

@@ -14,24 +14,32 @@ from typing import Any
 
 from .shapes import Subpath, _Builder
 
-try:  # optional dependency
-    import pathops
-except ImportError:  # pragma: no cover - depends on the environment
-    pathops = None
-
+# The optional dependency, imported by the first clip (most files have none, and the import is
+# ~10 ms of a 0.5 s one-file ``svgshade render``); every function using it calls available() first.
+pathops: Any = None
+_looked = False
 
 # What a failed path operation raises (caught by the loader, which then draws unclipped with a warning).
 ClipError: tuple[type[BaseException], ...] = (ValueError, OverflowError)
-if pathops is not None:
-    ClipError = (pathops.PathOpsError, pathops.UnsupportedVerbError, ValueError, OverflowError)
 
 
 def available() -> bool:
+    global pathops, ClipError, _looked
+    if not _looked:
+        try:
+            import pathops as ops
+        except ImportError:  # pragma: no cover - depends on the environment
+            ops = None
+        if ops is not None:
+            pathops = ops
+            ClipError = (ops.PathOpsError, ops.UnsupportedVerbError, ValueError, OverflowError)
+        _looked = True
     return pathops is not None
 
 
 def to_skia(subpaths: list[Subpath], evenodd: bool, close_open: bool = True) -> Any:
     """A pathops.Path of cubic subpaths (points already in root user space)."""
+    available()
     p = pathops.Path()
     for pts, closed in subpaths:
         k = pts.shape[0]
@@ -50,6 +58,7 @@ def to_skia(subpaths: list[Subpath], evenodd: bool, close_open: bool = True) -> 
 
 def from_skia(path: Any) -> tuple[list[Subpath], bool]:
     """Closed cubic subpaths of a pathops.Path, and whether its fill type is even-odd."""
+    available()
     path.convertConicsToQuads()
     b = _Builder()
     for verb, pts in path.segments:
@@ -89,6 +98,7 @@ def _quads(b: _Builder, pts: tuple) -> None:
 
 def union(paths: list[Any]) -> Any:
     """The union of clip shapes (each with its own clip-rule)."""
+    available()
     if not paths:
         return pathops.Path()
     out = paths[0]
@@ -98,6 +108,7 @@ def union(paths: list[Any]) -> Any:
 
 
 def intersect(a: Any, b: Any) -> Any:
+    available()
     return pathops.op(a, b, pathops.PathOp.INTERSECTION)
 
 

@@ -14,7 +14,6 @@ that the compositor draws as a unit (``_Loader.in_layer``; masks: ``svg/mask.py`
 from __future__ import annotations
 
 import contextvars
-import gzip
 import math
 import os
 import re
@@ -127,6 +126,8 @@ def _read_source(src: str | os.PathLike[str] | bytes) -> bytes:
         except OSError as exc:
             raise SvgParseError(f"cannot read SVG {os.fspath(src)!r}: {exc.strerror or exc}") from None
     if data[:2] == b"\x1f\x8b":  # .svgz
+        import gzip
+
         try:
             with gzip.GzipFile(fileobj=__import__("io").BytesIO(data)) as gz:
                 data = gz.read(MAX_BYTES + 1)
