@@ -1,0 +1,116 @@
+"""What makes ``svgshade render`` fast must not change what it draws.
+
+The speed itself is measured by ``tools/bench_render_cli.py`` (never in a timed test); these check
+the structure that speed rests on: a forward-only render loads no backward, torch or Pillow
+module; many files in one invocation (one GL context, its programs and its pooled buffers
+reused) write the very bytes that one file per invocation writes; the PNG writer is lossless.
+"""
+
+from __future__ import annotations
+
+import io
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from svgshade.cli import main
+from svgshade.fileio import encode_png
+
+REPO = Path(__file__).resolve().parents[1]
+FILL_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" width="40" height="30" viewBox="0 0 40 30">'
+            '<rect x="2" y="2" width="20" height="10" fill="#ff000080"/>'
+            '<circle cx="30" cy="15" r="9" fill="navy"/>'
+            '<path d="M2 28 C 10 14 20 34 38 20 Z" fill="rgb(0, 160, 80)" fill-rule="evenodd"/></svg>')
+
+
+def test_forward_render_loads_no_backward_torch_or_pillow(tmp_path):
+    """A fills-only file through the shader backend: only what the forward needs is imported
+    (torch ~2 s, the backward modules and Pillow were loaded by every render before)."""
+    src = tmp_path / "a.svg"
+    src.write_text(FILL_SVG)
+    out = tmp_path / "a.png"
+    banned = ("torch", "PIL", "pathops", "svgshade.raster.backward", "svgshade.raster.gl_backward",
+              "svgshade.raster.render", "svgshade.raster.fine", "svgshade.raster.binning",
+              "svgshade.raster.tessellate")
+    code = ("import sys; from svgshade.cli import main; "
+            f"rc = main(['render', {str(src)!r}, '-o', {str(out)!r}, '--width', '40']); "
+            f"bad = sorted(m for m in sys.modules if m.startswith({banned!r})); "
+            "print('imported:', *bad); sys.exit(rc)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                         cwd=REPO)
+    if run.returncode != 0 and "OpenGL 4.3" in run.stderr:  # pragma: no cover - machines without EGL
+        pytest.skip("no OpenGL 4.3 context")
+    assert run.returncode == 0, run.stderr
+    last = run.stdout.splitlines()[-1]
+    assert last == "imported:", f"a forward render {last}"
+    assert out.is_file()
+
+
+def test_raster_names_stay_functions_whatever_is_imported_first():
+    """``svgshade.raster.backward`` & co. are imported lazily; the package keeps each name the
+    function (as when it imported them eagerly), even after the submodule of that name loads."""
+    code = ("import svgshade.raster.backward, svgshade.raster.pack, svgshade.raster.fine; "
+            "import svgshade.raster as r; from svgshade.raster import backward, tessellate; "
+            "from svgshade.raster.stages import STAGES; "
+            "assert all(callable(f) and not isinstance(f, type(r)) for f in "
+            "(backward, tessellate, r.pack, r.fine, r.binning, r.viewbox_transform)), 'a module'; "
+            "assert backward.__module__ == 'svgshade.raster.backward'; "
+            "assert [s.twin.__name__ for s in STAGES] == [s.name for s in STAGES]")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         cwd=REPO)
+    assert run.returncode == 0, run.stderr
+
+
+def _inputs(tmp_path: Path) -> list[Path]:
+    """Files of different sizes and kinds (openmoji's have strokes), so that a later file reuses
+    grown buffers (without clearing a reused tile count, the exemplar differs in reverse order)."""
+    files = sorted((REPO / "svgshade" / "data").glob("*.svg"))[:1]
+    corpus = REPO.parent / "shared" / "data" / "corpus"
+    for sub in ("twemoji", "openmoji"):
+        files += sorted((corpus / sub).glob("*.svg"))[5:6]
+    small = tmp_path / "zz_small.svg"
+    small.write_text(FILL_SVG)
+    return [*files, small]
+
+
+def test_many_files_in_one_invocation_equal_one_file_per_invocation(tmp_path, glr):
+    files = _inputs(tmp_path)
+    bad = tmp_path / "bad.svg"
+    bad.write_text("<svg")  # a failure in the middle must leave nothing behind for the next file
+    assert main(["render", *map(str, files[:2]), str(bad), *map(str, files[2:]), "-o",
+                 str(tmp_path / "fwd"), "--width", "96"]) == 2
+    assert main(["render", *map(str, reversed(files)), "-o", str(tmp_path / "rev"), "--width", "96"]) == 0
+    for f in files:
+        name = f.stem + ".png"
+        code = (f"import sys; from svgshade.cli import main; sys.exit(main(['render', {str(f)!r}, "
+                f"'-o', {str(tmp_path / 'one' / name)!r}, '--width', '96']))")
+        run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300,
+                             cwd=REPO)
+        assert run.returncode == 0, run.stderr
+        alone = (tmp_path / "one" / name).read_bytes()
+        assert (tmp_path / "fwd" / name).read_bytes() == alone, f"{name}: differs in a folder run"
+        assert (tmp_path / "rev" / name).read_bytes() == alone, f"{name}: differs in reverse order"
+    assert not (tmp_path / "fwd" / "bad.png").exists()
+
+
+@pytest.mark.parametrize("shape", [(5, 7), (5, 7, 1), (5, 7, 2), (6, 3, 3), (4, 9, 4), (1, 1, 4),
+                                   (300, 2, 3)])
+def test_encode_png_reads_back_exactly(shape):
+    rng = np.random.default_rng(sum(shape))
+    a = rng.integers(0, 256, shape, dtype=np.uint8)
+    im = Image.open(io.BytesIO(encode_png(a)))
+    assert im.mode == ("L", "LA", "RGB", "RGBA")[(1 if len(shape) == 2 else shape[2]) - 1]
+    assert np.array_equal(np.asarray(im).reshape(a.shape), a)
+
+
+def test_encode_png_takes_views_and_refuses_what_png_cannot_hold():
+    a = np.arange(6 * 8 * 4, dtype=np.uint8).reshape(6, 8, 4)[::2, ::3]  # not contiguous
+    assert np.array_equal(np.asarray(Image.open(io.BytesIO(encode_png(a)))), a)
+    for bad in (np.zeros((2, 2), np.float32), np.zeros((2, 2, 5), np.uint8), np.zeros((0, 3, 3), np.uint8),
+                np.zeros(4, np.uint8)):
+        with pytest.raises(ValueError):
+            encode_png(bad)
