@@ -66,11 +66,12 @@ def test_raster_names_stay_functions_whatever_is_imported_first():
 
 
 def _inputs(tmp_path: Path) -> list[Path]:
-    """Files of different sizes and kinds (openmoji's have strokes), so that a later file reuses
-    grown buffers (without clearing a reused tile count, the exemplar differs in reverse order)."""
+    """Files of different sizes (fills only: a stroke imports torch, ~10 s a process), so that a
+    later file reuses grown buffers (without clearing a reused tile count, the exemplar differs
+    in reverse order)."""
     files = sorted((REPO / "svgshade" / "data").glob("*.svg"))[:1]
     corpus = REPO.parent / "shared" / "data" / "corpus"
-    for sub in ("twemoji", "openmoji"):
+    for sub in ("twemoji", "noto"):
         files += sorted((corpus / sub).glob("*.svg"))[5:6]
     small = tmp_path / "zz_small.svg"
     small.write_text(FILL_SVG)
