@@ -115,3 +115,27 @@ def test_encode_png_takes_views_and_refuses_what_png_cannot_hold():
                 np.zeros(4, np.uint8)):
         with pytest.raises(ValueError):
             encode_png(bad)
+
+
+LAYERED_SVG = ('<svg xmlns="http://www.w3.org/2000/svg" width="30" height="30">'
+               '<g opacity="0.6"><rect width="20" height="20" fill="#f00"/>'
+               '<circle cx="18" cy="18" r="10" fill="#00f8"/></g>'
+               '<rect x="4" y="22" width="22" height="6" fill="lime" fill-opacity="0.3"/></svg>')
+
+
+@pytest.mark.parametrize("background", [None, "white", "#336699", "#c80a0a80", (0.2, 0.4, 0.7, 0.0)])
+@pytest.mark.parametrize("backend", ["shader", "reference"])
+def test_render_uint8_is_to_uint8_of_render_array(background, backend, glr):
+    """The CLI's fused un-premultiply and rounding equals the float path bit for bit, layers
+    (group opacity: the compositor) and translucent or transparent backgrounds included."""
+    from svgshade.raster.forward import background_rgba, render_array, render_uint8, to_uint8
+    from svgshade.svg import load_svg
+
+    bg = background_rgba(background)
+    opaque = bg is not None and float(bg[3]) >= 1.0
+    corpus = REPO.parent / "shared" / "data" / "corpus" / "twemoji"
+    for src in [FILL_SVG, LAYERED_SVG, *sorted(corpus.glob("*.svg"))[:: 131][:3]]:
+        scene = load_svg(src, tensors=False)
+        want = to_uint8(render_array(scene, 48, 40, background=background, backend=backend), opaque)
+        got = render_uint8(scene, 48, 40, background=background, backend=backend)
+        assert got.dtype == np.uint8 and got.shape == want.shape and np.array_equal(got, want), str(src)[-30:]

@@ -2,7 +2,7 @@
 
 Made for CI: many files per invocation share one GL context and its compiled shaders; a bad file
 is reported in one line and skipped while the rest are rendered, and the exit code is 2 when any
-failed. The render is forward only (``svgshade.raster.forward.render_array``), so this command
+failed. The render is forward only (``svgshade.raster.forward.render_uint8``), so this command
 never imports torch.
 """
 
@@ -77,11 +77,12 @@ def run(args: argparse.Namespace) -> int:
         # numpy's OpenBLAS starts a thread per core at import (~0.1 s of a 0.5 s one-file render
         # on 2 cores) and its worker spins; a forward render does no BLAS work worth a thread.
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from ..raster.forward import background_rgba, render_array, to_uint8
+    from ..raster.forward import background_rgba, render_uint8
 
     if args.width <= 0 or (args.height is not None and args.height <= 0):
         raise InputError("--width and --height must be positive")
-    bg = background_rgba(args.background)  # RenderError (exit 2) before any file is read
+    # RenderError (exit 2) before any file is read; parsed once, as float32 RGBA (exact again)
+    args.bg = background_rgba(args.background)
     if args.resources is not None and not Path(args.resources).is_dir():
         raise InputError(f"--resources folder not found: {args.resources}")
     files, had_dir = collect_inputs(args.inputs)
@@ -92,13 +93,12 @@ def run(args: argparse.Namespace) -> int:
                  or args.output.endswith((os.sep, "/")))
     if to_folder and out.exists() and not out.is_dir():
         raise InputError(f"output {out} must be a folder for several inputs")
-    opaque = bg is not None and float(bg[3]) >= 1.0
     written: dict[str, Path] = {}
     inputs = set().union(*(_identity(f) for f in files))
     failed = 0
     for src, dest in zip(files, output_paths(files, out, to_folder), strict=True):
         try:
-            msg = _render_one(src, dest, inputs, written, args, render_array, to_uint8, opaque)
+            msg = _render_one(src, dest, inputs, written, args, render_uint8)
         except SvgshadeError as exc:
             failed += 1
             print(f"svgshade: error: {src}: {exc}", file=sys.stderr)
@@ -122,7 +122,7 @@ def _identity(p: Path) -> set[object]:
 
 
 def _render_one(src: Path, dest: Path, inputs: set[object], written: dict[str, Path],
-                args: argparse.Namespace, render_array, to_uint8, opaque: bool) -> str:
+                args: argparse.Namespace, render_uint8) -> str:
     from ..fileio import atomic_write_png
     from ..svg import load_svg
 
@@ -139,9 +139,9 @@ def _render_one(src: Path, dest: Path, inputs: set[object], written: dict[str, P
     for w in scene.warnings:
         print(f"svgshade: warning: {src}: {w}", file=sys.stderr)
     height = args.height or default_height(scene.canvas.width, scene.canvas.height, args.width)
-    img = render_array(scene, args.width, height, background=args.background, backend=args.backend)
+    img = render_uint8(scene, args.width, height, background=args.bg, backend=args.backend)
     try:
-        atomic_write_png(dest, to_uint8(img, opaque))
+        atomic_write_png(dest, img)
     except OSError as exc:
         raise InputError(f"cannot write {dest}: {exc.strerror or exc}") from exc
     written[key] = src

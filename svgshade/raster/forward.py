@@ -309,13 +309,21 @@ def render_array(scene: Scene, width: int, height: int, *, background: Any = Non
     w, h = check_size(width, height)
     check_backend(backend, error=RenderError)
     bg = background_rgba(background)
+    return _finish(_premultiplied(scene, w, h, backend), bg)
+
+
+def _premultiplied(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
+    """The premultiplied image of the whole scene, layers composited."""
     if needs_compositor(scene):
         def draw(paths: list) -> np.ndarray:
             return _premult(Scene(scene.canvas, paths), w, h, backend)
 
-        premult = composite(scene, w, h, draw, NumpyOps(np.float32))
-    else:
-        premult = _premult(scene, w, h, backend)
+        return composite(scene, w, h, draw, NumpyOps(np.float32))
+    return _premult(scene, w, h, backend)
+
+
+def _finish(premult: np.ndarray, bg: np.ndarray | None) -> np.ndarray:
+    """Straight RGBA of a premultiplied image, or RGBA over ``bg`` (opaque: alpha is 1)."""
     if bg is None:
         return _unpremultiply(premult)
     a = premult[..., 3:4]
@@ -330,3 +338,54 @@ def to_uint8(img: np.ndarray, opaque: bool) -> np.ndarray:
     """The 8-bit PNG pixels of a [0, 1] image (RGB only when ``opaque``), rounded half up."""
     arr = np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8)
     return np.ascontiguousarray(arr[..., :3]) if opaque else arr
+
+
+def render_uint8(scene: Scene, width: int, height: int, *, background: Any = None,
+                 backend: str = "shader") -> np.ndarray:
+    """``to_uint8(render_array(...), opaque)``, value for value, without the float image: the
+    pixels ``svgshade render`` writes (RGB when ``background`` is opaque, else RGBA).
+
+    Why: numpy runs an [H, W, 4] image's channel slices with 3- or 4-long inner loops, and the
+    float intermediates of un-premultiplying and rounding were ~15 ms of a 256 px file's ~50 ms
+    in the CLI. Here every channel is one flat strided loop of the same float32 operations
+    (``tests/test_render_cli_speed.py`` checks the equality with and without backgrounds).
+    """
+    w, h = check_size(width, height)
+    check_backend(backend, error=RenderError)
+    bg = background_rgba(background)
+    opaque = bg is not None and float(bg[3]) >= 1.0
+    premult = _premultiplied(scene, w, h, backend)
+    if premult.dtype != np.float32 or premult.shape != (h, w, 4):
+        return to_uint8(_finish(premult, bg), opaque)
+    src = np.ascontiguousarray(premult).reshape(-1, 4)
+    n = src.shape[0]
+    a = src[:, 3]
+    rgb = [src[:, c] for c in range(3)]
+    if bg is not None:  # the same float32 operations, in the same order, as _finish
+        one_minus_a = 1 - a
+        rgb = [rgb[c] + (one_minus_a * bg[c]) * bg[3] for c in range(3)]
+        a = a + one_minus_a * bg[3]
+    out = np.empty((n, 3 if opaque else 4), np.uint8)
+    tmp = np.empty(n, np.float32)
+    off = None if opaque else ~(a > 0)
+    safe = None if opaque else np.where(off, np.float32(1), a)
+    for c in range(3):
+        if opaque:
+            np.clip(rgb[c], 0, 1, out=tmp)
+        else:
+            np.divide(rgb[c], safe, out=tmp)
+            tmp[off] = 0
+            np.clip(tmp, 0, 1, out=tmp)
+        _quantize(tmp, out[:, c])
+    if not opaque:
+        np.copyto(tmp, a)
+        _quantize(tmp, out[:, 3])
+    return out.reshape(h, w, out.shape[1])
+
+
+def _quantize(x: np.ndarray, dst: np.ndarray) -> None:
+    """``to_uint8``'s rounding of one channel, in place in ``x``, written to ``dst``."""
+    x *= np.float32(255)
+    x += np.float32(0.5)
+    np.clip(x, 0, 255, out=x)
+    dst[...] = x
