@@ -139,3 +139,20 @@ def test_render_uint8_is_to_uint8_of_render_array(background, backend, glr):
         want = to_uint8(render_array(scene, 48, 40, background=background, backend=backend), opaque)
         got = render_uint8(scene, 48, 40, background=background, backend=backend)
         assert got.dtype == np.uint8 and got.shape == want.shape and np.array_equal(got, want), str(src)[-30:]
+
+
+def test_path_tokenizer_fast_path_equals_the_scan():
+    """``shapes._tokenize`` takes one regex pass for data without a stray character; its tokens
+    (and the error for data with one) must be those of the one-match-at-a-time scan."""
+    import random
+
+    from svgshade.svg import shapes
+
+    rng = random.Random(7)
+    alphabet = [*"MmLlCcZzHhVvAaQqSsTt0123456789.-+eE ,\n\t", "é", "٣", "²", "#", "(", "1e", ".5",
+                "1.", "..", "e-", "+.", "\u00a0", "\u2003"]
+    cases = ["M 0 0 L 1.5.5-3e2,4E+1 .5 z", "m10-20c1 2 3 4 5 6s7 8 9 10", "M 1 1 L 2 2 . 3", "M1e 2",
+             *("".join(rng.choice(alphabet) for _ in range(rng.randint(0, 14))) for _ in range(20000))]
+    for d in cases:
+        assert shapes._tokenize(d) == shapes._scan(d), repr(d)
+    assert shapes._tokenize("M 1 1 L 2 2 . 3")[1] is not None  # the stray "." is still an error
