@@ -70,7 +70,9 @@ def image_to_uint8(rgb: Any) -> np.ndarray:
     return (np.clip(a, 0, 1) * 255 + 0.5).astype(np.uint8)
 
 
-PNG_LEVEL = 6  # zlib level of encode_png: smaller files than Pillow's default at a third of its time
+# zlib level of encode_png. On 100 Twemoji renders at 256 px: level 3 takes 2.0 ms a file and
+# writes 4 % less than Pillow's default save (8.6 ms); level 6, 3.4 ms and 18 % less; 9, 16 ms.
+PNG_LEVEL = 3
 _PNG_COLOR_TYPE = {1: 0, 2: 4, 3: 2, 4: 6}  # channels -> grey, grey+alpha, RGB, RGBA
 
 
@@ -82,9 +84,9 @@ def encode_png(image: np.ndarray, level: int = PNG_LEVEL) -> bytes:
     """The PNG file of a uint8 [H, W] or [H, W, C] array (C = 1 to 4), 8 bits per channel.
 
     Why not Pillow: ``Image.save`` tries five row filters per row and imports its image plugins
-    on the first save; for the flat renders of ``svgshade render`` that was 15 ms of a 256 px
+    on the first save; for the flat renders of ``svgshade render`` that was 9 to 15 ms of a 256 px
     file's ~50 ms (``tools/bench_render_cli.py``). Here every row takes filter 0 (none), which
-    zlib compresses better than Pillow's choice on flat colour, and the pixels read back the same.
+    zlib compresses as well as Pillow's choice on flat colour, and the pixels read back the same.
     """
     a = np.asarray(image)
     if a.dtype != np.uint8 or a.ndim not in (2, 3) or (a.ndim == 3 and a.shape[2] not in _PNG_COLOR_TYPE):
