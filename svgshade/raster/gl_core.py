@@ -331,8 +331,9 @@ def read(buffer: Any, dtype: Any, shape: tuple[int, ...] | int, offset: int = 0)
     if count == 0:
         return np.zeros(shape, dtype=dt)
     context()  # the calling thread must own the context
-    raw = buffer.read(size=count * dt.itemsize, offset=offset)
-    return np.frombuffer(raw, dtype=dt).reshape(shape).copy()
+    out = np.empty(shape, dtype=dt)
+    buffer.read_into(out, size=count * dt.itemsize, offset=offset)  # one copy (read() makes two)
+    return out
 
 
 class BufferPool:
