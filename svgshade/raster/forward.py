@@ -1,4 +1,5 @@
-"""The forward-only render in numpy: ``render_array``, what ``svgshade render`` runs.
+"""The forward-only render in numpy: ``render_array`` (``render_uint8``: its 8-bit pixels, what
+``svgshade render`` writes).
 
 Why a second entry beside ``svgshade.render``: rendering in CI needs no gradients, and importing
 torch costs about 2 s of a 3 s one-file render. This module never imports torch. It packs a
