@@ -1,4 +1,5 @@
-"""The forward-only render in numpy: ``render_array``, what ``svgshade render`` runs.
+"""The forward-only render in numpy: ``render_array`` (``render_uint8``: its 8-bit pixels, what
+``svgshade render`` writes).
 
 Why a second entry beside ``svgshade.render``: rendering in CI needs no gradients, and importing
 torch costs about 2 s of a 3 s one-file render. This module never imports torch. It packs a
@@ -21,8 +22,6 @@ import numpy as np
 from ..backends import check_backend
 from ..errors import LoopBudgetError, RenderError
 from ..scene import Gradient, Scene
-from .backward import backward as _backward
-from .binning import binning as _binning
 from .composite import NumpyOps, composite, needs_compositor
 from .contract import (
     CAPS,
@@ -33,21 +32,25 @@ from .contract import (
     LINE_START_CAP,
     PAINT_STRIDE,
 )
-from .fine import fine as _fine
 from .pack import cubic_rows, paint_record, viewbox_transform
-from .tessellate import tessellate as _tessellate
 
-_REFERENCE = types.SimpleNamespace(
-    tessellate=_tessellate, binning=_binning, fine=_fine, backward=_backward,
-)
+_REFERENCE: Any = None  # the numpy twin's stages, imported on first use (the shader path needs none)
 _shader: Any = None
 _lock = threading.Lock()
 
 
 def get_backend(name: str) -> Any:
     """The stage functions of a backend; the shader one is created once per process, lazily."""
-    global _shader
+    global _shader, _REFERENCE
     if name == "reference":
+        if _REFERENCE is None:
+            from .backward import backward
+            from .binning import binning
+            from .fine import fine
+            from .tessellate import tessellate
+
+            _REFERENCE = types.SimpleNamespace(tessellate=tessellate, binning=binning, fine=fine,
+                                               backward=backward)
         return _REFERENCE
     if name == "shader":
         with _lock:
@@ -248,14 +251,24 @@ def background_values(background: Any) -> list[float]:
 
 
 def _unpremultiply(img: np.ndarray) -> np.ndarray:
-    """``render._unpremultiply`` in place of ``torch.where``: the same divisions, done only where
-    alpha > 0 (a third of the time of dividing everywhere and selecting)."""
-    a = img[..., 3:4]
-    out = np.zeros_like(img)
-    rgb = out[..., :3]
-    np.divide(img[..., :3], a, out=rgb, where=a > 0)
-    np.clip(rgb, 0, 1, out=rgb)
-    out[..., 3:4] = a
+    """``render._unpremultiply`` in place of ``torch.where``: the same float32 divisions.
+
+    One channel at a time over flat pixels: numpy runs an [H, W, 3] view's innermost loop 3
+    elements long, which made this 8x slower than the four long loops here (15 ms of a 256 px
+    frame; ``tools/bench_render_cli.py``). Alpha <= 0 divides by 1 and is then set to 0.
+    """
+    src = img.reshape(-1, 4)
+    a = src[:, 3]
+    off = ~(a > 0)
+    safe = np.where(off, np.float32(1), a)
+    out = np.empty_like(img)
+    dst = out.reshape(-1, 4)
+    for c in range(3):
+        ch = dst[:, c]
+        np.divide(src[:, c], safe, out=ch)
+        ch[off] = 0
+        np.clip(ch, 0, 1, out=ch)
+    dst[:, 3] = a
     return out
 
 
@@ -310,7 +323,11 @@ def render_array(scene: Scene, width: int, height: int, *, background: Any = Non
     w, h = check_size(width, height)
     check_backend(backend, error=RenderError)
     bg = background_rgba(background)
-    premult = premult_array(scene, w, h, backend)
+    return _finish(premult_array(scene, w, h, backend), bg)
+
+
+def _finish(premult: np.ndarray, bg: np.ndarray | None) -> np.ndarray:
+    """Straight RGBA of a premultiplied image, or RGBA over ``bg`` (opaque: alpha is 1)."""
     if bg is None:
         return _unpremultiply(premult)
     a = premult[..., 3:4]
@@ -325,3 +342,54 @@ def to_uint8(img: np.ndarray, opaque: bool) -> np.ndarray:
     """The 8-bit PNG pixels of a [0, 1] image (RGB only when ``opaque``), rounded half up."""
     arr = np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8)
     return np.ascontiguousarray(arr[..., :3]) if opaque else arr
+
+
+def render_uint8(scene: Scene, width: int, height: int, *, background: Any = None,
+                 backend: str = "shader") -> np.ndarray:
+    """``to_uint8(render_array(...), opaque)``, value for value, without the float image: the
+    pixels ``svgshade render`` writes (RGB when ``background`` is opaque, else RGBA).
+
+    Why: numpy runs an [H, W, 4] image's channel slices with 3- or 4-long inner loops, and the
+    float intermediates of un-premultiplying and rounding were ~15 ms of a 256 px file's ~50 ms
+    in the CLI. Here every channel is one flat strided loop of the same float32 operations
+    (``tests/test_render_cli_speed.py`` checks the equality with and without backgrounds).
+    """
+    w, h = check_size(width, height)
+    check_backend(backend, error=RenderError)
+    bg = background_rgba(background)
+    opaque = bg is not None and float(bg[3]) >= 1.0
+    premult = premult_array(scene, w, h, backend)
+    if premult.dtype != np.float32 or premult.shape != (h, w, 4):
+        return to_uint8(_finish(premult, bg), opaque)
+    src = np.ascontiguousarray(premult).reshape(-1, 4)
+    n = src.shape[0]
+    a = src[:, 3]
+    rgb = [src[:, c] for c in range(3)]
+    if bg is not None:  # the same float32 operations, in the same order, as _finish
+        one_minus_a = 1 - a
+        rgb = [rgb[c] + (one_minus_a * bg[c]) * bg[3] for c in range(3)]
+        a = a + one_minus_a * bg[3]
+    out = np.empty((n, 3 if opaque else 4), np.uint8)
+    tmp = np.empty(n, np.float32)
+    off = None if opaque else ~(a > 0)
+    safe = None if opaque else np.where(off, np.float32(1), a)
+    for c in range(3):
+        if opaque:
+            np.clip(rgb[c], 0, 1, out=tmp)
+        else:
+            np.divide(rgb[c], safe, out=tmp)
+            tmp[off] = 0
+            np.clip(tmp, 0, 1, out=tmp)
+        _quantize(tmp, out[:, c])
+    if not opaque:
+        np.copyto(tmp, a)
+        _quantize(tmp, out[:, 3])
+    return out.reshape(h, w, out.shape[1])
+
+
+def _quantize(x: np.ndarray, dst: np.ndarray) -> None:
+    """``to_uint8``'s rounding of one channel, in place in ``x``, written to ``dst``."""
+    x *= np.float32(255)
+    x += np.float32(0.5)
+    np.clip(x, 0, 255, out=x)
+    dst[...] = x
