@@ -32,3 +32,36 @@ def test_quadratic_with_on_curve_end_is_unchanged() -> None:
     p.close()
     pts, closed = clip.from_skia(p)[0][0]
     np.testing.assert_allclose(pts[:4], [(0, 0), (2, 4), (4, 4), (6, 0)], atol=1e-12)
+
+
+def _circle(r: float) -> list:
+    k = 0.5522847498307936 * r
+    pts = np.array([(r, 0), (r, k), (k, r), (0, r), (-k, r), (-r, k), (-r, 0), (-r, -k), (-k, -r),
+                    (0, -r), (k, -r), (r, -k)], float)
+    return [(pts, True)]
+
+
+def _radii(region: object) -> np.ndarray:
+    """Distances from the origin of points sampled densely on the outline's cubics."""
+    subs, _ = clip.from_skia(region)
+    t = np.linspace(0.0, 1.0, 17)[:, None]
+    out = []
+    for pts, _closed in subs:
+        ring = np.concatenate([pts, pts[:1]])
+        for j in range(pts.shape[0] // 3):
+            p0, p1, p2, p3 = ring[3 * j:3 * j + 4]
+            q = (1 - t) ** 3 * p0 + 3 * t * (1 - t) ** 2 * p1 + 3 * t * t * (1 - t) * p2 + t ** 3 * p3
+            out.append(np.hypot(q[:, 0], q[:, 1]))
+    return np.concatenate(out)
+
+
+def test_stroke_outline_is_exact_relative_to_the_path_not_to_one_unit() -> None:
+    # Skia's stroker works to a fixed tolerance in path units: on a path a few units across (an
+    # <image>'s SVG scaled up, where one unit is many pixels) its outline strayed by a good part
+    # of the stroke width. The outline must stay within a small fraction of the path's size.
+    for r, w in ((2.0, 0.16), (200.0, 16.0)):
+        radii = _radii(clip.stroke_outline(_circle(r), w, "butt", "miter", 4.0))
+        err = np.minimum(np.abs(radii - (r + w / 2)), np.abs(radii - (r - w / 2)))
+        # the cubic quarter circle itself is off by 2.7e-4 r; Skia's offset curves add to that
+        assert err.max() < 4e-4 * r, (r, err.max())
+        assert radii.min() < r - w / 2 + 1e-3 * r and radii.max() > r + w / 2 - 1e-3 * r

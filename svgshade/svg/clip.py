@@ -101,13 +101,27 @@ def intersect(a: Any, b: Any) -> Any:
     return pathops.op(a, b, pathops.PathOp.INTERSECTION)
 
 
+# Skia's stroker approximates the offset curves within a fixed tolerance in path units (its
+# resScale is 1 here), far too coarse where a unit is several pixels (an <image>'s SVG scaled
+# up, a small viewBox): the outline is computed on the path scaled to this relative tolerance.
+STROKE_REL_TOL = 1e-5
+
+
 def stroke_outline(subpaths: list[Subpath], width: float, cap: str, join: str, miterlimit: float) -> Any:
-    """The filled outline of a stroke, in the same space as ``subpaths``."""
+    """The filled outline of a stroke, in the same space as ``subpaths``, within
+    ``STROKE_REL_TOL`` of the path's extent."""
     p = to_skia(subpaths, False, close_open=False)
+    x0, y0, x1, y1 = p.bounds
+    extent = max(x1 - x0, y1 - y0, width)
+    if not extent > 0.0:
+        return pathops.Path()
+    k = min(max(0.25 / (STROKE_REL_TOL * extent), 1.0), 1e6)
+    cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+    p = p.transform(k, 0.0, 0.0, k, -cx * k, -cy * k)
     caps = {"butt": pathops.LineCap.BUTT_CAP, "round": pathops.LineCap.ROUND_CAP,
             "square": pathops.LineCap.SQUARE_CAP}
     joins = {"miter": pathops.LineJoin.MITER_JOIN, "round": pathops.LineJoin.ROUND_JOIN,
              "bevel": pathops.LineJoin.BEVEL_JOIN}
-    p.stroke(float(width), caps[cap], joins.get(join, pathops.LineJoin.MITER_JOIN), float(miterlimit))
+    p.stroke(float(width) * k, caps[cap], joins.get(join, pathops.LineJoin.MITER_JOIN), float(miterlimit))
     p.convertConicsToQuads()
-    return p
+    return p.transform(1.0 / k, 0.0, 0.0, 1.0 / k, cx, cy)
