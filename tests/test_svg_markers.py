@@ -117,12 +117,31 @@ def test_marker_attribute_shorthand_is_ignored_but_css_shorthand_works() -> None
     assert len(s.paths) == 4  # the first path alone, the second with start and end markers
 
 
+def test_markers_inside_marker_content_one_level_per_cycle() -> None:
+    # The shape inside marker "a" takes marker "b" at its end (drawn, within a's frame) and "a"
+    # itself at its start (a cycle: not drawn); inside "b" both are on the stack: nothing more.
+    s = load('<marker id="a" markerWidth="10" markerHeight="10" overflow="visible" '
+             'markerUnits="userSpaceOnUse">'
+             '<path id="pa" d="M 0 0 L 4 0" stroke="red" marker-start="url(#a)" marker-end="url(#b)"/>'
+             '</marker>'
+             '<marker id="b" markerWidth="10" markerHeight="10" overflow="visible" '
+             'markerUnits="userSpaceOnUse">'
+             '<path id="pb" d="M 0 0 L 0 3" stroke="blue" marker-start="url(#a)" marker-end="url(#b)"/>'
+             '</marker>'
+             '<path id="p" d="M 10 10 L 110 10" stroke="green" marker-start="url(#a)"/>')
+    got = [(p.id, p.points.numpy()[0].tolist(), p.points.numpy()[-1].tolist()) for p in s.paths]
+    assert [g[0] for g in got] == ["p", "pa", "pb"]
+    # pa at the start vertex (10, 10); pb at pa's end (14, 10), in a's frame
+    assert got[1][1] == pytest.approx([10, 10]) and got[1][2] == pytest.approx([14, 10])
+    assert got[2][1] == pytest.approx([14, 10]) and got[2][2] == pytest.approx([14, 13])
+
+
 SUITE_TESTS = [
     "painting/marker/only-marker-mid", "painting/marker/orient=auto-on-M-L-L",
     "painting/marker/orient=auto-start-reverse", "painting/marker/with-viewBox-1",
     "painting/marker/with-markerUnits=userSpaceOnUse", "painting/marker/the-marker-property",
     "painting/marker/marker-on-polygon", "painting/paint-order/stroke-markers",
-    "painting/paint-order/markers-stroke", "painting/context/in-use",
+    "painting/paint-order/markers-stroke", "painting/context/in-use", "painting/marker/recursive-5",
 ]
 
 

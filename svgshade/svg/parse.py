@@ -251,7 +251,7 @@ class _Loader:
         # shape inside a marker, the <use> inside used content. Entries: (value, comp, ctm, bbox).
         self.context: dict[str, tuple[str, dict[str, str], np.ndarray, Any] | None] = {"fill": None,
                                                                                        "stroke": None}
-        self.in_marker = False
+        self.marker_stack: tuple[int, ...] = ()  # markers being instantiated (a re-entry is skipped)
         self.active_patterns: set[int] = set()
         self.active_clips: set[int] = set()
         self._last_pattern_ctx: Any = None
@@ -1037,12 +1037,27 @@ class _Loader:
 
     def _markers(self, comp: dict[str, str], subpaths: list[Subpath], ctm: np.ndarray, op: float,
                  vp: tuple[float, float], bbox: Any) -> None:
-        """Instantiate marker-start / -mid / -end on the vertices of a shape, as paths."""
-        if self.in_marker:
-            self.warn("marker-in-marker", "markers inside marker content are not drawn")
-            return
+        """Instantiate marker-start / -mid / -end on the vertices of a shape, as paths.
+
+        Shapes inside marker content take markers too, except a marker that is already being
+        drawn further up (a cycle): Chromium's rule and resvg's, so one level of a self-referencing
+        marker is drawn, not none and not forever."""
         verts = marker_vertices(subpaths)
         if not verts:
+            return
+        refs = {}
+        for k in ("marker-start", "marker-mid", "marker-end"):
+            v = comp[k].strip()
+            m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)$", v)
+            target = self.ids.get(m.group(1)) if m else None
+            if target is not None and _local(target) == "marker":
+                if id(target) in self.marker_stack:
+                    self.warn("marker-recursive", "a marker used inside its own content is not drawn there")
+                else:
+                    refs[k] = target
+            elif v not in ("none", ""):
+                self.warn("marker-ref", f"{k} {v[:40]!r} does not reference a <marker>: ignored")
+        if not refs:
             return
         diag = math.sqrt((vp[0] ** 2 + vp[1] ** 2) / 2.0)
         sw = self.length(comp["stroke-width"], diag, comp)
@@ -1050,27 +1065,19 @@ class _Loader:
         if bbox is None:
             bbox = cubic_bbox(subpaths)
         context = {k: self._context_entry(k, comp, ctm, bbox) for k in ("fill", "stroke")}
-        refs = {}
-        for k in ("marker-start", "marker-mid", "marker-end"):
-            v = comp[k].strip()
-            m = re.match(r"url\(\s*['\"]?#([^'\")]+)['\"]?\s*\)$", v)
-            target = self.ids.get(m.group(1)) if m else None
-            if target is not None and _local(target) == "marker":
-                refs[k] = target
-            elif v not in ("none", ""):
-                self.warn("marker-ref", f"{k} {v[:40]!r} does not reference a <marker>: ignored")
         last = len(verts) - 1
-        saved = (self.context, self.in_marker)
-        self.context, self.in_marker = context, True
+        saved = (self.context, self.marker_stack)
+        self.context = context
         try:
             for i, (x, y, angle) in enumerate(verts):
                 kind = "marker-start" if i == 0 else "marker-end" if i == last else "marker-mid"
                 kinds = [kind] if last > 0 else ["marker-start", "marker-end"]
                 for k in kinds:
                     if k in refs:
+                        self.marker_stack = saved[1] + (id(refs[k]),)
                         self._draw_marker(refs[k], x, y, angle, k == "marker-start", sw, ctm, op)
         finally:
-            self.context, self.in_marker = saved
+            self.context, self.marker_stack = saved
 
     def _draw_marker(self, marker: Element, x: float, y: float, angle: float, is_start: bool, sw: float,
                      ctm: np.ndarray, op: float) -> None:
