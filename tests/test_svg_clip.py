@@ -65,3 +65,19 @@ def test_stroke_outline_is_exact_relative_to_the_path_not_to_one_unit() -> None:
         # the cubic quarter circle itself is off by 2.7e-4 r; Skia's offset curves add to that
         assert err.max() < 4e-4 * r, (r, err.max())
         assert radii.min() < r - w / 2 + 1e-3 * r and radii.max() > r + w / 2 - 1e-3 * r
+
+
+def test_clipped_stroke_in_a_scaled_viewport_matches_the_unclipped_stroke() -> None:
+    # A nested <svg> clips its content (overflow hidden), so its strokes go through the outline
+    # + intersection path; with one unit = 10 px the outline must still match the renderer's own
+    # stroker on the same stroke drawn unclipped (it was off by whole pixels: max difference 1.0).
+    import svgshade
+
+    inner = '<path d="M 2 6 C 2 1 9 1 9 6 S 16 11 16 6" fill="none" stroke="black" stroke-width="0.4"/>'
+    head = '<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 20 20">'
+    clipped = f'{head}<svg x="1" y="1" width="18" height="18" viewBox="0 0 18 18">{inner}</svg></svg>'
+    plain = f'{head}<g transform="translate(1 1)">{inner}</g></svg>'
+    a = svgshade.render(svgshade.load_svg(clipped.encode()), 200, 200).double().numpy()[..., 3]
+    b = svgshade.render(svgshade.load_svg(plain.encode()), 200, 200).double().numpy()[..., 3]
+    assert b.sum() > 500.0  # the stroke is there (about 23 units long, 0.4 wide: 920 px)
+    assert np.abs(a - b).max() < 0.06
