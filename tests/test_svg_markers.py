@@ -136,6 +136,23 @@ def test_markers_inside_marker_content_one_level_per_cycle() -> None:
     assert got[2][1] == pytest.approx([14, 10]) and got[2][2] == pytest.approx([14, 13])
 
 
+def test_markers_referencing_each_other_stay_within_a_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    # 8 markers whose 10-vertex content takes the next ones: 10^8 instances unbounded.
+    from svgshade.svg import parse
+
+    monkeypatch.setattr(parse, "MAX_NESTED_MARKERS", 50)
+    pts = " ".join(f"{i} {i % 2}" for i in range(10))
+    refs = [" ".join(f'marker-{w}="url(#m{(k + 1 + j) % 8})"' for j, w in enumerate(("start", "mid", "end")))
+            for k in range(8)]
+    ms = "".join(f'<marker id="m{k}" overflow="visible"><polyline points="{pts}" stroke="red" fill="none" '
+                 f"{refs[k]}/></marker>" for k in range(8))
+    with pytest.warns(SvgUnsupportedWarning, match="markers inside marker content"):
+        s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 100 100">{ms}'
+                              '<path d="M 10 10 L 50 50" stroke="blue" marker-start="url(#m0)"/></svg>')
+    # the path, its marker's polyline, and the 50 nested instances allowed
+    assert len(s.paths) == 52
+
+
 SUITE_TESTS = [
     "painting/marker/only-marker-mid", "painting/marker/orient=auto-on-M-L-L",
     "painting/marker/orient=auto-start-reverse", "painting/marker/with-viewBox-1",

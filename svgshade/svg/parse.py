@@ -67,6 +67,10 @@ UNSUPPORTED = ("text", "foreignObject", "video", "audio", "canvas", "iframe",
 
 MAX_ELEMENTS = 100_000  # cap on element instances after <use> expansion (a bomb errs, not hangs)
 MAX_BYTES = 64 << 20
+# Markers inside marker content multiply (every vertex of every level): past this many such
+# instances in a document the rest are skipped with a warning, so a few markers that reference
+# each other cannot make the load exponential.
+MAX_NESTED_MARKERS = 2000
 
 
 class SvgUnsupportedWarning(UserWarning):
@@ -252,6 +256,7 @@ class _Loader:
         self.context: dict[str, tuple[str, dict[str, str], np.ndarray, Any] | None] = {"fill": None,
                                                                                        "stroke": None}
         self.marker_stack: tuple[int, ...] = ()  # markers being instantiated (a re-entry is skipped)
+        self.nested_markers = 0  # marker instances drawn inside marker content so far
         self.active_patterns: set[int] = set()
         self.active_clips: set[int] = set()
         self._last_pattern_ctx: Any = None
@@ -1074,6 +1079,12 @@ class _Loader:
                 kinds = [kind] if last > 0 else ["marker-start", "marker-end"]
                 for k in kinds:
                     if k in refs:
+                        if saved[1]:
+                            self.nested_markers += 1
+                            if self.nested_markers > MAX_NESTED_MARKERS:
+                                self.warn("marker-budget", f"more than {MAX_NESTED_MARKERS} markers "
+                                          "inside marker content: the rest are not drawn")
+                                return
                         self.marker_stack = saved[1] + (id(refs[k]),)
                         self._draw_marker(refs[k], x, y, angle, k == "marker-start", sw, ctm, op)
         finally:
