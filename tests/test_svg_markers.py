@@ -146,9 +146,11 @@ def test_markers_referencing_each_other_stay_within_a_budget(monkeypatch: pytest
             for k in range(8)]
     ms = "".join(f'<marker id="m{k}" overflow="visible"><polyline points="{pts}" stroke="red" fill="none" '
                  f"{refs[k]}/></marker>" for k in range(8))
-    with pytest.warns(SvgUnsupportedWarning, match="markers inside marker content"):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
         s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 100 100">{ms}'
                               '<path d="M 10 10 L 50 50" stroke="blue" marker-start="url(#m0)"/></svg>')
+    assert any("more than 50 markers inside marker content" in str(w.message) for w in caught)
     # the path, its marker's polyline, and the 50 nested instances allowed
     assert len(s.paths) == 52
 
