@@ -117,12 +117,50 @@ def test_marker_attribute_shorthand_is_ignored_but_css_shorthand_works() -> None
     assert len(s.paths) == 4  # the first path alone, the second with start and end markers
 
 
+def test_markers_inside_marker_content_one_level_per_cycle() -> None:
+    # The shape inside marker "a" takes marker "b" at its end (drawn, within a's frame) and "a"
+    # itself at its start (a cycle: not drawn); inside "b" both are on the stack: nothing more.
+    s = load('<marker id="a" markerWidth="10" markerHeight="10" overflow="visible" '
+             'markerUnits="userSpaceOnUse">'
+             '<path id="pa" d="M 0 0 L 4 0" stroke="red" marker-start="url(#a)" marker-end="url(#b)"/>'
+             '</marker>'
+             '<marker id="b" markerWidth="10" markerHeight="10" overflow="visible" '
+             'markerUnits="userSpaceOnUse">'
+             '<path id="pb" d="M 0 0 L 0 3" stroke="blue" marker-start="url(#a)" marker-end="url(#b)"/>'
+             '</marker>'
+             '<path id="p" d="M 10 10 L 110 10" stroke="green" marker-start="url(#a)"/>')
+    got = [(p.id, p.points.numpy()[0].tolist(), p.points.numpy()[-1].tolist()) for p in s.paths]
+    assert [g[0] for g in got] == ["p", "pa", "pb"]
+    # pa at the start vertex (10, 10); pb at pa's end (14, 10), in a's frame
+    assert got[1][1] == pytest.approx([10, 10]) and got[1][2] == pytest.approx([14, 10])
+    assert got[2][1] == pytest.approx([14, 10]) and got[2][2] == pytest.approx([14, 13])
+
+
+def test_markers_referencing_each_other_stay_within_a_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    # 8 markers whose 10-vertex content takes the next ones: 10^8 instances unbounded.
+    from svgshade.svg import parse
+
+    monkeypatch.setattr(parse, "MAX_NESTED_MARKERS", 50)
+    pts = " ".join(f"{i} {i % 2}" for i in range(10))
+    refs = [" ".join(f'marker-{w}="url(#m{(k + 1 + j) % 8})"' for j, w in enumerate(("start", "mid", "end")))
+            for k in range(8)]
+    ms = "".join(f'<marker id="m{k}" overflow="visible"><polyline points="{pts}" stroke="red" fill="none" '
+                 f"{refs[k]}/></marker>" for k in range(8))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        s = svgshade.load_svg(f'<svg {NS} viewBox="0 0 100 100">{ms}'
+                              '<path d="M 10 10 L 50 50" stroke="blue" marker-start="url(#m0)"/></svg>')
+    assert any("more than 50 markers inside marker content" in str(w.message) for w in caught)
+    # the path, its marker's polyline, and the 50 nested instances allowed
+    assert len(s.paths) == 52
+
+
 SUITE_TESTS = [
     "painting/marker/only-marker-mid", "painting/marker/orient=auto-on-M-L-L",
     "painting/marker/orient=auto-start-reverse", "painting/marker/with-viewBox-1",
     "painting/marker/with-markerUnits=userSpaceOnUse", "painting/marker/the-marker-property",
     "painting/marker/marker-on-polygon", "painting/paint-order/stroke-markers",
-    "painting/paint-order/markers-stroke", "painting/context/in-use",
+    "painting/paint-order/markers-stroke", "painting/context/in-use", "painting/marker/recursive-5",
 ]
 
 
