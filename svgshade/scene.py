@@ -33,8 +33,8 @@ Affine = tuple[float, float, float, float, float, float]
 
 @dataclass
 class GradientStop:
-    offset: float
-    color: tuple[float, float, float, float]  # straight RGBA in [0, 1]
+    offset: Any  # float, or a 0-d tensor (then differentiable)
+    color: Any  # straight RGBA in [0, 1]: a 4-tuple, or a [4] tensor (then differentiable)
 
 
 @dataclass
@@ -43,16 +43,60 @@ class Gradient:
 
     ``transform`` is the affine (a, b, c, d, e, f), SVG order, mapping gradient coordinates to
     the root user space (gradientTransform, objectBoundingBox and element transforms composed).
-    Linear: ``coords = (x1, y1, x2, y2)``; radial: ``coords = (cx, cy, r, fx, fy)``.
-    Gradients render forward only: they carry no gradients.
+    Linear: ``coords = (x1, y1, x2, y2)``; radial: ``coords = (cx, cy, r, fx, fy[, fr])``.
+
+    Differentiable: ``coords`` (a 1-D tensor or a tuple of 0-d tensors), each stop's ``offset``
+    (0-d tensor) and ``color`` ([4] tensor) and ``transform`` ([6] tensor) may be torch tensors;
+    ``render`` then carries gradients to them (``requires_grad_`` makes them leaf tensors,
+    ``Scene.parameters(paints=True)`` lists them). Floats render exactly as before.
     """
 
     kind: Literal["linear", "radial"]
-    coords: tuple[float, ...]
+    coords: Any  # tuple of floats / 0-d tensors, or a 1-D tensor
     stops: list[GradientStop]
     spread: Literal["pad", "reflect", "repeat"] = "pad"
-    transform: tuple[float, float, float, float, float, float] = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)
+    transform: Any = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)  # a 6-tuple or a [6] tensor
     id: str | None = None
+
+    def tensors(self) -> list[torch.Tensor]:
+        """The tensor fields (coords, transform, stop offsets and colours), in that order."""
+        out: list[Any] = []
+        for v in (self.coords, self.transform):
+            if hasattr(v, "detach"):
+                out.append(v)
+            elif isinstance(v, tuple | list):
+                out.extend(x for x in v if hasattr(x, "detach"))
+        for st in self.stops:
+            out.extend(v for v in (st.offset, st.color) if hasattr(v, "detach"))
+        return out
+
+    def has_tensors(self) -> bool:
+        """Whether any field is a tensor (then pack builds a differentiable record)."""
+        return bool(self.tensors())
+
+    def requires_grad_(self, transform: bool = False, dtype: Any = None) -> Gradient:
+        """Make coords, stop offsets and colours (and ``transform`` if asked) leaf tensors that
+        require grad, in place; returns self. Why: a loaded SVG's gradients hold floats."""
+        import torch
+
+        dt = dtype or torch.float32
+
+        def leaf(v: Any, shape: tuple[int, ...]) -> torch.Tensor:
+            if hasattr(v, "detach"):
+                t = v.detach().to(dt).reshape(shape).clone()
+            else:
+                t = torch.tensor([float(x) for x in v] if shape else float(v), dtype=dt).reshape(shape)
+            return t.requires_grad_()
+
+        self.coords = leaf(self.coords if hasattr(self.coords, "detach") else [float(x) for x in self.coords],
+                           (len(self.coords),))
+        if transform:
+            self.transform = leaf(self.transform if hasattr(self.transform, "detach")
+                                  else [float(x) for x in self.transform], (6,))
+        for st in self.stops:
+            st.offset = leaf(st.offset, ())
+            st.color = leaf(st.color if hasattr(st.color, "detach") else [float(x) for x in st.color], (4,))
+        return self
 
 
 @dataclass
@@ -196,15 +240,38 @@ class Layer:
     id: str | None = None
 
 
-def _clone_path(p: Path) -> Path:
+def _clone_gradient(g: Gradient | None, memo: dict[int, Any]) -> Gradient | None:
+    """A copy with detached tensors (one copy per Gradient, so shared paints stay shared);
+    a Gradient of floats is returned as it is."""
+    if g is None or not g.has_tensors():
+        return g
+    if id(g) not in memo:
+        q = copy.copy(g)
+        q.coords = _clone_seq(g.coords)
+        q.transform = _clone_seq(g.transform)
+        q.stops = [GradientStop(_clone_value(st.offset), _clone_seq(st.color)) for st in g.stops]
+        memo[id(g)] = q
+    return memo[id(g)]
+
+
+def _clone_seq(v: Any) -> Any:
+    if hasattr(v, "detach"):
+        return v.detach().clone()
+    return tuple(_clone_value(x) for x in v)
+
+
+def _clone_path(p: Path, memo: dict[int, Any] | None = None) -> Path:
+    memo = {} if memo is None else memo
     q = copy.copy(p)
     q.points = p.points.detach().clone()
     q.fill = None if p.fill is None else p.fill.detach().clone()
+    q.fill_paint = _clone_gradient(p.fill_paint, memo)
     q.attrs = dict(p.attrs)
     if p.stroke is not None:
         q.stroke = copy.copy(p.stroke)
         q.stroke.color = p.stroke.color.detach().clone()
         q.stroke.width = p.stroke.width.detach().clone()
+        q.stroke.paint = _clone_gradient(p.stroke.paint, memo)
     return q
 
 
@@ -254,7 +321,8 @@ class Scene:
         memo: dict[int, object] = {}
         out = copy.copy(self)
         out.canvas = copy.deepcopy(self.canvas, memo)
-        out.paths = [_clone_path(p) for p in self.paths]
+        grads: dict[int, Any] = {}
+        out.paths = [_clone_path(p, grads) for p in self.paths]
         out.warnings = list(self.warnings)
         out.images = list(self.images)
         out.layers = [_clone_layer(la) for la in self.layers]
@@ -303,9 +371,13 @@ class Scene:
                 out.images.append(dataclasses.replace(im, opacity=im.opacity * float(k)))
         return out
 
-    def parameters(self, *, points: bool = True, colors: bool = True) -> list[torch.Tensor]:
-        """The tensors an optimizer would update, in path order."""
+    def parameters(self, *, points: bool = True, colors: bool = True, paints: bool = False
+                   ) -> list[torch.Tensor]:
+        """The tensors an optimizer would update, in path order; with ``paints`` also the tensor
+        fields of the gradient paints (``Gradient.tensors``, each shared Gradient once; call
+        ``Gradient.requires_grad_`` first to turn a loaded SVG's floats into tensors)."""
         out: list[torch.Tensor] = []
+        seen: set[int] = set()
         for p in self.paths:
             if points:
                 out.append(p.points)
@@ -313,4 +385,18 @@ class Scene:
                 out.append(p.fill)
             if colors and p.stroke is not None:
                 out.append(p.stroke.color)
+            if paints:
+                for g in (p.fill_paint, p.stroke.paint if p.stroke is not None else None):
+                    if g is not None and id(g) not in seen:
+                        seen.add(id(g))
+                        out.extend(t for t in g.tensors() if id(t) not in seen and not seen.add(id(t)))
+        return out
+
+    def gradients(self) -> list[Gradient]:
+        """The gradient paints of the paths (fills then strokes, each shared Gradient once)."""
+        out: list[Gradient] = []
+        for p in self.paths:
+            for g in (p.fill_paint, p.stroke.paint if p.stroke is not None else None):
+                if g is not None and all(g is not h for h in out):
+                    out.append(g)
         return out

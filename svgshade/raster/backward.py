@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from .binning import backdrop_rows
-from .contract import ALPHA_OPAQUE, KIND_EVENODD, KIND_STROKE, SNAP_LIMIT, SNAP_SHIFT, TILE
+from .contract import ALPHA_OPAQUE, KIND_EVENODD, KIND_STROKE, PAINT_STRIDE, SNAP_LIMIT, SNAP_SHIFT, TILE
 from .fine import (
     _stroke_eval,
     chunks,
@@ -20,16 +20,19 @@ from .fine import (
     tile_map,
     tiles_to_region,
 )
+from .paint_grad import paint_record_grad
 from .tessellate import float_dtype
 
 SHIFT = SNAP_SHIFT  # px, see backward()
 KIND_FILL_EVENODD = KIND_EVENODD
 
 
-def backward(binned, lines, line_flags, items, item_color, item_width, paints, width, height, grad_image):
+def backward(binned, lines, line_flags, items, item_color, item_width, paints, width, height, grad_image,
+             paint_grad: bool = False):
     """dL/d(lines, item_color, item_width) from dL/d(premultiplied image) [H, W, 4], or from
     dL/d(fine's mode 2 output) [H, W, 5]: its fifth channel, the opaque-white coverage alpha
-    C = 1 - prod(1 - cov), adds dL/dC · dC/dcov to every item's coverage gradient."""
+    C = 1 - prod(1 - cov), adds dL/dC · dC/dcov to every item's coverage gradient. With
+    ``paint_grad`` also ``grad_paints`` [G, PAINT_STRIDE], dL/d(paint records) (paint_grad.py)."""
     dt = float_dtype(lines)
     # Coordinates that are multiples of 1/2 px (pixel-aligned geometry) sit on kinks (f at u = 0/1,
     # row clamps, cov at acc = 0/1, stroke ramps) where only one-sided derivatives exist and the
@@ -82,6 +85,8 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
     # Top-down: transmittance of the items above, colour and coverage gradients.
     trans = np.ones(g.shape[:2])
     grad_color = np.zeros((n_items, 4), np.float64)
+    paints_a = np.asarray(paints, np.float64).reshape(-1, PAINT_STRIDE)
+    grad_paints = np.zeros(paints_a.shape, np.float64)
     dcov = np.zeros((tm.pt_total, TILE * TILE), np.float64)
     for k in range(n_items - 1, -1, -1):
         if saved[k] is None:
@@ -95,6 +100,15 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         if items[k, 1] < 0:
             grad_color[k, :3] = np.sum((tk * alpha)[..., None] * gk[..., :3], axis=(0, 1))
             grad_color[k, 3] = np.sum(d_alpha * c)
+        elif paint_grad:
+            # dL/d(straight paint colour): rgb as a flat colour's, alpha through a = pc.a · col.a · cov
+            dpc = np.concatenate([(tk * alpha)[..., None] * gk[..., :3],
+                                  (d_alpha * c * item_color[k, 3])[..., None]], axis=-1)
+            yy, xx = np.nonzero(np.any(dpc != 0, axis=-1))
+            if len(yy):
+                p = int(items[k, 1])
+                grad_paints[p] += paint_record_grad(paints_a[p], xs.start + xx + 0.5, ys.start + yy + 0.5,
+                                                    dpc[yy, xx])
         d_cov = d_alpha * rgba[..., 3]
         if gq is not None:
             tq = trans_q[ys, xs]
@@ -136,8 +150,11 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         for j in range(4):
             grad_lines[:, j] += np.bincount(line, w * parts[j], minlength=n_lines)
         grad_width += 0.5 * np.bincount(item, w * parts[4], minlength=n_items)
-    return {"grad_lines": grad_lines.astype(dt), "grad_color": grad_color.astype(dt),
-            "grad_width": grad_width.astype(dt)}
+    out = {"grad_lines": grad_lines.astype(dt), "grad_color": grad_color.astype(dt),
+           "grad_width": grad_width.astype(dt)}
+    if paint_grad:
+        out["grad_paints"] = grad_paints.astype(dt)
+    return out
 
 
 def snap_shift(lines: np.ndarray) -> np.ndarray:

@@ -62,11 +62,11 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
     rec = np.zeros(PAINT_STRIDE, np.float64)
     rec[0] = PAINT_LINEAR if g.kind == "linear" else PAINT_RADIAL
     rec[1] = SPREADS.get(g.spread, 0)
-    stops = sorted(g.stops, key=lambda st: st.offset)[:MAX_STOPS] if g.stops else []
+    stops = sorted(g.stops, key=lambda st: _f(st.offset))[:MAX_STOPS] if g.stops else []
     if not stops:
         rec[2] = 1
         rec[PAINT_STOP_COLORS:PAINT_STOP_COLORS + 4] = 0.0
-    a, b, c, d, e, f = (float(v) for v in g.transform)
+    a, b, c, d, e, f = (_f(v) for v in _as_list(g.transform))
     # gradient → pixel: scale·(G·p) + t
     m = (s * a, s * b, s * c, s * d, s * e + tx, s * f + ty)
     inv = _affine_inv(m)
@@ -74,7 +74,7 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
         inv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         stops = stops[-1:]
     rec[PAINT_AFFINE:PAINT_AFFINE + 6] = inv
-    coords = list(g.coords)[:6]  # radial: cx cy r fx fy and SVG 2's focal radius fr (0 if absent)
+    coords = [_f(v) for v in _as_list(g.coords)[:6]]  # radial: cx cy r fx fy and SVG 2's focal radius fr (0 if absent)
     rec[PAINT_COORDS:PAINT_COORDS + len(coords)] = coords
     if g.kind == "radial" and len(coords) >= 5:
         cx, cy, r, fx, fy = coords[:5]
@@ -86,10 +86,70 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
         rec[2] = len(stops)
         last = 0.0
         for i, st in enumerate(stops):
-            last = max(last, min(max(float(st.offset), 0.0), 1.0))
+            last = max(last, min(max(_f(st.offset), 0.0), 1.0))
             rec[PAINT_STOP_OFFSETS + i] = last
-            rec[PAINT_STOP_COLORS + 4 * i: PAINT_STOP_COLORS + 4 * i + 4] = [float(v) for v in st.color]
+            rec[PAINT_STOP_COLORS + 4 * i: PAINT_STOP_COLORS + 4 * i + 4] = [_f(v) for v in _as_list(st.color)]
     return rec
+
+
+def paint_record_torch(g: Gradient, s: float, tx: float, ty: float) -> torch.Tensor:
+    """:func:`paint_record` in torch ops (float64), differentiable in the Gradient's tensors.
+
+    Why a second builder: the numpy one keeps the forward-only path torch-free and bit-identical;
+    this one lets autograd carry the backward's dL/d(record) to coords, stop offsets and colours
+    (and a tensor ``transform``). Same formula: the choices (stop order, the focal clamp, a
+    degenerate transform) are made on the detached values.
+    """
+    import torch
+
+    f64 = torch.float64
+
+    def t64(v: object) -> torch.Tensor:
+        return v.to(f64).reshape(()) if isinstance(v, torch.Tensor) else torch.tensor(float(v), dtype=f64)
+
+    base = torch.from_numpy(paint_record(g, s, tx, ty))  # constants and the numpy choices
+    a, b, c, d, e, f = (t64(v) for v in _as_list(g.transform))
+    m = (s * a, s * b, s * c, s * d, s * e + tx, s * f + ty)
+    det = m[0] * m[3] - m[1] * m[2]
+    if _affine_inv(tuple(float(v.detach()) for v in m)) is None:
+        return base  # degenerate transform: the last stop everywhere, nothing to differentiate
+    ia, ib, ic, id_ = m[3] / det, -m[1] / det, -m[2] / det, m[0] / det
+    entries: dict[int, torch.Tensor] = {}
+    for k, v in enumerate((ia, ib, ic, id_, -(ia * m[4] + ic * m[5]), -(ib * m[4] + id_ * m[5]))):
+        entries[PAINT_AFFINE + k] = v
+    coords = [t64(v) for v in _as_list(g.coords)[:6]]
+    for k, v in enumerate(coords):
+        entries[PAINT_COORDS + k] = v
+    if g.kind == "radial" and len(coords) >= 5:
+        cx, cy, r, fx, fy = coords[:5]
+        dist = torch.hypot(fx - cx, fy - cy)
+        if _f(r) > 0 and _f(dist) > 0.99 * _f(r):
+            k = 0.99 * r / dist
+            entries[PAINT_COORDS + 3], entries[PAINT_COORDS + 4] = cx + (fx - cx) * k, cy + (fy - cy) * k
+    stops = sorted(g.stops, key=lambda st: _f(st.offset))[:MAX_STOPS] if g.stops else []
+    if stops and int(base[2]) == len(stops):
+        offs = torch.stack([t64(st.offset) for st in stops]).clamp(0.0, 1.0)
+        offs = torch.cummax(offs, 0).values  # the running max of paint_record
+        for i, st in enumerate(stops):
+            entries[PAINT_STOP_OFFSETS + i] = offs[i]
+            col = [t64(v) for v in _as_list(st.color)]
+            for j in range(4):
+                entries[PAINT_STOP_COLORS + 4 * i + j] = col[j]
+    idx = torch.tensor(sorted(entries), dtype=torch.long)
+    vals = torch.stack([entries[k] for k in sorted(entries)])
+    return base.index_put((idx,), vals)
+
+
+def _f(v: object) -> float:
+    """A float of a number or a (0-d) tensor, without autograd's warning."""
+    return float(v.detach()) if hasattr(v, "detach") else float(v)  # type: ignore[union-attr, arg-type]
+
+
+def _as_list(v: object) -> list:
+    """A tuple, list or 1-D tensor as a list of its entries (tensor entries keep autograd)."""
+    if hasattr(v, "detach"):
+        return list(v.reshape(-1).unbind(0))  # type: ignore[union-attr]
+    return list(v)  # type: ignore[call-overload]
 
 
 def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
@@ -117,7 +177,8 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
             return -1
         if id(g) not in paint_ids:
             paint_ids[id(g)] = len(paints)
-            paints.append(paint_record(g, s, tx, ty))
+            # a Gradient holding tensors gets a differentiable record (paint_record_torch)
+            paints.append(paint_record_torch(g, s, tx, ty) if g.has_tensors() else paint_record(g, s, tx, ty))
         return paint_ids[id(g)]
 
     black = None
@@ -186,7 +247,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         "item_color": (torch.stack(colors).clamp(0, 1) if colors
                        else torch.zeros((0, 4), dtype=dtype, device=dev)),
         "item_width": widths,
-        "paints": torch.tensor(np.array(paints), dtype=torch.float32).reshape(len(paints), PAINT_STRIDE),
+        "paints": _paints_tensor(paints),
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
     # --- exact strokes hook (svgshade/raster/stroke_expand.py): stroke items become fill outlines
@@ -195,6 +256,16 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
     if stroke_expand.enabled():
         packed = stroke_expand.expand_packed(packed, scene, s)
     return packed
+
+
+def _paints_tensor(paints: list) -> torch.Tensor:
+    """[G, PAINT_STRIDE] records: float32 from numpy as before, unless some record is a torch one
+    (a Gradient with tensors): then float64 with autograd (the backends cast to their dtype)."""
+    import torch
+
+    if not any(isinstance(r, torch.Tensor) for r in paints):
+        return torch.tensor(np.array(paints), dtype=torch.float32).reshape(len(paints), PAINT_STRIDE)
+    return torch.stack([r if isinstance(r, torch.Tensor) else torch.from_numpy(r) for r in paints])
 
 
 def cubic_rows(path, close_open: bool, base: int = 0) -> tuple[list[list[int]], list[tuple[int, int, bool]]]:

@@ -20,6 +20,7 @@ from ..backends import check_backend
 from ..errors import LoopBudgetError, RenderError
 from ..scene import Scene
 from .composite import TorchOps, composite, needs_compositor
+from .contract import PAINT_AFFINE, PAINT_STRIDE
 from .forward import background_values, get_backend, warn_loop_budget
 from .forward import check_size as _check_size
 from .pack import pack
@@ -57,7 +58,10 @@ def _static(packed: dict[str, torch.Tensor], np_dt: type) -> dict[str, np.ndarra
         "seg_flags": packed["seg_flags"].cpu().numpy().astype(np.int32),
         "seg_item": packed["seg_item"].cpu().numpy().astype(np.int32),
         "items": packed["items"].cpu().numpy().astype(np.int32),
-        "paints": packed["paints"].cpu().numpy().astype(np.float32),
+        # float64 records only for a differentiable Gradient on the float64 twin (finite
+        # differences need them); float32 otherwise, as the shaders read them
+        "paints": packed["paints"].detach().cpu().numpy().astype(
+            np.float64 if np_dt == np.float64 and packed["paints"].dtype == torch.float64 else np.float32),
     }
 
 
@@ -97,10 +101,12 @@ def forward_frame(ctx: Any, cubics: torch.Tensor, item_color: torch.Tensor, item
 
 
 class _Raster(torch.autograd.Function):
-    """Premultiplied image [H, W, 4] of packed buffers, differentiable in cubics, colours, widths."""
+    """Premultiplied image [H, W, 4] of packed buffers, differentiable in cubics, colours, widths
+    and, when the paint records are passed as the last input (a Gradient with tensors), in them."""
 
     @staticmethod
-    def forward(ctx, cubics, item_color, item_width, backend, st, w, h):  # type: ignore[override]
+    def forward(ctx, cubics, item_color, item_width, backend, st, w, h, paints=None):  # type: ignore[override]
+        ctx.with_paints = paints is not None
         img = forward_frame(ctx, cubics, item_color, item_width, backend, st, w, h)
         return torch.from_numpy(np.ascontiguousarray(img)).to(device=cubics.device, dtype=cubics.dtype)
 
@@ -108,21 +114,27 @@ class _Raster(torch.autograd.Function):
     @once_differentiable
     def backward(ctx, grad_img):  # type: ignore[override]
         with _one_torch_thread():
-            return _Raster._backward(ctx, grad_img)
+            if not ctx.with_paints:
+                return _Raster._backward(ctx, grad_img)
+            if not ctx.needs_input_grad[7]:
+                return (*_Raster._backward(ctx, grad_img), None)
+            return _Raster._backward(ctx, grad_img, paint_grad=True)
 
     @staticmethod
-    def _backward(ctx: Any, grad_img: torch.Tensor) -> tuple[Any, ...]:
+    def _backward(ctx: Any, grad_img: torch.Tensor, paint_grad: bool = False) -> tuple[Any, ...]:
+        """The seven input gradients, plus dL/d(paint records) [G, 96] with ``paint_grad``."""
         be, np_dt, tess, binned, col, wid, st, w, h, n_seg = ctx.saved
         g = grad_img.detach().cpu().numpy().astype(np_dt)
+        kw = {"paint_grad": True} if paint_grad else {}  # no keyword: the backends' old call
         if binned is None:  # fused shader frame
             frame = tess
-            out = be.backward_frame(frame, g)
+            out = be.backward_frame(frame, g, **kw)
             n_lines = int(frame.n_lines)
             tess = {"line_t": frame.read("line_t", np.float32, (n_lines, 2)),
                     "line_seg": frame.read("line_seg", np.int32, (n_lines,))}
         else:
             out = be.backward(binned, tess["lines"], tess["line_flags"], st["items"], col, wid,
-                              st["paints"], w, h, g)
+                              st["paints"], w, h, g, **kw)
         dev, dt = grad_img.device, grad_img.dtype
         gl = torch.from_numpy(np.asarray(out["grad_lines"], np.float64)).reshape(-1, 4)
         t = torch.from_numpy(np.asarray(tess["line_t"], np.float64)).reshape(-1, 2)
@@ -136,7 +148,12 @@ class _Raster(torch.autograd.Function):
         grad_cub = grad_cub.reshape(n_seg, 8).to(device=dev, dtype=dt)
         gc = torch.from_numpy(np.asarray(out["grad_color"], np.float64)).to(device=dev, dtype=dt)
         gw = torch.from_numpy(np.asarray(out["grad_width"], np.float64)).to(device=dev, dtype=dt)
-        return grad_cub, gc.reshape(-1, 4), gw.reshape(-1), None, None, None, None
+        grads = (grad_cub, gc.reshape(-1, 4), gw.reshape(-1), None, None, None, None)
+        if not paint_grad:
+            return grads
+        gp = torch.from_numpy(np.asarray(out["grad_paints"], np.float64)).reshape(-1, PAINT_STRIDE)
+        gp[:, :PAINT_AFFINE] = 0  # type, spread, count: not parameters
+        return (*grads, gp)
 
 
 def _bernstein(t: torch.Tensor) -> torch.Tensor:
@@ -225,6 +242,9 @@ def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: 
     # its backward is a CPU node that autograd runs on the calling thread, the one that owns
     # the GL context (a CUDA input would put it on autograd's CUDA worker thread).
     cpu = [packed[k].cpu() for k in ("cubics", "item_color", "item_width")]
+    paints = packed["paints"]
+    if paints.requires_grad:  # a Gradient with tensors: its records take gradients too
+        return _Raster.apply(*cpu, backend, st, w, h, paints.cpu()).to(dev)
     return _Raster.apply(*cpu, backend, st, w, h).to(dev)
 
 
