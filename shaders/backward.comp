@@ -21,6 +21,7 @@
 // plainly (one writer each); reduce.comp turns them into line gradients.
 //
 // Defines from gl_backward.py: PAINTS_BINDING 5, HAS_STROKES, HAS_PAINTS, optional BW_FLOAT_ATOMICS,
+// PAINT_GRAD 1 (dL/d(paint records) of the gradient paints, only when some Gradient holds tensors),
 // BW_COV_OUT 1 for fine's mode 2: grad_cov [H, W] is dL/dC of C = 1 - prod(1 - cov), the items drawn
 // opaque white without paints, composited and differentiated beside the image in the same passes
 // (its own z and log-transmittance, ZQ / LQ), adding dL/dC T'_k (1 - C_{k-1}) to dL/dcov_k.
@@ -97,6 +98,73 @@ uniform int u_cache_base;
 uniform int u_fix_base;  // BW_SNAP: backdrop change of the moved lines, in BW_SNAP units
 #ifndef BW_COV_CACHE
 #define BW_COV_CACHE 1
+#endif
+
+// PAINT_GRAD: dL/d(paint records) in out_items: from u_pg_base the slot of each path-tile [PT]
+// (int bits, -1: not a paint item's), from u_pg_base + u_pg_slots one PAINT_STRIDE record per
+// (slot, row); gl_backward.py sums the slots per paint
+uniform int u_pg_base;
+uniform int u_pg_slots;
+#ifndef PAINT_GRAD
+#define PAINT_GRAD 0
+#endif
+
+#if PAINT_GRAD
+void bw_add4(int o, vec4 v) {
+    out_items[o] += v.x;
+    out_items[o + 1] += v.y;
+    out_items[o + 2] += v.z;
+    out_items[o + 3] += v.w;
+}
+
+// dL/d(record g) of one pixel from dL/d(its straight paint colour) dpc, added to this row's slot
+// out_items[ob, ob + PAINT_STRIDE) (one writer per slot, the row's invocation: no atomics, and
+// the same sums on both reduction paths). Twin: paint_grad.py's paint_record_grad; the stop
+// interval is paint_color_t's.
+void bw_paint_grad(int g, vec2 p, vec4 dpc, int ob) {
+    int b = g * PAINT_STRIDE;
+    int n = int(paints[b + 2]);
+    if (n <= 0) return;
+    vec4 dc0;
+    vec2 dc1, dq;
+    float t = paint_t_grad(g, p, dc0, dc1, dq);
+    int last = n - 1;
+    int oc = ob + PAINT_STOP_COLORS;
+    if (t < paints[b + PAINT_STOP_OFFSETS]) {
+        bw_add4(oc, dpc);
+        return;
+    }
+    if (t >= paints[b + PAINT_STOP_OFFSETS + last]) {
+        bw_add4(oc + 4 * last, dpc);
+        return;
+    }
+    int k = 0;
+    for (; k < last - 1; ++k) {
+        if (t < paints[b + PAINT_STOP_OFFSETS + 1 + k]) break;
+    }
+    float o0 = paints[b + PAINT_STOP_OFFSETS + k], o1 = paints[b + PAINT_STOP_OFFSETS + 1 + k];
+    float span = o1 - o0;
+    float s = span > 0.0 ? (t - o0) / span : 1.0;
+    float inv = span > 0.0 ? 1.0 / span : 0.0;
+    bw_add4(oc + 4 * k, (1.0 - s) * dpc);
+    bw_add4(oc + 4 * k + 4, s * dpc);
+    float dls = dot(dpc, paint_stop_color(g, k + 1) - paint_stop_color(g, k));
+    out_items[ob + PAINT_STOP_OFFSETS + k] += dls * (s - 1.0) * inv;
+    out_items[ob + PAINT_STOP_OFFSETS + k + 1] -= dls * s * inv;
+    float dlt = dls * inv;
+    bw_add4(ob + 10, dlt * dc0);  // coords (record entries 10-15)
+    out_items[ob + 14] += dlt * dc1.x;
+    out_items[ob + 15] += dlt * dc1.y;
+    vec2 gq = dlt * dq;  // the pixel -> gradient affine (entries 4-9: a b c d e f)
+    bw_add4(ob + 4, vec4(gq.x * p.x, gq.y * p.x, gq.x * p.y, gq.y * p.y));
+    out_items[ob + 8] += gq.x;
+    out_items[ob + 9] += gq.y;
+}
+#define PG_ZERO(i) if (paint >= 0) sh_paint[row][i] = vec4(0.0);
+#define PG_SET(i) if (paint >= 0) sh_paint[row][i] = vec4(T_ * a_ * G[i].rgb, dA_ * COV[i] * col.a);
+#else
+#define PG_ZERO(i)
+#define PG_SET(i)
 #endif
 
 #ifndef BW_FLOAT_ATOMICS
@@ -359,11 +427,12 @@ shared vec4 sh_paint[16][16];
 #define ZMIN_PX(i) if (i < nx) zrow = min(zrow, max(ZI[i], 0));
 
 #define BW_LOGT(i) if (idx > ZI[i]) LS[i] -= log(1.0 - a_); float T_ = exp(LS[i]);
-#define GRAD_PX(i) { float a_ = CA[i] * COV[i]; DA[i] = 0.0; \
+#define GRAD_PX(i) { float a_ = CA[i] * COV[i]; DA[i] = 0.0; PG_ZERO(i) \
     if (idx >= max(ZI[i], 0)) { \
         BW_LOGT(i) \
         float dA_ = T_ * dot(G[i], vec4(CRGB[i], 1.0) - R[i]); \
         csum += vec4(T_ * a_ * G[i].rgb, dA_ * COV[i]); \
+        PG_SET(i) \
         DA[i] = dA_ * CA[i]; } }
 #define SLOPE_PX(i) DA[i] *= bw_rule_slope(ACC[i], evenodd); gsum += DA[i];
 #define COMP_PX(i) { float a_ = CA[i] * COV[i]; R[i] = a_ * vec4(CRGB[i], 1.0) + (1.0 - a_) * R[i]; }
@@ -544,6 +613,19 @@ void main() {
             U16(GRAD_PX)
             U16(GRADQ_PX)
             if (paint >= 0) csum = vec4(0.0);  // gradient paints: no colour gradient
+#if PAINT_GRAD
+            // ... but their records get one (sh_paint holds dL/d(paint colour) per pixel now)
+            if (paint >= 0) {
+                int sl_ = floatBitsToInt(out_items[u_pg_base + pt]);
+                if (sl_ >= 0) {
+                    int ob_ = u_pg_base + u_pg_slots + (sl_ * TILE + row) * PAINT_STRIDE;
+                    for (int q_ = 0; q_ < nx; ++q_) {
+                        vec4 d_ = sh_paint[row][q_];
+                        if (d_ != vec4(0.0)) bw_paint_grad(paint, vec2(X0 + float(q_) + 0.5, pyc), d_, ob_);
+                    }
+                }
+            }
+#endif
             if (!stroke) {
                 U16(SLOPE_PX)
                 out_items[u_row_base + pt * TILE + row] = gsum;

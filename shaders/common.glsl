@@ -203,6 +203,71 @@ float paint_t(int g, vec2 p) {
     return t;
 }
 
+// paint_t with its partials (twin: svgshade/raster/paint_grad.py): dt/d(coords) in dc0 (record
+// entries 10-13: linear x1 y1 x2 y2; radial cx cy r fx) and dc1 (14-15: radial fy fr), dt/dq at
+// the gradient-space point q; the spread's slope (-1 on a reflected half) is folded in. Radial:
+// the implicit derivative of |q - f - t (c - f)| = fr + t (r - fr), 0 where the root is degenerate.
+float paint_t_grad(int g, vec2 p, out vec4 dc0, out vec2 dc1, out vec2 dq) {
+    int b = g * PAINT_STRIDE;
+    float type = paints[b + 0], spread = paints[b + 1];
+    vec2 q = vec2(paints[b + 4] * p.x + paints[b + 6] * p.y + paints[b + 8],
+                  paints[b + 5] * p.x + paints[b + 7] * p.y + paints[b + 9]);
+    float t = 0.0;
+    dc0 = vec4(0.0);
+    dc1 = vec2(0.0);
+    dq = vec2(0.0);
+    if (type < 1.5) {
+        vec2 a = vec2(paints[b + 10], paints[b + 11]);
+        vec2 v = vec2(paints[b + 12], paints[b + 13]) - a;
+        float vv = dot(v, v);
+        if (vv > 0.0) {
+            vec2 w = q - a;
+            t = dot(w, v) / vv;
+            vec2 dv = w / vv - 2.0 * t * v / vv;
+            dc0 = vec4(-v / vv - dv, dv);
+            dq = v / vv;
+        }
+    } else {
+        vec2 cc = vec2(paints[b + 10], paints[b + 11]);
+        float r = paints[b + 12];
+        vec2 f = vec2(paints[b + 13], paints[b + 14]);
+        float fr = paints[b + 15], dr = r - fr;
+        vec2 d = cc - f, w = q - f;
+        float A = dot(d, d) - dr * dr, B = dot(w, d) + fr * dr, C = dot(w, w) - fr * fr;
+        float den = B + sqrt(max(B * B - A * C, 0.0));
+        bool ok = abs(den) > 1e-12;
+        t = ok ? C / den : 0.0;
+        if (r <= 0.0) {
+            t = 1.0;
+        } else if (ok) {
+            vec2 u = w - t * d;
+            float rho = fr + t * dr;
+            float ft = dot(u, d) + rho * dr;
+            if (abs(ft) > 1e-12) {
+                float inv = 1.0 / ft;
+                dc0 = vec4(-t * u * inv, -rho * t * inv, -(1.0 - t) * u.x * inv);
+                dc1 = vec2(-(1.0 - t) * u.y * inv, -rho * (1.0 - t) * inv);
+                dq = u * inv;
+            }
+        }
+    }
+    float sg = 1.0;
+    if (spread < 0.5) {
+    } else if (spread < 1.5) {
+        t = mod(t, 2.0);
+        if (t > 1.0) {
+            t = 2.0 - t;
+            sg = -1.0;
+        }
+    } else {
+        t = t - floor(t);
+    }
+    dc0 *= sg;
+    dc1 *= sg;
+    dq *= sg;
+    return t;
+}
+
 vec4 paint_stop_color(int g, int k) {
     int o = g * PAINT_STRIDE + PAINT_STOP_COLORS + 4 * k;
     return vec4(paints[o], paints[o + 1], paints[o + 2], paints[o + 3]);

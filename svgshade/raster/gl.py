@@ -414,22 +414,24 @@ class GLRasterizer:
 
     def backward(self, binned: Mapping[str, np.ndarray], lines: np.ndarray, line_flags: np.ndarray,
                  items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
-                 paints: np.ndarray, width: int, height: int, grad_image: np.ndarray
-                 ) -> dict[str, np.ndarray]:
-        """Stage 4 on the GPU (``svgshade.raster.gl_backward``), on the chained frame if possible."""
+                 paints: np.ndarray, width: int, height: int, grad_image: np.ndarray,
+                 paint_grad: bool = False) -> dict[str, np.ndarray]:
+        """Stage 4 on the GPU (``svgshade.raster.gl_backward``), on the chained frame if possible;
+        ``paint_grad`` adds ``grad_paints``, dL/d(paint records)."""
         W, H = _check_size(width, height)
         fr = self._chained(W, H, binned=binned, lines=lines, line_flags=line_flags)
         if fr is None:
             return gl_backward.backward(self, binned, lines, line_flags, items, item_color, item_width,
-                                        paints, width, height, grad_image)
+                                        paints, width, height, grad_image, paint_grad=paint_grad)
         self._put_items(fr, items, item_color, item_width, paints)
-        return gl_backward.backward_frame(self, fr, grad_image)
+        return gl_backward.backward_frame(self, fr, grad_image, paint_grad=paint_grad)
 
     # ------------------------------------------------------------------ fused path
-    def backward_frame(self, frame: GLFrame, grad_image: np.ndarray) -> dict[str, np.ndarray]:
+    def backward_frame(self, frame: GLFrame, grad_image: np.ndarray, paint_grad: bool = False
+                       ) -> dict[str, np.ndarray]:
         """The backward stage on a fused forward's frame (``gl_backward.backward_frame``): the
         public entry point of the backward for benchmarks and the render glue."""
-        return gl_backward.backward_frame(self, frame, grad_image)
+        return gl_backward.backward_frame(self, frame, grad_image, paint_grad=paint_grad)
 
     def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,
                 items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,

@@ -66,13 +66,14 @@ def _snap_defines() -> dict[str, Any]:
 
 
 def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool,
-                      use_snap: bool = True, cov_out: bool = False, z_in: bool = False) -> Any:
+                      use_snap: bool = True, cov_out: bool = False, z_in: bool = False,
+                      paint_grad: bool = False) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached); without
     the snap shift when ``use_snap`` is false (no line moves); with the coverage channel's
     gradient (fine's mode 2) when ``cov_out``; reading pass 1 from fine's z_out when ``z_in``."""
     snap = _snap_defines() if use_snap else {}
     key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""),
-           int(cov_out), int(z_in))
+           int(cov_out), int(z_in), int(paint_grad))
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
@@ -85,6 +86,8 @@ def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: b
             defines["BW_COV_OUT"] = 1
         if z_in:
             defines["BW_Z_IN"] = 1
+        if paint_grad:
+            defines["PAINT_GRAD"] = 1
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -124,10 +127,13 @@ def _split_grad(grad_image: Any, height: int, width: int) -> tuple[np.ndarray, n
     return np.ascontiguousarray(g), None
 
 
-def _zeros_out(n_lines: int, n_items: int) -> dict[str, np.ndarray]:
-    return {"grad_lines": np.zeros((n_lines, 4), np.float32),
-            "grad_color": np.zeros((n_items, 4), np.float32),
-            "grad_width": np.zeros(n_items, np.float32)}
+def _zeros_out(n_lines: int, n_items: int, n_paints: int | None = None) -> dict[str, np.ndarray]:
+    out = {"grad_lines": np.zeros((n_lines, 4), np.float32),
+           "grad_color": np.zeros((n_items, 4), np.float32),
+           "grad_width": np.zeros(n_items, np.float32)}
+    if n_paints is not None:
+        out["grad_paints"] = np.zeros((n_paints, PAINT_STRIDE), np.float32)
+    return out
 
 
 def backward(
@@ -142,8 +148,10 @@ def backward(
     width: int,
     height: int,
     grad_image: np.ndarray,
+    paint_grad: bool = False,
 ) -> dict[str, np.ndarray]:
-    """Gradients of the loss w.r.t. lines [L,4], item colours [I,4] and stroke widths [I].
+    """Gradients of the loss w.r.t. lines [L,4], item colours [I,4] and stroke widths [I]
+    (and with ``paint_grad`` the paint records [G, PAINT_STRIDE] as ``grad_paints``).
 
     ``grad_image`` is dL/d(premultiplied image) [H, W, 4], or [H, W, 5] with dL/d(coverage) of
     fine's mode 2 as the fifth channel. Uses the float-atomics fast path when
@@ -179,8 +187,9 @@ def backward(
         raise RenderError("backward: tile_backdrop must be [PT, 16], tile_start must end at len(tile_refs)")
     if n_refs and (int(tile_refs.min()) < 0 or int(tile_refs.max()) >= n_lines):
         raise RenderError("backward: tile_refs holds line indices out of range")
+    n_paints = paints_a.size // PAINT_STRIDE
     if n_items == 0 or n_lines == 0 or n_pt == 0:
-        return _zeros_out(n_lines, n_items)
+        return _zeros_out(n_lines, n_items, n_paints if paint_grad else None)
 
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     item_start, tile_items = tile_item_lists(bbox, tile_offset, n_pt, tiles_x, tiles_y)
@@ -199,11 +208,13 @@ def backward(
     }
     strokes = bool((items_a[:, 0] == KIND_STROKE).any())
     use_paints = bool((items_a[:, 1] >= 0).any()) and paints_a.size >= PAINT_STRIDE
+    pg = _paint_slots(items_a, bbox, tile_offset, n_pt, n_paints) if paint_grad else None
     return _run(pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height, lambda: tile_refs,
-                tile_start, strokes, use_paints, grad_q)
+                tile_start, strokes, use_paints, grad_q, paint_slots=pg)
 
 
-def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[str, np.ndarray]:
+def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray, paint_grad: bool = False
+                   ) -> dict[str, np.ndarray]:
     """:func:`backward` on the buffers a fused forward left on the GPU (``GLRasterizer.forward``).
 
     ``frame`` is the :class:`svgshade.raster.gl.GLFrame` of that forward pass; only ``grad_image``
@@ -215,7 +226,7 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
     n_lines, n_items = int(frame.n_lines), int(frame.n_items)
     n_pt, n_refs = int(frame.n_path_tiles), int(frame.n_refs)
     if n_items == 0 or n_lines == 0 or n_pt == 0:
-        return _zeros_out(n_lines, n_items)
+        return _zeros_out(n_lines, n_items, int(frame.n_paints) if paint_grad else None)
     # The tile item lists are rebuilt (cheap, numpy over PT): a recycled frame pool may hold stale
     # ones when this frame's chain did not run fine.
     start, pairs = tile_item_lists(frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
@@ -232,15 +243,30 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray) -> dict[
         bufs["paints"] = frame.pool.get("bw_paints_dummy", PAINT_STRIDE * 4)
     # the forward's fine pass left pass 1 in z_out (for these very items; with C's when mode 2)
     z_ok = bool(getattr(frame, "z_ready", False)) and (grad_q is None or frame.mode == 2)
+    pg = (_paint_slots(items_h, frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
+                       int(frame.n_paints)) if paint_grad else None)
     return _run(frame.pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height,
                 lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), frame.host["tile_start"],
-                strokes, use_paints, grad_q, frame.buffers["z_out"] if z_ok else None)
+                strokes, use_paints, grad_q, frame.buffers["z_out"] if z_ok else None, paint_slots=pg)
+
+
+def _paint_slots(items: np.ndarray, bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int,
+                 n_paints: int) -> tuple[np.ndarray, np.ndarray, int]:
+    """For PAINT_GRAD: the slot of each path-tile [PT] (-1 unless its item has a paint), the
+    paint of each slot, and the paint count."""
+    off = np.asarray(tile_offset, np.int64).reshape(-1)
+    item = np.searchsorted(off, np.arange(n_pt), side="right") - 1 if n_pt else np.zeros(0, np.int64)
+    paint = np.asarray(items, np.int64).reshape(-1, 4)[np.maximum(item, 0), 1] if n_pt else item
+    has = (paint >= 0) & (paint < n_paints)
+    slots = np.where(has, np.cumsum(has) - 1, -1).astype(np.int32)
+    return slots, paint[has], n_paints
 
 
 def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines: int, n_items: int,
          n_pt: int, n_refs: int, width: int, height: int, host_refs: Callable[[], np.ndarray],
          tile_start_host: np.ndarray, strokes: bool, use_paints: bool,
-         grad_q: np.ndarray | None = None, z_buf: Any = None) -> dict[str, np.ndarray]:
+         grad_q: np.ndarray | None = None, z_buf: Any = None,
+         paint_slots: tuple[np.ndarray, np.ndarray, int] | None = None) -> dict[str, np.ndarray]:
     """Dispatch backward_prep.comp, backward.comp and reduce.comp over the named input buffers
     (``bufs``, keyed by the stage table's names); read the gradients. ``grad_q``: dL/d(coverage)
     [H, W] of fine's mode 2, or None. ``z_buf``: fine's z_out of this frame, or None."""
@@ -257,7 +283,14 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     else:
         bufs["out_lines"] = pool.zeros("bw_out_lines", n_refs * 16)
         width_base, row_base = n_pt * TILE * 4, n_pt * TILE * 5
-    bufs["out_items"] = pool.zeros("bw_out_items", (row_base + n_pt * TILE) * 4)
+    # PAINT_GRAD: after G, the slot table [PT] and a record per (slot, row) (backward.comp)
+    pg_base = row_base + n_pt * TILE
+    paint_grad = paint_slots is not None and use_paints
+    n_pg = int(paint_slots[1].shape[0]) if paint_grad else 0
+    pg_floats = n_pt + n_pg * TILE * PAINT_STRIDE if paint_grad else 0
+    bufs["out_items"] = pool.zeros("bw_out_items", (pg_base + pg_floats) * 4)
+    if paint_grad:
+        bufs["out_items"].write(paint_slots[0].tobytes(), offset=pg_base * 4)
     # coverage cache: a slot per path-tile with references (the others are backdrop only)
     has_refs = np.diff(np.asarray(tile_start_host, np.int64)) > 0
     n_slots = int(has_refs.sum())
@@ -276,22 +309,33 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     z_in = z_buf is not None and not snap and not use_paints and not cov_cache
 
     gl.bind(stage("backward").bindings, {**bufs, "cov_cache": z_buf} if z_in else bufs)
-    prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None, z_in)
-    gl.dispatch(prog, (tiles_x, tiles_y, 1), {
-        "u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
-        "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256,
-    })
+    prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None, z_in,
+                             paint_grad)
+    uni = {"u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
+           "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256}
+    if paint_grad:
+        uni.update(u_pg_base=pg_base, u_pg_slots=n_pt)
+    gl.dispatch(prog, (tiles_x, tiles_y, 1), uni)
+    grad_paints = None
+    if paint_slots is not None:
+        grad_paints = np.zeros((paint_slots[2], PAINT_STRIDE), np.float64)
+        if n_pg:  # the per-(slot, row) records summed per paint (float64, in slot order: reproducible)
+            rows = gl.read(bufs["out_items"], np.float32, (n_pg, TILE, PAINT_STRIDE), offset=(pg_base + n_pt) * 4)
+            np.add.at(grad_paints, paint_slots[1], rows.astype(np.float64).sum(axis=1))
     grad_lines, grad_items = _reduce(pool, bufs, fast, snap, host_refs, n_lines, n_items)
     gl.dispatch(gl.program("reduce", snap), gl.groups_1d(n_lines if fast else n_lines + n_items, LOCAL_1D), {
         "u_lines": n_lines, "u_items": n_items, "u_fallback": 0 if fast else 1,
         "u_width": width, "u_height": height, "u_tiles_x": tiles_x, "u_tiles_y": tiles_y,
         "u_width_base": n_items * 4, "u_slot_width_base": n_pt * TILE * 4, "u_row_base": row_base,
     })
-    return {
+    out = {
         "grad_lines": gl.read(grad_lines, np.float32, (n_lines, 4)),
         "grad_color": gl.read(grad_items, np.float32, (n_items, 4)),
         "grad_width": gl.read(grad_items, np.float32, n_items, offset=n_items * 16),
     }
+    if grad_paints is not None:
+        out["grad_paints"] = grad_paints.astype(np.float32)
+    return out
 
 
 def _prep(pool: gl.BufferPool, bufs: dict[str, Any], n_lines: int, n_pt: int, fix_base: int,
