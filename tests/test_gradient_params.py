@@ -163,7 +163,8 @@ def test_float_gradients_keep_the_float32_record_and_render_the_same(glr):
 
 
 def test_scene_parameters_lists_paint_tensors_once_and_clone_detaches():
-    g = Gradient("linear", (0.0, 0.0, 10.0, 0.0), [GradientStop(0.0, (1, 0, 0, 1)), GradientStop(1.0, (0, 0, 1, 1))])
+    g = Gradient("linear", (0.0, 0.0, 10.0, 0.0),
+                 [GradientStop(0.0, (1, 0, 0, 1)), GradientStop(1.0, (0, 0, 1, 1))])
     sc = _scene(g, stroke=True)
     assert sc.parameters(paints=True) == sc.parameters()  # floats: nothing to optimise yet
     g.requires_grad_()
@@ -185,7 +186,8 @@ def test_optimisation_recovers_a_linear_gradient(glr):
     size = 32
 
     def make(coords, c0, c1):
-        g = Gradient("linear", coords, [GradientStop(torch.tensor(0.0), c0), GradientStop(torch.tensor(1.0), c1)])
+        g = Gradient("linear", coords,
+                     [GradientStop(torch.tensor(0.0), c0), GradientStop(torch.tensor(1.0), c1)])
         p = Path(_poly([(0.0, 0.0), (32.0, 0.0), (32.0, 32.0), (0.0, 32.0)], torch.float32), [4], [True],
                  fill=torch.tensor([0.0, 0.0, 0.0, 1.0]), fill_paint=g)
         return Scene(Canvas(size, size, (0, 0, size, size)), [p]), g

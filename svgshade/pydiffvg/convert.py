@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from ..errors import InputError
+from ..raster.pack import paint_record, paint_record_torch, paints_tensor
 from ..scene import Gradient, GradientStop
 from . import color as _color
 from . import shape as _shape
@@ -45,9 +46,14 @@ _UNIT_CIRCLE = torch.tensor(
 )
 
 
+def _record(g: Gradient) -> Any:
+    """The paint record (pixel space): differentiable when the Gradient holds tensors."""
+    return paint_record_torch(g, 1.0, 0.0, 0.0) if g.has_tensors() else paint_record(g, 1.0, 0.0, 0.0)
+
+
 @dataclass
 class PaintRef:
-    """A gradient paint the drop-in differentiates itself (the rasterizer's paints are forward only)."""
+    """A gradient paint's diffvg tensors in pixel space (the coverage decision reads its alphas)."""
 
     kind: str  # "linear" | "radial"
     a: torch.Tensor  # begin or center, pixel space [2]
@@ -190,25 +196,39 @@ def _segments_of(cub: torch.Tensor, n_seg: int, closed: bool) -> torch.Tensor:
 
 
 def _gradient(paint: Any, scale: torch.Tensor, what: str) -> tuple[Gradient, PaintRef]:
+    """The paint as a Gradient in pixel space: of floats (forward only, exactly as before) unless
+    one of its tensors requires grad; then of tensors, so the rasterizer's backward reaches
+    begin / end (center / radius, through the gradient transform), offsets and stop colours."""
     offs = paint.offsets.reshape(-1)
     cols = paint.stop_colors.reshape(-1, 4)
     if offs.shape[0] != cols.shape[0]:
         raise InputError(f"{what}: {offs.shape[0]} offsets but {cols.shape[0]} stop colours")
+    linear = isinstance(paint, _color.LinearGradient)
+    if linear:
+        a = paint.begin.reshape(2) * scale
+        b = paint.end.reshape(2) * scale
+    else:
+        a = paint.center.reshape(2) * scale
+        b = paint.radius.reshape(-1).expand(2) * scale
+    ref = PaintRef("linear" if linear else "radial", a, b, offs, cols)
+    if any(isinstance(t, torch.Tensor) and t.requires_grad for t in (a, b, offs, cols)):
+        cc = cols.cpu().clamp(0, 1)
+        stops = [GradientStop(offs.cpu()[i], cc[i]) for i in range(offs.shape[0])]
+        a, b = a.cpu(), b.cpu()
+        if linear:
+            return Gradient("linear", torch.cat([a, b]), stops), ref
+        z = torch.zeros((), dtype=b.dtype)
+        return Gradient("radial", (0.0, 0.0, 1.0, 0.0, 0.0), stops,
+                        transform=torch.stack([b[0], z, z, b[1], a[0], a[1]])), ref
     stops = [
         GradientStop(float(o), tuple(float(v) for v in c.clamp(0, 1)))
         for o, c in zip(offs.detach().cpu(), cols.detach().cpu(), strict=True)
     ]
-    if isinstance(paint, _color.LinearGradient):
-        a = paint.begin.reshape(2) * scale
-        b = paint.end.reshape(2) * scale
-        ad, bd = a.detach().cpu().tolist(), b.detach().cpu().tolist()
-        g = Gradient("linear", (ad[0], ad[1], bd[0], bd[1]), stops)
-        return g, PaintRef("linear", a, b, offs, cols)
-    a = paint.center.reshape(2) * scale
-    b = paint.radius.reshape(-1).expand(2) * scale
     ad, bd = a.detach().cpu().tolist(), b.detach().cpu().tolist()
+    if linear:
+        return Gradient("linear", (ad[0], ad[1], bd[0], bd[1]), stops), ref
     g = Gradient("radial", (0.0, 0.0, 1.0, 0.0, 0.0), stops, transform=(bd[0], 0.0, 0.0, bd[1], ad[0], ad[1]))
-    return g, PaintRef("radial", a, b, offs, cols)
+    return g, ref
 
 
 def _paint(
@@ -432,7 +452,7 @@ def to_packed(
     """The rasterizer's input buffers (``svgshade.raster.pack``'s layout) of a pydiffvg scene, built
     with a fixed number of torch ops whatever the shape count (one gather for all elevations, one
     for all segments), so autograd's graph stays small for thousands of strokes."""
-    from ..raster.pack import CAPS, KIND_STROKE, paint_record
+    from ..raster.pack import CAPS, KIND_STROKE
 
     sx, sy = width / float(canvas_width), height / float(canvas_height)
     scale_m = torch.tensor([[sx, 0, 0], [0, sy, 0], [0, 0, 1]], dtype=dtype)
@@ -467,7 +487,7 @@ def to_packed(
             pi = -1
             if fill_g is not None:
                 pi = len(paint_recs)
-                paint_recs.append(paint_record(fill_g, 1.0, 0.0, 0.0))
+                paint_recs.append(_record(fill_g))
                 assert fill_ref is not None
                 fill_ref.path_index = item
                 refs.append(fill_ref)
@@ -516,7 +536,7 @@ def to_packed(
                 pi = -1
                 if stroke_g is not None:
                     pi = len(paint_recs)
-                    paint_recs.append(paint_record(stroke_g, 1.0, 0.0, 0.0))
+                    paint_recs.append(_record(stroke_g))
                     assert stroke_ref is not None
                     refs.append(
                         PaintRef(
@@ -569,7 +589,7 @@ def to_packed(
             else torch.zeros((0, 4), dtype=dtype)
         ),
         "item_width": widths,
-        "paints": torch.tensor(np.array(paint_recs), dtype=torch.float32).reshape(len(paint_recs), 96),
+        "paints": paints_tensor(paint_recs),
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
     return packed, refs

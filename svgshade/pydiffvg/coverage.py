@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from torch.autograd.function import once_differentiable
 
-from ..raster.render import _one_torch_thread, _Raster, forward_frame
+from ..raster.render import forward_frame, raster_backward
 
 
 class _RasterCov(torch.autograd.Function):
@@ -23,7 +23,8 @@ class _RasterCov(torch.autograd.Function):
     colours (through RGBA only) and widths."""
 
     @staticmethod
-    def forward(ctx, cubics, item_color, item_width, backend, st, w, h):  # type: ignore[override]
+    def forward(ctx, cubics, item_color, item_width, backend, st, w, h, paints=None):  # type: ignore[override]
+        ctx.with_paints = paints is not None
         img = forward_frame(ctx, cubics, item_color, item_width, backend, st, w, h, mode=2)
         return torch.from_numpy(np.ascontiguousarray(img)).to(dtype=cubics.dtype)
 
@@ -31,18 +32,20 @@ class _RasterCov(torch.autograd.Function):
     @once_differentiable
     def backward(ctx, grad_img):  # type: ignore[override]
         # the same reduction as svgshade.render's Function: the backends take the 5-channel
-        # gradient as they take the 4-channel one
-        with _one_torch_thread():
-            return _Raster._backward(ctx, grad_img)
+        # gradient as they take the 4-channel one (C does not depend on the paints)
+        return raster_backward(ctx, grad_img)
 
 
 def premultiplied_and_coverage(
     cubics: torch.Tensor, item_color: torch.Tensor, item_width: torch.Tensor, st: dict[str, Any],
-    w: int, h: int, backend: str = "shader",
+    w: int, h: int, backend: str = "shader", paints: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """(premultiplied [H, W, 4], covered fraction [H, W, 1]) on the CPU, from one pass."""
     if st["items"].shape[0] == 0:
         z = torch.zeros((h, w, 5), dtype=cubics.dtype)
         return z[..., :4], z[..., 4:]
-    five = _RasterCov.apply(cubics.cpu(), item_color.cpu(), item_width.cpu(), backend, st, w, h)
+    args = [cubics.cpu(), item_color.cpu(), item_width.cpu(), backend, st, w, h]
+    if paints is not None and paints.requires_grad:
+        args.append(paints.cpu())
+    five = _RasterCov.apply(*args)
     return five[..., :4], five[..., 4:]

@@ -14,12 +14,10 @@ the output is RGB = P_rgb / A · C, alpha = A, the exact-area limit of diffvg's 
 ``background_image`` each diffvg sample starts from the background, so the output is the
 premultiplied composite (unpremultiplied where the background is not opaque).
 
-Gradients: the rasterizer differentiates control points, flat colours and stroke widths; circle,
-ellipse, rect, path and ``shape_to_canvas`` parameters reach them through torch ops. Gradient paints
-(stops, offsets, begin/end, center/radius) render in the shader forward only, so their gradients
-come from a torch evaluation of the paint weighted by the item's visible coverage (one extra
-forward pass per three gradient items): exact for opaque stops; the effect of a stop's alpha on
-the layers under the item is not differentiated.
+Gradients: the rasterizer differentiates control points, flat colours, stroke widths and gradient
+paints (stop colours and offsets, begin / end, center / radius: the backward's dL/d(paint record),
+carried to these tensors by torch ops); circle, ellipse, rect, path and ``shape_to_canvas``
+parameters reach them through torch ops.
 """
 
 from __future__ import annotations
@@ -28,12 +26,11 @@ import time
 from enum import IntEnum
 from typing import Any
 
-import numpy as np
 import torch
 
 from ..errors import InputError
 from ..raster import batch as _batch
-from ..raster.render import _check_size, _one_torch_thread
+from ..raster.render import _check_size, _one_torch_thread, _Raster
 from . import color as _color
 from . import device as _device
 from . import shape as _shape
@@ -258,30 +255,6 @@ def deserialize(args: list[Any]) -> dict[str, Any]:
     }
 
 
-def _paint_field(ref: PaintRef, w: int, h: int) -> torch.Tensor:
-    """Straight RGBA [H, W, 4] of a gradient at pixel centres, in torch (diffvg's pad spread)."""
-    dt = ref.stop_colors.dtype if ref.stop_colors.is_floating_point() else torch.float32
-    a, b = ref.a.cpu().to(dt), ref.b.cpu().to(dt)
-    ys = torch.arange(h, dtype=dt)[:, None] + 0.5
-    xs = torch.arange(w, dtype=dt)[None, :] + 0.5
-    if ref.kind == "linear":
-        d = b - a
-        den = (d * d).sum().clamp_min(1e-12)
-        t = ((xs - a[0]) * d[0] + (ys - a[1]) * d[1]) / den
-    else:
-        r = b.abs().clamp_min(1e-12)
-        t = torch.sqrt(((xs - a[0]) / r[0]) ** 2 + ((ys - a[1]) / r[1]) ** 2 + 1e-12)
-    offs = ref.offsets.cpu().to(dt).reshape(-1)
-    cols = ref.stop_colors.cpu().to(dt).reshape(-1, 4)
-    out = cols[0].expand(h, w, 4)
-    for i in range(offs.shape[0] - 1):
-        lo, hi = offs[i], offs[i + 1]
-        u = ((t - lo) / (hi - lo).clamp_min(1e-12)).clamp(0, 1)[..., None]
-        seg = cols[i] * (1 - u) + cols[i + 1] * u
-        out = torch.where((t >= lo)[..., None], seg, out)
-    return out
-
-
 def _coverage_pack(packed: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     """The same geometry with every item opaque white and unpainted: its alpha is the covered
     fraction C per pixel."""
@@ -290,44 +263,6 @@ def _coverage_pack(packed: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     q["items"][:, 1] = -1
     q["item_color"] = torch.ones_like(packed["item_color"]).detach()
     return q
-
-
-def _visible_passes(
-    refs: list[PaintRef], packed: dict[str, torch.Tensor], st: dict[str, np.ndarray], w: int, h: int
-) -> list[torch.Tensor]:
-    """Per gradient paint, a_k·cov_k·Π(1 − above) per pixel (detached), three paints per pass."""
-    targets = [ref.path_index for ref in refs]
-    out: list[torch.Tensor] = [torch.zeros(h, w)] * len(targets)
-    base_col = packed["item_color"].detach().clone()
-    base_col[:, :3] = 0
-    rec0 = st["paints"].copy()
-    for r in rec0:
-        n = max(int(r[2]), 1)
-        for i in range(n):
-            r[32 + 4 * i : 35 + 4 * i] = 0
-    for start in range(0, len(targets), 3):
-        chunk = [(j, targets[j]) for j in range(start, min(start + 3, len(targets))) if targets[j] >= 0]
-        if not chunk:
-            continue
-        rec = rec0.copy()
-        col = base_col.clone()
-        for ch, (_, item) in enumerate(chunk):
-            p = int(st["items"][item, 1])
-            if p >= 0:
-                rec[p] = rec0[p]
-                n = max(int(rec[p][2]), 1)
-                for i in range(n):
-                    rec[p][32 + 4 * i : 35 + 4 * i] = 0
-                    rec[p][32 + 4 * i + ch] = 1
-        st_v = dict(st)
-        st_v["paints"] = rec.astype(np.float32)
-        with torch.no_grad():
-            img = _batch.raster(
-                packed["cubics"].detach(), col, packed["item_width"].detach(), st_v, w, h, backend
-            )
-        for ch, (j, _) in enumerate(chunk):
-            out[j] = img[..., ch]
-    return out
 
 
 def render(
@@ -348,22 +283,20 @@ def render(
         st = _batch.static_buffers(packed, backend)
         t1 = time.time()
         cov = None
+        # gradient paints with tensors that require grad: their records take the backward's
+        # dL/d(record) (svgshade.raster.paint_grad), exact, stop alphas included
+        paints = packed["paints"] if packed["paints"].requires_grad else None
         if background is None and _needs_coverage(packed, refs):
             # the colour composite and the coverage composite from one pass (fine's mode 2)
             premult, cov = premultiplied_and_coverage(
-                packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend
+                packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend, paints
             )
+        elif st["items"].shape[0] == 0:
+            premult = torch.zeros((h, w, 4), dtype=packed["cubics"].dtype)
         else:
-            premult = _batch.raster(
-                packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend
-            )
-        if refs:
-            for ref, vis in zip(refs, _visible_passes(refs, packed, st, w, h), strict=True):
-                field = _paint_field(ref, w, h)
-                a = field[..., 3:4].detach()
-                cov = torch.where(a > 1e-6, vis[..., None] / a.clamp_min(1e-6), torch.zeros_like(a))
-                prem = torch.cat([field[..., :3] * field[..., 3:4], field[..., 3:4]], -1)
-                premult = premult + cov * (prem - prem.detach())
+            args = [packed["cubics"].cpu(), packed["item_color"].cpu(), packed["item_width"].cpu(),
+                    backend, st, w, h]
+            premult = _Raster.apply(*args, *([] if paints is None else [paints.cpu()]))
         if background is not None:
             out = _over_background(premult, background, w, h)
         else:

@@ -320,7 +320,8 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     if paint_slots is not None:
         grad_paints = np.zeros((paint_slots[2], PAINT_STRIDE), np.float64)
         if n_pg:  # the per-(slot, row) records summed per paint (float64, in slot order: reproducible)
-            rows = gl.read(bufs["out_items"], np.float32, (n_pg, TILE, PAINT_STRIDE), offset=(pg_base + n_pt) * 4)
+            rows = gl.read(bufs["out_items"], np.float32, (n_pg, TILE, PAINT_STRIDE),
+                           offset=(pg_base + n_pt) * 4)
             np.add.at(grad_paints, paint_slots[1], rows.astype(np.float64).sum(axis=1))
     grad_lines, grad_items = _reduce(pool, bufs, fast, snap, host_refs, n_lines, n_items)
     gl.dispatch(gl.program("reduce", snap), gl.groups_1d(n_lines if fast else n_lines + n_items, LOCAL_1D), {

@@ -74,7 +74,8 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
         inv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         stops = stops[-1:]
     rec[PAINT_AFFINE:PAINT_AFFINE + 6] = inv
-    coords = [_f(v) for v in _as_list(g.coords)[:6]]  # radial: cx cy r fx fy and SVG 2's focal radius fr (0 if absent)
+    # radial: cx cy r fx fy and SVG 2's focal radius fr (0 if absent)
+    coords = [_f(v) for v in _as_list(g.coords)[:6]]
     rec[PAINT_COORDS:PAINT_COORDS + len(coords)] = coords
     if g.kind == "radial" and len(coords) >= 5:
         cx, cy, r, fx, fy = coords[:5]
@@ -88,7 +89,8 @@ def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
         for i, st in enumerate(stops):
             last = max(last, min(max(_f(st.offset), 0.0), 1.0))
             rec[PAINT_STOP_OFFSETS + i] = last
-            rec[PAINT_STOP_COLORS + 4 * i: PAINT_STOP_COLORS + 4 * i + 4] = [_f(v) for v in _as_list(st.color)]
+            col = [_f(v) for v in _as_list(st.color)]
+            rec[PAINT_STOP_COLORS + 4 * i: PAINT_STOP_COLORS + 4 * i + 4] = col
     return rec
 
 
@@ -247,7 +249,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         "item_color": (torch.stack(colors).clamp(0, 1) if colors
                        else torch.zeros((0, 4), dtype=dtype, device=dev)),
         "item_width": widths,
-        "paints": _paints_tensor(paints),
+        "paints": paints_tensor(paints),
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
     # --- exact strokes hook (svgshade/raster/stroke_expand.py): stroke items become fill outlines
@@ -258,7 +260,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
     return packed
 
 
-def _paints_tensor(paints: list) -> torch.Tensor:
+def paints_tensor(paints: list) -> torch.Tensor:
     """[G, PAINT_STRIDE] records: float32 from numpy as before, unless some record is a torch one
     (a Gradient with tensors): then float64 with autograd (the backends cast to their dtype)."""
     import torch

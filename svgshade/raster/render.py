@@ -113,12 +113,7 @@ class _Raster(torch.autograd.Function):
     @staticmethod
     @once_differentiable
     def backward(ctx, grad_img):  # type: ignore[override]
-        with _one_torch_thread():
-            if not ctx.with_paints:
-                return _Raster._backward(ctx, grad_img)
-            if not ctx.needs_input_grad[7]:
-                return (*_Raster._backward(ctx, grad_img), None)
-            return _Raster._backward(ctx, grad_img, paint_grad=True)
+        return raster_backward(ctx, grad_img)
 
     @staticmethod
     def _backward(ctx: Any, grad_img: torch.Tensor, paint_grad: bool = False) -> tuple[Any, ...]:
@@ -154,6 +149,18 @@ class _Raster(torch.autograd.Function):
         gp = torch.from_numpy(np.asarray(out["grad_paints"], np.float64)).reshape(-1, PAINT_STRIDE)
         gp[:, :PAINT_AFFINE] = 0  # type, spread, count: not parameters
         return (*grads, gp)
+
+
+def raster_backward(ctx: Any, grad_img: torch.Tensor) -> tuple[Any, ...]:
+    """The backward of a Function whose forward ran :func:`forward_frame` with inputs (cubics,
+    item_color, item_width, backend, st, w, h[, paints]) and set ``ctx.with_paints``; the paint
+    records' gradient is computed only when autograd asks for it (PAINT_GRAD costs time)."""
+    with _one_torch_thread():
+        if not getattr(ctx, "with_paints", False):
+            return _Raster._backward(ctx, grad_img)
+        if not ctx.needs_input_grad[7]:
+            return (*_Raster._backward(ctx, grad_img), None)
+        return _Raster._backward(ctx, grad_img, paint_grad=True)
 
 
 def _bernstein(t: torch.Tensor) -> torch.Tensor:
