@@ -223,3 +223,70 @@ def test_optimisation_recovers_a_linear_gradient(glr):
                                t_map(np.array([6.0, 5.0, 27.0, 24.0])), atol=2e-3, rtol=2e-2)
     np.testing.assert_allclose(c0.detach()[:3].numpy(), [0.9, 0.3, 0.1], atol=0.03)
     np.testing.assert_allclose(c1.detach()[:3].numpy(), [0.1, 0.5, 0.9], atol=0.03)
+
+
+def test_render_batch_gives_each_scene_its_paint_gradients(glr):
+    """``svgshade.render_batch`` (scenes side by side in one pass) carries the paint gradients
+    of each scene as ``render`` does."""
+    from svgshade import render_batch
+
+    gs = [_gradient("linear", "pad", torch.float32), _gradient("radial", "reflect", torch.float32)]
+    w = _weights(5).float()
+    singles = []
+    for g in gs:
+        singles.append(_paint_grads(g, _scene(g, dt=torch.float32), w, "shader"))
+        for t in g.tensors():
+            t.grad = None
+    img = render_batch([_scene(g, dt=torch.float32) for g in gs], SIZE, SIZE, background=(1.0, 1.0, 1.0))
+    (img * w).sum().backward()
+    for g, single in zip(gs, singles, strict=True):
+        got = torch.cat([t.grad.reshape(-1) for t in g.tensors()])
+        assert float((got - single).norm() / single.norm()) < 1e-4
+
+
+def test_pydiffvg_gradient_paints_get_exact_gradients(glr):
+    """pydiffvg's LinearGradient / RadialGradient tensors (offsets and stop alphas included, over
+    a layer below) against central differences of the shader forward (float32: steps 1e-2)."""
+    from svgshade import pydiffvg as pd
+
+    size = 32
+    torch.manual_seed(0)
+    begin = torch.tensor([4.3, 6.1], requires_grad=True)
+    end = torch.tensor([27.2, 22.7], requires_grad=True)
+    offs = torch.tensor([0.08, 0.47, 0.93], requires_grad=True)
+    lin_cols = torch.tensor([[0.9, 0.2, 0.1, 0.8], [0.2, 0.7, 0.3, 0.6], [0.1, 0.2, 0.9, 0.9]],
+                            requires_grad=True)
+    center = torch.tensor([17.3, 15.2], requires_grad=True)
+    radius = torch.tensor([9.1, 6.7], requires_grad=True)
+    rad_cols = torch.tensor([[0.95, 0.9, 0.2, 0.7], [0.1, 0.3, 0.6, 0.5]], requires_grad=True)
+    target = torch.rand(size, size, 4)
+
+    def loss():
+        shapes = [pd.Rect(torch.tensor([1.3, 1.7]), torch.tensor([30.6, 30.2])),
+                  pd.Circle(torch.tensor(11.3), torch.tensor([16.6, 15.9])),
+                  pd.Rect(torch.tensor([8.4, 9.2]), torch.tensor([26.3, 24.1]))]
+        groups = [pd.ShapeGroup(torch.tensor([0]), torch.tensor([0.3, 0.5, 0.2, 1.0])),
+                  pd.ShapeGroup(torch.tensor([1]), pd.LinearGradient(begin, end, offs, lin_cols)),
+                  pd.ShapeGroup(torch.tensor([2]), pd.RadialGradient(center, radius, torch.tensor([0.0, 1.0]),
+                                                                     rad_cols))]
+        args = pd.RenderFunction.serialize_scene(size, size, shapes, groups)
+        img = pd.RenderFunction.apply(size, size, 2, 2, 0, None, *args)
+        return ((img - target) ** 2).sum()
+
+    params = [begin, end, offs, lin_cols, center, radius, rad_cols]
+    # every geometry entry and offset; of the stop colours one RGB channel and every alpha
+    checked = [range(2), range(2), range(3), (1, 3, 7, 11), range(2), range(2), (2, 3, 7)]
+    loss().backward()
+    for k, (p, entries) in enumerate(zip(params, checked, strict=True)):
+        assert p.grad is not None and float(p.grad.abs().sum()) > 0, k
+        eps = 0.05 if k in (0, 1, 4, 5) else 0.01
+        for i in entries:
+            with torch.no_grad():
+                p.view(-1)[i] += eps
+                lp = float(loss())
+                p.view(-1)[i] -= 2 * eps
+                lm = float(loss())
+                p.view(-1)[i] += eps
+            fd = (lp - lm) / (2 * eps)
+            an = float(p.grad.view(-1)[i])
+            assert abs(an - fd) <= 0.03 * max(abs(fd), 2.0), (k, i, an, fd)

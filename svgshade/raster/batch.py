@@ -50,11 +50,14 @@ def raster(
     w: int,
     h: int,
     backend: str = "shader",
+    paints: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Premultiplied [H, W, 4] (CPU) of packed buffers; differentiable in cubics, colours, widths."""
+    """Premultiplied [H, W, 4] (CPU) of packed buffers; differentiable in cubics, colours, widths
+    (and in the paint records when ``paints`` requires grad: a Gradient with tensors)."""
     if st["items"].shape[0] == 0:
         return torch.zeros((h, w, 4), dtype=cubics.dtype)
-    return _Raster.apply(cubics.cpu(), item_color.cpu(), item_width.cpu(), backend, st, w, h)
+    extra = [paints.cpu()] if paints is not None and paints.requires_grad else []
+    return _Raster.apply(cubics.cpu(), item_color.cpu(), item_width.cpu(), backend, st, w, h, *extra)
 
 
 def premultiplied(scene: Scene, width: int, height: int, backend: str = "shader") -> torch.Tensor:
@@ -66,7 +69,8 @@ def premultiplied(scene: Scene, width: int, height: int, backend: str = "shader"
             return scene_premult(scene, w, h, backend, dev, dt)
         packed = pack(scene, w, h)
         st = static_buffers(packed, backend)
-        return raster(packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend).to(dev)
+        return raster(packed["cubics"], packed["item_color"], packed["item_width"], st, w, h, backend,
+                      packed["paints"]).to(dev)
 
 
 def _fits(packed: dict[str, torch.Tensor], w: int, h: int) -> bool:
@@ -95,7 +99,8 @@ def premultiplied_batch(
         return torch.stack(
             [
                 raster(
-                    p["cubics"], p["item_color"], p["item_width"], static_buffers(p, backend), w, h, backend
+                    p["cubics"], p["item_color"], p["item_width"], static_buffers(p, backend), w, h, backend,
+                    p["paints"],
                 )
                 for p in packs
             ]
@@ -140,6 +145,7 @@ def premultiplied_batch(
         big_w,
         h,
         backend,
+        merged["paints"],
     )
     return torch.stack([img[:, stride * b : stride * b + w] for b in range(len(packs))])
 
