@@ -70,6 +70,19 @@ class Gradient:
             out.extend(v for v in (st.offset, st.color) if hasattr(v, "detach"))
         return out
 
+    def as_floats(self) -> Gradient:
+        """This Gradient with every field as plain floats (self when it holds no tensors): what
+        writers and float code (SVG output, colour statistics) read."""
+        if not self.has_tensors():
+            return self
+
+        def fl(v: Any) -> tuple[float, ...]:
+            return tuple(float(x) for x in (v.detach().reshape(-1) if hasattr(v, "detach") else v))
+
+        stops = [GradientStop(float(st.offset.detach()) if hasattr(st.offset, "detach") else float(st.offset),
+                              fl(st.color)) for st in self.stops]  # type: ignore[arg-type]
+        return dataclasses.replace(self, coords=fl(self.coords), stops=stops, transform=fl(self.transform))
+
     def has_tensors(self) -> bool:
         """Whether any field is a tensor (then pack builds a differentiable record)."""
         return bool(self.tensors())
@@ -377,7 +390,7 @@ class Scene:
         fields of the gradient paints (``Gradient.tensors``, each shared Gradient once; call
         ``Gradient.requires_grad_`` first to turn a loaded SVG's floats into tensors)."""
         out: list[torch.Tensor] = []
-        seen: set[int] = set()
+        seen: set[int] = set()  # ids of the paint tensors listed
         for p in self.paths:
             if points:
                 out.append(p.points)
@@ -387,9 +400,10 @@ class Scene:
                 out.append(p.stroke.color)
             if paints:
                 for g in (p.fill_paint, p.stroke.paint if p.stroke is not None else None):
-                    if g is not None and id(g) not in seen:
-                        seen.add(id(g))
-                        out.extend(t for t in g.tensors() if id(t) not in seen and not seen.add(id(t)))
+                    for t in g.tensors() if g is not None else []:
+                        if id(t) not in seen:  # a Gradient (or tensor) shared by paths: once
+                            seen.add(id(t))
+                            out.append(t)
         return out
 
     def gradients(self) -> list[Gradient]:

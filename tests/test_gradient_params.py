@@ -290,3 +290,17 @@ def test_pydiffvg_gradient_paints_get_exact_gradients(glr):
             fd = (lp - lm) / (2 * eps)
             an = float(p.grad.view(-1)[i])
             assert abs(an - fd) <= 0.03 * max(abs(fd), 2.0), (k, i, an, fd)
+
+
+def test_svg_output_writes_a_differentiable_gradient_with_its_values():
+    from svgshade import load_svg
+    from svgshade.svg.write import scene_to_svg_string
+
+    g = _gradient("radial", "reflect", torch.float32).requires_grad_(transform=True)
+    sc = _scene(g, dt=torch.float32)
+    text = scene_to_svg_string(sc)
+    back = load_svg(text.encode())
+    g2 = back.paths[1].fill_paint
+    assert g2 is not None and g2.kind == "radial" and g2.spread == "reflect"
+    np.testing.assert_allclose([st.offset for st in g2.stops], [0.12, 0.53, 0.88], atol=1e-6)
+    np.testing.assert_allclose(g2.stops[1].color, [0.1, 0.8, 0.3, 0.7], atol=2e-3)

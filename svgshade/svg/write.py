@@ -93,6 +93,7 @@ class _Writer:
         return out
 
     def gradient(self, g: Gradient) -> str:
+        g = g.as_floats()  # a differentiable Gradient is written with its current values
         key = (g.kind, tuple(g.coords), tuple((s.offset, tuple(s.color)) for s in g.stops), g.spread,
                tuple(g.transform))
         if key in self.grad_ids:
