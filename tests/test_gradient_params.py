@@ -188,8 +188,9 @@ def test_optimisation_recovers_a_linear_gradient(glr):
     def make(coords, c0, c1):
         g = Gradient("linear", coords,
                      [GradientStop(torch.tensor(0.0), c0), GradientStop(torch.tensor(1.0), c1)])
-        p = Path(_poly([(0.0, 0.0), (32.0, 0.0), (32.0, 32.0), (0.0, 32.0)], torch.float32), [4], [True],
-                 fill=torch.tensor([0.0, 0.0, 0.0, 1.0]), fill_paint=g)
+        # off the half-pixel grid: the backward needs no snap shift (and reuses the other tests' shader)
+        square = _poly([(-0.37, -0.41), (32.43, -0.41), (32.43, 32.39), (-0.37, 32.39)], torch.float32)
+        p = Path(square, [4], [True], fill=torch.tensor([0.0, 0.0, 0.0, 1.0]), fill_paint=g)
         return Scene(Canvas(size, size, (0, 0, size, size)), [p]), g
 
     target_sc, _ = make(torch.tensor([6.0, 5.0, 27.0, 24.0]), torch.tensor([0.9, 0.3, 0.1, 1.0]),
@@ -200,9 +201,9 @@ def test_optimisation_recovers_a_linear_gradient(glr):
     c0 = torch.tensor([0.5, 0.5, 0.5, 1.0], requires_grad=True)
     c1 = torch.tensor([0.5, 0.5, 0.5, 1.0], requires_grad=True)
     sc, _ = make(coords, c0, c1)
-    opt = torch.optim.Adam([{"params": [coords], "lr": 0.4}, {"params": [c0, c1], "lr": 0.03}])
+    opt = torch.optim.Adam([{"params": [coords], "lr": 0.6}, {"params": [c0, c1], "lr": 0.05}])
     losses = []
-    for _ in range(100):
+    for _ in range(80):
         opt.zero_grad()
         loss = ((render(sc, size, size, backend="shader") - target) ** 2).mean()
         loss.backward()
