@@ -37,7 +37,7 @@ class Segments:
 def paint_rgba(path: Path) -> np.ndarray:
     """Straight RGBA of a path's fill; gradients give their mean stop colour."""
     if path.fill_paint is not None and path.fill_paint.stops:
-        c = np.mean([s.color for s in path.fill_paint.stops], axis=0)
+        c = np.mean([s.color for s in path.fill_paint.as_floats().stops], axis=0)
         a = float(path.fill[3]) if path.fill is not None else 1.0
         return np.array([c[0], c[1], c[2], c[3] * a])
     if path.fill is None:
