@@ -163,45 +163,20 @@ def _has_strokes(scene: Scene) -> bool:
 
 
 def _pack_for_forward(scene: Scene, w: int, h: int) -> dict[str, np.ndarray]:
-    """``pack_arrays`` for fills; a scene with strokes goes through ``pack.pack`` itself.
+    """``pack_arrays``, with stroke items expanded into fill outlines as ``pack.pack`` does.
 
-    Why: exact strokes (``stroke_expand.expand_packed``) are written in torch ops and have no
-    numpy twin yet, so a stroked scene imports torch (~2 s) while fills-only scenes stay
-    torch-free. The values are pack's either way, so the pixels still equal ``render``'s.
+    Why here: ``stroke_expand`` is written once over an array namespace, so the same expansion
+    runs on these numpy buffers (float32) without importing torch; the values are pack's up to
+    float32 rounding, so the pixels match ``render``'s (tests/test_raster_stroke_twin.py).
     """
+    packed = pack_arrays(scene, w, h)
     if not _has_strokes(scene):
-        return pack_arrays(scene, w, h)
+        return packed
     from . import stroke_expand
 
     if not stroke_expand.enabled():
-        return pack_arrays(scene, w, h)
-    import torch
-
-    from .pack import pack
-
-    tscene = _as_torch(scene, torch)
-    with torch.no_grad():
-        packed = pack(tscene, w, h)
-    return {k: v.detach().cpu().numpy() for k, v in packed.items()}
-
-
-def _as_torch(scene: Scene, torch: Any) -> Scene:
-    """A shallow copy of a numpy-backed Scene with torch tensors (the values unchanged)."""
-    import copy
-
-    def t(x: Any) -> Any:
-        return x if x is None or isinstance(x, torch.Tensor) else torch.from_numpy(np.asarray(x))
-
-    out = copy.copy(scene)
-    out.paths = []
-    for p in scene.paths:
-        q = copy.copy(p)
-        q.points, q.fill = t(p.points), t(p.fill)
-        if p.stroke is not None:
-            q.stroke = copy.copy(p.stroke)
-            q.stroke.color, q.stroke.width = t(p.stroke.color), t(p.stroke.width)
-        out.paths.append(q)
-    return out
+        return packed
+    return stroke_expand.expand_packed(packed, scene, viewbox_transform(scene, w, h)[0])
 
 
 def check_size(width: int, height: int) -> tuple[int, int]:

@@ -35,10 +35,11 @@ import contextlib
 import os
 from collections.abc import Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
-import torch
 
+from .arrayops import arrays_for
 from .contract import (
     CAPS,
     ITEM_ALIASED,
@@ -90,16 +91,16 @@ def ramp_strokes() -> Iterator[None]:
 class Polylines:
     """Flattened, deduplicated centerlines: vertices of every polyline, concatenated."""
 
-    P: torch.Tensor  # [V, 2] pixel space, differentiable
+    P: Any  # [V, 2] pixel space (numpy, or torch: differentiable)
     start: np.ndarray  # [N] first vertex of each polyline
     count: np.ndarray  # [N] vertices
     closed: np.ndarray  # [N] bool
     vjoin: np.ndarray  # [V] bool: a segment boundary (the stroke's join applies), else smooth
     poly_src: np.ndarray  # [N] index of the stroke (caller's numbering)
-    dot_dir: torch.Tensor  # [N, 2] cap direction of one-vertex polylines (dots)
-    tin: torch.Tensor | None = None  # [V, 2] curve tangent arriving at a segment boundary / end
+    dot_dir: Any  # [N, 2] cap direction of one-vertex polylines (dots)
+    tin: Any = None  # [V, 2] curve tangent arriving at a segment boundary / end
     tin_ok: np.ndarray | None = None  # [V] bool
-    tout: torch.Tensor | None = None  # [V, 2] curve tangent leaving a segment boundary / start
+    tout: Any = None  # [V, 2] curve tangent leaving a segment boundary / start
     tout_ok: np.ndarray | None = None
     vseg: np.ndarray | None = None  # [V] cubic each vertex lies on (dash measure)
     vpar: np.ndarray | None = None  # [V] its parameter t on that cubic
@@ -140,14 +141,14 @@ def flatten_counts(c: np.ndarray, h: np.ndarray) -> np.ndarray:
     return np.clip(n, 1, MAX_FLAT).astype(np.int64)
 
 
-def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_src: np.ndarray) -> Polylines:
+def flatten(cubics: Any, spans: list[tuple[int, int, bool, int]], h_of_src: np.ndarray) -> Polylines:
     """Cubics [S, 4, 2] and subpath spans (first cubic, count, closed, stroke index) → polylines.
 
     Vertices are B(i/n) of each cubic, the subpath's end point for open ones; runs of vertices
     closer than EPS_LEN collapse to their first (a zero-length segment has no direction)."""
-    dt, dev = cubics.dtype, cubics.device
+    xp = arrays_for(cubics)
     if not spans:
-        z = torch.zeros((0, 2), dtype=dt, device=dev)
+        z = xp.zeros((0, 2))
         e = np.zeros(0, np.int64)
         return Polylines(z, e, e, np.zeros(0, bool), np.zeros(0, bool), e, z, z, np.zeros(0, bool), z,
                          np.zeros(0, bool))
@@ -157,7 +158,7 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
     cub_span = np.repeat(np.arange(n_sp), sp_cnt)
     lc = np.arange(len(cub_span)) - np.repeat(np.cumsum(sp_cnt) - sp_cnt, sp_cnt)  # cubic within span
     cub_idx = sp_first[cub_span] + lc
-    cnp = cubics.detach().cpu().numpy().astype(np.float64)
+    cnp = xp.np(cubics)
     n = flatten_counts(cnp[cub_idx], h_of_src[sp_src[cub_span]])
     wrap = np.where(sp_closed[cub_span], cub_idx + sp_cnt[cub_span] - 1, -1)
     prev_cub = np.where(lc > 0, cub_idx - 1, wrap)
@@ -175,11 +176,11 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
     closed = sp_closed
     poly_src = sp_src
     # forward values for the dedupe decision
-    tt = torch.from_numpy(t).to(dtype=dt, device=dev)
+    tt = xp.const(t)
     s = 1 - tt
-    w = torch.stack([s * s * s, 3 * s * s * tt, 3 * s * tt * tt, tt * tt * tt], -1)
-    P = torch.einsum("vk,vkd->vd", w, cubics[torch.from_numpy(seg).to(dev)])
-    Pn = P.detach().cpu().numpy().astype(np.float64)
+    w = xp.stack([s * s * s, 3 * s * s * tt, 3 * s * tt * tt, tt * tt * tt], -1)
+    P = xp.einsum("vk,vkd->vd", w, cubics[xp.ix(seg)])
+    Pn = xp.np(P)
     keep = np.ones(len(seg), bool)
     same_poly = np.r_[False, vpoly[1:] == vpoly[:-1]]
     gap = np.r_[np.inf, np.linalg.norm(np.diff(Pn, axis=0), axis=1)]
@@ -199,17 +200,15 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
     tin_ok = (lv_prev >= 0) & ok_end[np.maximum(lv_prev, 0)]
     so = seg[run_last]
     tout_ok = (t[run_last] == 0.0) & is_start[run_last] & ok_start[so]
-    tin = torch.zeros((len(run_first), 2), dtype=dt, device=dev)
-    tout = torch.zeros_like(tin)
+    tin = xp.zeros((len(run_first), 2))
+    tout = xp.zeros_like(tin)
     if tin_ok.any():
         m = np.nonzero(tin_ok)[0]
-        tin = tin.index_put((torch.from_numpy(m).to(dev),),
-                            _tangent_vec(cubics, lv_prev[m], t_end[lv_prev[m]], True))
+        tin = xp.put(tin, m, _tangent_vec(cubics, lv_prev[m], t_end[lv_prev[m]], True))
     if tout_ok.any():
         m = np.nonzero(tout_ok)[0]
-        tout = tout.index_put((torch.from_numpy(m).to(dev),),
-                              _tangent_vec(cubics, so[m], t_start[so[m]], False))
-    Pk, vpoly_k = P[torch.from_numpy(np.nonzero(keep)[0]).to(dev)], vpoly[keep]
+        tout = xp.put(tout, m, _tangent_vec(cubics, so[m], t_start[so[m]], False))
+    Pk, vpoly_k = P[xp.ix(np.nonzero(keep)[0])], vpoly[keep]
     vseg_k, vpar_k = seg[keep], t[keep]
     Pkn = Pn[keep]
     count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
@@ -226,18 +225,18 @@ def flatten(cubics: torch.Tensor, spans: list[tuple[int, int, bool, int]], h_of_
         vjoin_k[a_] |= vjoin_k[k_]
         m = tin_ok[k_]
         if m.any():
-            tin = tin.index_put((torch.from_numpy(a_[m]).to(dev),), tin[torch.from_numpy(k_[m]).to(dev)])
+            tin = xp.put(tin, a_[m], tin[xp.ix(k_[m])])
             tin_ok[a_[m]] = True
     if drop_last.any():
         sel = ~drop_last
-        st_ = torch.from_numpy(np.nonzero(sel)[0]).to(dev)
+        st_ = xp.ix(np.nonzero(sel)[0])
         Pk, vpoly_k, vjoin_k = Pk[st_], vpoly_k[sel], vjoin_k[sel]
         vseg_k, vpar_k = vseg_k[sel], vpar_k[sel]
         tin, tout, tin_ok, tout_ok = tin[st_], tout[st_], tin_ok[sel], tout_ok[sel]
         count = np.bincount(vpoly_k, minlength=len(spans)).astype(np.int64)
         start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
-    dot_dir = torch.zeros((len(spans), 2), dtype=dt, device=dev)
-    dot_dir[:, 0] = 1  # SVG: a zero-length subpath's square cap is aligned with the x axis
+    # SVG: a zero-length subpath's square cap is aligned with the x axis
+    dot_dir = xp.const(np.tile([1.0, 0.0], (len(spans), 1)))
     return Polylines(Pk, start, count, closed, vjoin_k, poly_src.astype(np.int64), dot_dir,
                      tin, tin_ok, tout, tout_ok, vseg_k, vpar_k, sp_first, sp_cnt)
 
@@ -258,15 +257,16 @@ def _tangents(c: np.ndarray, end: bool) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(which, 0), which >= 0
 
 
-def _tangent_vec(cubics: torch.Tensor, seg: np.ndarray, which: np.ndarray, end: bool) -> torch.Tensor:
+def _tangent_vec(cubics: Any, seg: np.ndarray, which: np.ndarray, end: bool) -> Any:
     """Unit tangents (differentiable) of cubics ``seg`` from the difference ``which``."""
-    c = cubics[torch.from_numpy(seg).to(cubics.device)]
-    w = torch.from_numpy(which).to(cubics.device)
+    xp = arrays_for(cubics)
+    c = cubics[xp.ix(seg)]
+    rows = xp.ix(np.arange(len(seg)))
     if end:
-        v = c[:, 3] - c.gather(1, (2 - w)[:, None, None].expand(-1, 1, 2)).squeeze(1)
+        v = c[:, 3] - c[rows, xp.ix(2 - which)]
     else:
-        v = c.gather(1, (1 + w)[:, None, None].expand(-1, 1, 2)).squeeze(1) - c[:, 0]
-    return v / torch.linalg.vector_norm(v, dim=1, keepdim=True)
+        v = c[rows, xp.ix(1 + which)] - c[:, 0]
+    return v / xp.norm(v, 1, keepdims=True)
 
 
 def dash_intervals(total: float, pattern: list[float], offset: float) -> list[tuple[float, float]] | None:
@@ -332,22 +332,22 @@ def measure_knots(c: np.ndarray, tol: float = MEASURE_TOL) -> tuple[np.ndarray, 
     return lc[order], lt[order] / tmax, np.cumsum(ld[order])
 
 
-def _measure_at(cubics: torch.Tensor, knots: tuple[np.ndarray, np.ndarray, np.ndarray],
-                x: np.ndarray) -> torch.Tensor:
-    """Measured length (torch, differentiable in the control points) at ``x`` = cubic + t: the
+def _measure_at(cubics: Any, knots: tuple[np.ndarray, np.ndarray, np.ndarray], x: np.ndarray) -> Any:
+    """Measured length (differentiable in the control points under torch) at ``x`` = cubic + t: the
     knots' chords re-evaluated on the curve, interpolated linearly in t within a leaf."""
     kc, kt, _ = knots
-    xp = kc + kt
-    s = 1 - torch.from_numpy(kt).to(cubics)
+    kx = kc + kt
+    xp = arrays_for(cubics)
+    s = 1 - xp.const(kt)
     tt = 1 - s
-    w = torch.stack([s * s * s, 3 * s * s * tt, 3 * s * tt * tt, tt * tt * tt], -1)
-    K = torch.einsum("kj,kjd->kd", w, cubics[torch.from_numpy(kc).to(cubics.device)])
-    ch = torch.linalg.vector_norm(K[1:] - K[:-1], dim=1) * torch.from_numpy(kt[1:] > 0).to(cubics)
-    fp = torch.cat([ch.new_zeros(1), torch.cumsum(ch, 0)])
-    j = np.clip(np.searchsorted(xp, x, side="left"), 1, len(xp) - 1)
-    span = xp[j] - xp[j - 1]
-    f = np.clip((x - xp[j - 1]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
-    jt, ft = torch.from_numpy(j).to(cubics.device), torch.from_numpy(f).to(cubics)
+    w = xp.stack([s * s * s, 3 * s * s * tt, 3 * s * tt * tt, tt * tt * tt], -1)
+    K = xp.einsum("kj,kjd->kd", w, cubics[xp.ix(kc)])
+    ch = xp.norm(K[1:] - K[:-1], 1) * xp.const(kt[1:] > 0)
+    fp = xp.cat([xp.zeros((1,)), xp.cumsum(ch)])
+    j = np.clip(np.searchsorted(kx, x, side="left"), 1, len(kx) - 1)
+    span = kx[j] - kx[j - 1]
+    f = np.clip((x - kx[j - 1]) / np.where(span > 0, span, 1.0), 0.0, 1.0)
+    jt, ft = xp.ix(j), xp.const(f)
     return fp[jt - 1] + (fp[jt] - fp[jt - 1]) * ft
 
 
@@ -387,54 +387,54 @@ def _dash_pieces(S: np.ndarray, ring: np.ndarray, iv: list[tuple[float, float]],
     return pieces
 
 
-def _ring_lengths(P: torch.Tensor, rings: list[np.ndarray]) -> torch.Tensor:
+def _ring_lengths(P: Any, rings: list[np.ndarray]) -> Any:
     """Arc length at every position of the concatenated ``rings``, from each ring's start, in
-    torch (a dash end moves when the path's length before it changes)."""
+    P's arrays (a dash end moves when the path's length before it changes)."""
+    xp = arrays_for(P)
     R = np.concatenate(rings)
     rid = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
-    Rt = torch.from_numpy(R).to(P.device)
-    el = torch.linalg.vector_norm(P[Rt[1:]] - P[Rt[:-1]], dim=1)
-    el = el * torch.from_numpy(rid[1:] == rid[:-1]).to(P)
-    cum = torch.cat([el.new_zeros(1), torch.cumsum(el, 0)])
+    el = xp.norm(P[xp.ix(R[1:])] - P[xp.ix(R[:-1])], 1)
+    el = el * xp.const(rid[1:] == rid[:-1])
+    cum = xp.cat([xp.zeros((1,)), xp.cumsum(el)])
     base = np.r_[0, np.cumsum([len(r) for r in rings])[:-1]]
-    return cum - cum[torch.from_numpy(base[rid]).to(P.device)]
+    return cum - cum[xp.ix(base[rid])]
 
 
-def _dot_dirs(dot_dir: torch.Tensor, start: np.ndarray, new_dot_edge: list[int], e: torch.Tensor,
-              safe: torch.Tensor, dev: torch.device) -> torch.Tensor:
+def _dot_dirs(dot_dir: Any, start: np.ndarray, new_dot_edge: list[int], e: Any, safe: Any) -> Any:
     """A zero-length dash takes its edge's direction as dot_dir (round / square caps draw it)."""
-    for pid, first in enumerate(start):
-        if new_dot_edge[pid] >= 0:  # a zero-length dash: the direction of its edge
-            k = int(first)
-            d = e[k] / safe[k]
-            dot_dir = dot_dir.index_put((torch.tensor([pid], device=dev),), d[None])
+    xp = arrays_for(dot_dir)
+    pid = np.nonzero(np.asarray(new_dot_edge, np.int64) >= 0)[0]
+    if len(pid):  # a zero-length dash: the direction of its edge
+        k = xp.ix(start[pid])
+        dot_dir = xp.put(dot_dir, pid, e[k] / safe[k][:, None])
     return dot_dir
 
 
 def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float],
-         cubics: torch.Tensor | None = None) -> Polylines:
+         cubics: Any = None) -> Polylines:
     """Cut each polyline with a pattern (px, by polyline) into open dash polylines.
 
     The pattern is laid along Skia's measured length of the ``cubics`` the polylines were flattened
     from (:func:`measure_knots`, as resvg and Chromium: a chord sum at 0.5 px, up to ~0.5 % shorter
     than the arc on a circle, so dashes sit where theirs do), or along the polyline's own arc
     length when ``cubics`` is None. Dash ends are interpolated on the edges, so they move with the
-    control points (differentiable: the measure's chords are re-evaluated in torch). A zero-length
+    control points (differentiable: the measure's chords are re-evaluated in P's arrays). A zero-length
     dash becomes a one-vertex polyline whose dot_dir is its edge's direction (round / square caps
     draw it). On a closed polyline a dash through the start is one piece with the join there."""
     if all(p is None for p in patterns):
         return pl
-    P, dev, dt = pl.P, pl.P.device, pl.P.dtype
+    P = pl.P
+    xp = arrays_for(P)
     Mv = base_m = end_m = None
     if cubics is not None and pl.vseg is not None:
-        # Skia's measure at every vertex, each subpath's start and end (torch; numpy copies below)
-        cub_t = torch.as_tensor(cubics).to(P)
-        knots = measure_knots(cub_t.detach().cpu().numpy().astype(np.float64))
+        # Skia's measure at every vertex, each subpath's start and end (P's arrays; numpy copies below)
+        cub_t = cubics
+        knots = measure_knots(xp.np(cub_t))
         ends = np.r_[pl.cub_first, pl.cub_first + pl.cub_count].astype(np.float64)
         Mall = _measure_at(cub_t, knots, np.r_[pl.vseg + pl.vpar, ends])
         N = len(pl.count)
         Mv, base_m, end_m = Mall[:len(pl.vseg)], Mall[len(pl.vseg):len(pl.vseg) + N], Mall[len(pl.vseg) + N:]
-        Mv_n, base_n, end_n = (m.detach().cpu().numpy().astype(np.float64) for m in (Mv, base_m, end_m))
+        Mv_n, base_n, end_n = (xp.np(m) for m in (Mv, base_m, end_m))
     # per new polyline: list of "vertex sources": (kind, a, b) kind 0 = original vertex a;
     # kind 1 = point at fraction along edge (vertex a → vertex b) at arc length value
     src_kind: list[np.ndarray] = []
@@ -445,7 +445,7 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
     rings: list[np.ndarray] = []
     ring_pid: list[int] = []
     new_count, new_closed, new_src, new_dot_edge = [], [], [], []
-    Pn = P.detach().cpu().numpy().astype(np.float64)
+    Pn = xp.np(P)
     for pid in range(len(pl.count)):
         a0, V, closed = int(pl.start[pid]), int(pl.count[pid]), bool(pl.closed[pid])
         pat = patterns[pid]
@@ -502,26 +502,27 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
     w = np.concatenate(src_w)
     sv = np.concatenate(src_s)
     se = np.concatenate(src_e)
-    vt, wt = torch.from_numpy(v).to(dev), torch.from_numpy(w).to(dev)
+    vt, wt = xp.ix(v), xp.ix(w)
     e = P[wt] - P[vt]
-    ln = torch.linalg.vector_norm(e, dim=1)
-    safe = torch.where(ln > 0, ln, torch.ones_like(ln))
-    interp = torch.from_numpy(kind == 1).to(dev)
-    frac = torch.zeros_like(ln)
-    if rings:  # a dash end's fraction of its edge, by the (torch) length along the ring
+    ln = xp.norm(e, 1)
+    lnn = xp.np(ln)
+    safe = xp.where(lnn > 0, ln, 1.0)
+    interp = kind == 1
+    frac = xp.zeros_like(ln)
+    if rings:  # a dash end's fraction of its edge, by the (differentiable) length along the ring
         if Mv is None:
             Mr = _ring_lengths(P, rings)
         else:
             ix = np.concatenate([r if not pl.closed[q] else np.r_[r[:-1], len(Mv) + q]
                                  for r, q in zip(rings, ring_pid, strict=True)])
             rid = np.repeat(ring_pid, [len(r) for r in rings])
-            Mr = torch.cat([Mv, end_m])[torch.from_numpy(ix).to(dev)] - base_m[torch.from_numpy(rid).to(dev)]
-        se_t = torch.from_numpy(se).to(dev)
-        se1 = torch.from_numpy(np.minimum(se + 1, len(Mr) - 1)).to(dev)
+            Mr = xp.cat([Mv, end_m])[xp.ix(ix)] - base_m[xp.ix(rid)]
+        se_t = xp.ix(se)
+        se1 = xp.ix(np.minimum(se + 1, len(Mr) - 1))
         dM = Mr[se1] - Mr[se_t]
-        dM = torch.where(dM > 0, dM, torch.ones_like(dM))
-        frac = (torch.from_numpy(sv).to(dtype=dt, device=dev) - Mr[se_t]) / dM
-    newP = torch.where(interp[:, None], P[vt] + frac[:, None] * e, P[vt])
+        dM = xp.where(xp.np(dM) > 0, dM, 1.0)
+        frac = (xp.const(sv) - Mr[se_t]) / dM
+    newP = xp.where(interp[:, None], P[vt] + frac[:, None] * e, P[vt])
     count = np.array(new_count, np.int64)
     start = np.r_[0, np.cumsum(count)[:-1]].astype(np.int64)
     orig = kind == 0
@@ -529,14 +530,14 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
     tin_ok = np.where(orig, pl.tin_ok[v], False)
     tout_ok = np.where(orig, pl.tout_ok[v], False)
     poly_src = pl.poly_src[np.array(new_src, np.int64)]
-    dot_dir = pl.dot_dir[torch.from_numpy(np.array(new_src, np.int64)).to(dev)]
-    dot_dir = _dot_dirs(dot_dir, start, new_dot_edge, e, safe, dev)
+    dot_dir = pl.dot_dir[xp.ix(np.array(new_src, np.int64))]
+    dot_dir = _dot_dirs(dot_dir, start, new_dot_edge, e, safe)
     return Polylines(newP, start, count, np.array(new_closed, bool), vjoin, poly_src, dot_dir,
                      pl.tin[vt], tin_ok, pl.tout[vt], tout_ok)
 
 
-def _rot90(v: torch.Tensor) -> torch.Tensor:
-    return torch.stack([-v[..., 1], v[..., 0]], -1)
+def _rot90(v: Any) -> Any:
+    return arrays_for(v).stack([-v[..., 1], v[..., 0]], -1)
 
 
 def _seg_arrays(pl: Polylines) -> dict[str, np.ndarray]:
@@ -554,50 +555,49 @@ def _seg_arrays(pl: Polylines) -> dict[str, np.ndarray]:
 # One function on purpose: joins, ends, dots and the contour closing all share the same ~20
 # per-vertex arrays (directions, half widths, contour / part / vertex keys) and the put/key
 # accumulators; split, each phase would take a dozen of them through its signature.
-def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml: np.ndarray
-           ) -> tuple[torch.Tensor, np.ndarray]:
+def expand(pl: Polylines, h: Any, join: np.ndarray, cap: np.ndarray, ml: np.ndarray
+           ) -> tuple[Any, np.ndarray]:
     """Outline lines [M, 4] (x0 y0 x1 y1, pixel space) and each line's stroke index (poly_src).
 
-    ``h`` [N] half widths per polyline (torch, differentiable); ``join``, ``cap`` codes and
-    miter limits ``ml`` per polyline. Lines of zero length are dropped."""
+    ``h`` [N] half widths per polyline (pl.P's arrays: differentiable under torch); ``join``,
+    ``cap`` codes and miter limits ``ml`` per polyline. Lines of zero length are dropped."""
     P = pl.P
-    dt, dev = P.dtype, P.device
+    xp = arrays_for(P)
     a = _seg_arrays(pl)
     vp, lv, cnt, nx, pr = a["vp"], a["lv"], a["cnt"], a["nx"], a["pr"]
     V = len(vp)
-    hn = h.detach().cpu().numpy().astype(np.float64)
-    pts: list[torch.Tensor] = []
+    hn = xp.np(h)
+    pts: list[Any] = []
     keys: list[np.ndarray] = []
 
     def key(contour: np.ndarray, part: int | np.ndarray, vkey: np.ndarray, jkey: np.ndarray) -> np.ndarray:
         return (np.asarray(contour, np.int64) << 42) + (np.asarray(part, np.int64) << 40) + \
             (np.asarray(vkey, np.int64) << 10) + np.asarray(jkey, np.int64)
 
-    def put(p: torch.Tensor, k: np.ndarray) -> None:
+    def put(p: Any, k: np.ndarray) -> None:
         if len(k):
             pts.append(p)
             keys.append(k)
 
-    def ti(x: np.ndarray) -> torch.Tensor:
-        return torch.from_numpy(np.asarray(x, np.int64)).to(dev)
+    ti = xp.ix
 
     # edge directions
     has_out = nx >= 0
     vo = np.nonzero(has_out)[0]
-    d_out = torch.zeros((V, 2), dtype=dt, device=dev)
+    d_out = xp.zeros((V, 2))
     len_out = np.zeros(V)
     if len(vo):
         e = P[ti(nx[vo])] - P[ti(vo)]
-        ln = torch.linalg.vector_norm(e, dim=1)
-        d_out = d_out.index_put((ti(vo),), e / ln[:, None])
-        len_out[vo] = ln.detach().cpu().numpy()
+        ln = xp.norm(e, 1)
+        d_out = xp.put(d_out, vo, e / ln[:, None])
+        len_out[vo] = xp.np(ln)
     d_chord_in = d_out[ti(np.maximum(pr, 0))] if V else d_out
     d_in = d_chord_in
     if pl.tin is not None and pl.tin_ok.any():
-        d_in = torch.where(torch.from_numpy(pl.tin_ok).to(dev)[:, None], pl.tin, d_chord_in)
+        d_in = xp.where(pl.tin_ok[:, None], pl.tin, d_chord_in)
     if pl.tout is not None and pl.tout_ok.any():
-        d_out = torch.where(torch.from_numpy(pl.tout_ok & has_out).to(dev)[:, None], pl.tout, d_out)
-    hv_t = h[ti(vp)] if V else h.new_zeros(0)
+        d_out = xp.where((pl.tout_ok & has_out)[:, None], pl.tout, d_out)
+    hv_t = h[ti(vp)] if V else xp.zeros((0,))
     hv = hn[vp] if V else np.zeros(0)
     multi = cnt > 1
     interior = multi & (pr >= 0) & (nx >= 0)
@@ -614,8 +614,8 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
         da, db = d_in[ti(iv)], d_out[ti(iv)]
         cos = (da * db).sum(1)
         sin = da[:, 0] * db[:, 1] - da[:, 1] * db[:, 0]
-        phi = torch.atan2(sin, cos)
-        phn = phi.detach().cpu().numpy().astype(np.float64)
+        phi = xp.atan2(sin, cos)
+        phn = xp.np(phi)
         ap = np.abs(phn)
         h_i = hv[iv]
         s_out = np.where(phn > 0, -1.0, 1.0)
@@ -650,7 +650,7 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
         for side_sign in (1.0, -1.0):  # +1: left (+n) side, −1: right side
             is_outer = s_out == side_sign
             kind = np.where(is_outer, outer, inner)
-            s_t = torch.tensor(side_sign, dtype=dt, device=dev)
+            s_t = side_sign
             if side_sign > 0:
                 cont, part, vk = contour_l[iv], np.zeros(len(iv), np.int64), lv[iv]
             else:
@@ -668,7 +668,7 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
             m = np.nonzero(kind == _PIVOT)[0]
             if len(m):
                 mt = ti(m)
-                trio = torch.stack([s_t * na[mt], torch.zeros_like(na[mt]), s_t * nb[mt]], 1)  # [m, 3, 2]
+                trio = xp.stack([s_t * na[mt], xp.zeros_like(na[mt]), s_t * nb[mt]], 1)  # [m, 3, 2]
                 p3 = Pv[mt][:, None] + hvi[mt][:, None] * trio
                 j = np.tile(np.arange(3), len(m))
                 put(p3.reshape(-1, 2), key(np.repeat(cont[m], 3), np.repeat(part[m], 3), np.repeat(vk[m], 3),
@@ -677,13 +677,13 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
             if len(m):
                 mt = ti(m)
                 c = cos[mt]
-                ch = torch.sqrt(torch.clamp((1 + c) / 2, min=1e-24))
-                sh = torch.sqrt(torch.clamp((1 - c) / 2, min=1e-24))
-                mlt = torch.from_numpy(mlim[m]).to(dtype=dt, device=dev)
+                ch = xp.sqrt(xp.clamp_min((1 + c) / 2, 1e-24))
+                sh = xp.sqrt(xp.clamp_min((1 - c) / 2, 1e-24))
+                mlt = xp.const(mlim[m])
                 t = ((mlt - ch) / sh)[:, None]
                 c1 = s_t * na[mt] + t * da[mt]
                 c2 = s_t * nb[mt] - t * db[mt]
-                p2 = Pv[mt][:, None] + hvi[mt][:, None] * torch.stack([c1, c2], 1)
+                p2 = Pv[mt][:, None] + hvi[mt][:, None] * xp.stack([c1, c2], 1)
                 j = np.tile(np.arange(2), len(m))
                 put(p2.reshape(-1, 2), key(np.repeat(cont[m], 2), np.repeat(part[m], 2), np.repeat(vk[m], 2),
                                            jk(j)))
@@ -693,15 +693,15 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
                 rep = np.repeat(np.arange(len(m)), k + 1)
                 j = np.arange(int((k + 1).sum())) - np.repeat(np.cumsum(k + 1) - (k + 1), k + 1)
                 rt = ti(m[rep])
-                frac = torch.from_numpy(j / k[rep]).to(dtype=dt, device=dev)
+                frac = xp.const(j / k[rep])
                 th = phi[rt] * frac
                 nn = na[rt]
-                u = nn * torch.cos(th)[:, None] + _rot90(nn) * torch.sin(th)[:, None]
+                u = nn * xp.cos(th)[:, None] + _rot90(nn) * xp.sin(th)[:, None]
                 put(Pv[rt] + hvi[rt] * s_t * u,
                     key(cont[m[rep]], part[m[rep]], vk[m[rep]], jk(j)))
 
     # ---- open ends: offset end points and caps
-    def cap_points(v: np.ndarray, d: torch.Tensor, at_end: bool) -> None:
+    def cap_points(v: np.ndarray, d: Any, at_end: bool) -> None:
         """Cap between the two offset end points at vertex v (end: left → right, start: right → left)."""
         if not len(v):
             return
@@ -714,7 +714,7 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
         sq = np.nonzero(c == 2)[0]
         if len(sq):
             st = ti(sq)
-            two = torch.stack([sgn * n[st] + sgn * d[st], -sgn * n[st] + sgn * d[st]], 1)
+            two = xp.stack([sgn * n[st] + sgn * d[st], -sgn * n[st] + sgn * d[st]], 1)
             pp = Pv[st][:, None] + hh[st][:, None] * two
             put(pp.reshape(-1, 2), key(np.repeat(cont[sq], 2), part, np.zeros(2 * len(sq), np.int64),
                                        np.tile(np.arange(2), len(sq))))
@@ -723,9 +723,9 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
             k = np.clip(np.ceil(np.pi / _arc_step(hv[v[rd]])), 2, MAX_ARC).astype(np.int64)
             rep = np.repeat(np.arange(len(rd)), k - 1)
             j = 1 + np.arange(int((k - 1).sum())) - np.repeat(np.cumsum(k - 1) - (k - 1), k - 1)
-            th = torch.from_numpy(np.pi * j / k[rep]).to(dtype=dt, device=dev)
+            th = xp.const(np.pi * j / k[rep])
             rt = ti(rd[rep])
-            u = sgn * (n[rt] * torch.cos(th)[:, None] + d[rt] * torch.sin(th)[:, None])
+            u = sgn * (n[rt] * xp.cos(th)[:, None] + d[rt] * xp.sin(th)[:, None])
             put(Pv[rt] + hh[rt] * u, key(cont[rd[rep]], part, np.zeros(len(rep), np.int64), j))
 
     # open ends: the start caps along the outgoing direction, the end caps along the incoming one
@@ -750,8 +750,8 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
         cap_points(dv, d, at_end=False)
 
     if not pts:
-        return torch.zeros((0, 4), dtype=dt, device=dev), np.zeros(0, np.int64)
-    allp = torch.cat(pts, 0)
+        return xp.zeros((0, 4)), np.zeros(0, np.int64)
+    allp = xp.cat(pts, 0)
     allk = np.concatenate(keys)
     order = np.argsort(allk, kind="stable")
     sk = allk[order]
@@ -762,39 +762,49 @@ def expand(pl: Polylines, h: torch.Tensor, join: np.ndarray, cap: np.ndarray, ml
     nxt = np.where(last, cstart, np.arange(len(sk)) + 1)
     p0 = allp[ti(order)]
     p1 = p0[ti(nxt)]
-    lines = torch.cat([p0, p1], 1)
-    ln = lines.detach().cpu().numpy()
+    lines = xp.cat([p0, p1], 1)
+    ln = xp.np(lines)
     nz = (ln[:, 0] != ln[:, 2]) | (ln[:, 1] != ln[:, 3])
     line_poly = (cont >> 1)[nz]  # contour = 2·polyline (+1 for a closed one's right side)
     return lines[ti(np.nonzero(nz)[0])], pl.poly_src[line_poly]
 
 
-def straight_cubics(lines: torch.Tensor) -> torch.Tensor:
+def _linear(M: np.ndarray, p: Any) -> Any:
+    """M @ p for points p [..., 2], written elementwise: BLAS matmuls of numpy and torch round
+    differently (fused multiply-adds), elementwise products and sums the same."""
+    x, y = p[..., 0], p[..., 1]
+    m = [[float(v) for v in row] for row in M]
+    return arrays_for(p).stack([x * m[0][0] + y * m[0][1], x * m[1][0] + y * m[1][1]], -1)
+
+
+def straight_cubics(lines: Any) -> Any:
     """Lines [M, 4] → exact straight cubics [M, 8] (handles at 1/3 and 2/3)."""
     p0, p1 = lines[:, 0:2], lines[:, 2:4]
-    return torch.cat([p0, p0 + (p1 - p0) / 3, p0 + (p1 - p0) * (2.0 / 3.0), p1], 1)
+    return arrays_for(lines).cat([p0, p0 + (p1 - p0) / 3, p0 + (p1 - p0) * (2.0 / 3.0), p1], 1)
 
 
-def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[str, torch.Tensor]:
+def expand_packed(packed: dict[str, Any], scene: Any, scale: float) -> dict[str, Any]:
     """Replace every stroke item of pack's buffers by a nonzero fill item of its outline.
 
     Items keep their index, colour, paint and path; a stroke item's segments become its outline
     lines as straight cubics flagged STRAIGHT, its width 0 (the width's gradient flows through
-    the outline points)."""
-    items = packed["items"].numpy()
+    the outline points). Runs on pack's torch buffers (autograd) and on ``pack_arrays``' numpy
+    ones (the forward path) alike."""
+    xp = arrays_for(packed["cubics"])
+    items = xp.host(packed["items"])
     kinds = items[:, 0]
     sk = np.nonzero(kinds == KIND_STROKE)[0]
     if not len(sk):
         return packed
-    seg_item = packed["seg_item"].numpy().astype(np.int64)
+    seg_item = xp.host(packed["seg_item"]).astype(np.int64)
     cubics = packed["cubics"]
     n_items = items.shape[0]
     seg_count = np.bincount(seg_item, minlength=n_items)
     seg_off = np.r_[0, np.cumsum(seg_count)[:-1]]
     spans: list[tuple[int, int, bool, int]] = []
     join, cap, ml = [], [], []
-    item_path = packed["item_path"].numpy()
-    width_np = packed["item_width"].detach().cpu().numpy().astype(np.float64)
+    item_path = xp.host(packed["item_path"])
+    width_np = xp.np(packed["item_width"])
     patterns: list[list[float] | None] = []
     offsets: list[float] = []
     aniso: list[tuple[int, int, tuple[float, float, float, float]]] = []  # (stroke, item, a b c d)
@@ -818,26 +828,26 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
         offsets.append(float(st.dashoffset) * scale)
     h_src = width_np[sk] / 2
     cub = cubics.reshape(-1, 4, 2)
-    fwd: dict[int, torch.Tensor] = {}
+    fwd: dict[int, np.ndarray] = {}
     if aniso:  # non-uniform strokes: expanded in the preimage of their map, one width there
-        cub = cub.clone()
+        cub = xp.copy(cub)
         for si, k, (a, b, c, d) in aniso:
-            A = torch.tensor([[a, c], [b, d]], dtype=cub.dtype, device=cub.device)
+            A = np.array([[a, c], [b, d]])
             rows = slice(int(seg_off[k]), int(seg_off[k] + seg_count[k]))
-            cub[rows] = cub[rows] @ torch.linalg.inv(A).T
+            cub[rows] = _linear(np.linalg.inv(A), cub[rows])
             fwd[si] = A
     pl = flatten(cub, spans, h_src)
     if any(p is not None for p in patterns):
         pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src], cub)
-    h = packed["item_width"][torch.from_numpy(sk)] / 2
-    lines, line_src = expand(pl, h[torch.from_numpy(pl.poly_src)], np.array(join)[pl.poly_src],
+    h = packed["item_width"][xp.ix(sk)] / 2
+    lines, line_src = expand(pl, h[xp.ix(pl.poly_src)], np.array(join)[pl.poly_src],
                              np.array(cap)[pl.poly_src], np.array(ml)[pl.poly_src])
     for si, A in fwd.items():  # the outline back through the map
-        sel = torch.from_numpy(np.nonzero(line_src == si)[0])
-        seg = lines[sel].reshape(-1, 2, 2) @ A.T
-        lines = lines.index_put((sel,), seg.reshape(-1, 4))
+        sel = np.nonzero(line_src == si)[0]
+        seg = _linear(A, lines[xp.ix(sel)].reshape(-1, 2, 2))
+        lines = xp.put(lines, sel, seg.reshape(-1, 4))
     order = np.argsort(line_src, kind="stable")
-    lines = lines[torch.from_numpy(order)]
+    lines = lines[xp.ix(order)]
     line_src = line_src[order]
     out_count = seg_count.copy()
     out_count[sk] = np.bincount(line_src, minlength=len(sk))
@@ -845,25 +855,25 @@ def expand_packed(packed: dict[str, torch.Tensor], scene, scale: float) -> dict[
     is_fill_seg = kinds[seg_item] != KIND_STROKE
     fill_rows = np.nonzero(is_fill_seg)[0]
     stroke_cub = straight_cubics(lines)
-    both = torch.cat([cubics[torch.from_numpy(fill_rows)], stroke_cub], 0)
+    both = xp.cat([cubics[xp.ix(fill_rows)], stroke_cub], 0)
     new_item = np.repeat(np.arange(n_items), out_count)
     src_index = np.empty(len(new_item), np.int64)
     is_stroke_new = kinds[new_item] == KIND_STROKE
     src_index[~is_stroke_new] = np.arange(len(fill_rows))
     src_index[is_stroke_new] = len(fill_rows) + np.arange(len(line_src))
-    new_cubics = both[torch.from_numpy(src_index)]
+    new_cubics = both[xp.ix(src_index)]
     flags = np.zeros(len(new_item), np.int32)
     flags[is_stroke_new] = STRAIGHT
     new_items = items.copy()
     new_items[sk, 0] = 0
     new_items[sk, 2] = [ITEM_ALIASED if aliased(scene.paths[int(item_path[k])]) else 0 for k in sk]
-    width = packed["item_width"] * torch.from_numpy(kinds != KIND_STROKE).to(packed["item_width"].dtype)
+    width = packed["item_width"] * xp.const(kinds != KIND_STROKE)
     out = dict(packed)
     out.update({
         "cubics": new_cubics,
-        "seg_item": torch.from_numpy(new_item.astype(np.int32)),
-        "seg_flags": torch.from_numpy(flags),
-        "items": torch.from_numpy(new_items),
+        "seg_item": xp.wrap(new_item.astype(np.int32)),
+        "seg_flags": xp.wrap(flags),
+        "items": xp.wrap(new_items),
         "item_width": width,
     })
     return out
