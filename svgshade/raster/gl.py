@@ -55,6 +55,7 @@ from svgshade.raster.gl_core import (
 )
 from svgshade.raster.gl_frame import GLFrame, tile_item_lists
 from svgshade.raster.stages import stage
+from svgshade.raster.stroke_expand import STROKE_BUFFERS, shader_defines, stroke_offsets
 
 __all__ = [
     "MAX_GROUPS", "BufferPool", "GLFrame", "GLRasterizer", "compile_source", "context", "dispatch",
@@ -192,6 +193,48 @@ class GLRasterizer:
         if S:
             bind(stage("tessellate_emit").bindings, b)
             dispatch(program("tessellate_emit"), groups_1d(S, self.LOCAL), {"n_segs": S})
+
+    def _stroke_points_gpu(self, fr: GLFrame, sx: Mapping[str, np.ndarray]) -> int:
+        """stroke_expand.comp's count and emit passes on polylines ``sx`` (``stroke_expand.
+        stage_inputs``): the outline points and their links in fr's pool; returns their number."""
+        b, pool = fr.buffers, fr.pool
+        V, N = sx["vtx"].shape[0], sx["poly_info"].shape[0]
+        for name in STROKE_BUFFERS:
+            pool.put(name, sx[name])
+        pool.get("vtx_count", 16 * V)
+        for name, nb in (("vtx_offset", 16), ("pts", 8), ("pt_link", 8), ("lines", 16), ("line_seg", 4),
+                         ("line_flags", 4)):
+            pool.get(name, nb)
+        if not V or not N:
+            return 0
+        uni = {"n_vtx": V}
+        bind(stage("stroke_expand").bindings, b)
+        dispatch(program("stroke_expand", shader_defines(0)), groups_1d(V, self.LOCAL), uni)
+        off, T = stroke_offsets(read(b["vtx_count"], np.int32, (V, 4)), sx["poly_info"])
+        pool.put("vtx_offset", off)
+        pool.get("pts", 8 * T)
+        pool.get("pt_link", 8 * T)
+        bind(stage("stroke_expand").bindings, b)
+        dispatch(program("stroke_expand", shader_defines(1)), groups_1d(V, self.LOCAL), uni)
+        return T
+
+    def _stroke_lines_gpu(self, fr: GLFrame, T: int, line_base: int, seg_base: int) -> None:
+        """stroke_expand.comp's line pass: T outline lines into fr's line buffers from line_base."""
+        if T:
+            bind(stage("stroke_expand").bindings, fr.buffers)
+            dispatch(program("stroke_expand", shader_defines(2)), groups_1d(T, self.LOCAL),
+                     {"n_pts": T, "line_base": line_base, "seg_base": seg_base})
+
+    def stroke_expand(self, **sx: np.ndarray) -> dict[str, np.ndarray]:
+        """The stroke stage alone; same outputs as ``stroke_expand.stroke_expand`` (its twin)."""
+        fr = self.new_frame(1, 1)
+        T = self._stroke_points_gpu(fr, sx)
+        fr.pool.get("lines", 16 * T)
+        fr.pool.get("line_seg", 4 * T)
+        fr.pool.get("line_flags", 4 * T)
+        self._stroke_lines_gpu(fr, T, 0, 0)
+        return {"lines": fr.read("lines", np.float32, (T, 4)),
+                "line_poly": fr.read("line_seg", np.int32, (T,))}
 
     def _binning_gpu(self, fr: GLFrame) -> None:
         b, pool = fr.buffers, fr.pool

@@ -19,6 +19,7 @@ from typing import Any
 from .backward import backward, backward_prep, reduce
 from .binning import backdrop, binning_count, binning_fill
 from .fine import fine
+from .stroke_expand import stroke_expand
 from .tessellate import tessellate_count, tessellate_emit
 
 
@@ -40,6 +41,10 @@ class Stage:
 
 
 STAGES: tuple[Stage, ...] = (
+    Stage("stroke_expand", stroke_expand,
+          ("vtx", "vtx_tin", "vtx_tout", "vtx_flags", "vtx_poly", "poly_info", "poly_param", "vtx_count",
+           "vtx_offset", "pts", "pt_link", "lines", "line_seg", "line_flags"),
+          "PASS 0, 1: polyline vertex; PASS 2: outline point"),
     Stage("tessellate_count", tessellate_count, ("cubics", "seg_count", "seg_flags"), "cubic"),
     Stage("tessellate_emit", tessellate_emit,
           ("cubics", "seg_count", "line_offset", "seg_flags", "lines", "line_seg", "line_t", "line_flags"),

@@ -43,6 +43,9 @@ from .arrayops import arrays_for
 from .contract import (
     CAPS,
     ITEM_ALIASED,
+    JOIN_BEVEL,
+    JOIN_MITER_CLIP,
+    JOIN_ROUND,
     JOINS,
     KIND_STROKE,
     SEG_STRAIGHT,
@@ -555,12 +558,13 @@ def _seg_arrays(pl: Polylines) -> dict[str, np.ndarray]:
 # One function on purpose: joins, ends, dots and the contour closing all share the same ~20
 # per-vertex arrays (directions, half widths, contour / part / vertex keys) and the put/key
 # accumulators; split, each phase would take a dozen of them through its signature.
-def expand(pl: Polylines, h: Any, join: np.ndarray, cap: np.ndarray, ml: np.ndarray
+def expand(pl: Polylines, h: Any, join: np.ndarray, cap: np.ndarray, ml: np.ndarray, drop_zero: bool = True
            ) -> tuple[Any, np.ndarray]:
     """Outline lines [M, 4] (x0 y0 x1 y1, pixel space) and each line's stroke index (poly_src).
 
     ``h`` [N] half widths per polyline (pl.P's arrays: differentiable under torch); ``join``,
-    ``cap`` codes and miter limits ``ml`` per polyline. Lines of zero length are dropped."""
+    ``cap`` codes and miter limits ``ml`` per polyline. Lines of zero length are dropped unless
+    ``drop_zero`` is False (the shader stage keeps them: they cover nothing)."""
     P = pl.P
     xp = arrays_for(P)
     a = _seg_arrays(pl)
@@ -764,7 +768,7 @@ def expand(pl: Polylines, h: Any, join: np.ndarray, cap: np.ndarray, ml: np.ndar
     p1 = p0[ti(nxt)]
     lines = xp.cat([p0, p1], 1)
     ln = xp.np(lines)
-    nz = (ln[:, 0] != ln[:, 2]) | (ln[:, 1] != ln[:, 3])
+    nz = (ln[:, 0] != ln[:, 2]) | (ln[:, 1] != ln[:, 3]) | (not drop_zero)
     line_poly = (cont >> 1)[nz]  # contour = 2·polyline (+1 for a closed one's right side)
     return lines[ti(np.nonzero(nz)[0])], pl.poly_src[line_poly]
 
@@ -775,6 +779,79 @@ def _linear(M: np.ndarray, p: Any) -> Any:
     x, y = p[..., 0], p[..., 1]
     m = [[float(v) for v in row] for row in M]
     return arrays_for(p).stack([x * m[0][0] + y * m[0][1], x * m[1][0] + y * m[1][1]], -1)
+
+
+STROKE_BUFFERS = ("vtx", "vtx_tin", "vtx_tout", "vtx_flags", "vtx_poly", "poly_info", "poly_param")
+
+
+def shader_defines(pass_: int) -> dict[str, int | float]:
+    """The numbers of this module that ``stroke_expand.comp`` needs (written once, here)."""
+    return {"PASS": pass_, "STROKE_MAX_ARC": MAX_ARC, "STROKE_X_MAX_TURN": float(X_MAX_TURN),
+            "JOIN_MITER_CLIP": JOIN_MITER_CLIP, "JOIN_ROUND": JOIN_ROUND, "JOIN_BEVEL": JOIN_BEVEL}
+
+
+def stage_inputs(pl: Polylines, h: Any, join: np.ndarray, cap: np.ndarray, ml: np.ndarray
+                 ) -> dict[str, np.ndarray]:
+    """The buffers of ``shaders/stroke_expand.comp`` (float32 / int32) from flattened polylines."""
+    xp = arrays_for(pl.P)
+    V = len(pl.vjoin)
+
+    def f32(x: Any, shape: tuple[int, ...]) -> np.ndarray:
+        return np.zeros(shape, np.float32) if x is None else np.asarray(xp.host(x), np.float32).reshape(shape)
+
+    flags = pl.vjoin.astype(np.int32)
+    if pl.tin_ok is not None:
+        flags |= 2 * pl.tin_ok.astype(np.int32)
+    if pl.tout_ok is not None:
+        flags |= 4 * pl.tout_ok.astype(np.int32)
+    N = len(pl.count)
+    info = np.stack([pl.start, pl.count, pl.closed.astype(np.int64),
+                     np.asarray(join, np.int64) | (np.asarray(cap, np.int64) << 8)], 1).astype(np.int32)
+    param = np.concatenate([np.asarray(xp.host(h), np.float32).reshape(N, 1),
+                            np.asarray(ml, np.float32).reshape(N, 1), f32(pl.dot_dir, (N, 2))], 1)
+    return {"vtx": f32(pl.P, (V, 2)), "vtx_tin": f32(pl.tin, (V, 2)), "vtx_tout": f32(pl.tout, (V, 2)),
+            "vtx_flags": flags.reshape(V), "vtx_poly": np.repeat(np.arange(N, dtype=np.int32), pl.count),
+            "poly_info": info.reshape(N, 4), "poly_param": param.reshape(N, 4)}
+
+
+def stroke_offsets(vtx_count: np.ndarray, poly_info: np.ndarray) -> tuple[np.ndarray, int]:
+    """First point of each vertex's blocks [V, 4] (left, end cap, right, start cap) and the total.
+
+    A polyline's points run: the left blocks by vertex, the end cap, the right blocks backwards,
+    the start cap (as ``expand``'s contour keys sort them); the exclusive sums between the
+    shader's count and emit passes."""
+    c = np.asarray(vtx_count, np.int64).reshape(-1, 4)
+    info = np.asarray(poly_info, np.int64).reshape(-1, 4)
+    vp = np.repeat(np.arange(len(info)), info[:, 1])
+    sums = np.zeros((len(info), 4), np.int64)
+    np.add.at(sums, vp, c)
+    base = np.cumsum(sums.sum(1)) - sums.sum(1)
+    first = info[:, 0]
+    excl = np.cumsum(c, 0) - c  # over all vertices; minus the polyline's own start
+    start_excl = excl[first] if len(first) else np.zeros((0, 4), np.int64)
+    within = excl - start_excl[vp]  # exclusive sums inside each polyline
+    after = sums[vp] - within - c  # right blocks run backwards: what comes after the vertex
+    b = base[vp]
+    off = np.stack([b + within[:, 0], b + sums[vp, 0] + within[:, 1],
+                    b + sums[vp, 0] + sums[vp, 1] + after[:, 2],
+                    b + sums[vp, 0] + sums[vp, 1] + sums[vp, 2] + within[:, 3]], 1)
+    return off.astype(np.int32), int(sums.sum())
+
+
+def stroke_expand(vtx: np.ndarray, vtx_tin: np.ndarray, vtx_tout: np.ndarray, vtx_flags: np.ndarray,
+                  vtx_poly: np.ndarray, poly_info: np.ndarray, poly_param: np.ndarray
+                  ) -> dict[str, np.ndarray]:
+    """Numpy twin of ``shaders/stroke_expand.comp``: the outline lines [T, 4] of every polyline,
+    zero-length ones kept, in contour order, and each line's polyline (:func:`expand` itself)."""
+    info = np.asarray(poly_info, np.int64).reshape(-1, 4)
+    param = np.asarray(poly_param).reshape(-1, 4)
+    fl = np.asarray(vtx_flags, np.int64)
+    pl = Polylines(np.asarray(vtx), info[:, 0], info[:, 1], info[:, 2] != 0, (fl & 1) != 0,
+                   np.arange(len(info), dtype=np.int64), param[:, 2:4], np.asarray(vtx_tin), (fl & 2) != 0,
+                   np.asarray(vtx_tout), (fl & 4) != 0)
+    lines, poly = expand(pl, param[:, 0], info[:, 3] & 255, info[:, 3] >> 8, param[:, 1].astype(np.float64),
+                         drop_zero=False)
+    return {"lines": lines, "line_poly": poly.astype(np.int32)}
 
 
 def straight_cubics(lines: Any) -> Any:
