@@ -177,6 +177,13 @@ def check_reduce(glr, c, twin, monkeypatch):
     _check_grads(glr, c, monkeypatch, "0")  # the slot fallback: reduce.comp sums every slot
 
 
+def check_stroke_expand(glr, c, twin):
+    from test_raster_stroke_twin import CASES, check_stage, stage_inputs  # the stroke cases
+
+    assert twin is stroke_expand.stroke_expand
+    assert check_stage(glr, stage_inputs(CASES["two-strokes-and-a-fill"] + CASES["dashes-dots"])) > 0
+
+
 CHECKS = {name[len("check_"):]: f for name, f in globals().items() if name.startswith("check_")}
 
 

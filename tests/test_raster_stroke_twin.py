@@ -1,4 +1,5 @@
-"""The numpy twin of stroke expansion (``stroke_expand`` over ``arrayops.NumpyArrays``).
+"""The numpy twin of stroke expansion (``stroke_expand`` over ``arrayops.NumpyArrays``) and the
+shader stage ``stroke_expand.comp`` against it.
 
 The expansion is written once over an array namespace; these tests check that the numpy run (the
 forward path: ``svgshade render``) and the torch run (autograd) give the same outlines on every
@@ -19,7 +20,7 @@ from _raster_scenes import scene
 from test_raster_stroke_expand import polyline, stroked
 
 import svgshade
-from svgshade.raster import pack, stroke_expand
+from svgshade.raster import gl, pack, stroke_expand
 from svgshade.raster.contract import STROKE_TRANSFORM_ATTR
 from svgshade.raster.forward import _pack_for_forward, render_array
 
@@ -121,10 +122,77 @@ def test_stroked_render_never_imports_torch(tmp_path) -> None:
 
 
 @pytest.mark.parametrize("backend", ["reference", "shader"])
-def test_render_array_equals_render_on_strokes(backend: str, request) -> None:
+def test_render_array_equals_render_on_strokes(backend: str, request, monkeypatch) -> None:
+    """Bit for bit with the twin's outline (the shader stage's: test_fused_forward_draws_...)."""
     if backend == "shader":
         request.getfixturevalue("glr")
+    monkeypatch.setenv("SVGSHADE_STROKE_STAGE", "twin")
     want = svgshade.render(svgshade.load_svg(STROKED_SVG), 80, 60, backend=backend).numpy()
     got = render_array(svgshade.load_svg(STROKED_SVG, tensors=False), 80, 60, backend=backend)
     assert want[..., 3].sum() > 100
     assert np.array_equal(got, want)
+
+
+def stage_inputs(paths: list, size: int = 100) -> dict[str, np.ndarray]:
+    """The stroke stage's buffers for paths (expand_packed's deferred form, numpy float32)."""
+    sc = scene([_as(p, torch.float32) for p in paths], size, size)
+    with stroke_expand.ramp_strokes():
+        raw = {k: v.detach().numpy() for k, v in pack(sc, size, size).items()}
+    out = stroke_expand.expand_packed(raw, sc, 1.0, defer=True)
+    assert "strokes" in out and not (out["items"][:, 0] == 2).any()
+    return out["strokes"]
+
+
+def check_stage(glr, sx: dict[str, np.ndarray]) -> int:
+    """stroke_expand.comp's lines equal the twin's, line for line, to float32 rounding."""
+    ref = stroke_expand.stroke_expand(**sx)
+    got = glr.stroke_expand(**sx)
+    assert got["lines"].shape == ref["lines"].shape
+    np.testing.assert_array_equal(got["line_poly"], ref["line_poly"])
+    scale = np.maximum(1.0, np.abs(ref["lines"]))
+    assert np.all(np.abs(got["lines"] - ref["lines"]) <= 2e-6 * scale * 8)
+    return ref["lines"].shape[0]
+
+
+@pytest.mark.parametrize("case", sorted(k for k in CASES if k != "non-uniform"))
+def test_shader_stage_matches_twin(glr, case: str) -> None:
+    assert check_stage(glr, stage_inputs(CASES[case])) > 0
+
+
+def test_shader_stage_twin_is_expand() -> None:
+    """The twin's lines, zero-length ones dropped, are expand_packed's outline, in order."""
+    paths = CASES["two-strokes-and-a-fill"]
+    ref = stroke_expand.stroke_expand(**stage_inputs(paths))["lines"]
+    t, _ = _expanded(paths, torch.float32)
+    c = t["cubics"].reshape(-1, 4, 2)
+    want = np.concatenate([c[:, 0], c[:, 3]], 1)[t["seg_flags"] == stroke_expand.STRAIGHT]
+    keep = (ref[:, 0] != ref[:, 2]) | (ref[:, 1] != ref[:, 3])
+    assert np.array_equal(ref[keep], want)
+
+
+def test_stroke_offsets_order_the_contour() -> None:
+    """Blocks run left by vertex, end cap, right backwards, start cap; polylines one after another."""
+    counts = np.array([[1, 0, 1, 3], [2, 0, 3, 0], [1, 4, 1, 0], [1, 2, 1, 2]])
+    info = np.array([[0, 3, 0, 0], [3, 1, 0, 0]])
+    off, total = stroke_expand.stroke_offsets(counts, info)
+    assert total == 22
+    assert off.tolist() == [[0, 4, 12, 13], [1, 4, 9, 16], [3, 4, 8, 16], [16, 17, 19, 20]]
+
+
+def test_fused_forward_draws_strokes_with_the_stage(glr, monkeypatch) -> None:
+    """render_array on the shader expands on the GPU; within float32 noise of the twin's outline."""
+    sc = svgshade.load_svg(STROKED_SVG, tensors=False)
+    calls = []
+    real = gl.GLRasterizer._stroke_points_gpu
+
+    def spy(self, fr, sx):
+        calls.append(sx["vtx"].shape[0])
+        return real(self, fr, sx)
+
+    monkeypatch.setattr(gl.GLRasterizer, "_stroke_points_gpu", spy)
+    got = render_array(sc, 160, 120, backend="shader")
+    assert calls and calls[0] > 10
+    monkeypatch.setenv("SVGSHADE_STROKE_STAGE", "twin")
+    want = render_array(sc, 160, 120, backend="shader")
+    assert len(calls) == 1 and want[..., 3].sum() > 1000
+    assert np.abs(got - want).max() < 1e-4

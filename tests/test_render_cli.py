@@ -214,8 +214,12 @@ def _real_svgs() -> list:
 
 
 @pytest.mark.parametrize("background", [None, "white", (0.2, 0.4, 0.7, 0.3)])
-def test_render_array_equals_svgshade_render_on_real_svgs(background, glr):
+def test_render_array_equals_svgshade_render_on_real_svgs(background, glr, monkeypatch):
     from svgshade.raster.forward import render_array
+
+    # the twin's stroke outlines (the shader stage's are within float32 noise of them:
+    # tests/test_raster_stroke_twin.py), so that the packs are compared bit for bit
+    monkeypatch.setenv("SVGSHADE_STROKE_STAGE", "twin")
 
     files = [_svg("red"), _svg("#00ff0080", 30, 30), *_real_svgs()]
     for backend in ("shader", "reference"):

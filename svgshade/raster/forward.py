@@ -162,12 +162,20 @@ def _has_strokes(scene: Scene) -> bool:
     return any(p.stroke is not None and float(_arr(p.stroke.width)) > 0 for p in scene.paths)
 
 
-def _pack_for_forward(scene: Scene, w: int, h: int) -> dict[str, np.ndarray]:
+def _stroke_stage() -> bool:
+    """Strokes expanded by the shader stage in the fused forward (stroke_expand.shader_stage)."""
+    from . import stroke_expand
+
+    return stroke_expand.shader_stage()
+
+
+def _pack_for_forward(scene: Scene, w: int, h: int, defer: bool = False) -> dict[str, np.ndarray]:
     """``pack_arrays``, with stroke items expanded into fill outlines as ``pack.pack`` does.
 
     Why here: ``stroke_expand`` is written once over an array namespace, so the same expansion
     runs on these numpy buffers (float32) without importing torch; the values are pack's up to
     float32 rounding, so the pixels match ``render``'s (tests/test_raster_stroke_twin.py).
+    ``defer``: the outlines are left to the shader stage (``expand_packed(..., defer=True)``).
     """
     packed = pack_arrays(scene, w, h)
     if not _has_strokes(scene):
@@ -176,7 +184,7 @@ def _pack_for_forward(scene: Scene, w: int, h: int) -> dict[str, np.ndarray]:
 
     if not stroke_expand.enabled():
         return packed
-    return stroke_expand.expand_packed(packed, scene, viewbox_transform(scene, w, h)[0])
+    return stroke_expand.expand_packed(packed, scene, viewbox_transform(scene, w, h)[0], defer=defer)
 
 
 def check_size(width: int, height: int) -> tuple[int, int]:
@@ -243,15 +251,17 @@ def warn_loop_budget(exc: Exception) -> None:
 
 def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
     """The premultiplied float32 image of ``scene``'s paths in one pass of the stages."""
-    packed = _pack_for_forward(scene, w, h)
+    fused = backend == "shader"  # the GLRasterizer's fused forward, stroke stage included
+    packed = _pack_for_forward(scene, w, h, defer=fused and _stroke_stage())
     if packed["items"].shape[0] == 0:
         return np.zeros((h, w, 4), np.float32)
     be = get_backend(backend)
     args = (packed["cubics"], packed["seg_flags"], packed["seg_item"], packed["items"],
             packed["item_color"], packed["item_width"], packed["paints"])
-    if backend == "shader" and hasattr(be, "forward"):
+    if fused:
         try:
-            premult, _frame = be.forward(*args, w, h)
+            premult, _frame = be.forward(*args, w, h, strokes=packed.get("strokes"),
+                                         stroke_item=packed.get("stroke_item"))
             del _frame
         except LoopBudgetError as exc:
             warn_loop_budget(exc)

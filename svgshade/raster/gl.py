@@ -174,7 +174,8 @@ class GLRasterizer:
             self._to_release.append(pool)
 
     # ------------------------------------------------------------------ GPU passes
-    def _tessellate_gpu(self, fr: GLFrame) -> None:
+    def _tessellate_gpu(self, fr: GLFrame, extra: int = 0) -> None:
+        """Stage 1 into fr's line buffers, sized for ``extra`` more lines (stroke outlines) after."""
         b = fr.buffers
         S = fr.n_segs
         fr.pool.get("seg_count", 4 * S)
@@ -189,7 +190,7 @@ class GLRasterizer:
         fr.host["seg_count"], fr.host["line_offset"] = seg_count, line_offset
         fr.pool.put("line_offset", line_offset)
         for name, nb in (("lines", 16), ("line_seg", 4), ("line_t", 8), ("line_flags", 4)):
-            fr.pool.get(name, nb * L)
+            fr.pool.get(name, nb * (L + extra))
         if S:
             bind(stage("tessellate_emit").bindings, b)
             dispatch(program("tessellate_emit"), groups_1d(S, self.LOCAL), {"n_segs": S})
@@ -476,7 +477,8 @@ class GLRasterizer:
 
     def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,
                 items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
-                paints: np.ndarray | None, width: int, height: int, mode: int = 0
+                paints: np.ndarray | None, width: int, height: int, mode: int = 0,
+                strokes: Mapping[str, np.ndarray] | None = None, stroke_item: np.ndarray | None = None
                 ) -> tuple[np.ndarray, GLFrame]:
         """All forward stages with the buffers kept on the GPU.
 
@@ -484,6 +486,9 @@ class GLRasterizer:
         and the opaque-white coverage alpha [H, W, 5] (mode 2), and the
         :class:`GLFrame`, whose buffers the backward reads (``gl_backward.backward_frame``).
         Reads back only seg_count [S], item_bbox [I, 4], tile counts [PT] and the output.
+        ``strokes`` (``expand_packed(..., defer=True)``): polylines whose outlines the stroke
+        stage writes after the fills' lines, each as a segment of item ``stroke_item``
+        (forward only: their line_t is not written).
         """
         W, H = _check_size(width, height)
         _check_mode(mode)
@@ -492,9 +497,15 @@ class GLRasterizer:
         fr.n_segs = cubics.shape[0]
         fr.pool.put("cubics", cubics)
         fr.pool.put("seg_flags", _i32(seg_flags).reshape(-1))
+        T = 0
+        if strokes is not None and stroke_item is not None and len(stroke_item):
+            T = self._stroke_points_gpu(fr, strokes)
+            seg_item = np.r_[_i32(seg_item).reshape(-1), _i32(stroke_item)]
         fr.pool.put("seg_item", _i32(seg_item).reshape(-1))
         self._put_items(fr, items, item_color, item_width, paints)
-        self._tessellate_gpu(fr)
+        self._tessellate_gpu(fr, extra=T)
+        self._stroke_lines_gpu(fr, T, fr.n_lines, fr.n_segs)
+        fr.n_lines += T
         self._binning_gpu(fr)
         fr.want_z = Z_FROM_FINE
         return self._fine_gpu(fr, mode), fr

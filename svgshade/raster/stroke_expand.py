@@ -79,6 +79,13 @@ def enabled() -> bool:
     return os.environ.get("SVGSHADE_STROKES", "exact").strip().lower() != "ramp"
 
 
+def shader_stage() -> bool:
+    """Whether the shader backend's forward expands strokes on the GPU (``stroke_expand.comp``,
+    the default) or takes the numpy twin's outline (``SVGSHADE_STROKE_STAGE=twin``: then
+    ``render_array`` equals ``svgshade.render`` bit for bit on stroked scenes too)."""
+    return os.environ.get("SVGSHADE_STROKE_STAGE", "shader").strip().lower() != "twin"
+
+
 @contextlib.contextmanager
 def ramp_strokes() -> Iterator[None]:
     """Within the block pack() emits distance-ramp stroke items (the stage tests use it)."""
@@ -860,13 +867,18 @@ def straight_cubics(lines: Any) -> Any:
     return arrays_for(lines).cat([p0, p0 + (p1 - p0) / 3, p0 + (p1 - p0) * (2.0 / 3.0), p1], 1)
 
 
-def expand_packed(packed: dict[str, Any], scene: Any, scale: float) -> dict[str, Any]:
+def expand_packed(packed: dict[str, Any], scene: Any, scale: float, defer: bool = False) -> dict[str, Any]:
     """Replace every stroke item of pack's buffers by a nonzero fill item of its outline.
 
     Items keep their index, colour, paint and path; a stroke item's segments become its outline
     lines as straight cubics flagged STRAIGHT, its width 0 (the width's gradient flows through
     the outline points). Runs on pack's torch buffers (autograd) and on ``pack_arrays``' numpy
-    ones (the forward path) alike."""
+    ones (the forward path) alike.
+
+    ``defer`` (numpy buffers, the shader backend's forward): the outlines are left to the shader
+    stage (``stroke_expand.comp``): stroke items get no segments, and ``out["strokes"]`` holds the
+    stage's inputs (:func:`stage_inputs`), ``out["stroke_item"]`` each polyline's item. Not with a
+    non-uniform stroke transform (the stage has no map back): those scenes expand here."""
     xp = arrays_for(packed["cubics"])
     items = xp.host(packed["items"])
     kinds = items[:, 0]
@@ -917,8 +929,13 @@ def expand_packed(packed: dict[str, Any], scene: Any, scale: float) -> dict[str,
     if any(p is not None for p in patterns):
         pl = dash(pl, [patterns[i] for i in pl.poly_src], [offsets[i] for i in pl.poly_src], cub)
     h = packed["item_width"][xp.ix(sk)] / 2
-    lines, line_src = expand(pl, h[xp.ix(pl.poly_src)], np.array(join)[pl.poly_src],
-                             np.array(cap)[pl.poly_src], np.array(ml)[pl.poly_src])
+    args = (pl, h[xp.ix(pl.poly_src)], np.array(join, np.int64)[pl.poly_src],
+            np.array(cap, np.int64)[pl.poly_src], np.array(ml)[pl.poly_src])
+    defer = defer and not fwd
+    if defer:
+        lines, line_src = xp.zeros((0, 4)), np.zeros(0, np.int64)
+    else:
+        lines, line_src = expand(*args)
     for si, A in fwd.items():  # the outline back through the map
         sel = np.nonzero(line_src == si)[0]
         seg = _linear(A, lines[xp.ix(sel)].reshape(-1, 2, 2))
@@ -953,6 +970,9 @@ def expand_packed(packed: dict[str, Any], scene: Any, scale: float) -> dict[str,
         "items": xp.wrap(new_items),
         "item_width": width,
     })
+    if defer:
+        out["strokes"] = stage_inputs(*args)
+        out["stroke_item"] = sk[pl.poly_src].astype(np.int32)
     return out
 
 
