@@ -365,16 +365,21 @@ def _piece(S: np.ndarray, ring: np.ndarray, a: float, b: float, base: int
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[np.ndarray, np.ndarray]]:
     """One dash [a, b] of a ring: (kind, vertex, other vertex, (arc length, ring edge)) rows:
     kind 1 is a point on the edge (vertex → other vertex) at that arc length, 0 a vertex."""
-    ea = int(np.clip(np.searchsorted(S, a, side="right") - 1, 0, len(ring) - 2))
-    eb = int(np.clip(np.searchsorted(S, b, side="left") - 1, 0, len(ring) - 2))
+    # (scalar min / max and preallocated rows: this runs once per dash, np.r_ was most of dash())
+    top = len(ring) - 2
+    ea = min(max(int(S.searchsorted(a, side="right")) - 1, 0), top)
+    eb = min(max(int(S.searchsorted(b, side="left")) - 1, 0), top)
     inner = np.arange(ea + 1, eb + 1)  # ring positions strictly inside (a, b)
     inner = inner[(S[inner] > a) & (S[inner] < b)]
-    z = np.zeros(len(inner), np.int64)
     at_end = b >= S[-1]  # clamped to the path's end: the end vertex itself (moves with the path)
-    kind = np.r_[1, z, 0 if at_end else 1]
-    v = np.r_[ring[ea], ring[inner], ring[-1] if at_end else ring[eb]]
-    w = np.r_[ring[ea + 1], ring[inner], ring[-1] if at_end else ring[eb + 1]]
-    return kind, v, w, (np.r_[a, np.zeros(len(inner)), b], np.r_[base + ea, z, base + eb])
+    m = len(inner) + 2
+    kind, v, w = np.zeros(m, np.int64), np.empty(m, np.int64), np.empty(m, np.int64)
+    kind[0], kind[-1] = 1, 0 if at_end else 1
+    v[0], v[1:-1], v[-1] = ring[ea], ring[inner], ring[-1] if at_end else ring[eb]
+    w[0], w[1:-1], w[-1] = ring[ea + 1], ring[inner], ring[-1] if at_end else ring[eb + 1]
+    arc, edge = np.zeros(m), np.zeros(m, np.int64)
+    arc[0], arc[-1], edge[0], edge[-1] = a, b, base + ea, base + eb
+    return kind, v, w, (arc, edge)
 
 
 def _dash_pieces(S: np.ndarray, ring: np.ndarray, iv: list[tuple[float, float]], merge: bool, a0: int,
@@ -453,6 +458,7 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
     src_s: list[np.ndarray] = []  # (interpolated points) measured length, and its edge in ``rings``
     src_e: list[np.ndarray] = []
     rings: list[np.ndarray] = []
+    ring_base = 0  # positions of the rings so far (their lengths' sum)
     ring_pid: list[int] = []
     new_count, new_closed, new_src, new_dot_edge = [], [], [], []
     Pn = xp.np(P)
@@ -483,12 +489,12 @@ def dash(pl: Polylines, patterns: list[list[float] | None], offsets: list[float]
             new_src.append(pid)
             new_dot_edge.append(-1)
             continue
-        ring_base = sum(len(r) for r in rings)
         rings.append(ring)
         ring_pid.append(pid)
         merge = closed and len(iv) > 1 and iv[0][0] <= 0.0 and iv[-1][1] >= total
 
         pieces = _dash_pieces(S, ring, iv, merge, a0, ring_base)
+        ring_base += len(ring)
         for kind, v, w, sv, length in pieces:
             if length <= 0.0:  # a dot at the start point, along its edge
                 kind, v, w, sv = kind[:1], v[:1], w[:1], (sv[0][:1], sv[1][:1])
