@@ -190,7 +190,7 @@ def pack(scene: Scene, width: int, height: int) -> dict[str, torch.Tensor]:
         "item_path": torch.tensor([it[3] for it in items], dtype=torch.long),
     }
     # --- exact strokes hook (svgshade/raster/stroke_expand.py): stroke items become fill outlines
-    from . import stroke_expand  # here: it imports torch, which forward.py's fills must not
+    from . import stroke_expand  # (torch-free since arrayops: forward.py runs it on numpy too)
 
     if stroke_expand.enabled():
         packed = stroke_expand.expand_packed(packed, scene, s)
