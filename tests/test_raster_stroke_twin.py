@@ -144,13 +144,15 @@ def stage_inputs(paths: list, size: int = 100) -> dict[str, np.ndarray]:
 
 
 def check_stage(glr, sx: dict[str, np.ndarray]) -> int:
-    """stroke_expand.comp's lines equal the twin's, line for line, to float32 rounding."""
+    """stroke_expand.comp's lines equal the twin's, line for line, to float32 rounding (of the
+    coordinates and of the offsets: h·cos θ on the GPU's float32 cos is off by ~1e-6·h)."""
     ref = stroke_expand.stroke_expand(**sx)
     got = glr.stroke_expand(**sx)
     assert got["lines"].shape == ref["lines"].shape
     np.testing.assert_array_equal(got["line_poly"], ref["line_poly"])
-    scale = np.maximum(1.0, np.abs(ref["lines"]))
-    assert np.all(np.abs(got["lines"] - ref["lines"]) <= 2e-6 * scale * 8)
+    h = sx["poly_param"][ref["line_poly"], 0][:, None]
+    scale = np.maximum(np.maximum(1.0, np.abs(ref["lines"])), h)
+    assert np.all(np.abs(got["lines"] - ref["lines"]) <= 1.6e-5 * scale)
     return ref["lines"].shape[0]
 
 
@@ -196,3 +198,24 @@ def test_fused_forward_draws_strokes_with_the_stage(glr, monkeypatch) -> None:
     want = render_array(sc, 160, 120, backend="shader")
     assert len(calls) == 1 and want[..., 3].sum() > 1000
     assert np.abs(got - want).max() < 1e-4
+
+
+def test_shader_stage_matches_twin_on_random_strokes(glr) -> None:
+    """Random polylines, widths 0.5-300 px, every join and cap, closed and dashed: the stage's
+    float32 decisions (join kinds, arc steps) give the twin's line counts. (150 such scenes, 66k
+    lines, all matched when this was written; 30 run here.)"""
+    rng = np.random.default_rng(11)
+    lines = 0
+    for _ in range(30):
+        paths = []
+        for _ in range(4):
+            pts = [tuple(50 + rng.uniform(-45, 45, 2)) for _ in range(int(rng.integers(2, 7)))]
+            closed = bool(rng.random() < 0.3)
+            dash = [float(rng.uniform(0, 10)), float(rng.uniform(1, 10))] if rng.random() < 0.3 else None
+            width = float(rng.choice([0.5, 3.0, 9.0, 40.0, 300.0]))
+            paths.append(stroked(polyline(pts, closed=closed), width,
+                                 join=str(rng.choice(["miter", "miter-clip", "round", "bevel"])),
+                                 cap=str(rng.choice(["butt", "round", "square"])), closed=closed,
+                                 ml=float(rng.uniform(1, 10)), dash=dash))
+        lines += check_stage(glr, stage_inputs(paths))
+    assert lines > 5000
