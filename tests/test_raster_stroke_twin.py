@@ -219,3 +219,17 @@ def test_shader_stage_matches_twin_on_random_strokes(glr) -> None:
                                  ml=float(rng.uniform(1, 10)), dash=dash))
         lines += check_stage(glr, stage_inputs(paths))
     assert lines > 5000
+
+
+def test_render_array_keeps_crisp_edges(monkeypatch) -> None:
+    """pack_arrays flags shape-rendering="crispEdges" fills ITEM_ALIASED as pack does (it did not:
+    stroked scenes went through pack itself then, so this showed once strokes took pack_arrays)."""
+    monkeypatch.setenv("SVGSHADE_STROKE_STAGE", "twin")
+    src = ('<svg viewBox="0 0 200 200" xmlns="http://www.w3.org/2000/svg"><circle cx="100" cy="100" r="80" '
+           'fill="green" shape-rendering="crispEdges"/><rect x="1" y="1" width="198" height="198" '
+           'fill="none" stroke="black"/></svg>')
+    for backend in ("reference", "shader"):
+        want = svgshade.render(svgshade.load_svg(src), 150, 150, backend=backend).numpy()
+        got = render_array(svgshade.load_svg(src, tensors=False), 150, 150, backend=backend)
+        assert np.array_equal(got, want), backend
+        assert set(np.unique(got[20:-20, 20:-20, 3])) <= {0.0, 1.0}  # aliased: no partial coverage

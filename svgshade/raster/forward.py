@@ -26,12 +26,14 @@ from .binning import binning as _binning
 from .composite import NumpyOps, composite, needs_compositor
 from .contract import (
     CAPS,
+    ITEM_ALIASED,
     KIND_EVENODD,
     KIND_NONZERO,
     KIND_STROKE,
     LINE_END_CAP,
     LINE_START_CAP,
     PAINT_STRIDE,
+    aliased,
 )
 from .fine import fine as _fine
 from .pack import cubic_rows, paint_record, viewbox_transform
@@ -101,7 +103,7 @@ def pack_arrays(scene: Scene, width: int, height: int) -> dict[str, np.ndarray]:
             idx, _ = cubic_rows(p, close_open=True, base=base)
             if len(idx):
                 kind = KIND_EVENODD if p.fill_rule == "evenodd" else KIND_NONZERO
-                items.append((kind, paint_index(p.fill_paint), 0, pi))
+                items.append((kind, paint_index(p.fill_paint), ITEM_ALIASED if aliased(p) else 0, pi))
                 col = (_arr(p.fill).astype(f32, copy=False) if p.fill is not None
                        else np.array([0.0, 0.0, 0.0, 1.0], f32))
                 colors.append(col)
