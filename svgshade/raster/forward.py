@@ -25,12 +25,14 @@ from ..scene import Gradient, Scene
 from .composite import NumpyOps, composite, needs_compositor
 from .contract import (
     CAPS,
+    ITEM_ALIASED,
     KIND_EVENODD,
     KIND_NONZERO,
     KIND_STROKE,
     LINE_END_CAP,
     LINE_START_CAP,
     PAINT_STRIDE,
+    aliased,
 )
 from .pack import cubic_rows, paint_record, viewbox_transform
 
@@ -104,7 +106,7 @@ def pack_arrays(scene: Scene, width: int, height: int) -> dict[str, np.ndarray]:
             idx, _ = cubic_rows(p, close_open=True, base=base)
             if len(idx):
                 kind = KIND_EVENODD if p.fill_rule == "evenodd" else KIND_NONZERO
-                items.append((kind, paint_index(p.fill_paint), 0, pi))
+                items.append((kind, paint_index(p.fill_paint), ITEM_ALIASED if aliased(p) else 0, pi))
                 col = (_arr(p.fill).astype(f32, copy=False) if p.fill is not None
                        else np.array([0.0, 0.0, 0.0, 1.0], f32))
                 colors.append(col)
@@ -165,46 +167,29 @@ def _has_strokes(scene: Scene) -> bool:
     return any(p.stroke is not None and float(_arr(p.stroke.width)) > 0 for p in scene.paths)
 
 
-def _pack_for_forward(scene: Scene, w: int, h: int) -> dict[str, np.ndarray]:
-    """``pack_arrays`` for fills; a scene with strokes goes through ``pack.pack`` itself.
+def _stroke_stage() -> bool:
+    """Strokes expanded by the shader stage in the fused forward (stroke_expand.shader_stage)."""
+    from . import stroke_expand
 
-    Why: exact strokes (``stroke_expand.expand_packed``) are written in torch ops and have no
-    numpy twin yet, so a stroked scene imports torch (~2 s) while fills-only scenes stay
-    torch-free. The values are pack's either way, so the pixels still equal ``render``'s.
+    return stroke_expand.shader_stage()
+
+
+def _pack_for_forward(scene: Scene, w: int, h: int, defer: bool = False) -> dict[str, np.ndarray]:
+    """``pack_arrays``, with stroke items expanded into fill outlines as ``pack.pack`` does.
+
+    Why here: ``stroke_expand`` is written once over an array namespace, so the same expansion
+    runs on these numpy buffers (float32) without importing torch; the values are pack's up to
+    float32 rounding, so the pixels match ``render``'s (tests/test_raster_stroke_twin.py).
+    ``defer``: the outlines are left to the shader stage (``expand_packed(..., defer=True)``).
     """
+    packed = pack_arrays(scene, w, h)
     if not _has_strokes(scene):
-        return pack_arrays(scene, w, h)
+        return packed
     from . import stroke_expand
 
     if not stroke_expand.enabled():
-        return pack_arrays(scene, w, h)
-    import torch
-
-    from .pack import pack
-
-    tscene = _as_torch(scene, torch)
-    with torch.no_grad():
-        packed = pack(tscene, w, h)
-    return {k: v.detach().cpu().numpy() for k, v in packed.items()}
-
-
-def _as_torch(scene: Scene, torch: Any) -> Scene:
-    """A shallow copy of a numpy-backed Scene with torch tensors (the values unchanged)."""
-    import copy
-
-    def t(x: Any) -> Any:
-        return x if x is None or isinstance(x, torch.Tensor) else torch.from_numpy(np.asarray(x))
-
-    out = copy.copy(scene)
-    out.paths = []
-    for p in scene.paths:
-        q = copy.copy(p)
-        q.points, q.fill = t(p.points), t(p.fill)
-        if p.stroke is not None:
-            q.stroke = copy.copy(p.stroke)
-            q.stroke.color, q.stroke.width = t(p.stroke.color), t(p.stroke.width)
-        out.paths.append(q)
-    return out
+        return packed
+    return stroke_expand.expand_packed(packed, scene, viewbox_transform(scene, w, h)[0], defer=defer)
 
 
 def check_size(width: int, height: int) -> tuple[int, int]:
@@ -281,15 +266,17 @@ def warn_loop_budget(exc: Exception) -> None:
 
 def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
     """The premultiplied float32 image of ``scene``'s paths in one pass of the stages."""
-    packed = _pack_for_forward(scene, w, h)
+    fused = backend == "shader"  # the GLRasterizer's fused forward, stroke stage included
+    packed = _pack_for_forward(scene, w, h, defer=fused and _stroke_stage())
     if packed["items"].shape[0] == 0:
         return np.zeros((h, w, 4), np.float32)
     be = get_backend(backend)
     args = (packed["cubics"], packed["seg_flags"], packed["seg_item"], packed["items"],
             packed["item_color"], packed["item_width"], packed["paints"])
-    if backend == "shader" and hasattr(be, "forward"):
+    if fused:
         try:
-            premult, _frame = be.forward(*args, w, h)
+            premult, _frame = be.forward(*args, w, h, strokes=packed.get("strokes"),
+                                         stroke_item=packed.get("stroke_item"))
             del _frame
         except LoopBudgetError as exc:
             warn_loop_budget(exc)

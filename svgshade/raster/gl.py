@@ -54,6 +54,7 @@ from svgshade.raster.gl_core import (
 )
 from svgshade.raster.gl_frame import GLFrame, tile_item_lists
 from svgshade.raster.stages import stage
+from svgshade.raster.stroke_expand import STROKE_BUFFERS, shader_defines, stroke_offsets
 
 __all__ = [
     "MAX_GROUPS", "BufferPool", "GLFrame", "GLRasterizer", "compile_source", "context", "dispatch",
@@ -172,7 +173,8 @@ class GLRasterizer:
             self._to_release.append(pool)
 
     # ------------------------------------------------------------------ GPU passes
-    def _tessellate_gpu(self, fr: GLFrame) -> None:
+    def _tessellate_gpu(self, fr: GLFrame, extra: int = 0) -> None:
+        """Stage 1 into fr's line buffers, sized for ``extra`` more lines (stroke outlines) after."""
         b = fr.buffers
         S = fr.n_segs
         fr.pool.get("seg_count", 4 * S)
@@ -187,10 +189,52 @@ class GLRasterizer:
         fr.host["seg_count"], fr.host["line_offset"] = seg_count, line_offset
         fr.pool.put("line_offset", line_offset)
         for name, nb in (("lines", 16), ("line_seg", 4), ("line_t", 8), ("line_flags", 4)):
-            fr.pool.get(name, nb * L)
+            fr.pool.get(name, nb * (L + extra))
         if S:
             bind(stage("tessellate_emit").bindings, b)
             dispatch(program("tessellate_emit"), groups_1d(S, self.LOCAL), {"n_segs": S})
+
+    def _stroke_points_gpu(self, fr: GLFrame, sx: Mapping[str, np.ndarray]) -> int:
+        """stroke_expand.comp's count and emit passes on polylines ``sx`` (``stroke_expand.
+        stage_inputs``): the outline points and their links in fr's pool; returns their number."""
+        b, pool = fr.buffers, fr.pool
+        V, N = sx["vtx"].shape[0], sx["poly_info"].shape[0]
+        for name in STROKE_BUFFERS:
+            pool.put(name, sx[name])
+        pool.get("vtx_count", 16 * V)
+        for name, nb in (("vtx_offset", 16), ("pts", 8), ("pt_link", 8), ("lines", 16), ("line_seg", 4),
+                         ("line_flags", 4)):
+            pool.get(name, nb)
+        if not V or not N:
+            return 0
+        uni = {"n_vtx": V}
+        bind(stage("stroke_expand").bindings, b)
+        dispatch(program("stroke_expand", shader_defines(0)), groups_1d(V, self.LOCAL), uni)
+        off, T = stroke_offsets(read(b["vtx_count"], np.int32, (V, 4)), sx["poly_info"])
+        pool.put("vtx_offset", off)
+        pool.get("pts", 8 * T)
+        pool.get("pt_link", 8 * T)
+        bind(stage("stroke_expand").bindings, b)
+        dispatch(program("stroke_expand", shader_defines(1)), groups_1d(V, self.LOCAL), uni)
+        return T
+
+    def _stroke_lines_gpu(self, fr: GLFrame, T: int, line_base: int, seg_base: int) -> None:
+        """stroke_expand.comp's line pass: T outline lines into fr's line buffers from line_base."""
+        if T:
+            bind(stage("stroke_expand").bindings, fr.buffers)
+            dispatch(program("stroke_expand", shader_defines(2)), groups_1d(T, self.LOCAL),
+                     {"n_pts": T, "line_base": line_base, "seg_base": seg_base})
+
+    def stroke_expand(self, **sx: np.ndarray) -> dict[str, np.ndarray]:
+        """The stroke stage alone; same outputs as ``stroke_expand.stroke_expand`` (its twin)."""
+        fr = self.new_frame(1, 1)
+        T = self._stroke_points_gpu(fr, sx)
+        fr.pool.get("lines", 16 * T)
+        fr.pool.get("line_seg", 4 * T)
+        fr.pool.get("line_flags", 4 * T)
+        self._stroke_lines_gpu(fr, T, 0, 0)
+        return {"lines": fr.read("lines", np.float32, (T, 4)),
+                "line_poly": fr.read("line_seg", np.int32, (T,))}
 
     def _binning_gpu(self, fr: GLFrame) -> None:
         b, pool = fr.buffers, fr.pool
@@ -438,7 +482,8 @@ class GLRasterizer:
 
     def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,
                 items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
-                paints: np.ndarray | None, width: int, height: int, mode: int = 0
+                paints: np.ndarray | None, width: int, height: int, mode: int = 0,
+                strokes: Mapping[str, np.ndarray] | None = None, stroke_item: np.ndarray | None = None
                 ) -> tuple[np.ndarray, GLFrame]:
         """All forward stages with the buffers kept on the GPU.
 
@@ -446,6 +491,9 @@ class GLRasterizer:
         and the opaque-white coverage alpha [H, W, 5] (mode 2), and the
         :class:`GLFrame`, whose buffers the backward reads (``gl_backward.backward_frame``).
         Reads back only seg_count [S], item_bbox [I, 4], tile counts [PT] and the output.
+        ``strokes`` (``expand_packed(..., defer=True)``): polylines whose outlines the stroke
+        stage writes after the fills' lines, each as a segment of item ``stroke_item``
+        (forward only: their line_t is not written).
         """
         W, H = _check_size(width, height)
         _check_mode(mode)
@@ -454,9 +502,15 @@ class GLRasterizer:
         fr.n_segs = cubics.shape[0]
         fr.pool.put("cubics", cubics)
         fr.pool.put("seg_flags", _i32(seg_flags).reshape(-1))
+        T = 0
+        if strokes is not None and stroke_item is not None and len(stroke_item):
+            T = self._stroke_points_gpu(fr, strokes)
+            seg_item = np.r_[_i32(seg_item).reshape(-1), _i32(stroke_item)]
         fr.pool.put("seg_item", _i32(seg_item).reshape(-1))
         self._put_items(fr, items, item_color, item_width, paints)
-        self._tessellate_gpu(fr)
+        self._tessellate_gpu(fr, extra=T)
+        self._stroke_lines_gpu(fr, T, fr.n_lines, fr.n_segs)
+        fr.n_lines += T
         self._binning_gpu(fr)
         fr.want_z = Z_FROM_FINE
         return self._fine_gpu(fr, mode), fr

@@ -46,6 +46,10 @@ class Stage:
 
 
 STAGES: tuple[Stage, ...] = (
+    Stage("stroke_expand", "stroke_expand",
+          ("vtx", "vtx_tin", "vtx_tout", "vtx_flags", "vtx_poly", "poly_info", "poly_param", "vtx_count",
+           "vtx_offset", "pts", "pt_link", "lines", "line_seg", "line_flags"),
+          "PASS 0, 1: polyline vertex; PASS 2: outline point"),
     Stage("tessellate_count", "tessellate", ("cubics", "seg_count", "seg_flags"), "cubic"),
     Stage("tessellate_emit", "tessellate",
           ("cubics", "seg_count", "line_offset", "seg_flags", "lines", "line_seg", "line_t", "line_flags"),
