@@ -19,6 +19,7 @@ import math
 import os
 import re
 import warnings
+from collections.abc import Iterator
 from pathlib import Path as FsPath
 from typing import Any
 from xml.etree.ElementTree import Element, ParseError
@@ -665,30 +666,37 @@ class _Loader:
                                     on_bad=self.bad_length, on_error=self.bad_data)
             return cubic_bbox([(tf.apply(m, p), c) for p, c in subs]) if subs else None
         boxes: list[tuple[float, float, float, float]] = []
-        if tag == "use":
-            target = self.ids.get((_href(el) or "").strip()[1:])
-            if target is None or self._contains_recursive_use(target, el) or target is el:
-                return None
-            x = self.length(el.get("x"), vp[0], comp) or 0.0
-            y = self.length(el.get("y"), vp[1], comp) or 0.0
-            kids = [(target, m @ tf.translate(x, y))]
-        elif tag in ("g", "a", "switch"):
-            kids = [(k, m) for k in el if self._is_svg(k)]
-        else:
-            return None
-        for kid, km in kids:
-            if _local(kid) in NON_RENDERING or not self._passes_conditions(kid):
-                continue
-            kcomp = self.style(kid, self.css_path(kid), comp)
-            if kcomp["display"] == "none":
-                continue
-            b = self._object_bbox(kid, kcomp, km @ self.local_transform(kid, kcomp, vp), vp, depth + 1)
+        for kid, km, kcomp in self._box_children(el, comp, vp):
+            b = self._object_bbox(kid, kcomp, m @ km @ self.local_transform(kid, kcomp, vp), vp, depth + 1)
             if b is not None:
                 boxes.append(b)
         if not boxes:
             return None
         a = np.array(boxes)
         return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+
+    def _box_children(self, el: Element, comp: dict[str, str], vp: tuple[float, float]
+                      ) -> Iterator[tuple[Element, np.ndarray, dict[str, str]]]:
+        """(child, offset transform, computed style) of each rendered child a container's box is
+        made of: a ``<use>``'s target under its x/y, the children of ``g``/``a``/``switch``."""
+        tag = _local(el)
+        if tag == "use":
+            target = self.ids.get((_href(el) or "").strip()[1:])
+            if target is None or self._contains_recursive_use(target, el) or target is el:
+                return
+            x = self.length(el.get("x"), vp[0], comp) or 0.0
+            y = self.length(el.get("y"), vp[1], comp) or 0.0
+            kids = [(target, tf.translate(x, y))]
+        elif tag in ("g", "a", "switch"):
+            kids = [(k, tf.identity()) for k in el if self._is_svg(k)]
+        else:
+            return
+        for kid, km in kids:
+            if _local(kid) in NON_RENDERING or not self._passes_conditions(kid):
+                continue
+            kcomp = self.style(kid, self.css_path(kid), comp)
+            if kcomp["display"] != "none":
+                yield kid, km, kcomp
 
     def _group_bbox(self, el: Element, comp: dict[str, str], vp: tuple[float, float], depth: int
                     ) -> tuple[float, float, float, float] | None:
@@ -701,24 +709,8 @@ class _Loader:
             return None
         if tag in SHAPES:
             return self._object_bbox(el, comp, tf.identity(), vp, depth)
-        if tag == "use":
-            target = self.ids.get((_href(el) or "").strip()[1:])
-            if target is None or self._contains_recursive_use(target, el) or target is el:
-                return None
-            x = self.length(el.get("x"), vp[0], comp) or 0.0
-            y = self.length(el.get("y"), vp[1], comp) or 0.0
-            kids = [(target, tf.translate(x, y))]
-        elif tag in ("g", "a", "switch"):
-            kids = [(k, tf.identity()) for k in el if self._is_svg(k)]
-        else:
-            return None
         corners = []
-        for kid, km in kids:
-            if _local(kid) in NON_RENDERING or not self._passes_conditions(kid):
-                continue
-            kcomp = self.style(kid, self.css_path(kid), comp)
-            if kcomp["display"] == "none":
-                continue
+        for kid, km, kcomp in self._box_children(el, comp, vp):
             b = self._group_bbox(kid, kcomp, vp, depth + 1)
             if b is not None:
                 box = np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]], np.float64)
