@@ -13,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _fd import central_differences
 from _raster_scenes import circle_points, fill_path, poly_points, rect_path, scene
 
 import svgshade
@@ -223,30 +224,7 @@ def _fd_check(sc, params, seed, n=4):
     def loss():
         return (svgshade.render(sc, S, S, background="white", backend="reference") * weight).sum()
 
-    base = loss()
-    base.backward()
-    l0 = base.item()
-    checked = skipped = 0
-    for name, t in params:
-        assert t.grad is not None and torch.isfinite(t.grad).all(), name
-        flat, g = t.data.view(-1), t.grad.view(-1)
-        scale = float(g.abs().max()) + 1e-12
-        assert scale > 1e-6, name  # the parameter moves the image
-        for j in rng.choice(flat.numel(), min(n, flat.numel()), replace=False):
-            old = flat[j].item()
-            with torch.no_grad():
-                flat[j] = old + EPS
-                lp = loss().item()
-                flat[j] = old - EPS
-                lm = loss().item()
-                flat[j] = old
-            fwd, bwd = (lp - l0) / EPS, (l0 - lm) / EPS
-            if abs(fwd - bwd) > 1e-3 * max(abs(fwd), abs(bwd), 1e-3 * scale):
-                skipped += 1
-                continue
-            fd = (lp - lm) / (2 * EPS)
-            assert abs(g[j].item() - fd) <= 1e-3 * abs(fd) + 1e-6 * scale, (name, int(j), g[j].item(), fd)
-            checked += 1
+    checked, skipped, _ = central_differences(loss, params, rng, n, EPS, 1e-3, require_effect=True)
     assert checked >= 1 and skipped <= 0.25 * (checked + skipped), (checked, skipped)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _fd import central_differences
 from _raster_scenes import random_scene, scene
 
 import svgshade
@@ -42,32 +43,7 @@ def fd_check(sc, size, n_per_param, seed, background=None):
     def loss():
         return (svgshade.render(sc, size, size, background=background, backend="reference") * weight).sum()
 
-    base = loss()
-    base.backward()
-    l0 = base.item()
-    checked = skipped = 0
-    kinds = set()
-    for name, t in params:
-        assert t.grad is not None, name
-        flat, gflat = t.data.view(-1), t.grad.view(-1)
-        scale = float(gflat.abs().max()) + 1e-12
-        for j in rng.choice(flat.numel(), min(n_per_param, flat.numel()), replace=False):
-            old = flat[j].item()
-            with torch.no_grad():
-                flat[j] = old + EPS
-                lp = loss().item()
-                flat[j] = old - EPS
-                lm = loss().item()
-                flat[j] = old
-            fwd, bwd = (lp - l0) / EPS, (l0 - lm) / EPS
-            if abs(fwd - bwd) > 1e-3 * max(abs(fwd), abs(bwd), 1e-3 * scale):
-                skipped += 1  # a kink within EPS
-                continue
-            fd = (lp - lm) / (2 * EPS)
-            an = gflat[j].item()
-            assert abs(an - fd) <= RTOL * abs(fd) + 1e-6 * scale, (name, int(j), an, fd)
-            checked += 1
-            kinds.add(name)
+    checked, skipped, kinds = central_differences(loss, params, rng, n_per_param, EPS, RTOL)
     assert skipped <= 0.2 * (checked + skipped), (checked, skipped)
     return kinds
 
