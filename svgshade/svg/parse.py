@@ -114,6 +114,14 @@ def _shape_rendering(attrs: dict[str, str], comp: dict[str, str]) -> None:
         attrs["shape-rendering"] = sr
 
 
+def _box_union(boxes: list[Any]) -> tuple[float, float, float, float] | None:
+    """The box around ``(x0, y0, x1, y1)`` boxes, or None for none."""
+    if not boxes:
+        return None
+    a = np.array(boxes, np.float64)
+    return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+
+
 def _href(el: Element) -> str | None:
     """SVG 2's ``href``, else ``xlink:href`` (the plain one wins when both are given)."""
     plain = el.get("href")
@@ -649,10 +657,7 @@ class _Loader:
                                       (vb[2], vb[3]), 1)
                 if b is not None:
                     boxes.append(b)
-        if not boxes:
-            return None
-        a = np.array(boxes)
-        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+        return _box_union(boxes)
 
     def _object_bbox(self, el: Element, comp: dict[str, str], m: np.ndarray, vp: tuple[float, float],
                      depth: int) -> tuple[float, float, float, float] | None:
@@ -670,10 +675,7 @@ class _Loader:
             b = self._object_bbox(kid, kcomp, m @ km @ self.local_transform(kid, kcomp, vp), vp, depth + 1)
             if b is not None:
                 boxes.append(b)
-        if not boxes:
-            return None
-        a = np.array(boxes)
-        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 2].max()), float(a[:, 3].max()))
+        return _box_union(boxes)
 
     def _box_children(self, el: Element, comp: dict[str, str], vp: tuple[float, float]
                       ) -> Iterator[tuple[Element, np.ndarray, dict[str, str]]]:
@@ -715,10 +717,7 @@ class _Loader:
             if b is not None:
                 box = np.array([[b[0], b[1]], [b[2], b[1]], [b[2], b[3]], [b[0], b[3]]], np.float64)
                 corners.append(tf.apply(km @ self.local_transform(kid, kcomp, vp), box))
-        if not corners:
-            return None
-        a = np.concatenate(corners)
-        return (float(a[:, 0].min()), float(a[:, 1].min()), float(a[:, 0].max()), float(a[:, 1].max()))
+        return _box_union([(*c.min(axis=0), *c.max(axis=0)) for c in corners])
 
     def _clip_region(self, ref: str, ctm: np.ndarray, vp: tuple[float, float], depth: int = 0,
                      bbox: Any = None) -> Any:
