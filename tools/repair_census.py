@@ -14,6 +14,7 @@ probe per pair instead of two full runs.
 from __future__ import annotations
 
 import argparse
+import csv
 import importlib.util
 import json
 import re
@@ -55,8 +56,6 @@ def main(argv: list[str] | None = None) -> int:
     if not (args.data / "pairs.tsv").is_file():
         print(f"repair_census: no pairs.tsv under {args.data}", file=sys.stderr)
         return 2
-    import csv
-
     torch.set_num_threads(1)
     with open(args.data / "pairs.tsv", newline="") as f:
         rows = list(csv.DictReader(f, delimiter="\t"))
