@@ -276,7 +276,7 @@ def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
     if fused:
         try:
             premult, _frame = be.forward(*args, w, h, strokes=packed.get("strokes"),
-                                         stroke_item=packed.get("stroke_item"))
+                                         stroke_item=packed.get("stroke_item"), for_backward=False)
             del _frame
         except LoopBudgetError as exc:
             warn_loop_budget(exc)

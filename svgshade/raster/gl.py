@@ -483,8 +483,8 @@ class GLRasterizer:
     def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,
                 items: np.ndarray, item_color: np.ndarray, item_width: np.ndarray,
                 paints: np.ndarray | None, width: int, height: int, mode: int = 0,
-                strokes: Mapping[str, np.ndarray] | None = None, stroke_item: np.ndarray | None = None
-                ) -> tuple[np.ndarray, GLFrame]:
+                strokes: Mapping[str, np.ndarray] | None = None, stroke_item: np.ndarray | None = None,
+                for_backward: bool = True) -> tuple[np.ndarray, GLFrame]:
         """All forward stages with the buffers kept on the GPU.
 
         Returns the premultiplied image [H, W, 4] (mode 0), ids [H, W] (mode 1) or the image
@@ -493,7 +493,8 @@ class GLRasterizer:
         Reads back only seg_count [S], item_bbox [I, 4], tile counts [PT] and the output.
         ``strokes`` (``expand_packed(..., defer=True)``): polylines whose outlines the stroke
         stage writes after the fills' lines, each as a segment of item ``stroke_item``
-        (forward only: their line_t is not written).
+        (forward only: their line_t is not written). ``for_backward=False``: no backward will
+        run on the frame, so fine does not also write the backward's pass 1 (``Z_FROM_FINE``).
         """
         W, H = _check_size(width, height)
         _check_mode(mode)
@@ -512,5 +513,5 @@ class GLRasterizer:
         self._stroke_lines_gpu(fr, T, fr.n_lines, fr.n_segs)
         fr.n_lines += T
         self._binning_gpu(fr)
-        fr.want_z = Z_FROM_FINE
+        fr.want_z = Z_FROM_FINE and for_backward
         return self._fine_gpu(fr, mode), fr

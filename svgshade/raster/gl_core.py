@@ -118,8 +118,9 @@ def context() -> Any:
             except ImportError as exc:  # pragma: no cover - moderngl is a hard dependency
                 raise RenderError(_MISSING_GL.format(err=f"moderngl not importable: {exc}")) from None
             try:
-                from .egl_device import context_kwargs  # SVGSHADE_EGL_DEVICE picks among several
+                from .egl_device import context_kwargs, wait_warm_up  # SVGSHADE_EGL_DEVICE picks
 
+                wait_warm_up()  # a display being initialized ahead (svgshade render) is ready
                 _ctx = _create(moderngl, context_kwargs())
                 _ctx_thread = threading.get_ident()
             except Exception as exc:  # moderngl raises its own Error or plain Exceptions
@@ -135,11 +136,19 @@ def _create(moderngl: Any, kwargs: dict[str, Any]) -> Any:
     """The standalone EGL context; on Linux with the libraries named by their sonames first.
 
     Why: without names glcontext looks both up with ``ctypes.util.find_library``, which runs
-    ``ldconfig -p`` twice (15 to 35 ms of a one-file ``svgshade render``). Where the sonames
-    do not load, the lookup runs as before; glcontext's GLCONTEXT_LINUX_LIB* variables still win.
+    ``ldconfig -p`` twice (15 to 35 ms of a one-file ``svgshade render``), and its EGL factory
+    imports ``ctypes.util`` (and with it subprocess, ~5 ms) even when given the names, so
+    glcontext's EGL backend is called directly unless a ``GLCONTEXT_*`` variable is set (those
+    are read by the factory, so then it runs). Where the sonames do not load, the lookup runs as
+    before.
     """
     if sys.platform.startswith("linux"):
         try:
+            if not any(k.startswith("GLCONTEXT_") for k in os.environ):
+                from glcontext import egl
+
+                raw = egl.create_context(glversion=430, mode="standalone", **_SONAMES, **kwargs)
+                return moderngl.create_context(require=430, standalone=True, context=raw)
             return moderngl.create_standalone_context(backend="egl", require=430, **_SONAMES, **kwargs)
         except Exception:  # any failure: let glcontext find the libraries itself
             pass
