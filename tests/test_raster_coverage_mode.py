@@ -8,16 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
-from _raster_scenes import fill_path, poly_points, random_scene, rect_path, scene
+from _stages import stage_case
 
 from svgshade.errors import RenderError
-from svgshade.raster import gl, pack, stroke_expand
+from svgshade.raster import gl
 from svgshade.raster.backward import backward as twin_backward
-from svgshade.raster.binning import binning
 from svgshade.raster.fine import fine as twin_fine
-from svgshade.raster.tessellate import tessellate
-from svgshade.scene import Gradient, GradientStop, Path, Stroke
 
 try:
     gl.context()
@@ -28,36 +24,15 @@ except RenderError:  # no EGL / OpenGL 4.3 here
 
 @pytest.fixture(scope="module")
 def case() -> dict:
-    """Translucent fills (nonzero, evenodd, an opaque one), ramp strokes with caps, a gradient."""
-    sc = random_scene(2, 8, 72, strokes=True, dtype=torch.float32)
-    sc.paths.append(rect_path(-10.0, 20.0, 50.0, 30.0, (0.2, 0.7, 0.3, 0.8)))
-    sc.paths.append(fill_path(poly_points([(5, 5), (60, 12), (20, 60), (50, 50)], dtype=torch.float32),
-                              (0.9, 0.2, 0.4, 0.6), rule="evenodd"))
-    radial = Gradient("radial", (36.0, 30.0, 25.0, 30.0, 26.0),
-                      [GradientStop(0.0, (1.0, 0.9, 0.1, 1.0)), GradientStop(1.0, (0.1, 0.2, 0.8, 0.7))])
-    sc.paths.append(fill_path(poly_points([(20, 15), (55, 20), (45, 50)], dtype=torch.float32),
-                              (1.0, 1.0, 1.0, 0.9), fill_paint=radial))
-    for k, cap in enumerate(("butt", "round", "square")):
-        y = 12.0 + 17 * k
-        pts = torch.tensor([[6, y], [20, y - 9], [34, y + 9], [62, y]], dtype=torch.float32)
-        sc.paths.append(Path(points=pts, segments=[1], closed=[False], fill=None, stroke=Stroke(
-            color=torch.tensor([0.2, 0.4, 0.9, 0.8]), width=torch.tensor(2.0 + 2 * k), linecap=cap)))
-    w, h = 72, 61
-    with stroke_expand.ramp_strokes():
-        packed = pack(scene(sc.paths, w, h), w, h)
-    d = {}
-    for k, v in packed.items():
-        v = v.detach().cpu()
-        d[k] = v.numpy().astype(np.float32) if v.dtype.is_floating_point else v.numpy().astype(np.int32)
-    t = tessellate(d["cubics"], d["seg_flags"], w, h)
-    b = binning(t["lines"], t["line_seg"], t["line_flags"], d["seg_item"], d["items"], d["item_width"], w, h)
-    # the image channels' gradient is test_raster_stages.py's (same scene and seed), the fifth new
-    g4 = np.random.default_rng(7).normal(size=(h, w, 4))
-    g = np.concatenate([g4, np.random.default_rng(11).normal(size=(h, w, 1))], -1).astype(np.float32)
+    """``_stages.stage_case`` (ramp strokes), the stage tests' scene: its image channels'
+    gradient is test_raster_stages.py's, the fifth (coverage) channel's new; ``white`` the same
+    items opaque white and unpainted."""
+    c = stage_case("ramp")
+    d, h, w = c["d"], c["h"], c["w"]
+    g5 = np.random.default_rng(11).normal(size=(h, w, 1)).astype(np.float32)
     white = dict(d, items=d["items"].copy(), item_color=np.ones_like(d["item_color"]))
     white["items"][:, 1] = -1
-    return {"d": d, "white": white, "t": t, "b": b, "w": w, "h": h,
-            "g": g}
+    return dict(c, g=np.concatenate([c["g"], g5], -1), white=white)
 
 
 def _args(c, d):

@@ -12,16 +12,12 @@ import re
 
 import numpy as np
 import pytest
-import torch
-from _raster_scenes import fill_path, poly_points, random_scene, rect_path, scene
+from _stages import stage_case
 
 from svgshade.errors import RenderError
-from svgshade.raster import contract, gl, gl_core, pack, stroke_expand
-from svgshade.raster.binning import binning
+from svgshade.raster import contract, gl, gl_core, stroke_expand
 from svgshade.raster.fine import tile_map
 from svgshade.raster.stages import STAGES
-from svgshade.raster.tessellate import tessellate
-from svgshade.scene import Gradient, GradientStop, Path, Stroke
 
 try:
     gl.context()
@@ -30,46 +26,10 @@ except RenderError:  # no EGL / OpenGL 4.3 here
     HAVE_GL = False
 
 
-def _inputs(sc, w: int, h: int) -> dict[str, np.ndarray]:
-    out = {}
-    for k, v in pack(sc, w, h).items():
-        v = v.detach().cpu()
-        out[k] = v.numpy().astype(np.float32) if v.dtype.is_floating_point else v.numpy().astype(np.int32)
-    return out
-
-
 @pytest.fixture(scope="module", params=["ramp", "exact"])
 def case(request) -> dict:
-    """Fills (nonzero, evenodd, off the left edge so backdrops matter), strokes with caps, and
-    one gradient paint, on a canvas that is not a multiple of the tile size. Strokes both ways:
-    as the stages' distance-ramp stroke items, and expanded to outlines (STRAIGHT lines)."""
-    sc = random_scene(2, 8, 72, strokes=True, dtype=torch.float32)
-    sc.paths.append(rect_path(-10.0, 20.0, 50.0, 30.0, (0.2, 0.7, 0.3, 0.8)))
-    sc.paths.append(fill_path(poly_points([(5, 5), (60, 12), (20, 60), (50, 50)], dtype=torch.float32),
-                              (0.9, 0.2, 0.4, 0.6), rule="evenodd"))
-    radial = Gradient("radial", (36.0, 30.0, 25.0, 30.0, 26.0),
-                      [GradientStop(0.0, (1.0, 0.9, 0.1, 1.0)), GradientStop(1.0, (0.1, 0.2, 0.8, 0.7))])
-    sc.paths.append(fill_path(poly_points([(20, 15), (55, 20), (45, 50)], dtype=torch.float32),
-                              (1.0, 1.0, 1.0, 0.9), fill_paint=radial))
-    for k, cap in enumerate(("butt", "round", "square")):  # open: capped ends
-        y = 12.0 + 17 * k
-        pts = torch.tensor([[6, y], [20, y - 9], [34, y + 9], [62, y]], dtype=torch.float32)
-        sc.paths.append(Path(points=pts, segments=[1], closed=[False], fill=None, stroke=Stroke(
-            color=torch.tensor([0.2, 0.4, 0.9, 0.8]), width=torch.tensor(2.0 + 2 * k), linecap=cap),
-            attrs={"shape-rendering": "crispEdges"} if k == 1 else {}))
-    # shape-rendering="crispEdges": an aliased fill (ITEM_ALIASED), through fine and backward
-    sc.paths.append(fill_path(poly_points([(38.3, 28.6), (70.2, 36.1), (57.7, 58.4)], dtype=torch.float32),
-                              (0.3, 0.8, 0.6, 0.7), attrs={"shape-rendering": "crispEdges"}))
-    w, h = 72, 61
-    if request.param == "ramp":
-        with stroke_expand.ramp_strokes():
-            d = _inputs(scene(sc.paths, w, h), w, h)
-    else:
-        d = _inputs(scene(sc.paths, w, h), w, h)
-    t = tessellate(d["cubics"], d["seg_flags"], w, h)
-    b = binning(t["lines"], t["line_seg"], t["line_flags"], d["seg_item"], d["items"], d["item_width"], w, h)
-    g = np.random.default_rng(7).normal(size=(h, w, 4)).astype(np.float32)
-    return {"d": d, "t": t, "b": b, "w": w, "h": h, "g": g, "mode": request.param}
+    """``_stages.stage_case``: strokes as the stages' distance-ramp items and as outlines."""
+    return stage_case(request.param)
 
 
 def _bin_args(c):

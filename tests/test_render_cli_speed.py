@@ -35,7 +35,7 @@ def test_forward_render_loads_no_backward_torch_or_pillow(tmp_path):
     out = tmp_path / "a.png"
     banned = ("torch", "PIL", "pathops", "svgshade.raster.backward", "svgshade.raster.gl_backward",
               "svgshade.raster.render", "svgshade.raster.fine", "svgshade.raster.binning",
-              "svgshade.raster.tessellate")
+              "svgshade.raster.tessellate", "ctypes.util")  # ctypes.util: glcontext's factory
     code = ("import sys; from svgshade.cli import main; "
             f"rc = main(['render', {str(src)!r}, '-o', {str(out)!r}, '--width', '40']); "
             f"bad = sorted(m for m in sys.modules if m.startswith({banned!r})); "
@@ -156,3 +156,45 @@ def test_path_tokenizer_fast_path_equals_the_scan():
     for d in cases:
         assert shapes._tokenize(d) == shapes._scan(d), repr(d)
     assert shapes._tokenize("M 1 1 L 2 2 . 3")[1] is not None  # the stray "." is still an error
+
+
+def test_forward_only_fine_draws_what_the_fused_forward_draws(glr):
+    """``for_backward=False`` (the CLI's renders) leaves out fine's Z_OUT writes, not a bit of the
+    image: same pixels as the forward an optimizer's backward follows."""
+    from svgshade.raster.forward import _pack_for_forward
+    from svgshade.svg import load_svg
+
+    corpus = REPO.parent / "shared" / "data" / "corpus" / "twemoji"
+    for src in [FILL_SVG, LAYERED_SVG, *sorted(corpus.glob("*.svg"))[:: 97][:4]]:
+        scene = load_svg(src, tensors=False)
+        pk = _pack_for_forward(scene, 64, 56, defer=False)
+        args = [pk[k] for k in ("cubics", "seg_flags", "seg_item", "items", "item_color", "item_width",
+                                "paints")]
+        full, f1 = glr.forward(*args, 64, 56)
+        fwd, f2 = glr.forward(*args, 64, 56, for_backward=False)
+        assert f1.z_ready and not f2.z_ready, str(src)[-30:]
+        assert full.tobytes() == fwd.tobytes(), str(src)[-30:]
+
+
+def test_render_warm_up_and_collector_leave_errors_and_callers_as_they_were(tmp_path):
+    """The EGL display initialized ahead on a thread: a device choice that fails still exits 2
+    with one line naming the devices (no traceback, no file); and an in-process caller gets its
+    collector back as it was (enabled, nothing frozen)."""
+    src = tmp_path / "a.svg"
+    src.write_text(FILL_SVG)
+    out = tmp_path / "a.png"
+    cmd = [sys.executable, "-m", "svgshade", "render", str(src), "-o", str(out), "--width", "40"]
+    env = dict(__import__("os").environ, SVGSHADE_EGL_DEVICE="no-such-gpu")
+    bad = subprocess.run(cmd, capture_output=True, text=True, timeout=300, cwd=REPO, env=env)
+    if "OpenGL 4.3" in bad.stderr and "no-such-gpu" not in bad.stderr:  # pragma: no cover
+        pytest.skip("no OpenGL 4.3 context")
+    if "lists no devices" in bad.stderr:  # pragma: no cover - no EGL_EXT_device_enumeration
+        pytest.skip("EGL lists no devices here")
+    assert bad.returncode == 2 and "matches no EGL device" in bad.stderr, bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1 and not out.exists(), bad.stderr
+    code = ("import gc, sys; from svgshade.cli import main; "
+            f"rc = main(['render', {str(src)!r}, '-o', {str(out)!r}, '--width', '40']); "
+            "print(gc.isenabled(), gc.get_freeze_count()); sys.exit(rc)")
+    ok = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, cwd=REPO)
+    assert ok.returncode == 0, ok.stderr
+    assert ok.stdout.splitlines()[-1] == "True 0" and out.is_file()

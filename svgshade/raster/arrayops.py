@@ -11,10 +11,13 @@ the caller's side (``ix`` turns them into the backend's index type); masks are n
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+
+_HYPOT = np.frompyfunc(math.hypot, 2, 1)
 
 
 class NumpyArrays:
@@ -41,6 +44,11 @@ class NumpyArrays:
     def atan2(self, y: Any, x: Any) -> np.ndarray:
         return self._f(np.arctan2, y, x)
 
+    def hypot(self, x: Any, y: Any) -> np.ndarray:
+        # math.hypot's rounding: np.hypot's differs in the last bit on ~0.2 % of inputs, torch.hypot's
+        # does not (2 million random pairs)
+        return self._f(lambda a, b: np.asarray(_HYPOT(a, b), np.float64), x, y)
+
     @staticmethod
     def ix(idx: Any) -> np.ndarray:
         return np.asarray(idx, np.int64)
@@ -62,6 +70,19 @@ class NumpyArrays:
 
     def const(self, x: Any) -> np.ndarray:
         return np.asarray(x, self.dtype)
+
+    def scalar(self, v: Any) -> np.ndarray:
+        """A number or 0-d tensor (detached) as a 0-d array of the dtype."""
+        return np.asarray(float(v.detach()) if hasattr(v, "detach") else float(v), self.dtype)
+
+    @staticmethod
+    def clip(x: Any, lo: float, hi: float) -> np.ndarray:
+        return np.clip(x, lo, hi)
+
+    @staticmethod
+    def running_max(x: np.ndarray) -> np.ndarray:
+        """Running maximum along axis 0; a NaN keeps the maximum before it (as Python's max(m, nan))."""
+        return np.fmax.accumulate(x, 0)
 
     def zeros(self, shape: tuple[int, ...]) -> np.ndarray:
         return np.zeros(shape, self.dtype)
@@ -132,6 +153,9 @@ class TorchArrays:
     def atan2(self, y: Any, x: Any) -> Any:
         return self._f(self.torch.atan2, y, x)
 
+    def hypot(self, x: Any, y: Any) -> Any:
+        return self._f(self.torch.hypot, x, y)
+
     def ix(self, idx: Any) -> Any:
         return self.torch.from_numpy(np.asarray(idx, np.int64)).to(self.device)
 
@@ -148,6 +172,19 @@ class TorchArrays:
 
     def const(self, x: Any) -> Any:
         return self.torch.as_tensor(np.asarray(x), dtype=self.dtype, device=self.device)
+
+    def scalar(self, v: Any) -> Any:
+        """A number or 0-d tensor as a 0-d tensor of the dtype (a tensor keeps its autograd)."""
+        if isinstance(v, self.torch.Tensor):
+            return v.to(self.dtype).reshape(())
+        return self.torch.tensor(float(v), dtype=self.dtype, device=self.device)
+
+    @staticmethod
+    def clip(x: Any, lo: float, hi: float) -> Any:
+        return x.clamp(lo, hi)
+
+    def running_max(self, x: Any) -> Any:
+        return self.torch.cummax(x, 0).values  # (a NaN carries on here)
 
     def zeros(self, shape: tuple[int, ...]) -> Any:
         return self.torch.zeros(shape, dtype=self.dtype, device=self.device)

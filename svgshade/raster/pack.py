@@ -9,12 +9,13 @@ segments for caps. Gradients become 96-float paint records.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..errors import RenderError
 from ..scene import Gradient, Scene
+from .arrayops import NumpyArrays, TorchArrays
 from .contract import (
     CAPS,
     ITEM_ALIASED,
@@ -48,98 +49,62 @@ def viewbox_transform(scene: Scene, width: int, height: int) -> tuple[float, flo
     return s, (width - vw * s) / 2 - vx * s, (height - vh * s) / 2 - vy * s
 
 
-def _affine_inv(m: tuple[float, ...]) -> tuple[float, ...] | None:
-    a, b, c, d, e, f = m
-    det = a * d - b * c
-    if not math.isfinite(det) or abs(det) < 1e-12:
-        return None
-    ia, ib, ic, id_ = d / det, -b / det, -c / det, a / det
-    return ia, ib, ic, id_, -(ia * e + ic * f), -(ib * e + id_ * f)
+def paint_record(g: Gradient, s: float, tx: float, ty: float,
+                 xp: NumpyArrays | TorchArrays | None = None) -> Any:
+    """The 96-float record of a gradient; the affine maps pixel space to gradient space.
 
-
-def paint_record(g: Gradient, s: float, tx: float, ty: float) -> np.ndarray:
-    """The 96-float record of a gradient; the affine maps pixel space to gradient space."""
-    rec = np.zeros(PAINT_STRIDE, np.float64)
+    Written once over an ``arrayops`` namespace: float64 numpy by default (the forward path stays
+    torch-free), or torch float64 (:func:`paint_record_torch`), where autograd carries the
+    backward's dL/d(record) to coords, stop offsets and colours (and a tensor ``transform``).
+    The choices (stop order, the focal clamp, a degenerate transform) are made on the detached
+    float values, so both give the same bits.
+    """
+    xp = xp or NumpyArrays(np.float64)
+    rec = np.zeros(PAINT_STRIDE, np.float64)  # the constant entries; the rest are xp values
     rec[0] = PAINT_LINEAR if g.kind == "linear" else PAINT_RADIAL
     rec[1] = SPREADS.get(g.spread, 0)
     stops = sorted(g.stops, key=lambda st: _f(st.offset))[:MAX_STOPS] if g.stops else []
-    if not stops:
-        rec[2] = 1
-        rec[PAINT_STOP_COLORS:PAINT_STOP_COLORS + 4] = 0.0
-    a, b, c, d, e, f = (_f(v) for v in _as_list(g.transform))
-    # gradient → pixel: scale·(G·p) + t
+    rec[2] = max(len(stops), 1)  # no stops: one transparent stop
+    a, b, c, d, e, f = (xp.scalar(v) for v in _as_list(g.transform))
+    # gradient → pixel: scale·(G·p) + t, and its inverse
     m = (s * a, s * b, s * c, s * d, s * e + tx, s * f + ty)
-    inv = _affine_inv(m)
-    if inv is None:  # degenerate transform: paint the last stop colour everywhere
-        inv = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-        stops = stops[-1:]
-    rec[PAINT_AFFINE:PAINT_AFFINE + 6] = inv
+    det = m[0] * m[3] - m[1] * m[2]
+    if not math.isfinite(_f(det)) or abs(_f(det)) < 1e-12:
+        if not isinstance(xp, NumpyArrays):  # nothing to differentiate
+            return xp.wrap(paint_record(g, s, tx, ty))
+        stops = stops[-1:]  # degenerate transform: paint the last stop colour everywhere
+        rec[2] = max(len(stops), 1)
+        inv: tuple[Any, ...] = (0.0,) * 6
+    else:
+        ia, ib, ic, id_ = m[3] / det, -m[1] / det, -m[2] / det, m[0] / det
+        inv = (ia, ib, ic, id_, -(ia * m[4] + ic * m[5]), -(ib * m[4] + id_ * m[5]))
+    vals: dict[int, Any] = {PAINT_AFFINE + k: xp.scalar(v) for k, v in enumerate(inv)}
     # radial: cx cy r fx fy and SVG 2's focal radius fr (0 if absent)
-    coords = [_f(v) for v in _as_list(g.coords)[:6]]
-    rec[PAINT_COORDS:PAINT_COORDS + len(coords)] = coords
+    coords = [xp.scalar(v) for v in _as_list(g.coords)[:6]]
+    vals.update((PAINT_COORDS + k, v) for k, v in enumerate(coords))
     if g.kind == "radial" and len(coords) >= 5:
         cx, cy, r, fx, fy = coords[:5]
-        dist = math.hypot(fx - cx, fy - cy)
-        if r > 0 and dist > 0.99 * r:  # SVG: a focal point outside the circle moves onto it
+        dist = xp.hypot(fx - cx, fy - cy)
+        if _f(r) > 0 and _f(dist) > 0.99 * _f(r):  # SVG: a focal point outside the circle moves onto it
             k = 0.99 * r / dist
-            rec[PAINT_COORDS + 3], rec[PAINT_COORDS + 4] = cx + (fx - cx) * k, cy + (fy - cy) * k
+            vals[PAINT_COORDS + 3], vals[PAINT_COORDS + 4] = cx + (fx - cx) * k, cy + (fy - cy) * k
     if stops:
-        rec[2] = len(stops)
-        last = 0.0
+        offs = xp.stack([xp.scalar(0.0), *(xp.clip(xp.scalar(st.offset), 0.0, 1.0) for st in stops)], 0)
+        offs = xp.running_max(offs)  # offsets never decrease; from 0
         for i, st in enumerate(stops):
-            last = max(last, min(max(_f(st.offset), 0.0), 1.0))
-            rec[PAINT_STOP_OFFSETS + i] = last
-            col = [_f(v) for v in _as_list(st.color)]
-            rec[PAINT_STOP_COLORS + 4 * i: PAINT_STOP_COLORS + 4 * i + 4] = col
-    return rec
+            vals[PAINT_STOP_OFFSETS + i] = offs[i + 1]
+            col = _as_list(st.color)
+            for j in range(4):
+                vals[PAINT_STOP_COLORS + 4 * i + j] = xp.scalar(col[j])
+    idx = sorted(vals)
+    return xp.put(xp.wrap(rec), np.array(idx, np.int64), xp.stack([vals[k] for k in idx], 0))
 
 
 def paint_record_torch(g: Gradient, s: float, tx: float, ty: float) -> torch.Tensor:
-    """:func:`paint_record` in torch ops (float64), differentiable in the Gradient's tensors.
-
-    Why a second builder: the numpy one keeps the forward-only path torch-free and bit-identical;
-    this one lets autograd carry the backward's dL/d(record) to coords, stop offsets and colours
-    (and a tensor ``transform``). Same formula: the choices (stop order, the focal clamp, a
-    degenerate transform) are made on the detached values.
-    """
+    """:func:`paint_record` in torch float64, differentiable in the Gradient's tensors."""
     import torch
 
-    f64 = torch.float64
-
-    def t64(v: object) -> torch.Tensor:
-        return v.to(f64).reshape(()) if isinstance(v, torch.Tensor) else torch.tensor(float(v), dtype=f64)
-
-    base = torch.from_numpy(paint_record(g, s, tx, ty))  # constants and the numpy choices
-    a, b, c, d, e, f = (t64(v) for v in _as_list(g.transform))
-    m = (s * a, s * b, s * c, s * d, s * e + tx, s * f + ty)
-    det = m[0] * m[3] - m[1] * m[2]
-    if _affine_inv(tuple(float(v.detach()) for v in m)) is None:
-        return base  # degenerate transform: the last stop everywhere, nothing to differentiate
-    ia, ib, ic, id_ = m[3] / det, -m[1] / det, -m[2] / det, m[0] / det
-    entries: dict[int, torch.Tensor] = {}
-    for k, v in enumerate((ia, ib, ic, id_, -(ia * m[4] + ic * m[5]), -(ib * m[4] + id_ * m[5]))):
-        entries[PAINT_AFFINE + k] = v
-    coords = [t64(v) for v in _as_list(g.coords)[:6]]
-    for k, v in enumerate(coords):
-        entries[PAINT_COORDS + k] = v
-    if g.kind == "radial" and len(coords) >= 5:
-        cx, cy, r, fx, fy = coords[:5]
-        dist = torch.hypot(fx - cx, fy - cy)
-        if _f(r) > 0 and _f(dist) > 0.99 * _f(r):
-            k = 0.99 * r / dist
-            entries[PAINT_COORDS + 3], entries[PAINT_COORDS + 4] = cx + (fx - cx) * k, cy + (fy - cy) * k
-    stops = sorted(g.stops, key=lambda st: _f(st.offset))[:MAX_STOPS] if g.stops else []
-    if stops and int(base[2]) == len(stops):
-        offs = torch.stack([t64(st.offset) for st in stops]).clamp(0.0, 1.0)
-        offs = torch.cummax(offs, 0).values  # the running max of paint_record
-        for i, st in enumerate(stops):
-            entries[PAINT_STOP_OFFSETS + i] = offs[i]
-            col = [t64(v) for v in _as_list(st.color)]
-            for j in range(4):
-                entries[PAINT_STOP_COLORS + 4 * i + j] = col[j]
-    idx = torch.tensor(sorted(entries), dtype=torch.long)
-    vals = torch.stack([entries[k] for k in sorted(entries)])
-    return base.index_put((idx,), vals)
+    return paint_record(g, s, tx, ty, TorchArrays(torch.float64, torch.device("cpu")))
 
 
 def _f(v: object) -> float:
