@@ -567,8 +567,11 @@ def test_missing_egl_gives_clear_error(monkeypatch):
     def fail(*a, **k):
         raise Exception("eglGetDisplay failed")
 
+    from glcontext import egl
+
     monkeypatch.setattr(gl_core, "_ctx", None)
     monkeypatch.setattr(moderngl, "create_standalone_context", fail)
+    monkeypatch.setattr(egl, "create_context", fail)  # gl_core._create calls glcontext directly
     with pytest.raises(RenderError) as err:
         gl.context()
     msg = str(err.value)

@@ -176,10 +176,10 @@ def test_forward_only_fine_draws_what_the_fused_forward_draws(glr):
         assert full.tobytes() == fwd.tobytes(), str(src)[-30:]
 
 
-def test_render_warm_up_and_collector_leave_errors_and_callers_as_they_were(tmp_path):
-    """The EGL display initialized ahead on a thread: a device choice that fails still exits 2
-    with one line naming the devices (no traceback, no file); and an in-process caller gets its
-    collector back as it was (enabled, nothing frozen)."""
+def test_render_context_errors_and_the_collector_stay_as_they_were(tmp_path):
+    """The context made through glcontext's EGL backend directly: a device choice that fails
+    still exits 2 with one line naming the devices (no traceback, no file); and an in-process
+    caller gets its collector back as it was (enabled, nothing frozen)."""
     src = tmp_path / "a.svg"
     src.write_text(FILL_SVG)
     out = tmp_path / "a.png"

@@ -78,10 +78,6 @@ def run(args: argparse.Namespace) -> int:
         # numpy's OpenBLAS starts a thread per core at import (~0.1 s of a 0.5 s one-file render
         # on 2 cores) and its worker spins; a forward render does no BLAS work worth a thread.
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    from ..raster import egl_device
-
-    if args.backend == "shader":
-        egl_device.warm_up()  # Mesa's driver loads on a thread while numpy imports and files parse
     collecting, frozen = gc.isenabled(), False
     gc.disable()  # (a caller's own frozen objects are left as they are: no freeze then)
     try:
@@ -103,7 +99,6 @@ def run(args: argparse.Namespace) -> int:
             gc.unfreeze()  # an in-process caller's objects go back to the collector
         if collecting:
             gc.enable()
-        egl_device.wait_warm_up()  # no thread left inside the driver when the process exits
 
 
 def _render_all(args: argparse.Namespace, background_rgba, render_uint8) -> int:

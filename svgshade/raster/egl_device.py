@@ -13,16 +13,12 @@ glcontext's EGL backend accepts a ``device_index`` into that list. The choice:
 
 Enumeration goes through ctypes on ``libEGL.so.1``; where it is missing or has no device
 extension, :func:`devices` is empty and the context is created as before (EGL's default).
-
-:func:`warm_up` runs ``eglInitialize`` of the chosen device's display on a thread, for a caller
-(``svgshade render``) that has other work to do before its first render.
 """
 
 from __future__ import annotations
 
 import ctypes
 import os
-import threading
 from dataclasses import dataclass
 from typing import Any
 
@@ -34,7 +30,6 @@ _EGL_VENDOR = 0x3053
 _EGL_DRM_DEVICE_FILE_EXT = 0x3233
 _EGL_DRM_RENDER_NODE_FILE_EXT = 0x3377
 _EGL_RENDERER_EXT = 0x335F
-_EGL_PLATFORM_DEVICE_EXT = 0x313F
 
 
 @dataclass(frozen=True)
@@ -63,50 +58,32 @@ def _lib() -> Any | None:
     return None
 
 
-def _query(egl: Any) -> tuple[Any, list[int]]:
-    """``eglGetProcAddress`` and the EGLDeviceEXT handles, in ``eglQueryDevicesEXT`` order."""
+def devices() -> list[EglDevice]:
+    """Every EGL device, in ``eglQueryDevicesEXT`` order (the order glcontext's ``device_index`` uses)."""
+    egl = _lib()
+    if egl is None:
+        return []
     get_proc = egl.eglGetProcAddress
     get_proc.restype = ctypes.c_void_p
     get_proc.argtypes = [ctypes.c_char_p]
     q_addr = get_proc(b"eglQueryDevicesEXT")
-    if not q_addr or not get_proc(b"eglQueryDeviceStringEXT"):
-        return get_proc, []
+    s_addr = get_proc(b"eglQueryDeviceStringEXT")
+    if not q_addr or not s_addr:
+        return []
     query = ctypes.CFUNCTYPE(
         ctypes.c_uint, ctypes.c_int, ctypes.POINTER(ctypes.c_void_p), ctypes.POINTER(ctypes.c_int)
     )(q_addr)
+    string = ctypes.CFUNCTYPE(ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int)(s_addr)
     n = ctypes.c_int(0)
     if not query(0, None, ctypes.byref(n)) or n.value <= 0:
-        return get_proc, []
+        return []
     arr = (ctypes.c_void_p * n.value)()
     if not query(n.value, arr, ctypes.byref(n)):
-        return get_proc, []
-    return get_proc, list(arr[: n.value])
-
-
-_devices: list[EglDevice] | None = None  # the process's list (devices do not come and go)
-
-
-def devices() -> list[EglDevice]:
-    """Every EGL device, in ``eglQueryDevicesEXT`` order (the order glcontext's ``device_index`` uses)."""
-    global _devices
-    if _devices is None:
-        _devices = _enumerate()
-    return _devices
-
-
-def _enumerate() -> list[EglDevice]:
-    egl = _lib()
-    if egl is None:
         return []
-    get_proc, handles = _query(egl)
-    if not handles:
-        return []
-    string = ctypes.CFUNCTYPE(ctypes.c_char_p, ctypes.c_void_p, ctypes.c_int)(
-        get_proc(b"eglQueryDeviceStringEXT"))
     out = []
-    for i, handle in enumerate(handles):
+    for i in range(n.value):
 
-        def s(key: int, dev: Any = handle) -> str:
+        def s(key: int, dev: Any = arr[i]) -> str:
             v = string(dev, key)
             return v.decode("utf-8", "replace") if v else ""
 
@@ -150,50 +127,3 @@ def context_kwargs() -> dict[str, int]:
     """Keyword arguments for ``moderngl.create_standalone_context(backend="egl", ...)``."""
     k = choose(devices(), os.environ.get(ENV))
     return {} if k is None else {"device_index": k}
-
-
-_warm: threading.Thread | None = None
-
-
-def warm_up() -> None:
-    """Start initializing the display the context will be made on, on a thread; returns at once.
-
-    Why: ``eglInitialize`` is where Mesa loads its driver and LLVM (~40 ms of a one-file
-    ``svgshade render`` on llvmpipe). Made through ctypes, the call runs without the GIL, so it
-    overlaps the numpy import and the SVG parse. glcontext then gets the same display, already
-    initialized (EGL returns one handle per platform and device), for the device that
-    :func:`context_kwargs` names. Nothing is reported here: any failure is met again, and
-    reported, when the context is made. :func:`wait_warm_up` joins the thread.
-    """
-    global _warm
-    if _warm is None:
-        _warm = threading.Thread(target=_initialize_display, name="svgshade-egl-init", daemon=True)
-        _warm.start()
-
-
-def wait_warm_up() -> None:
-    """Wait for :func:`warm_up`'s thread (before the context is made, and before exiting, so that
-    no thread is inside the driver while the process tears it down)."""
-    if _warm is not None:
-        _warm.join()
-
-
-def _initialize_display() -> None:
-    try:
-        k = choose(devices(), os.environ.get(ENV))
-        egl = _lib()
-        if k is None or egl is None:
-            return  # glcontext makes EGL's default display; nothing to do ahead
-        get_proc, handles = _query(egl)
-        addr = get_proc(b"eglGetPlatformDisplayEXT")
-        if not addr or k >= len(handles):
-            return
-        platform_display = ctypes.CFUNCTYPE(ctypes.c_void_p, ctypes.c_uint, ctypes.c_void_p,
-                                            ctypes.c_void_p)(addr)
-        display = platform_display(_EGL_PLATFORM_DEVICE_EXT, handles[k], None)
-        if display:
-            init = egl.eglInitialize
-            init.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p]
-            init(display, None, None)
-    except Exception:  # noqa: BLE001 - reported by the context's own creation instead
-        pass

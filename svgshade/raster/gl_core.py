@@ -118,9 +118,8 @@ def context() -> Any:
             except ImportError as exc:  # pragma: no cover - moderngl is a hard dependency
                 raise RenderError(_MISSING_GL.format(err=f"moderngl not importable: {exc}")) from None
             try:
-                from .egl_device import context_kwargs, wait_warm_up  # SVGSHADE_EGL_DEVICE picks
+                from .egl_device import context_kwargs  # SVGSHADE_EGL_DEVICE picks among several
 
-                wait_warm_up()  # a display being initialized ahead (svgshade render) is ready
                 _ctx = _create(moderngl, context_kwargs())
                 _ctx_thread = threading.get_ident()
             except Exception as exc:  # moderngl raises its own Error or plain Exceptions
