@@ -18,7 +18,8 @@ import torch
 
 from svgshade import render
 from svgshade.raster import gl_core
-from svgshade.raster.pack import pack, paint_record
+from svgshade.raster.contract import PAINT_AFFINE, PAINT_COORDS, PAINT_STOP_OFFSETS
+from svgshade.raster.pack import pack, paint_record, paint_record_torch
 from svgshade.scene import Canvas, Gradient, GradientStop, Path, Scene, Stroke
 
 SIZE = 24
@@ -305,3 +306,42 @@ def test_svg_output_writes_a_differentiable_gradient_with_its_values():
     assert g2 is not None and g2.kind == "radial" and g2.spread == "reflect"
     np.testing.assert_allclose([st.offset for st in g2.stops], [0.12, 0.53, 0.88], atol=1e-6)
     np.testing.assert_allclose(g2.stops[1].color, [0.1, 0.8, 0.3, 0.7], atol=2e-3)
+
+
+def test_paint_record_is_one_record_in_numpy_and_torch():
+    """``paint_record`` is written once over the numpy | torch namespace: on floats and on tensors
+    the same bits, across the branches (focal clamp, unsorted and out-of-range offsets, a
+    degenerate transform, no stops); the clamped focal point lies on 0.99 r; the affine inverts
+    the pixel map; tensors get gradients except where the transform is degenerate."""
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        radial = trial % 2 == 1
+        coords = list(rng.uniform(-20, 40, 6 if radial else 4))
+        if radial:
+            coords[2] = abs(coords[2]) + 1.0
+        offs = rng.uniform(-0.3, 1.3, int(rng.integers(0, 5)))
+        stops = [GradientStop(float(o), tuple(rng.uniform(0, 1, 4))) for o in offs]
+        m = tuple(rng.normal(size=6)) if trial % 7 else (1.0, 2.0, 0.5, 1.0, 3.0, 4.0)  # det 0
+        g = Gradient("radial" if radial else "linear", tuple(coords), stops, "pad", m)
+        s, tx, ty = float(rng.uniform(0.2, 3)), float(rng.normal()), float(rng.normal())
+        rec = paint_record(g, s, tx, ty)
+        gt = Gradient(g.kind, torch.tensor(coords, dtype=torch.float64),
+                      [GradientStop(torch.tensor(st.offset, dtype=torch.float64),
+                                    torch.tensor(st.color, dtype=torch.float64)) for st in stops],
+                      "pad", torch.tensor(m, dtype=torch.float64)).requires_grad_(True, torch.float64)
+        rt = paint_record_torch(gt, s, tx, ty)
+        assert rec.tobytes() == rt.detach().numpy().tobytes(), trial
+        assert rt.requires_grad == bool(trial % 7), trial
+        o = rec[PAINT_STOP_OFFSETS:PAINT_STOP_OFFSETS + int(rec[2])]  # a degenerate transform: 1
+        assert np.all(np.diff(o) >= 0) and np.all((o >= 0) & (o <= 1))
+        if trial % 7:  # the affine maps pixels back: inverse of pixel = s·(M·p) + t
+            fwd = np.array([[s * m[0], s * m[2], s * m[4] + tx], [s * m[1], s * m[3], s * m[5] + ty],
+                            [0, 0, 1]])
+            a = rec[PAINT_AFFINE:PAINT_AFFINE + 6]
+            inv = np.array([[a[0], a[2], a[4]], [a[1], a[3], a[5]], [0, 0, 1]])
+            np.testing.assert_allclose(inv @ fwd, np.eye(3), atol=1e-9)
+        if radial:
+            cx, cy, r, fx, fy = coords[:5]
+            d = np.hypot(*(rec[PAINT_COORDS + 3:PAINT_COORDS + 5] - [cx, cy]))
+            want = 0.99 * r if np.hypot(fx - cx, fy - cy) > 0.99 * r else np.hypot(fx - cx, fy - cy)
+            assert abs(d - want) <= 1e-9 * max(1.0, r), trial
