@@ -135,11 +135,19 @@ def _create(moderngl: Any, kwargs: dict[str, Any]) -> Any:
     """The standalone EGL context; on Linux with the libraries named by their sonames first.
 
     Why: without names glcontext looks both up with ``ctypes.util.find_library``, which runs
-    ``ldconfig -p`` twice (15 to 35 ms of a one-file ``svgshade render``). Where the sonames
-    do not load, the lookup runs as before; glcontext's GLCONTEXT_LINUX_LIB* variables still win.
+    ``ldconfig -p`` twice (15 to 35 ms of a one-file ``svgshade render``), and its EGL factory
+    imports ``ctypes.util`` (and with it subprocess, ~5 ms) even when given the names, so
+    glcontext's EGL backend is called directly unless a ``GLCONTEXT_*`` variable is set (those
+    are read by the factory, so then it runs). Where the sonames do not load, the lookup runs as
+    before.
     """
     if sys.platform.startswith("linux"):
         try:
+            if not any(k.startswith("GLCONTEXT_") for k in os.environ):
+                from glcontext import egl
+
+                raw = egl.create_context(glversion=430, mode="standalone", **_SONAMES, **kwargs)
+                return moderngl.create_context(require=430, standalone=True, context=raw)
             return moderngl.create_standalone_context(backend="egl", require=430, **_SONAMES, **kwargs)
         except Exception:  # any failure: let glcontext find the libraries itself
             pass
