@@ -298,3 +298,74 @@ vec4 paint_color(int g, vec2 p) {
     return paint_color_t(g, paint_t(g, p));
 }
 #endif
+
+// ---------------------------------------------------------------------------------- layers
+// The blend stack's math (fine.comp, LAYER_DEPTH > 0): the formulas of svgshade/raster/blend.py
+// (W3C Compositing and Blending 1, premultiplied colours), its numpy twin's and composite.py's.
+#if defined(LAYER_DEPTH) && LAYER_DEPTH > 0
+float bl_safe(float d) { return abs(d) > 1e-12 ? d : 1.0; }
+
+vec3 bl_straight(vec3 c, float a) { return a > 0.0 ? clamp(c / a, 0.0, 1.0) : vec3(0.0); }
+
+float bl_screen(float cb, float cs) { return cb + cs - cb * cs; }
+
+float bl_hard_light(float cb, float cs) { return cs <= 0.5 ? cb * 2.0 * cs : bl_screen(cb, 2.0 * cs - 1.0); }
+
+// B(Cb, Cs) of a separable mode on one straight channel.
+float bl_separable(int mode, float cb, float cs) {
+    if (mode == BLEND_MULTIPLY) return cb * cs;
+    if (mode == BLEND_SCREEN) return bl_screen(cb, cs);
+    if (mode == BLEND_OVERLAY) return bl_hard_light(cs, cb);
+    if (mode == BLEND_DARKEN) return min(cb, cs);
+    if (mode == BLEND_LIGHTEN) return max(cb, cs);
+    if (mode == BLEND_COLOR_DODGE) return cb <= 0.0 ? 0.0 : (cs >= 1.0 ? 1.0 : min(cb / bl_safe(1.0 - cs), 1.0));
+    if (mode == BLEND_COLOR_BURN) return cb >= 1.0 ? 1.0 : (cs <= 0.0 ? 0.0 : 1.0 - min((1.0 - cb) / bl_safe(cs), 1.0));
+    if (mode == BLEND_HARD_LIGHT) return bl_hard_light(cb, cs);
+    if (mode == BLEND_SOFT_LIGHT) {
+        float d = cb <= 0.25 ? ((16.0 * cb - 12.0) * cb + 4.0) * cb : sqrt(max(cb, 0.25));
+        return cs <= 0.5 ? cb - (1.0 - 2.0 * cs) * cb * (1.0 - cb) : cb + (2.0 * cs - 1.0) * (d - cb);
+    }
+    if (mode == BLEND_DIFFERENCE) return abs(cb - cs);
+    if (mode == BLEND_EXCLUSION) return cb + cs - 2.0 * cb * cs;
+    return cs;  // normal
+}
+
+float bl_lum(vec3 c) { return BLEND_LUM_R * c.r + BLEND_LUM_G * c.g + BLEND_LUM_B * c.b; }
+
+float bl_max3(vec3 c) { return max(max(c.r, c.g), c.b); }
+
+float bl_min3(vec3 c) { return min(min(c.r, c.g), c.b); }
+
+vec3 bl_clip_color(vec3 c) {
+    float l = bl_lum(c), n = bl_min3(c), x = bl_max3(c);
+    if (n < 0.0) c = l + (c - l) * l / bl_safe(l - n);
+    if (x > 1.0) c = l + (c - l) * (1.0 - l) / bl_safe(x - l);
+    return c;
+}
+
+vec3 bl_set_lum(vec3 c, float l) { return bl_clip_color(c + (l - bl_lum(c))); }
+
+vec3 bl_set_sat(vec3 c, float s) {
+    float mx = bl_max3(c), mn = bl_min3(c);
+    return mx > mn ? (c - mn) * s / bl_safe(mx - mn) : vec3(0.0);
+}
+
+// src composited onto dst (premultiplied) with blend mode `mode` and source-over.
+vec4 blend_px(vec4 src, vec4 dst, int mode) {
+    if (mode == BLEND_NORMAL) return src + (1.0 - src.a) * dst;
+    float as_ = src.a, ab = dst.a;
+    vec3 cs = bl_straight(src.rgb, as_), cb = bl_straight(dst.rgb, ab);
+    vec3 b;
+    if (mode == BLEND_HUE) b = bl_set_lum(bl_set_sat(cs, bl_max3(cb) - bl_min3(cb)), bl_lum(cb));
+    else if (mode == BLEND_SATURATION) b = bl_set_lum(bl_set_sat(cb, bl_max3(cs) - bl_min3(cs)), bl_lum(cb));
+    else if (mode == BLEND_COLOR) b = bl_set_lum(cs, bl_lum(cb));
+    else if (mode == BLEND_LUMINOSITY) b = bl_set_lum(cb, bl_lum(cs));
+    else b = vec3(bl_separable(mode, cb.r, cs.r), bl_separable(mode, cb.g, cs.g), bl_separable(mode, cb.b, cs.b));
+    return vec4((1.0 - ab) * src.rgb + (1.0 - as_) * dst.rgb + as_ * ab * b, as_ + ab - as_ * ab);
+}
+
+// The coverage a mask's premultiplied content gives: luminance (MASK_LUMINANCE) or alpha.
+float mask_px(vec4 c, int kind) {
+    return kind == MASK_ALPHA ? c.a : MASK_LUMA_R * c.r + MASK_LUMA_G * c.g + MASK_LUMA_B * c.b;
+}
+#endif

@@ -34,6 +34,17 @@
 #ifndef HAS_PAINTS
 #define HAS_PAINTS 1
 #endif
+// LAYER_DEPTH > 0 (MODE 0 only): the item list holds layer markers (tile_items[j].y == -1,
+// contract.py KIND_BEGIN_LAYER ...); a blend stack of LAYER_DEPTH levels lives in shared memory,
+// one more slot as scratch. Each invocation reads only its own row's slots: no barriers. The
+// pixels stay in registers R[] between markers; a marker moves them with constant indices (U16)
+// and blends in a loop over shared memory, so blend_px is not inlined 16 times.
+#ifndef LAYER_DEPTH
+#define LAYER_DEPTH 0
+#endif
+#if LAYER_DEPTH > 0 && MODE != 0
+#error "layer markers are drawn in MODE 0 only"
+#endif
 #if HAS_PAINTS
 #define PAINTS_BINDING 10
 #endif
@@ -64,6 +75,10 @@ layout(std430, binding = 12) writeonly buffer CovImage { float cov_image[]; };  
 #if Z_OUT
 // (z, log T above z, zq, log T' above zq); z, zq as int bits, -1: no opaque item
 layout(std430, binding = 13) writeonly buffer ZOut { vec4 z_out[]; };          // [H, W]
+#endif
+
+#if LAYER_DEPTH > 0
+shared vec4 layer_stack[(LAYER_DEPTH + 1) * TILE * TILE];  // [slot][row][pixel]
 #endif
 
 uniform int W;
@@ -102,9 +117,38 @@ void main() {
 #define INIT_Z(i) ZZ[i] = -1; ZQZ[i] = -1; ZL[i] = 0.0; ZQL[i] = 0.0;
     U16(INIT_Z)
 #endif
+#if LAYER_DEPTH > 0
+    int sp = 0;  // open markers
+#endif
     for (int j = tile_item_start[tile]; j < j1; ++j) {
         ivec2 ip = tile_items[j];
         int it = ip.x, pt = ip.y;
+#if LAYER_DEPTH > 0
+        if (pt < 0) {
+            int kind = items[it].x;
+            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+                int b = (sp * TILE + row) * TILE;
+#define PUSH_PX(i) layer_stack[b + i] = R[i]; R[i] = vec4(0.0);
+                U16(PUSH_PX)
+                sp = min(sp + 1, LAYER_DEPTH);
+            } else {
+                sp = max(sp - 1, 0);
+                int b = (sp * TILE + row) * TILE, t = (LAYER_DEPTH * TILE + row) * TILE;
+#define TOP_PX(i) layer_stack[t + i] = R[i];
+                U16(TOP_PX)
+                int code = items[it].z;
+                float op = item_color[it].x;
+                bool masking = kind == KIND_END_MASK;
+                for (int i = 0; i < TILE; ++i) {
+                    vec4 src = layer_stack[t + i], dst = layer_stack[b + i];
+                    layer_stack[b + i] = masking ? dst * mask_px(src, code) : blend_px(op * src, dst, code);
+                }
+#define POP_PX(i) R[i] = layer_stack[b + i];
+                U16(POP_PX)
+            }
+        } else
+#endif
+        {
         int s = tile_start[pt], e = tile_start[pt + 1];
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
@@ -227,6 +271,7 @@ void main() {
 #define ID_PX(i) if (cov[i] > 0.5) ID[i] = it;
         U16(ID_PX)
 #endif
+        }
     }
 
     if (pyi >= H) return;

@@ -30,6 +30,34 @@ KIND_EVENODD = 1
 KIND_STROKE = 2
 ITEM_FIELDS = 4
 
+# Layer markers (items with no segments, docs/rendering.md "Layers in the shaders"): fine's blend
+# stack pushes the pixels drawn so far at a BEGIN and starts a transparent buffer; END_LAYER fades
+# that buffer by its opacity (item_color[:, 0]) and blends it onto the popped one with blend mode
+# items[:, 2] (an index of BLEND_MODES); END_MASK multiplies the popped buffer (the masked layer's
+# content) by the luminance (MASK_LUMINANCE) or alpha (MASK_ALPHA, items[:, 2]) of the buffer
+# (the mask's content). items[:, 3] is the scene path the marker precedes. At most LAYER_DEPTH_MAX
+# markers open at once (the stack lives in fine's shared memory); deeper scenes are composited
+# by composite.py.
+KIND_BEGIN_LAYER = 3
+KIND_END_LAYER = 4
+KIND_BEGIN_MASK = 5
+KIND_END_MASK = 6
+MASK_LUMINANCE = 0
+MASK_ALPHA = 1
+LAYER_DEPTH_MAX = 7
+
+# W3C Compositing 1's blend modes, by code (items[:, 2] of END_LAYER); BLEND_<NAME> for GLSL.
+BLEND_MODES = ("normal", "multiply", "screen", "overlay", "darken", "lighten", "color-dodge",
+               "color-burn", "hard-light", "soft-light", "difference", "exclusion", "hue",
+               "saturation", "color", "luminosity")
+BLEND_CODES = {m: i for i, m in enumerate(BLEND_MODES)}
+_BLEND_NAMES = tuple("BLEND_" + m.upper().replace("-", "_") for m in BLEND_MODES)
+globals().update(zip(_BLEND_NAMES, range(len(BLEND_MODES)), strict=True))
+# Luminance of a mask's premultiplied content (resvg's, tiny-skia's coefficients) and Lum() of
+# the non-separable blend modes (W3C Compositing 1).
+MASK_LUMA_R, MASK_LUMA_G, MASK_LUMA_B = 0.2125, 0.7154, 0.0721
+BLEND_LUM_R, BLEND_LUM_G, BLEND_LUM_B = 0.3, 0.59, 0.11
+
 # Cap codes (items[:, 2] of stroke items) and the SVG names they stand for.
 CAP_BUTT = 0
 CAP_ROUND = 1
@@ -133,6 +161,9 @@ TILE_LOOP_FACTOR = 1 + 16
 GLSL_NAMES = (
     "TILE", "TESS_TOL", "TESS_MAX", "TESS_MIN_SPLIT_CHORD",
     "KIND_NONZERO", "KIND_EVENODD", "KIND_STROKE",
+    "KIND_BEGIN_LAYER", "KIND_END_LAYER", "KIND_BEGIN_MASK", "KIND_END_MASK", "MASK_LUMINANCE",
+    "MASK_ALPHA", *_BLEND_NAMES, "MASK_LUMA_R", "MASK_LUMA_G", "MASK_LUMA_B", "BLEND_LUM_R",
+    "BLEND_LUM_G", "BLEND_LUM_B",
     "CAP_BUTT", "CAP_ROUND", "CAP_SQUARE", "LINE_START_CAP", "LINE_END_CAP", "SEG_STRAIGHT",
     "ITEM_ALIASED", "ALIAS_CUT",
     "PAINT_STRIDE", "PAINT_STOP_OFFSETS", "PAINT_STOP_COLORS",

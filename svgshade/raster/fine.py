@@ -10,16 +10,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .blend import NumpyOps, blend, mask_value
 from .contract import (
     ALIAS_CUT,
+    BLEND_MODES,
     CAP_BUTT,
     CAP_ROUND,
     CAP_SQUARE,
     ITEM_ALIASED,
+    KIND_BEGIN_LAYER,
+    KIND_BEGIN_MASK,
+    KIND_END_MASK,
     KIND_EVENODD,
     KIND_STROKE,
     LINE_END_CAP,
     LINE_START_CAP,
+    MASK_ALPHA,
     PAINT_AFFINE,
     PAINT_COORDS,
     PAINT_LINEAR,
@@ -33,6 +39,7 @@ from .contract import EPS_SMALL as SMALL
 from .tessellate import float_dtype
 
 KIND_FILL_EVENODD = KIND_EVENODD
+_OPS = NumpyOps(np.float64)
 
 
 @dataclass
@@ -454,6 +461,8 @@ def fine(binned, lines, line_flags, items, item_color, item_width, paints, width
     off = np.asarray(binned["item_tile_offset"], np.int64)
     ty_n, tx_n = -(-height // TILE), -(-width // TILE)
     if mode == 1:
+        if (items[:, 0] >= KIND_BEGIN_LAYER).any():
+            raise ValueError("layer markers are drawn in mode 0 only")
         ids = np.full((ty_n * TILE, tx_n * TILE), -1, np.int32)
         for k in range(items.shape[0]):
             ys, xs, nty, ntx = item_region(bbox[k])
@@ -463,7 +472,13 @@ def fine(binned, lines, line_flags, items, item_color, item_width, paints, width
             ids[ys, xs] = np.where(c > 0.5, k, ids[ys, xs])
         return ids[:height, :width]
     img = np.zeros((ty_n * TILE, tx_n * TILE, 5 if mode == 2 else 4), np.float64)
+    stack: list[np.ndarray] = []  # the blend stack of layer markers (the whole canvas per level)
     for k in range(items.shape[0]):
+        if items[k, 0] >= KIND_BEGIN_LAYER:
+            if mode == 2:
+                raise ValueError("layer markers are drawn in mode 0 only")
+            img[..., :4] = layer_step(stack, img[..., :4], items[k], item_color[k])
+            continue
         ys, xs, nty, ntx = item_region(bbox[k])
         if nty * ntx == 0:
             continue
@@ -475,3 +490,19 @@ def fine(binned, lines, line_flags, items, item_color, item_width, paints, width
         if mode == 2:
             img[ys, xs, 4] = c + (1 - c) * img[ys, xs, 4]
     return img[:height, :width].astype(dt)
+
+
+def layer_step(stack: list[np.ndarray], buf: np.ndarray, item: np.ndarray, color: np.ndarray) -> np.ndarray:
+    """One layer marker on the premultiplied canvas ``buf`` (float64 [H, W, 4]): a BEGIN pushes
+    it and starts a transparent one; END_LAYER blends the faded buffer onto the popped one;
+    END_MASK multiplies the popped buffer by the buffer's luminance or alpha (contract.py).
+    The math is ``blend.py``'s, as composite.py's; the shader draws only the tiles of the
+    layer's box, which equals this whole-canvas step (a transparent layer blends to identity)."""
+    kind = int(item[0])
+    if kind in (KIND_BEGIN_LAYER, KIND_BEGIN_MASK):
+        stack.append(buf.copy())
+        return np.zeros_like(buf)
+    below = stack.pop()
+    if kind == KIND_END_MASK:
+        return below * mask_value(buf, "alpha" if int(item[2]) == MASK_ALPHA else "luminance")
+    return blend(_OPS, buf * float(color[0]), below, BLEND_MODES[int(item[2])])

@@ -34,11 +34,14 @@ from .contract import (
     PAINT_STRIDE,
     aliased,
 )
+from .layer_items import Marker, flatten, insert_markers
 from .pack import cubic_rows, paint_record, viewbox_transform
 
 _REFERENCE: Any = None  # the numpy twin's stages, imported on first use (the shader path needs none)
 _shader: Any = None
 _lock = threading.Lock()
+#: Layers on the shader backend by the fine stage's blend stack (False: composite.py's passes).
+LAYER_STACK = True
 
 
 def get_backend(name: str) -> Any:
@@ -174,15 +177,19 @@ def _stroke_stage() -> bool:
     return stroke_expand.shader_stage()
 
 
-def _pack_for_forward(scene: Scene, w: int, h: int, defer: bool = False) -> dict[str, np.ndarray]:
+def _pack_for_forward(scene: Scene, w: int, h: int, defer: bool = False,
+                      markers: list[Marker] | None = None) -> dict[str, np.ndarray]:
     """``pack_arrays``, with stroke items expanded into fill outlines as ``pack.pack`` does.
 
     Why here: ``stroke_expand`` is written once over an array namespace, so the same expansion
     runs on these numpy buffers (float32) without importing torch; the values are pack's up to
     float32 rounding, so the pixels match ``render``'s (tests/test_raster_stroke_twin.py).
     ``defer``: the outlines are left to the shader stage (``expand_packed(..., defer=True)``).
+    ``markers``: the layer markers of a flattened scene (``layer_items.flatten``), inserted as items.
     """
     packed = pack_arrays(scene, w, h)
+    if markers:
+        packed = insert_markers(packed, markers)
     if not _has_strokes(scene):
         return packed
     from . import stroke_expand
@@ -264,10 +271,11 @@ def warn_loop_budget(exc: Exception) -> None:
     warnings.warn(f"{exc}; this frame is drawn by the numpy twin instead", RuntimeWarning, stacklevel=3)
 
 
-def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
-    """The premultiplied float32 image of ``scene``'s paths in one pass of the stages."""
+def _premult(scene: Scene, w: int, h: int, backend: str, markers: list[Marker] | None = None) -> np.ndarray:
+    """The premultiplied float32 image of ``scene``'s paths in one pass of the stages (with the
+    layer ``markers`` of a flattened scene: its layers too, by the fine stage's blend stack)."""
     fused = backend == "shader"  # the GLRasterizer's fused forward, stroke stage included
-    packed = _pack_for_forward(scene, w, h, defer=fused and _stroke_stage())
+    packed = _pack_for_forward(scene, w, h, defer=fused and _stroke_stage(), markers=markers)
     if packed["items"].shape[0] == 0:
         return np.zeros((h, w, 4), np.float32)
     be = get_backend(backend)
@@ -280,7 +288,7 @@ def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
             del _frame
         except LoopBudgetError as exc:
             warn_loop_budget(exc)
-            return _premult(scene, w, h, "reference")
+            return _premult(scene, w, h, "reference", markers)
     else:
         cub, flags, seg_item, items, col, wid, paints = args
         tess = be.tessellate(cub, flags, w, h)
@@ -291,8 +299,16 @@ def _premult(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
 
 
 def premult_array(scene: Scene, w: int, h: int, backend: str) -> np.ndarray:
-    """The premultiplied float32 [h, w, 4] image of a whole scene (layers and images too)."""
+    """The premultiplied float32 [h, w, 4] image of a whole scene (layers and images too).
+
+    Layers: on the shader backend (``LAYER_STACK``) one pass with the fine stage's blend stack
+    where ``layer_items.flatten`` takes the scene (no raster images, nesting within
+    LAYER_DEPTH_MAX); else, and on the reference backend, ``composite.py``'s passes."""
     if needs_compositor(scene):
+        flat = flatten(scene) if LAYER_STACK and backend == "shader" else None
+        if flat is not None:
+            return _premult(flat[0], w, h, backend, flat[1])
+
         def draw(paths: list) -> np.ndarray:
             return _premult(Scene(scene.canvas, paths), w, h, backend)
 

@@ -53,6 +53,7 @@ from svgshade.raster.gl_core import (
     upload,
 )
 from svgshade.raster.gl_frame import GLFrame, tile_item_lists
+from svgshade.raster.layer_items import is_marker, layer_tile_lists, stack_depth
 from svgshade.raster.stages import stage
 from svgshade.raster.stroke_expand import STROKE_BUFFERS, shader_defines, stroke_offsets
 
@@ -117,7 +118,8 @@ def check_loop_budget(tile_item_start: np.ndarray, tile_items: np.ndarray, tile_
     """
     if tile_items.shape[0] == 0:
         return
-    refs = np.diff(tile_start.astype(np.int64))[tile_items[:, 1]]
+    pt = tile_items[:, 1].astype(np.int64)
+    refs = np.where(pt >= 0, np.diff(tile_start.astype(np.int64))[np.maximum(pt, 0)], 0)  # -1: a marker
     cost = np.concatenate([[0], np.cumsum(TILE_LOOP_FACTOR * (refs + 1))])
     per_tile = cost[tile_item_start[1:]] - cost[tile_item_start[:-1]]
     if int(per_tile.max()) > LLVMPIPE_LOOP_LIMIT and _is_llvmpipe():
@@ -287,8 +289,13 @@ class GLRasterizer:
     def _fine_gpu(self, fr: GLFrame, mode: int) -> np.ndarray:
         b, pool = fr.buffers, fr.pool
         W, H = fr.width, fr.height
-        start, pairs = tile_item_lists(fr.host["item_bbox"], fr.host["item_tile_offset"], fr.n_path_tiles,
-                                       fr.tx, fr.ty)
+        kinds = fr.host["items"][:, 0] if fr.n_items else np.zeros(0, np.int32)
+        layered = bool(is_marker(kinds).any())
+        if layered and mode != 0:
+            raise ValueError("layer markers are drawn in mode 0 only")
+        lists = layer_tile_lists if layered else tile_item_lists
+        args = (fr.host["item_bbox"], fr.host["item_tile_offset"], fr.n_path_tiles, fr.tx, fr.ty)
+        start, pairs = lists(fr.host["items"], *args) if layered else lists(*args)
         check_loop_budget(start, pairs, fr.host["tile_start"])
         pool.put("tile_item_start", start)
         pool.put("tile_items", pairs)
@@ -301,7 +308,6 @@ class GLRasterizer:
         other = "image" if mode == 1 else "ids"  # a recycled pool may hold both
         bind(fine_st.bindings[:fine_st.binding("cov_image")], {k: v for k, v in b.items() if k != other})
         fr.mode = mode
-        kinds = fr.host["items"][:, 0] if fr.n_items else np.zeros(0, np.int32)
         paint = fr.host["items"][:, 1] if fr.n_items else np.zeros(0, np.int32)
         defines = {"MODE": 1 if mode == 1 else 0, "HAS_STROKES": int(bool((kinds == KIND_STROKE).any())),
                    "HAS_PAINTS": int(bool((paint >= 0).any()) and fr.n_paints > 0)}
@@ -310,7 +316,10 @@ class GLRasterizer:
             pool.get("cov_image", 4 * W * min(H, band * TILE), fine_st.binding("cov_image"))
         # The backward's pass 1 from this pass (fused forward only: its backward reuses exactly
         # these items and colours), when one band holds the canvas and there are no paints.
-        fr.z_ready = bool(fr.want_z and mode != 1 and band >= fr.ty and not defines["HAS_PAINTS"])
+        fr.z_ready = bool(fr.want_z and mode != 1 and band >= fr.ty and not defines["HAS_PAINTS"]
+                          and not layered)
+        if layered:  # the blend stack's slots in shared memory: the depth rounded up to 2^k - 1
+            defines["LAYER_DEPTH"] = (1 << int(stack_depth(fr.host["items"])).bit_length()) - 1
         if fr.z_ready:
             defines["Z_OUT"] = 1
             pool.get("z_out", 16 * W * H, fine_st.binding("z_out"))

@@ -229,9 +229,16 @@ def _render(scene: Scene, width: int, height: int, background: ColorLike, backen
 
 def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype
                   ) -> torch.Tensor:
-    """The premultiplied image of a whole scene: one pass, or the compositor for its layers."""
+    """The premultiplied image of a whole scene: one pass, or the compositor for its layers.
+
+    A float32 layered scene that needs no gradient, on the shader backend, is drawn as
+    ``render_array`` draws it (``forward.premult_array``: one pass with the fine stage's blend
+    stack where that takes the scene); gradients through layers run on composite.py's torch
+    passes (the shader backward has no blend stack yet)."""
     if not needs_compositor(scene):
         return _premult(scene, w, h, backend, dev, dt)
+    if backend == "shader" and dt == torch.float32 and not _wants_grad(scene):
+        return torch.from_numpy(premult_array(scene, w, h, backend)).to(device=dev, dtype=dt)
 
     def draw(paths: list) -> torch.Tensor:
         return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt)
@@ -240,6 +247,37 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
         return premult_array(sub, tw, th, backend)
 
     return composite(scene, w, h, draw, TorchOps(dt, dev), tile)
+
+
+def _wants_grad(scene: Scene) -> bool:
+    """Whether autograd would record a render of ``scene``: grad mode on and some tensor of its
+    paths, paints, layer opacities or masks' paths requiring a gradient."""
+    if not torch.is_grad_enabled():
+        return False
+
+    def paths_grad(paths: list) -> bool:
+        for p in paths:
+            ts = [p.points, p.fill]
+            if p.stroke is not None:
+                ts += [p.stroke.color, p.stroke.width]
+            for g in (p.fill_paint, p.stroke.paint if p.stroke is not None else None):
+                ts += g.tensors() if g is not None else []
+            if any(isinstance(t, torch.Tensor) and t.requires_grad for t in ts):
+                return True
+        return False
+
+    def layers_grad(layers: list) -> bool:
+        for la in layers:
+            if isinstance(la.opacity, torch.Tensor) and la.opacity.requires_grad:
+                return True
+            m = la.mask
+            while m is not None:
+                if paths_grad(m.paths) or layers_grad(m.layers):
+                    return True
+                m = m.mask
+        return False
+
+    return paths_grad(scene.paths) or layers_grad(scene.layers)
 
 
 def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype) -> torch.Tensor:

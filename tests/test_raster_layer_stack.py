@@ -1,0 +1,181 @@
+"""The fine stage's blend stack (layer markers in the item list, ``layer_items.py``) against
+``composite.py``'s separate passes, its reference: the shader and the numpy twin, on random
+layered scenes (nested layers, every blend mode, luminance and alpha masks with regions, masks
+of masks, layers inside masks) and on hand-made ones; plus the shader against the twin stage by
+stage, and the item lists of scenes without layers unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from _raster_scenes import circle_points, fill_path, random_scene, rect_path, scene
+
+from svgshade.raster import forward
+from svgshade.raster.composite import NumpyOps, composite
+from svgshade.raster.contract import BLEND_MODES, LAYER_DEPTH_MAX
+from svgshade.raster.gl_frame import tile_item_lists
+from svgshade.raster.layer_items import flatten, layer_tile_lists
+from svgshade.scene import BLEND_MODES as SCENE_BLEND_MODES
+from svgshade.scene import Layer, Mask
+
+S = 48
+
+
+def _layered(seed: int, n: int = 9, size: int = S):
+    """A random scene with nested layers (random opacity, blend, isolation) and random masks."""
+    rng = np.random.default_rng(seed)
+    sc = random_scene(seed, n, size, strokes=True, dtype=torch.float32)
+    layers: list[Layer] = []
+
+    def mask(depth: int) -> Mask:
+        k = int(rng.integers(1, 4))
+        ms = random_scene(seed * 7 + depth, k, size, strokes=False, dtype=torch.float32).paths
+        m = Mask(paths=ms, kind="alpha" if rng.random() < 0.4 else "luminance")
+        if rng.random() < 0.5:
+            x, y = rng.uniform(0, size / 3, 2)
+            w, h = rng.uniform(size / 3, size, 2)
+            m.region = (float(x), float(y), float(w), float(h))
+            m.transform = (1.0, 0.0, 0.2, 1.0, -3.0, 1.0) if rng.random() < 0.5 else m.transform
+        if len(ms) >= 2 and rng.random() < 0.5:
+            m.layers = [Layer(0, 2, opacity=float(rng.uniform(0.3, 1)), blend=str(rng.choice(BLEND_MODES)))]
+        if depth < 1 and rng.random() < 0.4:
+            m.mask = mask(depth + 1)
+        return m
+
+    def split(lo: int, hi: int, depth: int) -> None:
+        p = lo
+        while p < hi and depth < 3:
+            a = int(rng.integers(p, hi))
+            b = int(rng.integers(a + 1, hi + 1))
+            la = Layer(a, b, opacity=float(rng.choice([1.0, rng.uniform(0.2, 0.9)])),
+                       blend=str(rng.choice(BLEND_MODES)), isolate=bool(rng.random() < 0.3))
+            if rng.random() < 0.4:
+                la.mask = mask(0)
+            layers.append(la)
+            split(a, b, depth + 1)
+            p = b + int(rng.integers(0, 2))
+
+    split(0, n, 0)
+    sc.layers = layers
+    return sc
+
+
+def _composite(sc, backend: str) -> np.ndarray:
+    def draw(paths):
+        return forward._premult(type(sc)(sc.canvas, paths), S, S, backend)
+
+    return np.asarray(composite(sc, S, S, draw, NumpyOps(np.float32)))
+
+
+def _stack(sc, backend: str) -> np.ndarray:
+    flat = flatten(sc)
+    assert flat is not None
+    return forward._premult(flat[0], S, S, backend, flat[1])
+
+
+def test_blend_codes_are_the_scenes():
+    assert tuple(BLEND_MODES) == tuple(SCENE_BLEND_MODES)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_stack_equals_composite_on_random_layered_scenes(seed):
+    sc = _layered(seed)
+    ref = _composite(sc, "reference")
+    twin = _stack(sc, "reference")
+    shader = _stack(sc, "shader")
+    assert np.abs(ref).max() > 0.1
+    assert np.abs(twin - ref).max() < 2e-5
+    assert np.abs(shader - _composite(sc, "shader")).max() < 2e-5
+    assert np.abs(shader - twin).max() < 2e-5
+
+
+@pytest.mark.parametrize("mode", BLEND_MODES)
+def test_every_blend_mode_on_the_stack(mode):
+    base = [rect_path(0, 0, S, 30, (0.2, 0.7, 0.4)), rect_path(0, 18, S, 30, (0.9, 0.3, 0.1, 0.6))]
+    a = fill_path(circle_points(20, 20, 14), [1.0, 0.1, 0.6, 0.8])
+    b = fill_path(circle_points(30, 28, 12), [0.1, 0.4, 1.0, 0.7])
+    sc = scene([*base, a, b], S, S)
+    sc.layers = [Layer(2, 4, opacity=0.8, blend=mode), Layer(3, 4, blend="multiply")]
+    ref = _composite(sc, "reference")
+    assert np.abs(_stack(sc, "reference") - ref).max() < 2e-5
+    assert np.abs(_stack(sc, "shader") - ref).max() < 2e-5
+    # and the layer did something: the folded render differs
+    sc.layers = []
+    assert np.abs(forward.premult_array(sc, S, S, "shader") - ref).max() > 0.02
+
+
+def test_render_array_takes_the_stack_on_the_shader_backend(monkeypatch):
+    sc = _layered(11)
+    got = forward.premult_array(sc, S, S, "shader")
+    monkeypatch.setattr(forward, "LAYER_STACK", False)
+    calls = []
+    real = forward._premult
+
+    def spy(*a, **k):
+        calls.append(k.get("markers") or (a[4] if len(a) > 4 else None))
+        return real(*a, **k)
+
+    monkeypatch.setattr(forward, "_premult", spy)
+    want = forward.premult_array(sc, S, S, "shader")
+    assert calls and all(c is None for c in calls)  # composite's passes: no markers
+    assert np.abs(got - want).max() < 2e-5
+
+
+def test_a_mask_outside_its_layer_draws_nothing_there():
+    # the mask's content reaches tiles the layer does not: those tiles keep the backdrop exactly
+    under = rect_path(0, 0, S, S, (0.3, 0.3, 0.9))
+    inner = rect_path(2, 2, 10, 10, (1.0, 0.0, 0.0))
+    sc = scene([under, inner], S, S)
+    sc.layers = [Layer(1, 2, mask=Mask(paths=[rect_path(0, 0, S, S, (1.0, 1.0, 1.0))], kind="luminance"))]
+    got = _stack(sc, "shader")
+    flat_under = forward.premult_array(scene([under], S, S), S, S, "shader")
+    assert np.array_equal(got[16:, 16:], flat_under[16:, 16:])
+    assert np.abs(got - _composite(sc, "reference")).max() < 2e-5
+
+
+def test_too_deep_or_with_images_stays_on_composite():
+    paths = [rect_path(4, 4, 20, 20, (1.0, 0.0, 0.0))]
+    sc = scene(paths, S, S)
+    sc.layers = [Layer(0, 1, opacity=0.9) for _ in range(LAYER_DEPTH_MAX + 1)]
+    assert flatten(sc) is None
+    sc.layers = sc.layers[:LAYER_DEPTH_MAX]
+    flat = flatten(sc)
+    assert flat is not None
+    assert np.abs(_stack(sc, "shader") - _composite(sc, "reference")).max() < 2e-5
+
+
+def test_item_lists_without_layers_are_unchanged():
+    from svgshade.raster.binning import binning
+    from svgshade.raster.tessellate import tessellate
+
+    sc = random_scene(3, 12, S, strokes=False, dtype=torch.float32)
+    pk = forward.pack_arrays(sc, S, S)
+    tess = tessellate(pk["cubics"], pk["seg_flags"], S, S)
+    b = binning(tess["lines"], tess["line_seg"], tess["line_flags"], pk["seg_item"], pk["items"],
+                pk["item_width"], S, S)
+    args = (b["item_bbox"], b["item_tile_offset"], len(b["tile_start"]) - 1, 3, 3)
+    s0, p0 = tile_item_lists(*args)
+    s1, p1 = layer_tile_lists(pk["items"], *args)
+    assert np.array_equal(s0, s1) and np.array_equal(p0, p1)
+
+
+def test_fine_stage_shader_equals_twin_with_markers():
+    from svgshade.raster.binning import binning
+    from svgshade.raster.fine import fine
+    from svgshade.raster.forward import get_backend
+    from svgshade.raster.tessellate import tessellate
+
+    sc = _layered(5)
+    flat = flatten(sc)
+    assert flat is not None
+    pk = forward._pack_for_forward(flat[0], S, S, markers=flat[1])
+    tess = tessellate(pk["cubics"], pk["seg_flags"], S, S)
+    b = binning(tess["lines"], tess["line_seg"], tess["line_flags"], pk["seg_item"], pk["items"],
+                pk["item_width"], S, S)
+    args = (b, tess["lines"], tess["line_flags"], pk["items"], pk["item_color"], pk["item_width"],
+            pk["paints"], S, S)
+    twin = fine(*args)
+    gpu = get_backend("shader").fine(*args)
+    assert np.abs(twin).max() > 0.1
+    assert np.abs(np.asarray(gpu, np.float64) - twin).max() < 2e-5
