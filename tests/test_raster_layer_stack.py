@@ -9,9 +9,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from _fd import central_differences
 from _raster_scenes import circle_points, fill_path, random_scene, rect_path, scene
 
+import svgshade
 from svgshade.raster import forward
+from svgshade.raster import render as render_mod
 from svgshade.raster.composite import NumpyOps, composite
 from svgshade.raster.contract import BLEND_MODES, LAYER_DEPTH_MAX
 from svgshade.raster.gl_frame import tile_item_lists
@@ -179,3 +182,72 @@ def test_fine_stage_shader_equals_twin_with_markers():
     gpu = get_backend("shader").fine(*args)
     assert np.abs(twin).max() > 0.1
     assert np.abs(np.asarray(gpu, np.float64) - twin).max() < 2e-5
+
+
+# -- gradients through the stack (the twin's backward, render on the reference backend) ---------
+def _leaf(t):
+    return t.detach().to(torch.float64).requires_grad_()
+
+
+def _curvy(cx, cy, r, color, seed):
+    p = fill_path(circle_points(cx, cy, r), color)
+    p.points = _leaf(p.points + torch.from_numpy(np.random.default_rng(seed).uniform(-1, 1, p.points.shape)))
+    p.fill = _leaf(p.fill)
+    return p
+
+
+def _kind_scene(kind: str):
+    """A float64 scene with one layer kind and the leaves it should move."""
+    back = _curvy(20, 22, 14, [0.3, 0.8, 0.5, 0.9], 1)
+    a = _curvy(18, 18, 10, [0.9, 0.2, 0.6, 0.7], 2)
+    b = _curvy(28, 27, 11, [0.1, 0.3, 1.0, 0.8], 3)
+    sc = scene([back, a, b], S, S)
+    params = [("a.points", a.points), ("b.points", b.points), ("a.fill", a.fill)]
+    if kind == "opacity":
+        op = torch.tensor(0.6, dtype=torch.float64, requires_grad=True)
+        sc.layers = [Layer(1, 3, opacity=op)]
+        params.append(("opacity", op))
+    elif kind in BLEND_MODES:
+        sc.layers = [Layer(1, 3, opacity=0.9, blend=kind), Layer(2, 3, isolate=True)]
+        params.append(("back.fill", back.fill))
+    else:  # masks: luminance with a region and a mask of its own, or alpha inside a layer
+        m = _curvy(22, 20, 13, [0.8, 0.6, 0.3, 0.9], 4)
+        mm = _curvy(24, 24, 15, [1.0, 1.0, 1.0, 0.8], 5)
+        mask = Mask(paths=[m], kind=kind, region=(3.0, 2.0, 38.0, 40.0),
+                    mask=Mask(paths=[mm], kind="alpha") if kind == "luminance" else None)
+        if kind == "alpha":
+            mask.paths = [m, mm]
+            mask.layers = [Layer(1, 2, opacity=0.7, blend="multiply")]
+        sc.layers = [Layer(1, 3, mask=mask), Layer(2, 3, blend="screen")]
+        params += [("mask.points", m.points), ("mask.fill", m.fill), ("mask2.points", mm.points)]
+    return sc, params
+
+
+KINDS = ["opacity", "multiply", "soft-light", "color-dodge", "hue", "luminosity", "luminance", "alpha"]
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_stack_backward_against_central_differences(kind):
+    sc, params = _kind_scene(kind)
+    rng = np.random.default_rng(KINDS.index(kind))
+    weight = torch.from_numpy(rng.uniform(-1, 1, (S, S, 4)))
+
+    def loss():
+        return (svgshade.render(sc, S, S, background="white", backend="reference") * weight).sum()
+
+    checked, skipped, names = central_differences(loss, params, rng, 4, 1e-5, 1e-3, require_effect=True)
+    assert checked >= len(params) and skipped <= 0.25 * (checked + skipped), (checked, skipped)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_stack_backward_equals_composites(kind, monkeypatch):
+    """The twin's backward through the stack against autograd through composite.py's passes."""
+    def grads(stack: bool):
+        monkeypatch.setattr(render_mod, "LAYER_STACK_GRAD", ("reference",) if stack else ())
+        sc, params = _kind_scene(kind)
+        w = torch.from_numpy(np.random.default_rng(9).uniform(-1, 1, (S, S, 4)))
+        (svgshade.render(sc, S, S, backend="reference") * w).sum().backward()
+        return [p.grad.numpy().copy() for _, p in params]
+
+    for gs, gc in zip(grads(True), grads(False), strict=True):
+        assert np.abs(gs - gc).max() <= 1e-9 * (np.abs(gc).max() + 1e-9)

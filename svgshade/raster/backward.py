@@ -7,7 +7,22 @@ from __future__ import annotations
 import numpy as np
 
 from .binning import backdrop_rows
-from .contract import ALPHA_OPAQUE, KIND_EVENODD, KIND_STROKE, PAINT_STRIDE, SNAP_LIMIT, SNAP_SHIFT, TILE
+from .blend import LUMA, TorchOps, blend, mask_value
+from .contract import (
+    ALPHA_OPAQUE,
+    BLEND_MODES,
+    KIND_BEGIN_LAYER,
+    KIND_BEGIN_MASK,
+    KIND_END_LAYER,
+    KIND_END_MASK,
+    KIND_EVENODD,
+    KIND_STROKE,
+    MASK_ALPHA,
+    PAINT_STRIDE,
+    SNAP_LIMIT,
+    SNAP_SHIFT,
+    TILE,
+)
 from .fine import (
     _stroke_eval,
     chunks,
@@ -16,6 +31,7 @@ from .fine import (
     fill_cov_slope,
     item_region,
     item_rgba,
+    layer_step,
     region_to_tiles,
     tile_map,
     tiles_to_region,
@@ -61,11 +77,22 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
         img_q = np.zeros(g.shape[:2])
         trans_q = np.ones(g.shape[:2])
 
-    # Composite bottom-up, keeping what backward needs per item region.
+    # Composite bottom-up, keeping what backward needs per item region (and per layer marker:
+    # the buffers its END combines, whole-canvas, as fine.layer_step).
     img = np.zeros_like(g)
     saved: list[tuple | None] = []
     below_q: list[np.ndarray | None] = []
+    layered = bool((items[:, 0] >= KIND_BEGIN_LAYER).any()) if n_items else False
+    if layered and gq is not None:
+        raise ValueError("layer markers are drawn in mode 0 only")
+    stack: list[np.ndarray] = []
     for k in range(n_items):
+        if items[k, 0] >= KIND_BEGIN_LAYER:
+            popped = stack[-1] if items[k, 0] in (KIND_END_LAYER, KIND_END_MASK) else None
+            saved.append((img, popped))  # an END's (buffer it closes, buffer below)
+            img = layer_step(stack, img, items[k], item_color[k])
+            below_q.append(None)
+            continue
         ys, xs, nty, ntx = item_region(bbox[k])
         if nty * ntx == 0:
             saved.append(None)
@@ -82,7 +109,12 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
             below_q.append(img_q[ys, xs].copy())
             img_q[ys, xs] = c + (1 - c) * below_q[-1]
 
-    # Top-down: transmittance of the items above, colour and coverage gradients.
+    # Top-down: transmittance of the items above, colour and coverage gradients. With layers
+    # ``adj`` is dL/d(the buffer) at the last marker passed (dL/d(image) without any) and an
+    # item's adjoint is its transmittance within its buffer times that; a marker folds the
+    # transmittance into ``adj`` and steps the adjoint through its blend or mask.
+    adj = g
+    adj_stack: list[np.ndarray] = []
     trans = np.ones(g.shape[:2])
     grad_color = np.zeros((n_items, 4), np.float64)
     paints_a = np.asarray(paints, np.float64).reshape(-1, PAINT_STRIDE)
@@ -91,10 +123,15 @@ def backward(binned, lines, line_flags, items, item_color, item_width, paints, w
     for k in range(n_items - 1, -1, -1):
         if saved[k] is None:
             continue
+        if items[k, 0] >= KIND_BEGIN_LAYER:
+            adj = layer_step_grad(adj_stack, trans[..., None] * adj, items[k], item_color[k], saved[k],
+                                  grad_color[k])
+            trans = np.ones(g.shape[:2])
+            continue
         ys, xs, nty, ntx = item_region(bbox[k])
         c, rgba, alpha, below = saved[k]
         tk = trans[ys, xs]
-        gk = g[ys, xs]
+        gk = adj[ys, xs]
         chat = np.concatenate([rgba[..., :3], np.ones(c.shape + (1,))], axis=-1)
         d_alpha = tk * np.sum(gk * (chat - below), axis=-1)
         if items[k, 1] < 0:
@@ -237,3 +274,38 @@ def reduce(binned, tm, lines, items, bbox, off, dacc, grad_lines) -> None:
 
 def ntx_of(bbox: np.ndarray, it: np.ndarray) -> np.ndarray:
     return np.maximum(bbox[it, 2] - bbox[it, 0], 1)
+
+
+def layer_step_grad(adj_stack: list[np.ndarray], adj: np.ndarray, item: np.ndarray, color: np.ndarray,
+                    saved: tuple, grad_color: np.ndarray) -> np.ndarray:
+    """The adjoint through one marker, top-down (the reverse of ``fine.layer_step``): ``adj`` is
+    dL/d(the buffer after the marker); returns dL/d(the buffer before it) and writes the layer
+    opacity's gradient into ``grad_color[0]`` (END_LAYER: opacity is item_color[0]).
+
+    An END's adjoint of the buffer below is kept on ``adj_stack`` until its BEGIN; the blend's
+    vector-Jacobian products come from autograd over ``blend.py``'s formula (float64), the one
+    the forward evaluates, so no blend mode's derivative is written by hand."""
+    kind = int(item[0])
+    if kind in (KIND_BEGIN_LAYER, KIND_BEGIN_MASK):
+        return adj_stack.pop()  # the layer's own transparent start has no inputs
+    top, below = saved
+    if kind == KIND_END_MASK:
+        alpha = int(item[2]) == MASK_ALPHA
+        m = mask_value(top, "alpha" if alpha else "luminance")
+        adj_stack.append(adj * m)
+        dm = np.sum(adj * below, axis=-1, keepdims=True)
+        dvalue = np.array([0.0, 0.0, 0.0, 1.0]) if alpha else np.array([*LUMA, 0.0])
+        return dm * dvalue
+    import torch
+
+    op = float(color[0])
+    with torch.enable_grad():  # (render's backward runs with grad mode off)
+        src = torch.from_numpy(top * op).requires_grad_()
+        dst = torch.from_numpy(below).requires_grad_()
+        out = blend(TorchOps(torch.float64, torch.device("cpu")), src, dst, BLEND_MODES[int(item[2])])
+        d_src, d_dst = torch.autograd.grad(out, (src, dst), torch.from_numpy(np.ascontiguousarray(adj)),
+                                           allow_unused=True)
+    d_src = np.zeros_like(top) if d_src is None else d_src.numpy()
+    adj_stack.append(np.zeros_like(below) if d_dst is None else d_dst.numpy())
+    grad_color[0] += float(np.sum(d_src * top))
+    return d_src * op

@@ -42,7 +42,7 @@ class Marker:
     at: int
     kind: int
     code: int = 0  # blend code (END_LAYER) or mask kind (END_MASK)
-    opacity: float = 1.0
+    opacity: Any = 1.0  # a float or the layer's 0-d opacity tensor (render's gradients reach it)
 
 
 class _Unsupported(Exception):
@@ -62,7 +62,7 @@ class _Flat:
         if self.depth > LAYER_DEPTH_MAX:
             raise _Unsupported
 
-    def end(self, kind: int, code: int = 0, opacity: float = 1.0) -> None:
+    def end(self, kind: int, code: int = 0, opacity: Any = 1.0) -> None:
         self.markers.append(Marker(len(self.paths), kind, code, opacity))
         self.depth -= 1
 
@@ -83,9 +83,7 @@ class _Flat:
         self.group(paths, node)
         if la.mask is not None:
             self.mask(la.mask)
-        op = la.opacity
-        op = float(op.detach()) if hasattr(op, "detach") else float(op)
-        self.end(KIND_END_LAYER, BLEND_CODES[la.blend], op)
+        self.end(KIND_END_LAYER, BLEND_CODES[la.blend], la.opacity)
 
     def mask(self, m: Mask) -> None:
         if m.images:
@@ -143,7 +141,7 @@ def insert_markers(packed: dict[str, np.ndarray], markers: list[Marker]) -> dict
     n = len(markers)
     rows = np.array([(m.kind, -1, m.code, m.at) for m in markers], np.int32).reshape(n, 4)
     color = np.zeros((n, 4), np.float32)
-    color[:, 0] = [m.opacity for m in markers]
+    color[:, 0] = [_float(m.opacity) for m in markers]
     out = dict(packed)
     out["items"] = np.insert(np.asarray(packed["items"], np.int32).reshape(-1, 4), at, rows, axis=0)
     out["item_color"] = np.insert(np.asarray(packed["item_color"], np.float32).reshape(-1, 4), at, color,
@@ -153,6 +151,43 @@ def insert_markers(packed: dict[str, np.ndarray], markers: list[Marker]) -> dict
     seg_item = np.asarray(packed["seg_item"], np.int64)
     out["seg_item"] = (seg_item + np.searchsorted(at, seg_item, side="right")).astype(np.int32)
     return out
+
+
+def insert_markers_torch(packed: dict[str, Any], markers: list[Marker]) -> dict[str, Any]:
+    """:func:`insert_markers` on ``pack.pack``'s torch buffers: the markers' item_color rows
+    hold the layers' opacities (tensors keep autograd, so dL/d(item_color[:, 0]) of an
+    END_LAYER reaches ``Layer.opacity``)."""
+    import torch
+
+    if not markers:
+        return packed
+    host = {k: packed[k].detach().cpu().numpy() for k in ("items", "item_path", "seg_item")}
+    host.update(item_color=np.zeros((host["items"].shape[0], 4), np.float32),
+                item_width=np.zeros(host["items"].shape[0], np.float32))
+    out = insert_markers(host, markers)
+    n_old, n = host["items"].shape[0], len(markers)
+    at = np.searchsorted(host["item_path"], [m.at for m in markers], side="left")
+    old_pos = np.arange(n_old) + np.searchsorted(at, np.arange(n_old), side="right")
+    new_pos = at + np.arange(n)
+    color, width = packed["item_color"], packed["item_width"]
+    dt, dev = color.dtype, color.device
+    ops = [m.opacity.to(dt).reshape(()) if isinstance(m.opacity, torch.Tensor)
+           else torch.tensor(float(m.opacity), dtype=dt, device=dev) for m in markers]
+    mrows = torch.stack([torch.stack([o, *(torch.zeros((), dtype=dt, device=dev),) * 3]) for o in ops])
+    n_new = n_old + n
+    oi, mi = torch.from_numpy(old_pos).to(dev), torch.from_numpy(new_pos).to(dev)
+    res = dict(packed)
+    res["item_color"] = torch.zeros((n_new, 4), dtype=dt, device=dev).index_put((oi,), color).index_put(
+        (mi,), mrows)
+    res["item_width"] = torch.zeros(n_new, dtype=width.dtype, device=dev).index_put((oi,), width)
+    res["items"] = torch.from_numpy(out["items"])
+    res["item_path"] = torch.from_numpy(out["item_path"])
+    res["seg_item"] = torch.from_numpy(out["seg_item"])
+    return res
+
+
+def _float(v: Any) -> float:
+    return float(v.detach()) if hasattr(v, "detach") else float(v)
 
 
 def stack_depth(items: np.ndarray) -> int:
@@ -254,5 +289,5 @@ def _intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array([max(a[0], b[0]), max(a[1], b[1]), min(a[2], b[2]), min(a[3], b[3])], np.int64)
 
 
-__all__ = ["Marker", "flatten", "insert_markers", "is_marker", "layer_tile_lists", "region_path",
-           "stack_depth"]
+__all__ = ["Marker", "flatten", "insert_markers", "insert_markers_torch", "is_marker", "layer_tile_lists",
+           "region_path", "stack_depth"]

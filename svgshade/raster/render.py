@@ -9,6 +9,7 @@ Scene tensors.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 from collections.abc import Iterator
 from typing import Any
 
@@ -23,6 +24,7 @@ from .composite import TorchOps, composite, needs_compositor
 from .contract import PAINT_AFFINE, PAINT_STRIDE
 from .forward import background_values, get_backend, premult_array, warn_loop_budget
 from .forward import check_size as _check_size
+from .layer_items import flatten, insert_markers_torch
 from .pack import pack
 
 ColorLike = str | tuple | list | torch.Tensor | None
@@ -239,6 +241,12 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
         return _premult(scene, w, h, backend, dev, dt)
     if backend == "shader" and dt == torch.float32 and not _wants_grad(scene):
         return torch.from_numpy(premult_array(scene, w, h, backend)).to(device=dev, dtype=dt)
+    flat = flatten(scene) if backend in LAYER_STACK_GRAD else None
+    if flat is not None:  # one pass of the twin's stages, its backward through the blend stack
+        paths = [p if isinstance(p.points, torch.Tensor) else dataclasses.replace(
+            p, points=torch.from_numpy(p.points).to(device=dev, dtype=dt),
+            fill=torch.from_numpy(p.fill).to(device=dev, dtype=dt)) for p in flat[0].paths]
+        return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt, flat[1])
 
     def draw(paths: list) -> torch.Tensor:
         return _premult(Scene(scene.canvas, paths), w, h, backend, dev, dt)
@@ -247,6 +255,11 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
         return premult_array(sub, tw, th, backend)
 
     return composite(scene, w, h, draw, TorchOps(dt, dev), tile)
+
+
+#: Backends whose ``render`` draws layers (gradients too) with the fine stage's blend stack and
+#: the backward through it (the twin's); the others composite separate passes (composite.py).
+LAYER_STACK_GRAD: tuple[str, ...] = ("reference",)
 
 
 def _wants_grad(scene: Scene) -> bool:
@@ -280,9 +293,13 @@ def _wants_grad(scene: Scene) -> bool:
     return paths_grad(scene.paths) or layers_grad(scene.layers)
 
 
-def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype) -> torch.Tensor:
-    """The premultiplied image of ``scene``'s paths in one pass of the stages (no layers)."""
+def _premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype,
+             markers: list | None = None) -> torch.Tensor:
+    """The premultiplied image of ``scene``'s paths in one pass of the stages (no layers, or
+    the layer ``markers`` of a flattened scene)."""
     packed = pack(scene, w, h)
+    if markers:
+        packed = insert_markers_torch(packed, markers)
     if packed["items"].shape[0] == 0:
         return torch.zeros((h, w, 4), dtype=dt, device=dev)
     st = _static(packed, _np_dtype(backend, dt))
