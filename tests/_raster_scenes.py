@@ -7,7 +7,7 @@ import math
 import numpy as np
 import torch
 
-from svgshade.scene import Canvas, Path, Scene, Stroke
+from svgshade.scene import Canvas, Layer, Mask, Path, Scene, Stroke
 
 K = 0.5522847498  # cubic circle constant
 
@@ -78,3 +78,43 @@ def random_scene(seed: int, n: int, size: int, strokes: bool = True, dtype=torch
                               linecap="round")
         paths.append(p)
     return scene(paths, size, size)
+
+
+def random_layered_scene(seed: int, n: int, size: int, modes) -> Scene:
+    """A random float32 scene with nested layers (random opacity, blend from ``modes``,
+    isolation) and random masks (luminance / alpha, regions, masks of masks, layers inside)."""
+    rng = np.random.default_rng(seed)
+    sc = random_scene(seed, n, size, strokes=True, dtype=torch.float32)
+    layers: list[Layer] = []
+
+    def mask(depth: int) -> Mask:
+        k = int(rng.integers(1, 4))
+        ms = random_scene(seed * 7 + depth, k, size, strokes=False, dtype=torch.float32).paths
+        m = Mask(paths=ms, kind="alpha" if rng.random() < 0.4 else "luminance")
+        if rng.random() < 0.5:
+            x, y = rng.uniform(0, size / 3, 2)
+            w, h = rng.uniform(size / 3, size, 2)
+            m.region = (float(x), float(y), float(w), float(h))
+            m.transform = (1.0, 0.0, 0.2, 1.0, -3.0, 1.0) if rng.random() < 0.5 else m.transform
+        if len(ms) >= 2 and rng.random() < 0.5:
+            m.layers = [Layer(0, 2, opacity=float(rng.uniform(0.3, 1)), blend=str(rng.choice(modes)))]
+        if depth < 1 and rng.random() < 0.4:
+            m.mask = mask(depth + 1)
+        return m
+
+    def split(lo: int, hi: int, depth: int) -> None:
+        p = lo
+        while p < hi and depth < 3:
+            a = int(rng.integers(p, hi))
+            b = int(rng.integers(a + 1, hi + 1))
+            la = Layer(a, b, opacity=float(rng.choice([1.0, rng.uniform(0.2, 0.9)])),
+                       blend=str(rng.choice(modes)), isolate=bool(rng.random() < 0.3))
+            if rng.random() < 0.4:
+                la.mask = mask(0)
+            layers.append(la)
+            split(a, b, depth + 1)
+            p = b + int(rng.integers(0, 2))
+
+    split(0, n, 0)
+    sc.layers = layers
+    return sc

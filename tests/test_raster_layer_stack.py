@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import torch
 from _fd import central_differences
-from _raster_scenes import circle_points, fill_path, random_scene, rect_path, scene
+from _raster_scenes import circle_points, fill_path, random_layered_scene, random_scene, rect_path, scene
 
 import svgshade
 from svgshade.raster import forward
@@ -26,42 +26,7 @@ S = 48
 
 
 def _layered(seed: int, n: int = 9, size: int = S):
-    """A random scene with nested layers (random opacity, blend, isolation) and random masks."""
-    rng = np.random.default_rng(seed)
-    sc = random_scene(seed, n, size, strokes=True, dtype=torch.float32)
-    layers: list[Layer] = []
-
-    def mask(depth: int) -> Mask:
-        k = int(rng.integers(1, 4))
-        ms = random_scene(seed * 7 + depth, k, size, strokes=False, dtype=torch.float32).paths
-        m = Mask(paths=ms, kind="alpha" if rng.random() < 0.4 else "luminance")
-        if rng.random() < 0.5:
-            x, y = rng.uniform(0, size / 3, 2)
-            w, h = rng.uniform(size / 3, size, 2)
-            m.region = (float(x), float(y), float(w), float(h))
-            m.transform = (1.0, 0.0, 0.2, 1.0, -3.0, 1.0) if rng.random() < 0.5 else m.transform
-        if len(ms) >= 2 and rng.random() < 0.5:
-            m.layers = [Layer(0, 2, opacity=float(rng.uniform(0.3, 1)), blend=str(rng.choice(BLEND_MODES)))]
-        if depth < 1 and rng.random() < 0.4:
-            m.mask = mask(depth + 1)
-        return m
-
-    def split(lo: int, hi: int, depth: int) -> None:
-        p = lo
-        while p < hi and depth < 3:
-            a = int(rng.integers(p, hi))
-            b = int(rng.integers(a + 1, hi + 1))
-            la = Layer(a, b, opacity=float(rng.choice([1.0, rng.uniform(0.2, 0.9)])),
-                       blend=str(rng.choice(BLEND_MODES)), isolate=bool(rng.random() < 0.3))
-            if rng.random() < 0.4:
-                la.mask = mask(0)
-            layers.append(la)
-            split(a, b, depth + 1)
-            p = b + int(rng.integers(0, 2))
-
-    split(0, n, 0)
-    sc.layers = layers
-    return sc
+    return random_layered_scene(seed, n, size, BLEND_MODES)
 
 
 def _composite(sc, backend: str) -> np.ndarray:
