@@ -117,38 +117,20 @@ void main() {
 #define INIT_Z(i) ZZ[i] = -1; ZQZ[i] = -1; ZL[i] = 0.0; ZQL[i] = 0.0;
     U16(INIT_Z)
 #endif
+    int j = tile_item_start[tile];
 #if LAYER_DEPTH > 0
+    // Runs of items between markers (the inner loop, today's, leaves at a marker: every lane at
+    // once), then the marker: its code stays out of the per-item loop, which llvmpipe compiles
+    // as without layers.
     int sp = 0;  // open markers
+    while (j < j1) {
 #endif
-    for (int j = tile_item_start[tile]; j < j1; ++j) {
+    for (; j < j1; ++j) {
         ivec2 ip = tile_items[j];
         int it = ip.x, pt = ip.y;
 #if LAYER_DEPTH > 0
-        if (pt < 0) {
-            int kind = items[it].x;
-            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
-                int b = (sp * TILE + row) * TILE;
-#define PUSH_PX(i) layer_stack[b + i] = R[i]; R[i] = vec4(0.0);
-                U16(PUSH_PX)
-                sp = min(sp + 1, LAYER_DEPTH);
-            } else {
-                sp = max(sp - 1, 0);
-                int b = (sp * TILE + row) * TILE, t = (LAYER_DEPTH * TILE + row) * TILE;
-#define TOP_PX(i) layer_stack[t + i] = R[i];
-                U16(TOP_PX)
-                int code = items[it].z;
-                float op = item_color[it].x;
-                bool masking = kind == KIND_END_MASK;
-                for (int i = 0; i < TILE; ++i) {
-                    vec4 src = layer_stack[t + i], dst = layer_stack[b + i];
-                    layer_stack[b + i] = masking ? dst * mask_px(src, code) : blend_px(op * src, dst, code);
-                }
-#define POP_PX(i) R[i] = layer_stack[b + i];
-                U16(POP_PX)
-            }
-        } else
+        if (pt < 0) break;
 #endif
-        {
         int s = tile_start[pt], e = tile_start[pt + 1];
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
@@ -271,8 +253,35 @@ void main() {
 #define ID_PX(i) if (cov[i] > 0.5) ID[i] = it;
         U16(ID_PX)
 #endif
-        }
     }
+#if LAYER_DEPTH > 0
+    if (j < j1) {  // a marker
+        int it = tile_items[j].x;
+        int kind = items[it].x;
+        if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+            int b = (sp * TILE + row) * TILE;
+#define PUSH_PX(i) layer_stack[b + i] = R[i]; R[i] = vec4(0.0);
+            U16(PUSH_PX)
+            sp = min(sp + 1, LAYER_DEPTH);
+        } else {
+            sp = max(sp - 1, 0);
+            int b = (sp * TILE + row) * TILE, t = (LAYER_DEPTH * TILE + row) * TILE;
+#define TOP_PX(i) layer_stack[t + i] = R[i];
+            U16(TOP_PX)
+            int code = items[it].z;
+            float op = item_color[it].x;
+            bool masking = kind == KIND_END_MASK;
+            for (int i = 0; i < TILE; ++i) {
+                vec4 src = layer_stack[t + i], dst = layer_stack[b + i];
+                layer_stack[b + i] = masking ? dst * mask_px(src, code) : blend_px(op * src, dst, code);
+            }
+#define POP_PX(i) R[i] = layer_stack[b + i];
+            U16(POP_PX)
+        }
+        ++j;
+    }
+    }
+#endif
 
     if (pyi >= H) return;
     int n = min(TILE, W - tx * TILE);
