@@ -20,7 +20,7 @@ from svgshade.raster.contract import BLEND_MODES, LAYER_DEPTH_MAX
 from svgshade.raster.gl_frame import tile_item_lists
 from svgshade.raster.layer_items import flatten, layer_tile_lists
 from svgshade.scene import BLEND_MODES as SCENE_BLEND_MODES
-from svgshade.scene import Layer, Mask
+from svgshade.scene import Gradient, GradientStop, Layer, Mask
 
 S = 48
 
@@ -172,6 +172,13 @@ def _kind_scene(kind: str):
         op = torch.tensor(0.6, dtype=torch.float64, requires_grad=True)
         sc.layers = [Layer(1, 3, opacity=op)]
         params.append(("opacity", op))
+    elif kind == "paint":  # a gradient paint's coordinates and stop colour inside a faded layer
+        coords = torch.tensor([8.0, 10.0, 36.0, 30.0], dtype=torch.float64, requires_grad=True)
+        c0 = torch.tensor([0.9, 0.1, 0.2, 1.0], dtype=torch.float64, requires_grad=True)
+        stops = [GradientStop(0.0, c0), GradientStop(1.0, (0.1, 0.2, 0.9, 0.8))]
+        a.fill_paint = Gradient("linear", coords, stops)
+        sc.layers = [Layer(1, 3, opacity=0.7, blend="overlay")]
+        params = [("coords", coords), ("stop0", c0), ("b.points", b.points)]
     elif kind in BLEND_MODES:
         sc.layers = [Layer(1, 3, opacity=0.9, blend=kind), Layer(2, 3, isolate=True)]
         params.append(("back.fill", back.fill))
@@ -188,7 +195,8 @@ def _kind_scene(kind: str):
     return sc, params
 
 
-KINDS = ["opacity", "multiply", "soft-light", "color-dodge", "hue", "luminosity", "luminance", "alpha"]
+KINDS = ["opacity", "paint", "multiply", "soft-light", "color-dodge", "hue", "luminosity", "luminance",
+         "alpha"]
 
 
 @pytest.mark.parametrize("kind", KINDS)
