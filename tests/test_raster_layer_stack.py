@@ -252,3 +252,28 @@ def test_stack_equals_composite_on_the_suites_layer_tests():
         assert np.abs(_stack(sc, "shader") - ref).max() < 2e-5, f.name
         assert np.abs(_stack(sc, "reference") - _composite(sc, "reference")).max() < 2e-5, f.name
     assert n >= 20, n
+
+
+def test_a_layered_tile_too_dense_for_llvmpipe_falls_back_to_the_twins_stack():
+    from svgshade.raster.gl import _is_llvmpipe
+
+    if not _is_llvmpipe():
+        pytest.skip("only llvmpipe has the loop cap")
+    rng = np.random.default_rng(0)
+    tri = []
+    for _ in range(1500):  # 1500 slivers in one tile: over the cap of 65535 / 17 references
+        x, y = rng.uniform(1, 14), rng.uniform(1, 14)
+        tri += [(x, y), (x + 1.5, y + 0.3), (x + 0.4, y + 1.2)]
+    from _raster_scenes import poly_points
+
+    pts = torch.cat([poly_points(tri[3 * i:3 * i + 3]) for i in range(1500)])
+    path = fill_path(pts, (0.9, 0.1, 0.1, 1.0), segments=[3] * 1500, closed=[True] * 1500)
+    sc = scene([rect_path(0, 0, 16, 16, (0.1, 0.5, 0.9)), path], 16, 16)
+    sc.layers = [Layer(1, 2, opacity=0.6, blend="difference")]
+    with pytest.warns(RuntimeWarning, match="drawn by the numpy twin"):
+        got = forward.premult_array(sc, 16, 16, "shader")
+    def draw(paths):
+        return forward._premult(type(sc)(sc.canvas, paths), 16, 16, "reference")
+
+    want = np.asarray(composite(sc, 16, 16, draw, NumpyOps(np.float32)))
+    assert np.abs(got - want).max() < 2e-5 and np.abs(want[8, 8] - [0.1, 0.5, 0.9, 1.0]).max() > 0.05
