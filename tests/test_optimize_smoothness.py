@@ -91,3 +91,40 @@ def test_whole_scene_equals_the_metric_on_real_svgs(shared_data) -> None:
                 assert abs(float(values[k]) - ref) < 1e-9 * max(1.0, ref), (name, k)
         mean = curvature_variation([p.points.double() for p in scene.paths], scene)
         assert abs(1.0 / (1.0 + float(mean)) - smoothness(scene)) < 1e-9
+
+
+def test_one_instance_follows_topology_changes() -> None:
+    """The index tensors are cached between calls: an instance fed points whose open subpath
+    closes (end moved onto its start), opens again, and whose handles collapse must give what a
+    fresh instance and the metric give for each of them, values and gradients."""
+    from svgshade.optimize.smoothness import CurvatureVariation
+
+    scene = _scene(4)
+    term = CurvatureVariation(scene)
+    base = [p.points.detach().clone() for p in scene.paths]
+    closed_open = [q.clone() for q in base]
+    closed_open[1][-1] = closed_open[1][0]  # the open subpath now ends on its start: closed
+    collapsed = [q.clone() for q in base]
+    collapsed[0][1] = collapsed[0][0]  # a zero-length handle: coincident samples are merged
+    collapsed[2][4] = collapsed[2][3]
+    for pts in (base, closed_open, base, collapsed, collapsed, base):
+        mine = [q.clone().requires_grad_(True) for q in pts]
+        fresh = [q.clone().requires_grad_(True) for q in pts]
+        v_mine, valid_mine = term.per_path(mine)
+        v_fresh, valid_fresh = CurvatureVariation(scene).per_path(fresh)
+        assert torch.equal(v_mine, v_fresh) and (valid_mine == valid_fresh).all()
+        v_mine[torch.from_numpy(valid_mine)].mean().backward()
+        v_fresh[torch.from_numpy(valid_fresh)].mean().backward()
+        for a, b in zip(mine, fresh, strict=True):
+            assert torch.equal(a.grad, b.grad)
+        probe = scene.clone()
+        for p, q in zip(probe.paths, pts, strict=True):
+            p.points = q
+        for k, p in enumerate(probe.paths):
+            ref = path_curvature_variation(p, probe)
+            assert valid_mine[k] == (ref is not None)
+            if ref is not None:
+                assert abs(float(v_mine[k]) - ref) < 1e-9 * max(1.0, ref)
+    # the three kinds of points gave three different values: the cache was not simply reused
+    vals = {round(float(term(pts)), 12) for pts in (base, closed_open, collapsed)}
+    assert len(vals) == 3

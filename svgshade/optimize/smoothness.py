@@ -8,7 +8,9 @@ samples (zero-length handles) are dropped with a mask computed without gradient,
 merges them; their angle would be undefined.
 
 :class:`CurvatureVariation` does the whole scene in a few tensor operations (the topology is
-indexed once; the masks, which depend on the current points, are rebuilt each call in numpy):
+indexed once; the masks, which depend on the current points, are tested each call in one numpy
+pass, and the index tensors built from them are rebuilt only when they change, which an
+optimization almost never makes them do: 2.6 -> 1.1 ms per forward on a 22-path emoji):
 per path and per subpath, a loop of small torch operations was the larger part of the loss and a
 third of the backward time on a 22-path emoji (tools/bench_customize.py: loss 11.9 -> 6.3 ms,
 backward 19.8 -> 13.3 ms per iteration).
@@ -17,6 +19,7 @@ backward 19.8 -> 13.3 ms per iteration).
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -67,6 +70,32 @@ class CurvatureVariation:
             cubic_at += int(idx.shape[0])
         self._cubics = torch.cat(cubics) if cubics else torch.zeros((0, 4), dtype=torch.long)
         self._n_samples = cubic_at * _SAMPLES
+        self._ends = torch.tensor([e for *_, e in self._subpaths if e >= 0], dtype=torch.long)
+        # every subpath's candidate edges (sample i to i + 1); only the last one's end depends on
+        # whether an open subpath counts as closed now: its start, or its end point's slot
+        a_, b_closed, b_open, sub, last = [], [], [], [], []
+        end_slot = self._n_samples
+        for j, (_k, _count, samples, _start, end) in enumerate(self._subpaths):
+            a_.append(samples)
+            b_closed.append(np.roll(samples, -1))
+            bo = np.roll(samples, -1)
+            if end >= 0:
+                bo[-1] = end_slot
+                end_slot += 1
+            b_open.append(bo)
+            sub.append(np.full(len(samples), j))
+            la = np.zeros(len(samples), bool)
+            la[-1] = True
+            last.append(la)
+
+        def cat(xs: list[np.ndarray], dt: type) -> np.ndarray:
+            return np.concatenate(xs).astype(dt) if xs else np.zeros(0, dt)
+
+        self._edge_a, self._edge_b_closed = cat(a_, np.int64), cat(b_closed, np.int64)
+        self._edge_b_open, self._edge_sub = cat(b_open, np.int64), cat(sub, np.int64)
+        self._edge_last = cat(last, bool)
+        self._edge_off = np.concatenate([[0], np.cumsum([len(x) for x in a_], dtype=np.int64)])
+        self._cache: tuple[tuple[bytes, bytes, str], tuple[Any, ...] | None] | None = None
 
     def per_path(self, points: Sequence[torch.Tensor]) -> tuple[torch.Tensor, np.ndarray]:
         """(value per path [P], which paths have any term [P] bool)."""
@@ -75,32 +104,70 @@ class CurvatureVariation:
             raise ValueError(f"{len(pts)} point tensors for {self.n_paths} paths")
         allp = torch.cat(pts) if pts else torch.zeros((0, 2))
         out = allp.new_zeros((self.n_paths,))
-        valid = np.zeros(self.n_paths, bool)
         if not self._subpaths:
-            return out, valid
+            return out, np.zeros(self.n_paths, bool)
         dev = allp.device
         basis = _bernstein(allp.dtype).to(dev)
         verts = torch.einsum("nk,skd->snd", basis, allp[self._cubics.to(dev)]).reshape(-1, 2)
-        ends = [e for *_, e in self._subpaths if e >= 0]
-        if ends:
-            verts = torch.cat([verts, allp[torch.tensor(ends, dtype=torch.long, device=dev)]])
+        if self._ends.numel():
+            verts = torch.cat([verts, allp[self._ends.to(dev)]])
         vd = verts.detach().cpu().double().numpy()
         pd = allp.detach().cpu().double().numpy()
+        ix = self._indices(vd, pd, dev)
+        if ix is None:
+            return out, np.zeros(self.n_paths, bool)
+        edge_a, edge_b, ip, ic, term_i, term_j, term_e, term_path, seg, valid = ix
+        d = verts[edge_b] - verts[edge_a]
+        e = torch.sqrt((d * d).sum(dim=1) + 1e-30)
+        dp, dc = d[ip], d[ic]
+        theta = torch.atan2(dp[:, 0] * dc[:, 1] - dp[:, 1] * dc[:, 0], (dp * dc).sum(dim=1))
+        kappa = 2.0 * theta / (e[ip] + e[ic])
+        terms = (kappa[term_i] - kappa[term_j]).abs() * e[term_e]
+        out = out.index_add(0, term_path, terms)
+        return out / seg.to(device=dev, dtype=out.dtype), valid.copy()
+
+    def _indices(self, vd: np.ndarray, pd: np.ndarray, dev: torch.device) -> tuple[Any, ...] | None:
+        """The index tensors of the kept edges, angles and terms (None: no path has terms).
+
+        Why cached: they change only when an open subpath closes or opens, or an edge shrinks
+        under 1e-9, which an optimization almost never does; so the per-subpath loop that builds
+        them runs once and later calls only test those two conditions, vectorized (the same
+        values as the loop computes, so the same indices: bit-identical results)."""
+        closed = self._closed_now(pd)
+        b = np.where(closed[self._edge_sub] | ~self._edge_last, self._edge_b_closed, self._edge_b_open)
+        keep = np.linalg.norm(vd[b] - vd[self._edge_a], axis=1) > _EDGE_EPS
+        key = (closed.tobytes(), keep.tobytes(), str(dev))
+        if self._cache is None or self._cache[0] != key:
+            self._cache = (key, self._build(closed, keep, dev))
+        return self._cache[1]
+
+    def _closed_now(self, pd: np.ndarray) -> np.ndarray:
+        """Per subpath: closed, or open with its end within 1e-6 of the canvas from its start."""
+        closed = np.array([end < 0 for *_, end in self._subpaths], bool)
+        for j in np.flatnonzero(~closed):
+            _, _, _, start, end = self._subpaths[j]
+            closed[j] = bool(np.linalg.norm(pd[end] - pd[start]) / self.size <= 1e-6)
+        return closed
+
+    def _build(self, closed_now: np.ndarray, keep_all: np.ndarray,
+               dev: torch.device) -> tuple[Any, ...] | None:
+        """The index tensors for these closed flags and kept edges (the loop over subpaths)."""
         edge_a, edge_b, ang_p, ang_c, term_i, term_j, term_e, term_path = ([] for _ in range(8))
         segments = np.zeros(self.n_paths)
+        valid = np.zeros(self.n_paths, bool)
         n_edges = n_kappa = 0
         end_slot = self._n_samples
-        for k, count, samples, start, end in self._subpaths:
+        for j, (k, count, samples, _start, end) in enumerate(self._subpaths):
             closed = end < 0
             ring = samples
             if not closed:
-                if np.linalg.norm(pd[end] - pd[start]) / self.size <= 1e-6:
+                if closed_now[j]:
                     closed = True
                 else:
                     ring = np.append(samples, end_slot)
                 end_slot += 1
             a, b = (ring, np.roll(ring, -1)) if closed else (ring[:-1], ring[1:])
-            keep = np.linalg.norm(vd[b] - vd[a], axis=1) > _EDGE_EPS
+            keep = keep_all[self._edge_off[j]:self._edge_off[j + 1]]
             a, b = a[keep], b[keep]
             m = len(a)
             if m < 3:
@@ -129,21 +196,14 @@ class CurvatureVariation:
             segments[k] += count
             valid[k] = True
         if not edge_a:
-            return out, valid
+            return None
 
         def cat(xs: list[np.ndarray]) -> torch.Tensor:
             return torch.from_numpy(np.concatenate(xs).astype(np.int64)).to(dev)
 
-        d = verts[cat(edge_b)] - verts[cat(edge_a)]
-        e = torch.sqrt((d * d).sum(dim=1) + 1e-30)
-        ip, ic = cat(ang_p), cat(ang_c)
-        dp, dc = d[ip], d[ic]
-        theta = torch.atan2(dp[:, 0] * dc[:, 1] - dp[:, 1] * dc[:, 0], (dp * dc).sum(dim=1))
-        kappa = 2.0 * theta / (e[ip] + e[ic])
-        terms = (kappa[cat(term_i)] - kappa[cat(term_j)]).abs() * e[cat(term_e)]
-        out = out.index_add(0, cat(term_path), terms)
-        seg = torch.from_numpy(np.maximum(segments, 1.0)).to(device=dev, dtype=out.dtype)
-        return out / seg, valid
+        seg = torch.from_numpy(np.maximum(segments, 1.0))
+        return (cat(edge_a), cat(edge_b), cat(ang_p), cat(ang_c), cat(term_i),
+                cat(term_j), cat(term_e), cat(term_path), seg, valid)
 
     def __call__(self, points: Sequence[torch.Tensor]) -> torch.Tensor:
         """Mean over the paths that have terms (0 when none has)."""
