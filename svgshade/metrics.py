@@ -14,7 +14,6 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
-from scipy.spatial import cKDTree
 
 from .backends import check_backend
 from .errors import InputError
@@ -57,16 +56,30 @@ def control_points(scene: Scene) -> np.ndarray:
 
 
 def hausdorff(a: np.ndarray, b: np.ndarray) -> float:
-    """Symmetric Hausdorff distance between two finite point sets (exact, by k-d tree)."""
+    """Symmetric Hausdorff distance between two finite point sets (exact, all pairs).
+
+    Brute force in blocks rather than scipy's k-d tree: emoji have hundreds to a few thousand
+    control points (a few million pairs), and importing ``scipy.spatial`` alone took 0.5-0.9 s of
+    every ``customize`` run; the values are the same (tests compare with scipy)."""
     a = np.asarray(a, dtype=np.float64).reshape(-1, 2)
     b = np.asarray(b, dtype=np.float64).reshape(-1, 2)
     if len(a) == 0 or len(b) == 0:
         raise InputError("the Hausdorff distance needs two non-empty point sets")
     if not (np.isfinite(a).all() and np.isfinite(b).all()):
         raise InputError("control points are not finite")
-    d_ab = cKDTree(b).query(a, k=1)[0].max()
-    d_ba = cKDTree(a).query(b, k=1)[0].max()
-    return float(max(d_ab, d_ba))
+    return float(np.sqrt(max(_directed_sq(a, b), _directed_sq(b, a))))
+
+
+def _directed_sq(a: np.ndarray, b: np.ndarray, block_pairs: int = 1 << 22) -> float:
+    """max over ``a`` of the squared distance to the nearest point of ``b``."""
+    step = max(1, block_pairs // len(b))
+    worst = 0.0
+    for i in range(0, len(a), step):
+        x = a[i:i + step]
+        dx = x[:, None, 0] - b[None, :, 0]
+        dy = x[:, None, 1] - b[None, :, 1]
+        worst = max(worst, float((dx * dx + dy * dy).min(axis=1).max()))
+    return worst
 
 
 def shape_similarity(exemplar: Scene, result: Scene) -> float:

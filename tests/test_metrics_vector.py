@@ -70,6 +70,23 @@ def test_hausdorff_matches_scipy(seed: int) -> None:
     assert hausdorff(a, b) == pytest.approx(ref, abs=1e-12)
 
 
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_hausdorff_equals_the_kd_tree_exactly_in_any_blocks(seed: int) -> None:
+    """The brute-force blocks give scipy k-d tree's value to the bit (Sim_s did not move when
+    it replaced the tree), whatever the block size (a block of 7 pairs crosses rows)."""
+    from scipy.spatial import cKDTree
+
+    from svgshade.metrics import _directed_sq
+
+    rng = np.random.default_rng(seed)
+    a = rng.random((int(rng.integers(1, 300)), 2)) * 2 - 0.5
+    b = rng.random((int(rng.integers(1, 300)), 2))
+    tree = max(cKDTree(b).query(a, k=1)[0].max(), cKDTree(a).query(b, k=1)[0].max())
+    assert hausdorff(a, b) == float(tree)
+    for block in (7, len(b), 1 << 22):
+        assert float(np.sqrt(max(_directed_sq(a, b, block), _directed_sq(b, a, block)))) == float(tree)
+
+
 def test_sim_s_shift_by_a_tenth_of_the_canvas() -> None:
     pts = circle_points(r=0.3, n=2)  # 6 control points, at least 0.3 apart
     ex = scene_of([closed_path(pts)])
