@@ -15,6 +15,8 @@ from svgshade.optimize.losses import (
     build_image_loss,
     gaussian_pyramid,
     parse_loss_spec,
+    pyr_down,
+    pyr_down_matrix,
     random_crop_grid,
     random_perspective_grid,
 )
@@ -47,6 +49,43 @@ def test_pyramid_loss_value_against_independent_sum() -> None:
     got = PyramidLoss()(_nchw(x), _nchw(y)).item()
     assert got == pytest.approx(300 * want, rel=1e-4)
     assert PyramidLoss()(_nchw(x), _nchw(x)).item() == 0.0
+
+
+@pytest.mark.parametrize("h, w", [(224, 224), (37, 50), (3, 2), (2, 9), (1, 5)])
+def test_matrix_pyramid_equals_the_convolutions(h: int, w: int) -> None:
+    """The loss runs each pyrDown as D_h · x · D_wᵀ on the residual x − y: the same levels as the
+    strided convolutions (themselves checked against OpenCV above), the same loss and gradient
+    to float32 rounding, at odd sizes and at sides of 1 and 2 (replicated borders) too."""
+    g = torch.Generator().manual_seed(h * 100 + w)
+    x = torch.rand(1, 3, h, w, generator=g, requires_grad=True)
+    y = torch.rand(1, 3, h, w, generator=g)
+    if min(h, w) > 2:
+        down = pyr_down_matrix(h).float() @ x.detach() @ pyr_down_matrix(w).float().t()
+        torch.testing.assert_close(down, pyr_down(x.detach()), atol=1e-6, rtol=0)
+    old = 0.0
+    for k, (a, b) in enumerate(zip(gaussian_pyramid(x, 4), gaussian_pyramid(y, 4), strict=True)):
+        old = old + (1.0 / (k + 1)) * torch.nn.functional.mse_loss(a, b)
+    old = 300 * old
+    new = PyramidLoss()(x, y)
+    assert float(new) == pytest.approx(float(old), rel=1e-6)
+    g_old, = torch.autograd.grad(old, x)
+    g_new, = torch.autograd.grad(new, x)
+    torch.testing.assert_close(g_new, g_old, rtol=1e-5, atol=1e-6 * float(g_old.abs().max()))
+
+
+def test_matrix_pyramid_gradient_by_finite_differences() -> None:
+    g = torch.Generator().manual_seed(3)
+    x = torch.rand(1, 3, 19, 14, generator=g, dtype=torch.float64, requires_grad=True)
+    y = torch.rand(1, 3, 19, 14, generator=g, dtype=torch.float64)
+    loss = PyramidLoss()
+    grad, = torch.autograd.grad(loss(x, y), x)
+    h = 1e-6
+    for idx in ((0, 0, 0, 0), (0, 1, 9, 7), (0, 2, 18, 13), (0, 0, 1, 12)):
+        xp, xm = x.detach().clone(), x.detach().clone()
+        xp[idx] += h
+        xm[idx] -= h
+        fd = (float(loss(xp, y)) - float(loss(xm, y))) / (2 * h)
+        assert fd == pytest.approx(float(grad[idx]), rel=1e-6, abs=1e-9)
 
 
 def test_identity_augmentations_reproduce_the_image() -> None:

@@ -22,6 +22,7 @@ import torch.nn.functional as F
 from ..errors import InputError
 
 ImageLoss = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+_LevelMats = tuple[torch.Tensor, torch.Tensor]  # (D_h, D_wᵀ) of one pyramid level
 
 # 5-tap binomial kernel (the usual Gaussian-pyramid "REDUCE" kernel, sigma ~ 1).
 _BINOMIAL = torch.tensor([1.0, 4.0, 6.0, 4.0, 1.0]) / 16.0
@@ -77,11 +78,33 @@ def gaussian_pyramid(x: torch.Tensor, levels: int = 4) -> list[torch.Tensor]:
     return out
 
 
+def pyr_down_matrix(n: int) -> torch.Tensor:
+    """[ceil(n/2), n] float64: :func:`pyr_down` along one axis of length ``n`` as a matrix (the
+    binomial taps folded by the reflect-101 border, or by replication when ``n`` <= 2)."""
+    taps = _BINOMIAL.tolist()
+    m = torch.zeros(((n + 1) // 2, n), dtype=torch.float64)
+    for o in range(m.shape[0]):
+        for t, k in enumerate(taps):
+            j = 2 * o + t - 2
+            if n > 2:
+                j = -j if j < 0 else (2 * (n - 1) - j if j >= n else j)
+            else:
+                j = min(max(j, 0), n - 1)
+            m[o, j] += k
+    return m
+
+
 class PyramidLoss:
     """``scale × Σ_l weights[l] · MSE(pyr_l(x), pyr_l(y))``: the released code's image loss.
 
     Why a pyramid: the coarse levels give gradients to control points far from their target
     edge (a plain MSE only sees the pixels an edge crosses).
+
+    Computed as ``Σ_l w_l · mean(pyr_l(x − y)²)`` (the pyramid is linear) with each pyrDown as two
+    small matrix products, ``D_h · r · D_wᵀ`` (:func:`pyr_down_matrix`): on CPU the strided
+    convolutions' backward was most of the loss's cost (tools/bench_customize.py: 8.1 → 3.0 ms per
+    forward and backward at 224²). The values agree with :func:`gaussian_pyramid`'s to float
+    rounding (tests), not to the bit.
     """
 
     def __init__(self, levels: int = 4, weights: Sequence[float] | None = None, scale: float = 300.0):
@@ -90,22 +113,29 @@ class PyramidLoss:
         if len(self.weights) != levels:
             raise InputError(f"pyramid loss needs {levels} weights, got {len(self.weights)}")
         self.scale = scale
-        self._cache: tuple[tuple[int, tuple[int, ...], int], list[torch.Tensor]] | None = None
+        self._mats: dict[tuple[int, int, torch.dtype, torch.device], list[_LevelMats]] = {}
 
-    def _target_pyramid(self, y: torch.Tensor) -> list[torch.Tensor]:
-        """The target's pyramid, cached: the target is the same tensor every iteration."""
-        if y.requires_grad:
-            return gaussian_pyramid(y, self.levels)
-        key = (y.data_ptr(), tuple(y.shape), y._version)
-        if self._cache is None or self._cache[0] != key:
-            self._cache = (key, gaussian_pyramid(y, self.levels))
-        return self._cache[1]
+    def _matrices(self, x: torch.Tensor) -> list[_LevelMats]:
+        """(D_h, D_wᵀ) of each level below the first, for images of ``x``'s size (cached)."""
+        h, w = x.shape[-2:]
+        key = (h, w, x.dtype, x.device)
+        mats = self._mats.get(key)
+        if mats is None:
+            mats = []
+            for _ in range(self.levels - 1):
+                if min(h, w) < 2:  # as gaussian_pyramid: no level below a 1-pixel side
+                    break
+                mats.append((pyr_down_matrix(h).to(x), pyr_down_matrix(w).t().contiguous().to(x)))
+                h, w = (h + 1) // 2, (w + 1) // 2
+            self._mats[key] = mats
+        return mats
 
     def __call__(self, x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-        px, py = gaussian_pyramid(x, self.levels), self._target_pyramid(y)
-        total = x.new_zeros(())
-        for w, a, b in zip(self.weights, px, py, strict=False):
-            total = total + w * F.mse_loss(a, b)
+        r = x - y
+        total = self.weights[0] * (r * r).mean()
+        for wt, (dh, dwt) in zip(self.weights[1:], self._matrices(x), strict=False):
+            r = dh @ r @ dwt
+            total = total + wt * (r * r).mean()
         return self.scale * total
 
 
