@@ -133,6 +133,18 @@ def default_render_fn(backend: str, background: Sequence[float]) -> RenderFn:
     return fn
 
 
+def _loop_render(render_fn: RenderFn | None, cfg: OptimizeConfig) -> RenderFn:
+    """The loop's render as [1, 3, H, W] RGB over ``cfg.background``: ``to_rgb`` of
+    ``render_fn``, or without one the rasterizer's ``render_planes`` (the same bits as
+    ``to_rgb(svgshade.render(...))``, with less glue per iteration)."""
+    if render_fn is not None:
+        return lambda scene, w, h: to_rgb(render_fn(scene, w, h), cfg.background)
+    from ..raster.render import render_planes
+
+    bg = tuple(float(c) for c in cfg.background)[:3]
+    return lambda scene, w, h: render_planes(scene, w, h, bg, cfg.backend)
+
+
 def _colour_tensors(scene: Scene) -> list[torch.Tensor]:
     out = []
     for p in scene.paths:
@@ -233,7 +245,7 @@ def _step(i: int, cfg: OptimizeConfig, current: Scene, tgt: torch.Tensor, size: 
         opt.zero_grad(set_to_none=True)
 
     t0 = time.perf_counter()
-    img = to_rgb(render(current, w, h), cfg.background)
+    img = render(current, w, h)
     t1 = time.perf_counter()
     l_img = terms.image(img, tgt)
     l_pro = terms.procrustes(current) if lam else img.new_zeros(())
@@ -300,7 +312,7 @@ def _optimize(
     t_start = time.perf_counter()
     timings = {"render": 0.0, "loss": 0.0, "backward": 0.0, "step": 0.0, "checkpoint": 0.0, "snapshot": 0.0}
     w, h = working_size(scene, cfg.size)
-    render = render_fn or default_render_fn(cfg.backend, cfg.background)
+    render = _loop_render(render_fn, cfg)
     tgt = prepare_target(target, w, h, cfg.background)
 
     initial = scene.clone()
@@ -359,7 +371,7 @@ def _optimize(
         t.requires_grad_(False)
     with torch.no_grad():
         t0 = time.perf_counter()
-        final = to_rgb(render(current, w, h), cfg.background)
+        final = render(current, w, h)
         timings["render"] += time.perf_counter() - t0
     if snap_dir is not None and cfg.snapshot_every:
         save_png(snap_dir / f"iter_{n:04d}.png", image_to_uint8(final))

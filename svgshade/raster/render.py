@@ -227,6 +227,27 @@ def _render(scene: Scene, width: int, height: int, background: ColorLike, backen
     return _unpremultiply(torch.cat([out_rgb, out_a], dim=-1))
 
 
+def render_planes(scene: Scene, width: int, height: int, background: ColorLike,
+                  backend: str = "shader") -> torch.Tensor:
+    """``to_rgb(render(scene, W, H, background=background), ...)`` as [1, 3, H, W] float32 RGB,
+    the same bits forward and backward, with about half the glue's cost: the compositing runs on
+    channel planes instead of on strided channels of [H, W, 4] (the optimization loop's render;
+    3.3 of 7.6 ms CPU per iteration at 224² went to this glue). The background must be opaque
+    (the loop's is an RGB colour)."""
+    with _one_torch_thread():
+        w, h = _check_size(width, height)
+        check_backend(backend, error=RenderError)
+        dev, dt = _scene_device(scene)
+        bg = parse_background(background, dt, dev)
+        if bg is None or float(bg[3]) < 1.0:
+            raise RenderError(f"render_planes needs an opaque background, got {background!r}")
+        premult = scene_premult(scene, w, h, backend, dev, dt)
+        bg = bg.to(premult.dtype)
+        p = premult.permute(2, 0, 1)
+        rgb = p[:3] + (1 - p[3:4]) * bg[:3, None, None] * bg[3]  # _render's operations, in its order
+        return rgb.clamp(0, 1).unsqueeze(0).float()  # to_rgb of an opaque image adds 0: the same values
+
+
 def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device, dt: torch.dtype
                   ) -> torch.Tensor:
     """The premultiplied image of a whole scene: one pass, or the compositor for its layers."""
