@@ -154,6 +154,8 @@ def customize(exemplar: Scene, target: np.ndarray, config: CustomizeConfig | Non
         opt = optimize(init_scene, target, config=cfg, clip=clip, checkpoint=checkpoint, resume=resume,
                        snapshots=snapshots, render_fn=render_fn)
     if from_probe and opt.resumed_from is not None:  # the probe's iterations ran in this call too
+        # (the loop's timings cover only the resumed part: keep its count for per-iteration figures)
+        opt.timings["iterations_timed"] = opt.timings["iterations_run"]
         opt.timings["iterations_run"] += opt.resumed_from
         opt.resumed_from = None
     timings["optimize"] = opt.timings

@@ -160,6 +160,10 @@ def test_nothing_to_repair_ends_exactly_where_the_plain_run_ends() -> None:
     off = customize(full, img, CustomizeConfig(**kw, repair=RepairConfig(enabled=False)), initial=full)
     assert off.report["repaired"] == [] and "repair" not in off.report["timings"]
     assert on.report["repaired"] == [] and "repair" in on.report["timings"]
+    # all 12 iterations ran; the loop's step timings cover the 12 - round(0.3 * 12) after the probe
+    timed = on.report["timings"]["optimize"]
+    assert timed["iterations_run"] == 12 and timed["iterations_timed"] == 8
+    assert "iterations_timed" not in off.report["timings"]["optimize"]
     for p, q in zip(on.scene.paths, off.scene.paths, strict=True):
         assert torch.equal(p.points, q.points) and torch.equal(p.fill, q.fill)
 

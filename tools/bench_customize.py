@@ -92,7 +92,8 @@ def main(argv: list[str] | None = None) -> int:
         report = json.loads((tmpd / "work" / "report.json").read_text())
     t = report["timings"]
     o = t["optimize"]
-    n_it = max(o.get("iterations_run", args.iterations), 1)
+    # the loop's per-step timings cover the iterations after the repair probe (when it resumed)
+    n_it = max(o.get("iterations_timed", o.get("iterations_run", args.iterations)), 1)
     print(f"pair: {ex.name} -> {tg.name}; result {report['paths']['result']} paths "
           f"({report['paths']['initial']} after alignment); {args.size}², {args.iterations} iterations, "
           f"backend {args.backend}, {os.cpu_count()} CPUs, options {args.option or 'defaults'}, "
