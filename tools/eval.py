@@ -21,7 +21,7 @@ the table, for svgshade and each other reusing method: how many counterparts eit
 (the headroom of a per-path choice between them; ``reuse_right`` in per_pair.json lists them).
 
     python tools/eval.py [--data DIR] [--out DIR] [--limit N] [--pairs REGEX] [--iterations 200]
-        [--methods svgshade,no-align,...] [--backend reference|shader]
+        [--methods svgshade,no-align,...] [--backend reference|shader] [--align-option KEY=VALUE]
 """
 
 from __future__ import annotations
@@ -116,11 +116,15 @@ def reuse_recall(scene: svgshade.Scene, exemplar: svgshade.Scene, target: svgsha
 
 
 def align_options(args: argparse.Namespace) -> Any:
-    """The alignment's options here: the defaults (224² whatever --size) on the chosen backend."""
+    """The alignment's options here: the defaults (224² whatever --size) on the chosen backend,
+    with the ``--align-option`` settings."""
     from svgshade.align.align import AlignOptions
 
     opts = AlignOptions()
     set_align_option(opts, "backend", args.backend)
+    for text in args.align_option:  # KEY=VALUE, the value taking the field's type
+        key, _, value = text.partition("=")
+        set_align_option(opts, key, value)
     return opts
 
 
@@ -298,6 +302,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reclaim-option", action="append", default=[], type=key_value, metavar="KEY=VALUE",
                     help="reclaim option (min_iou, max_delta_e, iterations, size); repeatable")
     ap.add_argument("--backend", default="reference", choices=("reference", "shader"))
+    ap.add_argument("--align-option", action="append", default=[], metavar="KEY=VALUE",
+                    help="an alignment option by its flat name (render_match=true), repeatable")
     ap.add_argument("--repair", action=argparse.BooleanOptionalAction, default=True,  # issue 18
                     help="customize with the residual repair (customize's default; --no-repair: without; "
                          "docs/repair.md)")

@@ -37,6 +37,7 @@ import argparse
 import importlib.util
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -128,6 +129,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 agree = []
                 left_out = {}
                 n_out = len(exemplar.paths)
+                rep = None
             else:
                 kw = {} if temperature is None else {"temperature": temperature}
                 if threshold is not None:
@@ -173,6 +175,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
             ties = (listing_ties(mp, ex_key, tg_key, ex_shape, tg_shape, tmasks, wrong, taken)
                     if feat != "as-is" else 0)
             missed = sorted(set(counterpart) - {e for e, _, v in detail if v is not None and v >= 0.5})
+            why_missed = (census(missed, {e: v for e, _, v in detail}, rep, tmasks, counterpart)
+                          if rep is not None else {})
             level = (levels or {}).get((row["exemplar_file"], row["target_file"]), {})
             level_of = {e: level.get(ex_shape.get(e), "?") for e in counterpart}
             ref, _ = prepare_image(clean, w, h)
@@ -184,10 +188,72 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                             missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)],
                             missed_why=[left_out.get(e, "reused, not on its counterpart") for e in missed],
                             missed_level=[level_of[e] for e in missed],
+                            census=[why_missed.get(e, ["as-is", ""]) for e in missed],
                             listed_level=sorted(level_of.values()),
                             n_out=n_out,
                             n_target=len(target.paths), mse=mse, time=dt))
     return out
+
+
+CENSUS = ("not matchable", "not matched", "wrong component", "registration off", "accepted then dropped")
+
+
+def census(missed: list[int], iou: dict[int, float | None], rep, tmasks: list[np.ndarray],  # noqa: ANN001
+           counterpart: dict[int, int]) -> dict[int, list[str]]:
+    """Why each missed listed counterpart was missed: exemplar path -> [class, detail].
+
+    Classes (:data:`CENSUS`), from the report's ``claimed`` (the components each path claimed at
+    match time, before registration), ``left_out`` and the reuse's IoU: *not matchable* (too few
+    visible pixels, draws nothing); *not matched* (claimed nothing); *wrong component* (what it
+    claimed lies mostly, >= half its pixels, outside the counterpart's target shape); *registration
+    off* (right component, but the move failed the fit test or landed under IoU 0.5); *accepted
+    then dropped* (right component, a fitting move, refused by an acceptance or follow test).
+    The detail names the test, and for match failures the rank of the right component (the one
+    overlapping the counterpart most) in the path's descriptor probabilities."""
+    out: dict[int, list[str]] = {}
+    for e in missed:
+        why = rep.left_out.get(e, "")
+        target = tmasks[counterpart[e]]
+        cs = rep.claimed.get(e, [])
+        inside = np.bincount(rep.labels[target & (rep.labels >= 0)], minlength=rep.n_components)
+        right_c = int(np.argmax(inside)) if inside.any() else -1
+        rank = ""
+        if right_c >= 0 and rep.probability is not None and e < len(rep.probability):
+            row = rep.probability[e]
+            rank = (f"right component ranked {int((row > row[right_c]).sum()) + 1}, "
+                    f"p={row[right_c]:.2f}, c{right_c}")
+        if "visible px" in why or why == "draws nothing":
+            out[e] = ["not matchable", why]
+            continue
+        if not cs:
+            out[e] = ["not matched", rank]
+            continue
+        region = np.isin(rep.labels, cs)
+        if float((region & target).sum()) < 0.5 * float(region.sum()):
+            out[e] = ["wrong component", f"{why or 'reused'}; {rank}"]
+        elif e in iou or why.startswith(("fit ", "render score")):
+            out[e] = ["registration off", why or f"reused at IoU {iou.get(e)}"]
+        else:
+            out[e] = ["accepted then dropped", why]
+    return out
+
+
+def census_lines(rows: list[dict]) -> str:
+    """Missed counterparts per census class, with the most frequent details of each."""
+    n: dict[str, int] = defaultdict(int)
+    details: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for r in rows:
+        for cls, det in r.get("census", []):
+            n[cls] += 1
+            details[cls][det.split(";")[0].split(":")[0].split(" 0.")[0].split(" <")[0]] += 1
+    total = sum(n.values())
+    lines = [f"census of {total} missed listed counterparts:"]
+    for cls in [*CENSUS, "as-is"]:
+        if n[cls]:
+            ranked = sorted(details[cls].items(), key=lambda kv: -kv[1])[:4]
+            top = ", ".join(f"{k or '-'} {v}" for k, v in ranked)
+            lines.append(f"  {cls}: {n[cls]} ({top})")
+    return "\n".join(lines)
 
 
 def summarize(rows: list[dict], key: str) -> dict:
@@ -315,6 +381,11 @@ def main(argv: list[str] | None = None) -> int:
                     help="an AlignOptions field as key=value (float), repeatable")
     ap.add_argument("--json", default=None, help="write per-pair results here")
     ap.add_argument("--by", default="category", help="group rows by this field (category or pair)")
+    ap.add_argument("--census", action="store_true",
+                    help="print why each missed listed counterpart was missed, per class (pairs.tsv rows)")
+    ap.add_argument("--pairs", default="", help="regex on 'exemplar -> target' to select pairs")
+    ap.add_argument("--table", default="",
+                    help="only the pairs of this table (pairs.tsv, pairs_generated.tsv)")
     ap.add_argument("--bench", action="store_true",
                     help="only time align() on the exemplars with 18-22 paths at 512 px input")
     args = ap.parse_args(argv)
@@ -328,6 +399,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = read_pairs(data, ("pairs.tsv", "pairs_generated.tsv"))  # each with its degradation seed
     gt, levels = read_matches(data)
     rows = _split().select(rows, args.split)  # issue 18: per table, before --every/--limit
+    if args.table:
+        rows = [r for r in rows if r["table"] == args.table]
+    if args.pairs:
+        rows = [r for r in rows if re.search(args.pairs, f'{r["exemplar_file"]} -> {r["target_file"]}')]
     rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]
@@ -356,6 +431,8 @@ def main(argv: list[str] | None = None) -> int:
             print(table({k: v for k, v in res.items() if v}, f"{variant} / {feat}"))
             print(wrong_reuses(shared))
             print(missed_by_level([r for r in shared if r["table"] == "pairs.tsv"], "pairs.tsv"))
+            if args.census:
+                print(census_lines([r for r in shared if r["table"] == "pairs.tsv"]))
     if args.json:
         write_json(FsPath(args.json), results)
     return 0

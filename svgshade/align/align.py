@@ -31,6 +31,7 @@ from .layers import layer_order
 from .new_paths import trace_unclaimed
 from .options import AlignOptions
 from .register import register_matches
+from .render_match import match_by_rendering
 from .report import AlignReport
 from .segments import exemplar_segments
 
@@ -72,8 +73,12 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     keep_in_place(frame, draft)
     with _timed(timings, "matching"):
         match_rest(frame, draft, pdesc, cdesc)
+    claimed = {p: list(cs) for p, cs in draft.regions.items() if cs}
     with _timed(timings, "registration"):
-        accept(frame, draft, register_matches(frame, draft))
+        moves = register_matches(frame, draft)
+        if opt.register.render_match:
+            moves = match_by_rendering(frame, draft, moves)
+        accept(frame, draft, moves)
         recall_strays(frame, draft)
         follow_containers(frame, draft)
         keep_hidden(frame, draft)
@@ -85,7 +90,9 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     out = Scene(canvas=copy.deepcopy(exemplar.canvas), paths=[draft.items[i].path for i in order],
                 warnings=list(exemplar.warnings))
     timings["total"] = time.perf_counter() - t_start
-    return out, _report(frame, draft, out, getattr(feats, "name", str(features)), dropped, timings)
+    rep = _report(frame, draft, out, getattr(feats, "name", str(features)), dropped, timings)
+    rep.claimed = claimed
+    return out, rep
 
 
 def _report(frame: Frame, draft: Draft, out: Scene, features: str, dropped: int,
@@ -114,4 +121,4 @@ def _report(frame: Frame, draft: Draft, out: Scene, features: str, dropped: int,
         left_out={i: left_out(i) for i in range(n_paths) if i not in matched},
         order=[p.id or "" for p in out.paths], cycles_broken=dropped, timings=timings, warnings=warnings,
         agree_in_place=draft.agree_in_place, exemplar_image=segs.image, exemplar_ids=segs.ids,
-        image=comps.image, labels=comps.labels)
+        image=comps.image, labels=comps.labels, probability=draft.prob)

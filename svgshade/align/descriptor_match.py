@@ -8,7 +8,7 @@ import numpy as np
 
 from .features import Features, get_features
 from .frame import Draft, Frame
-from .matching import match
+from .matching import cosine, match
 
 
 def describe(frame: Frame, features: str | Features, dino_model: str | None,
@@ -28,6 +28,7 @@ def describe(frame: Frame, features: str | Features, dino_model: str | None,
 def match_rest(frame: Frame, draft: Draft, pdesc: np.ndarray, cdesc: np.ndarray) -> None:
     """Each component not taken in place goes to its dual-softmax path (above the threshold)."""
     opt, comps = frame.opt.match, frame.comps
+    draft.sim = cosine(pdesc, cdesc)
     taken = {c for p in draft.placed for c in draft.regions[p]}
     cidx = np.array([c for c in range(comps.n) if c not in taken], np.int64)
     rest = frame.valid.copy()

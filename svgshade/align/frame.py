@@ -122,6 +122,7 @@ class Draft:
     placed: set[int] = field(default_factory=set)  # paths kept in place (in colour or recoloured)
     recolored: set[int] = field(default_factory=set)  # ... of those, the recoloured ones
     prob: np.ndarray | None = None  # [P, C] dual-softmax probability of the descriptor match
+    sim: np.ndarray | None = None  # [P, C] descriptor cosine similarity, every component
     items: list[Placed] = field(default_factory=list)  # the output paths, in the order placed
     agree_in_place: list[float] = field(default_factory=list)  # per path, unmoved
     why: dict[int, str] = field(default_factory=dict)  # why each path left out was left out

@@ -55,6 +55,8 @@ class RegisterOptions:
     render_delta_e: float = 25.0  # ... an image pixel shows the path's colour within this Delta E
     render_affine: bool = True  # ... refine the similarity as an affine move as well
     render_accepts: bool = True  # ... its score replaces the accept phase's agreement test
+    render_match: bool = False  # decide each unplaced path's component by its renders (render_match.py)
+    render_candidates: int = 4  # ... among its descriptor region and the best-ranked ones of its colour
 
 
 @dataclass

@@ -187,7 +187,7 @@ def register_matches(frame: Frame, draft: Draft) -> dict[int, Move]:
                                         refine_min=opt.min_fit, rescue=opt.refine_rescue)
         if p in draft.placed:
             method = f"{'recolored' if p in draft.recolored else 'in-place'}:{method}"
-        elif opt.render_register and region.any():
+        elif opt.render_register and not opt.render_match and region.any():
             m_px, method, fit = _by_rendering(frame, draft, p, region, m_px, method, fit)
         elif fit < opt.min_fit:
             m_px, draft.why[p] = None, f"fit {fit:.2f} < min_fit"

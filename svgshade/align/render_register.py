@@ -199,11 +199,21 @@ def _scaled(ev: Evidence, f: float, sigma: float = 0.0) -> Evidence:
     return Evidence(*maps)
 
 
-def coarse(path: Path, a: np.ndarray, ev: Evidence, centre_box: tuple[float, float, float, float],
-           backend: str, opt: SearchOptions) -> list[list[tuple[float, np.ndarray]]]:
-    """(J, move) of the best integer shift for every grid rotation and scale about the path's
-    centroid that keeps its centre inside ``centre_box`` (x0, y0, x1, y1), best first; scored on
-    the sharp evidence and on evidence blurred by a quarter of the grid's step (two lists). Large
+@dataclass
+class Templates:
+    """The coarse grid's renders of one path (one batch), reused for every target region."""
+
+    tmpl: np.ndarray  # [B, side, side] coverage per grid rotation and scale
+    moves: list[np.ndarray]  # ... their moves, in coarse px
+    f: float  # coarse px per working px
+    side: int
+    tx: int  # the template window's corner, coarse px
+    ty: int
+    sigmas: tuple[float, ...]  # the evidence's blurs: sharp, and a quarter of the grid's step
+
+
+def templates(path: Path, a: np.ndarray, backend: str, opt: SearchOptions) -> Templates:
+    """Render the coarse grid of rotations and scales about the path's centroid once. Large
     paths are searched at a lower resolution (their template at most ``opt.coarse_side`` px)."""
     lo, hi = _extent(path, a, np.eye(3))
     diag = float(np.linalg.norm(hi - lo))
@@ -218,11 +228,19 @@ def coarse(path: Path, a: np.ndarray, ev: Evidence, centre_box: tuple[float, flo
     # half the grid's largest step, as a displacement at the path's rim, in coarse px
     spacing = max(np.max(np.diff(sorted(opt.angles)), initial=0.0),
                   np.max(np.diff(np.log(sorted(opt.scales))), initial=0.0))
-    out = []
-    for sigma in sorted({0.0, 0.25 * spacing * diag * f}):  # sharp, and blurred for a wide basin
-        out.append(sorted(_shifts(tmpl, moves, _scaled(ev, f, sigma), centre_box, f, side, tx, ty),
-                          key=lambda r: -r[0]))
-    return out
+    return Templates(tmpl, moves, f, side, tx, ty, tuple(sorted({0.0, 0.25 * spacing * diag * f})))
+
+
+def coarse(path: Path, a: np.ndarray, ev: Evidence, centre_box: tuple[float, float, float, float],
+           backend: str, opt: SearchOptions,
+           tpl: Templates | None = None) -> list[list[tuple[float, np.ndarray]]]:
+    """(J, move) of the best integer shift for every grid rotation and scale about the path's
+    centroid that keeps its centre inside ``centre_box`` (x0, y0, x1, y1), best first; scored on
+    the sharp evidence and on evidence blurred by a quarter of the grid's step (two lists).
+    ``tpl``: the grid's renders (:func:`templates`), when already made for another region."""
+    t = tpl if tpl is not None else templates(path, a, backend, opt)
+    return [sorted(_shifts(t.tmpl, t.moves, _scaled(ev, t.f, sigma), centre_box, t.f, t.side, t.tx, t.ty),
+                   key=lambda r: -r[0]) for sigma in t.sigmas]  # sharp, and blurred for a wide basin
 
 
 def _shifts(tmpl: np.ndarray, moves: list[np.ndarray], evf: Evidence, centre_box: tuple[float, ...],
@@ -328,17 +346,28 @@ def refine(path: Path, a: np.ndarray, ev: Evidence, seeds: list[np.ndarray], bac
 
 def search(path: Path, a: np.ndarray, ev: Evidence, centre_box: tuple[float, float, float, float],
            backend: str, extra: list[np.ndarray] = (), opt: SearchOptions | None = None,
-           affine: bool = True) -> tuple[float, np.ndarray]:
+           affine: bool = True, tpl: Templates | None = None) -> tuple[float, np.ndarray]:
     """The best move of ``path`` by its renders' agreement with ``ev``: the coarse grid's best
     few placements and the ``extra`` seeds (e.g. the point-set registration's), refined.
     (J, pixel-space 3x3 move)."""
     opt = opt or SearchOptions()
+    seeds = _seeds(coarse(path, a, ev, centre_box, backend, opt, tpl), opt) + list(extra)
+    return refine_seeds(path, a, ev, seeds, backend, opt, affine)
+
+
+def _seeds(ranked: list[list[tuple[float, np.ndarray]]], opt: SearchOptions) -> list[np.ndarray]:
+    """The best ``opt.seeds`` placements of each coarse list, duplicates left out."""
     seeds: list[np.ndarray] = []
-    for ranked in coarse(path, a, ev, centre_box, backend, opt):
-        for _, m in ranked[:opt.seeds]:
+    for rk in ranked:
+        for _, m in rk[:opt.seeds]:
             if not any(np.allclose(m, o, atol=1e-3) for o in seeds):
                 seeds.append(m)
-    seeds += list(extra)
+    return seeds
+
+
+def refine_seeds(path: Path, a: np.ndarray, ev: Evidence, seeds: list[np.ndarray], backend: str,
+                 opt: SearchOptions, affine: bool) -> tuple[float, np.ndarray]:
+    """:func:`refine` from ``seeds``; (0, identity) without any."""
     if not seeds:
         return 0.0, np.eye(3)
     return refine(path, a, ev, seeds, backend, opt, affine=affine)

@@ -43,14 +43,18 @@ class AlignReport:
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     agree_in_place: list[float] = field(default_factory=list)  # per exemplar path, unmoved
+    claimed: dict[int, list[int]] = field(default_factory=dict)  # components each path claimed once
+    # matched (kept in place or by descriptor), before registration and acceptance: the census's
+    # "which component did the match pick" (tools/eval_alignment.py --census)
     # arrays for the picture (not serialized)
     exemplar_image: np.ndarray | None = field(default=None, repr=False)
     exemplar_ids: np.ndarray | None = field(default=None, repr=False)
     image: np.ndarray | None = field(default=None, repr=False)
     labels: np.ndarray | None = field(default=None, repr=False)
+    probability: np.ndarray | None = field(default=None, repr=False)  # [P, C] descriptor match
 
     def to_dict(self) -> dict:
-        skip = {"exemplar_image", "exemplar_ids", "image", "labels"}
+        skip = {"exemplar_image", "exemplar_ids", "image", "labels", "probability"}
         out = {k: v for k, v in self.__dict__.items() if k not in skip}
         out["matches"] = [m.__dict__ for m in self.matches]
         return out
