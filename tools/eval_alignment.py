@@ -21,14 +21,15 @@ paths) are ``svgshade.evaluation``'s, shared with tools/eval.py and the tests.
         [--features weightfree,color,shape,as-is]
         [--variants clean,degraded] [--backend auto|shader|reference|polygon] [--every K]
         [--limit N] [--option key=value] [--json out.json]
+        [--census [--after eval_out/per_pair.json]] [--table pairs.tsv] [--pairs REGEX]
 
 ``--json`` keeps per pair the per-path diagnostic: ``detail`` (each reused path: exemplar index,
 ``method|a=agreement|s=spill|f=fit|p=score|n=visible px``, IoU with its listed counterpart or
 None), ``missed`` (listed paths not reused correctly), ``missed_agree`` (their in-place colour
 agreement), ``missed_why`` (the test each failed: the report's ``left_out``), ``missed_level`` /
 ``listed_level`` (the listing's kind of match: exact, recolored, translated, rigid, scaled,
-similar) and ``ties`` (wrong reuses on a target shape the listing's own rules accept as the same
-shape, see listing_ties).
+similar), ``census`` (why each was missed: :func:`census`) and ``ties`` (wrong reuses on a
+target shape the listing's own rules accept as the same shape, see listing_ties).
 """
 
 from __future__ import annotations
@@ -256,6 +257,19 @@ def census_lines(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def after_optimization(rows: list[dict], per_pair: FsPath) -> str:
+    """The census's last class: counterparts right at alignment time that the optimization (an
+    ``tools/eval.py`` run's per_pair.json on the same pairs, method svgshade) moved off."""
+    done = [r for r in json.loads(per_pair.read_text()) if r["method"] == "svgshade"]
+    pairs = {r["pair"] for r in done} & {r["pair"] for r in rows}
+    right_al = {(r["pair"], e) for r in rows if r["pair"] in pairs for e, _, v in r["detail"]
+                if v is not None and v >= 0.5}
+    right_ev = {(r["pair"], e) for r in done if r["pair"] in pairs for e in r["reuse_right"]}
+    return (f"  reused but the optimization moved it: {len(right_al - right_ev)} (of {len(right_al)} "
+            f"right at alignment on the {len(pairs)} pairs of {per_pair}; "
+            f"{len(right_ev - right_al)} missed at alignment and right after)")
+
+
 def summarize(rows: list[dict], key: str) -> dict:
     g = defaultdict(list)
     for r in rows:
@@ -383,6 +397,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--by", default="category", help="group rows by this field (category or pair)")
     ap.add_argument("--census", action="store_true",
                     help="print why each missed listed counterpart was missed, per class (pairs.tsv rows)")
+    ap.add_argument("--after", default="", metavar="PER_PAIR_JSON",
+                    help="with --census: an eval.py per_pair.json, for what the optimization moved off")
     ap.add_argument("--pairs", default="", help="regex on 'exemplar -> target' to select pairs")
     ap.add_argument("--table", default="",
                     help="only the pairs of this table (pairs.tsv, pairs_generated.tsv)")
@@ -433,6 +449,8 @@ def main(argv: list[str] | None = None) -> int:
             print(missed_by_level([r for r in shared if r["table"] == "pairs.tsv"], "pairs.tsv"))
             if args.census:
                 print(census_lines([r for r in shared if r["table"] == "pairs.tsv"]))
+                if args.after:
+                    print(after_optimization(sel, FsPath(args.after)))
     if args.json:
         write_json(FsPath(args.json), results)
     return 0
