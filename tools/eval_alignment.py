@@ -21,14 +21,15 @@ paths) are ``svgshade.evaluation``'s, shared with tools/eval.py and the tests.
         [--features weightfree,color,shape,as-is]
         [--variants clean,degraded] [--backend auto|shader|reference|polygon] [--every K]
         [--limit N] [--option key=value] [--json out.json]
+        [--census [--after eval_out/per_pair.json]] [--table pairs.tsv] [--pairs REGEX]
 
 ``--json`` keeps per pair the per-path diagnostic: ``detail`` (each reused path: exemplar index,
 ``method|a=agreement|s=spill|f=fit|p=score|n=visible px``, IoU with its listed counterpart or
 None), ``missed`` (listed paths not reused correctly), ``missed_agree`` (their in-place colour
 agreement), ``missed_why`` (the test each failed: the report's ``left_out``), ``missed_level`` /
 ``listed_level`` (the listing's kind of match: exact, recolored, translated, rigid, scaled,
-similar) and ``ties`` (wrong reuses on a target shape the listing's own rules accept as the same
-shape, see listing_ties).
+similar), ``census`` (why each was missed: :func:`census`) and ``ties`` (wrong reuses on a
+target shape the listing's own rules accept as the same shape, see listing_ties).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ import argparse
 import importlib.util
 import json
 import os
+import re
 import sys
 import tempfile
 import time
@@ -128,6 +130,7 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                 agree = []
                 left_out = {}
                 n_out = len(exemplar.paths)
+                rep = None
             else:
                 kw = {} if temperature is None else {"temperature": temperature}
                 if threshold is not None:
@@ -173,6 +176,8 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
             ties = (listing_ties(mp, ex_key, tg_key, ex_shape, tg_shape, tmasks, wrong, taken)
                     if feat != "as-is" else 0)
             missed = sorted(set(counterpart) - {e for e, _, v in detail if v is not None and v >= 0.5})
+            why_missed = (census(missed, {e: v for e, _, v in detail}, rep, tmasks, counterpart)
+                          if rep is not None else {})
             level = (levels or {}).get((row["exemplar_file"], row["target_file"]), {})
             level_of = {e: level.get(ex_shape.get(e), "?") for e in counterpart}
             ref, _ = prepare_image(clean, w, h)
@@ -184,10 +189,85 @@ def evaluate_pair(row: dict, data: FsPath, mp, gt: dict, features: list[str], va
                             missed_agree=[round(agree[e], 2) for e in missed if e < len(agree)],
                             missed_why=[left_out.get(e, "reused, not on its counterpart") for e in missed],
                             missed_level=[level_of[e] for e in missed],
+                            census=[why_missed.get(e, ["as-is", ""]) for e in missed],
                             listed_level=sorted(level_of.values()),
                             n_out=n_out,
                             n_target=len(target.paths), mse=mse, time=dt))
     return out
+
+
+CENSUS = ("not matchable", "not matched", "wrong component", "registration off", "accepted then dropped")
+
+
+def census(missed: list[int], iou: dict[int, float | None], rep, tmasks: list[np.ndarray],  # noqa: ANN001
+           counterpart: dict[int, int]) -> dict[int, list[str]]:
+    """Why each missed listed counterpart was missed: exemplar path -> [class, detail].
+
+    Classes (:data:`CENSUS`), from the report's ``claimed`` (the components each path claimed at
+    match time, before registration), ``left_out`` and the reuse's IoU: *not matchable* (too few
+    visible pixels, draws nothing); *not matched* (claimed nothing); *wrong component* (what it
+    claimed lies mostly, >= half its pixels, outside the counterpart's target shape); *registration
+    off* (right component, but the move failed the fit test or landed under IoU 0.5); *accepted
+    then dropped* (right component, a fitting move, refused by an acceptance or follow test).
+    The detail names the test, and for match failures the rank of the right component (the one
+    overlapping the counterpart most) in the path's descriptor probabilities."""
+    out: dict[int, list[str]] = {}
+    for e in missed:
+        why = rep.left_out.get(e, "")
+        target = tmasks[counterpart[e]]
+        cs = rep.claimed.get(e, [])
+        inside = np.bincount(rep.labels[target & (rep.labels >= 0)], minlength=rep.n_components)
+        right_c = int(np.argmax(inside)) if inside.any() else -1
+        rank = ""
+        if right_c >= 0 and rep.probability is not None and e < len(rep.probability):
+            row = rep.probability[e]
+            rank = (f"right component ranked {int((row > row[right_c]).sum()) + 1}, "
+                    f"p={row[right_c]:.2f}, c{right_c}")
+        if "visible px" in why or why == "draws nothing":
+            out[e] = ["not matchable", why]
+            continue
+        if not cs:
+            out[e] = ["not matched", rank]
+            continue
+        region = np.isin(rep.labels, cs)
+        if float((region & target).sum()) < 0.5 * float(region.sum()):
+            out[e] = ["wrong component", f"{why or 'reused'}; {rank}"]
+        elif e in iou or why.startswith(("fit ", "render score")):
+            out[e] = ["registration off", why or f"reused at IoU {iou.get(e)}"]
+        else:
+            out[e] = ["accepted then dropped", why]
+    return out
+
+
+def census_lines(rows: list[dict]) -> str:
+    """Missed counterparts per census class, with the most frequent details of each."""
+    n: dict[str, int] = defaultdict(int)
+    details: dict[str, dict[str, int]] = defaultdict(lambda: defaultdict(int))
+    for r in rows:
+        for cls, det in r.get("census", []):
+            n[cls] += 1
+            details[cls][det.split(";")[0].split(":")[0].split(" 0.")[0].split(" <")[0]] += 1
+    total = sum(n.values())
+    lines = [f"census of {total} missed listed counterparts:"]
+    for cls in [*CENSUS, "as-is"]:
+        if n[cls]:
+            ranked = sorted(details[cls].items(), key=lambda kv: -kv[1])[:4]
+            top = ", ".join(f"{k or '-'} {v}" for k, v in ranked)
+            lines.append(f"  {cls}: {n[cls]} ({top})")
+    return "\n".join(lines)
+
+
+def after_optimization(rows: list[dict], per_pair: FsPath) -> str:
+    """The census's last class: counterparts right at alignment time that the optimization (an
+    ``tools/eval.py`` run's per_pair.json on the same pairs, method svgshade) moved off."""
+    done = [r for r in json.loads(per_pair.read_text()) if r["method"] == "svgshade"]
+    pairs = {r["pair"] for r in done} & {r["pair"] for r in rows}
+    right_al = {(r["pair"], e) for r in rows if r["pair"] in pairs for e, _, v in r["detail"]
+                if v is not None and v >= 0.5}
+    right_ev = {(r["pair"], e) for r in done if r["pair"] in pairs for e in r["reuse_right"]}
+    return (f"  reused but the optimization moved it: {len(right_al - right_ev)} (of {len(right_al)} "
+            f"right at alignment on the {len(pairs)} pairs of {per_pair}; "
+            f"{len(right_ev - right_al)} missed at alignment and right after)")
 
 
 def summarize(rows: list[dict], key: str) -> dict:
@@ -315,6 +395,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="an AlignOptions field as key=value (float), repeatable")
     ap.add_argument("--json", default=None, help="write per-pair results here")
     ap.add_argument("--by", default="category", help="group rows by this field (category or pair)")
+    ap.add_argument("--census", action="store_true",
+                    help="print why each missed listed counterpart was missed, per class (pairs.tsv rows)")
+    ap.add_argument("--after", default="", metavar="PER_PAIR_JSON",
+                    help="with --census: an eval.py per_pair.json, for what the optimization moved off")
+    ap.add_argument("--pairs", default="", help="regex on 'exemplar -> target' to select pairs")
+    ap.add_argument("--table", default="",
+                    help="only the pairs of this table (pairs.tsv, pairs_generated.tsv)")
     ap.add_argument("--bench", action="store_true",
                     help="only time align() on the exemplars with 18-22 paths at 512 px input")
     args = ap.parse_args(argv)
@@ -328,6 +415,10 @@ def main(argv: list[str] | None = None) -> int:
     rows = read_pairs(data, ("pairs.tsv", "pairs_generated.tsv"))  # each with its degradation seed
     gt, levels = read_matches(data)
     rows = _split().select(rows, args.split)  # issue 18: per table, before --every/--limit
+    if args.table:
+        rows = [r for r in rows if r["table"] == args.table]
+    if args.pairs:
+        rows = [r for r in rows if re.search(args.pairs, f'{r["exemplar_file"]} -> {r["target_file"]}')]
     rows = rows[:: max(args.every, 1)]
     if args.limit:
         rows = rows[: args.limit]
@@ -356,6 +447,10 @@ def main(argv: list[str] | None = None) -> int:
             print(table({k: v for k, v in res.items() if v}, f"{variant} / {feat}"))
             print(wrong_reuses(shared))
             print(missed_by_level([r for r in shared if r["table"] == "pairs.tsv"], "pairs.tsv"))
+            if args.census:
+                print(census_lines([r for r in shared if r["table"] == "pairs.tsv"]))
+                if args.after:
+                    print(after_optimization(sel, FsPath(args.after)))
     if args.json:
         write_json(FsPath(args.json), results)
     return 0
