@@ -31,6 +31,28 @@
 #ifndef HAS_PAINTS
 #define HAS_PAINTS 1
 #endif
+// BW_LAYERS D > 0: the item list holds layer markers (tile_items[j].y == -1, contract.py
+// KIND_BEGIN_LAYER ...), at most D open at once, END_LAYERs source-over only (gl_backward.py
+// refuses other blend modes). The twin is backward.py's layer_step_grad. Per tile, in global
+// scratch (binding 15, layer_buf, where grad_cov sits otherwise: mode 0 only):
+//   pass 1 replays the forward with its blend stack (D stack units) and keeps, per marker m, the
+//          buffer its END closes and the one it pops (units D + 2m, D + 2m + 1), and per segment
+//          s (the items between two markers) its z and log-transmittance above z (unit D+2M+2s+1);
+//   pass M walks the markers top-down with the adjoint of the current buffer: per segment it
+//          stores that adjoint (unit D + 2M + 2s), folds in the segment's transmittance, and steps
+//          it through the END (source-over's or the mask's vector-Jacobian product; the adjoint
+//          of the buffer below waits in the stack units until its BEGIN); the opacity's row sums
+//          go to layer_buf[u_opg_base + (marker ordinal) * 16 + row] (gl_backward.py adds them);
+//   pass 2 is today's, with G, z and the log-transmittance reloaded at every segment and R
+//          rebuilt at every marker from the saved buffer below.
+// A unit is 256 vec4 (one per pixel of the tile). Tiles without markers have no units and run
+// today's code.
+#ifndef BW_LAYERS
+#define BW_LAYERS 0
+#endif
+#if BW_LAYERS > 0
+#define LAYER_DEPTH BW_LAYERS
+#endif
 #include "common.glsl"
 
 #define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
@@ -64,8 +86,80 @@ layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
 #ifndef BW_COV_OUT
 #define BW_COV_OUT 0
 #endif
+#if BW_COV_OUT && BW_LAYERS > 0
+#error "layer markers are differentiated in mode 0 only"
+#endif
 #if BW_COV_OUT
 layout(std430, binding = 15) readonly buffer GradCovBuf { float grad_cov[]; };  // [H, W]
+#endif
+#if BW_LAYERS > 0
+// [0, TX*TY): each tile's first unit (int bits, -1: no markers); [TX*TY, 2*TX*TY + 1): the
+// marker ordinal of each tile's first marker (int bits, a prefix sum); opacity row sums from
+// u_opg_base; units from u_unit_base.
+layout(std430, binding = 15) buffer LayerBuf { float layer_buf[]; };
+uniform int u_opg_base;
+uniform int u_unit_base;
+int ls_u0;  // this tile's first unit
+vec4 ls_get(int u, int p) {
+    int o = u_unit_base + ((ls_u0 + u) * 256 + p) * 4;
+    return vec4(layer_buf[o], layer_buf[o + 1], layer_buf[o + 2], layer_buf[o + 3]);
+}
+void ls_set(int u, int p, vec4 v) {
+    int o = u_unit_base + ((ls_u0 + u) * 256 + p) * 4;
+    layer_buf[o] = v.x;
+    layer_buf[o + 1] = v.y;
+    layer_buf[o + 2] = v.z;
+    layer_buf[o + 3] = v.w;
+}
+// the segment statistics (z, log T above z) of the segment that ends, and a fresh start
+#define LS_STAT_PX(i) ls_set(u_, row * TILE + i, vec4(intBitsToFloat(ZI[i]), LS[i], 0.0, 0.0)); ZI[i] = -1; LS[i] = 0.0;
+#define LS_PUSH_PX(i) ls_set(sp, row * TILE + i, R[i]); R[i] = vec4(0.0);
+#define LS_PUT_PX(i) ls_set(u_, row * TILE + i, R[i]);
+#define LS_TAKE_PX(i) R[i] = ls_get(u_, row * TILE + i);
+// pass M: store a segment's adjoint, fold in its transmittance
+#define LS_ADJ_PX(i) { ls_set(u_, row * TILE + i, G[i]); vec4 st_ = ls_get(u_ + 1, row * TILE + i); \
+        G[i] *= floatBitsToInt(st_.x) >= 0 ? 0.0 : exp(st_.y); }
+#define LS_GPUT_PX(i) ls_set(u_, row * TILE + i, G[i]);
+#define LS_GTAKE_PX(i) G[i] = ls_get(u_, row * TILE + i);
+// pass 2: a segment's adjoint and statistics
+#define LS_SEG_PX(i) { G[i] = ls_get(u_, row * TILE + i); vec4 st_ = ls_get(u_ + 1, row * TILE + i); \
+        ZI[i] = floatBitsToInt(st_.x); LS[i] = st_.y; }
+
+// One END of the forward on this row: R (the buffer it closes) is in unit ut, the buffer below in
+// below_u; the result goes to out_u. Pass 1 also saves the buffer below into ut + 1 (pass 2
+// reads it from there).
+void ls_end(int kind, int code, float op, int ut, int below_u, int out_u, bool save, int row) {
+    for (int q = 0; q < TILE; ++q) {
+        int p = row * TILE + q;
+        vec4 top = ls_get(ut, p), below = ls_get(below_u, p);
+        if (save) ls_set(ut + 1, p, below);
+        ls_set(out_u, p, kind == KIND_END_MASK ? below * mask_px(top, code) : blend_px(op * top, below, code));
+    }
+}
+
+// The adjoint through one END, top-down: stack unit us holds dL/d(its output) on entry and
+// dL/d(the buffer below) on exit; dL/d(the buffer it closed) replaces that buffer in unit ut
+// (pass 2 needs only the one below). Returns the row's dL/d(opacity). Source-over:
+// out = s + (1 - s.a) d with s = op * top; mask: out = d * m(top).
+float ls_end_grad(int kind, int code, float op, int ut, int us, int row) {
+    float dop = 0.0;
+    for (int q = 0; q < TILE; ++q) {
+        int p = row * TILE + q;
+        vec4 B = ls_get(us, p), top = ls_get(ut, p), below = ls_get(ut + 1, p);
+        float dd = dot(B, below);
+        if (kind == KIND_END_MASK) {
+            ls_set(us, p, mask_px(top, code) * B);
+            ls_set(ut, p, dd * (code == MASK_ALPHA ? vec4(0.0, 0.0, 0.0, 1.0)
+                                                   : vec4(MASK_LUMA_R, MASK_LUMA_G, MASK_LUMA_B, 0.0)));
+        } else {
+            vec4 ds = B - vec4(0.0, 0.0, 0.0, dd);
+            dop += dot(ds, top);
+            ls_set(us, p, (1.0 - op * top.a) * B);
+            ls_set(ut, p, op * ds);
+        }
+    }
+    return dop;
+}
 #endif
 // BW_Z_IN: pass 1's results per pixel, fine.comp's z_out [H, W] of the forward of this very
 // frame (same items, colours and coverage: gl_backward.py only sets it without the snap shift,
@@ -487,6 +581,16 @@ void main() {
 
     int tile = ty * TX + tx;
     int j0 = tile_item_start[tile], j1 = tile_item_start[tile + 1];
+    vec4 R[TILE];
+#define INIT_R(i) R[i] = vec4(0.0);
+    U16(INIT_R)
+#if BW_LAYERS > 0
+    int TT = TX * int(gl_NumWorkGroups.y);
+    ls_u0 = floatBitsToInt(layer_buf[tile]);
+    int lmb = floatBitsToInt(layer_buf[TT + tile]);
+    int lm = ls_u0 >= 0 ? floatBitsToInt(layer_buf[TT + tile + 1]) - lmb : 0;  // markers in the tile
+    int mi = 0, sp = 0;
+#endif
 
     // ---- pass 1: z and the log-transmittance above z, per pixel
     int n = 0;
@@ -507,6 +611,26 @@ void main() {
     for (int jj = j0; jj < j1; ++jj) {
         ivec2 ip = tile_items[jj];
         int it = ip.x, pt = ip.y;
+#if BW_LAYERS > 0
+        if (pt < 0) {  // a marker: the forward's blend stack step, saving what pass M needs
+            int kind = items[it].x;
+            int u_ = BW_LAYERS + 2 * lm + 2 * mi + 1;
+            U16(LS_STAT_PX)
+            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+                U16(LS_PUSH_PX)
+                sp = min(sp + 1, BW_LAYERS);
+            } else {
+                sp = max(sp - 1, 0);
+                u_ = BW_LAYERS + 2 * mi;
+                U16(LS_PUT_PX)
+                ls_end(kind, items[it].z, item_color[it].x, u_, sp, sp, true, row);
+                u_ = sp;
+                U16(LS_TAKE_PX)
+            }
+            ++mi;
+            continue;
+        }
+#endif
         int s = tile_start[pt], e = tile_start[pt + 1];
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
@@ -539,6 +663,9 @@ void main() {
             U16(PAINT_PX)
             U16(PASS1_PX)
             U16(PASS1Q_PX)
+#if BW_LAYERS > 0
+            U16(COMP_PX)
+#endif
         }
         ++n;
     }
@@ -556,16 +683,67 @@ void main() {
     barrier();
     int zmin = sh_zmin;
 #endif
+#if BW_LAYERS > 0
+    if (lm > 0) {
+        zmin = 0;  // z and the log-transmittance are per segment now
+        int u_ = BW_LAYERS + 2 * lm + 2 * lm + 1;
+        U16(LS_STAT_PX)  // the last segment's
+        // ---- pass M: the adjoint top-down through the markers
+        mi = lm - 1;
+        sp = 0;
+        for (int jj = j1 - 1; jj >= j0; --jj) {
+            ivec2 ip = tile_items[jj];
+            if (ip.y >= 0) continue;
+            int it = ip.x;
+            int kind = items[it].x;
+            u_ = BW_LAYERS + 2 * lm + 2 * (mi + 1);
+            U16(LS_ADJ_PX)
+            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+                sp = max(sp - 1, 0);
+                u_ = sp;
+                U16(LS_GTAKE_PX)
+            } else {
+                u_ = sp;
+                U16(LS_GPUT_PX)
+                u_ = BW_LAYERS + 2 * mi;
+                float dop = ls_end_grad(kind, items[it].z, item_color[it].x, u_, sp, row);
+                if (kind == KIND_END_LAYER) layer_buf[u_opg_base + (lmb + mi) * TILE + row] = dop;
+                U16(LS_GTAKE_PX)
+                sp = min(sp + 1, BW_LAYERS);
+            }
+            --mi;
+        }
+        u_ = BW_LAYERS + 2 * lm;
+        U16(LS_GPUT_PX)  // segment 0's adjoint
+        U16(LS_SEG_PX)  // and pass 2 starts with segment 0
+    }
+    mi = 0;
+#endif
 
     // ---- pass 2: composite and gradients
-    vec4 R[TILE];
     vec4 PG[TILE];
-#define INIT_R(i) R[i] = vec4(0.0);
     U16(INIT_R)
     int idx = 0;
     for (int jj = j0; jj < j1; ++jj) {
         ivec2 ip = tile_items[jj];
         int it = ip.x, pt = ip.y;
+#if BW_LAYERS > 0
+        if (pt < 0) {  // a marker: R as the forward's, then the next segment's adjoint and z
+            int kind = items[it].x;
+            int u_ = BW_LAYERS + 2 * mi;
+            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+                U16(INIT_R)
+            } else {
+                U16(LS_PUT_PX)
+                ls_end(kind, items[it].z, item_color[it].x, u_, u_ + 1, u_, false, row);
+                U16(LS_TAKE_PX)
+            }
+            ++mi;
+            u_ = BW_LAYERS + 2 * lm + 2 * mi;
+            U16(LS_SEG_PX)
+            continue;
+        }
+#endif
         int s = tile_start[pt], e = tile_start[pt + 1];
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;

@@ -1,10 +1,14 @@
 """Layered scenes: the fine stage's blend stack against composite.py's separate passes.
 
 Usage: python tools/bench_layers.py [--size 256] [--paths 24] [--scenes 4] [--repeats 5]
+                                    [--only forward|reference-grad|shader-grad]
 
-Forward (``render_array`` on the shader backend, ``forward.LAYER_STACK`` on / off) and, on the
-reference backend, forward + backward of ``render`` (``render.LAYER_STACK_GRAD`` on / off),
-interleaved, on random nested layered scenes (tests/_raster_scenes.random_layered_scene).
+Forward (``render_array`` on the shader backend, ``forward.LAYER_STACK`` on / off), on the
+reference backend forward + backward of ``render`` (``render.LAYER_STACK_GRAD`` on / off), and
+on the shader backend forward + backward of ``render`` on scenes whose layers all blend
+source-over (``render.SHADER_STACK_GRAD`` on / off: backward.comp through the stack against
+composite.py's passes), interleaved, on random nested layered scenes
+(tests/_raster_scenes.random_layered_scene).
 Prints median process CPU seconds per pass over all scenes and the ratio stack / composite
 (CPU time: what other processes' load inflates least; the machine is shared).
 """
@@ -35,13 +39,17 @@ def _forward(scenes: list, size: int) -> None:
         forward.premult_array(sc, size, size, "shader")
 
 
-def _fwd_bwd(scenes: list, size: int) -> None:
+def _fwd_bwd(scenes: list, size: int, backend: str = "reference") -> None:
     for sc in scenes:
         for p in sc.paths:
             p.points.requires_grad_(True)
             p.points.grad = None
-        img = svgshade.render(sc, size, size, backend="reference")
+        img = svgshade.render(sc, size, size, backend=backend)
         img.sum().backward()
+
+
+def _fwd_bwd_shader(scenes: list, size: int) -> None:
+    _fwd_bwd(scenes, size, "shader")
 
 
 def _time(fn, scenes, size, set_flag, repeats: int) -> tuple[float, float]:
@@ -65,6 +73,7 @@ def main() -> int:
     ap.add_argument("--paths", type=int, default=24)
     ap.add_argument("--scenes", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--only", choices=("forward", "reference-grad", "shader-grad"))
     a = ap.parse_args()
     torch.set_num_threads(1)
     scenes = [random_layered_scene(s, a.paths, a.size, BLEND_MODES) for s in range(a.scenes)]
@@ -76,13 +85,24 @@ def main() -> int:
     def grad_flag(v: bool) -> None:
         render_mod.LAYER_STACK_GRAD = ("reference",) if v else ()
 
-    st, co = _time(_forward, scenes, a.size, fwd_flag, a.repeats)
-    print(f"shader forward (render_array)        stack {st:.3f} s  composite {co:.3f} s  ratio {st / co:.2f}")
+    def shader_flag(v: bool) -> None:
+        render_mod.SHADER_STACK_GRAD = v
+
+    if a.only in (None, "forward"):
+        st, co = _time(_forward, scenes, a.size, fwd_flag, a.repeats)
+        print(f"shader forward (render_array)        stack {st:.3f} s  composite {co:.3f} s  "
+              f"ratio {st / co:.2f}")
     small = max(64, a.size // 2)
-    scenes_small = [random_layered_scene(s, a.paths, small, BLEND_MODES) for s in range(a.scenes)]
-    st, co = _time(_fwd_bwd, scenes_small, small, grad_flag, max(1, a.repeats // 2))
-    print(f"reference forward+backward at {small}²  stack {st:.3f} s  composite {co:.3f} s  "
-          f"ratio {st / co:.2f}")
+    if a.only in (None, "reference-grad"):
+        scenes_small = [random_layered_scene(s, a.paths, small, BLEND_MODES) for s in range(a.scenes)]
+        st, co = _time(_fwd_bwd, scenes_small, small, grad_flag, max(1, a.repeats // 2))
+        print(f"reference forward+backward at {small}²  stack {st:.3f} s  composite {co:.3f} s  "
+              f"ratio {st / co:.2f}")
+    if a.only in (None, "shader-grad"):
+        normal = [random_layered_scene(s, a.paths, a.size, ("normal",)) for s in range(a.scenes)]
+        st, co = _time(_fwd_bwd_shader, normal, a.size, shader_flag, a.repeats)
+        print(f"shader forward+backward (source-over, {sum(len(s.layers) for s in normal)} layers)  "
+              f"stack {st:.3f} s  composite {co:.3f} s  ratio {st / co:.2f}")
     return 0
 
 

@@ -132,15 +132,6 @@ def check_loop_budget(tile_item_start: np.ndarray, tile_items: np.ndarray, tile_
             "backend='reference'")
 
 
-def _no_markers(items: Any) -> None:
-    """ValueError for layer markers: backward.comp has no blend stack (render takes composite.py's
-    passes for gradients of layered scenes on this backend; docs/rendering.md)."""
-    kinds = _i32(items).reshape(-1, 4)[:, 0]
-    if is_marker(kinds).any():
-        raise ValueError("the shader backward does not take layer markers; use backend='reference' "
-                         "or composite.py's passes")
-
-
 class GLRasterizer:
     """The shader backend: the numpy stage functions of ``svgshade.raster``, run as GLSL.
 
@@ -482,7 +473,6 @@ class GLRasterizer:
         from svgshade.raster import gl_backward  # here, so that a forward-only render never loads it
 
         W, H = _check_size(width, height)
-        _no_markers(items)
         fr = self._chained(W, H, binned=binned, lines=lines, line_flags=line_flags)
         if fr is None:
             return gl_backward.backward(self, binned, lines, line_flags, items, item_color, item_width,
@@ -497,7 +487,6 @@ class GLRasterizer:
         public entry point of the backward for benchmarks and the render glue."""
         from svgshade.raster import gl_backward
 
-        _no_markers(frame.host["items"] if frame.n_items else np.zeros((0, 4), np.int32))
         return gl_backward.backward_frame(self, frame, grad_image, paint_grad=paint_grad)
 
     def forward(self, cubics: np.ndarray, seg_flags: np.ndarray, seg_item: np.ndarray,

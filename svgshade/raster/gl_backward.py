@@ -23,11 +23,12 @@ import numpy as np
 from svgshade.errors import RenderError
 from svgshade.raster import contract
 from svgshade.raster import gl_core as gl
-from svgshade.raster.contract import KIND_STROKE, LOCAL_1D, PAINT_STRIDE, TILE
+from svgshade.raster.contract import BLEND_NORMAL, KIND_END_LAYER, KIND_STROKE, LOCAL_1D, PAINT_STRIDE, TILE
 from svgshade.raster.gl_frame import tile_item_lists
+from svgshade.raster.layer_items import is_marker, layer_tile_lists, stack_depth
 from svgshade.raster.stages import stage
 
-__all__ = ["backward", "backward_frame", "snap_shift"]
+__all__ = ["LayerPlan", "backward", "backward_frame", "layer_plan", "snap_shift"]
 
 # Largest per-pixel coverage cache (bytes) kept between the two passes; above it, pass 2
 # recomputes coverage. Off by default: on llvmpipe recomputing is faster than the cache's
@@ -65,15 +66,61 @@ def _snap_defines() -> dict[str, Any]:
     return {} if v is None else {"BW_SNAP": repr(v)}
 
 
+class LayerPlan:
+    """The layered backward's scratch (backward.comp BW_LAYERS, binding 15): per tile its first
+    unit of 256 vec4 (-1 without markers) and its first marker's ordinal, the opacity row sums,
+    then the units (the forward's stack, each END's two buffers, each segment's adjoint and z)."""
+
+    def __init__(self, items: np.ndarray, start: np.ndarray, pairs: np.ndarray, prep_pairs: np.ndarray
+                 ) -> None:
+        self.prep_pairs = prep_pairs  # every (item, path-tile) once, for backward_prep.comp
+        kind = items[:, 0]
+        modes = items[kind == KIND_END_LAYER, 2]
+        if (modes != BLEND_NORMAL).any():
+            raise ValueError("the shader backward differentiates layer markers with source-over "
+                             f"blending only, not blend code {int(modes[modes != BLEND_NORMAL][0])}")
+        d = stack_depth(items)
+        self.depth = (1 << int(d).bit_length()) - 1  # 1, 3, 7 (as fine.comp's LAYER_DEPTH)
+        is_m = pairs[:, 1] < 0 if pairs.shape[0] else np.zeros(0, bool)
+        cm = np.concatenate([[0], np.cumsum(is_m, dtype=np.int64)])
+        mbase = cm[np.asarray(start, np.int64)]  # [NT + 1]
+        m = np.diff(mbase)
+        units = np.where(m > 0, self.depth + 4 * m + 2, 0)
+        ubase = np.concatenate([[0], np.cumsum(units)])[:-1]
+        nt = m.shape[0]
+        self.marker_items = pairs[is_m, 0].astype(np.int64)
+        self.opg_base = 2 * nt + 1
+        self.unit_base = self.opg_base + self.marker_items.shape[0] * TILE
+        self.floats = self.unit_base + int(units.sum()) * 4 * TILE * TILE
+        self.header = np.concatenate([np.where(m > 0, ubase, -1), mbase]).astype(np.int32)
+
+    def fits(self) -> bool:
+        """Whether the scratch fits one storage buffer (int32 float offsets, the SSBO limit)."""
+        return self.floats < 2**31 - 1 and self.floats * 4 <= gl.max_ssbo_bytes()
+
+
+def layer_plan(items: np.ndarray, bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int, tiles_x: int,
+               tiles_y: int) -> tuple[np.ndarray, np.ndarray, LayerPlan | None]:
+    """The per-tile item lists of a frame (with its markers, ``layer_items.layer_tile_lists``)
+    and the layered backward's plan (None without markers; ValueError for blend modes other than
+    source-over, whose Jacobians backward.comp does not have)."""
+    items = np.asarray(items, np.int32).reshape(-1, 4)
+    plain = tile_item_lists(bbox, tile_offset, n_pt, tiles_x, tiles_y)
+    if not is_marker(items[:, 0]).any():
+        return (*plain, None)
+    start, pairs = layer_tile_lists(items, bbox, tile_offset, n_pt, tiles_x, tiles_y)
+    return start, pairs, LayerPlan(items, start, pairs, plain[1])
+
+
 def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool,
                       use_snap: bool = True, cov_out: bool = False, z_in: bool = False,
-                      paint_grad: bool = False) -> Any:
+                      paint_grad: bool = False, layers: int = 0) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached); without
     the snap shift when ``use_snap`` is false (no line moves); with the coverage channel's
     gradient (fine's mode 2) when ``cov_out``; reading pass 1 from fine's z_out when ``z_in``."""
     snap = _snap_defines() if use_snap else {}
     key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""),
-           int(cov_out), int(z_in), int(paint_grad))
+           int(cov_out), int(z_in), int(paint_grad), layers)
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
@@ -88,6 +135,8 @@ def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: b
             defines["BW_Z_IN"] = 1
         if paint_grad:
             defines["PAINT_GRAD"] = 1
+        if layers:
+            defines["BW_LAYERS"] = layers
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -192,7 +241,11 @@ def backward(
         return _zeros_out(n_lines, n_items, n_paints if paint_grad else None)
 
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
-    item_start, tile_items = tile_item_lists(bbox, tile_offset, n_pt, tiles_x, tiles_y)
+    item_start, tile_items, plan = layer_plan(items_a, bbox, tile_offset, n_pt, tiles_x, tiles_y)
+    _check_plan(plan, grad_q)
+    if plan is not None and not plan.fits():
+        return _twin(binned, lines_a, flags_a, items_a, color_a, width_a, paints_a.reshape(-1, PAINT_STRIDE),
+                     width, height, grad_a, paint_grad)
     pool = _pool(rasterizer)
     put = pool.put
     bufs = {
@@ -210,7 +263,7 @@ def backward(
     use_paints = bool((items_a[:, 1] >= 0).any()) and paints_a.size >= PAINT_STRIDE
     pg = _paint_slots(items_a, bbox, tile_offset, n_pt, n_paints) if paint_grad else None
     return _run(pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height, lambda: tile_refs,
-                tile_start, strokes, use_paints, grad_q, paint_slots=pg)
+                tile_start, strokes, use_paints, grad_q, paint_slots=pg, plan=plan)
 
 
 def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray, paint_grad: bool = False
@@ -227,16 +280,19 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray, paint_gr
     n_pt, n_refs = int(frame.n_path_tiles), int(frame.n_refs)
     if n_items == 0 or n_lines == 0 or n_pt == 0:
         return _zeros_out(n_lines, n_items, int(frame.n_paints) if paint_grad else None)
-    # The tile item lists are rebuilt (cheap, numpy over PT): a recycled frame pool may hold stale
-    # ones when this frame's chain did not run fine.
-    start, pairs = tile_item_lists(frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
-                                   frame.tx, frame.ty)
-    frame.pool.put("tile_item_start", start)
-    frame.pool.put("tile_items", pairs)
-    bufs = dict(frame.buffers)
     items_h = frame.host.get("items")
     if items_h is None:
         items_h = gl.read(frame.buffers["items"], np.int32, (n_items, 4))
+    # The tile item lists are rebuilt (cheap, numpy over PT): a recycled frame pool may hold stale
+    # ones when this frame's chain did not run fine.
+    start, pairs, plan = layer_plan(items_h, frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
+                                    frame.tx, frame.ty)
+    _check_plan(plan, grad_q)
+    if plan is not None and not plan.fits():
+        return _twin_frame(frame, grad_a, paint_grad)
+    frame.pool.put("tile_item_start", start)
+    frame.pool.put("tile_items", pairs)
+    bufs = dict(frame.buffers)
     strokes = bool((items_h[:, 0] == KIND_STROKE).any())
     use_paints = bool((items_h[:, 1] >= 0).any()) and int(frame.n_paints) > 0
     if not use_paints:
@@ -247,7 +303,41 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray, paint_gr
                        int(frame.n_paints)) if paint_grad else None)
     return _run(frame.pool, bufs, grad_a, n_lines, n_items, n_pt, n_refs, width, height,
                 lambda: gl.read(frame.buffers["tile_refs"], np.int32, n_refs), frame.host["tile_start"],
-                strokes, use_paints, grad_q, frame.buffers["z_out"] if z_ok else None, paint_slots=pg)
+                strokes, use_paints, grad_q, frame.buffers["z_out"] if z_ok else None, paint_slots=pg,
+                plan=plan)
+
+
+def _check_plan(plan: LayerPlan | None, grad_q: np.ndarray | None) -> None:
+    if plan is not None and grad_q is not None:
+        raise ValueError("layer markers are drawn in mode 0 only")
+
+
+def _twin(binned: dict[str, np.ndarray], lines: np.ndarray, line_flags: np.ndarray, items: np.ndarray,
+          item_color: np.ndarray, item_width: np.ndarray, paints: np.ndarray, width: int, height: int,
+          grad_image: np.ndarray, paint_grad: bool) -> dict[str, np.ndarray]:
+    """The numpy twin's backward (float32 out): a layered frame whose scratch would not fit one
+    storage buffer (``LayerPlan.fits``) is differentiated there, as it computes the same."""
+    from svgshade.raster.backward import backward as twin_backward
+
+    out = twin_backward(binned, lines, line_flags, items, item_color, item_width, paints, width, height,
+                        grad_image, paint_grad=paint_grad)
+    return {k: np.asarray(v, np.float32) for k, v in out.items()}
+
+
+def _twin_frame(frame: Any, grad_image: np.ndarray, paint_grad: bool) -> dict[str, np.ndarray]:
+    """:func:`_twin` on a fused forward's frame (its buffers read back)."""
+    n_lines, n_items, n_pt = int(frame.n_lines), int(frame.n_items), int(frame.n_path_tiles)
+    binned = {"item_bbox": frame.host["item_bbox"], "item_tile_offset": frame.host["item_tile_offset"],
+              "tile_start": frame.host["tile_start"],
+              "tile_refs": frame.read("tile_refs", np.int32, (int(frame.n_refs),)),
+              "tile_backdrop": frame.read("tile_backdrop", np.float32, (n_pt, TILE))}
+    paints = (frame.read("paints", np.float32, (int(frame.n_paints), PAINT_STRIDE)) if int(frame.n_paints)
+              else np.zeros((0, PAINT_STRIDE), np.float32))
+    return _twin(binned, frame.read("lines", np.float32, (n_lines, 4)),
+                 frame.read("line_flags", np.int32, (n_lines,)), frame.host["items"],
+                 frame.read("item_color", np.float32, (n_items, 4)),
+                 frame.read("item_width", np.float32, (n_items,)), paints, int(frame.width),
+                 int(frame.height), grad_image, paint_grad)
 
 
 def _paint_slots(items: np.ndarray, bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int,
@@ -266,10 +356,12 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
          n_pt: int, n_refs: int, width: int, height: int, host_refs: Callable[[], np.ndarray],
          tile_start_host: np.ndarray, strokes: bool, use_paints: bool,
          grad_q: np.ndarray | None = None, z_buf: Any = None,
-         paint_slots: tuple[np.ndarray, np.ndarray, int] | None = None) -> dict[str, np.ndarray]:
+         paint_slots: tuple[np.ndarray, np.ndarray, int] | None = None,
+         plan: LayerPlan | None = None) -> dict[str, np.ndarray]:
     """Dispatch backward_prep.comp, backward.comp and reduce.comp over the named input buffers
     (``bufs``, keyed by the stage table's names); read the gradients. ``grad_q``: dL/d(coverage)
-    [H, W] of fine's mode 2, or None. ``z_buf``: fine's z_out of this frame, or None."""
+    [H, W] of fine's mode 2, or None. ``z_buf``: fine's z_out of this frame, or None.
+    ``plan``: the layered backward's (frames with markers), or None."""
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     ext = _float_atomic_extension()
     fast = ext is not None
@@ -303,18 +395,28 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     cache_buf.write(slots.tobytes())
     cache_buf.clear(size=n_pt * TILE * 4, offset=fix_base * 4)
     bufs["cov_cache"] = bufs["fix"] = cache_buf
-    snap = _prep(pool, bufs, n_lines, n_pt, fix_base, tiles_y)
+    # backward_prep.comp takes one invocation per path-tile of tile_items: with markers that list
+    # is not one entry per path-tile (markers, mask content outside its layer left out)
+    prep_bufs = bufs if plan is None else {**bufs, "tile_items": pool.put("bw_prep_items", plan.prep_pairs)}
+    snap = _prep(pool, prep_bufs, n_lines, n_pt, fix_base, tiles_y)
+    bufs["line_info"] = prep_bufs["line_info"]
     # pass 1 from the forward: only where the backward evaluates exactly the forward's coverage
     # and alphas (no snap shift, no paints) and the cache does not need pass 1's stores
-    z_in = z_buf is not None and not snap and not use_paints and not cov_cache
+    z_in = z_buf is not None and not snap and not use_paints and not cov_cache and plan is None
+    if plan is not None:  # binding 15 (grad_cov of mode 2) holds the layered backward's scratch
+        del bufs["grad_cov"]
+        bufs["layer_buf"] = pool.zeros("bw_layer_buf", plan.floats * 4)
+        bufs["layer_buf"].write(plan.header.tobytes())
 
     gl.bind(stage("backward").bindings, {**bufs, "cov_cache": z_buf} if z_in else bufs)
     prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None, z_in,
-                             paint_grad)
+                             paint_grad, plan.depth if plan is not None else 0)
     uni = {"u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
            "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256}
     if paint_grad:
         uni.update(u_pg_base=pg_base, u_pg_slots=n_pt)
+    if plan is not None:
+        uni.update(u_opg_base=plan.opg_base, u_unit_base=plan.unit_base)
     gl.dispatch(prog, (tiles_x, tiles_y, 1), uni)
     grad_paints = None
     if paint_slots is not None:
@@ -336,6 +438,13 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     }
     if grad_paints is not None:
         out["grad_paints"] = grad_paints.astype(np.float32)
+    n_marks = plan.marker_items.shape[0] if plan is not None else 0
+    if n_marks:  # the opacities' row sums per (marker, tile), summed per END_LAYER in float64
+        rows = gl.read(bufs["layer_buf"], np.float32, (n_marks, TILE), offset=plan.opg_base * 4)
+        g0 = out["grad_color"][:, 0].astype(np.float64)
+        np.add.at(g0, plan.marker_items, rows.astype(np.float64).sum(axis=1))
+        out["grad_color"] = out["grad_color"].copy()
+        out["grad_color"][:, 0] = g0
     return out
 
 

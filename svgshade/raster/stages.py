@@ -73,7 +73,7 @@ STAGES: tuple[Stage, ...] = (
     Stage("backward", "backward",
           ("lines", "line_flags", "items", "item_color", "item_width", "paints", "tile_item_start",
            "tile_items", "tile_start", "tile_refs", "tile_backdrop", "grad_image", "out_lines",
-           "out_items", "cov_cache", "grad_cov"), "pixel row of a tile"),
+           "out_items", "cov_cache", "grad_cov|layer_buf"), "pixel row of a tile"),
     Stage("reduce", "backward",
           ("lines", "line_info", "items", "item_bbox", "item_tile_offset", "row_grad", "grad_lines",
            "ref_slots", "ref_order", "line_ref_start", "item_slots", "grad_items"), "line, then item"),

@@ -1,0 +1,174 @@
+"""backward.comp through the blend stack (BW_LAYERS: source-over layers with opacity, luminance
+and alpha masks) against the numpy twin's backward (backward.py, itself checked against central
+differences in tests/test_raster_layer_stack.py): on random layered scenes, both reduction
+paths, the stage interface and the fused frame, on resvg's layered test files, and through
+``render`` against composite.py's passes per layer kind."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+from _raster_scenes import circle_points, fill_path, random_layered_scene, rect_path, scene
+from test_raster_layer_stack import _kind_scene
+
+import svgshade
+from svgshade.raster import forward, gl_backward
+from svgshade.raster import render as render_mod
+from svgshade.raster.backward import backward as twin_backward
+from svgshade.raster.binning import binning
+from svgshade.raster.contract import KIND_END_LAYER
+from svgshade.raster.layer_items import flatten
+from svgshade.raster.tessellate import tessellate
+from svgshade.scene import Layer, Mask
+
+S = 48
+KEYS = ("grad_lines", "grad_color", "grad_width")
+
+
+def _stages(sc, size: int = S):
+    flat = flatten(sc)
+    assert flat is not None
+    pk = forward._pack_for_forward(flat[0], size, size, markers=flat[1])
+    tess = tessellate(pk["cubics"], pk["seg_flags"], size, size)
+    b = binning(tess["lines"], tess["line_seg"], tess["line_flags"], pk["seg_item"], pk["items"],
+                pk["item_width"], size, size)
+    return pk, tess, b
+
+
+def _close(got: dict, want: dict, tol: float = 2e-5) -> None:
+    for k in KEYS:
+        a, b = np.asarray(got[k], np.float64), np.asarray(want[k], np.float64)
+        assert a.shape == b.shape, k
+        assert np.abs(a - b).max() <= tol * (np.abs(b).max() + 1.0), (k, np.abs(a - b).max(), np.abs(b).max())
+
+
+def _both(sc, seed: int, size: int = S):
+    pk, tess, b = _stages(sc, size)
+    g = np.random.default_rng(seed).uniform(-1, 1, (size, size, 4)).astype(np.float32)
+    args = (b, tess["lines"], tess["line_flags"], pk["items"], pk["item_color"], pk["item_width"],
+            pk["paints"], size, size, g)
+    return pk, args, twin_backward(*args)
+
+
+@pytest.mark.parametrize("atomics", ["1", "0"])
+@pytest.mark.parametrize("seed", range(5))
+def test_shader_backward_equals_twin_on_random_layered_scenes(seed, atomics, monkeypatch):
+    monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", atomics)
+    sc = random_layered_scene(seed, 9, S, ["normal"])
+    pk, args, want = _both(sc, seed)
+    assert (pk["items"][:, 0] >= KIND_END_LAYER).any()
+    got = forward.get_backend("shader").backward(*args)
+    assert np.abs(want["grad_lines"]).max() > 0.1
+    _close(got, want)
+    # the opacities take gradients (END_LAYER's item_color[0])
+    ends = pk["items"][:, 0] == KIND_END_LAYER
+    assert np.abs(np.asarray(want["grad_color"])[ends, 0]).max() > 1e-3
+
+
+def test_fused_frame_backward_equals_twin():
+    sc = random_layered_scene(3, 10, S, ["normal"])
+    pk, args, want = _both(sc, 7)
+    glr = forward.get_backend("shader")
+    _, frame = glr.forward(pk["cubics"], pk["seg_flags"], pk["seg_item"], pk["items"], pk["item_color"],
+                           pk["item_width"], pk["paints"], S, S)
+    _close(glr.backward_frame(frame, args[-1]), want)
+
+
+def test_deep_nesting_and_a_canvas_of_many_tiles():
+    """Seven open markers (the deepest stack) on a 100 px canvas (partial tiles at the edges)."""
+    n = 100
+    paths = [rect_path(0, 0, n, n, (0.2, 0.5, 0.8, 0.9))]
+    paths += [fill_path(circle_points(50 + 4 * k, 48 - 3 * k, 40 - 4 * k), (0.1 * k, 0.9 - 0.1 * k, 0.5, 0.8))
+              for k in range(7)]
+    for p in paths:
+        p.points = p.points.float()
+        p.fill = torch.as_tensor(p.fill).float()
+    sc = scene(paths, n, n)
+    sc.layers = [Layer(k, 8, opacity=0.9 - 0.05 * k) for k in range(1, 8)]
+    m = fill_path(circle_points(40, 40, 30), (0.9, 0.8, 0.7, 1.0))
+    m.points = m.points.float()
+    sc.layers[3].mask = Mask(paths=[m], kind="luminance")
+    pk, args, want = _both(sc, 1, n)
+    _close(forward.get_backend("shader").backward(*args), want)
+
+
+def test_scratch_over_the_buffer_limit_takes_the_twin(monkeypatch):
+    sc = random_layered_scene(1, 9, S, ["normal"])
+    _, args, want = _both(sc, 2)
+    monkeypatch.setattr(gl_backward.LayerPlan, "fits", lambda self: False)
+    calls = []
+    real = gl_backward._twin
+    monkeypatch.setattr(gl_backward, "_twin", lambda *a: calls.append(1) or real(*a))
+    _close(forward.get_backend("shader").backward(*args), want, 1e-6)
+    assert calls
+
+
+def test_other_blend_modes_are_refused():
+    sc = random_layered_scene(0, 9, S, ["multiply"])
+    _, args, _ = _both(sc, 0)
+    with pytest.raises(ValueError, match="source-over"):
+        forward.get_backend("shader").backward(*args)
+
+
+def test_shader_backward_equals_twin_on_the_suites_layer_tests():
+    """resvg's layered files (those of tests/test_raster_layer_stack.py) whose layers blend
+    source-over: the shader's backward against the twin's."""
+    from _suite import SUITE
+
+    files = [f for d in ("masking", "painting/mix-blend-mode", "painting/opacity", "structure/style",
+                         "structure/g") for f in sorted((SUITE / "tests" / d).rglob("*.svg"))]
+    if not files:
+        pytest.skip("../shared/data/resvg-suite is not present")
+    n, size = 0, 64
+    kinds = set()
+    for f in files:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            try:
+                sc = svgshade.load_svg(f, resources=SUITE)
+            except svgshade.errors.SvgshadeError:
+                continue
+        flat = flatten(sc) if sc.layers else None
+        if flat is None or not render_mod.source_over_only(flat[1]):
+            continue
+        pk, args, want = _both(sc, n, size)
+        _close(forward.get_backend("shader").backward(*args), want)
+        kinds.update(int(k) for k in pk["items"][:, 0])
+        n += 1
+    assert n >= 15, n
+    assert {3, 4, 5, 6} <= kinds  # layers and masks both
+
+
+@pytest.mark.parametrize("kind", ["opacity", "luminance", "alpha"])
+def test_render_takes_the_stack_and_matches_composite(kind, monkeypatch):
+    """``render`` on the shader backend: the stack's gradients (one pass, backward.comp) equal
+    autograd through composite.py's passes, per layer kind; the stack path is the one taken."""
+    def grads(stack: bool):
+        monkeypatch.setattr(render_mod, "SHADER_STACK_GRAD", stack)
+        sc, params = _kind_scene(kind)
+        if kind == "alpha":
+            sc.layers[0].mask.layers[0].blend = "normal"
+        sc.layers = sc.layers[:1]  # the second layer of _kind_scene is not source-over
+        w = torch.from_numpy(np.random.default_rng(9).uniform(-1, 1, (S, S, 4)))
+        calls = []
+        real = render_mod.composite
+        monkeypatch.setattr(render_mod, "composite", lambda *a, **k: calls.append(1) or real(*a, **k))
+        (svgshade.render(sc, S, S, backend="shader") * w).sum().backward()
+        assert bool(calls) != stack
+        return [p.grad.numpy().copy() for _, p in params]
+
+    for gs, gc in zip(grads(True), grads(False), strict=True):
+        assert np.abs(gs - gc).max() <= 5e-5 * (np.abs(gc).max() + 1e-6)
+        assert np.abs(gc).max() > 0
+
+
+def test_render_keeps_composite_for_other_blend_modes(monkeypatch):
+    sc, params = _kind_scene("multiply")
+    calls = []
+    real = render_mod.composite
+    monkeypatch.setattr(render_mod, "composite", lambda *a, **k: calls.append(1) or real(*a, **k))
+    svgshade.render(sc, S, S, backend="shader").sum().backward()
+    assert calls and all(p.grad is not None for _, p in params)
