@@ -96,70 +96,48 @@ layout(std430, binding = 15) readonly buffer GradCovBuf { float grad_cov[]; };  
 // [0, TX*TY): each tile's first unit (int bits, -1: no markers); [TX*TY, 2*TX*TY + 1): the
 // marker ordinal of each tile's first marker (int bits, a prefix sum); opacity row sums from
 // u_opg_base; units from u_unit_base.
-layout(std430, binding = 15) buffer LayerBuf { float layer_buf[]; };
+// (as vec4: one 16-byte access per pixel; u_opg_base and u_unit_base are multiples of 4 floats)
+layout(std430, binding = 15) buffer LayerBuf { vec4 layer_buf[]; };
+#define LB_FLOAT(k) layer_buf[(k) >> 2][(k) & 3]
 uniform int u_opg_base;
 uniform int u_unit_base;
 int ls_u0;  // this tile's first unit
 vec4 ls_get(int u, int p) {
-    int o = u_unit_base + ((ls_u0 + u) * 256 + p) * 4;
-    return vec4(layer_buf[o], layer_buf[o + 1], layer_buf[o + 2], layer_buf[o + 3]);
+    return layer_buf[(u_unit_base >> 2) + (ls_u0 + u) * 256 + p];
 }
 void ls_set(int u, int p, vec4 v) {
-    int o = u_unit_base + ((ls_u0 + u) * 256 + p) * 4;
-    layer_buf[o] = v.x;
-    layer_buf[o + 1] = v.y;
-    layer_buf[o + 2] = v.z;
-    layer_buf[o + 3] = v.w;
+    layer_buf[(u_unit_base >> 2) + (ls_u0 + u) * 256 + p] = v;
 }
 // the segment statistics (z, log T above z) of the segment that ends, and a fresh start
-#define LS_STAT_PX(i) ls_set(u_, row * TILE + i, vec4(intBitsToFloat(ZI[i]), LS[i], 0.0, 0.0)); ZI[i] = -1; LS[i] = 0.0;
-#define LS_PUSH_PX(i) ls_set(sp, row * TILE + i, R[i]); R[i] = vec4(0.0);
-#define LS_PUT_PX(i) ls_set(u_, row * TILE + i, R[i]);
-#define LS_TAKE_PX(i) R[i] = ls_get(u_, row * TILE + i);
+#define LS_STAT_PX(i) ls_set(u_, i * TILE + row, vec4(intBitsToFloat(ZI[i]), LS[i], 0.0, 0.0)); ZI[i] = -1; LS[i] = 0.0;
+#define LS_PUSH_PX(i) ls_set(sp, i * TILE + row, R[i]); R[i] = vec4(0.0);
 // pass M: store a segment's adjoint, fold in its transmittance
-#define LS_ADJ_PX(i) { ls_set(u_, row * TILE + i, G[i]); vec4 st_ = ls_get(u_ + 1, row * TILE + i); \
+#define LS_ADJ_PX(i) { ls_set(u_, i * TILE + row, G[i]); vec4 st_ = ls_get(u_ + 1, i * TILE + row); \
         G[i] *= floatBitsToInt(st_.x) >= 0 ? 0.0 : exp(st_.y); }
-#define LS_GPUT_PX(i) ls_set(u_, row * TILE + i, G[i]);
-#define LS_GTAKE_PX(i) G[i] = ls_get(u_, row * TILE + i);
+#define LS_GTAKE_PX(i) G[i] = ls_get(u_, i * TILE + row);
 // pass 2: a segment's adjoint and statistics
-#define LS_SEG_PX(i) { G[i] = ls_get(u_, row * TILE + i); vec4 st_ = ls_get(u_ + 1, row * TILE + i); \
+#define LS_STATLOAD_PX(i) { vec4 st_ = ls_get(u_ + 1, i * TILE + row); ZI[i] = floatBitsToInt(st_.x); LS[i] = st_.y; }
+#define LS_SEG_PX(i) { G[i] = ls_get(u_, i * TILE + row); vec4 st_ = ls_get(u_ + 1, i * TILE + row); \
         ZI[i] = floatBitsToInt(st_.x); LS[i] = st_.y; }
 
-// One END of the forward on this row: R (the buffer it closes) is in unit ut, the buffer below in
-// below_u; the result goes to out_u. Pass 1 also saves the buffer below into ut + 1 (pass 2
-// reads it from there).
-void ls_end(int kind, int code, float op, int ut, int below_u, int out_u, bool save, int row) {
-    for (int q = 0; q < TILE; ++q) {
-        int p = row * TILE + q;
-        vec4 top = ls_get(ut, p), below = ls_get(below_u, p);
-        if (save) ls_set(ut + 1, p, below);
-        ls_set(out_u, p, kind == KIND_END_MASK ? below * mask_px(top, code) : blend_px(op * top, below, code));
-    }
+// One END of the forward on one pixel: source-over of the faded layer, or the mask's product.
+vec4 ls_blend(bool masking, int code, float op, vec4 top, vec4 below) {
+    return masking ? below * mask_px(top, code) : op * top + (1.0 - op * top.a) * below;
 }
-
-// The adjoint through one END, top-down: stack unit us holds dL/d(its output) on entry and
-// dL/d(the buffer below) on exit; dL/d(the buffer it closed) replaces that buffer in unit ut
-// (pass 2 needs only the one below). Returns the row's dL/d(opacity). Source-over:
-// out = s + (1 - s.a) d with s = op * top; mask: out = d * m(top).
-float ls_end_grad(int kind, int code, float op, int ut, int us, int row) {
-    float dop = 0.0;
-    for (int q = 0; q < TILE; ++q) {
-        int p = row * TILE + q;
-        vec4 B = ls_get(us, p), top = ls_get(ut, p), below = ls_get(ut + 1, p);
-        float dd = dot(B, below);
-        if (kind == KIND_END_MASK) {
-            ls_set(us, p, mask_px(top, code) * B);
-            ls_set(ut, p, dd * (code == MASK_ALPHA ? vec4(0.0, 0.0, 0.0, 1.0)
-                                                   : vec4(MASK_LUMA_R, MASK_LUMA_G, MASK_LUMA_B, 0.0)));
-        } else {
-            vec4 ds = B - vec4(0.0, 0.0, 0.0, dd);
-            dop += dot(ds, top);
-            ls_set(us, p, (1.0 - op * top.a) * B);
-            ls_set(ut, p, op * ds);
-        }
-    }
-    return dop;
-}
+// pass 1: the END on R, saving the buffer it closes (unit u_) and the one below (u_ + 1, from
+// stack unit sp)
+#define LS_END1_PX(i) { int p_ = i * TILE + row; vec4 b_ = ls_get(sp, p_); ls_set(u_, p_, R[i]); \
+        ls_set(u_ + 1, p_, b_); R[i] = ls_blend(masking, code, op, R[i], b_); }
+// pass M: the adjoint G through the END (G: dL/d(its output) in, dL/d(the buffer it closed) out;
+// dL/d(the buffer below) to stack unit sp). Source-over: out = s + (1 - s.a) d with s = op * top;
+// mask: out = d * m(top).
+#define LS_ENDM_PX(i) { int p_ = i * TILE + row; vec4 t_ = ls_get(u_, p_), b_ = ls_get(u_ + 1, p_); \
+        float dd_ = dot(G[i], b_); \
+        if (masking) { ls_set(sp, p_, mask_px(t_, code) * G[i]); G[i] = dd_ * dmask; } \
+        else { vec4 ds_ = G[i] - vec4(0.0, 0.0, 0.0, dd_); dop += dot(ds_, t_); \
+               ls_set(sp, p_, (1.0 - op * t_.a) * G[i]); G[i] = op * ds_; } }
+// pass 2: R after the END, from the saved buffer below
+#define LS_END2_PX(i) R[i] = ls_blend(masking, code, op, R[i], ls_get(u_ + 1, i * TILE + row));
 #endif
 // BW_Z_IN: pass 1's results per pixel, fine.comp's z_out [H, W] of the forward of this very
 // frame (same items, colours and coverage: gl_backward.py only sets it without the snap shift,
@@ -586,9 +564,9 @@ void main() {
     U16(INIT_R)
 #if BW_LAYERS > 0
     int TT = TX * int(gl_NumWorkGroups.y);
-    ls_u0 = floatBitsToInt(layer_buf[tile]);
-    int lmb = floatBitsToInt(layer_buf[TT + tile]);
-    int lm = ls_u0 >= 0 ? floatBitsToInt(layer_buf[TT + tile + 1]) - lmb : 0;  // markers in the tile
+    ls_u0 = floatBitsToInt(LB_FLOAT(tile));
+    int lmb = floatBitsToInt(LB_FLOAT(TT + tile));
+    int lm = ls_u0 >= 0 ? floatBitsToInt(LB_FLOAT(TT + tile + 1)) - lmb : 0;  // markers in the tile
     int mi = 0, sp = 0;
 #endif
 
@@ -615,17 +593,21 @@ void main() {
         if (pt < 0) {  // a marker: the forward's blend stack step, saving what pass M needs
             int kind = items[it].x;
             int u_ = BW_LAYERS + 2 * lm + 2 * mi + 1;
-            U16(LS_STAT_PX)
+            // (a segment without items has z = -1, log T = 0 and no adjoint anyone reads: a
+            // reader checks the list as this does)
+            if (jj > j0 && tile_items[jj - 1].y >= 0) {
+                U16(LS_STAT_PX)
+            }
             if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
                 U16(LS_PUSH_PX)
                 sp = min(sp + 1, BW_LAYERS);
             } else {
                 sp = max(sp - 1, 0);
                 u_ = BW_LAYERS + 2 * mi;
-                U16(LS_PUT_PX)
-                ls_end(kind, items[it].z, item_color[it].x, u_, sp, sp, true, row);
-                u_ = sp;
-                U16(LS_TAKE_PX)
+                bool masking = kind == KIND_END_MASK;
+                int code = items[it].z;
+                float op = item_color[it].x;
+                U16(LS_END1_PX)
             }
             ++mi;
             continue;
@@ -687,7 +669,9 @@ void main() {
     if (lm > 0) {
         zmin = 0;  // z and the log-transmittance are per segment now
         int u_ = BW_LAYERS + 2 * lm + 2 * lm + 1;
-        U16(LS_STAT_PX)  // the last segment's
+        if (tile_items[j1 - 1].y >= 0) {
+            U16(LS_STAT_PX)  // the last segment's
+        }
         // ---- pass M: the adjoint top-down through the markers
         mi = lm - 1;
         sp = 0;
@@ -697,25 +681,31 @@ void main() {
             int it = ip.x;
             int kind = items[it].x;
             u_ = BW_LAYERS + 2 * lm + 2 * (mi + 1);
-            U16(LS_ADJ_PX)
+            if (jj + 1 < j1 && tile_items[jj + 1].y >= 0) {
+                U16(LS_ADJ_PX)
+            }
             if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
                 sp = max(sp - 1, 0);
                 u_ = sp;
                 U16(LS_GTAKE_PX)
             } else {
-                u_ = sp;
-                U16(LS_GPUT_PX)
                 u_ = BW_LAYERS + 2 * mi;
-                float dop = ls_end_grad(kind, items[it].z, item_color[it].x, u_, sp, row);
-                if (kind == KIND_END_LAYER) layer_buf[u_opg_base + (lmb + mi) * TILE + row] = dop;
-                U16(LS_GTAKE_PX)
+                bool masking = kind == KIND_END_MASK;
+                int code = items[it].z;
+                float op = item_color[it].x;
+                vec4 dmask = code == MASK_ALPHA ? vec4(0.0, 0.0, 0.0, 1.0)
+                                                : vec4(MASK_LUMA_R, MASK_LUMA_G, MASK_LUMA_B, 0.0);
+                float dop = 0.0;
+                U16(LS_ENDM_PX)
+                if (!masking) LB_FLOAT(u_opg_base + (lmb + mi) * TILE + row) = dop;
                 sp = min(sp + 1, BW_LAYERS);
             }
             --mi;
         }
         u_ = BW_LAYERS + 2 * lm;
-        U16(LS_GPUT_PX)  // segment 0's adjoint
-        U16(LS_SEG_PX)  // and pass 2 starts with segment 0
+        if (tile_items[j0].y >= 0) {  // pass 2 starts with segment 0: its adjoint is G
+            U16(LS_STATLOAD_PX)
+        }
     }
     mi = 0;
 #endif
@@ -734,13 +724,16 @@ void main() {
             if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
                 U16(INIT_R)
             } else {
-                U16(LS_PUT_PX)
-                ls_end(kind, items[it].z, item_color[it].x, u_, u_ + 1, u_, false, row);
-                U16(LS_TAKE_PX)
+                bool masking = kind == KIND_END_MASK;
+                int code = items[it].z;
+                float op = item_color[it].x;
+                U16(LS_END2_PX)
             }
             ++mi;
             u_ = BW_LAYERS + 2 * lm + 2 * mi;
-            U16(LS_SEG_PX)
+            if (jj + 1 < j1 && tile_items[jj + 1].y >= 0) {
+                U16(LS_SEG_PX)
+            }
             continue;
         }
 #endif

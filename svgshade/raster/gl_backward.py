@@ -89,7 +89,7 @@ class LayerPlan:
         ubase = np.concatenate([[0], np.cumsum(units)])[:-1]
         nt = m.shape[0]
         self.marker_items = pairs[is_m, 0].astype(np.int64)
-        self.opg_base = 2 * nt + 1
+        self.opg_base = -(-(2 * nt + 1) // 4) * 4  # the shader reads the rest as vec4
         self.unit_base = self.opg_base + self.marker_items.shape[0] * TILE
         self.floats = self.unit_base + int(units.sum()) * 4 * TILE * TILE
         self.header = np.concatenate([np.where(m > 0, ubase, -1), mbase]).astype(np.int32)
@@ -405,8 +405,10 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
     z_in = z_buf is not None and not snap and not use_paints and not cov_cache and plan is None
     if plan is not None:  # binding 15 (grad_cov of mode 2) holds the layered backward's scratch
         del bufs["grad_cov"]
-        bufs["layer_buf"] = pool.zeros("bw_layer_buf", plan.floats * 4)
-        bufs["layer_buf"].write(plan.header.tobytes())
+        # the units are written before they are read: only the header and the opacity sums are set
+        bufs["layer_buf"] = lb = pool.get("bw_layer_buf", plan.floats * 4)
+        lb.write(plan.header.tobytes())
+        lb.clear(size=(plan.unit_base - plan.opg_base) * 4, offset=plan.opg_base * 4)
 
     gl.bind(stage("backward").bindings, {**bufs, "cov_cache": z_buf} if z_in else bufs)
     prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None, z_in,
