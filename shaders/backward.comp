@@ -45,8 +45,9 @@
 //          go to layer_buf[u_opg_base + (marker ordinal) * 16 + row] (gl_backward.py adds them);
 //   pass 2 is today's, with G, z and the log-transmittance reloaded at every segment and R
 //          rebuilt at every marker from the saved buffer below.
-// A unit is 256 vec4 (one per pixel of the tile). Tiles without markers have no units and run
-// today's code.
+// A unit is 256 vec4 (one per pixel of the tile, pixel-major: i * 16 + row). A segment without
+// items stores nothing (z = -1, log T = 0; every reader checks the list the same way). Tiles
+// without markers have no units and run today's code.
 #ifndef BW_LAYERS
 #define BW_LAYERS 0
 #endif
