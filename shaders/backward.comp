@@ -51,6 +51,9 @@
 #ifndef BW_LAYERS
 #define BW_LAYERS 0
 #endif
+#ifndef BW_BLEND_MODES
+#define BW_BLEND_MODES 0
+#endif
 #if BW_LAYERS > 0
 #define LAYER_DEPTH BW_LAYERS
 #endif
@@ -139,6 +142,207 @@ vec4 ls_blend(bool masking, int code, float op, vec4 top, vec4 below) {
                ls_set(sp, p_, (1.0 - op * t_.a) * G[i]); G[i] = op * ds_; } }
 // pass 2: R after the END, from the saved buffer below
 #define LS_END2_PX(i) R[i] = ls_blend(masking, code, op, R[i], ls_get(u_ + 1, i * TILE + row));
+#if BW_BLEND_MODES
+// ---- blend modes other than source-over (BW_BLEND_MODES): blend_px's vector-Jacobian product
+// from 8 forward-mode derivatives (one per input channel) of the formulas of common.glsl's
+// blend_px, with torch's conventions at the kinks, as the twin's autograd over blend.py takes
+// them: clamp passes the derivative at its bounds, min / max of two split it at a tie, the
+// channel max / min of the non-separable modes share it among tied channels, abs has 0 at 0, a
+// where() takes the branch it picks, _safe's substitute 1 is a constant.
+float jv_safe(float d, float dd, out float ds) {
+    bool ok = abs(d) > 1e-12;
+    ds = ok ? dd : 0.0;
+    return ok ? d : 1.0;
+}
+
+vec3 jv_straight(vec3 c, float a, vec3 dc, float da, out vec3 dv) {
+    if (!(a > 0.0)) {
+        dv = vec3(0.0);
+        return vec3(0.0);
+    }
+    vec3 q = c / a;
+    dv = (dc - q * da) / a * vec3(greaterThanEqual(q, vec3(0.0))) * vec3(lessThanEqual(q, vec3(1.0)));
+    return clamp(q, 0.0, 1.0);
+}
+
+// hard_light(b, s) = s <= 0.5 ? 2 b s : screen(b, 2 s - 1)
+float jv_hard(float b, float db, float s, float ds, out float dB) {
+    if (s <= 0.5) {
+        dB = 2.0 * (db * s + b * ds);
+        return 2.0 * b * s;
+    }
+    float t = 2.0 * s - 1.0, dt = 2.0 * ds;
+    dB = db * (1.0 - t) + dt * (1.0 - b);
+    return b + t - b * t;
+}
+
+float jv_separable(int mode, float cb, float db, float cs, float ds, out float dB) {
+    if (mode == BLEND_MULTIPLY) { dB = db * cs + cb * ds; return cb * cs; }
+    if (mode == BLEND_SCREEN) { dB = db * (1.0 - cs) + ds * (1.0 - cb); return cb + cs - cb * cs; }
+    if (mode == BLEND_OVERLAY) return jv_hard(cs, ds, cb, db, dB);
+    if (mode == BLEND_DARKEN) { dB = cb < cs ? db : (cs < cb ? ds : 0.5 * (db + ds)); return min(cb, cs); }
+    if (mode == BLEND_LIGHTEN) { dB = cb > cs ? db : (cs > cb ? ds : 0.5 * (db + ds)); return max(cb, cs); }
+    if (mode == BLEND_COLOR_DODGE) {
+        dB = 0.0;
+        if (cb <= 0.0) return 0.0;
+        if (cs >= 1.0) return 1.0;
+        float dden, den = jv_safe(1.0 - cs, -ds, dden);
+        float q = cb / den;
+        if (q > 1.0) return 1.0;
+        dB = (db - q * dden) / den;
+        return q;
+    }
+    if (mode == BLEND_COLOR_BURN) {
+        dB = 0.0;
+        if (cb >= 1.0) return 1.0;
+        if (cs <= 0.0) return 0.0;
+        float dden, den = jv_safe(cs, ds, dden);
+        float q = (1.0 - cb) / den;
+        if (q > 1.0) return 0.0;
+        dB = -(-db - q * dden) / den;
+        return 1.0 - q;
+    }
+    if (mode == BLEND_HARD_LIGHT) return jv_hard(cb, db, cs, ds, dB);
+    if (mode == BLEND_SOFT_LIGHT) {
+        float d, dd;
+        if (cb <= 0.25) {
+            d = ((16.0 * cb - 12.0) * cb + 4.0) * cb;
+            dd = ((48.0 * cb - 24.0) * cb + 4.0) * db;
+        } else {
+            d = sqrt(cb);
+            dd = 0.5 / d * db;
+        }
+        if (cs <= 0.5) {
+            dB = db + 2.0 * ds * cb * (1.0 - cb) - (1.0 - 2.0 * cs) * (1.0 - 2.0 * cb) * db;
+            return cb - (1.0 - 2.0 * cs) * cb * (1.0 - cb);
+        }
+        dB = db + 2.0 * ds * (d - cb) + (2.0 * cs - 1.0) * (dd - db);
+        return cb + (2.0 * cs - 1.0) * (d - cb);
+    }
+    if (mode == BLEND_DIFFERENCE) { dB = sign(cb - cs) * (db - ds); return abs(cb - cs); }
+    if (mode == BLEND_EXCLUSION) { dB = db + ds - 2.0 * (db * cs + cb * ds); return cb + cs - 2.0 * cb * cs; }
+    dB = ds;
+    return cs;
+}
+
+float jv_max3(vec3 c, vec3 dc, out float dm) {
+    float m = bl_max3(c);
+    vec3 e = vec3(equal(c, vec3(m)));
+    dm = dot(e, dc) / (e.r + e.g + e.b);
+    return m;
+}
+
+float jv_min3(vec3 c, vec3 dc, out float dm) {
+    float m = bl_min3(c);
+    vec3 e = vec3(equal(c, vec3(m)));
+    dm = dot(e, dc) / (e.r + e.g + e.b);
+    return m;
+}
+
+vec3 jv_clip_color(vec3 c, vec3 dc, out vec3 dv) {
+    float l = bl_lum(c), dl = bl_lum(dc), dn, dx;
+    float n = jv_min3(c, dc, dn), x = jv_max3(c, dc, dx);
+    if (n < 0.0) {
+        float dden, den = jv_safe(l - n, dl - dn, dden);
+        vec3 w = (c - l) * l, dw = (dc - dl) * l + (c - l) * dl;
+        dc = dl + (dw - w / den * dden) / den;
+        c = l + w / den;
+    }
+    if (x > 1.0) {
+        float dden, den = jv_safe(x - l, dx - dl, dden);
+        vec3 w = (c - l) * (1.0 - l), dw = (dc - dl) * (1.0 - l) - (c - l) * dl;
+        dc = dl + (dw - w / den * dden) / den;
+        c = l + w / den;
+    }
+    dv = dc;
+    return c;
+}
+
+vec3 jv_set_lum(vec3 c, vec3 dc, float l, float dl, out vec3 dv) {
+    return jv_clip_color(c + (l - bl_lum(c)), dc + (dl - bl_lum(dc)), dv);
+}
+
+vec3 jv_set_sat(vec3 c, vec3 dc, float s, float ds, out vec3 dv) {
+    float dmx, dmn;
+    float mx = jv_max3(c, dc, dmx), mn = jv_min3(c, dc, dmn);
+    if (!(mx > mn)) {
+        dv = vec3(0.0);
+        return vec3(0.0);
+    }
+    float dden, den = jv_safe(mx - mn, dmx - dmn, dden);
+    vec3 w = (c - mn) * s, dw = (dc - dmn) * s + (c - mn) * ds;
+    dv = (dw - w / den * dden) / den;
+    return w / den;
+}
+
+float jv_sat(vec3 c, vec3 dc, out float ds) {
+    float dmx, dmn;
+    float s = jv_max3(c, dc, dmx) - jv_min3(c, dc, dmn);
+    ds = dmx - dmn;
+    return s;
+}
+
+// d blend_px(src, dst, mode) in the direction (dsrc, ddst)
+vec4 jv_blend(vec4 src, vec4 dst, vec4 dsrc, vec4 ddst, int mode) {
+    float as_ = src.a, ab = dst.a, das = dsrc.a, dab = ddst.a;
+    vec3 dcs, dcb;
+    vec3 cs = jv_straight(src.rgb, as_, dsrc.rgb, das, dcs), cb = jv_straight(dst.rgb, ab, ddst.rgb, dab, dcb);
+    vec3 b, db;
+    if (mode == BLEND_HUE || mode == BLEND_SATURATION) {
+        bool hue = mode == BLEND_HUE;
+        float dsat, sat = jv_sat(hue ? cb : cs, hue ? dcb : dcs, dsat);
+        vec3 dt, t = jv_set_sat(hue ? cs : cb, hue ? dcs : dcb, sat, dsat, dt);
+        b = jv_set_lum(t, dt, bl_lum(cb), bl_lum(dcb), db);
+    } else if (mode == BLEND_COLOR) {
+        b = jv_set_lum(cs, dcs, bl_lum(cb), bl_lum(dcb), db);
+    } else if (mode == BLEND_LUMINOSITY) {
+        b = jv_set_lum(cb, dcb, bl_lum(cs), bl_lum(dcs), db);
+    } else {
+        b.r = jv_separable(mode, cb.r, dcb.r, cs.r, dcs.r, db.r);
+        b.g = jv_separable(mode, cb.g, dcb.g, cs.g, dcs.g, db.g);
+        b.b = jv_separable(mode, cb.b, dcb.b, cs.b, dcs.b, db.b);
+    }
+    vec3 drgb = -dab * src.rgb + (1.0 - ab) * dsrc.rgb - das * dst.rgb + (1.0 - as_) * ddst.rgb
+        + (das * ab + as_ * dab) * b + as_ * ab * db;
+    return vec4(drgb, das + dab - das * ab - as_ * dab);
+}
+
+// The END of a blend mode on this row, forward (pass 1: R in unit ut, the buffer below in
+// below_u, saved to ut + 1 when save; the result to out_u), in a loop so that blend_px is not
+// inlined 16 times.
+void ls_mode_end(int code, float op, int ut, int below_u, int out_u, bool save, int row) {
+    for (int q = 0; q < TILE; ++q) {
+        int p = q * TILE + row;
+        vec4 top = ls_get(ut, p), below = ls_get(below_u, p);
+        if (save) ls_set(ut + 1, p, below);
+        ls_set(out_u, p, blend_px(op * top, below, code));
+    }
+}
+
+// Its adjoint: unit us holds dL/d(its output) on entry and dL/d(the buffer below) on exit;
+// dL/d(the buffer it closed) replaces that buffer in unit ut. Returns the row's dL/d(opacity).
+float ls_mode_end_grad(int code, float op, int ut, int us, int row) {
+    float dop = 0.0;
+    for (int q = 0; q < TILE; ++q) {
+        int p = q * TILE + row;
+        vec4 B = ls_get(us, p), top = ls_get(ut, p), below = ls_get(ut + 1, p);
+        vec4 src = op * top, gs = vec4(0.0), gd = vec4(0.0);
+        for (int k = 0; k < 8; ++k) {
+            vec4 e = vec4(equal(ivec4(k & 3), ivec4(0, 1, 2, 3)));
+            float v = dot(B, jv_blend(src, below, k < 4 ? e : vec4(0.0), k < 4 ? vec4(0.0) : e, code));
+            gs += k < 4 ? v * e : vec4(0.0);
+            gd += k < 4 ? vec4(0.0) : v * e;
+        }
+        dop += dot(gs, top);
+        ls_set(us, p, gd);
+        ls_set(ut, p, op * gs);
+    }
+    return dop;
+}
+#define LS_RPUT_PX(i) ls_set(u_, i * TILE + row, R[i]);
+#define LS_RTAKE_PX(i) R[i] = ls_get(u_, i * TILE + row);
+#define LS_GSET_PX(i) ls_set(sp, i * TILE + row, G[i]);
+#endif
 #endif
 // BW_Z_IN: pass 1's results per pixel, fine.comp's z_out [H, W] of the forward of this very
 // frame (same items, colours and coverage: gl_backward.py only sets it without the snap shift,
@@ -608,7 +812,17 @@ void main() {
                 bool masking = kind == KIND_END_MASK;
                 int code = items[it].z;
                 float op = item_color[it].x;
-                U16(LS_END1_PX)
+#if BW_BLEND_MODES
+                if (!masking && code != BLEND_NORMAL) {
+                    U16(LS_RPUT_PX)
+                    ls_mode_end(code, op, u_, sp, sp, true, row);
+                    u_ = sp;
+                    U16(LS_RTAKE_PX)
+                } else
+#endif
+                {
+                    U16(LS_END1_PX)
+                }
             }
             ++mi;
             continue;
@@ -697,7 +911,16 @@ void main() {
                 vec4 dmask = code == MASK_ALPHA ? vec4(0.0, 0.0, 0.0, 1.0)
                                                 : vec4(MASK_LUMA_R, MASK_LUMA_G, MASK_LUMA_B, 0.0);
                 float dop = 0.0;
-                U16(LS_ENDM_PX)
+#if BW_BLEND_MODES
+                if (!masking && code != BLEND_NORMAL) {
+                    U16(LS_GSET_PX)
+                    dop = ls_mode_end_grad(code, op, u_, sp, row);
+                    U16(LS_GTAKE_PX)
+                } else
+#endif
+                {
+                    U16(LS_ENDM_PX)
+                }
                 if (!masking) LB_FLOAT(u_opg_base + (lmb + mi) * TILE + row) = dop;
                 sp = min(sp + 1, BW_LAYERS);
             }
@@ -728,7 +951,16 @@ void main() {
                 bool masking = kind == KIND_END_MASK;
                 int code = items[it].z;
                 float op = item_color[it].x;
-                U16(LS_END2_PX)
+#if BW_BLEND_MODES
+                if (!masking && code != BLEND_NORMAL) {
+                    U16(LS_RPUT_PX)
+                    ls_mode_end(code, op, u_, u_ + 1, u_, false, row);
+                    U16(LS_RTAKE_PX)
+                } else
+#endif
+                {
+                    U16(LS_END2_PX)
+                }
             }
             ++mi;
             u_ = BW_LAYERS + 2 * lm + 2 * mi;

@@ -279,14 +279,26 @@ def test_a_layered_tile_too_dense_for_llvmpipe_falls_back_to_the_twins_stack():
     assert np.abs(got - want).max() < 2e-5 and np.abs(want[8, 8] - [0.1, 0.5, 0.9, 1.0]).max() > 0.05
 
 
-def test_the_shader_backward_refuses_blend_modes_it_cannot_differentiate():
+def test_the_shader_backward_takes_every_marker():
+    """backward.comp on a fused frame with every blend mode and mask kind: the twin's gradients
+    (more in tests/test_raster_shader_layer_backward.py)."""
+    from svgshade.raster.backward import backward
+    from svgshade.raster.binning import binning
+    from svgshade.raster.tessellate import tessellate
+
     sc = _layered(2)
     flat = flatten(sc)
     assert flat is not None
-    assert not render_mod.source_over_only(flat[1])
     pk = forward._pack_for_forward(flat[0], S, S, markers=flat[1])
     glr = forward.get_backend("shader")
     _, frame = glr.forward(pk["cubics"], pk["seg_flags"], pk["seg_item"], pk["items"], pk["item_color"],
                            pk["item_width"], pk["paints"], S, S)
-    with pytest.raises(ValueError, match="layer markers with source-over"):
-        glr.backward_frame(frame, np.ones((S, S, 4), np.float32))
+    g = np.random.default_rng(0).uniform(-1, 1, (S, S, 4)).astype(np.float32)
+    got = glr.backward_frame(frame, g)
+    tess = tessellate(pk["cubics"], pk["seg_flags"], S, S)
+    b = binning(tess["lines"], tess["line_seg"], tess["line_flags"], pk["seg_item"], pk["items"],
+                pk["item_width"], S, S)
+    want = backward(b, tess["lines"], tess["line_flags"], pk["items"], pk["item_color"], pk["item_width"],
+                    pk["paints"], S, S, g)
+    for k in ("grad_lines", "grad_color"):
+        assert np.abs(got[k] - want[k]).max() <= 2e-5 * (np.abs(want[k]).max() + 1), k

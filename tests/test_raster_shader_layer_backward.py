@@ -1,8 +1,9 @@
-"""backward.comp through the blend stack (BW_LAYERS: source-over layers with opacity, luminance
-and alpha masks) against the numpy twin's backward (backward.py, itself checked against central
-differences in tests/test_raster_layer_stack.py): on random layered scenes, both reduction
-paths, the stage interface and the fused frame, on resvg's layered test files, and through
-``render`` against composite.py's passes per layer kind."""
+"""backward.comp through the blend stack (BW_LAYERS: layers with opacity, luminance and alpha
+masks; BW_BLEND_MODES: the other blend modes) against the numpy twin's backward (backward.py,
+itself checked against central differences in tests/test_raster_layer_stack.py): on random
+layered scenes, both reduction paths, the stage interface and the fused frame, every blend mode,
+on resvg's layered test files, and through ``render`` against composite.py's passes per layer
+kind."""
 
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from svgshade.raster import forward, gl_backward
 from svgshade.raster import render as render_mod
 from svgshade.raster.backward import backward as twin_backward
 from svgshade.raster.binning import binning
-from svgshade.raster.contract import KIND_END_LAYER
+from svgshade.raster.contract import BLEND_MODES, KIND_END_LAYER
 from svgshade.raster.layer_items import flatten
 from svgshade.raster.tessellate import tessellate
 from svgshade.scene import Layer, Mask
@@ -53,11 +54,12 @@ def _both(sc, seed: int, size: int = S):
     return pk, args, twin_backward(*args)
 
 
+@pytest.mark.parametrize("modes", ["normal", "all"])
 @pytest.mark.parametrize("atomics", ["1", "0"])
 @pytest.mark.parametrize("seed", range(5))
-def test_shader_backward_equals_twin_on_random_layered_scenes(seed, atomics, monkeypatch):
+def test_shader_backward_equals_twin_on_random_layered_scenes(seed, atomics, modes, monkeypatch):
     monkeypatch.setenv("SVGSHADE_FLOAT_ATOMICS", atomics)
-    sc = random_layered_scene(seed, 9, S, ["normal"])
+    sc = random_layered_scene(seed, 9, S, ["normal"] if modes == "normal" else BLEND_MODES)
     pk, args, want = _both(sc, seed)
     assert (pk["items"][:, 0] >= KIND_END_LAYER).any()
     got = forward.get_backend("shader").backward(*args)
@@ -106,16 +108,29 @@ def test_scratch_over_the_buffer_limit_takes_the_twin(monkeypatch):
     assert calls
 
 
-def test_other_blend_modes_are_refused():
-    sc = random_layered_scene(0, 9, S, ["multiply"])
-    _, args, _ = _both(sc, 0)
-    with pytest.raises(ValueError, match="source-over"):
-        forward.get_backend("shader").backward(*args)
+@pytest.mark.parametrize("mode", BLEND_MODES)
+def test_every_blend_mode(mode):
+    """Each mode's Jacobian (BW_BLEND_MODES, forward-mode derivatives in GLSL) against the twin's
+    autograd, with overlapping translucent layers so that the modes' branches are hit. Colours
+    stay off the kinks (no cb + cs = 1 for the dodge / burn clamp, no grey for the channel max):
+    there float32 and float64 may take different sides, both right."""
+    base = [rect_path(0, 0, S, 30, (0.2, 0.7, 0.4)), rect_path(0, 18, S, 30, (0.9, 0.3, 0.1, 0.6))]
+    a = fill_path(circle_points(20, 20, 14), [1.0, 0.1, 0.55, 0.8])
+    b = fill_path(circle_points(30, 28, 12), [0.1, 0.4, 1.0, 0.7])
+    c = fill_path(circle_points(26, 14, 9), [0.5, 0.45, 0.62, 0.9])
+    sc = scene([*base, a, b, c], S, S)
+    for p in sc.paths:
+        p.points = p.points.float()
+        p.fill = torch.as_tensor(p.fill).float()
+    sc.layers = [Layer(2, 5, opacity=0.8, blend=mode), Layer(3, 5, blend=mode, opacity=0.9)]
+    pk, args, want = _both(sc, BLEND_MODES.index(mode))
+    assert (pk["items"][pk["items"][:, 0] == KIND_END_LAYER, 2] == BLEND_MODES.index(mode)).all()
+    _close(forward.get_backend("shader").backward(*args), want)
 
 
 def test_shader_backward_equals_twin_on_the_suites_layer_tests():
-    """resvg's layered files (those of tests/test_raster_layer_stack.py) whose layers blend
-    source-over: the shader's backward against the twin's."""
+    """resvg's layered files (those of tests/test_raster_layer_stack.py, mix-blend-mode's too):
+    the shader's backward against the twin's."""
     from _suite import SUITE
 
     files = [f for d in ("masking", "painting/mix-blend-mode", "painting/opacity", "structure/style",
@@ -132,26 +147,23 @@ def test_shader_backward_equals_twin_on_the_suites_layer_tests():
             except svgshade.errors.SvgshadeError:
                 continue
         flat = flatten(sc) if sc.layers else None
-        if flat is None or not render_mod.source_over_only(flat[1]):
+        if flat is None:
             continue
         pk, args, want = _both(sc, n, size)
         _close(forward.get_backend("shader").backward(*args), want)
         kinds.update(int(k) for k in pk["items"][:, 0])
         n += 1
-    assert n >= 15, n
+    assert n >= 20, n
     assert {3, 4, 5, 6} <= kinds  # layers and masks both
 
 
-@pytest.mark.parametrize("kind", ["opacity", "luminance", "alpha"])
+@pytest.mark.parametrize("kind", ["opacity", "luminance", "alpha", "soft-light", "hue"])
 def test_render_takes_the_stack_and_matches_composite(kind, monkeypatch):
     """``render`` on the shader backend: the stack's gradients (one pass, backward.comp) equal
     autograd through composite.py's passes, per layer kind; the stack path is the one taken."""
     def grads(stack: bool):
         monkeypatch.setattr(render_mod, "SHADER_STACK_GRAD", stack)
         sc, params = _kind_scene(kind)
-        if kind == "alpha":
-            sc.layers[0].mask.layers[0].blend = "normal"
-        sc.layers = sc.layers[:1]  # the second layer of _kind_scene is not source-over
         w = torch.from_numpy(np.random.default_rng(9).uniform(-1, 1, (S, S, 4)))
         calls = []
         real = render_mod.composite
@@ -163,12 +175,3 @@ def test_render_takes_the_stack_and_matches_composite(kind, monkeypatch):
     for gs, gc in zip(grads(True), grads(False), strict=True):
         assert np.abs(gs - gc).max() <= 5e-5 * (np.abs(gc).max() + 1e-6)
         assert np.abs(gc).max() > 0
-
-
-def test_render_keeps_composite_for_other_blend_modes(monkeypatch):
-    sc, params = _kind_scene("multiply")
-    calls = []
-    real = render_mod.composite
-    monkeypatch.setattr(render_mod, "composite", lambda *a, **k: calls.append(1) or real(*a, **k))
-    svgshade.render(sc, S, S, backend="shader").sum().backward()
-    assert calls and all(p.grad is not None for _, p in params)

@@ -6,8 +6,8 @@ Usage: python tools/bench_layers.py [--size 256] [--paths 24] [--scenes 4] [--re
 Forward (``render_array`` on the shader backend, ``forward.LAYER_STACK`` on / off), on the
 reference backend forward + backward of ``render`` (``render.LAYER_STACK_GRAD`` on / off), and
 on the shader backend forward + backward of ``render`` on scenes whose layers all blend
-source-over (``render.SHADER_STACK_GRAD`` on / off: backward.comp through the stack against
-composite.py's passes), interleaved, on random nested layered scenes
+source-over and on scenes of every mode (``render.SHADER_STACK_GRAD`` on / off: backward.comp
+through the stack against composite.py's passes), interleaved, on random nested layered scenes
 (tests/_raster_scenes.random_layered_scene).
 Prints median process CPU seconds per pass over all scenes and the ratio stack / composite
 (CPU time: what other processes' load inflates least; the machine is shared).
@@ -99,10 +99,11 @@ def main() -> int:
         print(f"reference forward+backward at {small}²  stack {st:.3f} s  composite {co:.3f} s  "
               f"ratio {st / co:.2f}")
     if a.only in (None, "shader-grad"):
-        normal = [random_layered_scene(s, a.paths, a.size, ("normal",)) for s in range(a.scenes)]
-        st, co = _time(_fwd_bwd_shader, normal, a.size, shader_flag, a.repeats)
-        print(f"shader forward+backward (source-over, {sum(len(s.layers) for s in normal)} layers)  "
-              f"stack {st:.3f} s  composite {co:.3f} s  ratio {st / co:.2f}")
+        for name, modes in (("source-over", ("normal",)), ("every mode", BLEND_MODES)):
+            sc = [random_layered_scene(s, a.paths, a.size, modes) for s in range(a.scenes)]
+            st, co = _time(_fwd_bwd_shader, sc, a.size, shader_flag, a.repeats)
+            print(f"shader forward+backward ({name}, {sum(len(s.layers) for s in sc)} layers)  "
+                  f"stack {st:.3f} s  composite {co:.3f} s  ratio {st / co:.2f}")
     return 0
 
 

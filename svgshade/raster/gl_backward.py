@@ -75,10 +75,8 @@ class LayerPlan:
                  ) -> None:
         self.prep_pairs = prep_pairs  # every (item, path-tile) once, for backward_prep.comp
         kind = items[:, 0]
-        modes = items[kind == KIND_END_LAYER, 2]
-        if (modes != BLEND_NORMAL).any():
-            raise ValueError("the shader backward differentiates layer markers with source-over "
-                             f"blending only, not blend code {int(modes[modes != BLEND_NORMAL][0])}")
+        # other blend modes than source-over: backward.comp's BW_BLEND_MODES variant
+        self.modes = bool((items[kind == KIND_END_LAYER, 2] != BLEND_NORMAL).any())
         d = stack_depth(items)
         self.depth = (1 << int(d).bit_length()) - 1  # 1, 3, 7 (as fine.comp's LAYER_DEPTH)
         is_m = pairs[:, 1] < 0 if pairs.shape[0] else np.zeros(0, bool)
@@ -102,8 +100,7 @@ class LayerPlan:
 def layer_plan(items: np.ndarray, bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int, tiles_x: int,
                tiles_y: int) -> tuple[np.ndarray, np.ndarray, LayerPlan | None]:
     """The per-tile item lists of a frame (with its markers, ``layer_items.layer_tile_lists``)
-    and the layered backward's plan (None without markers; ValueError for blend modes other than
-    source-over, whose Jacobians backward.comp does not have)."""
+    and the layered backward's plan (None without markers)."""
     items = np.asarray(items, np.int32).reshape(-1, 4)
     plain = tile_item_lists(bbox, tile_offset, n_pt, tiles_x, tiles_y)
     if not is_marker(items[:, 0]).any():
@@ -114,13 +111,13 @@ def layer_plan(items: np.ndarray, bbox: np.ndarray, tile_offset: np.ndarray, n_p
 
 def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: bool,
                       use_snap: bool = True, cov_out: bool = False, z_in: bool = False,
-                      paint_grad: bool = False, layers: int = 0) -> Any:
+                      paint_grad: bool = False, layers: int = 0, modes: bool = False) -> Any:
     """backward.comp compiled with or without the float-atomics extension (cached); without
     the snap shift when ``use_snap`` is false (no line moves); with the coverage channel's
     gradient (fine's mode 2) when ``cov_out``; reading pass 1 from fine's z_out when ``z_in``."""
     snap = _snap_defines() if use_snap else {}
     key = ("backward", ext or "", int(strokes), int(paints), int(cov_cache), snap.get("BW_SNAP", ""),
-           int(cov_out), int(z_in), int(paint_grad), layers)
+           int(cov_out), int(z_in), int(paint_grad), layers, int(modes))
     prog = _programs.get(key)
     if prog is None:
         path = gl.shader_dir() / "backward.comp"
@@ -137,6 +134,8 @@ def _backward_program(ext: str | None, strokes: bool, paints: bool, cov_cache: b
             defines["PAINT_GRAD"] = 1
         if layers:
             defines["BW_LAYERS"] = layers
+        if modes:
+            defines["BW_BLEND_MODES"] = 1
         if ext is not None:
             if not lines[0].startswith(_EXT_MARKER):
                 raise RenderError("shaders/backward.comp:1: the float-atomics marker line is missing")
@@ -412,7 +411,8 @@ def _run(pool: gl.BufferPool, bufs: dict[str, Any], grad_a: np.ndarray, n_lines:
 
     gl.bind(stage("backward").bindings, {**bufs, "cov_cache": z_buf} if z_in else bufs)
     prog = _backward_program(ext, strokes, use_paints, cov_cache, bool(snap), grad_q is not None, z_in,
-                             paint_grad, plan.depth if plan is not None else 0)
+                             paint_grad, plan.depth if plan is not None else 0,
+                             plan is not None and plan.modes)
     uni = {"u_width": width, "u_height": height, "u_width_base": width_base, "u_row_base": row_base,
            "u_fix_base": fix_base, "u_cache_base": cache_base, "u_arg_base": n_slots * 256}
     if paint_grad:

@@ -21,7 +21,7 @@ from ..backends import check_backend
 from ..errors import LoopBudgetError, RenderError
 from ..scene import Scene
 from .composite import TorchOps, composite, needs_compositor
-from .contract import BLEND_NORMAL, KIND_END_LAYER, PAINT_AFFINE, PAINT_STRIDE
+from .contract import PAINT_AFFINE, PAINT_STRIDE
 from .forward import background_values, get_backend, premult_array, warn_loop_budget
 from .forward import check_size as _check_size
 from .layer_items import flatten, insert_markers_torch
@@ -257,17 +257,14 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
     A float32 layered scene that needs no gradient, on the shader backend, is drawn as
     ``render_array`` draws it (``forward.premult_array``: one pass with the fine stage's blend
     stack where that takes the scene). Gradients through layers: one pass with the blend stack and
-    the backward through it on the backends of ``LAYER_STACK_GRAD`` (the shader's only for
-    source-over layers and masks, ``SHADER_STACK_GRAD``: backward.comp has no Jacobians of the other
-    blend modes); else composite.py's torch passes."""
+    the backward through it (the twin's on the backends of ``LAYER_STACK_GRAD``, backward.comp's
+    on the shader's with ``SHADER_STACK_GRAD``); else composite.py's torch passes."""
     if not needs_compositor(scene):
         return _premult(scene, w, h, backend, dev, dt)
     if backend == "shader" and dt == torch.float32 and not _wants_grad(scene):
         return torch.from_numpy(premult_array(scene, w, h, backend)).to(device=dev, dtype=dt)
     stack = backend in LAYER_STACK_GRAD or (backend == "shader" and SHADER_STACK_GRAD)
     flat = flatten(scene) if stack else None
-    if flat is not None and backend not in LAYER_STACK_GRAD and not source_over_only(flat[1]):
-        flat = None
     if flat is not None:  # one pass of the twin's stages, its backward through the blend stack
         paths = [p if isinstance(p.points, torch.Tensor) else dataclasses.replace(
             p, points=torch.from_numpy(p.points).to(device=dev, dtype=dt),
@@ -286,14 +283,9 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
 #: Backends whose ``render`` draws layers (gradients too) with the fine stage's blend stack and
 #: the backward through it (the twin's); the others composite separate passes (composite.py).
 LAYER_STACK_GRAD: tuple[str, ...] = ("reference",)
-#: The shader backend's gradients of layered scenes whose layers all blend source-over (group
-#: opacity, masks) through the blend stack and backward.comp's backward through it.
+#: The shader backend's gradients of layered scenes through the blend stack and backward.comp's
+#: backward through it (opacity, masks, every blend mode).
 SHADER_STACK_GRAD = True
-
-
-def source_over_only(markers: list) -> bool:
-    """Whether every END_LAYER of ``markers`` blends source-over (what backward.comp differentiates)."""
-    return all(m.kind != KIND_END_LAYER or m.code == BLEND_NORMAL for m in markers)
 
 
 def _wants_grad(scene: Scene) -> bool:
