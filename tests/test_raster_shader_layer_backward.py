@@ -157,7 +157,7 @@ def test_shader_backward_equals_twin_on_the_suites_layer_tests():
     assert {3, 4, 5, 6} <= kinds  # layers and masks both
 
 
-@pytest.mark.parametrize("kind", ["opacity", "luminance", "alpha", "soft-light", "hue"])
+@pytest.mark.parametrize("kind", ["opacity", "luminance", "alpha", "soft-light", "hue", "paint"])
 def test_render_takes_the_stack_and_matches_composite(kind, monkeypatch):
     """``render`` on the shader backend: the stack's gradients (one pass, backward.comp) equal
     autograd through composite.py's passes, per layer kind; the stack path is the one taken."""
