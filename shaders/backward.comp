@@ -31,6 +31,32 @@
 #ifndef HAS_PAINTS
 #define HAS_PAINTS 1
 #endif
+// BW_LAYERS D > 0: the item list holds layer markers (tile_items[j].y == -1, contract.py
+// KIND_BEGIN_LAYER ...), at most D open at once, END_LAYERs source-over only (gl_backward.py
+// refuses other blend modes). The twin is backward.py's layer_step_grad. Per tile, in global
+// scratch (binding 15, layer_buf, where grad_cov sits otherwise: mode 0 only):
+//   pass 1 replays the forward with its blend stack (D stack units) and keeps, per marker m, the
+//          buffer its END closes and the one it pops (units D + 2m, D + 2m + 1), and per segment
+//          s (the items between two markers) its z and log-transmittance above z (unit D+2M+2s+1);
+//   pass M walks the markers top-down with the adjoint of the current buffer: per segment it
+//          stores that adjoint (unit D + 2M + 2s), folds in the segment's transmittance, and steps
+//          it through the END (source-over's or the mask's vector-Jacobian product; the adjoint
+//          of the buffer below waits in the stack units until its BEGIN); the opacity's row sums
+//          go to layer_buf[u_opg_base + (marker ordinal) * 16 + row] (gl_backward.py adds them);
+//   pass 2 is today's, with G, z and the log-transmittance reloaded at every segment and R
+//          rebuilt at every marker from the saved buffer below.
+// A unit is 256 vec4 (one per pixel of the tile, pixel-major: i * 16 + row). A segment without
+// items stores nothing (z = -1, log T = 0; every reader checks the list the same way). Tiles
+// without markers have no units and run today's code.
+#ifndef BW_LAYERS
+#define BW_LAYERS 0
+#endif
+#ifndef BW_BLEND_MODES
+#define BW_BLEND_MODES 0
+#endif
+#if BW_LAYERS > 0
+#define LAYER_DEPTH BW_LAYERS
+#endif
 #include "common.glsl"
 
 #define U16(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7) X(8) X(9) X(10) X(11) X(12) X(13) X(14) X(15)
@@ -64,8 +90,259 @@ layout(std430, binding = 14) buffer CovCacheBuf { float cov_cache[]; };
 #ifndef BW_COV_OUT
 #define BW_COV_OUT 0
 #endif
+#if BW_COV_OUT && BW_LAYERS > 0
+#error "layer markers are differentiated in mode 0 only"
+#endif
 #if BW_COV_OUT
 layout(std430, binding = 15) readonly buffer GradCovBuf { float grad_cov[]; };  // [H, W]
+#endif
+#if BW_LAYERS > 0
+// [0, TX*TY): each tile's first unit (int bits, -1: no markers); [TX*TY, 2*TX*TY + 1): the
+// marker ordinal of each tile's first marker (int bits, a prefix sum); opacity row sums from
+// u_opg_base; units from u_unit_base.
+// (as vec4: one 16-byte access per pixel; u_opg_base and u_unit_base are multiples of 4 floats)
+layout(std430, binding = 15) buffer LayerBuf { vec4 layer_buf[]; };
+#define LB_FLOAT(k) layer_buf[(k) >> 2][(k) & 3]
+uniform int u_opg_base;
+uniform int u_unit_base;
+int ls_u0;  // this tile's first unit
+vec4 ls_get(int u, int p) {
+    return layer_buf[(u_unit_base >> 2) + (ls_u0 + u) * 256 + p];
+}
+void ls_set(int u, int p, vec4 v) {
+    layer_buf[(u_unit_base >> 2) + (ls_u0 + u) * 256 + p] = v;
+}
+// the segment statistics (z, log T above z) of the segment that ends, and a fresh start
+#define LS_STAT_PX(i) ls_set(u_, i * TILE + row, vec4(intBitsToFloat(ZI[i]), LS[i], 0.0, 0.0)); ZI[i] = -1; LS[i] = 0.0;
+#define LS_PUSH_PX(i) ls_set(sp, i * TILE + row, R[i]); R[i] = vec4(0.0);
+// pass M: store a segment's adjoint, fold in its transmittance
+#define LS_ADJ_PX(i) { ls_set(u_, i * TILE + row, G[i]); vec4 st_ = ls_get(u_ + 1, i * TILE + row); \
+        G[i] *= floatBitsToInt(st_.x) >= 0 ? 0.0 : exp(st_.y); }
+#define LS_GTAKE_PX(i) G[i] = ls_get(u_, i * TILE + row);
+// pass 2: a segment's adjoint and statistics
+#define LS_STATLOAD_PX(i) { vec4 st_ = ls_get(u_ + 1, i * TILE + row); ZI[i] = floatBitsToInt(st_.x); LS[i] = st_.y; }
+#define LS_SEG_PX(i) { G[i] = ls_get(u_, i * TILE + row); vec4 st_ = ls_get(u_ + 1, i * TILE + row); \
+        ZI[i] = floatBitsToInt(st_.x); LS[i] = st_.y; }
+
+// One END of the forward on one pixel: source-over of the faded layer, or the mask's product.
+vec4 ls_blend(bool masking, int code, float op, vec4 top, vec4 below) {
+    return masking ? below * mask_px(top, code) : op * top + (1.0 - op * top.a) * below;
+}
+// pass 1: the END on R, saving the buffer it closes (unit u_) and the one below (u_ + 1, from
+// stack unit sp)
+#define LS_END1_PX(i) { int p_ = i * TILE + row; vec4 b_ = ls_get(sp, p_); ls_set(u_, p_, R[i]); \
+        ls_set(u_ + 1, p_, b_); R[i] = ls_blend(masking, code, op, R[i], b_); }
+// pass M: the adjoint G through the END (G: dL/d(its output) in, dL/d(the buffer it closed) out;
+// dL/d(the buffer below) to stack unit sp). Source-over: out = s + (1 - s.a) d with s = op * top;
+// mask: out = d * m(top).
+#define LS_ENDM_PX(i) { int p_ = i * TILE + row; vec4 t_ = ls_get(u_, p_), b_ = ls_get(u_ + 1, p_); \
+        float dd_ = dot(G[i], b_); \
+        if (masking) { ls_set(sp, p_, mask_px(t_, code) * G[i]); G[i] = dd_ * dmask; } \
+        else { vec4 ds_ = G[i] - vec4(0.0, 0.0, 0.0, dd_); dop += dot(ds_, t_); \
+               ls_set(sp, p_, (1.0 - op * t_.a) * G[i]); G[i] = op * ds_; } }
+// pass 2: R after the END, from the saved buffer below
+#define LS_END2_PX(i) R[i] = ls_blend(masking, code, op, R[i], ls_get(u_ + 1, i * TILE + row));
+#if BW_BLEND_MODES
+// ---- blend modes other than source-over (BW_BLEND_MODES): blend_px's vector-Jacobian product
+// from 8 forward-mode derivatives (one per input channel) of the formulas of common.glsl's
+// blend_px, with torch's conventions at the kinks, as the twin's autograd over blend.py takes
+// them: clamp passes the derivative at its bounds, min / max of two split it at a tie, the
+// channel max / min of the non-separable modes share it among tied channels, abs has 0 at 0, a
+// where() takes the branch it picks, _safe's substitute 1 is a constant.
+float jv_safe(float d, float dd, out float ds) {
+    bool ok = abs(d) > 1e-12;
+    ds = ok ? dd : 0.0;
+    return ok ? d : 1.0;
+}
+
+vec3 jv_straight(vec3 c, float a, vec3 dc, float da, out vec3 dv) {
+    if (!(a > 0.0)) {
+        dv = vec3(0.0);
+        return vec3(0.0);
+    }
+    vec3 q = c / a;
+    dv = (dc - q * da) / a * vec3(greaterThanEqual(q, vec3(0.0))) * vec3(lessThanEqual(q, vec3(1.0)));
+    return clamp(q, 0.0, 1.0);
+}
+
+// hard_light(b, s) = s <= 0.5 ? 2 b s : screen(b, 2 s - 1)
+float jv_hard(float b, float db, float s, float ds, out float dB) {
+    if (s <= 0.5) {
+        dB = 2.0 * (db * s + b * ds);
+        return 2.0 * b * s;
+    }
+    float t = 2.0 * s - 1.0, dt = 2.0 * ds;
+    dB = db * (1.0 - t) + dt * (1.0 - b);
+    return b + t - b * t;
+}
+
+float jv_separable(int mode, float cb, float db, float cs, float ds, out float dB) {
+    if (mode == BLEND_MULTIPLY) { dB = db * cs + cb * ds; return cb * cs; }
+    if (mode == BLEND_SCREEN) { dB = db * (1.0 - cs) + ds * (1.0 - cb); return cb + cs - cb * cs; }
+    if (mode == BLEND_OVERLAY) return jv_hard(cs, ds, cb, db, dB);
+    if (mode == BLEND_DARKEN) { dB = cb < cs ? db : (cs < cb ? ds : 0.5 * (db + ds)); return min(cb, cs); }
+    if (mode == BLEND_LIGHTEN) { dB = cb > cs ? db : (cs > cb ? ds : 0.5 * (db + ds)); return max(cb, cs); }
+    if (mode == BLEND_COLOR_DODGE) {
+        dB = 0.0;
+        if (cb <= 0.0) return 0.0;
+        if (cs >= 1.0) return 1.0;
+        float dden, den = jv_safe(1.0 - cs, -ds, dden);
+        float q = cb / den;
+        if (q > 1.0) return 1.0;
+        dB = (db - q * dden) / den;
+        return q;
+    }
+    if (mode == BLEND_COLOR_BURN) {
+        dB = 0.0;
+        if (cb >= 1.0) return 1.0;
+        if (cs <= 0.0) return 0.0;
+        float dden, den = jv_safe(cs, ds, dden);
+        float q = (1.0 - cb) / den;
+        if (q > 1.0) return 0.0;
+        dB = -(-db - q * dden) / den;
+        return 1.0 - q;
+    }
+    if (mode == BLEND_HARD_LIGHT) return jv_hard(cb, db, cs, ds, dB);
+    if (mode == BLEND_SOFT_LIGHT) {
+        float d, dd;
+        if (cb <= 0.25) {
+            d = ((16.0 * cb - 12.0) * cb + 4.0) * cb;
+            dd = ((48.0 * cb - 24.0) * cb + 4.0) * db;
+        } else {
+            d = sqrt(cb);
+            dd = 0.5 / d * db;
+        }
+        if (cs <= 0.5) {
+            dB = db + 2.0 * ds * cb * (1.0 - cb) - (1.0 - 2.0 * cs) * (1.0 - 2.0 * cb) * db;
+            return cb - (1.0 - 2.0 * cs) * cb * (1.0 - cb);
+        }
+        dB = db + 2.0 * ds * (d - cb) + (2.0 * cs - 1.0) * (dd - db);
+        return cb + (2.0 * cs - 1.0) * (d - cb);
+    }
+    if (mode == BLEND_DIFFERENCE) { dB = sign(cb - cs) * (db - ds); return abs(cb - cs); }
+    if (mode == BLEND_EXCLUSION) { dB = db + ds - 2.0 * (db * cs + cb * ds); return cb + cs - 2.0 * cb * cs; }
+    dB = ds;
+    return cs;
+}
+
+float jv_max3(vec3 c, vec3 dc, out float dm) {
+    float m = bl_max3(c);
+    vec3 e = vec3(equal(c, vec3(m)));
+    dm = dot(e, dc) / (e.r + e.g + e.b);
+    return m;
+}
+
+float jv_min3(vec3 c, vec3 dc, out float dm) {
+    float m = bl_min3(c);
+    vec3 e = vec3(equal(c, vec3(m)));
+    dm = dot(e, dc) / (e.r + e.g + e.b);
+    return m;
+}
+
+vec3 jv_clip_color(vec3 c, vec3 dc, out vec3 dv) {
+    float l = bl_lum(c), dl = bl_lum(dc), dn, dx;
+    float n = jv_min3(c, dc, dn), x = jv_max3(c, dc, dx);
+    if (n < 0.0) {
+        float dden, den = jv_safe(l - n, dl - dn, dden);
+        vec3 w = (c - l) * l, dw = (dc - dl) * l + (c - l) * dl;
+        dc = dl + (dw - w / den * dden) / den;
+        c = l + w / den;
+    }
+    if (x > 1.0) {
+        float dden, den = jv_safe(x - l, dx - dl, dden);
+        vec3 w = (c - l) * (1.0 - l), dw = (dc - dl) * (1.0 - l) - (c - l) * dl;
+        dc = dl + (dw - w / den * dden) / den;
+        c = l + w / den;
+    }
+    dv = dc;
+    return c;
+}
+
+vec3 jv_set_lum(vec3 c, vec3 dc, float l, float dl, out vec3 dv) {
+    return jv_clip_color(c + (l - bl_lum(c)), dc + (dl - bl_lum(dc)), dv);
+}
+
+vec3 jv_set_sat(vec3 c, vec3 dc, float s, float ds, out vec3 dv) {
+    float dmx, dmn;
+    float mx = jv_max3(c, dc, dmx), mn = jv_min3(c, dc, dmn);
+    if (!(mx > mn)) {
+        dv = vec3(0.0);
+        return vec3(0.0);
+    }
+    float dden, den = jv_safe(mx - mn, dmx - dmn, dden);
+    vec3 w = (c - mn) * s, dw = (dc - dmn) * s + (c - mn) * ds;
+    dv = (dw - w / den * dden) / den;
+    return w / den;
+}
+
+float jv_sat(vec3 c, vec3 dc, out float ds) {
+    float dmx, dmn;
+    float s = jv_max3(c, dc, dmx) - jv_min3(c, dc, dmn);
+    ds = dmx - dmn;
+    return s;
+}
+
+// d blend_px(src, dst, mode) in the direction (dsrc, ddst)
+vec4 jv_blend(vec4 src, vec4 dst, vec4 dsrc, vec4 ddst, int mode) {
+    float as_ = src.a, ab = dst.a, das = dsrc.a, dab = ddst.a;
+    vec3 dcs, dcb;
+    vec3 cs = jv_straight(src.rgb, as_, dsrc.rgb, das, dcs), cb = jv_straight(dst.rgb, ab, ddst.rgb, dab, dcb);
+    vec3 b, db;
+    if (mode == BLEND_HUE || mode == BLEND_SATURATION) {
+        bool hue = mode == BLEND_HUE;
+        float dsat, sat = jv_sat(hue ? cb : cs, hue ? dcb : dcs, dsat);
+        vec3 dt, t = jv_set_sat(hue ? cs : cb, hue ? dcs : dcb, sat, dsat, dt);
+        b = jv_set_lum(t, dt, bl_lum(cb), bl_lum(dcb), db);
+    } else if (mode == BLEND_COLOR) {
+        b = jv_set_lum(cs, dcs, bl_lum(cb), bl_lum(dcb), db);
+    } else if (mode == BLEND_LUMINOSITY) {
+        b = jv_set_lum(cb, dcb, bl_lum(cs), bl_lum(dcs), db);
+    } else {
+        b.r = jv_separable(mode, cb.r, dcb.r, cs.r, dcs.r, db.r);
+        b.g = jv_separable(mode, cb.g, dcb.g, cs.g, dcs.g, db.g);
+        b.b = jv_separable(mode, cb.b, dcb.b, cs.b, dcs.b, db.b);
+    }
+    vec3 drgb = -dab * src.rgb + (1.0 - ab) * dsrc.rgb - das * dst.rgb + (1.0 - as_) * ddst.rgb
+        + (das * ab + as_ * dab) * b + as_ * ab * db;
+    return vec4(drgb, das + dab - das * ab - as_ * dab);
+}
+
+// The END of a blend mode on this row, forward (pass 1: R in unit ut, the buffer below in
+// below_u, saved to ut + 1 when save; the result to out_u), in a loop so that blend_px is not
+// inlined 16 times.
+void ls_mode_end(int code, float op, int ut, int below_u, int out_u, bool save, int row) {
+    for (int q = 0; q < TILE; ++q) {
+        int p = q * TILE + row;
+        vec4 top = ls_get(ut, p), below = ls_get(below_u, p);
+        if (save) ls_set(ut + 1, p, below);
+        ls_set(out_u, p, blend_px(op * top, below, code));
+    }
+}
+
+// Its adjoint: unit us holds dL/d(its output) on entry and dL/d(the buffer below) on exit;
+// dL/d(the buffer it closed) replaces that buffer in unit ut. Returns the row's dL/d(opacity).
+float ls_mode_end_grad(int code, float op, int ut, int us, int row) {
+    float dop = 0.0;
+    for (int q = 0; q < TILE; ++q) {
+        int p = q * TILE + row;
+        vec4 B = ls_get(us, p), top = ls_get(ut, p), below = ls_get(ut + 1, p);
+        vec4 src = op * top, gs = vec4(0.0), gd = vec4(0.0);
+        for (int k = 0; k < 8; ++k) {
+            vec4 e = vec4(equal(ivec4(k & 3), ivec4(0, 1, 2, 3)));
+            float v = dot(B, jv_blend(src, below, k < 4 ? e : vec4(0.0), k < 4 ? vec4(0.0) : e, code));
+            gs += k < 4 ? v * e : vec4(0.0);
+            gd += k < 4 ? vec4(0.0) : v * e;
+        }
+        dop += dot(gs, top);
+        ls_set(us, p, gd);
+        ls_set(ut, p, op * gs);
+    }
+    return dop;
+}
+#define LS_RPUT_PX(i) ls_set(u_, i * TILE + row, R[i]);
+#define LS_RTAKE_PX(i) R[i] = ls_get(u_, i * TILE + row);
+#define LS_GSET_PX(i) ls_set(sp, i * TILE + row, G[i]);
+#endif
 #endif
 // BW_Z_IN: pass 1's results per pixel, fine.comp's z_out [H, W] of the forward of this very
 // frame (same items, colours and coverage: gl_backward.py only sets it without the snap shift,
@@ -487,6 +764,16 @@ void main() {
 
     int tile = ty * TX + tx;
     int j0 = tile_item_start[tile], j1 = tile_item_start[tile + 1];
+    vec4 R[TILE];
+#define INIT_R(i) R[i] = vec4(0.0);
+    U16(INIT_R)
+#if BW_LAYERS > 0
+    int TT = TX * int(gl_NumWorkGroups.y);
+    ls_u0 = floatBitsToInt(LB_FLOAT(tile));
+    int lmb = floatBitsToInt(LB_FLOAT(TT + tile));
+    int lm = ls_u0 >= 0 ? floatBitsToInt(LB_FLOAT(TT + tile + 1)) - lmb : 0;  // markers in the tile
+    int mi = 0, sp = 0;
+#endif
 
     // ---- pass 1: z and the log-transmittance above z, per pixel
     int n = 0;
@@ -507,6 +794,40 @@ void main() {
     for (int jj = j0; jj < j1; ++jj) {
         ivec2 ip = tile_items[jj];
         int it = ip.x, pt = ip.y;
+#if BW_LAYERS > 0
+        if (pt < 0) {  // a marker: the forward's blend stack step, saving what pass M needs
+            int kind = items[it].x;
+            int u_ = BW_LAYERS + 2 * lm + 2 * mi + 1;
+            // (a segment without items has z = -1, log T = 0 and no adjoint anyone reads: a
+            // reader checks the list as this does)
+            if (jj > j0 && tile_items[jj - 1].y >= 0) {
+                U16(LS_STAT_PX)
+            }
+            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+                U16(LS_PUSH_PX)
+                sp = min(sp + 1, BW_LAYERS);
+            } else {
+                sp = max(sp - 1, 0);
+                u_ = BW_LAYERS + 2 * mi;
+                bool masking = kind == KIND_END_MASK;
+                int code = items[it].z;
+                float op = item_color[it].x;
+#if BW_BLEND_MODES
+                if (!masking && code != BLEND_NORMAL) {
+                    U16(LS_RPUT_PX)
+                    ls_mode_end(code, op, u_, sp, sp, true, row);
+                    u_ = sp;
+                    U16(LS_RTAKE_PX)
+                } else
+#endif
+                {
+                    U16(LS_END1_PX)
+                }
+            }
+            ++mi;
+            continue;
+        }
+#endif
         int s = tile_start[pt], e = tile_start[pt + 1];
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;
@@ -539,6 +860,9 @@ void main() {
             U16(PAINT_PX)
             U16(PASS1_PX)
             U16(PASS1Q_PX)
+#if BW_LAYERS > 0
+            U16(COMP_PX)
+#endif
         }
         ++n;
     }
@@ -556,16 +880,96 @@ void main() {
     barrier();
     int zmin = sh_zmin;
 #endif
+#if BW_LAYERS > 0
+    if (lm > 0) {
+        zmin = 0;  // z and the log-transmittance are per segment now
+        int u_ = BW_LAYERS + 2 * lm + 2 * lm + 1;
+        if (tile_items[j1 - 1].y >= 0) {
+            U16(LS_STAT_PX)  // the last segment's
+        }
+        // ---- pass M: the adjoint top-down through the markers
+        mi = lm - 1;
+        sp = 0;
+        for (int jj = j1 - 1; jj >= j0; --jj) {
+            ivec2 ip = tile_items[jj];
+            if (ip.y >= 0) continue;
+            int it = ip.x;
+            int kind = items[it].x;
+            u_ = BW_LAYERS + 2 * lm + 2 * (mi + 1);
+            if (jj + 1 < j1 && tile_items[jj + 1].y >= 0) {
+                U16(LS_ADJ_PX)
+            }
+            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+                sp = max(sp - 1, 0);
+                u_ = sp;
+                U16(LS_GTAKE_PX)
+            } else {
+                u_ = BW_LAYERS + 2 * mi;
+                bool masking = kind == KIND_END_MASK;
+                int code = items[it].z;
+                float op = item_color[it].x;
+                vec4 dmask = code == MASK_ALPHA ? vec4(0.0, 0.0, 0.0, 1.0)
+                                                : vec4(MASK_LUMA_R, MASK_LUMA_G, MASK_LUMA_B, 0.0);
+                float dop = 0.0;
+#if BW_BLEND_MODES
+                if (!masking && code != BLEND_NORMAL) {
+                    U16(LS_GSET_PX)
+                    dop = ls_mode_end_grad(code, op, u_, sp, row);
+                    U16(LS_GTAKE_PX)
+                } else
+#endif
+                {
+                    U16(LS_ENDM_PX)
+                }
+                if (!masking) LB_FLOAT(u_opg_base + (lmb + mi) * TILE + row) = dop;
+                sp = min(sp + 1, BW_LAYERS);
+            }
+            --mi;
+        }
+        u_ = BW_LAYERS + 2 * lm;
+        if (tile_items[j0].y >= 0) {  // pass 2 starts with segment 0: its adjoint is G
+            U16(LS_STATLOAD_PX)
+        }
+    }
+    mi = 0;
+#endif
 
     // ---- pass 2: composite and gradients
-    vec4 R[TILE];
     vec4 PG[TILE];
-#define INIT_R(i) R[i] = vec4(0.0);
     U16(INIT_R)
     int idx = 0;
     for (int jj = j0; jj < j1; ++jj) {
         ivec2 ip = tile_items[jj];
         int it = ip.x, pt = ip.y;
+#if BW_LAYERS > 0
+        if (pt < 0) {  // a marker: R as the forward's, then the next segment's adjoint and z
+            int kind = items[it].x;
+            int u_ = BW_LAYERS + 2 * mi;
+            if (kind == KIND_BEGIN_LAYER || kind == KIND_BEGIN_MASK) {
+                U16(INIT_R)
+            } else {
+                bool masking = kind == KIND_END_MASK;
+                int code = items[it].z;
+                float op = item_color[it].x;
+#if BW_BLEND_MODES
+                if (!masking && code != BLEND_NORMAL) {
+                    U16(LS_RPUT_PX)
+                    ls_mode_end(code, op, u_, u_ + 1, u_, false, row);
+                    U16(LS_RTAKE_PX)
+                } else
+#endif
+                {
+                    U16(LS_END2_PX)
+                }
+            }
+            ++mi;
+            u_ = BW_LAYERS + 2 * lm + 2 * mi;
+            if (jj + 1 < j1 && tile_items[jj + 1].y >= 0) {
+                U16(LS_SEG_PX)
+            }
+            continue;
+        }
+#endif
         int s = tile_start[pt], e = tile_start[pt + 1];
         ivec4 item = items[it];
         bool stroke = item.x == KIND_STROKE;

@@ -256,13 +256,15 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
 
     A float32 layered scene that needs no gradient, on the shader backend, is drawn as
     ``render_array`` draws it (``forward.premult_array``: one pass with the fine stage's blend
-    stack where that takes the scene); gradients through layers run on composite.py's torch
-    passes (the shader backward has no blend stack yet)."""
+    stack where that takes the scene). Gradients through layers: one pass with the blend stack and
+    the backward through it (the twin's on the backends of ``LAYER_STACK_GRAD``, backward.comp's
+    on the shader's with ``SHADER_STACK_GRAD``); else composite.py's torch passes."""
     if not needs_compositor(scene):
         return _premult(scene, w, h, backend, dev, dt)
     if backend == "shader" and dt == torch.float32 and not _wants_grad(scene):
         return torch.from_numpy(premult_array(scene, w, h, backend)).to(device=dev, dtype=dt)
-    flat = flatten(scene) if backend in LAYER_STACK_GRAD else None
+    stack = backend in LAYER_STACK_GRAD or (backend == "shader" and SHADER_STACK_GRAD)
+    flat = flatten(scene) if stack else None
     if flat is not None:  # one pass of the twin's stages, its backward through the blend stack
         paths = [p if isinstance(p.points, torch.Tensor) else dataclasses.replace(
             p, points=torch.from_numpy(p.points).to(device=dev, dtype=dt),
@@ -281,6 +283,9 @@ def scene_premult(scene: Scene, w: int, h: int, backend: str, dev: torch.device,
 #: Backends whose ``render`` draws layers (gradients too) with the fine stage's blend stack and
 #: the backward through it (the twin's); the others composite separate passes (composite.py).
 LAYER_STACK_GRAD: tuple[str, ...] = ("reference",)
+#: The shader backend's gradients of layered scenes through the blend stack and backward.comp's
+#: backward through it (opacity, masks, every blend mode).
+SHADER_STACK_GRAD = True
 
 
 def _wants_grad(scene: Scene) -> bool:
