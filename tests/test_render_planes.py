@@ -3,6 +3,8 @@ bits forward and backward, on both backends, with semi-transparent and layered s
 
 from __future__ import annotations
 
+import contextlib
+
 import pytest
 import torch
 from _raster_scenes import fill_path, poly_points, scene
@@ -32,13 +34,21 @@ def test_render_planes_is_to_rgb_of_render_bit_for_bit(backend: str, dtype: torc
     g = torch.Generator().manual_seed(0)
     weights = torch.randn(1, 3, 24, 24, generator=g)
     out, grads = [], []
-    for planes in (False, True):
-        sc = _scene(dtype)
-        img = (render_planes(sc, 24, 24, background, backend) if planes else
-               to_rgb(svgshade.render(sc, 24, 24, background=background, backend=backend), background))
-        (img * weights).sum().backward()
-        out.append(img.detach())
-        grads.append([t.grad for p in sc.paths for t in (p.points, p.fill)])
+    # The loop's own setting: with float atomics two backwards of one scene differ in the last bit
+    # whichever function renders (1 run in 3 here), so bits are compared under the fixed-order sum.
+    fixed: contextlib.AbstractContextManager[None] = contextlib.nullcontext()
+    if backend == "shader":
+        from svgshade.raster import gl
+
+        fixed = gl.reproducible()
+    with fixed:
+        for planes in (False, True):
+            sc = _scene(dtype)
+            img = (render_planes(sc, 24, 24, background, backend) if planes else
+                   to_rgb(svgshade.render(sc, 24, 24, background=background, backend=backend), background))
+            (img * weights).sum().backward()
+            out.append(img.detach())
+            grads.append([t.grad for p in sc.paths for t in (p.points, p.fill)])
     assert out[1].shape == (1, 3, 24, 24) and out[1].dtype == torch.float32
     assert torch.equal(out[0], out[1])
     assert all(a is not None and torch.equal(a, b) for a, b in zip(grads[0], grads[1], strict=True))
