@@ -28,7 +28,7 @@ from ..scene import ImageLayer, Layer, Mask, Path, Scene
 from .blend import LUMA, NumpyOps, TorchOps, blend, mask_value, over
 
 __all__ = ["LUMA", "NumpyOps", "TorchOps", "blend", "mask_value", "over", "composite", "Compositor",
-           "layer_tree", "needs_compositor"]
+           "layer_tree", "needs_compositor", "region_path"]
 
 
 # -- the layer walk ----------------------------------------------------------------------------
@@ -128,18 +128,10 @@ class Compositor:
 
     def _region(self, rect: tuple[float, float, float, float], affine: tuple[float, ...]) -> Any:
         """Coverage [H, W, 1] of the rectangle (x, y, w, h) under ``affine``, by the rasterizer."""
-        x, y, w, h = (float(v) for v in rect)
-        if not (w > 0 and h > 0):
+        path = region_path(rect, affine)
+        if path is None:
             return self.o.zeros(self.h, self.w)[..., 3:4]
-        a, b, cc, d, e, f = (float(v) for v in affine)
-        corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]], np.float64)
-        pts = corners @ np.array([[a, b], [cc, d]]) + np.array([e, f])
-        cubic = []
-        for i in range(4):
-            p0, p3 = pts[i], pts[(i + 1) % 4]
-            cubic += [p0, p0 + (p3 - p0) / 3, p0 + (p3 - p0) * (2 / 3)]
-        path = Path(points=self.o.asarray(np.array(cubic, np.float32)), segments=[4], closed=[True],
-                    fill=self.o.asarray(np.array([1.0, 1.0, 1.0, 1.0], np.float32)))
+        path.points, path.fill = self.o.asarray(path.points), self.o.asarray(path.fill)
         return self.draw([path])[..., 3:4]
 
     def _flat(self, c: _Content, buf: Any, p0: int, p1: int, j0: int, j1: int) -> Any:
@@ -205,3 +197,20 @@ def _mask_images(layers: Sequence[Layer]) -> bool:
                 return True
             m = m.mask
     return False
+
+
+def region_path(rect: tuple[float, float, float, float], affine: tuple[float, ...]) -> Path | None:
+    """The mask rectangle (x, y, w, h) under ``affine`` as an opaque white fill (None: empty):
+    the compositor draws it as the mask's region, the blend stack (``layer_items``) emits it."""
+    x, y, w, h = (float(v) for v in rect)
+    if not (w > 0 and h > 0):
+        return None
+    a, b, c, d, e, f = (float(v) for v in affine)
+    corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]], np.float64)
+    pts = corners @ np.array([[a, b], [c, d]]) + np.array([e, f])
+    cubic = []
+    for i in range(4):
+        p0, p3 = pts[i], pts[(i + 1) % 4]
+        cubic += [p0, p0 + (p3 - p0) / 3, p0 + (p3 - p0) * (2 / 3)]
+    return Path(points=np.array(cubic, np.float32), segments=[4], closed=[True],
+                fill=np.array([1.0, 1.0, 1.0, 1.0], np.float32))

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..scene import Mask, Path, Scene
-from .composite import LayerNode, layer_tree
+from .composite import LayerNode, layer_tree, region_path
 from .contract import (
     BLEND_CODES,
     KIND_BEGIN_LAYER,
@@ -99,23 +99,6 @@ class _Flat:
         if m.mask is not None:
             self.mask(m.mask)
         self.end(KIND_END_MASK, MASK_ALPHA if m.kind == "alpha" else MASK_LUMINANCE)
-
-
-def region_path(rect: tuple[float, float, float, float], affine: tuple[float, ...]) -> Path | None:
-    """The mask rectangle (x, y, w, h) under ``affine`` as an opaque white fill (None: empty),
-    the path ``composite.Compositor._region`` draws."""
-    x, y, w, h = (float(v) for v in rect)
-    if not (w > 0 and h > 0):
-        return None
-    a, b, c, d, e, f = (float(v) for v in affine)
-    corners = np.array([[x, y], [x + w, y], [x + w, y + h], [x, y + h]], np.float64)
-    pts = corners @ np.array([[a, b], [c, d]]) + np.array([e, f])
-    cubic = []
-    for i in range(4):
-        p0, p3 = pts[i], pts[(i + 1) % 4]
-        cubic += [p0, p0 + (p3 - p0) / 3, p0 + (p3 - p0) * (2 / 3)]
-    return Path(points=np.array(cubic, np.float32), segments=[4], closed=[True],
-                fill=np.array([1.0, 1.0, 1.0, 1.0], np.float32))
 
 
 def flatten(scene: Scene) -> tuple[Scene, list[Marker]] | None:
@@ -290,4 +273,4 @@ def _intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["Marker", "flatten", "insert_markers", "insert_markers_torch", "is_marker", "layer_tile_lists",
-           "region_path", "stack_depth"]
+           "stack_depth"]
