@@ -108,6 +108,54 @@ def test_scratch_over_the_buffer_limit_takes_the_twin(monkeypatch):
     assert calls
 
 
+def test_scratch_over_the_buffer_limit_on_a_fused_frame_takes_the_twin(monkeypatch):
+    sc = random_layered_scene(4, 9, S, ["normal", "multiply"])
+    pk, args, want = _both(sc, 5)
+    glr = forward.get_backend("shader")
+    _, frame = glr.forward(pk["cubics"], pk["seg_flags"], pk["seg_item"], pk["items"], pk["item_color"],
+                           pk["item_width"], pk["paints"], S, S)
+    monkeypatch.setattr(gl_backward.LayerPlan, "fits", lambda self: False)
+    calls = []
+    real = gl_backward._twin_frame
+    monkeypatch.setattr(gl_backward, "_twin_frame", lambda *a: calls.append(1) or real(*a))
+    _close(glr.backward_frame(frame, args[-1]), want)  # the frame's lines are the shader's tessellation
+    assert calls
+
+
+def _blend_pile(n: int, mode: str) -> svgshade.Scene:
+    """n sibling layers of one blend mode over one 16 px tile, each a translucent rectangle."""
+    rng = np.random.default_rng(0)
+    colours = [f"#{int(r):02x}{int(g):02x}f0" for r, g in rng.integers(200, 256, (n, 2))]
+    body = "".join(f'<g style="mix-blend-mode:{mode}"><rect x="-10" y="-10" width="68" height="68" '
+                   f'fill="{c}" fill-opacity="0.3"/></g>' for c in colours)
+    svg = ('<svg xmlns="http://www.w3.org/2000/svg" width="16" height="16">'
+           f'<rect width="16" height="16" fill="#8cf"/>{body}</svg>')
+    return svgshade.load_svg(svg.encode())
+
+
+def test_blend_layers_past_llvmpipes_loop_cap_take_the_twin(monkeypatch):
+    """300 multiply layers over one tile: under the forward's loop check, but past the cap for the
+    backward's blend-mode passes on llvmpipe, where the cut used to return wrong gradients for
+    the top ~170 layers without a word. The shader path must equal the reference's gradients."""
+    calls = []
+    real = gl_backward._twin_frame
+    monkeypatch.setattr(gl_backward, "_twin_frame", lambda *a: calls.append(1) or real(*a))
+    grads = []
+    for backend in ("shader", "reference"):
+        sc = _blend_pile(300, "multiply")
+        assert len(sc.layers) == 300
+        fills = [p.fill.requires_grad_(True) for p in sc.paths]
+        img = svgshade.render(sc, 16, 16, backend=backend)
+        (img * torch.linspace(-1, 1, img.numel()).reshape(img.shape)).sum().backward()
+        grads.append(torch.stack([f.grad for f in fills]))
+    err = float((grads[0] - grads[1]).abs().max())
+    assert err <= 1e-4 * float(grads[1].abs().max()), err
+    from svgshade.raster import gl_core
+
+    if "llvmpipe" in str(gl_core.context().info.get("GL_RENDERER", "")).lower():
+        assert calls  # the cap is llvmpipe's: there the twin took the frame
+
+
 @pytest.mark.parametrize("mode", BLEND_MODES)
 def test_every_blend_mode(mode):
     """Each mode's Jacobian (BW_BLEND_MODES, forward-mode derivatives in GLSL) against the twin's

@@ -156,6 +156,11 @@ LOCAL_1D = 64
 LLVMPIPE_LOOP_LIMIT = 65535
 SORT_MAX = 2048
 TILE_LOOP_FACTOR = 1 + 16
+# The layered backward (backward.comp BW_BLEND_MODES) steps each END of a non-normal blend mode
+# through a 16-pixel x 8-derivative loop in pass M, and replays it in passes 1 and 2. Measured on
+# llvmpipe: 265 multiply layers over one tile pass the cap, 270 do not (about 225 back-edges per
+# END beyond the entries' own TILE_LOOP_FACTOR); charging 240 keeps a margin.
+BLEND_END_LOOP_COST = 240
 
 #: The names emitted as ``#define NAME VALUE`` into every shader, in this order.
 GLSL_NAMES = (

@@ -23,7 +23,17 @@ import numpy as np
 from svgshade.errors import RenderError
 from svgshade.raster import contract
 from svgshade.raster import gl_core as gl
-from svgshade.raster.contract import BLEND_NORMAL, KIND_END_LAYER, KIND_STROKE, LOCAL_1D, PAINT_STRIDE, TILE
+from svgshade.raster.contract import (
+    BLEND_END_LOOP_COST,
+    BLEND_NORMAL,
+    KIND_END_LAYER,
+    KIND_STROKE,
+    LLVMPIPE_LOOP_LIMIT,
+    LOCAL_1D,
+    PAINT_STRIDE,
+    TILE,
+    TILE_LOOP_FACTOR,
+)
 from svgshade.raster.gl_frame import tile_item_lists
 from svgshade.raster.layer_items import is_marker, layer_tile_lists, stack_depth
 from svgshade.raster.stages import stage
@@ -91,10 +101,34 @@ class LayerPlan:
         self.unit_base = self.opg_base + self.marker_items.shape[0] * TILE
         self.floats = self.unit_base + int(units.sum()) * 4 * TILE * TILE
         self.header = np.concatenate([np.where(m > 0, ubase, -1), mbase]).astype(np.int32)
+        self._start, self._pairs, self._items = np.asarray(start, np.int64), pairs, items
 
     def fits(self) -> bool:
         """Whether the scratch fits one storage buffer (int32 float offsets, the SSBO limit)."""
         return self.floats < 2**31 - 1 and self.floats * 4 <= gl.max_ssbo_bytes()
+
+    def within_loop_cap(self, tile_start: np.ndarray) -> bool:
+        """Whether every tile's layered backward stays under llvmpipe's loop cap (always true on
+        other drivers). Why: the cap cuts a loop nest silently, and blend-mode ENDs cost far more
+        back-edges in the backward than in fine.comp, so a tile the forward's check lets through
+        could return wrong gradients without a word (contract.BLEND_END_LOOP_COST)."""
+        if not self.modes or self._pairs.shape[0] == 0:
+            return True
+        pairs, items = self._pairs, self._items
+        pt = pairs[:, 1].astype(np.int64)
+        refs = np.where(pt >= 0, np.diff(np.asarray(tile_start, np.int64))[np.maximum(pt, 0)], 0)
+        it = items[pairs[:, 0]]
+        blend_end = (pt < 0) & (it[:, 0] == KIND_END_LAYER) & (it[:, 2] != BLEND_NORMAL)
+        per_entry = TILE_LOOP_FACTOR * (refs + 1) + BLEND_END_LOOP_COST * blend_end
+        cost = np.concatenate([[0], np.cumsum(per_entry)])
+        per_tile = cost[self._start[1:]] - cost[self._start[:-1]]
+        if int(per_tile.max()) <= LLVMPIPE_LOOP_LIMIT:
+            return True
+        return "llvmpipe" not in str(gl.context().info.get("GL_RENDERER", "")).lower()
+
+    def shader_can_run(self, tile_start: np.ndarray) -> bool:
+        """Whether backward.comp takes this frame (else the twin computes the same gradients)."""
+        return self.fits() and self.within_loop_cap(tile_start)
 
 
 def layer_plan(items: np.ndarray, bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int, tiles_x: int,
@@ -242,7 +276,7 @@ def backward(
     tiles_x, tiles_y = -(-width // TILE), -(-height // TILE)
     item_start, tile_items, plan = layer_plan(items_a, bbox, tile_offset, n_pt, tiles_x, tiles_y)
     _check_plan(plan, grad_q)
-    if plan is not None and not plan.fits():
+    if plan is not None and not plan.shader_can_run(tile_start):
         return _twin(binned, lines_a, flags_a, items_a, color_a, width_a, paints_a.reshape(-1, PAINT_STRIDE),
                      width, height, grad_a, paint_grad)
     pool = _pool(rasterizer)
@@ -287,7 +321,7 @@ def backward_frame(rasterizer: Any, frame: Any, grad_image: np.ndarray, paint_gr
     start, pairs, plan = layer_plan(items_h, frame.host["item_bbox"], frame.host["item_tile_offset"], n_pt,
                                     frame.tx, frame.ty)
     _check_plan(plan, grad_q)
-    if plan is not None and not plan.fits():
+    if plan is not None and not plan.shader_can_run(frame.host["tile_start"]):
         return _twin_frame(frame, grad_a, paint_grad)
     frame.pool.put("tile_item_start", start)
     frame.pool.put("tile_items", pairs)
