@@ -9,7 +9,6 @@ never imports torch.
 from __future__ import annotations
 
 import argparse
-import gc
 import os
 import sys
 import warnings
@@ -78,27 +77,9 @@ def run(args: argparse.Namespace) -> int:
         # numpy's OpenBLAS starts a thread per core at import (~0.1 s of a 0.5 s one-file render
         # on 2 cores) and its worker spins; a forward render does no BLAS work worth a thread.
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
-    collecting, frozen = gc.isenabled(), False
-    gc.disable()  # (a caller's own frozen objects are left as they are: no freeze then)
-    try:
-        from ..fileio import atomic_write_png  # noqa: F401 - imported here, with the rest
-        from ..raster.forward import background_rgba, render_uint8
-        from ..svg import load_svg  # noqa: F401 - imported here, with the rest
+    from ..raster.forward import background_rgba, render_uint8
 
-        # What was just imported lives to the end, yet the collector would scan it ~50 times
-        # while it imports and at every later full collection (~10 ms of a one-file render):
-        # imported with collection off, then frozen out of its scans until this returns.
-        if gc.get_freeze_count() == 0:
-            gc.freeze()
-            frozen = True
-        if collecting:
-            gc.enable()
-        return _render_all(args, background_rgba, render_uint8)
-    finally:
-        if frozen:
-            gc.unfreeze()  # an in-process caller's objects go back to the collector
-        if collecting:
-            gc.enable()
+    return _render_all(args, background_rgba, render_uint8)
 
 
 def _render_all(args: argparse.Namespace, background_rgba, render_uint8) -> int:
