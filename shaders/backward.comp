@@ -32,8 +32,8 @@
 #define HAS_PAINTS 1
 #endif
 // BW_LAYERS D > 0: the item list holds layer markers (tile_items[j].y == -1, contract.py
-// KIND_BEGIN_LAYER ...), at most D open at once, END_LAYERs source-over only (gl_backward.py
-// refuses other blend modes). The twin is backward.py's layer_step_grad. Per tile, in global
+// KIND_BEGIN_LAYER ...), at most D open at once; END_LAYERs of other blend modes than
+// source-over need BW_BLEND_MODES as well. The twin is backward.py's layer_step_grad. Per tile, in global
 // scratch (binding 15, layer_buf, where grad_cov sits otherwise: mode 0 only):
 //   pass 1 replays the forward with its blend stack (D stack units) and keeps, per marker m, the
 //          buffer its END closes and the one it pops (units D + 2m, D + 2m + 1), and per segment

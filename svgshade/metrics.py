@@ -70,8 +70,9 @@ def hausdorff(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(max(_directed_sq(a, b), _directed_sq(b, a))))
 
 
-def _directed_sq(a: np.ndarray, b: np.ndarray, block_pairs: int = 1 << 22) -> float:
-    """max over ``a`` of the squared distance to the nearest point of ``b``."""
+def _directed_sq(a: np.ndarray, b: np.ndarray, block_pairs: int = 1 << 20) -> float:
+    """max over ``a`` of the squared distance to the nearest point of ``b`` (blocks of about 1M
+    pairs: three float64 temporaries of 8 MB each)."""
     step = max(1, block_pairs // len(b))
     worst = 0.0
     for i in range(0, len(a), step):

@@ -13,9 +13,10 @@ import svgshade
 from svgshade.errors import RenderError
 from svgshade.images import to_rgb
 from svgshade.raster.render import render_planes
+from svgshade.scene import Layer
 
 
-def _scene(dtype: torch.dtype) -> svgshade.Scene:
+def _scene(dtype: torch.dtype, layered: bool = False) -> svgshade.Scene:
     a = fill_path(poly_points([[2, 2], [20, 3], [18, 19], [3, 17]]), [1, 0.2, 0, 0.5])
     b = fill_path(poly_points([[8, 6], [23, 7.5], [22, 22], [7, 21]]), [0, 0.3, 1, 0.8])
     c = fill_path(poly_points([[0.5, 12], [12, 0.5], [23.5, 12], [12, 23.5]]), [0.2, 0.9, 0.1, 1.0])
@@ -23,14 +24,17 @@ def _scene(dtype: torch.dtype) -> svgshade.Scene:
     for p in sc.paths:
         p.points = p.points.to(dtype).requires_grad_(True)
         p.fill = p.fill.to(dtype).requires_grad_(True)
+    if layered:  # a and b as a group at 0.7 opacity (they overlap: not foldable into the alphas)
+        sc.layers = [Layer(1, 3, opacity=0.7)]
     return sc
 
 
 @pytest.mark.parametrize("backend, dtype", [("shader", torch.float32), ("reference", torch.float32),
                                             ("reference", torch.float64)])
 @pytest.mark.parametrize("background", [(1.0, 1.0, 1.0), (0.3, 0.7, 0.11)])
+@pytest.mark.parametrize("layered", [False, True])
 def test_render_planes_is_to_rgb_of_render_bit_for_bit(backend: str, dtype: torch.dtype,
-                                                       background: tuple[float, ...]) -> None:
+                                                       background: tuple[float, ...], layered: bool) -> None:
     g = torch.Generator().manual_seed(0)
     weights = torch.randn(1, 3, 24, 24, generator=g)
     out, grads = [], []
@@ -43,7 +47,8 @@ def test_render_planes_is_to_rgb_of_render_bit_for_bit(backend: str, dtype: torc
         fixed = gl.reproducible()
     with fixed:
         for planes in (False, True):
-            sc = _scene(dtype)
+            sc = _scene(dtype, layered)
+            assert bool(sc.layers) == layered
             img = (render_planes(sc, 24, 24, background, backend) if planes else
                    to_rgb(svgshade.render(sc, 24, 24, background=background, backend=backend), background))
             (img * weights).sum().backward()

@@ -147,7 +147,11 @@ def _create(moderngl: Any, kwargs: dict[str, Any]) -> Any:
                 from glcontext import egl
 
                 raw = egl.create_context(glversion=430, mode="standalone", **_SONAMES, **kwargs)
-                return moderngl.create_context(require=430, standalone=True, context=raw)
+                try:
+                    return moderngl.create_context(require=430, standalone=True, context=raw)
+                except Exception:
+                    raw.release()  # the fallback below makes its own context: none left behind
+                    raise
             return moderngl.create_standalone_context(backend="egl", require=430, **_SONAMES, **kwargs)
         except Exception:  # any failure: let glcontext find the libraries itself
             pass

@@ -10,7 +10,8 @@ a layer is ``BEGIN_LAYER, content, [mask], END_LAYER(opacity, blend)``; a mask i
 ``BEGIN_MASK, its content, [BEGIN_MASK, region rectangle, END_MASK(alpha)], [its own mask],
 END_MASK(kind)``. The value of a mask is linear in its premultiplied content, so multiplying
 the region and the mask's own mask into the content first equals composite's product of
-values. Forward only; raster images (``<image>``, patterns) are not items: such scenes stay on
+values. The backward goes through the same markers (twin ``backward.py``, ``backward.comp``
+BW_LAYERS). Raster images (``<image>``, patterns) are not items: a scene that holds any stays on
 ``composite.py``, as do deeper nestings than LAYER_DEPTH_MAX.
 """
 
