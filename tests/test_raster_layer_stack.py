@@ -229,24 +229,10 @@ def test_stack_backward_equals_composites(kind, monkeypatch):
 def test_stack_equals_composite_on_the_suites_layer_tests():
     """Every layered file of resvg's masking, mix-blend-mode, opacity, style and group tests (where
     ../shared/data/resvg-suite is present): the shader's stack and the twin against composite."""
-    import warnings
+    from _suite import layered_suite_scenes
 
-    from _suite import SUITE
-
-    files = [f for d in ("masking", "painting/mix-blend-mode", "painting/opacity", "structure/style",
-                         "structure/g") for f in sorted((SUITE / "tests" / d).rglob("*.svg"))]
-    if not files:
-        pytest.skip("../shared/data/resvg-suite is not present")
     n = 0
-    for f in files:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                sc = svgshade.load_svg(f, resources=SUITE)
-            except svgshade.errors.SvgshadeError:
-                continue
-        if not sc.layers or flatten(sc) is None:
-            continue
+    for f, sc in layered_suite_scenes():
         n += 1
         ref = _composite(sc, "shader")
         assert np.abs(_stack(sc, "shader") - ref).max() < 2e-5, f.name

@@ -7,8 +7,6 @@ kind."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 import torch
@@ -179,24 +177,11 @@ def test_every_blend_mode(mode):
 def test_shader_backward_equals_twin_on_the_suites_layer_tests():
     """resvg's layered files (those of tests/test_raster_layer_stack.py, mix-blend-mode's too):
     the shader's backward against the twin's."""
-    from _suite import SUITE
+    from _suite import layered_suite_scenes
 
-    files = [f for d in ("masking", "painting/mix-blend-mode", "painting/opacity", "structure/style",
-                         "structure/g") for f in sorted((SUITE / "tests" / d).rglob("*.svg"))]
-    if not files:
-        pytest.skip("../shared/data/resvg-suite is not present")
     n, size = 0, 64
     kinds = set()
-    for f in files:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            try:
-                sc = svgshade.load_svg(f, resources=SUITE)
-            except svgshade.errors.SvgshadeError:
-                continue
-        flat = flatten(sc) if sc.layers else None
-        if flat is None:
-            continue
+    for _, sc in layered_suite_scenes():
         pk, args, want = _both(sc, n, size)
         _close(forward.get_backend("shader").backward(*args), want)
         kinds.update(int(k) for k in pk["items"][:, 0])
