@@ -65,3 +65,18 @@ def stage_case(strokes: str) -> dict:
     b = binning(t["lines"], t["line_seg"], t["line_flags"], d["seg_item"], d["items"], d["item_width"], W, H)
     g = np.random.default_rng(7).normal(size=(H, W, 4)).astype(np.float32)
     return {"d": d, "t": t, "b": b, "w": W, "h": H, "g": g, "mode": strokes}
+
+
+def layered_stages(sc: Scene, size: int) -> tuple[dict, dict, dict]:
+    """(packed, tessellated, binned) of a layered scene as the blend stack takes it: its layers
+    flattened into markers (``layer_items.flatten``), on a size x size canvas."""
+    from svgshade.raster import forward
+    from svgshade.raster.layer_items import flatten
+
+    flat = flatten(sc)
+    assert flat is not None
+    pk = forward._pack_for_forward(flat[0], size, size, markers=flat[1])
+    tess = tessellate(pk["cubics"], pk["seg_flags"], size, size)
+    b = binning(tess["lines"], tess["line_seg"], tess["line_flags"], pk["seg_item"], pk["items"],
+                pk["item_width"], size, size)
+    return pk, tess, b

@@ -129,18 +129,12 @@ def test_item_lists_without_layers_are_unchanged():
 
 
 def test_fine_stage_shader_equals_twin_with_markers():
-    from svgshade.raster.binning import binning
+    from _stages import layered_stages
+
     from svgshade.raster.fine import fine
     from svgshade.raster.forward import get_backend
-    from svgshade.raster.tessellate import tessellate
 
-    sc = _layered(5)
-    flat = flatten(sc)
-    assert flat is not None
-    pk = forward._pack_for_forward(flat[0], S, S, markers=flat[1])
-    tess = tessellate(pk["cubics"], pk["seg_flags"], S, S)
-    b = binning(tess["lines"], tess["line_seg"], tess["line_flags"], pk["seg_item"], pk["items"],
-                pk["item_width"], S, S)
+    pk, tess, b = layered_stages(_layered(5), S)
     args = (b, tess["lines"], tess["line_flags"], pk["items"], pk["item_color"], pk["item_width"],
             pk["paints"], S, S)
     twin = fine(*args)

@@ -11,30 +11,18 @@ import numpy as np
 import pytest
 import torch
 from _raster_scenes import circle_points, fill_path, random_layered_scene, rect_path, scene
+from _stages import layered_stages
 from test_raster_layer_stack import _kind_scene
 
 import svgshade
 from svgshade.raster import forward, gl_backward
 from svgshade.raster import render as render_mod
 from svgshade.raster.backward import backward as twin_backward
-from svgshade.raster.binning import binning
 from svgshade.raster.contract import BLEND_MODES, KIND_END_LAYER
-from svgshade.raster.layer_items import flatten
-from svgshade.raster.tessellate import tessellate
 from svgshade.scene import Layer, Mask
 
 S = 48
 KEYS = ("grad_lines", "grad_color", "grad_width")
-
-
-def _stages(sc, size: int = S):
-    flat = flatten(sc)
-    assert flat is not None
-    pk = forward._pack_for_forward(flat[0], size, size, markers=flat[1])
-    tess = tessellate(pk["cubics"], pk["seg_flags"], size, size)
-    b = binning(tess["lines"], tess["line_seg"], tess["line_flags"], pk["seg_item"], pk["items"],
-                pk["item_width"], size, size)
-    return pk, tess, b
 
 
 def _close(got: dict, want: dict, tol: float = 2e-5) -> None:
@@ -45,7 +33,7 @@ def _close(got: dict, want: dict, tol: float = 2e-5) -> None:
 
 
 def _both(sc, seed: int, size: int = S):
-    pk, tess, b = _stages(sc, size)
+    pk, tess, b = layered_stages(sc, size)
     g = np.random.default_rng(seed).uniform(-1, 1, (size, size, 4)).astype(np.float32)
     args = (b, tess["lines"], tess["line_flags"], pk["items"], pk["item_color"], pk["item_width"],
             pk["paints"], size, size, g)
