@@ -138,7 +138,7 @@ class CurvatureVariation:
         keep = np.linalg.norm(vd[b] - vd[self._edge_a], axis=1) > _EDGE_EPS
         key = (closed.tobytes(), keep.tobytes(), str(dev))
         if self._cache is None or self._cache[0] != key:
-            self._cache = (key, self._build(closed, keep, dev))
+            self._cache = (key, self._build(closed, b, keep, dev))
         return self._cache[1]
 
     def _closed_now(self, pd: np.ndarray) -> np.ndarray:
@@ -149,26 +149,19 @@ class CurvatureVariation:
             closed[j] = bool(np.linalg.norm(pd[end] - pd[start]) / self.size <= 1e-6)
         return closed
 
-    def _build(self, closed_now: np.ndarray, keep_all: np.ndarray,
+    def _build(self, closed_now: np.ndarray, edge_b_now: np.ndarray, keep_all: np.ndarray,
                dev: torch.device) -> tuple[Any, ...] | None:
-        """The index tensors for these closed flags and kept edges (the loop over subpaths)."""
+        """The index tensors for these closed flags, edge ends (``_edge_b_closed`` or
+        ``_edge_b_open`` per subpath, as ``_indices`` chose) and kept edges."""
         edge_a, edge_b, ang_p, ang_c, term_i, term_j, term_e, term_path = ([] for _ in range(8))
         segments = np.zeros(self.n_paths)
         valid = np.zeros(self.n_paths, bool)
         n_edges = n_kappa = 0
-        end_slot = self._n_samples
-        for j, (k, count, samples, _start, end) in enumerate(self._subpaths):
-            closed = end < 0
-            ring = samples
-            if not closed:
-                if closed_now[j]:
-                    closed = True
-                else:
-                    ring = np.append(samples, end_slot)
-                end_slot += 1
-            a, b = (ring, np.roll(ring, -1)) if closed else (ring[:-1], ring[1:])
-            keep = keep_all[self._edge_off[j]:self._edge_off[j + 1]]
-            a, b = a[keep], b[keep]
+        for j, (k, count, *_rest) in enumerate(self._subpaths):
+            closed = bool(closed_now[j])
+            sl = slice(self._edge_off[j], self._edge_off[j + 1])
+            keep = keep_all[sl]
+            a, b = self._edge_a[sl][keep], edge_b_now[sl][keep]
             m = len(a)
             if m < 3:
                 continue
