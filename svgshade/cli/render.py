@@ -79,10 +79,6 @@ def run(args: argparse.Namespace) -> int:
         os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     from ..raster.forward import background_rgba, render_uint8
 
-    return _render_all(args, background_rgba, render_uint8)
-
-
-def _render_all(args: argparse.Namespace, background_rgba, render_uint8) -> int:
     if args.width <= 0 or (args.height is not None and args.height <= 0):
         raise InputError("--width and --height must be positive")
     # RenderError (exit 2) before any file is read; parsed once, as float32 RGBA (exact again)
