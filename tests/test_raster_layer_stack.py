@@ -235,9 +235,9 @@ def test_stack_equals_composite_on_the_suites_layer_tests():
 
 
 def test_a_layered_tile_too_dense_for_llvmpipe_falls_back_to_the_twins_stack():
-    from svgshade.raster.gl import _is_llvmpipe
+    from svgshade.raster.gl_core import is_llvmpipe
 
-    if not _is_llvmpipe():
+    if not is_llvmpipe():
         pytest.skip("only llvmpipe has the loop cap")
     rng = np.random.default_rng(0)
     tri = []

@@ -37,13 +37,9 @@ def _slivers(n: int, x_range: tuple[float, float], y_range: tuple[float, float],
     return torch.cat(pts)
 
 
-def _is_llvmpipe() -> bool:
-    return "llvmpipe" in str(gl.context().info.get("GL_RENDERER", "")).lower()
-
-
 def test_the_cap_is_what_the_rasterizer_assumes() -> None:
     """The driver fact the design rests on: one nest of 100 x 1000 iterations stops short."""
-    if not _is_llvmpipe():
+    if not gl.is_llvmpipe():
         pytest.skip("only llvmpipe has the loop cap")
     from svgshade.raster.contract import LLVMPIPE_LOOP_LIMIT
 
@@ -86,7 +82,7 @@ def test_long_tile_rows_get_every_backdrop() -> None:
 
 
 def test_a_tile_too_dense_for_llvmpipe_falls_back_to_the_twin() -> None:
-    if not _is_llvmpipe():
+    if not gl.is_llvmpipe():
         pytest.skip("only llvmpipe has the loop cap")
     # 1500 triangles inside one 16 x 16 tile: 4500 references, over 65535 / 17.
     pts = _slivers(1500, (1, 14), (1, 15))

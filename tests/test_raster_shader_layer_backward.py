@@ -138,7 +138,7 @@ def test_blend_layers_past_llvmpipes_loop_cap_take_the_twin(monkeypatch):
     assert err <= 1e-4 * float(grads[1].abs().max()), err
     from svgshade.raster import gl_core
 
-    if "llvmpipe" in str(gl_core.context().info.get("GL_RENDERER", "")).lower():
+    if gl_core.is_llvmpipe():
         assert calls  # the cap is llvmpipe's: there the twin took the frame
 
 

@@ -33,7 +33,6 @@ from svgshade.raster.contract import (
     LOCAL_1D,
     PAINT_STRIDE,
     TILE,
-    TILE_LOOP_FACTOR,
 )
 from svgshade.raster.gl_core import (
     MAX_GROUPS,
@@ -44,6 +43,7 @@ from svgshade.raster.gl_core import (
     dispatch,
     groups_1d,
     has_float_atomics,
+    is_llvmpipe,
     max_ssbo_bytes,
     program,
     read,
@@ -52,14 +52,14 @@ from svgshade.raster.gl_core import (
     shader_dir,
     upload,
 )
-from svgshade.raster.gl_frame import GLFrame, tile_item_lists
-from svgshade.raster.layer_items import is_marker, layer_tile_lists, stack_depth
+from svgshade.raster.gl_frame import GLFrame, tile_item_lists, tile_loop_cost
+from svgshade.raster.layer_items import is_marker, layer_tile_lists, stack_slots
 from svgshade.raster.stages import stage
 from svgshade.raster.stroke_expand import STROKE_BUFFERS, shader_defines, stroke_offsets
 
 __all__ = [
     "MAX_GROUPS", "BufferPool", "GLFrame", "GLRasterizer", "compile_source", "context", "dispatch",
-    "groups_1d", "has_float_atomics", "max_ssbo_bytes", "program", "read", "reproducible",
+    "groups_1d", "has_float_atomics", "is_llvmpipe", "max_ssbo_bytes", "program", "read", "reproducible",
     "set_uniforms", "shader_dir", "tile_item_lists", "upload",
 ]
 
@@ -104,10 +104,6 @@ _INT_MAX = np.iinfo(np.int32).max
 _INT_MIN = np.iinfo(np.int32).min
 
 
-def _is_llvmpipe() -> bool:
-    return "llvmpipe" in str(context().info.get("GL_RENDERER", "")).lower()
-
-
 def check_loop_budget(tile_item_start: np.ndarray, tile_items: np.ndarray, tile_start: np.ndarray) -> None:
     """RenderError where a canvas tile is too dense for llvmpipe's loop cap.
 
@@ -118,11 +114,8 @@ def check_loop_budget(tile_item_start: np.ndarray, tile_items: np.ndarray, tile_
     """
     if tile_items.shape[0] == 0:
         return
-    pt = tile_items[:, 1].astype(np.int64)
-    refs = np.where(pt >= 0, np.diff(tile_start.astype(np.int64))[np.maximum(pt, 0)], 0)  # -1: a marker
-    cost = np.concatenate([[0], np.cumsum(TILE_LOOP_FACTOR * (refs + 1))])
-    per_tile = cost[tile_item_start[1:]] - cost[tile_item_start[:-1]]
-    if int(per_tile.max()) > LLVMPIPE_LOOP_LIMIT and _is_llvmpipe():
+    per_tile, refs = tile_loop_cost(tile_item_start, tile_items, tile_start)
+    if int(per_tile.max()) > LLVMPIPE_LOOP_LIMIT and is_llvmpipe():
         tile = int(per_tile.argmax())
         n_refs = int(refs[tile_item_start[tile]:tile_item_start[tile + 1]].sum())
         raise LoopBudgetError(
@@ -318,8 +311,8 @@ class GLRasterizer:
         # these items and colours), when one band holds the canvas and there are no paints.
         fr.z_ready = bool(fr.want_z and mode != 1 and band >= fr.ty and not defines["HAS_PAINTS"]
                           and not layered)
-        if layered:  # the blend stack's slots in shared memory: the depth rounded up to 2^k - 1
-            defines["LAYER_DEPTH"] = (1 << int(stack_depth(fr.host["items"])).bit_length()) - 1
+        if layered:  # the blend stack's slots in shared memory
+            defines["LAYER_DEPTH"] = stack_slots(fr.host["items"])
         if fr.z_ready:
             defines["Z_OUT"] = 1
             pool.get("z_out", 16 * W * H, fine_st.binding("z_out"))

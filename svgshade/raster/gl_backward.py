@@ -32,10 +32,9 @@ from svgshade.raster.contract import (
     LOCAL_1D,
     PAINT_STRIDE,
     TILE,
-    TILE_LOOP_FACTOR,
 )
-from svgshade.raster.gl_frame import tile_item_lists
-from svgshade.raster.layer_items import is_marker, layer_tile_lists, stack_depth
+from svgshade.raster.gl_frame import tile_item_lists, tile_loop_cost
+from svgshade.raster.layer_items import is_marker, layer_tile_lists, stack_slots
 from svgshade.raster.stages import stage
 
 __all__ = ["LayerPlan", "backward", "backward_frame", "layer_plan", "snap_shift"]
@@ -87,8 +86,7 @@ class LayerPlan:
         kind = items[:, 0]
         # other blend modes than source-over: backward.comp's BW_BLEND_MODES variant
         self.modes = bool((items[kind == KIND_END_LAYER, 2] != BLEND_NORMAL).any())
-        d = stack_depth(items)
-        self.depth = (1 << int(d).bit_length()) - 1  # 1, 3, 7 (as fine.comp's LAYER_DEPTH)
+        self.depth = stack_slots(items)  # as fine.comp's LAYER_DEPTH
         is_m = pairs[:, 1] < 0 if pairs.shape[0] else np.zeros(0, bool)
         cm = np.concatenate([[0], np.cumsum(is_m, dtype=np.int64)])
         mbase = cm[np.asarray(start, np.int64)]  # [NT + 1]
@@ -115,16 +113,12 @@ class LayerPlan:
         if not self.modes or self._pairs.shape[0] == 0:
             return True
         pairs, items = self._pairs, self._items
-        pt = pairs[:, 1].astype(np.int64)
-        refs = np.where(pt >= 0, np.diff(np.asarray(tile_start, np.int64))[np.maximum(pt, 0)], 0)
         it = items[pairs[:, 0]]
-        blend_end = (pt < 0) & (it[:, 0] == KIND_END_LAYER) & (it[:, 2] != BLEND_NORMAL)
-        per_entry = TILE_LOOP_FACTOR * (refs + 1) + BLEND_END_LOOP_COST * blend_end
-        cost = np.concatenate([[0], np.cumsum(per_entry)])
-        per_tile = cost[self._start[1:]] - cost[self._start[:-1]]
+        blend_end = (pairs[:, 1] < 0) & (it[:, 0] == KIND_END_LAYER) & (it[:, 2] != BLEND_NORMAL)
+        per_tile, _ = tile_loop_cost(self._start, pairs, tile_start, BLEND_END_LOOP_COST * blend_end)
         if int(per_tile.max()) <= LLVMPIPE_LOOP_LIMIT:
             return True
-        return "llvmpipe" not in str(gl.context().info.get("GL_RENDERER", "")).lower()
+        return not gl.is_llvmpipe()
 
     def shader_can_run(self, tile_start: np.ndarray) -> bool:
         """Whether backward.comp takes this frame (else the twin computes the same gradients)."""

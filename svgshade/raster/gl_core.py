@@ -131,6 +131,12 @@ def context() -> Any:
 _SONAMES = {"libgl": "libGL.so.1", "libegl": "libEGL.so.1"}
 
 
+def is_llvmpipe() -> bool:
+    """Whether the context runs on Mesa's llvmpipe, whose loop cap (contract.LLVMPIPE_LOOP_LIMIT)
+    the rasterizer has to respect."""
+    return "llvmpipe" in str(context().info.get("GL_RENDERER", "")).lower()
+
+
 def _create(moderngl: Any, kwargs: dict[str, Any]) -> Any:
     """The standalone EGL context; on Linux with the libraries named by their sonames first.
 

@@ -11,7 +11,7 @@ from typing import Any
 import numpy as np
 
 from svgshade.raster import gl_core
-from svgshade.raster.contract import TILE
+from svgshade.raster.contract import TILE, TILE_LOOP_FACTOR
 from svgshade.raster.gl_core import BufferPool
 
 __all__ = ["GLFrame", "tile_item_lists"]
@@ -91,3 +91,19 @@ def tile_item_lists(bbox: np.ndarray, tile_offset: np.ndarray, n_pt: int, tiles_
     start = np.zeros(ntiles + 1, np.int32)
     np.cumsum(np.bincount(tile, minlength=ntiles), out=start[1:])
     return start, pairs
+
+
+def tile_loop_cost(tile_item_start: np.ndarray, tile_items: np.ndarray, tile_start: np.ndarray,
+                   extra: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(per canvas tile, a bound on the loop back-edges its fine / backward invocation runs;
+    per tile-list entry, its line references). TILE_LOOP_FACTOR per entry and per reference
+    (a layer marker, path-tile -1, has none), plus ``extra`` per entry where a stage runs more.
+    Why: llvmpipe's loop cap (``gl.check_loop_budget``, ``gl_backward.LayerPlan``)."""
+    pt = tile_items[:, 1].astype(np.int64)
+    refs = np.where(pt >= 0, np.diff(tile_start.astype(np.int64))[np.maximum(pt, 0)], 0)
+    per_entry = TILE_LOOP_FACTOR * (refs + 1)
+    if extra is not None:
+        per_entry = per_entry + extra
+    cost = np.concatenate([[0], np.cumsum(per_entry)])
+    start = np.asarray(tile_item_start, np.int64)
+    return cost[start[1:]] - cost[start[:-1]], refs

@@ -182,6 +182,12 @@ def stack_depth(items: np.ndarray) -> int:
     return int(np.cumsum(step).max(initial=0))
 
 
+def stack_slots(items: np.ndarray) -> int:
+    """The stack depth the shaders compile for (their LAYER_DEPTH / BW_LAYERS): the most markers
+    open at once rounded up to 2^k - 1 (1, 3, 7), so that a few variants cover every scene."""
+    return (1 << stack_depth(items).bit_length()) - 1
+
+
 def is_marker(kind: Any) -> Any:
     """Whether item kinds are layer markers (elementwise)."""
     return (np.asarray(kind) >= KIND_BEGIN_LAYER) & (np.asarray(kind) <= KIND_END_MASK)
@@ -274,4 +280,4 @@ def _intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 __all__ = ["Marker", "flatten", "insert_markers", "insert_markers_torch", "is_marker", "layer_tile_lists",
-           "stack_depth"]
+           "stack_depth", "stack_slots"]
