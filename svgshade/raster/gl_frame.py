@@ -14,7 +14,7 @@ from svgshade.raster import gl_core
 from svgshade.raster.contract import TILE, TILE_LOOP_FACTOR
 from svgshade.raster.gl_core import BufferPool
 
-__all__ = ["GLFrame", "tile_item_lists"]
+__all__ = ["GLFrame", "tile_item_lists", "tile_loop_cost"]
 
 
 class GLFrame:
