@@ -33,6 +33,7 @@ from .options import AlignOptions
 from .register import register_matches
 from .render_match import match_by_rendering
 from .report import AlignReport
+from .residual import match_residuals
 from .segments import exemplar_segments
 
 __all__ = ["AlignOptions", "align"]
@@ -73,6 +74,8 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
     keep_in_place(frame, draft)
     with _timed(timings, "matching"):
         match_rest(frame, draft, pdesc, cdesc)
+        frame, draft = match_residuals(frame, draft, feats, pdesc)
+        comps = frame.comps
     claimed = {p: list(cs) for p, cs in draft.regions.items() if cs}
     with _timed(timings, "registration"):
         moves = register_matches(frame, draft)

@@ -270,15 +270,23 @@ def find_components(image: np.ndarray, width: int = 224, height: int = 224,
         labels = _merge_specks(labels, min_area, opt.thin_width, lab, bg_lab, opt.merge_delta_e)
         if int(labels.max()) == before:
             break
-    fg = labels >= 0
-    n = int(labels.max()) + 1
-    if n == 0:
+    if int(labels.max()) < 0:
         raise InputError("the image has no foreground regions after removing specks")
+    return relabelled(labels, rgb, lab0)
+
+
+def relabelled(labels: np.ndarray, rgb: np.ndarray, lab: np.ndarray | None = None,
+               warnings: list[str] | None = None) -> Components:
+    """Components of a label map over an image (0..n-1 each non-empty, -1 background): the
+    per-component means, for a segmentation that a later phase refines."""
+    n = int(labels.max()) + 1
+    lab = to_lab(rgb) if lab is None else lab
     flat = labels.ravel()
     sel = flat >= 0
     area = np.bincount(flat[sel], minlength=n)
-    lab_mean = np.stack([np.bincount(flat[sel], weights=lab0.reshape(-1, 3)[sel, c], minlength=n)
-                         for c in range(3)], 1) / area[:, None]
+    lab_mean = np.stack([np.bincount(flat[sel], weights=lab.reshape(-1, 3)[sel, c], minlength=n)
+                         for c in range(3)], 1) / np.maximum(area, 1)[:, None]
     rgb_mean = np.stack([np.bincount(flat[sel], weights=rgb.reshape(-1, 3)[sel, c], minlength=n)
-                         for c in range(3)], 1) / area[:, None]
-    return Components(labels=labels, fg=fg, image=rgb, lab=lab_mean, rgb=rgb_mean, area=area)
+                         for c in range(3)], 1) / np.maximum(area, 1)[:, None]
+    return Components(labels=labels, fg=labels >= 0, image=rgb, lab=lab_mean, rgb=rgb_mean, area=area,
+                      warnings=list(warnings or []))

@@ -27,6 +27,11 @@ class KeepOptions:
     in_place_delta_e: float = 18.0  # ... and has its colour within this Delta E (after calibration)
     recolor_iou: float = 0.8  # paths tiling one image component this well stay in place, recoloured
     recolor_cover: float = 0.85  # ... each with at least this share of its visible pixels inside it
+    residual_split: bool = True  # a kept component's pieces its kept paths leave unexplained are matched
+    residual_reach: int = 1  # ... outside the kept paths' shapes grown by this many pixels
+    residual_width: int = 3  # ... at least this many pixels wide
+    residual_min_px: int = 20  # ... and this large
+    residual_min_share: float = 0.001  # ... or this share of the working image, whichever is more
 
 
 @dataclass
@@ -36,6 +41,7 @@ class MatchOptions:
     temperature: float = DEFAULT_TEMPERATURE
     threshold: float = DEFAULT_THRESHOLD
     share_components: bool = True  # a path may take its best component even if another path won it
+    optimal_min: float = 0.0  # ... an optimal pair needs at least this cosine
 
 
 @dataclass

@@ -171,6 +171,16 @@ class Move:
     fit: float
 
 
+def register_path(frame: Frame, draft: Draft, p: int, region: np.ndarray) -> tuple[np.ndarray, str, float]:
+    """Path ``p``'s point-set move onto ``region``: (pixel move, method, fit)."""
+    opt = frame.opt.register
+    m_px, method, fit, _ = register(frame.exemplar.paths[p], frame.visible(p), region, frame.bg, frame.a,
+                                    frame.width, frame.height, opt.registration,
+                                    shared=p in draft.shared, refine=opt.refine,
+                                    refine_min=opt.min_fit, rescue=opt.refine_rescue)
+    return m_px, method, fit
+
+
 def register_matches(frame: Frame, draft: Draft) -> dict[int, Move]:
     """The registration of every path that claims components; a descriptor match whose moved
     segment fits its region less than ``min_fit`` is dropped (paths kept in place never are)."""
@@ -181,10 +191,7 @@ def register_matches(frame: Frame, draft: Draft) -> dict[int, Move]:
         if not cs:
             continue
         region = np.isin(frame.comps.labels, cs)
-        m_px, method, fit, _ = register(frame.exemplar.paths[p], frame.visible(p), region, frame.bg, frame.a,
-                                        frame.width, frame.height, opt.registration,
-                                        shared=p in draft.shared, refine=opt.refine,
-                                        refine_min=opt.min_fit, rescue=opt.refine_rescue)
+        m_px, method, fit = register_path(frame, draft, p, region)
         if p in draft.placed:
             method = f"{'recolored' if p in draft.recolored else 'in-place'}:{method}"
         elif opt.render_register and not opt.render_match and region.any():
