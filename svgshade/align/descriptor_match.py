@@ -35,17 +35,6 @@ def match_rest(frame: Frame, draft: Draft, pdesc: np.ndarray, cdesc: np.ndarray)
     rest[list(draft.placed)] = False
     mres = match(pdesc, cdesc[cidx], temperature=opt.temperature, threshold=opt.threshold, valid_paths=rest)
     draft.prob[:, cidx] = mres.probability
-    if opt.optimal_min > 0 and len(cidx):
-        from scipy.optimize import linear_sum_assignment
-        sim = draft.sim[:, cidx]
-        rows = np.nonzero(rest)[0]
-        if len(rows):
-            r, c = linear_sum_assignment(-sim[rows])
-            core = {int(rows[i]): int(j) for i, j in zip(r, c) if sim[rows[i], j] >= opt.optimal_min}
-            assign = mres.assignment.copy()
-            for pth, k in core.items():
-                assign[k] = pth
-            mres.assignment = assign
     for k, p in enumerate(mres.assignment):
         if p >= 0:
             draft.regions[int(p)].append(int(cidx[k]))

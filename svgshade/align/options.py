@@ -41,7 +41,6 @@ class MatchOptions:
     temperature: float = DEFAULT_TEMPERATURE
     threshold: float = DEFAULT_THRESHOLD
     share_components: bool = True  # a path may take its best component even if another path won it
-    optimal_min: float = 0.0  # ... an optimal pair needs at least this cosine
 
 
 @dataclass
