@@ -57,6 +57,8 @@ def test_a_turned_hand_touching_the_kept_one_is_matched_to_its_piece() -> None:
     assert 2 in by and not np.allclose(by[2].transform, np.eye(3))
     # the piece lacks the centre, where the hands overlap: the move fits what shows
     assert _minute_iou(out, rep, tg) >= 0.7
+    # the report names the piece and the kept component it was cut from
+    assert list(rep.pieces.values()) == by[1].components and by[2].components == list(rep.pieces)
     # without the phase the dark bar is the hour hand's alone, and the minute hand is lost
     out0, rep0 = align(ex, img, backend="reference", residual_split=False)
     assert 2 not in {m.path_index for m in rep0.matches}
@@ -73,6 +75,7 @@ def test_unclaimed_pieces_leave_the_first_match_unchanged() -> None:
     out0, rep0 = align(ex, img, backend="reference", residual_split=False)
     assert [m.method for m in rep.matches] == [m.method for m in rep0.matches]
     assert rep.n_components == rep0.n_components
+    assert rep.pieces == {} == rep0.pieces
     assert [p.attrs.get("data-source") for p in out.paths] == [p.attrs.get("data-source") for p in out0.paths]
 
 

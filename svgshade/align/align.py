@@ -124,4 +124,4 @@ def _report(frame: Frame, draft: Draft, out: Scene, features: str, dropped: int,
         left_out={i: left_out(i) for i in range(n_paths) if i not in matched},
         order=[p.id or "" for p in out.paths], cycles_broken=dropped, timings=timings, warnings=warnings,
         agree_in_place=draft.agree_in_place, exemplar_image=segs.image, exemplar_ids=segs.ids,
-        image=comps.image, labels=comps.labels, probability=draft.prob)
+        image=comps.image, labels=comps.labels, probability=draft.prob, pieces=dict(draft.pieces))

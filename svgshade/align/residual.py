@@ -103,5 +103,6 @@ def match_residuals(frame: Frame, draft: Draft, feats: Features, pdesc: np.ndarr
         prob[:, comps.n + j] = res.probability[:, k]
         sim[:, comps.n + j] = res.similarity[:, k]
         draft.regions[int(res.assignment[k])].append(comps.n + j)
+        draft.pieces[comps.n + j] = parent[k]
     draft.prob, draft.sim = prob, sim
     return dataclasses.replace(frame, comps=new), draft
