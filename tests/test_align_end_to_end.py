@@ -7,8 +7,8 @@ import warnings
 import numpy as np
 import pytest
 import torch
+from _pairs import shared_pair
 from _raster_scenes import rect_path
-from _resvg import resvg_over_white
 from skimage.draw import disk
 
 import svgshade
@@ -21,12 +21,7 @@ from svgshade.scene import Canvas, Path, Scene, Stroke
 
 def test_real_pair_reuses_the_shared_paths(shared_data, tmp_path) -> None:
     # grinning -> grinning with big eyes (twemoji): face, mouth and teeth are shared in place
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ex = svgshade.load_svg(shared_data / "twemoji/1f600.svg")
-        tg = svgshade.load_svg(shared_data / "twemoji/1f603.svg")
-    pytest.importorskip("resvg_py")
-    img = resvg_over_white(str(shared_data / "twemoji/1f603.svg"))
+    ex, tg, img = shared_pair(shared_data, "twemoji/1f600.svg", "twemoji/1f603.svg")
     out, rep = align(ex, img, backend="reference")
     w, h = rep.size
     a = pixel_affine(ex, w, h)

@@ -4,11 +4,9 @@ scientist) and the eyes' own matches fail while the head's succeeds."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
-from _resvg import resvg_over_white
+from _pairs import shared_pair
 
 import svgshade
 from svgshade.align import align
@@ -28,12 +26,8 @@ def _good_reuses(out: svgshade.Scene, rep, target: svgshade.Scene) -> dict[int, 
 
 @pytest.mark.parametrize("seed", [None, 70])
 def test_eye_parts_move_with_the_scaled_head(shared_data, seed: int | None) -> None:
-    pytest.importorskip("resvg_py")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ex = svgshade.load_svg(shared_data / "fluent-emoji-flat/woman.svg")
-        tg = svgshade.load_svg(shared_data / "fluent-emoji-flat/woman-scientist.svg")
-    img = resvg_over_white(str(shared_data / "fluent-emoji-flat/woman-scientist.svg"))
+    ex, tg, img = shared_pair(shared_data, "fluent-emoji-flat/woman.svg",
+                              "fluent-emoji-flat/woman-scientist.svg")
     if seed is not None:
         img = degrade(img, seed)
     out, rep = align(ex, img, backend="reference")

@@ -3,14 +3,11 @@ pixels that land on other foreground are not held against it, those landing on b
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 from _lab import lab_canvas
-from _resvg import resvg_over_white
+from _pairs import shared_pair
 
-import svgshade
 from svgshade.align import align
 from svgshade.align.evidence import colour_agreement, occluded_share
 from svgshade.evaluation.degrade import degrade
@@ -46,12 +43,7 @@ def test_occluded_share_counts_disagreement_on_foreground_only() -> None:
 ])
 def test_a_face_under_a_new_hat_is_reused(shared_data, exemplar: str, target: str, part: int,
                                           seed: int | None) -> None:
-    pytest.importorskip("resvg_py")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ex = svgshade.load_svg(shared_data / exemplar)
-        tg = svgshade.load_svg(shared_data / target)
-    img = resvg_over_white(str(shared_data / target))
+    ex, tg, img = shared_pair(shared_data, exemplar, target)
     if seed is not None:
         img = degrade(img, seed)
     out, rep = align(ex, img, backend="reference")

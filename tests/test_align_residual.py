@@ -4,13 +4,10 @@ that stayed, both one dark component), and pieces nobody takes leave the first m
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
-import pytest
+from _pairs import shared_pair
 from _raster_scenes import rect_path
 
-import svgshade
 from svgshade.align import align
 from svgshade.align.residual import leftover_pieces
 from svgshade.geometry import mask_iou, path_mask, pixel_affine
@@ -97,14 +94,7 @@ def test_leftover_pieces_drop_slivers_and_keep_parts() -> None:
 def test_the_turned_minute_hand_of_a_real_clock(shared_data) -> None:
     """twemoji's one o'clock -> two o'clock: the minute hand's image meets the hour hand kept in
     place; the phase reuses it on its counterpart (pairs_matches.tsv lists it, rigid)."""
-    pytest.importorskip("resvg_py")
-    from _resvg import resvg_over_white
-
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ex = svgshade.load_svg(shared_data / "twemoji/1f550.svg")
-        tg = svgshade.load_svg(shared_data / "twemoji/1f551.svg")
-    img = resvg_over_white(str(shared_data / "twemoji/1f551.svg"))
+    ex, tg, img = shared_pair(shared_data, "twemoji/1f550.svg", "twemoji/1f551.svg")
 
     def best_iou(residual: bool) -> float:
         out, rep = align(ex, img, backend="reference", residual_split=residual)

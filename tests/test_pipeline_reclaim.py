@@ -4,12 +4,10 @@ the work folder instead of repeating the free run."""
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 import pytest
 import torch
-from _resvg import resvg_over_white
+from _pairs import shared_pair
 
 import svgshade
 from svgshade.config import CustomizeConfig
@@ -36,12 +34,8 @@ def _face_iou(scene: svgshade.Scene, ex: svgshade.Scene, tg: svgshade.Scene) -> 
 
 
 def test_reclaim_brings_back_the_face_under_the_hat(shared_data, glr, tmp_path) -> None:
-    pytest.importorskip("resvg_py")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        ex = svgshade.load_svg(shared_data / EX)
-        tg = svgshade.load_svg(shared_data / TG)
-    img = degrade(resvg_over_white(str(shared_data / TG)), SEED).astype(np.float32) / 255.0
+    ex, tg, img = shared_pair(shared_data, EX, TG)
+    img = degrade(img, SEED).astype(np.float32) / 255.0
     kw = dict(iterations=200, backend="shader", progress=False, metrics=False)
     plain = customize(ex, img, CustomizeConfig(**kw))
     assert _face_iou(plain.scene, ex, tg) is None  # the alignment traces the face instead
