@@ -24,6 +24,7 @@ import svgshade  # noqa: E402
 from svgshade.batch.ray_runner import batch_token, scratch_dir  # noqa: E402
 
 DATA = Path(svgshade.__file__).parent / "data"
+SLOW = 200  # iterations of the job that is killed mid-way
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -81,7 +82,9 @@ def make_inputs(folder: Path) -> None:
 def test_ray_actor_killed_mid_job_is_retried_and_nothing_is_lost(tmp_path: Path, cluster, glr) -> None:
     make_inputs(tmp_path / "in")
     m = tmp_path / "jobs.jsonl"
-    rows = [{"id": "slow", "exemplar": "in/ex.svg", "target": "in/t.png", "iterations": 30, "size": 32,
+    # long enough that the poll below sees a checkpoint before the job ends, on a fast machine too
+    # (at 30 iterations it ended first about one run in five, and the kill never happened)
+    rows = [{"id": "slow", "exemplar": "in/ex.svg", "target": "in/t.png", "iterations": SLOW, "size": 32,
              "checkpoint_every": 2},
             {"id": "quick", "exemplar": "in/ex.svg", "target": "in/t.png", "iterations": 2, "size": 32,
              "seed": 5}]
@@ -113,7 +116,7 @@ def test_ray_actor_killed_mid_job_is_retried_and_nothing_is_lost(tmp_path: Path,
     assert {k: v["status"] for k, v in s.items()} == {"slow": "ok", "quick": "ok"}
     assert s["slow"]["attempts"] == "2" and s["quick"]["attempts"] == "1"
     rep = json.loads((out / "slow" / "report.json").read_text())
-    assert rep["resumed_from"] and 0 < rep["resumed_from"] < 30 and len(rep["loss"]["curve"]) == 30
+    assert rep["resumed_from"] and 0 < rep["resumed_from"] < SLOW and len(rep["loss"]["curve"]) == SLOW
     assert rep["batch"]["pid"] != killed
     assert not scratch.exists()  # the node's scratch copy is dropped once the files are in OUTDIR
     for k in s:  # results came back into OUTDIR: the files, and a result that is the job's own
