@@ -7,8 +7,10 @@ centre, a moved arm touches the body of its colour, a recoloured head merges wit
 was already that colour. The part a kept path does not cover is then claimed by nobody, and the
 exemplar path that moved there can never be matched to it. So each claimed component is cut
 into what its kept paths explain (their whole shapes, where they stand, within ``reach`` pixels)
-and the pieces left over; a piece wide and large enough becomes a component of its own, to be
-described, matched, registered or traced like any other.
+and the pieces left over, wide and large enough to be parts. The paths still without a component
+are matched to those pieces; a piece that one of them takes, and that its move fits, becomes a
+component of its own, registered and accepted like any other; every other piece goes back into
+its component, so the first match's decisions hold.
 """
 
 from __future__ import annotations
