@@ -101,6 +101,8 @@ def npm_package(name: str, version: str, cache: FsPath) -> FsPath:
     if (dest / "package").is_dir():
         return dest / "package"
     dest.mkdir(parents=True, exist_ok=True)
+    if shutil.which("npm") is None:
+        raise SystemExit("unseen_pairs: npm is not installed (Debian: apt-get install npm)")
     got = subprocess.run(["npm", "pack", f"{name}@{version}", "--silent"], cwd=dest, capture_output=True,
                          text=True, timeout=600)
     if got.returncode != 0:
