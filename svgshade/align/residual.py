@@ -95,7 +95,7 @@ def match_residuals(frame: Frame, draft: Draft, feats: Features, pdesc: np.ndarr
         if k not in taken:
             keep[comps.n + k] = parent[k]
     new_labels = np.where(labels >= 0, keep[np.maximum(labels, 0)], -1).astype(labels.dtype)
-    new = relabelled(new_labels, comps.image, warnings=comps.warnings)
+    new = relabelled(new_labels, comps.image, frame.img_lab, warnings=comps.warnings)
     n_new = new.n
     prob = np.zeros((frame.n_paths, n_new))
     prob[:, : comps.n] = draft.prob
