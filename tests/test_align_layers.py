@@ -67,3 +67,20 @@ def test_order_is_a_topological_order_of_the_evidence() -> None:
             ov = masks[i] & masks[j]
             if (labels[ov] == j).sum() >= 3:
                 assert pos[i] < pos[j]
+
+
+def test_cycle_break_drops_only_edges_on_the_cycle() -> None:
+    # matched a below matched b (exemplar order); the image puts the face above b and a above the
+    # face: a cycle. The eye inside the face waits behind it with the weakest edge of all, which
+    # is sound and must survive the break (it once went first, and the face hid the eye).
+    a, b, face, eye = _disk(38, 50, 15), _disk(50, 50, 25), _disk(60, 50, 20), _disk(68, 50, 4)
+    labels = np.full((100, 100), -1)
+    labels[a] = 0
+    labels[b] = 1
+    labels[face] = 2
+    labels[a & face] = 0
+    labels[eye] = 3
+    order, dropped = layer_order([a, b, face, eye], [[0], [1], [2], [3]], labels, [0, 1, None, None])
+    pos = {v: k for k, v in enumerate(order)}
+    assert dropped == 1
+    assert pos[0] < pos[1] and pos[2] < pos[3]

@@ -5,7 +5,10 @@ edge from the evidence of the customized image: in the pixels both cover, whiche
 more of them (they belong to its components) is on top. A region enclosed by another therefore
 goes above it, since the enclosing path's filled shape covers it while the pixels are its own.
 Kahn's algorithm picks, among the free nodes, the largest first (lower layers), index breaking
-ties; a cycle (only soft edges can make one) is broken by dropping its weakest soft edge.
+ties; a cycle (only soft edges can make one) is broken by dropping its weakest soft edge: the weakest
+among the edges that lie on a cycle (inside one strongly connected component), never an edge that
+merely waits behind the cycle. (Dropping the weakest remaining edge anywhere, as this module once
+did, cut a dozen sound "eye above face" edges before it reached the cycle they waited on.)
 """
 
 from __future__ import annotations
@@ -62,8 +65,11 @@ def layer_order(masks: list[np.ndarray], owners: list[list[int]], labels: np.nda
             if a in remaining and b in remaining:
                 indeg[b] += 1
         free = [v for v in remaining if indeg[v] == 0]
-        if not free:  # a cycle: drop the weakest soft edge among the remaining nodes
-            cand = [(w, e) for e, w in soft.items() if e in edges and e[0] in remaining and e[1] in remaining]
+        if not free:  # a cycle: drop the weakest soft edge that lies on one
+            live = [e for e in edges if e[0] in remaining and e[1] in remaining]
+            comp = _strong_components(remaining, live)
+            cand = [(w, e) for e, w in soft.items() if e in edges and e[0] in remaining and e[1] in remaining
+                    and comp[e[0]] == comp[e[1]]]
             _, e = min(cand)
             edges.discard(e)
             dropped += 1
@@ -72,3 +78,42 @@ def layer_order(masks: list[np.ndarray], owners: list[list[int]], labels: np.nda
         order.append(v)
         remaining.discard(v)
     return order, dropped
+
+
+def _strong_components(nodes: set[int], edges: list[tuple[int, int]]) -> dict[int, int]:
+    """Each node's strongly connected component (Kosaraju, iterative): an edge lies on a cycle
+    exactly when both its ends share one."""
+    succ: dict[int, list[int]] = {v: [] for v in nodes}
+    pred: dict[int, list[int]] = {v: [] for v in nodes}
+    for a, b in edges:
+        succ[a].append(b)
+        pred[b].append(a)
+    seen: set[int] = set()
+    finish: list[int] = []
+    for root in sorted(nodes):
+        if root in seen:
+            continue
+        seen.add(root)
+        stack = [(root, iter(succ[root]))]
+        while stack:
+            v, it = stack[-1]
+            nxt = next((u for u in it if u not in seen), None)
+            if nxt is None:
+                stack.pop()
+                finish.append(v)
+            else:
+                seen.add(nxt)
+                stack.append((nxt, iter(succ[nxt])))
+    comp: dict[int, int] = {}
+    for root in reversed(finish):
+        if root in comp:
+            continue
+        comp[root] = root
+        todo = [root]
+        while todo:
+            v = todo.pop()
+            for u in pred[v]:
+                if u not in comp:
+                    comp[u] = root
+                    todo.append(u)
+    return comp
