@@ -175,8 +175,13 @@ def test_a_component_its_claimants_barely_cover_is_traced_too() -> None:
     assert _sources(out) == ["traced", "exemplar:p1"]  # the traced block beneath the patch
     seg = exemplar_segments(out, 100, 100, "polygon")
     assert (seg.ids >= 0).sum() >= 0.95 * 80 * 80
-    off, _ = align(ex, img, claim_cover=0.0, **NO_MATCH)  # the rule off: only the patch is left
-    assert _sources(off) == ["exemplar:p1"]
+    off, _ = align(ex, img, claim_cover=0.0, leftover_share=0.0, **NO_MATCH)  # both rules off:
+    assert _sources(off) == ["exemplar:p1"]  # only the patch is left
+    # the leftover rule alone traces what the patch leaves of the block (residual.split_leftovers)
+    piece, rep = align(ex, img, claim_cover=0.0, **NO_MATCH)
+    assert sorted(_sources(piece)) == ["exemplar:p1", "traced"] and list(rep.pieces.values()) == [0]
+    seg = exemplar_segments(piece, 100, 100, "polygon")
+    assert (seg.ids >= 0).sum() >= 0.95 * 80 * 80
 
 
 def test_the_report_says_why_each_path_was_left_out() -> None:

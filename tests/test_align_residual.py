@@ -4,6 +4,7 @@ that stayed, both one dark component), and pieces nobody takes leave the first m
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from _pairs import shared_pair
 from _raster_scenes import rect_path
@@ -32,6 +33,10 @@ def _image(scene: Scene, size: int = 200) -> np.ndarray:
         x1, y1 = (p.points.max(0).values * k).round().int().tolist()
         img[y0:y1, x0:x1] = (np.asarray(p.fill[:3]) * 255).round()
     return img
+
+
+def _sources(out: Scene) -> list[str | None]:
+    return [p.attrs.get("data-source") for p in out.paths]
 
 
 def _minute_iou(out: Scene, rep, target: Scene) -> float:
@@ -63,17 +68,29 @@ def test_a_turned_hand_touching_the_kept_one_is_matched_to_its_piece() -> None:
 
 
 def test_unclaimed_pieces_leave_the_first_match_unchanged() -> None:
-    """A piece nobody takes stays in its component: with no path left waiting (the hands did not
-    move) the phase changes nothing, and the output equals the output without it."""
+    """A piece nobody takes stays in its component for the match: with no path left waiting (the
+    hands did not move) the phase changes nothing, and the output equals the output without it.
+    The bar is still a part no path explains, so the leftover rule traces it after registration
+    (one new path on it, the hands' matches as they were); with that rule off too, nothing."""
     ex = _clock((48, 46, 34, 8))
     img = _image(_clock((48, 46, 34, 8)))
     img[100:180, 96:108] = (51, 51, 64)  # a new dark bar down from the centre, touching both hands
-    out, rep = align(ex, img, backend="reference")
-    out0, rep0 = align(ex, img, backend="reference", residual_split=False)
-    assert [m.method for m in rep.matches] == [m.method for m in rep0.matches]
-    assert rep.n_components == rep0.n_components
-    assert rep.pieces == {} == rep0.pieces
-    assert [p.attrs.get("data-source") for p in out.paths] == [p.attrs.get("data-source") for p in out0.paths]
+    for share in (0.0, None):
+        kw = {} if share is None else {"leftover_share": share}
+        out, rep = align(ex, img, backend="reference", **kw)
+        out0, rep0 = align(ex, img, backend="reference", residual_split=False, **kw)
+        assert [m.method for m in rep.matches] == [m.method for m in rep0.matches]
+        assert rep.n_components == rep0.n_components
+        assert rep.pieces == rep0.pieces
+        assert _sources(out) == _sources(out0)
+    assert rep.pieces == {rep.n_components - 1: rep.matches[1].components[0]}
+    traced = [p for p in out.paths if p.attrs.get("data-source") == "traced"]
+    assert len(traced) == 1
+    w, h = rep.size
+    bar = np.zeros((h, w), bool)
+    bar[int(h * 0.56) + 1:int(h * 0.9) - 1, int(w * 0.48) + 2:int(w * 0.54) - 1] = True  # under the hands
+    mine = path_mask(traced[0], w, h, pixel_affine(out, w, h))
+    assert mine[bar].mean() > 0.95 and mine.sum() < 12 * 80 * (w / 200) ** 2  # the bar, not more
 
 
 def test_leftover_pieces_drop_slivers_and_keep_parts() -> None:
@@ -107,3 +124,25 @@ def test_the_turned_minute_hand_of_a_real_clock(shared_data) -> None:
 
     assert best_iou(True) >= 0.5
     assert best_iou(False) < 0.5
+
+
+def test_a_head_the_kept_hands_leave_is_traced(shared_data) -> None:
+    """twemoji's see-no-evil -> hear-no-evil monkey: the image's head and arms are one brown
+    component; the arms kept in place claim it and cover more than half, so without the leftover
+    rule the top of the head gets no path (the white canvas shows there). With it, the piece they
+    leave is traced, and the aligned render comes much closer to the image."""
+    from svgshade.pipeline import render_rgb
+
+    ex, _tg, img = shared_pair(shared_data, "twemoji/1f648.svg", "twemoji/1f649.svg")
+
+    def error(share: float) -> tuple[float, dict[int, int]]:
+        out, rep = align(ex, img, backend="reference", leftover_share=share)
+        w, _h = rep.size
+        mine = render_rgb(out, w, backend="reference")
+        ref = cv2.resize(img, mine.shape[1::-1], interpolation=cv2.INTER_AREA).astype(np.float32) / 255
+        return float(((mine - ref) ** 2).mean()), rep.pieces
+
+    on, pieces = error(0.005)
+    off, none = error(0.0)
+    assert pieces and not none
+    assert on < 0.5 * off

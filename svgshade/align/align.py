@@ -33,7 +33,7 @@ from .options import AlignOptions
 from .register import register_matches
 from .render_match import match_by_rendering
 from .report import AlignReport
-from .residual import match_residuals
+from .residual import match_residuals, split_leftovers
 from .segments import exemplar_segments
 
 __all__ = ["AlignOptions", "align"]
@@ -86,6 +86,8 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         follow_containers(frame, draft)
         keep_hidden(frame, draft)
     with _timed(timings, "tracing"):
+        frame = split_leftovers(frame, draft)
+        comps = frame.comps
         trace_unclaimed(frame, draft)
     with _timed(timings, "layers"):
         order, dropped = layer_order([it.mask for it in draft.items], [it.owners for it in draft.items],

@@ -40,7 +40,7 @@ def fill_foreground_holes(comps: Components, i: int) -> np.ndarray:
     return full
 
 
-def _claimed(frame: Frame, draft: Draft) -> set[int]:
+def claimed_components(frame: Frame, draft: Draft) -> set[int]:
     """Components some placed path stands for and, with ``claim_cover``, covers enough of."""
     comps, cover = frame.comps, frame.opt.trace.claim_cover
     claimed = {c for cs in draft.regions.values() for c in cs}
@@ -60,7 +60,7 @@ def trace_unclaimed(frame: Frame, draft: Draft) -> None:
     comps = frame.comps
     used_ids = {p.id for p in frame.exemplar.paths if p.id} | {f"p{i}" for i in range(frame.n_paths)}
     k = 0
-    claimed = _claimed(frame, draft)
+    claimed = claimed_components(frame, draft)
     for c in range(comps.n):
         if c in claimed:
             continue

@@ -32,6 +32,8 @@ class KeepOptions:
     residual_width: int = 3  # ... at least this many pixels wide
     residual_min_px: int = 20  # ... and this large
     residual_min_share: float = 0.001  # ... or this share of the working image, whichever is more
+    residual_trace_share: float = 0.005  # a piece no waiting path takes, of at least this share of
+    # the working image, becomes a component of its own and is traced (0: such pieces stay merged)
 
 
 @dataclass
@@ -102,6 +104,8 @@ class TraceOptions:
 
     trace_tolerance: float = 0.5  # px at the working resolution
     claim_cover: float = 0.5  # a claimed component its reused paths cover less is traced as well
+    leftover_share: float = 0.005  # ... and one they cover more of: each piece they leave, at least
+    # this share of the working image (and residual_width wide), is traced (0: off; residual.py)
 
 
 _GROUPS = ("keep", "match", "register", "accept", "follow", "trace", "components")

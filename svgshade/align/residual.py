@@ -1,5 +1,5 @@
 """Residual phase: what the paths kept in place leave unexplained of their components is matched
-on its own.
+on its own, and what the placed paths still leave unexplained at the end is traced.
 
 A component is one flat colour region of the image; a path kept in place claims the component
 it stands on. But one component often stands for several parts: a clock's hands meet at the
@@ -11,6 +11,11 @@ and the pieces left over, wide and large enough to be parts. The paths still wit
 are matched to those pieces; a piece that one of them takes, and that its move fits, becomes a
 component of its own, registered and accepted like any other; every other piece goes back into
 its component, so the first match's decisions hold.
+
+After registration, :func:`split_leftovers` cuts each claimed component again, by where its
+paths now stand: a large piece they leave (long hair where a short cut was kept) is a part of
+its own that no path explains. It becomes a component, and the trace phase gives it a path,
+instead of leaving the kept path to be stretched over it, or repainted, in the optimization.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ from .components import relabelled
 from .features import Features
 from .frame import Draft, Frame
 from .matching import match
+from .new_paths import claimed_components
 from .register import register_path
 
 
@@ -108,3 +114,39 @@ def match_residuals(frame: Frame, draft: Draft, feats: Features, pdesc: np.ndarr
         draft.pieces[comps.n + j] = parent[k]
     draft.prob, draft.sim = prob, sim
     return dataclasses.replace(frame, comps=new), draft
+
+
+def split_leftovers(frame: Frame, draft: Draft) -> Frame:
+    """The frame with each large piece of a claimed component that its placed paths (where they
+    now stand) leave unexplained cut out as a component of its own, unclaimed, so that the trace
+    phase traces it; ``draft.pieces`` records where each came from."""
+    share = frame.opt.trace.leftover_share
+    comps = frame.comps
+    if share <= 0 or not draft.items:
+        return frame
+    kopt = frame.opt.keep
+    min_px = max(kopt.residual_min_px, int(round(share * frame.width * frame.height)))
+    explained: dict[int, np.ndarray] = {}
+    for it in draft.items:
+        for c in it.owners:
+            explained[c] = explained[c] | it.mask if c in explained else it.mask.copy()
+    labels = comps.labels.copy()
+    parent: list[int] = []
+    seam = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * kopt.residual_reach + 3,) * 2)
+    for c in sorted(claimed_components(frame, draft) & explained.keys()):
+        for piece in leftover_pieces(comps.labels == c, explained[c], kopt.residual_reach,
+                                     kopt.residual_width, min_px):
+            # the piece takes back the seam it was cut along: no gap to the path beside it
+            grown = (cv2.dilate(piece.astype(np.uint8), seam) > 0) & (labels == c)
+            labels[grown] = comps.n + len(parent)
+            parent.append(c)
+    if not parent:
+        return frame
+    new = relabelled(labels, comps.image, frame.img_lab, warnings=comps.warnings)
+    for k, c in enumerate(parent):
+        draft.pieces[comps.n + k] = c
+    if draft.prob is not None:
+        draft.prob = np.pad(draft.prob, ((0, 0), (0, len(parent))))
+    if draft.sim is not None:
+        draft.sim = np.pad(draft.sim, ((0, 0), (0, len(parent))))
+    return dataclasses.replace(frame, comps=new)
