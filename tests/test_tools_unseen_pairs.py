@@ -36,3 +36,15 @@ def test_name_pairs_take_whole_words_and_tones() -> None:
     assert ("man-cook", "man-cook-dark", "skin-tone") in got
     assert not any(t == "mango" for _, t, _ in got)  # "man" is not a word of "mango"
     assert not any(t == "man-cook-dark" and e == "man" for e, t, _ in got)  # tones go to the toneless name
+
+
+def test_take_caps_skin_tones_and_an_offset_gives_the_next_pairs() -> None:
+    items = [(f"e{i}", f"t{i}", "skin-tone" if i % 2 else "zwj") for i in range(12)]
+    first = up.take(iter(items), 4, tones=1)
+    assert [x[0] for x in first] == ["e0", "e1", "e2", "e4"]  # e3: the one tone allowed was taken
+    stream = iter(items)
+    skipped = up.take(stream, 4, tones=1)  # --offset 4: the default set's pairs, left out
+    second = up.take(stream, 4, tones=1)
+    assert skipped == first and not set(second) & set(first)
+    assert [x[0] for x in second] == ["e5", "e6", "e8", "e10"]  # its own quota of tones
+    assert up.take(iter(items[:2]), 5, tones=0) == [items[0]]  # a short stream ends the take

@@ -39,7 +39,7 @@ import subprocess
 import sys
 import tarfile
 import warnings
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path as FsPath
 
 PACKAGES = {
@@ -135,6 +135,22 @@ def pair_key(a: str, b: str) -> str:
     return hashlib.sha256(f"{a}|{b}".encode()).hexdigest()
 
 
+def take(stream: Iterator[tuple], n: int, tones: int) -> list[tuple]:
+    """The next ``n`` pairs of ``stream``, at most ``tones`` of them skin tones (the rest of
+    those passed over)."""
+    out: list[tuple] = []
+    while len(out) < n:
+        item = next(stream, None)
+        if item is None:
+            break
+        if item[2] == "skin-tone":
+            if tones <= 0:
+                continue
+            tones -= 1
+        out.append(item)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=FsPath, required=True)
@@ -144,6 +160,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tones", type=int, default=4,
                     help="at most this many skin-tone pairs per set (recolourings in place: the easy kind)")
     ap.add_argument("--sets", default=",".join(PACKAGES))
+    ap.add_argument("--offset", type=int, default=0,
+                    help="leave out the first N pairs of each set (chosen as --per-set N chooses them): "
+                         "--offset 20 gives a second set, disjoint from the default one")
     args = ap.parse_args(argv)
     mp_file = args.data / "match_paths.py"
     if not mp_file.is_file():
@@ -166,20 +185,21 @@ def main(argv: list[str] | None = None) -> int:
         cands = codepoint_pairs(files) if key != "fluent-emoji-flat" else name_pairs(files)
         cands = [c for c in cands if (f"{key}/{c[0]}.svg".lower(), f"{key}/{c[1]}.svg".lower()) not in shared]
         cands.sort(key=lambda c: pair_key(c[0], c[1]))
-        kept, quota = 0, {"skin-tone": args.tones}
-        for ex, tg, rule in cands:
-            if kept == args.per_set:
-                break
-            if quota.get(rule, args.per_set) <= 0:
-                continue
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    n_a, n_b, lv, m = mp.match(str(files[ex]), str(files[tg]))
-                except Exception:  # noqa: BLE001 - a file svgelements cannot read is skipped
-                    continue
-            if not (3 <= n_a <= 80 and 3 <= n_b <= 80 and m):
-                continue
+        def listed(cands=cands, files=files):  # noqa: ANN202 - the pairs that pass, in hash order
+            for ex, tg, rule in cands:
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore")
+                    try:
+                        n_a, n_b, lv, m = mp.match(str(files[ex]), str(files[tg]))
+                    except Exception:  # noqa: BLE001 - a file svgelements cannot read is skipped
+                        continue
+                if 3 <= n_a <= 80 and 3 <= n_b <= 80 and m:
+                    yield ex, tg, rule, n_a, n_b, lv, m
+
+        stream = listed()
+        take(stream, args.offset, args.tones)  # an earlier set's pairs: left out
+        kept = 0
+        for ex, tg, rule, n_a, n_b, lv, m in take(stream, args.per_set, args.tones):
             (args.out / key).mkdir(exist_ok=True)
             for stem in (ex, tg):
                 shutil.copyfile(files[stem], args.out / key / f"{stem}.svg")
@@ -187,7 +207,6 @@ def main(argv: list[str] | None = None) -> int:
             rows.append([ef, tf, f"unseen-{rule}", n_a, n_b, len(m), *lv, "", key, f"{ex} -> {tg}"])
             matches += [[ef, tf, i, j, LEVELS[lev], f"{d:.5f}"] for i, j, lev, d in m]
             kept += 1
-            quota[rule] = quota.get(rule, args.per_set) - 1
         readme.append(f"| `{key}/` | npm `{name}` {version} | {licence} | {kept} of {len(cands)} |")
         print(f"{key}: {kept} pairs kept of {len(cands)} candidates", file=sys.stderr)
     with open(args.out / "pairs.tsv", "w", newline="") as f:
