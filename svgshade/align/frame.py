@@ -127,7 +127,7 @@ class Draft:
     agree_in_place: list[float] = field(default_factory=list)  # per path, unmoved
     why: dict[int, str] = field(default_factory=dict)  # why each path left out was left out
     traced: list[int] = field(default_factory=list)  # components traced into new paths
-    pieces: dict[int, int] = field(default_factory=dict)  # components cut from a kept one -> that one
+    pieces: dict[int, int] = field(default_factory=dict)  # components cut from a claimed one -> that one
 
     @classmethod
     def empty(cls, n_paths: int, n_components: int) -> Draft:

@@ -43,8 +43,9 @@ class AlignReport:
     timings: dict[str, float] = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
     agree_in_place: list[float] = field(default_factory=list)  # per exemplar path, unmoved
-    pieces: dict[int, int] = field(default_factory=dict)  # components cut from a kept one (residual.py),
-    # each with the component it was cut from: the part a path kept in place leaves unexplained
+    pieces: dict[int, int] = field(default_factory=dict)  # components cut from a claimed one (residual.py),
+    # each with the component it was cut from: the part a path kept in place leaves unexplained,
+    # matched to a waiting path, or (split_leftovers) the part the placed paths leave, traced
     claimed: dict[int, list[int]] = field(default_factory=dict)  # components each path claimed once
     # matched (kept in place or by descriptor), before registration and acceptance: the census's
     # "which component did the match pick" (tools/eval_alignment.py --census)
