@@ -177,3 +177,34 @@ def test_repair_options_by_name_and_unknown_ones_are_input_errors() -> None:
         CustomizeConfig.from_options({"repair.treshold": 3})
     with pytest.raises(InputError, match="repair.rounds"):
         CustomizeConfig.from_options({"repair.rounds": "two"})
+
+
+# a zigzag crack from the top of the face to its bottom, 2 units wide, in the background's white
+CRACK = '<path d="M 17 0 L 21 10 L 15 20 L 20 36 L 22 36 L 17.5 20 L 23.5 10 L 19 0 Z" fill="#FFFFFF"/>'
+
+
+def test_a_crack_through_a_path_is_cut_out_of_it() -> None:
+    """The image shows background deep inside the face: the repair cuts it out of the face's
+    outline (a closed path cannot be carved into a crack by the optimizer), and nothing else."""
+    face, cracked = _svg(FACE), _svg(FACE, CRACK)
+    out, entries = repair(face, _rgb(face), _at(_degraded(cracked)))
+    assert len(entries) == 1 and entries[0]["cut"] and entries[0]["path_id"] == "face"
+    assert [p.id for p in out.paths] == ["face"] and out.paths[0].attrs["data-repair"] == "cut"
+    a = pixel_affine(face, S, S)
+    want = (_rgb(cracked)[..., 2] < 0.6)  # the face's pixels (#FFCC4D's blue is low), not the crack
+    got = path_mask(out.paths[0], S, S, a)
+    assert mask_iou(got, want) >= 0.95
+    crack = path_mask(cracked.paths[1], S, S, a) & path_mask(face.paths[0], S, S, a)
+    crack = cv2.erode(crack.astype(np.uint8), np.ones((3, 3))).astype(bool)
+    assert got[crack].mean() < 0.05
+    assert face.paths[0].attrs.get("data-repair") is None  # the input Scene is left as it was
+
+
+def test_a_path_only_too_large_is_not_cut() -> None:
+    """A face 2 units too large leaves a band of background along its rim: as thick as it is
+    deep, it is the optimizer's to shrink, and the repair cuts nothing."""
+    big, small = _svg(FACE), _svg(FACE.replace('r="16"', 'r="14"'))
+    out, entries = repair(big, _rgb(big), _at(_degraded(small)))
+    assert entries == [] and out.paths[0].attrs.get("data-repair") is None
+    off, none = repair(_svg(FACE), _rgb(_svg(FACE)), _at(_degraded(_svg(FACE, CRACK))), {"max_cuts": 0})
+    assert none == [] and off.paths[0].attrs.get("data-repair") is None

@@ -20,6 +20,14 @@ converging do not), keeps ``min_area`` of the image, is not background in the im
 too large is the optimizer's to shrink, not a part to add), is not most of what one path shows
 (a colour still converging), and no path of its colour borders it (a path that only has to move
 or grow is the optimizer's too).
+
+Background the image shows deep inside a path (a heart's crack, a cut that splits one shape in
+two) is the one kind of background region that is not the optimizer's: a closed path cannot be
+carved into a crack by moving its points. Such a region, whose pixels lie deeper inside what the
+paths draw than twice its own thickness (a path only too large leaves a band along its rim, as
+deep as it is thick), is
+cut out of the paths that draw over it, by a boolean difference of their outlines
+(skia-pathops), and the optimization restarts from the cut Scene as it does for an added path.
 """
 
 from __future__ import annotations
@@ -64,6 +72,10 @@ class RepairConfig:
     explain_share: float = 0.3  # ... on this share of its rim explains it (it moves or grows)
     bg_delta_e: float = 1.0  # a region this close to the image's background is a path to shrink
     recolor_share: float = 0.5  # a region this share of one path's visible pixels is its colour
+    max_cuts: int = 3  # background regions cut out of paths per repair (0: off)
+    cut_depth: float = 6.0  # px: a background region is cut when its median depth inside the drawn
+    # area is at least this and twice its own largest inscribed radius (a rim band is as deep as thick)
+    cut_max_share: float = 0.5  # a path the region would take more of than this is not cut
     trace_tolerance: float = 0.5  # px, as the alignment's tracer
 
 
@@ -170,13 +182,17 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
     n, cc = cv2.connectedComponents(seed, connectivity=8)
     min_px = max(8, int(round(opt.min_area * w * h)))
     cands = []
+    holes: list[np.ndarray] = []
     for i in range(1, n):
         core = cc == i
         if core.sum() < min_px:
             continue
         colour = np.median(lab_t[core], axis=0)
         if np.linalg.norm(colour - bg) < opt.bg_delta_e:
-            continue  # the image shows background: a path reaches too far, the optimizer's to fix
+            # the image shows background: a path reaches too far, the optimizer's to fix, unless
+            # it is deep inside what the paths draw (a crack): cut out below
+            holes.append(core)
+            continue
         # the region as the image draws it: its colour, connected to the core, still differing
         near = (np.linalg.norm(lab_t - colour, axis=-1) < opt.explain_delta_e) & (d > 0.5 * thr)
         m_n, m_cc = cv2.connectedComponents((near | core).astype(np.uint8), connectivity=8)
@@ -201,6 +217,9 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
     used = {p.id for p in base.paths if p.id}
     inv = np.linalg.inv(a)
     entries: list[dict[str, Any]] = []
+    if holes and opt.max_cuts > 0:  # cut from the Scene the run restarts from, by where its paths draw
+        base_masks = [path_mask(p, w, h, a) for p in out.paths] if place is not None else masks
+        entries += _cut_holes(out, holes, base_masks, lab_t, bg, d, thr, inv, opt)
     inserted: list[int] = []  # slots (in ``scene``'s indices) taken so far, for the offset
     taken = np.zeros((h, w), np.uint8)
     for _energy, region, core, _colour in cands:
@@ -243,6 +262,85 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
                     f"colour borders it"),
         })
     return out, entries
+
+
+def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab_t: np.ndarray,
+               bg: np.ndarray, d: np.ndarray, thr: float, inv: np.ndarray,
+               opt: RepairConfig) -> list[dict[str, Any]]:
+    """Cut the background regions deep inside the drawn area out of ``out``'s paths (``masks``:
+    theirs) that draw over them, in place; one report entry per region cut. Each region is
+    where the image shows background, connected to a residual ``core`` (the probe's), within
+    what ``out`` draws: the part of a crack the probe had already carved is cut too."""
+    drawn = np.zeros(lab_t.shape[:2], bool)
+    for m in masks:
+        drawn |= m
+    depth = cv2.distanceTransform(np.pad(drawn.astype(np.uint8), 1), cv2.DIST_L2, 3)[1:-1, 1:-1]
+    background = (np.linalg.norm(lab_t - bg, axis=-1) < opt.explain_delta_e) & drawn
+    entries: list[dict[str, Any]] = []
+    for core in sorted(holes, key=lambda c: -int(c.sum())):
+        if len(entries) >= opt.max_cuts:
+            break
+        m_n, m_cc = cv2.connectedComponents((background | (core & drawn)).astype(np.uint8), connectivity=8)
+        seeds = np.unique(m_cc[core & drawn])
+        region = np.isin(m_cc, seeds[seeds > 0])
+        if not region.any():
+            continue
+        radius = float(cv2.distanceTransform(np.pad(region.astype(np.uint8), 1), cv2.DIST_L2, 3).max())
+        if float(np.median(depth[region])) < max(opt.cut_depth, 2.0 * radius):
+            continue  # as thick as it is deep: a band along the rim, a path too large to shrink
+        grown = cv2.dilate(region.astype(np.uint8), _disk(1)).astype(bool)
+        chains = trace_mask(grown, tol=opt.trace_tolerance)
+        if not chains:
+            continue
+        hole = chains_to_path(chains, inv, np.zeros(4, np.float32))
+        cut = []
+        for k, m in enumerate(masks):
+            over = int((m & region).sum())
+            if over < 0.5 * region.sum() or over > opt.cut_max_share * m.sum():
+                continue
+            p = out.paths[k]
+            if p.stroke is not None or p.fill is None and p.fill_paint is None:
+                continue
+            new = difference(p, hole)
+            if new is not None:
+                out.paths[k] = new
+                cut.append(p.id or f"#{k}")
+        if cut:
+            entries.append({
+                "path_id": ",".join(cut), "slot": None, "fill": None, "area_px": int(region.sum()),
+                "above": None, "cut": True, "delta_e": round(float(np.median(d[region])), 2),
+                "threshold": round(thr, 2),
+                "why": (f"the image shows background over {int(region.sum())} px inside {', '.join(cut)} "
+                        f"(median {np.median(depth[region]):.0f} px deep): cut out"),
+            })
+    return entries
+
+
+def _subpaths(p: Path) -> list[tuple[np.ndarray, bool]]:
+    pts = p.points.detach().cpu().numpy().astype(np.float64)
+    return [(pts[o:o + 3 * n + (0 if c else 1)], c)
+            for o, n, c in zip(p.subpath_offsets(), p.segments, p.closed, strict=True)]
+
+
+def difference(p: Path, hole: Path) -> Path | None:
+    """``p`` with ``hole``'s area taken out (its fill region minus the hole, as cubic subpaths),
+    or None when skia-pathops is missing or fails, or nothing is left."""
+    from ..svg import clip
+
+    if not clip.available():
+        return None
+    try:
+        a = clip.to_skia(_subpaths(p), p.fill_rule == "evenodd")
+        b = clip.to_skia(_subpaths(hole), hole.fill_rule == "evenodd")
+        subs, evenodd = clip.from_skia(clip.pathops.op(a, b, clip.pathops.PathOp.DIFFERENCE))
+    except clip.ClipError:
+        return None
+    if not subs:
+        return None
+    pts = torch.tensor(np.concatenate([q for q, _ in subs]), dtype=p.points.dtype)
+    return dataclasses.replace(p, points=pts, segments=[q.shape[0] // 3 for q, _ in subs],
+                               closed=[True] * len(subs), fill_rule="evenodd" if evenodd else "nonzero",
+                               attrs={**p.attrs, "data-repair": "cut"})
 
 
 def _enclosed(region: np.ndarray) -> np.ndarray:
