@@ -32,8 +32,6 @@ class KeepOptions:
     residual_width: int = 3  # ... at least this many pixels wide
     residual_min_px: int = 20  # ... and this large
     residual_min_share: float = 0.001  # ... or this share of the working image, whichever is more
-    residual_trace_share: float = 0.005  # a piece no waiting path takes, of at least this share of
-    # the working image, becomes a component of its own and is traced (0: such pieces stay merged)
 
 
 @dataclass

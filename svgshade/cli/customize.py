@@ -144,8 +144,8 @@ def _summary(report: dict[str, Any], output: FsPath, work: FsPath) -> None:
     if report.get("reclaimed"):
         print("reclaimed: " + ", ".join(f"{r['path_id']} (for {r['replaced']})" for r in report["reclaimed"]))
     if report.get("repaired"):  # issue 18
-        print("repaired: " + ", ".join(f"{r['path_id']} ({r['fill']}, {r['area_px']} px)"
-                                       for r in report["repaired"]))
+        print("repaired: " + ", ".join(f"{r['path_id']} ({'cut' if r.get('cut') else r['fill']}, "
+                                       f"{r['area_px']} px)" for r in report["repaired"]))
     if metrics:
         print("metrics: " + ", ".join(f"{k} {_fmt(v)}" for k, v in metrics.items()))
     print(f"time: align {t.get('align', 0):.1f}s, optimize {opt_t.get('total', 0):.1f}s "

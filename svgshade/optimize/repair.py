@@ -25,9 +25,9 @@ Background the image shows deep inside a path (a heart's crack, a cut that split
 two) is the one kind of background region that is not the optimizer's: a closed path cannot be
 carved into a crack by moving its points. Such a region, whose pixels lie deeper inside what the
 paths draw than twice its own thickness (a path only too large leaves a band along its rim, as
-deep as it is thick), is
-cut out of the paths that draw over it, by a boolean difference of their outlines
-(skia-pathops), and the optimization restarts from the cut Scene as it does for an added path.
+deep as it is thick), is cut out of the paths that draw over it, by a boolean difference of
+their outlines (skia-pathops), and the optimization restarts from the cut Scene as it does for
+an added path.
 """
 
 from __future__ import annotations
@@ -280,7 +280,7 @@ def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab
     for core in sorted(holes, key=lambda c: -int(c.sum())):
         if len(entries) >= opt.max_cuts:
             break
-        m_n, m_cc = cv2.connectedComponents((background | (core & drawn)).astype(np.uint8), connectivity=8)
+        _, m_cc = cv2.connectedComponents((background | (core & drawn)).astype(np.uint8), connectivity=8)
         seeds = np.unique(m_cc[core & drawn])
         region = np.isin(m_cc, seeds[seeds > 0])
         if not region.any():
@@ -299,7 +299,7 @@ def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab
             if over < 0.5 * region.sum() or over > opt.cut_max_share * m.sum():
                 continue
             p = out.paths[k]
-            if p.stroke is not None or p.fill is None and p.fill_paint is None:
+            if p.stroke is not None or (p.fill is None and p.fill_paint is None):
                 continue
             new = difference(p, hole)
             if new is not None:
@@ -340,6 +340,8 @@ def difference(p: Path, hole: Path) -> Path | None:
     pts = torch.tensor(np.concatenate([q for q, _ in subs]), dtype=p.points.dtype)
     return dataclasses.replace(p, points=pts, segments=[q.shape[0] // 3 for q, _ in subs],
                                closed=[True] * len(subs), fill_rule="evenodd" if evenodd else "nonzero",
+                               fill=None if p.fill is None else p.fill.detach().clone(),
+                               fill_paint=copy.deepcopy(p.fill_paint),
                                attrs={**p.attrs, "data-repair": "cut"})
 
 
