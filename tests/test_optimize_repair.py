@@ -208,3 +208,21 @@ def test_a_path_only_too_large_is_not_cut() -> None:
     assert entries == [] and out.paths[0].attrs.get("data-repair") is None
     off, none = repair(_svg(FACE), _rgb(_svg(FACE)), _at(_degraded(_svg(FACE, CRACK))), {"max_cuts": 0})
     assert none == [] and off.paths[0].attrs.get("data-repair") is None
+
+
+def test_difference_takes_the_hole_out_of_the_outline() -> None:
+    """A square minus a bar that crosses its edge: what is left is the square's area less the
+    overlap, drawn as the square's pixels outside the bar (pixel masks of both, at 224²)."""
+    from svgshade.optimize.repair import difference
+
+    sq = _svg('<rect x="6" y="6" width="24" height="24" fill="#3366CC"/>')
+    bar = _svg('<rect x="15" y="0" width="6" height="20" fill="#000000"/>')
+    out = difference(sq.paths[0], bar.paths[0])
+    assert out is not None and out.attrs["data-repair"] == "cut"
+    assert torch.equal(out.fill, sq.paths[0].fill) and out.fill is not sq.paths[0].fill
+    a = pixel_affine(sq, S, S)
+    got = path_mask(out, S, S, a)
+    want = path_mask(sq.paths[0], S, S, a) & ~path_mask(bar.paths[0], S, S, a)
+    assert mask_iou(got, want) > 0.98
+    assert difference(bar.paths[0], sq.paths[0]) is not None  # the bar's part above the square
+    assert difference(sq.paths[0], _svg('<rect x="0" y="0" width="36" height="36"/>').paths[0]) is None

@@ -337,6 +337,9 @@ def difference(p: Path, hole: Path) -> Path | None:
         return None
     if not subs:
         return None
+    subs = [(q, c) for q, c in subs if q.shape[0] % 3 == 0]  # closed cubic subpaths: 3 points a segment
+    if not subs:
+        return None
     pts = torch.tensor(np.concatenate([q for q, _ in subs]), dtype=p.points.dtype)
     return dataclasses.replace(p, points=pts, segments=[q.shape[0] // 3 for q, _ in subs],
                                closed=[True] * len(subs), fill_rule="evenodd" if evenodd else "nonzero",
