@@ -217,6 +217,9 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
     used = {p.id for p in base.paths if p.id}
     inv = np.linalg.inv(a)
     entries: list[dict[str, Any]] = []
+    if holes and opt.max_cuts > 0:  # a cheap first look, by where the probe draws: a rim band is shallow
+        depth = cv2.distanceTransform(np.pad((top >= 0).astype(np.uint8), 1), cv2.DIST_L2, 3)[1:-1, 1:-1]
+        holes = [c for c in holes if float(np.median(depth[c])) >= opt.cut_depth]
     if holes and opt.max_cuts > 0:  # cut from the Scene the run restarts from, by where its paths draw
         base_masks = [path_mask(p, w, h, a) for p in out.paths] if place is not None else masks
         entries += _cut_holes(out, holes, base_masks, lab_t, bg, d, thr, inv, opt)
