@@ -226,3 +226,19 @@ def test_difference_takes_the_hole_out_of_the_outline() -> None:
     assert mask_iou(got, want) > 0.98
     assert difference(bar.paths[0], sq.paths[0]) is not None  # the bar's part above the square
     assert difference(sq.paths[0], _svg('<rect x="0" y="0" width="36" height="36"/>').paths[0]) is None
+
+
+def test_a_crack_showing_the_path_beneath_is_cut_out_of_the_one_on_top() -> None:
+    """The crack shows the colour of the path beneath the face (openmoji's broken heart: the
+    outline's black under the fill): the face alone is cut, and the path beneath then shows."""
+    under = '<circle id="under" cx="18" cy="18" r="16" fill="#222222"/>'
+    scene = _svg(under, FACE)
+    cracked = _svg(FACE, CRACK.replace("#FFFFFF", "#222222"))
+    out, entries = repair(scene, _rgb(scene), _at(_degraded(cracked)))
+    assert len(entries) == 1 and entries[0]["cut"] and entries[0]["path_id"] == "face"
+    assert [p.attrs.get("data-repair") for p in out.paths] == [None, "cut"]
+    a = pixel_affine(scene, S, S)
+    crack = path_mask(cracked.paths[1], S, S, a) & path_mask(scene.paths[1], S, S, a)
+    crack = cv2.erode(crack.astype(np.uint8), np.ones((3, 3))).astype(bool)
+    assert path_mask(out.paths[1], S, S, a)[crack].mean() < 0.05
+    assert np.abs(_rgb(out) - _rgb(cracked)).max(-1)[crack].mean() < 0.05

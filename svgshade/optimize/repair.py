@@ -21,13 +21,13 @@ too large is the optimizer's to shrink, not a part to add), is not most of what 
 (a colour still converging), and no path of its colour borders it (a path that only has to move
 or grow is the optimizer's too).
 
-Background the image shows deep inside a path (a heart's crack, a cut that splits one shape in
-two) is the one kind of background region that is not the optimizer's: a closed path cannot be
-carved into a crack by moving its points. Such a region, whose pixels lie deeper inside what the
-paths draw than twice its own thickness (a path only too large leaves a band along its rim, as
-deep as it is thick), is cut out of the paths that draw over it, by a boolean difference of
-their outlines (skia-pathops), and the optimization restarts from the cut Scene as it does for
-an added path.
+What lies under a path (the background, or the path beneath it) showing deep inside it, a
+heart's crack that splits one shape in two, is not the optimizer's: a closed path cannot be
+carved into a crack by moving its points, and a path beneath cannot rise above it. Such a region,
+whose pixels lie deeper inside what the paths draw than twice its own thickness (a path only too
+large leaves a band along its rim, as deep as it is thick), is cut out of the path on top by a
+boolean difference of outlines (skia-pathops), and the optimization restarts from the cut Scene
+as it does for an added path.
 """
 
 from __future__ import annotations
@@ -72,8 +72,8 @@ class RepairConfig:
     explain_share: float = 0.3  # ... on this share of its rim explains it (it moves or grows)
     bg_delta_e: float = 1.0  # a region this close to the image's background is a path to shrink
     recolor_share: float = 0.5  # a region this share of one path's visible pixels is its colour
-    max_cuts: int = 3  # background regions cut out of paths per repair (0: off)
-    cut_depth: float = 6.0  # px: a background region is cut when its median depth inside the drawn
+    max_cuts: int = 3  # regions showing what lies under a path cut out of it, per repair (0: off)
+    cut_depth: float = 6.0  # px: such a region is cut when its median depth inside the drawn
     # area is at least this and twice its own largest inscribed radius (a rim band is as deep as thick)
     cut_max_share: float = 0.5  # a path the region would take more of than this is not cut
     trace_tolerance: float = 0.5  # px, as the alignment's tracer
@@ -183,6 +183,13 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
     min_px = max(8, int(round(opt.min_area * w * h)))
     cands = []
     holes: list[np.ndarray] = []
+    d_under = None  # the residual against the path under the top one, edge-tolerant as ``d`` is
+    if opt.max_cuts > 0 and masks:
+        under, below, _ = _under_lab(scene.paths, masks, bg)
+        # where the background or a gradient lies underneath: no better than the render (the
+        # background has its own, stricter test above: a pale part is not a hole)
+        under = np.where(np.isnan(under) | (below < 0)[..., None], ref, under)
+        d_under = edge_tolerant_residual(lab_t, under, opt.open_px)
     for i in range(1, n):
         core = cc == i
         if core.sum() < min_px:
@@ -192,6 +199,9 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
             # the image shows background: a path reaches too far, the optimizer's to fix, unless
             # it is deep inside what the paths draw (a crack): cut out below
             holes.append(core)
+            continue
+        if d_under is not None and float(np.median(d_under[core])) <= thr:
+            holes.append(core)  # the image shows what lies under the top path: a cut, if deep
             continue
         # the region as the image draws it: its colour, connected to the core, still differing
         near = (np.linalg.norm(lab_t - colour, axis=-1) < opt.explain_delta_e) & (d > 0.5 * thr)
@@ -270,20 +280,20 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
 def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab_t: np.ndarray,
                bg: np.ndarray, d: np.ndarray, thr: float, inv: np.ndarray,
                opt: RepairConfig) -> list[dict[str, Any]]:
-    """Cut the background regions deep inside the drawn area out of ``out``'s paths (``masks``:
-    theirs) that draw over them, in place; one report entry per region cut. Each region is
-    where the image shows background, connected to a residual ``core`` (the probe's), within
-    what ``out`` draws: the part of a crack the probe had already carved is cut too."""
-    drawn = np.zeros(lab_t.shape[:2], bool)
-    for m in masks:
-        drawn |= m
+    """Cut the regions deep inside the drawn area where the image shows what lies under the top
+    path out of that path (``out``'s, ``masks`` theirs), in place; one report entry per region
+    cut. Each region is connected to a residual ``core`` (the probe's), within what ``out``
+    draws: the part of a crack the probe had already carved is cut too."""
+    under, _below, top = _under_lab(out.paths, masks, bg)
+    drawn = top >= 0
     depth = cv2.distanceTransform(np.pad(drawn.astype(np.uint8), 1), cv2.DIST_L2, 3)[1:-1, 1:-1]
-    background = (np.linalg.norm(lab_t - bg, axis=-1) < opt.explain_delta_e) & drawn
+    under = np.nan_to_num(under, nan=1e3)  # a gradient underneath matches nothing
+    shows_under = (np.linalg.norm(lab_t - under, axis=-1) < opt.explain_delta_e) & drawn
     entries: list[dict[str, Any]] = []
     for core in sorted(holes, key=lambda c: -int(c.sum())):
         if len(entries) >= opt.max_cuts:
             break
-        _, m_cc = cv2.connectedComponents((background | (core & drawn)).astype(np.uint8), connectivity=8)
+        _, m_cc = cv2.connectedComponents((shows_under | (core & drawn)).astype(np.uint8), connectivity=8)
         seeds = np.unique(m_cc[core & drawn])
         region = np.isin(m_cc, seeds[seeds > 0])
         if not region.any():
@@ -299,8 +309,8 @@ def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab
         cut = []
         for k, m in enumerate(masks):
             over = int((m & region).sum())
-            if over < 0.5 * region.sum() or over > opt.cut_max_share * m.sum():
-                continue
+            if (top[region] == k).sum() < 0.5 * region.sum() or over > opt.cut_max_share * m.sum():
+                continue  # only the path on top there is cut: what lies under it is what shows
             p = out.paths[k]
             if p.stroke is not None or (p.fill is None and p.fill_paint is None):
                 continue
@@ -313,10 +323,26 @@ def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab
                 "path_id": ",".join(cut), "slot": None, "fill": None, "area_px": int(region.sum()),
                 "above": None, "cut": True, "delta_e": round(float(np.median(d[region])), 2),
                 "threshold": round(thr, 2),
-                "why": (f"the image shows background over {int(region.sum())} px inside {', '.join(cut)} "
-                        f"(median {np.median(depth[region]):.0f} px deep): cut out"),
+                "why": (f"the image shows what lies under {', '.join(cut)} (the background or a lower path) "
+                        f"over {int(region.sum())} px, median {np.median(depth[region]):.0f} px deep inside "
+                        f"it: cut out"),
             })
     return entries
+
+
+def _under_lab(paths: list[Path], masks: list[np.ndarray],
+               bg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """[H, W, 3] Lab of what lies under the topmost path at each pixel (the fill of the path
+    below it, or ``bg``; NaN where that path has no flat fill), that path's index and the
+    topmost one's ([H, W] each, -1 for none)."""
+    top = np.full(masks[0].shape if masks else (1, 1), -1, np.int32)
+    below = top.copy()
+    for k, m in enumerate(masks):
+        below[m] = top[m]
+        top[m] = k
+    labs = np.array([lab if (lab := _fill_lab(p)) is not None else np.full(3, np.nan) for p in paths]
+                    + [bg], np.float64).reshape(-1, 3)
+    return labs[np.where(below >= 0, below, len(paths))], below, top
 
 
 def _subpaths(p: Path) -> list[tuple[np.ndarray, bool]]:
