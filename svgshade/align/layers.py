@@ -68,8 +68,7 @@ def layer_order(masks: list[np.ndarray], owners: list[list[int]], labels: np.nda
         if not free:  # a cycle: drop the weakest soft edge that lies on one
             live = [e for e in edges if e[0] in remaining and e[1] in remaining]
             comp = _strong_components(remaining, live)
-            cand = [(w, e) for e, w in soft.items() if e in edges and e[0] in remaining and e[1] in remaining
-                    and comp[e[0]] == comp[e[1]]]
+            cand = [(soft[e], e) for e in live if e in soft and comp[e[0]] == comp[e[1]]]
             _, e = min(cand)
             edges.discard(e)
             dropped += 1

@@ -40,15 +40,22 @@ def fill_foreground_holes(comps: Components, i: int) -> np.ndarray:
     return full
 
 
-def claimed_components(frame: Frame, draft: Draft) -> set[int]:
-    """Components some placed path stands for and, with ``claim_cover``, covers enough of."""
+def owner_shapes(draft: Draft) -> dict[int, np.ndarray]:
+    """Each component some placed path stands for -> the union of those paths' placed shapes."""
+    union: dict[int, np.ndarray] = {}
+    for it in draft.items:
+        for c in it.owners:
+            union[c] = union[c] | it.mask if c in union else it.mask
+    return union
+
+
+def claimed_components(frame: Frame, draft: Draft, union: dict[int, np.ndarray] | None = None) -> set[int]:
+    """Components some placed path stands for and, with ``claim_cover``, covers enough of
+    (``union``: :func:`owner_shapes`, when the caller has it)."""
     comps, cover = frame.comps, frame.opt.trace.claim_cover
     claimed = {c for cs in draft.regions.values() for c in cs}
     if cover > 0:
-        union: dict[int, np.ndarray] = {}
-        for it in draft.items:
-            for c in it.owners:
-                union[c] = union[c] | it.mask if c in union else it.mask
+        union = owner_shapes(draft) if union is None else union
         claimed = {c for c in claimed if c in union
                    and (union[c] & (comps.labels == c)).sum() >= cover * comps.area[c]}
     return claimed

@@ -29,7 +29,7 @@ from .components import relabelled
 from .features import Features
 from .frame import Draft, Frame
 from .matching import match
-from .new_paths import claimed_components
+from .new_paths import claimed_components, owner_shapes
 from .register import register_path
 
 
@@ -126,14 +126,11 @@ def split_leftovers(frame: Frame, draft: Draft) -> Frame:
         return frame
     kopt = frame.opt.keep
     min_px = max(kopt.residual_min_px, int(round(share * frame.width * frame.height)))
-    explained: dict[int, np.ndarray] = {}
-    for it in draft.items:
-        for c in it.owners:
-            explained[c] = explained[c] | it.mask if c in explained else it.mask.copy()
+    explained = owner_shapes(draft)
     labels = comps.labels.copy()
     parent: list[int] = []
     seam = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * kopt.residual_reach + 3,) * 2)
-    for c in sorted(claimed_components(frame, draft) & explained.keys()):
+    for c in sorted(claimed_components(frame, draft, explained) & explained.keys()):
         for piece in leftover_pieces(comps.labels == c, explained[c], kopt.residual_reach,
                                      kopt.residual_width, min_px):
             # the piece takes back the seam it was cut along: no gap to the path beside it

@@ -166,9 +166,7 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
     h, w = tgt.shape[:2]
     a = pixel_affine(scene, w, h)
     masks = [path_mask(p, w, h, a) for p in scene.paths]
-    top = np.full((h, w), -1, np.int32)  # the topmost path at each pixel
-    for k, m in enumerate(masks):
-        top[m] = k
+    top, below = _stacked(masks, (h, w))  # the topmost path at each pixel, and the one under it
     lab_t = to_lab(cv2.medianBlur(tgt, 3))  # pixel noise out, edges kept
     lab_r = to_lab(ren)
     bg = np.median(border_pixels(lab_t), axis=0)
@@ -185,7 +183,7 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
     holes: list[np.ndarray] = []
     d_under = None  # the residual against the path under the top one, edge-tolerant as ``d`` is
     if opt.max_cuts > 0 and masks:
-        under, below, _ = _under_lab(scene.paths, masks, bg)
+        under = _under_lab(scene.paths, below, bg)
         # where the background or a gradient lies underneath: no better than the render (the
         # background has its own, stricter test above: a pale part is not a hole)
         under = np.where(np.isnan(under) | (below < 0)[..., None], ref, under)
@@ -227,12 +225,12 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
     used = {p.id for p in base.paths if p.id}
     inv = np.linalg.inv(a)
     entries: list[dict[str, Any]] = []
-    if holes and opt.max_cuts > 0:  # a cheap first look, by where the probe draws: a rim band is shallow
-        depth = cv2.distanceTransform(np.pad((top >= 0).astype(np.uint8), 1), cv2.DIST_L2, 3)[1:-1, 1:-1]
+    if holes and opt.max_cuts > 0:
+        depth = _depth(top >= 0)  # a cheap first look, by where the probe draws: a rim band is shallow
         holes = [c for c in holes if float(np.median(depth[c])) >= opt.cut_depth]
-    if holes and opt.max_cuts > 0:  # cut from the Scene the run restarts from, by where its paths draw
-        base_masks = [path_mask(p, w, h, a) for p in out.paths] if place is not None else masks
-        entries += _cut_holes(out, holes, base_masks, lab_t, bg, d, thr, inv, opt)
+        if holes:  # cut from the Scene the run restarts from, by where its paths draw
+            base_masks = [path_mask(p, w, h, a) for p in out.paths] if place is not None else masks
+            entries += _cut_holes(out, holes, base_masks, lab_t, bg, d, thr, inv, opt)
     inserted: list[int] = []  # slots (in ``scene``'s indices) taken so far, for the offset
     taken = np.zeros((h, w), np.uint8)
     for _energy, region, core, _colour in cands:
@@ -284,10 +282,10 @@ def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab
     path out of that path (``out``'s, ``masks`` theirs), in place; one report entry per region
     cut. Each region is connected to a residual ``core`` (the probe's), within what ``out``
     draws: the part of a crack the probe had already carved is cut too."""
-    under, _below, top = _under_lab(out.paths, masks, bg)
+    top, below = _stacked(masks, lab_t.shape[:2])
     drawn = top >= 0
-    depth = cv2.distanceTransform(np.pad(drawn.astype(np.uint8), 1), cv2.DIST_L2, 3)[1:-1, 1:-1]
-    under = np.nan_to_num(under, nan=1e3)  # a gradient underneath matches nothing
+    depth = _depth(drawn)
+    under = np.nan_to_num(_under_lab(out.paths, below, bg), nan=1e3)  # a gradient underneath matches nothing
     shows_under = (np.linalg.norm(lab_t - under, axis=-1) < opt.explain_delta_e) & drawn
     entries: list[dict[str, Any]] = []
     for core in sorted(holes, key=lambda c: -int(c.sum())):
@@ -298,7 +296,7 @@ def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab
         region = np.isin(m_cc, seeds[seeds > 0])
         if not region.any():
             continue
-        radius = float(cv2.distanceTransform(np.pad(region.astype(np.uint8), 1), cv2.DIST_L2, 3).max())
+        radius = float(_depth(region).max())
         if float(np.median(depth[region])) < max(opt.cut_depth, 2.0 * radius):
             continue  # as thick as it is deep: a band along the rim, a path too large to shrink
         grown = cv2.dilate(region.astype(np.uint8), _disk(1)).astype(bool)
@@ -330,19 +328,27 @@ def _cut_holes(out: Scene, holes: list[np.ndarray], masks: list[np.ndarray], lab
     return entries
 
 
-def _under_lab(paths: list[Path], masks: list[np.ndarray],
-               bg: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """[H, W, 3] Lab of what lies under the topmost path at each pixel (the fill of the path
-    below it, or ``bg``; NaN where that path has no flat fill), that path's index and the
-    topmost one's ([H, W] each, -1 for none)."""
-    top = np.full(masks[0].shape if masks else (1, 1), -1, np.int32)
+def _stacked(masks: list[np.ndarray], shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The topmost path at each pixel and the one just under it ([H, W] indices, -1 for none)."""
+    top = np.full(shape, -1, np.int32)
     below = top.copy()
     for k, m in enumerate(masks):
         below[m] = top[m]
         top[m] = k
+    return top, below
+
+
+def _under_lab(paths: list[Path], below: np.ndarray, bg: np.ndarray) -> np.ndarray:
+    """[H, W, 3] Lab of what lies under the topmost path at each pixel: the fill of the path
+    ``below`` names, or ``bg``; NaN where that path has no flat fill."""
     labs = np.array([lab if (lab := _fill_lab(p)) is not None else np.full(3, np.nan) for p in paths]
                     + [bg], np.float64).reshape(-1, 3)
-    return labs[np.where(below >= 0, below, len(paths))], below, top
+    return labs[np.where(below >= 0, below, len(paths))]
+
+
+def _depth(mask: np.ndarray) -> np.ndarray:
+    """Each pixel's distance to the nearest pixel outside ``mask`` (the image's edge counts as outside)."""
+    return cv2.distanceTransform(np.pad(mask.astype(np.uint8), 1), cv2.DIST_L2, 3)[1:-1, 1:-1]
 
 
 def _subpaths(p: Path) -> list[tuple[np.ndarray, bool]]:
