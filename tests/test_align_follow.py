@@ -65,3 +65,37 @@ def test_a_part_gone_from_the_moved_holder_stays_out() -> None:
     by = {m.path_index: m for m in rep.matches}
     assert 0 in by and not np.allclose(by[0].transform, np.eye(3))
     assert 1 not in by
+
+
+def test_a_part_left_out_moves_as_a_reused_neighbour_moved() -> None:
+    """Parts move together without one holding the other: an ear beside a head, both scaled 0.6
+    and moved, the ear now touching a new scarf of its colour (one component, so its own
+    registration fails ``min_fit``). The head's motion, tried on the ear, agrees: the ear comes
+    back where it is, not only when a container or a motion group carries it."""
+    from _raster_scenes import rect_path
+
+    from svgshade.raster.forward import render_array
+    from svgshade.scene import Canvas, Scene
+
+    yellow, orange, blue = (0.98, 0.8, 0.2, 1.0), (0.9, 0.5, 0.1, 1.0), (0.2, 0.3, 0.8, 1.0)
+    canvas = Canvas(100.0, 100.0, (0.0, 0.0, 100.0, 100.0))
+    ex = Scene(canvas=canvas, paths=[rect_path(30, 30, 40, 40, yellow), rect_path(22, 42, 8, 14, orange),
+                                     rect_path(40, 72, 20, 20, blue)])
+    for i, p in enumerate(ex.paths):
+        p.id = f"s{i}"
+    moved = Scene(canvas=canvas, paths=[rect_path(14, 14, 24, 24, yellow),  # 0.6 x, then -4 units
+                                        rect_path(9.2, 21.2, 4.8, 8.4, orange),
+                                        rect_path(4, 29.6, 10, 30, orange),  # the scarf, touching the ear
+                                        rect_path(40, 72, 20, 20, blue)])
+    img = (np.clip(render_array(moved, 200, 200, background=(1, 1, 1))[..., :3], 0, 1) * 255).astype(np.uint8)
+    out, rep = align(ex, img, backend="reference")
+    by = {m.path_index: m for m in rep.matches}
+    assert 1 in by and by[1].method == "with-part:0" and by[1].agree >= 0.95
+    assert np.allclose(by[1].transform, by[0].transform)
+    w, h = rep.size
+    ear = path_mask(out.paths[[p.id for p in out.paths].index("s1")], w, h, pixel_affine(out, w, h))
+    assert mask_iou(ear, path_mask(moved.paths[1], w, h, pixel_affine(moved, w, h))) >= 0.7
+    # without it the ear is left out: it has no container and no motion group
+    _, rep0 = align(ex, img, backend="reference", follow_any=False)
+    assert 1 not in {m.path_index for m in rep0.matches}
+    assert rep0.left_out[1].startswith("fit ")

@@ -100,15 +100,17 @@ def follow_containers(frame: Frame, draft: Draft) -> None:
         while q_idx is not None and q_idx not in by_index:
             q_idx = frame.parent(q_idx)
         held = by_index[q_idx] if q_idx is not None else None
-        cands = ([] if held is None else [held.px]) + [
-            m for m, holders in groups if frame.parent(p) in holders or p in holders]  # siblings, holder
-        cands = [m for m in cands if not np.allclose(m, np.eye(3))]  # in place was tried
+        cands = ([] if held is None else [(held.px, f"with-container:{q_idx}")]) + [
+            (m, "with-group") for m, holders in groups if frame.parent(p) in holders or p in holders]
+        if opt.follow_any:  # any reused part's motion: parts that moved together, held or not
+            cands += [(it.px, f"with-part:{it.source}") for it in by_index.values() if it.moved]
+        cands = [(m, how) for m, how in cands if not np.allclose(m, np.eye(3))]  # in place was tried
         visible = frame.visible(p)
         if not cands or visible.sum() < opt.follow_min_visible:
             continue
-        agrees = [frame.agree_at(visible, m_px=m) for m in cands]
+        agrees = [frame.agree_at(visible, m_px=m) for m, _ in cands]
         k = int(np.argmax(agrees))
-        m_px, agree_mv = cands[k], agrees[k]
+        (m_px, how), agree_mv = cands[k], agrees[k]
         if agree_mv < opt.follow_agree:
             continue
         pm = path_mask(frame.exemplar.paths[p], frame.width, frame.height, m_px @ frame.a)
@@ -121,7 +123,6 @@ def follow_containers(frame: Frame, draft: Draft) -> None:
                                   frame.opt.keep.in_place_delta_e)
         m_user = frame.user(m_px)
         q = moved_path(frame.exemplar.paths[p], p, m_user)
-        how = f"with-container:{q_idx}" if held is not None and k == 0 else "with-group"
         match = Match(path_index=p, path_id=q.id, components=owners, score=0.0, transform=m_user.tolist(),
                       method=how, fit=0.0, agree=agree_mv, spill=spill)
         it = Placed(path=q, mask=pm, owners=owners, source=p, px=m_px, match=match)
