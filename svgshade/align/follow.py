@@ -3,8 +3,9 @@
 After acceptance, three passes in order: a moved part that left the part it sat in (a pupil
 outside its eye) goes back or goes; a part left out moves with the reused part that holds it, or
 with a group of reused parts that moved alike (a face's nose and mouth scaled onto a smaller
-head); a path the ID pass shows nowhere (an undercoat, a faint overlay) moves with the reused path
-covering it, or stays where the exemplar's render over its whole shape still agrees.
+head), or, with ``follow_any``, with any reused part that moved; a path the ID pass shows
+nowhere (an undercoat, a faint overlay) moves with the reused path covering it, or stays where
+the exemplar's render over its whole shape still agrees.
 """
 
 from __future__ import annotations
