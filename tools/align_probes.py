@@ -92,7 +92,7 @@ def score_maps(ev: dict[str, np.ndarray], shape: np.ndarray) -> tuple[np.ndarray
     neu_t, neu_o, neu_r = (corr(ev["neutral"], x) for x in (t, outline, ring))
     fill = corr(ev["fill"], t) / np.maximum(n_t - neu_t, 1.0)
     edge = corr(ev["edge"], outline) / np.maximum(n_o - neu_o, 1.0)
-    ring_s = (corr(ev["ring"], ring) + 0.0) / np.maximum(n_r - neu_r, 1.0)
+    ring_s = corr(ev["ring"], ring) / np.maximum(n_r - neu_r, 1.0)
     score = np.cbrt(np.clip(fill, 0, 1) * np.clip(edge, 0, 1) * np.clip(ring_s, 0, 1))
     return score, neu_t / max(n_t, 1.0)
 
