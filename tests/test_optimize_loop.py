@@ -16,7 +16,7 @@ from PIL import Image
 from svgshade.errors import InputError
 from svgshade.fileio import contact_sheet
 from svgshade.optimize.optimizer import OptimizeConfig, optimize
-from svgshade.scene import Canvas, Path, Scene
+from svgshade.scene import Canvas, Path, Scene, Stroke
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -276,3 +276,38 @@ def test_the_loop_runs_with_the_fixed_order_reduction(glr, monkeypatch) -> None:
              callback=lambda i, r: seen.append(gl.has_float_atomics()))
     assert seen == [False, False, False]
     assert gl.has_float_atomics() == outside
+
+
+def _ring(width: float) -> Scene:
+    """A black stroked circle (4 cubics, no fill) on a 36-unit canvas."""
+    k, r, c = 0.5523, 10.0, 18.0
+    pts = [(c + r, c), (c + r, c + k * r), (c + k * r, c + r), (c, c + r), (c - k * r, c + r),
+           (c - r, c + k * r), (c - r, c), (c - r, c - k * r), (c - k * r, c - r), (c, c - r),
+           (c + k * r, c - r), (c + r, c - k * r)]
+    stroke = Stroke(color=torch.tensor([0.0, 0.0, 0.0, 1.0]), width=torch.tensor(width))
+    path = Path(points=torch.tensor(pts, dtype=torch.float32), segments=[4], closed=[True], fill=None,
+                stroke=stroke, id="ring")
+    return Scene(canvas=Canvas(36, 36, (0, 0, 36, 36)), paths=[path])
+
+
+def test_stroke_widths_move_towards_the_target_and_stay_with_lr_zero(tmp_path) -> None:
+    """A stroke reused under a scale comes in thinner than the designer's line (reuse.moved_path
+    scales widths by sqrt|det|): the loop mends the width, and lr_widths=0 keeps it."""
+    from svgshade.raster.forward import render_array
+
+    target = render_array(_ring(2.4), 48, 48, background=(1, 1, 1), backend="reference")[..., :3]
+    cfg = OptimizeConfig(iterations=30, size=48, progress=False, backend="reference", lr_colors=0.0,
+                         lr_widths=0.5)  # 0.08 units a step here, so that 30 steps can get there
+    res = optimize(_ring(1.2), target, config=cfg)
+    width = float(res.scene.paths[0].stroke.width)
+    assert abs(width - 2.4) < 0.25, width
+    fixed = optimize(_ring(1.2), target, config=cfg, lr_widths=0.0)
+    assert float(fixed.scene.paths[0].stroke.width) == pytest.approx(1.2)
+    # A stroke already right stays right.
+    same = optimize(_ring(2.4), target, config=cfg)
+    assert abs(float(same.scene.paths[0].stroke.width) - 2.4) < 0.1
+    # The widths' Adam group is part of a checkpoint: resuming with another lr_widths is refused.
+    optimize(_ring(1.2), target, config=cfg, iterations=2, lr_widths=0.0, checkpoint=tmp_path / "w.pt",
+             checkpoint_every=1)
+    with pytest.raises(InputError, match="optimizer does not fit"):
+        optimize(_ring(1.2), target, config=cfg, iterations=2, checkpoint=tmp_path / "w.pt")

@@ -157,6 +157,8 @@ def optimize_options(args: argparse.Namespace) -> dict[str, Any]:
         opt["lr_final"] = args.lr_final
     if args.size_lr_ref is not None:
         opt["size_lr_ref"] = args.size_lr_ref
+    if args.lr_widths is not None:
+        opt["lr_widths"] = args.lr_widths
     if args.points_warmup is not None:
         opt["points_warmup"] = args.points_warmup
     return opt
@@ -315,6 +317,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--lr-final", type=float, default=None, help="lr factor at the last iteration (0.4)")
     ap.add_argument("--size-lr-ref", type=float, default=None,
                     help="paths smaller than this (px at 224²) get a smaller points lr (32; 0: off)")
+    ap.add_argument("--lr-widths", type=float, default=None,
+                    help="stroke widths lr in px at 224² (0.05; 0: widths fixed, the paper)")
     ap.add_argument("--points-warmup", type=float, default=None,
                     help="share of the iterations over which the points lr ramps up (0.1; 0: off)")
     args = ap.parse_args(argv)

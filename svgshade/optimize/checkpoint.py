@@ -17,7 +17,7 @@ from ..errors import InputError
 from ..fileio import save_torch
 from ..scene import Scene
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2  # 2: stroke widths have their own Adam group (lr_widths)
 
 
 def state_tensors(scene: Scene) -> list[torch.Tensor]:

@@ -52,6 +52,10 @@ class OptimizeConfig:
     loss: str | dict[str, float] = "pyramid"
     lr_points: float = 1.0  # pixels at 224²
     lr_colors: float = 0.01
+    # stroke widths move too (px at 224², with the points' warm-up): a reused stroke moved by a
+    # scale comes in with its width scaled, where a designer keeps one line weight, and nothing
+    # else can mend that (docs/optimization.md, "Stroke widths"); 0 keeps widths fixed (the paper)
+    lr_widths: float = 0.05
     lr_final: float = 0.4  # learning-rate factor reached at the last iteration
     # a path smaller than this (px at 224², geometric mean of its initial bounding box) moves with
     # its lr scaled by size / this (at least 0.1): Adam takes ~lr steps whatever the gradient's
@@ -216,7 +220,19 @@ def _param_groups(current: Scene, initial: Scene, cfg: OptimizeConfig,
             groups.append({"params": ps, "lr": lr_points * f, "base_lr": lr_points * f, "points": True})
     if colour_params:
         groups.append({"params": colour_params, "lr": cfg.lr_colors, "base_lr": cfg.lr_colors})
+    widths = _width_tensors(current) if cfg.lr_widths > 0 else []
+    if widths:
+        lr_w = cfg.lr_widths * extent / 224.0
+        groups.append({"params": [t.requires_grad_(True) for t in widths], "lr": lr_w, "base_lr": lr_w,
+                       "points": True, "widths": True})
     return (Adam(groups) if groups else None), colour_params
+
+
+def _width_tensors(scene: Scene) -> list[torch.Tensor]:
+    """The stroke widths the loop may move: floating-point leaves of stroked paths."""
+    return [p.stroke.width for p in scene.paths
+            if p.stroke is not None and isinstance(p.stroke.width, torch.Tensor)
+            and p.stroke.width.is_floating_point() and float(p.stroke.width) > 0]
 
 
 @dataclass
@@ -266,6 +282,10 @@ def _step(i: int, cfg: OptimizeConfig, current: Scene, tgt: torch.Tensor, size: 
         with torch.no_grad():
             for c in colour_params:
                 c.clamp_(0.0, 1.0)
+            for g in opt.param_groups:
+                if g.get("widths"):
+                    for t in g["params"]:
+                        t.clamp_(min=0.0)
     t4 = time.perf_counter()
     timings["render"] += t1 - t0
     timings["loss"] += t2 - t1
@@ -289,7 +309,10 @@ def _start(state: dict[str, Any] | None, opt: Adam | None, terms: _Terms,
         random.seed(seed)
         return 0, []
     if opt is not None:
-        opt.load_state_dict(state["optimizer"])
+        try:
+            opt.load_state_dict(state["optimizer"])
+        except ValueError as exc:  # e.g. made with lr_widths=0 and resumed with widths moving
+            raise InputError(f"the checkpoint's optimizer does not fit this configuration: {exc}") from exc
     ck.restore_rng(state, terms.image.generators())
     return int(state["iteration"]), list(state["history"])
 
