@@ -84,3 +84,33 @@ def test_cycle_break_drops_only_edges_on_the_cycle() -> None:
     pos = {v: k for k, v in enumerate(order)}
     assert dropped == 1
     assert pos[0] < pos[1] and pos[2] < pos[3]
+
+
+def test_an_overlap_in_both_items_colour_is_no_evidence() -> None:
+    """A reused black outline (exemplar order: above the face) under a traced black ring that owns
+    the merged black component, the ring's filled shape over the face: counting the shared black
+    pixels for the ring makes a cycle (face < outline < ring < face) whose weakest edge is the
+    true one; counted only where the image differs from the other item's colour, there is none."""
+    h = w = 100
+    face = _disk(50, 50, 30)
+    outline = _disk(50, 50, 33) & ~_disk(50, 50, 29)
+    ring = _disk(50, 50, 34)  # a traced ring: its filled shape covers the face
+    black_px = _disk(50, 50, 34) & ~_disk(50, 50, 28)
+    labels = np.full((h, w), -1)
+    labels[face & ~black_px] = 0
+    labels[black_px] = 1
+    yellow, black = np.array([90.0, -5.0, 80.0]), np.array([5.0, 0.0, 0.0])
+    img = np.zeros((h, w, 3))
+    img[labels == 0] = yellow
+    img[labels == 1] = black
+    masks, owners, fixed = [face, outline, ring], [[0], [], [1]], [0, 1, None]
+    _, dropped = layer_order(masks, owners, labels, fixed)
+    assert dropped == 1
+    order, dropped = layer_order(masks, owners, labels, fixed, colours=[yellow, black, black], img_lab=img,
+                                 delta_e=20.0)
+    assert dropped == 0 and order.index(0) < order.index(1)
+    assert order.index(2) < order.index(0)  # the face owns what it covers of the ring's shape
+    # a gradient (no colour) still counts every owned pixel
+    _, dropped = layer_order(masks, owners, labels, fixed, colours=[yellow, None, black], img_lab=img,
+                             delta_e=20.0)
+    assert dropped == 1

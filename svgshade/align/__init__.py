@@ -17,6 +17,7 @@ from .options import (
                       AlignOptions,
                       FollowOptions,
                       KeepOptions,
+                      LayerOptions,
                       MatchOptions,
                       RegisterOptions,
                       TraceOptions,
@@ -26,5 +27,5 @@ from .reuse import path_key
 from .trace import trace_mask
 
 __all__ = ["AcceptOptions", "AlignOptions", "AlignReport", "ComponentOptions", "FollowOptions", "KeepOptions",
-           "Match", "MatchOptions", "RegisterOptions", "TraceOptions", "align", "find_components", "path_key",
-           "trace_mask"]
+           "LayerOptions", "Match", "MatchOptions", "RegisterOptions", "TraceOptions", "align",
+           "find_components", "path_key", "trace_mask"]

@@ -27,7 +27,7 @@ from .features import Features
 from .follow import follow_containers, keep_hidden, recall_strays
 from .frame import Draft, Frame
 from .keep import keep_in_place
-from .layers import layer_order
+from .layers import item_colours, layer_order
 from .new_paths import trace_unclaimed
 from .options import AlignOptions
 from .register import register_matches
@@ -90,8 +90,11 @@ def align(exemplar: Scene, image: np.ndarray, *, features: str | Features = "wei
         comps = frame.comps
         trace_unclaimed(frame, draft)
     with _timed(timings, "layers"):
+        sources = [it.source for it in draft.items]
+        colours = item_colours([it.path for it in draft.items], sources, frame.seg_lab, frame.segs.ids)
         order, dropped = layer_order([it.mask for it in draft.items], [it.owners for it in draft.items],
-                                     comps.labels, [it.source for it in draft.items])
+                                     comps.labels, sources, colours=colours, img_lab=frame.img_lab,
+                                     delta_e=opt.layers.order_delta_e)
     out = Scene(canvas=copy.deepcopy(exemplar.canvas), paths=[draft.items[i].path for i in order],
                 warnings=list(exemplar.warnings))
     timings["total"] = time.perf_counter() - t_start

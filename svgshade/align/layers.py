@@ -2,8 +2,11 @@
 
 Matched paths keep their exemplar order (hard edges). Every other overlapping pair gets a soft
 edge from the evidence of the customized image: in the pixels both cover, whichever path owns
-more of them (they belong to its components) is on top. A region enclosed by another therefore
-goes above it, since the enclosing path's filled shape covers it while the pixels are its own.
+more of them (they belong to its components) is on top, counting only pixels whose colour the
+other path would not draw (a reused black outline under a traced black line shows the same
+either way, and the traced one, owning the merged component, would otherwise win them all).
+A region enclosed by another therefore goes above it, since the enclosing path's filled shape
+covers it while the pixels are its own.
 Kahn's algorithm picks, among the free nodes, the largest first (lower layers), index breaking
 ties; a cycle (only soft edges can make one) is broken by dropping its weakest soft edge: the weakest
 among the edges that lie on a cycle (inside one strongly connected component), never an edge that
@@ -15,13 +18,20 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..lab import to_lab
+from ..scene import Path
+
 
 def layer_order(masks: list[np.ndarray], owners: list[list[int]], labels: np.ndarray,
-                fixed: list[int | None], min_overlap: int = 3) -> tuple[list[int], int]:
+                fixed: list[int | None], min_overlap: int = 3, colours: list[np.ndarray | None] | None = None,
+                img_lab: np.ndarray | None = None, delta_e: float = 0.0) -> tuple[list[int], int]:
     """Bottom-to-top order of the items and the number of soft edges dropped to break cycles.
 
     ``masks``: each item's filled shape at the working resolution; ``owners``: the image
     components each item stands for; ``fixed``: the exemplar index of matched items (None for new).
+    With ``colours`` (each item's Lab colour, None for a gradient), ``img_lab`` and ``delta_e`` > 0,
+    an owned overlap pixel counts only where the image differs from the *other* item's colour by
+    more than ``delta_e``: where it shows both items' colour, either order draws it.
     """
     n = len(masks)
     hard: set[tuple[int, int]] = set()
@@ -30,6 +40,13 @@ def layer_order(masks: list[np.ndarray], owners: list[list[int]], labels: np.nda
         hard.add((a, b))
     soft: dict[tuple[int, int], float] = {}
     area = [int(m.sum()) for m in masks]
+    telling = None
+    if colours is not None and img_lab is not None and delta_e > 0:
+        def telling(px: np.ndarray, k: int) -> np.ndarray:
+            """The pixels whose colour item ``k`` on top would not draw."""
+            c = colours[k]
+            return np.ones(len(px), bool) if c is None else np.linalg.norm(px - c, axis=-1) > delta_e
+
     boxes = []
     for m in masks:
         ys, xs = np.nonzero(m)
@@ -49,8 +66,13 @@ def layer_order(masks: list[np.ndarray], owners: list[list[int]], labels: np.nda
             if ov.sum() < min_overlap:
                 continue
             lab = labels[y0:y1, x0:x1][ov]
-            a = int(np.isin(lab, owners[i]).sum()) if owners[i] else 0
-            b = int(np.isin(lab, owners[j]).sum()) if owners[j] else 0
+            own_i = np.isin(lab, owners[i]) if owners[i] else np.zeros(lab.shape, bool)
+            own_j = np.isin(lab, owners[j]) if owners[j] else np.zeros(lab.shape, bool)
+            if telling is not None:
+                px = img_lab[y0:y1, x0:x1][ov]
+                own_i &= telling(px, j)
+                own_j &= telling(px, i)
+            a, b = int(own_i.sum()), int(own_j.sum())
             if a > b:
                 soft[(j, i)] = float(a - b)  # j below i
             elif b > a:
@@ -116,3 +138,25 @@ def _strong_components(nodes: set[int], edges: list[tuple[int, int]]) -> dict[in
                     comp[u] = root
                     todo.append(u)
     return comp
+
+
+def item_colours(paths: list[Path], sources: list[int | None], seg_lab: np.ndarray,
+                 seg_ids: np.ndarray) -> list[np.ndarray | None]:
+    """Each item's Lab colour as the image would show it: a reused path's median over its visible
+    pixels in the calibrated exemplar render, else its own plain fill (or stroke) colour; None for
+    a gradient."""
+    out: list[np.ndarray | None] = []
+    for path, src in zip(paths, sources, strict=True):
+        if src is not None:
+            vis = seg_ids == src
+            if vis.any():
+                out.append(np.median(seg_lab[vis], axis=0))
+                continue
+        rgba = None
+        if path.fill is not None:
+            rgba = None if path.fill_paint is not None else path.fill
+        elif path.stroke is not None and path.stroke.paint is None:
+            rgba = path.stroke.color
+        out.append(None if rgba is None else
+                   to_lab(rgba[:3].detach().cpu().numpy().astype(np.float32)[None, None])[0, 0])
+    return out

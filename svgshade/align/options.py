@@ -92,7 +92,7 @@ class FollowOptions:
     follow_container: bool = True  # a part left out may move with the reused part that holds it
     follow_agree: float = 0.95  # ... when this share of its pixels agrees there (no match of its own)
     follow_min_visible: int = 50  # ... and it shows at least this many pixels
-    follow_any: bool = False  # ... or with any reused part that moved (opt-in: see docs/alignment.md)
+    follow_any: bool = True  # ... or with any reused part that moved (docs/alignment.md, stops 25-26)
     group_tolerance: float = 0.04  # ... or with two reused parts held alike that moved alike (share of frame)
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
 
@@ -107,7 +107,17 @@ class TraceOptions:
     # this share of the working image (and residual_width wide), is traced (0: off; residual.py)
 
 
-_GROUPS = ("keep", "match", "register", "accept", "follow", "trace", "components")
+@dataclass
+class LayerOptions:
+    """Layer order from occlusion evidence (layers.py)."""
+
+    # an overlap pixel counts for "this part on top" only where the image differs from the other
+    # part's colour by more than this Delta E: where both parts have its colour, either order draws
+    # it, and the part that owns the merged component would win every such pixel (0: count all)
+    order_delta_e: float = 20.0
+
+
+_GROUPS = ("keep", "match", "register", "accept", "follow", "trace", "layers", "components")
 
 
 @dataclass
@@ -124,6 +134,7 @@ class AlignOptions:
     accept: AcceptOptions = field(default_factory=AcceptOptions)
     follow: FollowOptions = field(default_factory=FollowOptions)
     trace: TraceOptions = field(default_factory=TraceOptions)
+    layers: LayerOptions = field(default_factory=LayerOptions)
     components: ComponentOptions = field(default_factory=ComponentOptions)
 
     @classmethod

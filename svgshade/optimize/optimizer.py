@@ -55,7 +55,7 @@ class OptimizeConfig:
     # stroke widths move too (px at 224², with the points' warm-up): a reused stroke moved by a
     # scale comes in with its width scaled, where a designer keeps one line weight, and nothing
     # else can mend that (docs/optimization.md, "Stroke widths"); 0 keeps widths fixed (the paper)
-    lr_widths: float = 0.05
+    lr_widths: float = 0.02
     lr_final: float = 0.4  # learning-rate factor reached at the last iteration
     # a path smaller than this (px at 224², geometric mean of its initial bounding box) moves with
     # its lr scaled by size / this (at least 0.1): Adam takes ~lr steps whatever the gradient's
