@@ -88,14 +88,14 @@ def test_a_part_left_out_moves_as_a_reused_neighbour_moved() -> None:
                                         rect_path(4, 29.6, 10, 30, orange),  # the scarf, touching the ear
                                         rect_path(40, 72, 20, 20, blue)])
     img = (np.clip(render_array(moved, 200, 200, background=(1, 1, 1))[..., :3], 0, 1) * 255).astype(np.uint8)
-    out, rep = align(ex, img, backend="reference")  # on by default since stop 26
+    out, rep = align(ex, img, backend="reference", follow_any=True)
     by = {m.path_index: m for m in rep.matches}
     assert 1 in by and by[1].method == "with-part:0" and by[1].agree >= 0.95
     assert np.allclose(by[1].transform, by[0].transform)
     w, h = rep.size
     ear = path_mask(out.paths[[p.id for p in out.paths].index("s1")], w, h, pixel_affine(out, w, h))
     assert mask_iou(ear, path_mask(moved.paths[1], w, h, pixel_affine(moved, w, h))) >= 0.7
-    # without it the ear is left out: it has no container and no motion group
-    _, rep0 = align(ex, img, backend="reference", follow_any=False)
+    # without it (the default) the ear is left out: it has no container and no motion group
+    _, rep0 = align(ex, img, backend="reference")
     assert 1 not in {m.path_index for m in rep0.matches}
     assert rep0.left_out[1].startswith("fit ")

@@ -92,7 +92,7 @@ class FollowOptions:
     follow_container: bool = True  # a part left out may move with the reused part that holds it
     follow_agree: float = 0.95  # ... when this share of its pixels agrees there (no match of its own)
     follow_min_visible: int = 50  # ... and it shows at least this many pixels
-    follow_any: bool = True  # ... or with any reused part that moved (docs/alignment.md, stops 25-26)
+    follow_any: bool = False  # ... or with any reused part that moved (opt-in: docs/alignment.md)
     group_tolerance: float = 0.04  # ... or with two reused parts held alike that moved alike (share of frame)
     keep_hidden: bool = True  # paths hidden in the exemplar move with the matched path covering them
 

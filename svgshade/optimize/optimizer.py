@@ -52,10 +52,10 @@ class OptimizeConfig:
     loss: str | dict[str, float] = "pyramid"
     lr_points: float = 1.0  # pixels at 224²
     lr_colors: float = 0.01
-    # stroke widths move too (px at 224², with the points' warm-up): a reused stroke moved by a
-    # scale comes in with its width scaled, where a designer keeps one line weight, and nothing
-    # else can mend that (docs/optimization.md, "Stroke widths"); 0 keeps widths fixed (the paper)
-    lr_widths: float = 0.02
+    # stroke widths lr (px at 224², with the points' warm-up; 0: fixed, the paper): a reused stroke
+    # moved by a scale comes in with its width scaled, where a designer keeps one line weight, and
+    # nothing else can mend that; 0.02 with align's follow_any (docs/optimization.md, "Stroke widths")
+    lr_widths: float = 0.0
     lr_final: float = 0.4  # learning-rate factor reached at the last iteration
     # a path smaller than this (px at 224², geometric mean of its initial bounding box) moves with
     # its lr scaled by size / this (at least 0.1): Adam takes ~lr steps whatever the gradient's
