@@ -144,7 +144,8 @@ def item_colours(paths: list[Path], sources: list[int | None], seg_lab: np.ndarr
                  seg_ids: np.ndarray) -> list[np.ndarray | None]:
     """Each item's Lab colour as the image would show it: a reused path's median over its visible
     pixels in the calibrated exemplar render, else its own plain fill (or stroke) colour; None for
-    a gradient."""
+    a gradient. A recoloured reused part is given its exemplar colour: its overlaps then count as
+    before this rule wherever the image differs from that colour (a known limit, not measured)."""
     out: list[np.ndarray | None] = []
     for path, src in zip(paths, sources, strict=True):
         if src is not None:
