@@ -7,8 +7,13 @@ float sRGB in [0, 1]: L in 0..100).
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import cv2
 import numpy as np
+
+if TYPE_CHECKING:  # no torch import for the colour conversions themselves
+    from .scene import Path
 
 
 def to_lab(rgb: np.ndarray) -> np.ndarray:
@@ -23,3 +28,11 @@ def lab_to_rgb(lab: np.ndarray) -> np.ndarray:
     arr = np.ascontiguousarray(lab, dtype=np.float32)
     shp = arr.shape
     return np.clip(cv2.cvtColor(arr.reshape(-1, 1, 3), cv2.COLOR_LAB2RGB).reshape(shp), 0, 1)
+
+
+def fill_lab(path: Path) -> np.ndarray | None:
+    """The Lab colour of a path's plain fill; None without a fill or for a gradient (no single
+    colour to compare)."""
+    if path.fill is None or path.fill_paint is not None:
+        return None
+    return to_lab(path.fill[:3].detach().cpu().numpy().astype(np.float32))

@@ -318,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--size-lr-ref", type=float, default=None,
                     help="paths smaller than this (px at 224²) get a smaller points lr (32; 0: off)")
     ap.add_argument("--lr-widths", type=float, default=None,
-                    help="stroke widths lr in px at 224² (0.05; 0: widths fixed, the paper)")
+                    help="stroke widths lr in px at 224² (0: fixed, the paper, default; 0.02 measured)")
     ap.add_argument("--points-warmup", type=float, default=None,
                     help="share of the iterations over which the points lr ramps up (0.1; 0: off)")
     args = ap.parse_args(argv)

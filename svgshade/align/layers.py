@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..lab import to_lab
+from ..lab import fill_lab, to_lab
 from ..scene import Path
 
 
@@ -153,11 +153,8 @@ def item_colours(paths: list[Path], sources: list[int | None], seg_lab: np.ndarr
             if vis.any():
                 out.append(np.median(seg_lab[vis], axis=0))
                 continue
-        rgba = None
-        if path.fill is not None:
-            rgba = None if path.fill_paint is not None else path.fill
-        elif path.stroke is not None and path.stroke.paint is None:
-            rgba = path.stroke.color
-        out.append(None if rgba is None else
-                   to_lab(rgba[:3].detach().cpu().numpy().astype(np.float32)[None, None])[0, 0])
+        if path.fill is not None or path.stroke is None or path.stroke.paint is not None:
+            out.append(fill_lab(path))
+        else:
+            out.append(to_lab(path.stroke.color[:3].detach().cpu().numpy().astype(np.float32)))
     return out

@@ -24,7 +24,7 @@ import torch
 
 from ..align import path_key
 from ..geometry import mask_iou, path_mask, pixel_affine
-from ..lab import to_lab
+from ..lab import fill_lab
 from ..scene import Path, Scene
 
 
@@ -49,13 +49,6 @@ class Reclaim:
     delta_e: float  # between their fills
 
 
-def _fill_lab(path: Path) -> np.ndarray | None:
-    if path.fill is None or path.fill_paint is not None:  # gradients: no single colour to compare
-        return None
-    rgb = path.fill[:3].detach().cpu().numpy().astype(np.float32)
-    return to_lab(rgb[None, None])[0, 0]
-
-
 def similarity_onto(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
     """``src`` moved by the similarity (rotation, uniform scale, shift) closest to ``dst`` in
     least squares (Umeyama): the exemplar shape where the free run took its path."""
@@ -73,12 +66,12 @@ def left_out(aligned: Scene, exemplar: Scene) -> list[int]:
     reused = {(p.attrs or {}).get("data-source", "")[len("exemplar:"):] for p in aligned.paths
               if (p.attrs or {}).get("data-source", "").startswith("exemplar:")}
     return [i for i, p in enumerate(exemplar.paths)
-            if path_key(p, i) not in reused and _fill_lab(p) is not None]
+            if path_key(p, i) not in reused and fill_lab(p) is not None]
 
 
 def traced(aligned: Scene) -> list[int]:
     return [k for k, p in enumerate(aligned.paths)
-            if (p.attrs or {}).get("data-source") == "traced" and _fill_lab(p) is not None]
+            if (p.attrs or {}).get("data-source") == "traced" and fill_lab(p) is not None]
 
 
 def reclaim(aligned: Scene, free: Scene, exemplar: Scene, *, width: int, height: int,
@@ -94,11 +87,11 @@ def reclaim(aligned: Scene, free: Scene, exemplar: Scene, *, width: int, height:
     a_al, a_fr = pixel_affine(aligned, width, height), pixel_affine(free, width, height)
     tr = traced(aligned)
     t_masks = {k: path_mask(aligned.paths[k], width, height, a_al) for k in tr}
-    t_lab = {k: _fill_lab(aligned.paths[k]) for k in tr}
+    t_lab = {k: fill_lab(aligned.paths[k]) for k in tr}
     cands = []
     placed: dict[int, Path] = {}
     for e in left_out(aligned, exemplar) if tr else []:
-        lab = _fill_lab(free.paths[e])
+        lab = fill_lab(free.paths[e])
         if lab is None:
             continue
         q = copy.deepcopy(free.paths[e])  # the exemplar shape, rigidly where the free run took it

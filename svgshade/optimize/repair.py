@@ -50,7 +50,7 @@ from ..fileio import atomic_write_bytes
 from ..foreground import border_pixels
 from ..geometry import path_mask, pixel_affine
 from ..images import prepare_target, to_rgb, working_size
-from ..lab import to_lab
+from ..lab import fill_lab, to_lab
 from ..scene import Path, Scene
 
 
@@ -137,12 +137,6 @@ def _disk(r: int) -> np.ndarray:
     return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
 
 
-def _fill_lab(path: Path) -> np.ndarray | None:
-    if path.fill is None or path.fill_paint is not None:
-        return None
-    return to_lab(path.fill[:3].detach().cpu().numpy().astype(np.float32)[None, None])[0, 0]
-
-
 def _hex(rgb: np.ndarray) -> str:
     return "#" + "".join(f"{int(round(float(c) * 255)):02x}" for c in np.clip(rgb, 0, 1))
 
@@ -210,7 +204,7 @@ def repair(scene: Scene, render: np.ndarray | torch.Tensor, target: np.ndarray |
             continue  # most of what one path shows: its colour is still off, the optimizer's to fix
         rim = cv2.dilate(region.astype(np.uint8), _disk(1)).astype(bool) & ~region
         same = [k for k, p in enumerate(scene.paths)
-                if (lab := _fill_lab(p)) is not None and np.linalg.norm(lab - colour) < opt.explain_delta_e]
+                if (lab := fill_lab(p)) is not None and np.linalg.norm(lab - colour) < opt.explain_delta_e]
         if same and rim.any():
             mine = np.zeros((h, w), bool)
             for k in same:
@@ -341,7 +335,7 @@ def _stacked(masks: list[np.ndarray], shape: tuple[int, int]) -> tuple[np.ndarra
 def _under_lab(paths: list[Path], below: np.ndarray, bg: np.ndarray) -> np.ndarray:
     """[H, W, 3] Lab of what lies under the topmost path at each pixel: the fill of the path
     ``below`` names, or ``bg``; NaN where that path has no flat fill."""
-    labs = np.array([lab if (lab := _fill_lab(p)) is not None else np.full(3, np.nan) for p in paths]
+    labs = np.array([lab if (lab := fill_lab(p)) is not None else np.full(3, np.nan) for p in paths]
                     + [bg], np.float64).reshape(-1, 3)
     return labs[np.where(below >= 0, below, len(paths))]
 
